@@ -1,0 +1,262 @@
+"""Code generation: CasADi emits the model, the controllers and the integrators.
+
+``generate(out_dir)`` lowers the derived SymPy expressions (:mod:`derive.lowering`), builds
+CasADi functions and writes into ``out_dir``:
+
+- ``sipctl_generated.c`` / ``.h``: every function, one C library (compiled by the runtime);
+- ``sipctl_generated.casadi``: CasADi's text serialisation of every function, one stream in
+  which shared kernels are stored once (the path that needs no C compiler);
+- ``manifest.json``: the functions, their inputs and outputs, the versions, the quadrature
+  order, the integrator settings and a content hash.
+
+Every function takes the physical parameters ``params = [m, l, D, g, beta, k]`` and the
+gains as inputs, so one library serves every configuration.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import sympy as sp
+
+from derive import baselines, idapbc, integrator, kinematics, lagrangian, stability
+from derive.hamiltonian import hamiltonian
+from derive.lowering import QUADRATURE_NODES, Lowering
+from derive.symbols import (
+    K_B,
+    K_P,
+    K_V,
+    PHYSICAL,
+    A,
+    H,
+    fl_kd,
+    fl_kp,
+    k,
+    p,
+    pd_kd,
+    pd_kp,
+    q,
+    q_d,
+    qd,
+    tau,
+)
+
+C_NAME = "sipctl_generated"
+SHAPE_POINTS = 21  # backbone points for drawing, s = 0, 0.05, ..., 1
+ROLLOUT_STEPS = 100  # steps per rollout call (one C call integrates this many steps)
+BATCH_SIZE = 64  # trajectories per batched rollout call
+BATCH_THREADS = 2
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A control law ``tau(x, q_d, params, gains)`` and the names of its gains."""
+
+    name: str
+    gains: tuple[sp.Symbol, ...]
+    gain_names: tuple[str, ...]
+    law: sp.Expr
+    equation: str
+
+
+def controller_specs() -> tuple[ControllerSpec, ...]:
+    """IDA-PBC (21), PD (Sec. IV-B-1), collocated FL (Sec. IV-B-2) and no control."""
+    G = lagrangian.gravity_vector()
+    return (
+        ControllerSpec("ida_pbc", (K_B, K_P, K_V), ("K_B", "K_P", "K_V"),
+                       idapbc.energy_shaping_control(), "(21)"),
+        ControllerSpec("pd", (pd_kp, pd_kd), ("kp", "kd"), baselines.pd_control(G),
+                       "Sec. IV-B-1"),
+        ControllerSpec("fl", (fl_kp, fl_kd), ("kp", "kd"),
+                       baselines.feedback_linearization_control(baselines.sip_collocated_form()),
+                       "Sec. IV-B-2"),
+        ControllerSpec("none", (), (), sp.Integer(0), "tau = 0"),
+    )
+
+
+class Builder:
+    """Holds the SX symbols shared by every generated function."""
+
+    def __init__(self) -> None:
+        self.x = ca.SX.sym("x", 4)  # [theta0, theta1, dtheta0, dtheta1]
+        self.q_d = ca.SX.sym("q_d", 2)
+        self.params = ca.SX.sym("params", len(PHYSICAL))
+        self.tau = ca.SX.sym("tau")
+        self.p = ca.SX.sym("p", 2)
+        env = {q[0]: self.x[0], q[1]: self.x[1], qd[0]: self.x[2], qd[1]: self.x[3],
+               q_d[0]: self.q_d[0], q_d[1]: self.q_d[1], tau: self.tau,
+               p[0]: self.p[0], p[1]: self.p[1]}
+        env |= {sym: self.params[i] for i, sym in enumerate(PHYSICAL)}
+        self.env = env
+        self.lower = Lowering(env)
+
+    def with_gains(self, spec: ControllerSpec) -> tuple[ca.SX, Lowering]:
+        gains = ca.SX.sym("gains", len(spec.gains))
+        env = self.env | {sym: gains[i] for i, sym in enumerate(spec.gains)}
+        return gains, Lowering(env)
+
+
+def _fn(name: str, inputs: dict, outputs: dict) -> ca.Function:
+    outs = [ca.cse(ca.densify(v)) for v in outputs.values()]
+    return ca.Function(name, list(inputs.values()), outs, list(inputs), list(outputs))
+
+
+def model_functions(b: Builder) -> list[ca.Function]:
+    """The SIP model of eq. (1) and (4)."""
+    L = b.lower
+    q_sx, x_q = b.x[:2], {"x": b.x, "params": b.params}
+    B = L(lagrangian.inertia_matrix())
+    Cm = L(lagrangian.coriolis_matrix(lagrangian.inertia_matrix()))
+    G = L(lagrangian.gravity_vector())
+    num, det = lagrangian.forward_dynamics()
+    qdd = L(num) / L(det)
+    xdot = ca.vertcat(b.x[2:], qdd)
+    kin = L(kinematics.tip_position())
+    Hqp = L(hamiltonian(lagrangian.inertia_matrix(), kinematics.tip_height()))
+    energy = 0.5 * ca.dot(b.x[2:], ca.mtimes(B, b.x[2:])) + L(
+        lagrangian.elastic_potential() + lagrangian.gravity_potential())
+    static = G + L(k * H * q) - L(A * tau)
+    shape = ca.horzcat(*[L(kinematics.backbone_point(sp.Rational(j, SHAPE_POINTS - 1)))
+                         for j in range(SHAPE_POINTS)])
+    return [
+        _fn("sip_inertia", {"q": q_sx, "params": b.params}, {"B": B}),
+        _fn("sip_coriolis", x_q, {"C": Cm, "Cqd": ca.mtimes(Cm, b.x[2:])}),
+        _fn("sip_gravity", {"q": q_sx, "params": b.params}, {"G": G}),
+        _fn("sip_forward_dynamics", {"x": b.x, "tau": b.tau, "params": b.params},
+            {"qdd": qdd, "xdot": xdot, "dxdot_dx": ca.densify(ca.jacobian(xdot, b.x))}),
+        _fn("sip_hamiltonian", {"q": q_sx, "p": b.p, "params": b.params},
+            {"H": Hqp, "dH_dq": ca.gradient(Hqp, q_sx), "dH_dp": ca.gradient(Hqp, b.p)}),
+        _fn("sip_energy", x_q, {"H": energy}),
+        _fn("sip_static", {"q": q_sx, "tau": b.tau, "params": b.params},
+            {"residual": static, "jacobian": ca.densify(ca.jacobian(static, q_sx))}),
+        _fn("sip_tip", {"q": q_sx, "params": b.params},
+            {"tip": kin, "jacobian": ca.densify(ca.jacobian(kin, q_sx))}),
+        _fn("sip_backbone", {"q": q_sx, "params": b.params}, {"xy": shape}),
+    ]
+
+
+def controller_functions(b: Builder, spec: ControllerSpec) -> list[ca.Function]:
+    """``ctrl_<c>``, ``closed_loop_<c>``, ``radau_<c>``, ``radau_adaptive_<c>``, ``rk4_<c>``,
+    ``rollout_radau_<c>``, ``rollout_batch_<c>`` (and ``ida_pbc_energy``)."""
+    gains, L = b.with_gains(spec)
+    ins = {"x": b.x, "q_d": b.q_d, "params": b.params, "gains": gains}
+    u = L(spec.law)
+    num, det = lagrangian.forward_dynamics(tau)
+    qdd = ca.substitute(L(num) / L(det), b.tau, u)
+    xdot = ca.vertcat(b.x[2:], qdd)
+    name = spec.name
+    out = [
+        _fn(f"ctrl_{name}", ins, {"tau": u}),
+        _fn(f"closed_loop_{name}", ins, {"xdot": xdot, "tau": u,
+                                          "dxdot_dx": ca.densify(ca.jacobian(xdot, b.x))}),
+    ]
+    f = ca.Function(f"xdot_{name}", [b.x, b.q_d, b.params, gains], [ca.cse(xdot)],
+                    ["x", "q_d", "params", "gains"], ["xdot"])
+    radau = integrator.radau_step(f, f"radau_{name}")
+    rk4 = integrator.rk4_step(f, f"rk4_{name}")
+    rollout = _rollout(radau, out[0], f"rollout_radau_{name}")
+    batch = _rename(rollout.map(BATCH_SIZE, "thread", BATCH_THREADS), f"rollout_batch_{name}")
+    out += [radau, integrator.step_doubling(radau, f"radau_adaptive_{name}"), rk4, rollout, batch]
+    if name == "ida_pbc":
+        B = L(lagrangian.inertia_matrix())
+        V_d = L(idapbc.desired_potential(kinematics.tip_height()))
+        H_d = 0.5 * ca.dot(b.x[2:], ca.mtimes(B, b.x[2:])) / gains[0] + V_d  # p = B qd, eq. (7)
+        out.append(_fn("ida_pbc_energy", ins, {"H_d": H_d, "V_d": V_d}))
+    return out
+
+
+def _rollout(step: ca.Function, ctrl: ca.Function, name: str) -> ca.Function:
+    """``ROLLOUT_STEPS`` steps in one call: states after each step, torques, Newton updates."""
+    x0 = ca.MX.sym("x0", 4)
+    h = ca.MX.sym("h")
+    q_d = ca.MX.sym("q_d", 2)
+    params = ca.MX.sym("params", 6)
+    gains = ca.MX.sym("gains", ctrl.size1_in(3))
+    acc = step.mapaccum(f"{name}_steps", ROLLOUT_STEPS, [0], [0])
+    N = ROLLOUT_STEPS
+    X, upd = acc(x0, ca.repmat(h, 1, N), ca.repmat(q_d, 1, N), ca.repmat(params, 1, N),
+                 ca.repmat(gains, 1, N))
+    taus = ctrl.map(N)(X, ca.repmat(q_d, 1, N), ca.repmat(params, 1, N), ca.repmat(gains, 1, N))
+    return ca.Function(name, [x0, h, q_d, params, gains], [X, taus, upd],
+                       ["x0", "h", "q_d", "params", "gains"], ["X", "tau", "newton_update"])
+
+
+def _rename(f: ca.Function, name: str) -> ca.Function:
+    args = f.mx_in()
+    return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())
+
+
+def stability_functions(b: Builder) -> list[ca.Function]:
+    """Eq. (3) and the exact closed-loop gain boundary (derive/stability.py)."""
+    gains, L = b.with_gains(controller_specs()[0])
+    gb = stability.gain_boundary()
+    return [_fn("stability_boundary", {"params": b.params, "gains": gains}, {
+        "open_loop_threshold": L(stability.open_loop_threshold()),
+        "kp_min": L(gb.kp_min), "k_min": L(gb.k_min)})]
+
+
+def all_functions() -> list[ca.Function]:
+    b = Builder()
+    fns = model_functions(b) + stability_functions(b)
+    for spec in controller_specs():
+        fns += controller_functions(b, spec)
+    return fns
+
+
+def _signature(f: ca.Function) -> dict:
+    return {
+        "inputs": [[f.name_in(i), f.size1_in(i), f.size2_in(i)] for i in range(f.n_in())],
+        "outputs": [[f.name_out(i), f.size1_out(i), f.size2_out(i)] for i in range(f.n_out())],
+    }
+
+
+def generate(out_dir: Path | str, log=print) -> dict:
+    """Write the C library, the serialised functions and the manifest into ``out_dir``."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fns = all_functions()
+    cg = ca.CodeGenerator(f"{C_NAME}.c", {"with_header": True, "indent": 1})
+    for f in fns:
+        cg.add(f)
+    cg.generate(str(out_dir) + "/")
+    digest = hashlib.sha256()
+    digest.update((out_dir / f"{C_NAME}.c").read_bytes())
+    digest.update((out_dir / f"{C_NAME}.h").read_bytes())
+    serializer = ca.StringSerializer()
+    serializer.pack(fns)  # one stream: shared kernels are stored once
+    text = serializer.encode()
+    (out_dir / f"{C_NAME}.casadi").write_text(text)
+    digest.update(text.encode())
+    functions = {f.name(): _signature(f) for f in fns}
+    specs = controller_specs()
+    manifest = {
+        "generator": "python -m derive (derive/codegen.py)",
+        "derivation": "derive/ (kinematics, lagrangian, hamiltonian, idapbc, baselines)",
+        "versions": {"sympy": sp.__version__, "casadi": ca.__version__},
+        "c_library": f"{C_NAME}.c",
+        "serialized": f"{C_NAME}.casadi",
+        "order": [f.name() for f in fns],
+        "quadrature": {"rule": "Gauss-Legendre", "nodes": QUADRATURE_NODES},
+        "params": [s.name for s in PHYSICAL],
+        "state": ["theta0", "theta1", "dtheta0", "dtheta1"],
+        "controllers": {s.name: {"gains": list(s.gain_names), "equation": s.equation}
+                        for s in specs},
+        "integrators": {"radau": {"method": "Radau IIA, 3 stages, order 5",
+                                  "newton_iterations": integrator.NEWTON_ITERATIONS},
+                        "rk4": {"method": "classical explicit RK4"}},
+        "rollout_steps": ROLLOUT_STEPS,
+        "batch": {"size": BATCH_SIZE, "threads": BATCH_THREADS},
+        "shape_points": SHAPE_POINTS,
+        "stability": {"open_loop_threshold": sp.sstr(stability.open_loop_threshold()),
+                      "open_loop_condition": "k/(l*g*m) > open_loop_threshold, eq. (3)",
+                      "closed_loop": stability.gain_boundary().text()},
+        "functions": functions,
+    }
+    manifest["content_hash"] = digest.hexdigest()
+    (out_dir / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
+    log(f"generated {len(fns)} functions into {out_dir} (hash {digest.hexdigest()[:12]})")
+    return manifest

@@ -1,0 +1,55 @@
+"""Every symbol of the derivation, spelled as in the paper, defined once.
+
+Configuration ``q = theta = [theta0, theta1]`` (eq. (1)), velocity ``qd``, momentum
+``p = B(q) qd`` (eq. (4)), backbone coordinate ``s`` in [0, 1], physical parameters
+(mass ``m`` at the tip, length ``l``, diameter ``D``, gravity ``g``, damping ``beta``,
+stiffness ``k``), IDA-PBC gains ``K_B``, ``K_P``, ``K_V`` (eqs. (10), (16), (17)),
+baseline gains and the target configuration ``q_d``.
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+# Backbone coordinate, eq. (1): kappa(s) = theta0 + theta1 * s, s in [0, 1].
+s = sp.Symbol("s", real=True)
+
+# Configuration, velocity, acceleration, momentum (eqs. (1), (4)).
+theta0, theta1 = sp.symbols("theta0 theta1", real=True)
+dtheta0, dtheta1 = sp.symbols("dtheta0 dtheta1", real=True)
+ddtheta0, ddtheta1 = sp.symbols("ddtheta0 ddtheta1", real=True)
+p0, p1 = sp.symbols("p0 p1", real=True)
+q = sp.Matrix([theta0, theta1])
+qd = sp.Matrix([dtheta0, dtheta1])
+qdd = sp.Matrix([ddtheta0, ddtheta1])
+p = sp.Matrix([p0, p1])
+
+# Inputs: the tip torque tau of (1) and the port input u of (5) (the same scalar).
+tau = sp.Symbol("tau", real=True)
+u = sp.Symbol("u", real=True)
+
+# Physical parameters (../shared/MODEL.md): all positive except beta >= 0.
+m, l, D, g, k = sp.symbols("m l D g k", positive=True)
+beta = sp.Symbol("beta", nonnegative=True)
+PHYSICAL = (m, l, D, g, beta, k)
+
+# IDA-PBC gains, eqs. (10), (16), (17); target configuration q_d of eq. (8).
+K_B, K_P, K_V = sp.symbols("K_B K_P K_V", positive=True)
+q_d0, q_d1 = sp.symbols("q_d0 q_d1", real=True)
+q_d = sp.Matrix([q_d0, q_d1])
+IDA_PBC_GAINS = (K_B, K_P, K_V)
+
+# Proposition 1's free parameter gamma of eqs. (19)-(20).
+gamma = sp.Symbol("gamma", real=True)
+
+# Baselines, Sec. IV-B: PD gains (K_P = 3, K_D = 0.01 in the paper) and FL gains
+# (varphi_P = varphi_D = 1).
+pd_kp, pd_kd = sp.symbols("K_P^PD K_D^PD", real=True)
+fl_kp, fl_kd = sp.symbols("varphi_P varphi_D", real=True)
+
+# The Hankel matrix H_ij = 1/(i+j-1) of eq. (1), the input vector A of eq. (5) (which is
+# also H [1, 0]^T and dphi(1)/dq), and a full-rank left annihilator of A for eq. (15).
+H = sp.Matrix(2, 2, lambda i, j: sp.Rational(1, i + j + 1))
+A = sp.Matrix([1, sp.Rational(1, 2)])
+A_perp = sp.Matrix([[1, -2]])
+I2 = sp.eye(2)

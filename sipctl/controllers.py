@@ -1,0 +1,36 @@
+"""The controllers the generated library provides, with the paper's gains as defaults."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sipctl.params import Gains, ParameterError
+
+# CLI name -> generated name; the paper's gains: Table I (k = 1) and Sec. IV-B.
+CONTROLLERS = {"ida-pbc": "ida_pbc", "pd": "pd", "fl": "fl", "none": "none"}
+GAIN_NAMES = {"ida_pbc": ("K_B", "K_P", "K_V"), "pd": ("kp", "kd"), "fl": ("kp", "kd"),
+              "none": ()}
+PAPER_GAINS = {"ida_pbc": (10.0, 25.0, 1.0), "pd": (3.0, 0.01), "fl": (1.0, 1.0), "none": ()}
+EQUATIONS = {"ida_pbc": "IDA-PBC, eq. (21)", "pd": "PD, Sec. IV-B-1",
+             "fl": "collocated feedback linearization, Sec. IV-B-2", "none": "tau = 0"}
+
+
+@dataclass(frozen=True)
+class Controller:
+    """A controller: its generated name and its gains."""
+
+    name: str  # generated name, e.g. "ida_pbc"
+    gains: Gains
+
+    @property
+    def label(self) -> str:
+        return {v: k for k, v in CONTROLLERS.items()}[self.name]
+
+
+def controller(name: str, gains: tuple[float, ...] | None = None) -> Controller:
+    """Look a controller up by its CLI name (``ida-pbc``) or generated name (``ida_pbc``)."""
+    key = CONTROLLERS.get(name, name)
+    if key not in GAIN_NAMES:
+        raise ParameterError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")
+    values = PAPER_GAINS[key] if gains is None else tuple(gains)
+    return Controller(key, Gains(key, values, GAIN_NAMES[key]))
