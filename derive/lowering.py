@@ -19,8 +19,9 @@ import sympy as sp
 from derive import kinematics
 from derive.symbols import theta0, theta1
 
-# Chosen from the convergence study: at |th0| <= 4 pi, |th1| <= 8 pi the moments converge to
-# round-off (<= 2e-16 absolute) from 28 nodes on; 32 leaves a margin.
+# Chosen from the convergence study (derive/quadrature_study.py, tests/test_quadrature.py): over
+# |th0| <= 4 pi, |th1| <= 8 pi the moments reach round-off (~1e-15) from 24 nodes on; 32 leave
+# a margin for states beyond that box.
 QUADRATURE_NODES = 32
 
 

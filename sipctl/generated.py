@@ -106,11 +106,19 @@ def _serialized() -> dict[str, ca.Function]:
     return dict(zip(man["order"], funcs, strict=True))
 
 
+def load(name: str, which: str) -> ca.Function:
+    """Function ``name`` from one backend: ``'c'`` or ``'serialized'``."""
+    if name not in manifest()["functions"]:
+        raise KeyError(f"no generated function {name!r}")
+    if which == "c":
+        compiler = find_compiler()
+        if compiler is None:
+            raise GeneratedCodeError("no C compiler (cc, gcc, clang) found")
+        return ca.external(name, str(compiled_library(compiler)))
+    return _serialized()[name]
+
+
 @cache
 def function(name: str) -> ca.Function:
     """The generated CasADi function ``name`` (see ``manifest.json`` for the list)."""
-    if name not in manifest()["functions"]:
-        raise KeyError(f"no generated function {name!r}")
-    if backend() == "c":
-        return ca.external(name, str(compiled_library(find_compiler())))
-    return _serialized()[name]
+    return load(name, backend())

@@ -1,0 +1,84 @@
+"""Safe parsing of numbers and angle expressions such as ``pi/4``, ``-6*pi`` or ``1.5e-3``.
+
+The text is parsed with :mod:`ast` and only a whitelist is evaluated: numeric literals, the
+name ``pi``, the binary operators ``+ - * /``, unary ``+``/``-`` and parentheses. Nothing is
+ever passed to ``eval`` or ``sympify``; anything else is a :class:`ParameterError`.
+"""
+
+from __future__ import annotations
+
+import ast
+import math
+import operator
+
+from sipctl.params import ParameterError
+
+MAX_LENGTH = 200  # no sensible angle is longer; keeps pathological input cheap
+_BINARY = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv}
+_UNARY = {ast.USub: operator.neg, ast.UAdd: operator.pos}
+_NAMES = {"pi": math.pi}
+
+
+def _evaluate(node: ast.AST, text: str) -> float:
+    if isinstance(node, ast.Expression):
+        return _evaluate(node.body, text)
+    if isinstance(node, ast.Constant) and type(node.value) in (int, float):
+        return float(node.value)
+    if isinstance(node, ast.Name) and node.id in _NAMES:
+        return _NAMES[node.id]
+    if isinstance(node, ast.UnaryOp) and type(node.op) in _UNARY:
+        return _UNARY[type(node.op)](_evaluate(node.operand, text))
+    if isinstance(node, ast.BinOp) and type(node.op) in _BINARY:
+        left, right = _evaluate(node.left, text), _evaluate(node.right, text)
+        try:
+            return _BINARY[type(node.op)](left, right)
+        except ZeroDivisionError:
+            raise ParameterError(f"division by zero in {text!r}") from None
+    raise ParameterError(f"not a number or pi expression: {text!r} "
+                         "(allowed: numbers, pi, + - * /, parentheses)")
+
+
+def parse_number(value: str | float | int, name: str = "value") -> float:
+    """A finite float from a number or a text such as ``pi/4``, ``-6*pi``, ``2*pi``, ``1.5e-3``.
+
+    Raises :class:`ParameterError` (naming ``name``) for anything else, including ``nan``,
+    ``inf`` and results that overflow.
+    """
+    if isinstance(value, bool):
+        raise ParameterError(f"{name} must be a number, got {value!r}")
+    if isinstance(value, int | float):
+        result = float(value)
+    elif isinstance(value, str):
+        text = value.strip()
+        if not text:
+            raise ParameterError(f"{name} must be a number, got an empty string")
+        if len(text) > MAX_LENGTH:
+            raise ParameterError(f"{name}: expression longer than {MAX_LENGTH} characters")
+        try:
+            tree = ast.parse(text, mode="eval")
+        except SyntaxError:
+            raise ParameterError(f"{name} must be a number or pi expression, got {value!r}") from None
+        try:
+            result = _evaluate(tree, text)
+        except ParameterError as err:
+            raise ParameterError(f"{name}: {err}") from None
+        except (OverflowError, RecursionError):
+            raise ParameterError(f"{name}: {value!r} is out of range") from None
+    else:
+        raise ParameterError(f"{name} must be a number, got {value!r}")
+    if not math.isfinite(result):
+        raise ParameterError(f"{name} must be finite, got {value!r}")
+    return result
+
+
+def parse_pair(value: str | list | tuple, name: str = "value") -> tuple[float, float]:
+    """Two numbers, from ``[a, b]`` or from text ``"a b"`` / ``"a,b"`` (each as in :func:`parse_number`)."""
+    if isinstance(value, str):
+        parts = value.replace(",", " ").split()
+    elif isinstance(value, list | tuple):
+        parts = list(value)
+    else:
+        raise ParameterError(f"{name} must be two numbers, got {value!r}")
+    if len(parts) != 2:
+        raise ParameterError(f"{name} must be two numbers (e.g. pi/4 -pi/4), got {value!r}")
+    return parse_number(parts[0], name), parse_number(parts[1], name)

@@ -1,0 +1,170 @@
+"""Equilibria of the SIP, eq. (2), and their stability.
+
+An equilibrium solves the static residual ``G(q) + k H q - A tau = 0`` (eq. (2), with
+``A = H [1, 0]^T = [1, 1/2]^T``). The generated ``sip_static`` returns that residual and its
+Jacobian ``dG/dq + k H``, which is the Hessian of the potential ``V(q) = m g h(q) + k/2 q^T H q
+- tau A^T q`` (the torque term is linear in ``q``): an equilibrium is stable exactly when that
+Hessian is positive definite (a strict minimum of ``V``; the damping ``beta H`` then makes it
+asymptotically stable).
+
+All equilibria in a box are found by a vectorised, step-limited Newton iteration from a grid
+of starts (one batched call of the generated function per iteration), then deduplicated.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sipctl import generated
+from sipctl.params import ParameterError, PhysicalParams
+
+DEFAULT_BOX = (4 * math.pi, 8 * math.pi)  # |theta0| <= 4 pi, |theta1| <= 8 pi
+RESIDUAL_TOL = 1e-9
+NEWTON_ITERATIONS = 60
+MAX_STEP = 1.0  # rad: Newton steps are clipped to this (max-norm) length
+
+
+@dataclass(frozen=True)
+class Equilibrium:
+    """A solution ``theta`` of eq. (2) at torque ``tau``; ``stable`` iff the potential's Hessian
+    (``hessian_eigenvalues``) is positive definite."""
+
+    theta: tuple[float, float]
+    tau: float
+    stable: bool
+    hessian_eigenvalues: tuple[float, float]
+
+    def to_dict(self) -> dict:
+        return {"theta": list(self.theta), "stable": self.stable, "tau": self.tau,
+                "hessian_eigenvalues": list(self.hessian_eigenvalues)}
+
+
+def _static_batch(q: np.ndarray, tau: np.ndarray, pvec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Residual ``(2, n)`` and Jacobian ``(n, 2, 2)`` of eq. (2) at the columns of ``q``."""
+    n = q.shape[1]
+    res, jac = generated.function("sip_static").map(n)(q, tau.reshape(1, n), pvec)
+    return np.array(res), np.array(jac).reshape(2, n, 2).transpose(1, 0, 2)
+
+
+def newton(q: np.ndarray, tau: np.ndarray, pvec: np.ndarray,
+           iterations: int = NEWTON_ITERATIONS) -> tuple[np.ndarray, np.ndarray]:
+    """Step-limited Newton on eq. (2) for every column of ``q`` (2, n) at once.
+
+    ``tau`` (n,) and ``pvec`` (6, n) give each column its own torque and parameters, so a
+    whole parameter sweep is one batch. Returns the iterates and a mask of converged columns.
+    """
+    q = np.array(q, dtype=float)
+    active = np.arange(q.shape[1])  # columns still moving
+    for _ in range(iterations):
+        if active.size == 0:
+            break
+        qa = q[:, active]
+        r, J = _static_batch(qa, tau[active], pvec[:, active])
+        det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
+        det = np.where(np.abs(det) < 1e-300, 1e-300, det)
+        step = np.vstack([(J[:, 1, 1] * r[0] - J[:, 0, 1] * r[1]) / det,
+                          (-J[:, 1, 0] * r[0] + J[:, 0, 0] * r[1]) / det])
+        size = np.max(np.abs(step), axis=0)
+        qa = qa - step * np.minimum(1.0, MAX_STEP / np.maximum(size, 1e-300))
+        q[:, active] = np.where(np.isfinite(qa), qa, 0.0)
+        active = active[size >= 1e-12 * (1.0 + np.max(np.abs(qa), axis=0))]
+    r, _ = _static_batch(q, tau, pvec)
+    scale = 1.0 + np.abs(tau) + pvec[5] * np.max(np.abs(q), axis=0) + pvec[0] * pvec[3] * pvec[1]
+    return q, np.max(np.abs(r), axis=0) < RESIDUAL_TOL * scale
+
+
+def _grid(box: tuple[float, float], n0: int, n1: int) -> np.ndarray:
+    a, b = np.meshgrid(np.linspace(-box[0], box[0], n0), np.linspace(-box[1], box[1], n1))
+    return np.vstack([a.ravel(), b.ravel()])
+
+
+def _classify(params: PhysicalParams, tau: float, q: np.ndarray) -> list[Equilibrium]:
+    out = []
+    if q.shape[1] == 0:
+        return out
+    taus = np.full(q.shape[1], tau)
+    _, J = _static_batch(q, taus, params.vector()[:, None])
+    for x, Jx in zip(q.T, J, strict=True):
+        ev = np.linalg.eigvalsh(0.5 * (Jx + Jx.T))
+        out.append(Equilibrium((float(x[0]), float(x[1])), float(tau), bool(ev[0] > 1e-9),
+                               (float(ev[0]), float(ev[1]))))
+    return out
+
+
+def _dedupe(points: np.ndarray, box: tuple[float, float]) -> np.ndarray:
+    kept: list[np.ndarray] = []
+    for x in points.T:
+        if abs(x[0]) > box[0] + 1e-9 or abs(x[1]) > box[1] + 1e-9:
+            continue
+        x = np.where(np.abs(x) < 1e-12, 0.0, x)
+        if not any(np.max(np.abs(x - y)) < 1e-6 * (1 + np.max(np.abs(y))) for y in kept):
+            kept.append(x)
+    kept.sort(key=lambda x: (x[0], x[1]))
+    return np.array(kept).T.reshape(2, -1)
+
+
+def find_equilibria(params: PhysicalParams, tau: float = 0.0, box: tuple[float, float] = DEFAULT_BOX,
+                    starts: tuple[int, int] = (41, 81)) -> list[Equilibrium]:
+    """Every equilibrium of eq. (2) with ``|theta0| <= box[0]``, ``|theta1| <= box[1]``, sorted by
+    ``theta0``, each with its stability. Newton starts from a ``starts[0] x starts[1]`` grid."""
+    if not (box[0] > 0 and box[1] > 0 and all(math.isfinite(b) for b in box)):
+        raise ParameterError(f"the box must be two positive numbers, got {box}")
+    tau = float(tau)
+    q0 = _grid(box, *starts)
+    n = q0.shape[1]
+    q, ok = newton(q0, np.full(n, tau), np.tile(params.vector()[:, None], (1, n)))
+    return _classify(params, tau, _dedupe(q[:, ok], box))
+
+
+def side_equilibrium(params: PhysicalParams) -> tuple[float, float]:
+    """``q_sv`` of Table I: the side equilibrium of eq. (2) at ``tau = 0`` on the branch with
+    ``theta0 < 0`` (for ``k = 1`` about ``[-6.1875, 6.8720]``, MODEL.md), found numerically.
+
+    Of the stable equilibria with ``theta0 < 0`` it is the one nearest the vertical.
+    """
+    eqs = [e for e in find_equilibria(params, 0.0, starts=(25, 49)) if e.stable and e.theta[0] < 0]
+    if not eqs:
+        raise ParameterError(f"no side equilibrium with theta0 < 0 for k = {params.k:g} "
+                             "(the vertical is the only stable equilibrium)")
+    return min(eqs, key=lambda e: math.hypot(*e.theta)).theta
+
+
+def sweep(params: PhysicalParams, variable: str, values: np.ndarray, tau: float = 0.0,
+          box: tuple[float, float] = DEFAULT_BOX, starts: tuple[int, int] = (15, 29)) -> list[Equilibrium]:
+    """Equilibria of eq. (2) for each of ``values`` of ``variable`` (``"tau"`` at the given
+    ``params``, or ``"k"`` at torque ``tau``): the data of Fig. 2 (a) and (b).
+
+    The whole sweep is one batch of Newton iterations. Each returned equilibrium carries its
+    torque; for a ``k`` sweep, pair them with ``values`` through :func:`sweep_by_value`.
+    """
+    return [e for _, eqs in sweep_by_value(params, variable, values, tau, box, starts) for e in eqs]
+
+
+def sweep_by_value(params: PhysicalParams, variable: str, values: np.ndarray, tau: float = 0.0,
+                   box: tuple[float, float] = DEFAULT_BOX,
+                   starts: tuple[int, int] = (15, 29)) -> list[tuple[float, list[Equilibrium]]]:
+    """Like :func:`sweep`, grouped as ``[(value, equilibria), ...]``."""
+    if variable not in ("tau", "k"):
+        raise ParameterError(f"sweep variable must be 'tau' or 'k', got {variable!r}")
+    values = np.asarray(values, dtype=float)
+    grid = _grid(box, *starts)
+    m = grid.shape[1]
+    q0 = np.tile(grid, (1, len(values)))
+    taus = np.repeat(values, m) if variable == "tau" else np.full(m * len(values), float(tau))
+    pvecs = []
+    for v in values:
+        p = params.vector()
+        if variable == "k":
+            p[5] = v
+        pvecs.append(np.tile(p[:, None], (1, m)))
+    q, ok = newton(q0, taus, np.hstack(pvecs))
+    out = []
+    for i, v in enumerate(values):
+        sl = slice(i * m, (i + 1) * m)
+        pi = params if variable == "tau" else PhysicalParams(**{**params.to_dict(), "k": float(v)})
+        t = float(v) if variable == "tau" else float(tau)
+        out.append((float(v), _classify(pi, t, _dedupe(q[:, sl][:, ok[sl]], box))))
+    return out

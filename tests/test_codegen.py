@@ -1,0 +1,227 @@
+"""The generated code agrees with the derivation, across backends, and is up to date."""
+
+from __future__ import annotations
+
+import difflib
+import os
+import subprocess
+import sys
+from functools import cache
+from pathlib import Path
+
+import mpmath
+import numpy as np
+import pytest
+import sympy as sp
+
+from derive import baselines, codegen, idapbc, kinematics, lagrangian
+from derive.hamiltonian import hamiltonian
+from derive.symbols import PHYSICAL, K_B, K_P, K_V, fl_kd, fl_kp, p, pd_kd, pd_kp, q, q_d, qd, tau
+from sipctl import generated
+
+ROOT = Path(__file__).resolve().parents[1]
+PI = np.pi
+SPECIAL = [(0.0, 0.0), (1.1, 0.0), (0.0, -2.3), (2 * PI, -6 * PI), (4 * PI, 8 * PI), (-4 * PI, -8 * PI)]
+
+
+def sample_states(n: int = 14, seed: int = 7) -> list[np.ndarray]:
+    rng = np.random.default_rng(seed)
+    qs = SPECIAL + [(rng.uniform(-4 * PI, 4 * PI), rng.uniform(-8 * PI, 8 * PI)) for _ in range(n)]
+    return [np.array([a, b, *rng.uniform(-3, 3, 2)]) for a, b in qs]
+
+
+PARAMS = np.array([1.3, 0.9, 0.12, 9.81, 0.2, 1.7])
+Q_D = np.array([0.3, -0.2])
+GAINS = {"ida_pbc": np.array([10.0, 25.0, 1.0]), "pd": np.array([3.0, 0.01]),
+         "fl": np.array([1.0, 1.0])}
+
+
+@cache
+def references() -> dict:
+    """Each generated output as a SymPy expression, evaluated by mpmath at 30 digits."""
+    B = lagrangian.inertia_matrix()
+    num, det = lagrangian.forward_dynamics(tau)
+    G = lagrangian.gravity_vector()
+    exprs = {
+        ("sip_inertia", "B"): B,
+        ("sip_gravity", "G"): G,
+        ("sip_coriolis", "Cqd"): lagrangian.coriolis_matrix(B) * qd,
+        ("sip_forward_dynamics", "qdd"): num / det,
+        ("sip_tip", "tip"): kinematics.tip_position(),
+        ("sip_hamiltonian", "H"): sp.Matrix([hamiltonian(B, kinematics.tip_height())]),
+        ("ctrl_ida_pbc", "tau"): sp.Matrix([idapbc.energy_shaping_control()]),
+        ("ctrl_pd", "tau"): sp.Matrix([baselines.pd_control(G)]),
+        ("ctrl_fl", "tau"): sp.Matrix([baselines.feedback_linearization_control(
+            baselines.sip_collocated_form())]),
+        ("ida_pbc_energy", "V_d"): sp.Matrix([idapbc.desired_potential(kinematics.tip_height())]),
+    }
+    args = [*q, *qd, *PHYSICAL, *q_d, tau, *p, K_B, K_P, K_V, pd_kp, pd_kd, fl_kp, fl_kd]
+    out = {}
+    for key, e in exprs.items():
+        e = kinematics.to_moments(e)
+        atoms = kinematics.moments_in(e)
+        out[key] = (sp.lambdify([*args, *atoms], e, modules="mpmath"), atoms)
+    return out
+
+
+def reference_value(key, x: np.ndarray, tau_value: float = 0.7, p_value=(0.4, -1.1)) -> np.ndarray:
+    f, atoms = references()[key]
+    with mpmath.workdps(30):
+        mom = kinematics.evaluate_moments(atoms, x[0], x[1])
+        vals = [*x, *PARAMS, *Q_D, tau_value, *p_value, *GAINS["ida_pbc"], *GAINS["pd"], *GAINS["fl"]]
+        res = f(*[mpmath.mpf(float(v)) for v in vals], *[mom[a] for a in atoms])
+        return np.array(res.tolist() if hasattr(res, "tolist") else [[res]], dtype=float).ravel()
+
+
+def call(fn, key, x: np.ndarray) -> np.ndarray:
+    name = key[0]
+    if name in ("sip_inertia", "sip_gravity", "sip_tip"):
+        args = (x[:2], PARAMS)
+    elif name == "sip_coriolis":
+        args = (x, PARAMS)
+    elif name == "sip_forward_dynamics":
+        args = (x, 0.7, PARAMS)
+    elif name == "sip_hamiltonian":
+        args = (x[:2], [0.4, -1.1], PARAMS)
+    else:
+        ctrl = name.removeprefix("ctrl_").replace("ida_pbc_energy", "ida_pbc")
+        args = (x, Q_D, PARAMS, GAINS[ctrl])
+    out = fn.call(list(args))
+    return np.array(out[fn.index_out(key[1])]).ravel(order="F")
+
+
+KEYS = [("sip_inertia", "B"), ("sip_gravity", "G"), ("sip_coriolis", "Cqd"),
+        ("sip_forward_dynamics", "qdd"), ("sip_tip", "tip"), ("sip_hamiltonian", "H"),
+        ("ctrl_ida_pbc", "tau"), ("ctrl_pd", "tau"), ("ctrl_fl", "tau"), ("ida_pbc_energy", "V_d")]
+
+
+@pytest.mark.parametrize("key", KEYS, ids=lambda k: f"{k[0]}.{k[1]}")
+def test_generated_c_matches_high_precision_derivation(key):
+    """Over |th0| <= 4 pi, |th1| <= 8 pi and the special points: within 1e-12 x max entry."""
+    fn = generated.load(key[0], "c")
+    for x in sample_states():
+        ref = reference_value(key, x)
+        got = call(fn, key, x)
+        scale = max(np.max(np.abs(ref)), 1e-300)
+        assert np.max(np.abs(got - ref)) <= 1e-12 * scale, (key, x, got, ref)
+
+
+@pytest.mark.parametrize("name", sorted(n for n in generated.manifest()["functions"]
+                                        if not n.startswith(("rollout", "sip_backbone"))))
+def test_c_and_serialised_backends_agree(name):
+    c_fn, s_fn = generated.load(name, "c"), generated.load(name, "serialized")
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        args = []
+        for i in range(c_fn.n_in()):
+            shape = c_fn.size_in(i)
+            a = rng.uniform(-2, 2, shape)
+            if c_fn.name_in(i) == "params":
+                a = PARAMS.reshape(shape)
+            if c_fn.name_in(i) == "h":
+                a = np.full(shape, 1e-3)
+            if c_fn.name_in(i) == "gains" and shape[0] >= 1:
+                a[0] = 10.0
+            args.append(a)
+        for a, b in zip(c_fn.call(args), s_fn.call(args), strict=True):
+            a, b = np.array(a), np.array(b)
+            assert np.allclose(a, b, rtol=1e-12, atol=1e-12 * max(1.0, np.max(np.abs(b)))), name
+
+
+def test_batch_rollout_equals_single_rollouts():
+    single, batch = generated.function("rollout_radau_pd"), generated.function("rollout_batch_pd")
+    n = generated.manifest()["batch"]["size"]
+    rng = np.random.default_rng(5)
+    x0 = np.vstack([rng.uniform(-1, 1, (2, n)), np.zeros((2, n))])
+    ones = np.ones((1, n))
+    X, _tau, _upd = batch(x0, 1e-3 * ones, np.zeros((2, n)), PARAMS[:, None] * ones,
+                          GAINS["pd"][:, None] * ones)
+    steps = generated.manifest()["rollout_steps"]
+    for j in (0, n - 1):
+        Xj, _, _ = single(x0[:, j], 1e-3, np.zeros(2), PARAMS, GAINS["pd"])
+        assert np.allclose(np.array(X)[:, j * steps:(j + 1) * steps], np.array(Xj), rtol=1e-13, atol=1e-13)
+
+
+def test_inertia_is_symmetric_positive_definite_and_bdot_minus_2c_is_skew():
+    B_fn = generated.load("sip_inertia", "serialized")
+    C_fn = generated.function("sip_coriolis")
+    import casadi as ca
+
+    qs = ca.MX.sym("q", 2)
+    dB = ca.Function("dB", [qs], [ca.jacobian(B_fn(qs, PARAMS), qs)])  # AD on the serialised B
+    for x in sample_states(40):
+        B = np.array(B_fn(x[:2], PARAMS))
+        assert np.allclose(B, B.T, rtol=0, atol=1e-14 * np.max(np.abs(B)))
+        assert np.min(np.linalg.eigvalsh(B)) > 0
+        J = np.array(dB(x[:2]))  # d vec(B) / dq, column-major vec
+        Bdot = (J @ x[2:]).reshape(2, 2, order="F")
+        N = Bdot - 2 * np.array(C_fn(x, PARAMS)[0])
+        assert np.max(np.abs(N + N.T)) <= 1e-12 * max(1.0, np.max(np.abs(Bdot)))
+
+
+def test_energy_is_conserved_along_the_generated_integrator():
+    from sipctl.controllers import controller
+    from sipctl.params import PhysicalParams
+    from sipctl.simulate import simulate
+
+    params = PhysicalParams(beta=0.0, k=1.0)
+    tr = simulate(controller("none"), params, (0.8, -1.1), (0.0, 0.5), t_final=3.0, rtol=1e-11, atol=1e-11)
+    assert tr.ok
+    energy = generated.function("sip_energy").map(len(tr.t))
+    E = np.array(energy(tr.x.T, np.tile(params.vector()[:, None], (1, len(tr.t))))).ravel()
+    assert np.max(np.abs(E - E[0])) < 1e-8 * max(1.0, abs(E[0]))
+    assert np.ptp(tr.x[:, 0]) > 0.1
+
+
+def test_desired_energy_never_increases_under_ida_pbc():
+    """Prop. 2: dH_d/dt <= 0 along the closed loop (Table I, test 1)."""
+    from sipctl.controllers import controller
+    from sipctl.params import PhysicalParams
+    from sipctl.simulate import simulate
+
+    params = PhysicalParams(k=1.0)
+    ctrl = controller("ida-pbc", (10.0, 25.0, 1.0))
+    tr = simulate(ctrl, params, (PI / 4, -PI / 4), t_final=5.0, rtol=1e-11, atol=1e-11)
+    assert tr.ok
+    n = len(tr.t)
+    Hd_fn = generated.function("ida_pbc_energy").map(n)
+    tile = lambda v: np.tile(np.asarray(v, float)[:, None], (1, n))  # noqa: E731
+    Hd = np.array(Hd_fn(tr.x.T, tile([0, 0]), tile(params.vector()), tile(ctrl.gains.vector()))[0]).ravel()
+    assert np.all(np.diff(Hd) <= 1e-9 * np.max(np.abs(Hd)))
+    assert Hd[-1] < 0.5 * Hd[0]
+
+
+def test_checked_in_generated_code_is_up_to_date(tmp_path):
+    """Regenerating gives byte-identical files (and so `make derive` twice changes nothing)."""
+    codegen.generate(tmp_path, log=lambda *_: None)
+    for name in ("manifest.json", f"{codegen.C_NAME}.h", f"{codegen.C_NAME}.c", f"{codegen.C_NAME}.casadi"):
+        fresh, checked_in = (tmp_path / name).read_bytes(), (ROOT / "generated" / name).read_bytes()
+        if fresh != checked_in:
+            diff = difflib.unified_diff(checked_in.decode()[:200000].splitlines(),
+                                        fresh.decode()[:200000].splitlines(),
+                                        f"generated/{name}", "regenerated", lineterm="", n=1)
+            pytest.fail(f"generated/{name} is stale: run `make derive`\n" + "\n".join(list(diff)[:40]))
+
+
+def test_runtime_imports_without_sympy():
+    code = ("import sys; sys.modules['sympy'] = None; sys.modules['derive'] = None\n"
+            "import sipctl.simulate, sipctl.generated\n"
+            "print(float(sipctl.generated.function('sip_gravity')([0.3, 0.1], [1,1,.1,9.81,.1,1])[0]))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+
+
+def test_falls_back_to_serialised_functions_without_a_compiler(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("CC", "SIPCTL_BACKEND")}
+    env["PATH"] = str(tmp_path)  # no cc, gcc or clang here
+    env["SIPCTL_CACHE"] = str(tmp_path / "cache")
+    code = ("from sipctl import generated\n"
+            "print(generated.backend(), float(generated.function('sip_tip')([0.4, -0.2], [1,1,.1,9.81,.1,1])[0][1]))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env)
+    assert out.returncode == 0, out.stderr
+    backend, value = out.stdout.split()
+    assert backend == "serialized"
+    assert out.stderr.count("warning") == 1 and "no C compiler" in out.stderr
+    ref = generated.function("sip_tip")([0.4, -0.2], [1, 1, .1, 9.81, .1, 1])[0][1]
+    assert abs(float(value) - float(ref)) < 1e-14
+    assert not (tmp_path / "cache").exists()  # nothing was compiled

@@ -1,0 +1,73 @@
+"""Proof tests: every claim of the paper that ``derive/`` proves, one test per claim.
+
+Each test asserts that a residual is *exactly* zero (or, for the two numeric claims, below
+1e-20 in 30-digit arithmetic). The negative tests at the bottom show that the same checks
+fail when the claim is made false.
+"""
+
+from __future__ import annotations
+
+import pytest
+import sympy as sp
+
+from derive import idapbc, proofs, stability
+from derive.hamiltonian import generic_height, generic_inertia_matrix
+from derive.symbols import I2, K_B, K_P, g, gamma, k, l, m
+
+
+@pytest.mark.parametrize("make_claim", proofs.ALL_CLAIMS, ids=lambda f: f.__name__.removeprefix("claim_"))
+def test_claim(make_claim):
+    claim = make_claim()
+    assert claim.proved, f"{claim.name} ({claim.equation}): residual {claim.residual}"
+    if claim.numeric_max is None:
+        assert all(e == 0 for e in claim.residual)
+
+
+def test_open_loop_threshold_is_exactly_eq3():
+    assert sp.simplify(stability.open_loop_threshold() - (13 + 2 * sp.sqrt(31)) / 60) == 0
+
+
+def test_gamma_one_half_is_the_only_solution():
+    assert proofs.gamma_solutions() in ([sp.Rational(1, 2)], [(sp.Rational(1, 2),)], {gamma: sp.Rational(1, 2)})
+
+
+def test_gain_boundary_matches_table1_gains():
+    kp_min = stability.gain_boundary().kp_min.subs({m: 1, l: 1, g: sp.Rational(981, 100), K_B: 10})
+    assert 10.8 < float(kp_min.subs(k, 1)) < 10.9 < 25  # Table I, k = 1: K_P = 25 is stable
+    assert 0.42 < float(kp_min.subs(k, 2)) < 0.43 < 1  # Table I, k = 2: K_P = 1 is stable
+
+
+# --- the checks can fail -------------------------------------------------------------
+
+
+def test_wrong_gamma_leaves_a_residual():
+    B, h = generic_inertia_matrix(), generic_height()
+    B_d = idapbc.desired_inertia_matrix(B)
+    V_d = idapbc.desired_potential(h, sp.Rational(2, 5))  # gamma = 0.4
+    residual = proofs.reduce(idapbc.potential_matching_residual(B, B_d, h, V_d))
+    assert residual[0] != 0
+    assert not proofs.Claim("x", "", "", "", residual).proved
+
+
+def test_wrong_desired_inertia_leaves_a_residual():
+    B, h = generic_inertia_matrix(), generic_height()
+    B_d = K_B * B + I2  # not (16)
+    V_d = idapbc.desired_potential(h)
+    assert proofs.reduce(idapbc.kinetic_matching_residual(B, B_d))[0] != 0
+    assert proofs.reduce(idapbc.matching_residual(B, h, B_d, V_d))[0] != 0
+
+
+def test_wrong_closed_form_control_is_caught():
+    B, h = generic_inertia_matrix(), generic_height()
+    B_d, V_d = idapbc.desired_inertia_matrix(B), idapbc.desired_potential(h)
+    u = idapbc.energy_shaping(B, h, B_d, V_d) + idapbc.damping_injection(B_d, V_d)
+    from derive.symbols import p, qd
+
+    u = u.xreplace(dict(zip(p, B * qd, strict=True)))
+    wrong = idapbc.energy_shaping_control() + K_P / 100
+    assert proofs.reduce(u - wrong)[0] != 0
+
+
+def test_wrong_threshold_is_caught():
+    thr = stability.open_loop_threshold()
+    assert sp.simplify(thr - (13 - 2 * sp.sqrt(31)) / 60) != 0
