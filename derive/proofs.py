@@ -156,7 +156,7 @@ def claim_bdot_minus_2c_skew() -> Claim:
 
 def claim_inertia_determinant_sum_of_squares() -> Claim:
     return _symbolic("inertia_determinant_sum_of_squares", "(1), MODEL.md",
-                     "det B = m^2 (det(J)^2 + D^2/12 |adj(J)^T a|^2) > 0",
+                     "det B = m^2 (det(J)^2 + D^2/12 norm(adj(J)^T a)^2) > 0",
                      sp.Matrix([lagrangian.inertia_matrix().det() - lagrangian.inertia_determinant()]))
 
 
@@ -325,7 +325,10 @@ def claim_closed_loop_gain_boundary() -> Claim:
     # Facts, each as a residual: the damping is beta H + K_V/K_B A A^T; S is affine in
     # K_B K_P along A A^T; S_11 at the boundary and the infeasibility gap are both
     # 5 w^2 / (24 (10 k - w)).
+    V_d = idapbc.desired_potential(kinematics.tip_height())
+    hess_V_d = stability.at_origin(grad(V_d, q).jacobian(q))
     res = sp.Matrix([
+        *(K_B * hess_V_d - lin.stiffness),  # the same S decides whether q_d is a strict min of V_d
         *(lin.damping - (beta * H + K_V / K_B * A * A.T)),
         *(lin.stiffness - (stability.open_loop_stiffness() + (K_B * K_P - k / 2) * A * A.T)),
         gb.first_entry_at_boundary - 5 * w**2 / (24 * (10 * k - w)),
@@ -335,7 +338,8 @@ def claim_closed_loop_gain_boundary() -> Claim:
     return Claim("closed_loop_gain_boundary", "(22)-(23), Fig. 3",
                  "linearised closed loop at q_d = 0 is asymptotically stable iff "
                  f"k > m g l/10 and K_P > {sp.sstr(gb.kp_min)} (beta > 0, K_B > 0, K_V >= 0); "
-                 "Prop. 2's 'for all K_B' needs K_B K_P large enough",
+                 "Prop. 2's 'for all K_B' needs K_B K_P large enough; the same S = K_B hess V_d(0), "
+                 "so this is also exactly when q_d is a strict minimum of V_d, eq. (8)",
                  "symbolic: S(K_P) > 0 solved exactly (det S affine in K_B K_P)",
                  res.applyfunc(sp.simplify))
 

@@ -9,6 +9,7 @@ integrands oscillate most. ``python -m derive.quadrature_study`` prints the tabl
 from __future__ import annotations
 
 import itertools
+from functools import cache
 
 import numpy as np
 
@@ -22,12 +23,17 @@ CORNERS += [(0.0, 8 * PI), (4 * PI, 0.0), (2 * PI, -6 * PI)]
 ATOMS = [kinematics.moment(t, n) for t in ("cos", "sin") for n in range(7)]
 
 
+@cache
+def _reference(th0: float, th1: float) -> dict:
+    return kinematics.evaluate_moments(ATOMS, th0, th1)
+
+
 def max_error(nodes: int) -> float:
     """Largest absolute moment error with ``nodes`` Gauss-Legendre nodes over ``CORNERS``."""
     s, w = gauss_legendre(nodes)
     worst = 0.0
     for th0, th1 in CORNERS:
-        ref = kinematics.evaluate_moments(ATOMS, th0, th1)
+        ref = _reference(th0, th1)
         phi = th0 * s + th1 * s**2 / 2
         for atom in ATOMS:
             trig, n = kinematics.moment_index(atom)

@@ -1,0 +1,112 @@
+"""The paper's simulation presets: Table I (tests 1-6, Fig. 4) and Fig. 5 (the comparison).
+
+Table I: ``k = 1`` with ``K_B, K_P, K_V = 10, 25, 1`` and ``k = 2`` with ``10, 1, 0.1``, each
+from ``[pi/4, -pi/4]``, from ``q_sv`` and from ``[2 pi, -6 pi]``; ``q_d = 0`` throughout (Sec.
+IV-A). ``q_sv`` is the side equilibrium of eq. (2) at ``tau = 0`` on the branch with
+``theta0 < 0``, found numerically for the scenario's ``k``
+(:func:`sipctl.equilibria.side_equilibrium`). Fig. 5: ``k = 1``, start at that equilibrium,
+IDA-PBC with the Table I gains, PD (``K_P = 3, K_D = 0.01``) and FL (``phi_P = phi_D = 1``),
+Sec. IV-B.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import cache
+
+from sipctl.controllers import PAPER_GAINS
+from sipctl.equilibria import side_equilibrium
+from sipctl.params import ParameterError, PhysicalParams
+
+Q_SV = "q_sv"  # marker: start at the side equilibrium of eq. (2) for the scenario's k
+IDA_GAINS_K1 = (10.0, 25.0, 1.0)  # Table I, tests 1-3
+IDA_GAINS_K2 = (10.0, 1.0, 0.1)  # Table I, tests 4-6
+
+
+def default_ida_gains(k: float) -> tuple[float, float, float]:
+    """The Table I gains ``(K_B, K_P, K_V)`` for a stiffness ``k``: the ``k = 2`` row for
+    ``k >= 2`` (the boundary ``kp_min`` falls with ``k``, so they stay stabilising), the
+    ``k = 1`` row otherwise."""
+    return IDA_GAINS_K2 if k >= 2 else IDA_GAINS_K1
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One preset: controller, stiffness, start (angles or :data:`Q_SV`) and gains."""
+
+    name: str
+    description: str
+    figure: str
+    controller: str
+    k: float
+    q0: tuple[float, float] | str
+    gains: tuple[float, ...]
+    q0_text: str = ""
+    extra: dict = field(default_factory=dict)
+
+    def start(self, params: PhysicalParams | None = None) -> tuple[float, float]:
+        """The start configuration; ``q_sv`` is solved for (``params``' other values, this ``k``)."""
+        if self.q0 != Q_SV:
+            return self.q0  # type: ignore[return-value]
+        base = params.to_dict() if params is not None else {}
+        return _q_sv(PhysicalParams(**{**base, "k": self.k}))
+
+    def settings(self) -> dict:
+        """The run settings this preset fixes (keys as in :mod:`sipctl.run`)."""
+        names = {"ida-pbc": ("KB", "KP", "KV"), "pd": ("pd_kp", "pd_kd"), "fl": ("fl_kp", "fl_kd")}
+        out = {"controller": self.controller, "k": self.k, "q0": self.q0, "qd": (0.0, 0.0)}
+        out.update(dict(zip(names.get(self.controller, ()), self.gains, strict=True)))
+        return out
+
+    def to_dict(self) -> dict:
+        q0 = self.start()
+        return {"name": self.name, "description": self.description, "figure": self.figure,
+                "controller": self.controller, "k": self.k, "q0": list(q0),
+                "q0_text": self.q0_text, "q_d": [0.0, 0.0], "gains": list(self.gains)}
+
+
+@cache
+def _q_sv(params: PhysicalParams) -> tuple[float, float]:
+    return side_equilibrium(params)
+
+
+def _table1() -> list[Scenario]:
+    starts = [((math.pi / 4, -math.pi / 4), "[pi/4, -pi/4]"), (Q_SV, "q_sv"),
+              ((2 * math.pi, -6 * math.pi), "[2*pi, -6*pi]")]
+    out = []
+    for row, (k, gains, letters) in enumerate([(1.0, IDA_GAINS_K1, "adbecf"),
+                                               (2.0, IDA_GAINS_K2, "gjhkil")]):
+        for i, (q0, text) in enumerate(starts):
+            test = 3 * row + i + 1
+            fig = f"Fig. 4{letters[2 * i]},4{letters[2 * i + 1]}"
+            out.append(Scenario(f"table1-{test}", f"Table I test {test}: IDA-PBC, k = {k:g}, start {text}",
+                                fig, "ida-pbc", k, q0, gains, text))
+    return out
+
+
+def _fig5() -> list[Scenario]:
+    return [
+        Scenario("fig5-ida", "Fig. 5 comparison: IDA-PBC (Table I gains), k = 1, start q_sv",
+                 "Sec. IV-C", "ida-pbc", 1.0, Q_SV, IDA_GAINS_K1, "q_sv"),
+        Scenario("fig5-pd", "Fig. 5a,5b: PD (K_P = 3, K_D = 0.01), k = 1, start q_sv",
+                 "Fig. 5a,5b", "pd", 1.0, Q_SV, PAPER_GAINS["pd"], "q_sv"),
+        Scenario("fig5-fl", "Fig. 5c,5d: collocated FL (phi_P = phi_D = 1), k = 1, start q_sv",
+                 "Fig. 5c,5d", "fl", 1.0, Q_SV, PAPER_GAINS["fl"], "q_sv"),
+    ]
+
+
+SCENARIOS: dict[str, Scenario] = {s.name: s for s in [*_table1(), *_fig5()]}
+
+
+def get_scenario(name: str) -> Scenario:
+    """The preset ``name``; :class:`ParameterError` naming the choices if there is none."""
+    try:
+        return SCENARIOS[name]
+    except KeyError:
+        raise ParameterError(f"unknown scenario {name!r}; choose from {', '.join(SCENARIOS)}") from None
+
+
+def list_scenarios() -> list[dict]:
+    """Every preset with its resolved parameters (``q_sv`` solved), for ``sipctl scenarios``."""
+    return [s.to_dict() for s in SCENARIOS.values()]
