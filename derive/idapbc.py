@@ -13,7 +13,7 @@ import sympy as sp
 
 from derive import lagrangian
 from derive.hamiltonian import Z2, grad, hamiltonian, inverse
-from derive.symbols import K_B, K_P, K_V, A, A_perp, H, beta, g, gamma, k, m, p, q, q_d, qd
+from derive.symbols import K_B, K_P, K_V, ONE_HALF, A, A_perp, H, beta, g, gamma, k, m, p, q, q_d, qd
 
 A_left_inverse = (A.T * A).inv() * A.T  # A* = (A^T A)^-1 A^T, below eq. (14)
 
@@ -40,7 +40,7 @@ def shaping_function(gam: sp.Expr = gamma) -> sp.Expr:
     return K_P / 2 * e**2 + k / (4 * K_B) * (q[0] + gam * q[1]) ** 2
 
 
-def desired_potential(h: sp.Expr, gam: sp.Expr = sp.Rational(1, 2)) -> sp.Expr:
+def desired_potential(h: sp.Expr, gam: sp.Expr = ONE_HALF) -> sp.Expr:
     """``V_d`` of eq. (19) with ``Phi`` of (20); at ``gamma = 1/2`` this is eq. (17)."""
     return (k / (2 * K_B) * (q.T * H * q)[0] + m * g * h / K_B
             - k / (2 * K_B) * (q[0] + gam * q[1]) ** 2 + shaping_function(gam))

@@ -25,7 +25,8 @@ def kinetic_energy_of_tip_section() -> sp.Expr:
     point = kinematics.section_point(1, d_section)
     velocity = point.jacobian(kinematics.q) * qd
     density = m  # per unit of d on an interval of length 1
-    return sp.integrate(sp.expand(density * (velocity.T * velocity)[0] / 2), (d_section, -sp.Rational(1, 2), sp.Rational(1, 2)))
+    half = sp.Rational(1, 2)
+    return sp.integrate(sp.expand(density * (velocity.T * velocity)[0] / 2), (d_section, -half, half))
 
 
 def inertia_matrix() -> sp.Matrix:

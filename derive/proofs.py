@@ -17,12 +17,11 @@ import sympy as sp
 from derive import baselines, hamiltonian, idapbc, kinematics, lagrangian, numeric, stability
 from derive.hamiltonian import generic_height, generic_inertia_matrix, grad
 from derive.symbols import (
-    I2,
     K_B,
     K_P,
     K_V,
+    ONE_HALF,
     A,
-    A_perp,
     D,
     H,
     beta,
@@ -134,7 +133,8 @@ def claim_kinetic_energy_of_tip_mass() -> Claim:
 def claim_euler_lagrange_is_eq1() -> Claim:
     """Euler-Lagrange equations of ``L = T - U - k/2 q^T H q`` are eq. (1) with Christoffel ``C``."""
     return _symbolic("euler_lagrange_is_eq1", "(1)",
-                     "d/dt dL/dqd - dL/dq + beta H qd - A tau equals B qdd + C qd + G + kHq + beta H qd - H[1,0]^T tau",
+                     "d/dt dL/dqd - dL/dq + beta H qd - A tau equals "
+                     "B qdd + C qd + G + kHq + beta H qd - H[1,0]^T tau",
                      lagrangian.euler_lagrange_residual() - lagrangian.equations_of_motion_residual())
 
 
@@ -188,7 +188,7 @@ def claim_hamiltonian_form_sip() -> Claim:
 # --- 4-5. IDA-PBC and Proposition 1 -------------------------------------------------------
 
 
-def _prop1(B: sp.Matrix, h: sp.Expr, B_d: sp.Matrix | None = None, gam=sp.Rational(1, 2)):
+def _prop1(B: sp.Matrix, h: sp.Expr, B_d: sp.Matrix | None = None, gam: sp.Expr = ONE_HALF):
     B_d = idapbc.desired_inertia_matrix(B) if B_d is None else B_d
     V_d = idapbc.desired_potential(h, gam)
     return B_d, V_d
@@ -367,7 +367,8 @@ def claim_fl_linearizes_collocated() -> Claim:
     sol = sp.solve(list(rows), [z0dd, z1dd], dict=True)[0]
     v = -baselines.fl_kp * (form.z[0] - (H * q_d)[0]) - baselines.fl_kd * form.zd[0]
     return _symbolic("fl_linearizes_collocated", "Sec. IV-B-2",
-                     "with the FL law, z0'' = -varphi_P (z_0 - z_d0) - varphi_D z0'", sp.Matrix([sol[z0dd] - v]))
+                     "with the FL law, z0'' = -varphi_P (z_0 - z_d0) - varphi_D z0'",
+                     sp.Matrix([sol[z0dd] - v]))
 
 
 def claim_pd_compensates_at_rest() -> Claim:
@@ -405,4 +406,3 @@ ALL_CLAIMS: tuple[Callable[[], Claim], ...] = (
     claim_pd_compensates_at_rest,
 )
 
-_ = (I2, A_perp)

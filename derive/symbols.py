@@ -41,6 +41,7 @@ IDA_PBC_GAINS = (K_B, K_P, K_V)
 
 # Proposition 1's free parameter gamma of eqs. (19)-(20).
 gamma = sp.Symbol("gamma", real=True)
+ONE_HALF = sp.Rational(1, 2)  # the gamma of Proposition 1
 
 # Baselines, Sec. IV-B: PD gains (K_P = 3, K_D = 0.01 in the paper) and FL gains
 # (varphi_P = varphi_D = 1).

@@ -16,7 +16,7 @@ import sympy as sp
 
 from derive import baselines, codegen, idapbc, kinematics, lagrangian
 from derive.hamiltonian import hamiltonian
-from derive.symbols import PHYSICAL, K_B, K_P, K_V, fl_kd, fl_kp, p, pd_kd, pd_kp, q, q_d, qd, tau
+from derive.symbols import K_B, K_P, K_V, PHYSICAL, fl_kd, fl_kp, p, pd_kd, pd_kp, q, q_d, qd, tau
 from sipctl import generated
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -216,7 +216,8 @@ def test_falls_back_to_serialised_functions_without_a_compiler(tmp_path):
     env["PATH"] = str(tmp_path)  # no cc, gcc or clang here
     env["SIPCTL_CACHE"] = str(tmp_path / "cache")
     code = ("from sipctl import generated\n"
-            "print(generated.backend(), float(generated.function('sip_tip')([0.4, -0.2], [1,1,.1,9.81,.1,1])[0][1]))")
+            "tip = generated.function('sip_tip')([0.4, -0.2], [1, 1, .1, 9.81, .1, 1])[0]\n"
+            "print(generated.backend(), float(tip[1]))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env)
     assert out.returncode == 0, out.stderr
     backend, value = out.stdout.split()

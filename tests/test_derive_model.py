@@ -9,8 +9,8 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import fsolve
 
 from derive import kinematics, lagrangian, numeric, stability
-from derive.symbols import H, beta, g, k, l, m, q, qd, tau
 from derive.symbols import D as D_sym
+from derive.symbols import H, beta, g, k, l, m, q, qd, tau
 
 MODEL = {m: 1, l: 1, D_sym: sp.Rational(1, 10), g: sp.Rational(981, 100), beta: sp.Rational(1, 10)}
 

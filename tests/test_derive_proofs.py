@@ -15,7 +15,11 @@ from derive.hamiltonian import generic_height, generic_inertia_matrix
 from derive.symbols import I2, K_B, K_P, g, gamma, k, l, m
 
 
-@pytest.mark.parametrize("make_claim", proofs.ALL_CLAIMS, ids=lambda f: f.__name__.removeprefix("claim_"))
+def _claim_id(f) -> str:
+    return f.__name__.removeprefix("claim_")
+
+
+@pytest.mark.parametrize("make_claim", proofs.ALL_CLAIMS, ids=_claim_id)
 def test_claim(make_claim):
     claim = make_claim()
     assert claim.proved, f"{claim.name} ({claim.equation}): residual {claim.residual}"
@@ -28,7 +32,8 @@ def test_open_loop_threshold_is_exactly_eq3():
 
 
 def test_gamma_one_half_is_the_only_solution():
-    assert proofs.gamma_solutions() in ([sp.Rational(1, 2)], [(sp.Rational(1, 2),)], {gamma: sp.Rational(1, 2)})
+    half = sp.Rational(1, 2)
+    assert proofs.gamma_solutions() in ([half], [(half,)], {gamma: half})
 
 
 def test_gain_boundary_matches_table1_gains():
