@@ -95,10 +95,20 @@ KEYS = [("sip_inertia", "B"), ("sip_gravity", "G"), ("sip_coriolis", "Cqd"),
         ("ctrl_ida_pbc", "tau"), ("ctrl_pd", "tau"), ("ctrl_fl", "tau"), ("ida_pbc_energy", "V_d")]
 
 
-@pytest.mark.parametrize("key", KEYS, ids=lambda k: f"{k[0]}.{k[1]}")
-def test_generated_c_matches_high_precision_derivation(key):
+HAS_CC = generated.find_compiler() is not None
+BACKENDS = [pytest.param("c", marks=pytest.mark.skipif(not HAS_CC, reason="no C compiler")),
+            "serialized"]
+
+
+def _key_id(key) -> str:
+    return f"{key[0]}.{key[1]}"
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("key", KEYS, ids=_key_id)
+def test_generated_code_matches_high_precision_derivation(key, backend):
     """Over |th0| <= 4 pi, |th1| <= 8 pi and the special points: within 1e-12 x max entry."""
-    fn = generated.load(key[0], "c")
+    fn = generated.load(key[0], backend)
     for x in sample_states():
         ref = reference_value(key, x)
         got = call(fn, key, x)
@@ -108,6 +118,7 @@ def test_generated_c_matches_high_precision_derivation(key):
 
 @pytest.mark.parametrize("name", sorted(n for n in generated.manifest()["functions"]
                                         if not n.startswith(("rollout", "sip_backbone"))))
+@pytest.mark.skipif(not HAS_CC, reason="no C compiler")
 def test_c_and_serialised_backends_agree(name):
     c_fn, s_fn = generated.load(name, "c"), generated.load(name, "serialized")
     rng = np.random.default_rng(3)
