@@ -140,8 +140,9 @@ def model_functions(b: Builder) -> list[ca.Function]:
 
 
 def controller_functions(b: Builder, spec: ControllerSpec) -> list[ca.Function]:
-    """``ctrl_<c>``, ``closed_loop_<c>``, ``radau_<c>``, ``radau_adaptive_<c>``, ``rk4_<c>``,
-    ``rollout_radau_<c>``, ``rollout_batch_<c>`` (and ``ida_pbc_energy``)."""
+    """``ctrl_<c>``, ``closed_loop_<c>``, ``radau_<c>``, ``radau_adaptive_<c>`` (and its
+    ``_batch`` map), ``rk4_<c>``, ``rollout_radau_<c>``, ``rollout_batch_<c>`` (and
+    ``ida_pbc_energy``)."""
     gains, L = b.with_gains(spec)
     ins = {"x": b.x, "q_d": b.q_d, "params": b.params, "gains": gains}
     u = L(spec.law)
@@ -156,11 +157,13 @@ def controller_functions(b: Builder, spec: ControllerSpec) -> list[ca.Function]:
     ]
     f = ca.Function(f"xdot_{name}", [b.x, b.q_d, b.params, gains], [ca.cse(xdot)],
                     ["x", "q_d", "params", "gains"], ["xdot"])
-    radau = integrator.radau_step(f, f"radau_{name}")
+    radau, radau_adaptive = integrator.radau_steps(f, f"radau_{name}", f"radau_adaptive_{name}")
     rk4 = integrator.rk4_step(f, f"rk4_{name}")
     rollout = _rollout(radau, out[0], f"rollout_radau_{name}")
     batch = _rename(rollout.map(BATCH_SIZE, "thread", BATCH_THREADS), f"rollout_batch_{name}")
-    out += [radau, integrator.step_doubling(radau, f"radau_adaptive_{name}"), rk4, rollout, batch]
+    adaptive_batch = _rename(radau_adaptive.map(BATCH_SIZE, "thread", BATCH_THREADS),
+                             f"radau_adaptive_batch_{name}")
+    out += [radau, radau_adaptive, adaptive_batch, rk4, rollout, batch]
     if name == "ida_pbc":
         B = L(lagrangian.inertia_matrix())
         V_d = L(idapbc.desired_potential(kinematics.tip_height()))

@@ -23,11 +23,22 @@ RADAU_C = np.array([(4 - SQ6) / 10, (4 + SQ6) / 10, 1.0])
 NEWTON_ITERATIONS = 7
 
 
-def radau_step(f: ca.Function, name: str, newton_iterations: int = NEWTON_ITERATIONS) -> ca.Function:
-    """``(x, h, *args) -> (x_next, newton_update)`` for autonomous ``xdot = f(x, *args)``.
+RADAU_E = np.array([-13 - 7 * SQ6, -13 + 7 * SQ6, -1]) / 3  # embedded error weights
+RADAU_MU = 3 + 3 ** (2 / 3) - 3 ** (1 / 3)  # the real eigenvalue of RADAU_A^-1
 
-    ``f`` is an SX function; the step is an MX graph that calls it (so the C and the
-    serialisation hold ``f`` once), plus one SX kernel for the Newton matrix
+
+def radau_steps(f: ca.Function, name: str, adaptive_name: str,
+                newton_iterations: int = NEWTON_ITERATIONS) -> tuple[ca.Function, ca.Function]:
+    """Two views of one Radau IIA step for autonomous ``xdot = f(x, *args)``:
+
+    - ``name``: ``(x, h, *args) -> (x_next, newton_update)``, for fixed steps;
+    - ``adaptive_name``: ``(x, h, *args) -> (x_next, error, newton_update)`` with the
+      embedded error estimate of Hairer & Wanner's RADAU5 (also SciPy's ``Radau``):
+      ``(MU/h I - J)^-1 (f(x) + sum_i E_i Z_i / h)``, the local error of a third-order
+      companion, filtered for stiffness.
+
+    ``f`` is an SX function; the step is an MX graph that calls it, so the C and the
+    serialisation hold ``f`` once. One SX kernel gives the Newton matrix
     ``(I - h A (x) J(x))^-1`` with ``J`` from CasADi's automatic differentiation.
     """
     n = f.size1_in(0)
@@ -37,11 +48,15 @@ def radau_step(f: ca.Function, name: str, newton_iterations: int = NEWTON_ITERAT
     f0_s = f(xs, *args_s)
     J = ca.jacobian(f0_s, xs)
     M_inv_s = ca.inv(ca.DM.eye(3 * n) - hs * ca.kron(ca.DM(RADAU_A), J))
-    newton = ca.Function(f"{name}_newton_matrix", [xs, hs, *args_s], [ca.cse(M_inv_s), f0_s])
+    newton = ca.Function(f"{name}_newton_matrix", [xs, hs, *args_s],
+                         [ca.cse(M_inv_s), f0_s, ca.densify(J)])
+    Js = ca.SX.sym("J", n, n)
+    filter_ = ca.Function(f"{name}_error_filter", [Js, hs],
+                          [ca.cse(ca.inv(RADAU_MU / hs * ca.DM.eye(n) - Js))])
 
     x, h = ca.MX.sym("x", n), ca.MX.sym("h")
     args = [ca.MX.sym(nm, f.sparsity_in(i + 1)) for i, nm in enumerate(arg_names)]
-    M_inv, f0 = newton(x, h, *args)
+    M_inv, f0, J_x = newton(x, h, *args)
     A_I = ca.DM(np.kron(RADAU_A, np.eye(n)))
     Z = ca.vertcat(*[RADAU_C[i] * h * f0 for i in range(3)])  # explicit predictor
     update = ca.MX(0)
@@ -50,8 +65,14 @@ def radau_step(f: ca.Function, name: str, newton_iterations: int = NEWTON_ITERAT
         delta = ca.mtimes(M_inv, Z - h * ca.mtimes(A_I, F))
         Z = Z - delta
         update = ca.norm_inf(delta)
-    return ca.Function(name, [x, h, *args], [x + Z[2 * n:], update],
-                       ["x", "h", *arg_names], ["x_next", "newton_update"])
+    x_next = x + Z[2 * n:]
+    ZE = sum(RADAU_E[i] * Z[i * n:(i + 1) * n] for i in range(3)) / h
+    error = ca.mtimes(filter_(J_x, h), f0 + ZE)
+    names_in = ["x", "h", *arg_names]
+    fixed = ca.Function(name, [x, h, *args], [x_next, update], names_in, ["x_next", "newton_update"])
+    adaptive = ca.Function(adaptive_name, [x, h, *args], [x_next, error, update], names_in,
+                           ["x_next", "error", "newton_update"])
+    return fixed, adaptive
 
 
 def rk4_step(f: ca.Function, name: str) -> ca.Function:
@@ -68,20 +89,3 @@ def rk4_step(f: ca.Function, name: str) -> ca.Function:
                        ["x", "h", *[f.name_in(i) for i in range(1, f.n_in())]],
                        ["x_next", "newton_update"])
 
-
-def step_doubling(step: ca.Function, name: str) -> ca.Function:
-    """``(x, h, *args) -> (x_next, error, newton_update)`` for adaptive step control.
-
-    ``x_next`` is two steps of ``h/2``; ``error = x_next - (one step of h)`` estimates the
-    local error of the single step, ``(2^5 - 1)`` times that of ``x_next`` for an order-5
-    method (Richardson). ``newton_update`` is the largest last Newton update of the three.
-    """
-    n = step.size1_in(0)
-    arg_names = [step.name_in(i) for i in range(2, step.n_in())]
-    x, h = ca.MX.sym("x", n), ca.MX.sym("h")
-    args = [ca.MX.sym(nm, step.sparsity_in(i + 2)) for i, nm in enumerate(arg_names)]
-    full, u0 = step(x, h, *args)
-    half, u1 = step(x, h / 2, *args)
-    two, u2 = step(half, h / 2, *args)
-    return ca.Function(name, [x, h, *args], [two, two - full, ca.fmax(u0, ca.fmax(u1, u2))],
-                       ["x", "h", *arg_names], ["x_next", "error", "newton_update"])

@@ -248,9 +248,9 @@ const casadi_int* radau_ida_pbc_sparsity_out(casadi_int i);
 int radau_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define radau_ida_pbc_SZ_ARG 10
-#define radau_ida_pbc_SZ_RES 4
+#define radau_ida_pbc_SZ_RES 5
 #define radau_ida_pbc_SZ_IW 0
-#define radau_ida_pbc_SZ_W 455
+#define radau_ida_pbc_SZ_W 793
 int radau_adaptive_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_ida_pbc_checkout(void);
 void radau_adaptive_ida_pbc_release(int mem);
@@ -265,10 +265,28 @@ const casadi_int* radau_adaptive_ida_pbc_sparsity_in(casadi_int i);
 const casadi_int* radau_adaptive_ida_pbc_sparsity_out(casadi_int i);
 int radau_adaptive_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_adaptive_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_adaptive_ida_pbc_SZ_ARG 15
-#define radau_adaptive_ida_pbc_SZ_RES 7
+#define radau_adaptive_ida_pbc_SZ_ARG 10
+#define radau_adaptive_ida_pbc_SZ_RES 6
 #define radau_adaptive_ida_pbc_SZ_IW 0
-#define radau_adaptive_ida_pbc_SZ_W 624
+#define radau_adaptive_ida_pbc_SZ_W 829
+int radau_adaptive_batch_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int radau_adaptive_batch_ida_pbc_checkout(void);
+void radau_adaptive_batch_ida_pbc_release(int mem);
+void radau_adaptive_batch_ida_pbc_incref(void);
+void radau_adaptive_batch_ida_pbc_decref(void);
+casadi_int radau_adaptive_batch_ida_pbc_n_in(void);
+casadi_int radau_adaptive_batch_ida_pbc_n_out(void);
+casadi_real radau_adaptive_batch_ida_pbc_default_in(casadi_int i);
+const char* radau_adaptive_batch_ida_pbc_name_in(casadi_int i);
+const char* radau_adaptive_batch_ida_pbc_name_out(casadi_int i);
+const casadi_int* radau_adaptive_batch_ida_pbc_sparsity_in(casadi_int i);
+const casadi_int* radau_adaptive_batch_ida_pbc_sparsity_out(casadi_int i);
+int radau_adaptive_batch_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int radau_adaptive_batch_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define radau_adaptive_batch_ida_pbc_SZ_ARG 40
+#define radau_adaptive_batch_ida_pbc_SZ_RES 24
+#define radau_adaptive_batch_ida_pbc_SZ_IW 2
+#define radau_adaptive_batch_ida_pbc_SZ_W 2526
 int rk4_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_ida_pbc_checkout(void);
 void rk4_ida_pbc_release(int mem);
@@ -302,9 +320,9 @@ const casadi_int* rollout_radau_ida_pbc_sparsity_out(casadi_int i);
 int rollout_radau_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int rollout_radau_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define rollout_radau_ida_pbc_SZ_ARG 25
-#define rollout_radau_ida_pbc_SZ_RES 11
+#define rollout_radau_ida_pbc_SZ_RES 12
 #define rollout_radau_ida_pbc_SZ_IW 0
-#define rollout_radau_ida_pbc_SZ_W 2610
+#define rollout_radau_ida_pbc_SZ_W 2948
 int rollout_batch_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rollout_batch_ida_pbc_checkout(void);
 void rollout_batch_ida_pbc_release(int mem);
@@ -320,9 +338,9 @@ const casadi_int* rollout_batch_ida_pbc_sparsity_out(casadi_int i);
 int rollout_batch_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int rollout_batch_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define rollout_batch_ida_pbc_SZ_ARG 70
-#define rollout_batch_ida_pbc_SZ_RES 34
+#define rollout_batch_ida_pbc_SZ_RES 36
 #define rollout_batch_ida_pbc_SZ_IW 2
-#define rollout_batch_ida_pbc_SZ_W 43622
+#define rollout_batch_ida_pbc_SZ_W 44298
 int ida_pbc_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ida_pbc_energy_checkout(void);
 void ida_pbc_energy_release(int mem);
@@ -392,9 +410,9 @@ const casadi_int* radau_pd_sparsity_out(casadi_int i);
 int radau_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define radau_pd_SZ_ARG 10
-#define radau_pd_SZ_RES 4
+#define radau_pd_SZ_RES 5
 #define radau_pd_SZ_IW 0
-#define radau_pd_SZ_W 461
+#define radau_pd_SZ_W 791
 int radau_adaptive_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_pd_checkout(void);
 void radau_adaptive_pd_release(int mem);
@@ -409,10 +427,28 @@ const casadi_int* radau_adaptive_pd_sparsity_in(casadi_int i);
 const casadi_int* radau_adaptive_pd_sparsity_out(casadi_int i);
 int radau_adaptive_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_adaptive_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_adaptive_pd_SZ_ARG 15
-#define radau_adaptive_pd_SZ_RES 7
+#define radau_adaptive_pd_SZ_ARG 10
+#define radau_adaptive_pd_SZ_RES 6
 #define radau_adaptive_pd_SZ_IW 0
-#define radau_adaptive_pd_SZ_W 629
+#define radau_adaptive_pd_SZ_W 827
+int radau_adaptive_batch_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int radau_adaptive_batch_pd_checkout(void);
+void radau_adaptive_batch_pd_release(int mem);
+void radau_adaptive_batch_pd_incref(void);
+void radau_adaptive_batch_pd_decref(void);
+casadi_int radau_adaptive_batch_pd_n_in(void);
+casadi_int radau_adaptive_batch_pd_n_out(void);
+casadi_real radau_adaptive_batch_pd_default_in(casadi_int i);
+const char* radau_adaptive_batch_pd_name_in(casadi_int i);
+const char* radau_adaptive_batch_pd_name_out(casadi_int i);
+const casadi_int* radau_adaptive_batch_pd_sparsity_in(casadi_int i);
+const casadi_int* radau_adaptive_batch_pd_sparsity_out(casadi_int i);
+int radau_adaptive_batch_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int radau_adaptive_batch_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define radau_adaptive_batch_pd_SZ_ARG 40
+#define radau_adaptive_batch_pd_SZ_RES 24
+#define radau_adaptive_batch_pd_SZ_IW 2
+#define radau_adaptive_batch_pd_SZ_W 2522
 int rk4_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_pd_checkout(void);
 void rk4_pd_release(int mem);
@@ -446,9 +482,9 @@ const casadi_int* rollout_radau_pd_sparsity_out(casadi_int i);
 int rollout_radau_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int rollout_radau_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define rollout_radau_pd_SZ_ARG 25
-#define rollout_radau_pd_SZ_RES 11
+#define rollout_radau_pd_SZ_RES 12
 #define rollout_radau_pd_SZ_IW 0
-#define rollout_radau_pd_SZ_W 2504
+#define rollout_radau_pd_SZ_W 2834
 int rollout_batch_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rollout_batch_pd_checkout(void);
 void rollout_batch_pd_release(int mem);
@@ -464,9 +500,9 @@ const casadi_int* rollout_batch_pd_sparsity_out(casadi_int i);
 int rollout_batch_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int rollout_batch_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define rollout_batch_pd_SZ_ARG 70
-#define rollout_batch_pd_SZ_RES 34
+#define rollout_batch_pd_SZ_RES 36
 #define rollout_batch_pd_SZ_IW 2
-#define rollout_batch_pd_SZ_W 43410
+#define rollout_batch_pd_SZ_W 44070
 int ctrl_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ctrl_fl_checkout(void);
 void ctrl_fl_release(int mem);
@@ -518,9 +554,9 @@ const casadi_int* radau_fl_sparsity_out(casadi_int i);
 int radau_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define radau_fl_SZ_ARG 10
-#define radau_fl_SZ_RES 4
+#define radau_fl_SZ_RES 5
 #define radau_fl_SZ_IW 0
-#define radau_fl_SZ_W 520
+#define radau_fl_SZ_W 861
 int radau_adaptive_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_fl_checkout(void);
 void radau_adaptive_fl_release(int mem);
@@ -535,10 +571,28 @@ const casadi_int* radau_adaptive_fl_sparsity_in(casadi_int i);
 const casadi_int* radau_adaptive_fl_sparsity_out(casadi_int i);
 int radau_adaptive_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_adaptive_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_adaptive_fl_SZ_ARG 15
-#define radau_adaptive_fl_SZ_RES 7
+#define radau_adaptive_fl_SZ_ARG 10
+#define radau_adaptive_fl_SZ_RES 6
 #define radau_adaptive_fl_SZ_IW 0
-#define radau_adaptive_fl_SZ_W 688
+#define radau_adaptive_fl_SZ_W 897
+int radau_adaptive_batch_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int radau_adaptive_batch_fl_checkout(void);
+void radau_adaptive_batch_fl_release(int mem);
+void radau_adaptive_batch_fl_incref(void);
+void radau_adaptive_batch_fl_decref(void);
+casadi_int radau_adaptive_batch_fl_n_in(void);
+casadi_int radau_adaptive_batch_fl_n_out(void);
+casadi_real radau_adaptive_batch_fl_default_in(casadi_int i);
+const char* radau_adaptive_batch_fl_name_in(casadi_int i);
+const char* radau_adaptive_batch_fl_name_out(casadi_int i);
+const casadi_int* radau_adaptive_batch_fl_sparsity_in(casadi_int i);
+const casadi_int* radau_adaptive_batch_fl_sparsity_out(casadi_int i);
+int radau_adaptive_batch_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int radau_adaptive_batch_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define radau_adaptive_batch_fl_SZ_ARG 40
+#define radau_adaptive_batch_fl_SZ_RES 24
+#define radau_adaptive_batch_fl_SZ_IW 2
+#define radau_adaptive_batch_fl_SZ_W 2662
 int rk4_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_fl_checkout(void);
 void rk4_fl_release(int mem);
@@ -572,9 +626,9 @@ const casadi_int* rollout_radau_fl_sparsity_out(casadi_int i);
 int rollout_radau_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int rollout_radau_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define rollout_radau_fl_SZ_ARG 25
-#define rollout_radau_fl_SZ_RES 11
+#define rollout_radau_fl_SZ_RES 12
 #define rollout_radau_fl_SZ_IW 0
-#define rollout_radau_fl_SZ_W 2563
+#define rollout_radau_fl_SZ_W 2904
 int rollout_batch_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rollout_batch_fl_checkout(void);
 void rollout_batch_fl_release(int mem);
@@ -590,9 +644,9 @@ const casadi_int* rollout_batch_fl_sparsity_out(casadi_int i);
 int rollout_batch_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int rollout_batch_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define rollout_batch_fl_SZ_ARG 70
-#define rollout_batch_fl_SZ_RES 34
+#define rollout_batch_fl_SZ_RES 36
 #define rollout_batch_fl_SZ_IW 2
-#define rollout_batch_fl_SZ_W 43528
+#define rollout_batch_fl_SZ_W 44210
 int ctrl_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ctrl_none_checkout(void);
 void ctrl_none_release(int mem);
@@ -644,9 +698,9 @@ const casadi_int* radau_none_sparsity_out(casadi_int i);
 int radau_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define radau_none_SZ_ARG 10
-#define radau_none_SZ_RES 4
+#define radau_none_SZ_RES 5
 #define radau_none_SZ_IW 0
-#define radau_none_SZ_W 449
+#define radau_none_SZ_W 784
 int radau_adaptive_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_none_checkout(void);
 void radau_adaptive_none_release(int mem);
@@ -661,10 +715,28 @@ const casadi_int* radau_adaptive_none_sparsity_in(casadi_int i);
 const casadi_int* radau_adaptive_none_sparsity_out(casadi_int i);
 int radau_adaptive_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_adaptive_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_adaptive_none_SZ_ARG 15
-#define radau_adaptive_none_SZ_RES 7
+#define radau_adaptive_none_SZ_ARG 10
+#define radau_adaptive_none_SZ_RES 6
 #define radau_adaptive_none_SZ_IW 0
-#define radau_adaptive_none_SZ_W 615
+#define radau_adaptive_none_SZ_W 820
+int radau_adaptive_batch_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int radau_adaptive_batch_none_checkout(void);
+void radau_adaptive_batch_none_release(int mem);
+void radau_adaptive_batch_none_incref(void);
+void radau_adaptive_batch_none_decref(void);
+casadi_int radau_adaptive_batch_none_n_in(void);
+casadi_int radau_adaptive_batch_none_n_out(void);
+casadi_real radau_adaptive_batch_none_default_in(casadi_int i);
+const char* radau_adaptive_batch_none_name_in(casadi_int i);
+const char* radau_adaptive_batch_none_name_out(casadi_int i);
+const casadi_int* radau_adaptive_batch_none_sparsity_in(casadi_int i);
+const casadi_int* radau_adaptive_batch_none_sparsity_out(casadi_int i);
+int radau_adaptive_batch_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int radau_adaptive_batch_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define radau_adaptive_batch_none_SZ_ARG 40
+#define radau_adaptive_batch_none_SZ_RES 24
+#define radau_adaptive_batch_none_SZ_IW 2
+#define radau_adaptive_batch_none_SZ_W 2508
 int rk4_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_none_checkout(void);
 void rk4_none_release(int mem);
@@ -698,9 +770,9 @@ const casadi_int* rollout_radau_none_sparsity_out(casadi_int i);
 int rollout_radau_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int rollout_radau_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define rollout_radau_none_SZ_ARG 25
-#define rollout_radau_none_SZ_RES 11
+#define rollout_radau_none_SZ_RES 12
 #define rollout_radau_none_SZ_IW 0
-#define rollout_radau_none_SZ_W 2268
+#define rollout_radau_none_SZ_W 2603
 int rollout_batch_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rollout_batch_none_checkout(void);
 void rollout_batch_none_release(int mem);
@@ -716,9 +788,9 @@ const casadi_int* rollout_batch_none_sparsity_out(casadi_int i);
 int rollout_batch_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int rollout_batch_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define rollout_batch_none_SZ_ARG 70
-#define rollout_batch_none_SZ_RES 34
+#define rollout_batch_none_SZ_RES 36
 #define rollout_batch_none_SZ_IW 2
-#define rollout_batch_none_SZ_W 42938
+#define rollout_batch_none_SZ_W 43608
 void sipctl_generated_casadi_version(int* major, int* minor, int* patch);
 int sipctl_generated_casadi_int_size(void);
 int sipctl_generated_casadi_real_size(void);

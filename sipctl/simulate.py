@@ -3,8 +3,9 @@
 One path serves every controller: the closed loop ``xdot = f(x, q_d, params, gains)`` of
 eq. (1) with ``tau`` from the controller's generated law, integrated by
 
-- ``radau`` (default): the generated 3-stage Radau IIA step (order 5, L-stable) with
-  step-doubling error control; one C call per step attempt, steps land on the output grid;
+- ``radau`` (default): the generated 3-stage Radau IIA step (order 5, L-stable) with the
+  embedded error estimate of RADAU5; one C call per step attempt, steps land on the output
+  grid;
 - ``radau-fixed``: the generated fixed-step rollout (``--h``), many steps per C call;
 - ``rk4``: generated explicit RK4 at fixed ``--h`` (the naive method MODEL.md warns about);
 - ``scipy-radau``, ``scipy-bdf``, ``scipy-lsoda``: ``scipy.integrate.solve_ivp`` on the
@@ -83,7 +84,7 @@ class _Call:
 
 def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(0.0, 0.0),
              t_final: float = 10.0, dt_out: float = 0.01, integrator: str = "radau",
-             rtol: float = 1e-9, atol: float = 1e-9, h: float = 1e-4,
+             rtol: float = 1e-7, atol: float = 1e-7, h: float = 1e-4,
              progress: Callable[[float], None] | None = None) -> Trajectory:
     """Simulate the closed loop from ``(q0, dq0)`` to ``t_final``, sampled every ``dt_out``.
 
@@ -132,7 +133,7 @@ def _adaptive_radau(ctrl, integrator, x0, grid, args, rtol, atol, h0, progress):
                 rejected += 1
             else:
                 scale = atol + rtol * np.maximum(np.abs(x), np.abs(x_new))
-                e = np.max(np.abs(err) / scale) / 31.0  # Richardson: error of x_new
+                e = np.max(np.abs(err) / scale)  # embedded estimate (RADAU5)
                 if e <= 1.0:
                     x, t = x_new.copy(), t + h_try
                     accepted += 1
@@ -140,7 +141,7 @@ def _adaptive_radau(ctrl, integrator, x0, grid, args, rtol, atol, h0, progress):
                         continue
                 else:
                     rejected += 1
-                h = h_try * min(4.0, max(0.2, 0.9 * (max(e, 1e-10)) ** (-1 / 6)))
+                h = h_try * min(4.0, max(0.2, 0.9 * (max(e, 1e-10)) ** (-1 / 4)))
             if h < 1e-14 * max(1.0, t):
                 return out, "failed", f"integrator failed at t = {t:.6g} s: step size underflow " \
                     f"(h < 1e-14)", {"accepted": accepted, "rejected": rejected}
