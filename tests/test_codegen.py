@@ -128,11 +128,11 @@ def test_c_and_serialised_backends_agree(name):
             shape = c_fn.size_in(i)
             a = rng.uniform(-2, 2, shape)
             if c_fn.name_in(i) == "params":
-                a = PARAMS.reshape(shape)
+                a = np.tile(PARAMS[:, None], (1, shape[1]))
             if c_fn.name_in(i) == "h":
                 a = np.full(shape, 1e-3)
             if c_fn.name_in(i) == "gains" and shape[0] >= 1:
-                a[0] = 10.0
+                a[0, :] = 10.0  # K_B > 0
             args.append(a)
         for a, b in zip(c_fn.call(args), s_fn.call(args), strict=True):
             a, b = np.array(a), np.array(b)
