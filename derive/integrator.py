@@ -20,7 +20,7 @@ RADAU_A = np.array([
     [(16 - SQ6) / 36, (16 + SQ6) / 36, 1 / 9],
 ])
 RADAU_C = np.array([(4 - SQ6) / 10, (4 + SQ6) / 10, 1.0])
-NEWTON_ITERATIONS = 7
+NEWTON_ITERATIONS = 5
 
 
 RADAU_E = np.array([-13 - 7 * SQ6, -13 + 7 * SQ6, -1]) / 3  # embedded error weights
