@@ -50,7 +50,7 @@ class Scenario:
         if self.q0 != Q_SV:
             return self.q0  # type: ignore[return-value]
         base = params.to_dict() if params is not None else {}
-        return _q_sv(PhysicalParams(**{**base, "k": self.k}))
+        return q_sv(PhysicalParams(**{**base, "k": self.k}))
 
     def settings(self) -> dict:
         """The run settings this preset fixes (keys as in :mod:`sipctl.run`)."""
@@ -67,7 +67,8 @@ class Scenario:
 
 
 @cache
-def _q_sv(params: PhysicalParams) -> tuple[float, float]:
+def q_sv(params: PhysicalParams) -> tuple[float, float]:
+    """``q_sv`` for ``params`` (cached): :func:`sipctl.equilibria.side_equilibrium`."""
     return side_equilibrium(params)
 
 

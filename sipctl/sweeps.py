@@ -73,7 +73,8 @@ class PoolResult:
 
 
 def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params: np.ndarray,
-                 t_final: float = 10.0, tol: float = 0.1, h0: float = 1e-4, h_max: float = 5e-3,
+                 t_final: float = 10.0, tol: float = 0.1, h0: float = 2.5e-5, h_max: float = 0.05,
+                 growth: float = 2.0,
                  on_done: Callable[[np.ndarray, PoolResult], None] | None = None,
                  lanes: int | None = None) -> PoolResult:
     """Integrate ``n`` closed-loop runs of eq. (1) from ``x0`` (n, 4) to ``t_final``.
@@ -83,7 +84,8 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
     size, 64); each call of ``rollout_batch_<c>`` advances every slot by 100 fixed Radau IIA
     steps of its own size ``h``. A chunk whose simplified Newton iterations did not converge
     (or that produced NaN) is redone from its start with ``h / 4``; an accepted one lets ``h``
-    double, up to ``h_max``. The start is violent (hundreds of N m at ``t = 0``), so ``h0``
+    grow by up to ``growth`` (by how far its last Newton update stayed below the tolerance),
+    up to ``h_max``. The start is violent (hundreds of N m at ``t = 0``), so ``h0``
     is small; ``h_max`` bounds the error on the slow part (measured in benchmarks/results.md).
     ``on_done(indices, result)`` is called whenever runs finish.
     """
@@ -147,7 +149,11 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
             finite = np.all(np.isfinite(X), axis=(1, 2)) & np.all(np.isfinite(upd), axis=1)
             with np.errstate(invalid="ignore"):
                 scale = 1.0 + np.max(np.abs(X), axis=(1, 2))
-                conv = finite & (np.max(upd, axis=1) <= NEWTON_TOL * scale)
+                worst = np.max(upd, axis=1) / (NEWTON_TOL * scale)
+                conv = finite & (worst <= 1.0)
+                # the last update shrinks like h^8 (7 contractions ~ h, first update ~ h):
+                # grow towards 1% of the tolerance, at most by `growth` per chunk
+                grow = np.clip((0.01 / np.maximum(worst, 1e-30)) ** (1 / 8), 1.0, growth)
             for j, lane in enumerate(sel):
                 i = idx[lane]
                 hj = h_try[j]
@@ -170,7 +176,8 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
                 res.peak_torque[i] = max(res.peak_torque[i], np.max(np.abs(tau[j])))
                 res.steps[i] += steps
                 x[lane], t[lane] = X[j, -1], times[-1]
-                h[lane] = min(2 * h[lane], h_max) if hj >= h[lane] * (1 - 1e-12) else h[lane]
+                if hj >= h[lane] * (1 - 1e-12):  # not clipped to t_final
+                    h[lane] = min(grow[j] * h[lane], h_max)
                 if np.max(np.abs(x[lane])) > DIVERGENCE_BOUND:
                     res.status[i] = 2
                 elif t[lane] >= t_final * (1 - 1e-12):
@@ -189,3 +196,367 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
     res.stats = {"calls": calls, "lanes": lanes, "wall_time_s": time.perf_counter() - start,
                  "h0": h0, "h_max": h_max, "steps_per_call": steps, "batch": batch}
     return res
+
+
+# --- incremental NPZ results ----------------------------------------------------------------
+
+
+def _save(path: Path, meta: dict, arrays: dict[str, np.ndarray]) -> None:
+    """Write atomically: a reader (or a resume after Ctrl-C) never sees half a file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".partial.npz")
+    np.savez(tmp, meta=np.array(json.dumps(meta, sort_keys=True)), **arrays)
+    os.replace(tmp, path)
+
+
+def load(path: str | Path) -> tuple[dict, dict[str, np.ndarray]]:
+    """Read a sweep file written by :func:`basin` or :func:`robustness`: ``(meta, arrays)``."""
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files if k != "meta"}
+        meta = json.loads(str(z["meta"]))
+    return meta, arrays
+
+
+def _resume(path: Path | None, resume: bool, meta: dict, arrays: dict[str, np.ndarray]) -> None:
+    """Fill ``arrays`` in place from a previous file with the same ``meta``."""
+    if not (resume and path is not None and Path(path).is_file()):
+        return
+    old_meta, old = load(path)
+    if old_meta != meta:
+        diff = sorted(k for k in set(meta) | set(old_meta) if meta.get(k) != old_meta.get(k))
+        raise ParameterError(f"cannot resume {path}: it was written with different settings "
+                             f"({', '.join(diff)})")
+    for k, v in arrays.items():
+        v[...] = old[k]
+
+
+class _Checkpoint:
+    """Save at most every ``every_s`` seconds, and always at the end."""
+
+    def __init__(self, path: Path | None, meta: dict, arrays: dict[str, np.ndarray], every_s: float = 2.0):
+        self.path, self.meta, self.arrays, self.every_s = path, meta, arrays, every_s
+        self.last = time.perf_counter()
+
+    def __call__(self, force: bool = False) -> None:
+        if self.path is None:
+            return
+        if force or time.perf_counter() - self.last >= self.every_s:
+            _save(self.path, self.meta, self.arrays)
+            self.last = time.perf_counter()
+
+
+# --- basins of attraction ---------------------------------------------------------------------
+
+
+@dataclass
+class BasinResult:
+    """Per start configuration (arrays of shape ``grid``): did the loop reach ``q_d``?"""
+
+    th0: np.ndarray  # (N0,) start theta0 values
+    th1: np.ndarray  # (N1,) start theta1 values
+    reached: np.ndarray  # bool: |q - q_d|_inf <= tol at t_final
+    time_to_reach: np.ndarray  # settling time: last time |q - q_d|_inf > tol (nan if not reached)
+    peak_torque: np.ndarray  # max |tau| over the run
+    final_error: np.ndarray  # |q(t_final) - q_d|_inf
+    status: np.ndarray  # codes into STATUS ("pending" for runs not done)
+    meta: dict
+
+    @property
+    def done(self) -> np.ndarray:
+        return self.status > 0
+
+    def to_dict(self) -> dict:
+        """A JSON-ready summary."""
+        d = self.done
+        return {**self.meta, "runs": int(d.sum()), "reached": int(self.reached[d].sum()),
+                "reached_fraction": float(self.reached[d].mean()) if d.any() else 0.0,
+                "diverged": int((self.status == 2).sum()), "failed": int((self.status == 3).sum()),
+                "median_time_to_reach_s": _nanmedian(self.time_to_reach[d & self.reached]),
+                "max_peak_torque": float(self.peak_torque[d].max()) if d.any() else 0.0}
+
+
+def _nanmedian(a: np.ndarray) -> float | None:
+    return float(np.median(a)) if a.size else None
+
+
+def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100, 100),
+          th0_range: tuple[float, float] = (-2 * math.pi, 2 * math.pi),
+          th1_range: tuple[float, float] = (-6 * math.pi, 6 * math.pi),
+          q_d: Sequence[float] = (0.0, 0.0), t_final: float = 10.0, tol: float = 0.5,
+          out: str | Path | None = None, resume: bool = False, progress: Progress | None = None,
+          h0: float = 2.5e-5, h_max: float = 0.05) -> BasinResult:
+    """Basin of attraction of ``q_d`` on a ``grid`` of start configurations at rest.
+
+    Each start ``(theta0, theta1, 0, 0)`` runs the closed loop (eq. (1) with the controller's
+    law, eq. (21) for IDA-PBC) to ``t_final``; it *reached* ``q_d`` when
+    ``|q(t_final) - q_d|_inf <= tol``, and its time to reach is when it last left that ball.
+    The default ``tol`` is loose because the slowest closed-loop mode of Table I's gains is
+    about 0.12 1/s (eq. (23)): in 10 s an error decays only by ``e^-1.2``.
+    With ``out``, results are saved as they finish (``resume=True`` continues that file).
+    """
+    n0, n1 = (int(v) for v in grid)
+    if n0 < 1 or n1 < 1:
+        raise ParameterError(f"grid must be two positive integers, got {grid}")
+    for name, v in (("t_final", t_final), ("tol", tol)):
+        if not (math.isfinite(v) and v > 0):
+            raise ParameterError(f"{name} must be a positive number, got {v}")
+    th0 = np.linspace(*th0_range, n0)
+    th1 = np.linspace(*th1_range, n1)
+    Q0, Q1 = np.meshgrid(th0, th1, indexing="ij")
+    n = n0 * n1
+    meta = {"sweep": "basin", "controller": ctrl.name, "gains": list(ctrl.gains.values),
+            "params": params.to_dict(), "grid": [n0, n1], "th0_range": list(th0_range),
+            "th1_range": list(th1_range), "q_d": [float(v) for v in q_d], "t_final": t_final,
+            "tol": tol, "h0": h0, "h_max": h_max}
+    arrays = {"th0": th0, "th1": th1, "reached": np.zeros(n, dtype=bool),
+              "time_to_reach": np.full(n, np.nan), "peak_torque": np.full(n, np.nan),
+              "final_error": np.full(n, np.nan), "status": np.zeros(n, dtype=np.int8)}
+    path = Path(out) if out is not None else None
+    _resume(path, resume, meta, arrays)
+    todo = np.flatnonzero(arrays["status"] == 0)
+    x0 = np.column_stack([Q0.ravel()[todo], Q1.ravel()[todo], np.zeros((len(todo), 2))])
+    checkpoint = _Checkpoint(path, meta, arrays)
+    total, done0 = n, n - len(todo)
+    count = [done0]
+    if progress:
+        progress(done0, total)
+
+    def on_done(local: np.ndarray, r: PoolResult) -> None:
+        g = todo[local]
+        err = np.max(np.abs(r.x_final[local, :2] - np.asarray(q_d)), axis=1)
+        ok = r.status[local] == 1
+        reached = ok & (err <= tol)
+        arrays["final_error"][g] = err
+        arrays["reached"][g] = reached
+        arrays["time_to_reach"][g] = np.where(reached, r.settle_time[local], np.nan)
+        arrays["peak_torque"][g] = r.peak_torque[local]
+        arrays["status"][g] = r.status[local]
+        count[0] += len(local)
+        checkpoint()
+        if progress:
+            progress(count[0], total)
+
+    try:
+        if len(todo):
+            rollout_pool(ctrl, x0, q_d, params.vector(), t_final=t_final, tol=tol, h0=h0,
+                         h_max=h_max, on_done=on_done)
+    finally:
+        checkpoint(force=True)
+    shape = (n0, n1)
+    return BasinResult(th0=th0, th1=th1, meta=meta,
+                       **{k: arrays[k].reshape(shape) for k in
+                          ("reached", "time_to_reach", "peak_torque", "final_error", "status")})
+
+
+# --- the Fig. 3 gain map --------------------------------------------------------------------
+
+
+@dataclass
+class GainMap:
+    """Stability of ``q = q_d = 0`` over ``k x K_P`` (Fig. 3), two ways."""
+
+    k: np.ndarray  # (Nk,)
+    K_P: np.ndarray  # (Np,)
+    max_real_eig: np.ndarray  # (Nk, Np): largest real part of eq. (23)'s eigenvalues
+    stable_linearisation: np.ndarray  # max_real_eig < 0
+    stable_boundary: np.ndarray  # k > k_min and K_P > kp_min (stability_boundary)
+    kp_min: np.ndarray  # (Nk,) the exact boundary; nan where k <= k_min (no K_P works)
+    k_min: float
+    meta: dict
+
+    def disagreements(self, margin: float = 1e-6) -> np.ndarray:
+        """Grid points where the two disagree and that are not within ``margin`` (relative)
+        of the exact boundary: this must be empty."""
+        near = np.abs(self.K_P[None, :] - self.kp_min[:, None]) <= margin * np.maximum(
+            1.0, np.abs(self.kp_min[:, None]))
+        near |= (np.abs(self.k - self.k_min) <= margin * max(1.0, abs(self.k_min)))[:, None]
+        return np.argwhere((self.stable_linearisation != self.stable_boundary) & ~near)
+
+    def to_dict(self) -> dict:
+        return {**self.meta, "points": int(self.stable_boundary.size),
+                "stable_points": int(self.stable_linearisation.sum()),
+                "disagreements_off_boundary": int(len(self.disagreements())), "k_min": self.k_min}
+
+
+def gains(k_values: Sequence[float], kp_values: Sequence[float], K_B: float = 10.0, K_V: float = 1.0,
+          params: PhysicalParams | None = None, progress: Progress | None = None) -> GainMap:
+    """Fig. 3: closed-loop stability of the upright equilibrium over a ``k x K_P`` grid.
+
+    For each point, the generated Jacobian ``dxdot_dx`` of ``closed_loop_ida_pbc`` at
+    ``x = 0, q_d = 0`` (eq. (23)) gives the eigenvalues; next to it, the exact condition
+    ``k > k_min and K_P > kp_min`` of the derivation (``stability_boundary``).
+    ``params`` supplies ``m, l, D, g, beta`` (its ``k`` is replaced by the grid's).
+    """
+    params = params or PhysicalParams()
+    k_values = np.asarray(k_values, dtype=float)
+    kp_values = np.asarray(kp_values, dtype=float)
+    nk, npp = len(k_values), len(kp_values)
+    if nk == 0 or npp == 0:
+        raise ParameterError("k_values and kp_values must not be empty")
+    if K_B <= 0:
+        raise ParameterError(f"K_B must be > 0, got {K_B}")
+    P = np.tile(params.vector()[:, None], (1, nk * npp))
+    K, KP = np.meshgrid(k_values, kp_values, indexing="ij")
+    P[5] = K.ravel()
+    G = np.vstack([np.full(nk * npp, K_B), KP.ravel(), np.full(nk * npp, K_V)])
+    cl = generated.function("closed_loop_ida_pbc").map(nk * npp)
+    jac = np.asarray(cl(np.zeros((4, nk * npp)), np.zeros((2, nk * npp)), P, G)[2])
+    J = jac.reshape(4, nk * npp, 4).transpose(1, 2, 0)  # column-major 4x4 blocks -> (n, row, col)
+    J = np.swapaxes(J, 1, 2)
+    max_re = np.max(np.linalg.eigvals(J).real, axis=1).reshape(nk, npp)
+    sb = generated.function("stability_boundary").map(nk)
+    Pk = np.tile(params.vector()[:, None], (1, nk))
+    Pk[5] = k_values
+    Gk = np.tile(np.array([[K_B], [1.0], [K_V]]), (1, nk))
+    _, kp_min, k_min = (np.asarray(v).ravel() for v in sb(Pk, Gk))
+    kmin = float(k_min[0])
+    feasible = k_values > kmin
+    kp_min = np.where(feasible, kp_min, np.nan)
+    stable_b = feasible[:, None] & (kp_values[None, :] > np.nan_to_num(kp_min, nan=np.inf)[:, None])
+    if progress:
+        progress(nk * npp, nk * npp)
+    meta = {"sweep": "gains", "K_B": K_B, "K_V": K_V, "params": params.to_dict(),
+            "k_range": [float(k_values.min()), float(k_values.max())],
+            "kp_range": [float(kp_values.min()), float(kp_values.max())], "grid": [nk, npp]}
+    return GainMap(k=k_values, K_P=kp_values, max_real_eig=max_re, stable_linearisation=max_re < 0,
+                   stable_boundary=stable_b, kp_min=kp_min, k_min=kmin, meta=meta)
+
+
+# --- robustness to plant-parameter error -------------------------------------------------------
+
+PERTURBED = ("m", "D", "k", "beta")
+
+
+class MismatchedLoop:
+    """The closed loop with the plant and the controller on different parameters.
+
+    ``xdot = f(x, tau, plant)`` of eq. (1) (``sip_forward_dynamics``) with
+    ``tau = u(x, q_d, nominal, gains)`` (``ctrl_<c>``: eq. (21), or the laws of Sec. IV-B),
+    both generated, both mapped over ``n`` runs; the state of all runs is one stacked vector
+    so that one SciPy integrator handles the batch. Stand-in until a generated
+    ``closed_loop_mismatch_<c>`` exists (see benchmarks/results.md).
+    """
+
+    def __init__(self, ctrl: Controller, nominal: PhysicalParams, plants: np.ndarray,
+                 q_d: Sequence[float] = (0.0, 0.0)):
+        self.n = n = len(plants)
+        self.ctrl_fn = generated.function(f"ctrl_{ctrl.name}").map(n)
+        self.fwd_fn = generated.function("sip_forward_dynamics").map(n)
+        self.plants = np.ascontiguousarray(np.asarray(plants, dtype=float).T)  # (6, n)
+        self.nominal = np.tile(nominal.vector()[:, None], (1, n))
+        self.q_d = np.tile(np.asarray(q_d, dtype=float)[:, None], (1, n))
+        self.gains = np.tile(ctrl.gains.vector()[:, None], (1, n))
+
+    def torque(self, X: np.ndarray) -> np.ndarray:
+        """``tau`` for states ``X`` (4, n), from the controller's nominal model."""
+        return np.asarray(self.ctrl_fn(X, self.q_d, self.nominal, self.gains)).ravel()
+
+    def rhs(self, _t: float, y: np.ndarray) -> np.ndarray:
+        """Stacked ``xdot`` for ``y = [x_1; ...; x_n]``."""
+        X = y.reshape(self.n, 4).T
+        xdot = self.fwd_fn(X, self.torque(X)[None, :], self.plants)[1]
+        return np.asarray(xdot).T.ravel()
+
+
+@dataclass
+class RobustnessResult:
+    """Monte-Carlo over mismatched plants (arrays of length ``n``)."""
+
+    plants: np.ndarray  # (n, 6) plant parameter vectors [m, l, D, g, beta, k]
+    success: np.ndarray  # |q(t_final) - q_d|_inf <= tol
+    rmse: np.ndarray  # (n, 2) RMSE of theta0, theta1 on the output grid (Sec. IV-C)
+    cost: np.ndarray  # |int tau dt| (Sec. IV-C)
+    final_error: np.ndarray
+    status: np.ndarray  # codes into STATUS
+    meta: dict
+
+    def to_dict(self) -> dict:
+        d = self.status > 0
+
+        def q(a: np.ndarray) -> dict:
+            a = a[np.isfinite(a)]
+            if not a.size:
+                return {}
+            return {"median": float(np.median(a)), "p05": float(np.quantile(a, 0.05)),
+                    "p95": float(np.quantile(a, 0.95))}
+
+        return {**self.meta, "runs": int(d.sum()),
+                "success_rate": float(self.success[d].mean()) if d.any() else 0.0,
+                "rmse_theta0": q(self.rmse[d, 0]), "rmse_theta1": q(self.rmse[d, 1]),
+                "cost": q(self.cost[d])}
+
+
+def perturbed_plants(nominal: PhysicalParams, spread: float, n: int, seed: int = 0) -> np.ndarray:
+    """``n`` plant vectors with ``m, D, k, beta`` each scaled by ``1 + spread * U(-1, 1)``."""
+    if not (0 <= spread < 1):
+        raise ParameterError(f"spread must be in [0, 1), got {spread}")
+    rng = np.random.default_rng(seed)
+    names = list(nominal.to_dict())
+    plants = np.tile(nominal.vector(), (n, 1))
+    for name in PERTURBED:
+        plants[:, names.index(name)] *= 1 + spread * rng.uniform(-1, 1, n)
+    return plants
+
+
+def robustness(ctrl: Controller, nominal: PhysicalParams, spread: float = 0.1, n: int = 100,
+               seed: int = 0, q0: Sequence[float] = (-6.18754099, 6.87201864),
+               q_d: Sequence[float] = (0.0, 0.0), t_final: float = 10.0, dt_out: float = 0.01,
+               tol: float = 0.5, rtol: float = 1e-6, atol: float = 1e-8, chunk: int = 16,
+               out: str | Path | None = None, resume: bool = False,
+               progress: Progress | None = None) -> RobustnessResult:
+    """Monte-Carlo robustness: the controller keeps ``nominal``, the plant is perturbed.
+
+    ``n`` plants from :func:`perturbed_plants`; each starts at ``(q0, 0)`` (default: the
+    left equilibrium of Table I / Fig. 5) and is integrated to ``t_final`` in batches of
+    ``chunk`` runs by SciPy's Radau on the stacked :class:`MismatchedLoop` (generated right-hand
+    side, block-diagonal Jacobian sparsity). Success means ``|q(t_final) - q_d|_inf <= tol``;
+    RMSE and cost as in Sec. IV-C, on the output grid ``dt_out``.
+    """
+    from scipy.integrate import solve_ivp
+    from scipy.sparse import block_diag
+
+    if n < 1:
+        raise ParameterError(f"n must be >= 1, got {n}")
+    plants = perturbed_plants(nominal, spread, n, seed)
+    meta = {"sweep": "robustness", "controller": ctrl.name, "gains": list(ctrl.gains.values),
+            "nominal": nominal.to_dict(), "spread": spread, "perturbed": list(PERTURBED), "n": n,
+            "seed": seed, "q0": [float(v) for v in q0], "q_d": [float(v) for v in q_d],
+            "t_final": t_final, "dt_out": dt_out, "tol": tol, "rtol": rtol, "atol": atol}
+    arrays = {"plants": plants, "success": np.zeros(n, dtype=bool), "rmse": np.full((n, 2), np.nan),
+              "cost": np.full(n, np.nan), "final_error": np.full(n, np.nan),
+              "status": np.zeros(n, dtype=np.int8)}
+    path = Path(out) if out is not None else None
+    _resume(path, resume, meta, arrays)
+    checkpoint = _Checkpoint(path, meta, arrays, every_s=0.0)
+    n_out = int(round(t_final / dt_out))
+    grid = np.linspace(0.0, n_out * dt_out, n_out + 1)
+    x0 = np.array([*q0, 0.0, 0.0])
+    q_d_arr = np.asarray(q_d, dtype=float)
+    todo = np.flatnonzero(arrays["status"] == 0)
+    if progress:
+        progress(n - len(todo), n)
+    try:
+        for c0 in range(0, len(todo), chunk):
+            sel = todo[c0:c0 + chunk]
+            loop = MismatchedLoop(ctrl, nominal, plants[sel], q_d)
+            sparsity = block_diag([np.ones((4, 4))] * len(sel), format="csc")
+            sol = solve_ivp(loop.rhs, (0.0, grid[-1]), np.tile(x0, len(sel)), method="Radau",
+                            t_eval=grid, rtol=rtol, atol=atol, jac_sparsity=sparsity)
+            Y = sol.y.reshape(len(sel), 4, -1)  # (runs, state, time)
+            if sol.success and Y.shape[2] == len(grid):
+                err = np.max(np.abs(Y[:, :2, -1] - q_d_arr[None, :]), axis=1)
+                tau = np.stack([loop.torque(Y[:, :, i].T) for i in range(len(grid))], axis=1)
+                arrays["rmse"][sel] = np.sqrt(np.mean((Y[:, :2, :] - q_d_arr[None, :, None]) ** 2, axis=2))
+                arrays["cost"][sel] = np.abs(np.trapezoid(tau, grid, axis=1))
+                arrays["final_error"][sel] = err
+                arrays["success"][sel] = err <= tol
+                arrays["status"][sel] = 1
+            else:  # one failing run stops the stacked solve: mark the chunk failed
+                arrays["status"][sel] = 3
+            checkpoint()
+            if progress:
+                progress(n - len(todo) + c0 + len(sel), n)
+    finally:
+        checkpoint(force=True)
+    return RobustnessResult(meta=meta, **arrays)

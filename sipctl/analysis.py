@@ -1,0 +1,104 @@
+"""Stability of the vertical equilibrium: open loop, eq. (3), and in closed loop with the
+IDA-PBC (21), Sec. III-A.
+
+The exact closed-loop boundary was derived symbolically (``derive/stability.py``) and is
+evaluated through the generated ``stability_boundary``; its formula is in the manifest.
+Independently, the linearisation (23) at ``x = 0`` is the generated Jacobian of the closed
+loop ``closed_loop_ida_pbc``: the equilibrium is asymptotically stable iff all its
+eigenvalues have negative real part (Lyapunov's indirect method). Fig. 3 samples the latter
+on a ``(k, K_P)`` grid and draws the former over it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sipctl import generated
+from sipctl.params import ParameterError, PhysicalParams
+
+EIG_TOL = 1e-9
+
+
+def _boundary(params: PhysicalParams, gains: np.ndarray) -> tuple[float, float, float]:
+    thr, kp_min, k_min = generated.function("stability_boundary")(params.vector(), gains)
+    return float(thr), float(kp_min), float(k_min)
+
+
+def stability_report(params: PhysicalParams, K_B: float, K_P: float | None = None,
+                     K_V: float = 1.0) -> dict:
+    """The open-loop threshold of eq. (3) and the exact closed-loop bound on ``K_P``.
+
+    Keys: ``open_loop_threshold`` (the bound on ``k/(l g m)`` of eq. (3)), ``k_over_lgm``,
+    ``open_loop_stable``, ``kp_min`` (``None`` when ``k <= k_min``: then no ``K_P``
+    stabilises), ``k_min``, ``formula`` and ``open_loop_formula`` (text), and, if ``K_P`` is
+    given, ``closed_loop_stable`` from the formula and from the eigenvalues of (23).
+    """
+    if not K_B > 0:
+        raise ParameterError(f"KB (K_B) must be > 0, got {K_B:g}")
+    kp = 0.0 if K_P is None else K_P
+    thr, kp_min, k_min = _boundary(params, np.array([K_B, kp, K_V]))
+    ratio = params.k / (params.l * params.g * params.m)
+    man = generated.manifest()["stability"]
+    out = {"k": params.k, "K_B": K_B, "open_loop_threshold": thr, "k_over_lgm": ratio,
+           "open_loop_stable": bool(ratio > thr),
+           "open_loop_formula": f"k/(l*g*m) > {man['open_loop_threshold']}  (eq. (3))",
+           "k_min": k_min, "kp_min": kp_min if params.k > k_min else None,
+           "formula": man["closed_loop"]}
+    if K_P is not None:
+        stable, eig = linear_stability(params, (K_B, K_P, K_V))
+        out.update({"K_P": K_P, "K_V": K_V,
+                    "closed_loop_stable": bool(params.k > k_min and K_P > kp_min),
+                    "closed_loop_stable_eigenvalues": stable,
+                    "eigenvalues": [[float(e.real), float(e.imag)] for e in eig]})
+    return out
+
+
+def linear_stability(params: PhysicalParams, gains: tuple[float, float, float]) -> tuple[bool, np.ndarray]:
+    """Eigenvalues of the linearised IDA-PBC closed loop (23) at the vertical, and whether
+    all have negative real part."""
+    _, _, jac = generated.function("closed_loop_ida_pbc")(np.zeros(4), np.zeros(2), params.vector(),
+                                                          np.asarray(gains, dtype=float))
+    eig = np.linalg.eigvals(np.array(jac))
+    return bool(np.all(eig.real < -EIG_TOL)), eig
+
+
+@dataclass(frozen=True)
+class StabilityMap:
+    """Fig. 3's data: sampled ``(k, K_P)`` points with their linearised stability and the
+    exact boundary ``kp_min(k)`` on a fine ``k`` grid (NaN where ``k <= k_min``)."""
+
+    K_B: float
+    k: np.ndarray  # (n,) sampled points
+    K_P: np.ndarray
+    stable: np.ndarray  # (n,) bool, from the eigenvalues of (23)
+    k_curve: np.ndarray
+    kp_curve: np.ndarray
+    k_min: float
+    k_open_loop: float  # above this k the open loop is already stable, eq. (3)
+
+
+def stability_map(params: PhysicalParams, K_B: float, k_values: np.ndarray, kp_values: np.ndarray,
+                  K_V: float = 1.0, n_curve: int = 400) -> StabilityMap:
+    """Sample the linearisation (23) on the grid ``k_values x kp_values`` (one batched call)
+    and evaluate the exact boundary; the data of Fig. 3."""
+    if not K_B > 0:
+        raise ParameterError(f"KB (K_B) must be > 0, got {K_B:g}")
+    kk, pp = (a.ravel() for a in np.meshgrid(np.asarray(k_values, float), np.asarray(kp_values, float)))
+    n = kk.size
+    pv = np.tile(params.vector()[:, None], (1, n))
+    pv[5] = kk
+    gains = np.vstack([np.full(n, K_B), pp, np.full(n, K_V)])
+    closed_loop = generated.function("closed_loop_ida_pbc").map(n)
+    _, _, jac = closed_loop(np.zeros((4, n)), np.zeros((2, n)), pv, gains)
+    J = np.array(jac).reshape(4, n, 4).transpose(1, 0, 2)
+    stable = np.all(np.linalg.eigvals(J).real < -EIG_TOL, axis=1)
+    k_curve = np.linspace(min(k_values), max(k_values), n_curve)
+    pc = np.tile(params.vector()[:, None], (1, n_curve))
+    pc[5] = k_curve
+    thr, kp_c, k_min = (np.array(v).ravel() for v in generated.function("stability_boundary").map(n_curve)(
+        pc, np.tile(np.array([[K_B], [0.0], [K_V]]), (1, n_curve))))
+    kp_c = np.where(k_curve > k_min, kp_c, np.nan)
+    lgm = params.l * params.g * params.m
+    return StabilityMap(K_B, kk, pp, stable, k_curve, kp_c, float(k_min[0]), float(thr[0] * lgm))

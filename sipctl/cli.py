@@ -1,0 +1,291 @@
+"""The ``sipctl`` command line: parse, call one library function, write or print.
+
+Exit codes: 0 success; 2 bad input (one line on stderr, no traceback); 3 a simulation that
+diverged or whose integrator failed (what was computed is still written); 1 an unexpected
+internal error (set ``SIPCTL_DEBUG=1`` for the traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from collections.abc import Sequence
+
+EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_SIMULATION = 0, 1, 2, 3
+PAIR_OPTIONS = {"--q0", "--dq0", "--qd", "--box"}
+VALUE_OPTIONS = {"--m", "--l", "--D", "--g", "--beta", "--k", "--tau", "--KB", "--KP", "--KV", "--pd-kp",
+                 "--pd-kd", "--fl-kp", "--fl-kd", "--t-final", "--dt", "--rtol", "--atol"}
+
+
+class UsageError(Exception):
+    """Bad command line."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, no usage block
+        raise UsageError(f"{message} (see `{self.prog} --help`)")
+
+
+def join_values(argv: Sequence[str]) -> list[str]:
+    """Let values start with ``-``: ``--q0 pi/4 -pi/4`` becomes ``--q0=pi/4 -pi/4`` and
+    ``--KP -1`` becomes ``--KP=-1``, so argparse does not read ``-pi/4`` as an option."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        tok = argv[i]
+        if tok == "--":
+            out += argv[i:]
+            break
+        if tok in PAIR_OPTIONS:
+            vals = []
+            for nxt in argv[i + 1:i + 3]:
+                if nxt.startswith("--"):
+                    break
+                vals.append(nxt)
+            if len(vals) == 2:
+                out.append(f"{tok}={vals[0]} {vals[1]}")
+                i += 3
+                continue
+        elif tok in VALUE_OPTIONS and i + 1 < len(argv) and argv[i + 1].startswith("-") \
+                and not argv[i + 1].startswith("--"):
+            out.append(f"{tok}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(tok)
+        i += 1
+    return out
+
+
+def _physical(p: argparse.ArgumentParser, k_default: str | None = None) -> None:
+    g = p.add_argument_group("physical parameters (MODEL.md defaults: m=1 l=1 D=0.1 g=9.81 beta=0.1 k=1)")
+    for name, help_ in (("m", "tip mass [kg]"), ("l", "length [m]"), ("D", "diameter [m]"),
+                        ("g", "gravity [m/s^2]"), ("beta", "damping, the beta H qdot of eq. (1)"),
+                        ("k", "stiffness, the k H q of eq. (1)")):
+        g.add_argument(f"--{name}", metavar="X", help=help_, default=k_default if name == "k" else None)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``sipctl`` (imports the runtime for its defaults)."""
+    from sipctl.run import DEFAULTS
+
+    parser = _Parser(prog="sipctl", allow_abbrev=False,
+                     description="Soft inverted pendulum: simulate the paper's IDA-PBC, PD and FL "
+                                 "controllers, analyse equilibria and stability, reproduce its figures. "
+                                 "Numbers accept pi expressions (pi/4, -6*pi).")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    s = sub.add_parser("simulate", help="simulate one closed-loop run", allow_abbrev=False,
+                       description="Simulate eq. (1) in closed loop. Precedence: defaults < --scenario "
+                                   "< --config file < flags.")
+    s.add_argument("--scenario", help="preset: table1-1..table1-6, fig5-ida, fig5-pd, fig5-fl")
+    s.add_argument("--config", metavar="FILE.toml", help="TOML file with the same keys as the flags")
+    s.add_argument("--controller", help="ida-pbc (eq. (21)), pd, fl (Sec. IV-B) or none; default ida-pbc")
+    _physical(s)
+    g = s.add_argument_group("start and target")
+    g.add_argument("--q0", metavar="'TH0 TH1'", help="start configuration [rad], e.g. --q0 pi/4 -pi/4")
+    g.add_argument("--dq0", metavar="'DTH0 DTH1'", help="start velocity [rad/s] (default 0 0)")
+    g.add_argument("--qd", metavar="'TH0 TH1'", help="target q_d [rad] (default 0 0)")
+    g = s.add_argument_group("gains (defaults: the paper's; IDA-PBC per Table I: "
+                             "10 25 1, or 10 1 0.1 if k >= 2)")
+    for flag, help_ in (("--KB", "IDA-PBC K_B (> 0)"), ("--KP", "IDA-PBC K_P"), ("--KV", "IDA-PBC K_V"),
+                        ("--pd-kp", "PD K_P (3)"), ("--pd-kd", "PD K_D (0.01)"),
+                        ("--fl-kp", "FL phi_P (1)"), ("--fl-kd", "FL phi_D (1)")):
+        g.add_argument(flag, metavar="X", help=help_)
+    g = s.add_argument_group("integration")
+    g.add_argument("--t-final", metavar="S", help=f"horizon [s] (default {DEFAULTS['t_final']:g})")
+    g.add_argument("--dt", metavar="S", help=f"output sampling [s] (default {DEFAULTS['dt']:g})")
+    g.add_argument("--rtol", metavar="X", help=f"relative tolerance (default {DEFAULTS['rtol']:g})")
+    g.add_argument("--atol", metavar="X", help=f"absolute tolerance (default {DEFAULTS['atol']:g})")
+    g.add_argument("--integrator",
+                   help="radau (default), radau-fixed, rk4, scipy-radau, scipy-bdf, scipy-lsoda")
+    g = s.add_argument_group("outputs")
+    g.add_argument("--out", metavar="FILE", help="trajectory .csv or .npz (+ FILE.params.json)")
+    g.add_argument("--plot", metavar="PNG", help="theta0, theta1, tau against time (Fig. 4a)")
+    g.add_argument("--shape", metavar="PNG", help="the backbone over time (Fig. 4d)")
+    g.add_argument("--animate", metavar="GIF", help="animated backbone")
+    g.add_argument("--json", action="store_true", help="print one JSON object to stdout")
+
+    c = sub.add_parser("scenarios", help="list the paper's presets", allow_abbrev=False)
+    c.add_argument("--json", action="store_true")
+
+    e = sub.add_parser("equilibria", help="equilibria of eq. (2) and their stability (Fig. 2)",
+                       allow_abbrev=False)
+    _physical(e)
+    e.add_argument("--tau", metavar="NM", default="0", help="torque [N m] (default 0)")
+    e.add_argument("--box", metavar="'TH0MAX TH1MAX'", help="search box (default 4*pi 8*pi)")
+    e.add_argument("--plot", metavar="PNG",
+                   help="draw Fig. 2: (a) over tau at this k, (b) over k at this tau")
+    e.add_argument("--json", action="store_true")
+
+    t = sub.add_parser("stability", help="open-loop threshold (3) and the closed-loop K_P bound (Fig. 3)",
+                       allow_abbrev=False)
+    _physical(t)
+    t.add_argument("--KB", metavar="X", default="10", help="IDA-PBC K_B (default 10)")
+    t.add_argument("--KP", metavar="X", help="also check this K_P")
+    t.add_argument("--KV", metavar="X", default="1", help="IDA-PBC K_V (default 1)")
+    t.add_argument("--plot", metavar="PNG", help="draw Fig. 3 at this K_B")
+    t.add_argument("--json", action="store_true")
+
+    r = sub.add_parser("reproduce", help="run Table I and Fig. 5, draw Figs. 2-5, write report.md",
+                       allow_abbrev=False)
+    r.add_argument("--out", metavar="DIR", default="results", help="output folder (default results)")
+    r.add_argument("--t-final", metavar="S", default="10", help="horizon [s] (default 10)")
+    r.add_argument("--dt", metavar="S", default="0.01", help="sampling [s] (default 0.01)")
+    r.add_argument("--rtol", metavar="X", default=str(DEFAULTS["rtol"]),
+                   help=f"rtol = atol (default {DEFAULTS['rtol']:g})")
+    r.add_argument("--integrator", default="radau")
+    return parser
+
+
+def _print_json(obj) -> None:
+    sys.stdout.write(json.dumps(obj, indent=2, allow_nan=False) + "\n")
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from sipctl import run
+
+    config = run.load_config(args.config) if args.config else {}
+    outputs = {k: getattr(args, k) or config.get(k) for k in run.OUTPUT_KEYS}
+    run.check_outputs(outputs)
+    settings = {k: getattr(args, k, None) for k in run.RUN_KEYS}
+    spec, traj = run.run(settings, config)
+    written = run.write_outputs(traj, spec, **outputs)
+    result = run.summary(traj, spec)
+    if args.json:
+        _print_json(result)
+    else:
+        fs = result["final_state"]
+        print(f"{spec.scenario or spec.controller}: {traj.status} after {result['t_end']:g} s "
+              f"({traj.integrator}, {traj.wall_time_s:.3f} s wall)")
+        print(f"  final state [th0, th1, dth0, dth1] = {fs}")
+        print(f"  rmse [th0, th1] = {result['rmse']}, control cost = {result['control_cost']}, "
+              f"peak torque = {result['peak_torque']}")
+        for path in written:
+            print(f"  wrote {path}")
+    if not traj.ok:
+        print(f"sipctl: simulation {traj.status}: {traj.message}; kept {len(traj.t)} samples up to "
+              f"t = {result['t_end']:g} s", file=sys.stderr)
+        return EXIT_SIMULATION
+    return EXIT_OK
+
+
+def _scenarios(args: argparse.Namespace) -> int:
+    from sipctl.scenarios import list_scenarios
+
+    items = list_scenarios()
+    if args.json:
+        _print_json({"scenarios": items})
+        return EXIT_OK
+    for s in items:
+        print(f"{s['name']:<9} {s['controller']:<8} k={s['k']:g}  q0={s['q0_text']:<14} = "
+              f"[{s['q0'][0]:+.4f}, {s['q0'][1]:+.4f}]  gains={s['gains']}  ({s['figure']})")
+    return EXIT_OK
+
+
+def _equilibria(args: argparse.Namespace) -> int:
+    from sipctl import equilibria, io, reproduce
+    from sipctl.angles import parse_number, parse_pair
+    from sipctl.run import physical_params
+
+    params = physical_params(vars(args))
+    tau = parse_number(args.tau, "tau")
+    box = parse_pair(args.box, "box") if args.box else equilibria.DEFAULT_BOX
+    if args.plot:
+        io.check_writable(args.plot)
+    eqs = equilibria.find_equilibria(params, tau, box)
+    if args.plot:
+        reproduce.figure2(params, args.plot, tau=tau, box=box)
+    if args.json:
+        _print_json({"equilibria": [e.to_dict() for e in eqs], "k": params.k, "tau": tau,
+                     "box": {"theta0": [-box[0], box[0]], "theta1": [-box[1], box[1]]},
+                     "params": params.to_dict()})
+    else:
+        print(f"equilibria of eq. (2) at k = {params.k:g}, tau = {tau:g} in |th0| <= {box[0]:.4g}, "
+              f"|th1| <= {box[1]:.4g}:")
+        for e in eqs:
+            print(f"  theta = [{e.theta[0]:+.6f}, {e.theta[1]:+.6f}]  {'stable' if e.stable else 'unstable'}")
+        if args.plot:
+            print(f"wrote {args.plot}")
+    return EXIT_OK
+
+
+def _stability(args: argparse.Namespace) -> int:
+    from sipctl import analysis, io, reproduce
+    from sipctl.angles import parse_number
+    from sipctl.run import physical_params
+
+    params = physical_params(vars(args))
+    K_B, K_V = parse_number(args.KB, "KB"), parse_number(args.KV, "KV")
+    K_P = parse_number(args.KP, "KP") if args.KP is not None else None
+    if args.plot:
+        io.check_writable(args.plot)
+    report = analysis.stability_report(params, K_B, K_P, K_V)
+    if args.plot:
+        reproduce.figure3(params, K_B, args.plot, K_V=K_V)
+    if args.json:
+        _print_json(report)
+    else:
+        word = {True: "stable", False: "unstable"}
+        print(f"open loop (eq. (3)): k/(l g m) = {report['k_over_lgm']:.6g} vs threshold "
+              f"{report['open_loop_threshold']:.6g}: {word[report['open_loop_stable']]}")
+        if report["kp_min"] is None:
+            print(f"closed loop: k = {params.k:g} <= k_min = {report['k_min']:.6g}: no K_P stabilises")
+        else:
+            print(f"closed loop at K_B = {K_B:g}: stable iff K_P > kp_min = {report['kp_min']:.6g}")
+        if K_P is not None:
+            print(f"  K_P = {K_P:g}: {word[report['closed_loop_stable']]} "
+                  f"(eigenvalues of (23): {word[report['closed_loop_stable_eigenvalues']]})")
+        print(f"  {report['formula']}")
+        if args.plot:
+            print(f"wrote {args.plot}")
+    return EXIT_OK
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    from sipctl.angles import parse_number
+    from sipctl.reproduce import reproduce
+    from sipctl.run import resolve
+
+    t_final, dt, rtol = (parse_number(v, n) for v, n in ((args.t_final, "t-final"), (args.dt, "dt"),
+                                                          (args.rtol, "rtol")))
+    resolve({"t_final": t_final, "dt": dt, "rtol": rtol, "integrator": args.integrator})  # validate
+    rep = reproduce(args.out, t_final=t_final, dt=dt, integrator=args.integrator, rtol=rtol)
+    print(rep.out_dir / "report.md")
+    if not rep.ok:
+        bad = ", ".join(n for n, (_, t) in rep.runs.items() if not t.ok)
+        print(f"sipctl: some runs did not complete: {bad} (see the report)", file=sys.stderr)
+        return EXIT_SIMULATION
+    return EXIT_OK
+
+
+COMMANDS = {"simulate": _simulate, "scenarios": _scenarios, "equilibria": _equilibria,
+            "stability": _stability, "reproduce": _reproduce}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``sipctl`` with ``argv`` (default ``sys.argv[1:]``); return the exit code."""
+    from sipctl.generated import GeneratedCodeError
+    from sipctl.io import OutputError
+    from sipctl.params import ParameterError
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        args = build_parser().parse_args(join_values(argv))
+        return COMMANDS[args.command](args)
+    except (UsageError, ParameterError, OutputError, GeneratedCodeError) as err:
+        print(f"sipctl: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("sipctl: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return EXIT_OK
+    except Exception as err:  # never a traceback for the user, unless asked
+        if os.environ.get("SIPCTL_DEBUG"):
+            raise
+        print(f"sipctl: internal error: {type(err).__name__}: {err} (SIPCTL_DEBUG=1 shows the traceback)",
+              file=sys.stderr)
+        return EXIT_INTERNAL

@@ -1,0 +1,210 @@
+"""One simulation run, resolved from defaults, a preset, a TOML file and explicit settings.
+
+Precedence, lowest first: the defaults (MODEL.md's parameters, the paper's gains), the
+scenario (``scenario`` from the settings or the file), the TOML file, the explicit settings
+(the command-line flags). Every value is validated here, once, before anything runs.
+
+Settings use these keys (the CLI flags with ``-`` written ``_``; a TOML file may use either):
+physical ``m l D g beta k``; start and target ``q0 dq0 qd`` (pairs); IDA-PBC gains ``KB KP KV``
+(eq. (21)); PD ``pd_kp pd_kd`` and FL ``fl_kp fl_kd`` (Sec. IV-B); ``controller``,
+``scenario``, ``t_final``, ``dt`` (output sampling), ``rtol``, ``atol``, ``integrator``.
+Numbers may be given as ``pi`` expressions (:mod:`sipctl.angles`).
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from sipctl.angles import parse_number, parse_pair
+from sipctl.controllers import CONTROLLERS, PAPER_GAINS, Controller, controller
+from sipctl.params import ParameterError, PhysicalParams
+from sipctl.scenarios import Q_SV, default_ida_gains, get_scenario, q_sv
+from sipctl.simulate import INTEGRATORS, Trajectory, simulate
+
+PHYSICAL = ("m", "l", "D", "g", "beta", "k")
+PAIRS = ("q0", "dq0", "qd")
+GAIN_KEYS = {"ida-pbc": ("KB", "KP", "KV"), "pd": ("pd_kp", "pd_kd"), "fl": ("fl_kp", "fl_kd"), "none": ()}
+NUMBERS = (*PHYSICAL, "KB", "KP", "KV", "pd_kp", "pd_kd", "fl_kp", "fl_kd", "t_final", "dt", "rtol", "atol")
+TEXTS = ("controller", "scenario", "integrator")
+RUN_KEYS = (*NUMBERS, *PAIRS, *TEXTS)
+OUTPUT_KEYS = ("out", "plot", "shape", "animate")  # allowed in a TOML file, used by the CLI
+_SIM = inspect.signature(simulate).parameters  # the simulator's own defaults, not a copy
+DEFAULTS: dict = {"controller": "ida-pbc", "q0": (math.pi / 4, -math.pi / 4), "dq0": (0.0, 0.0),
+                  "qd": (0.0, 0.0), "t_final": _SIM["t_final"].default, "dt": _SIM["dt_out"].default,
+                  "rtol": _SIM["rtol"].default, "atol": _SIM["atol"].default,
+                  "integrator": _SIM["integrator"].default, **PhysicalParams().to_dict()}
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """Everything a run needs, resolved and validated."""
+
+    controller: str  # CLI name: ida-pbc, pd, fl, none
+    params: PhysicalParams
+    gains: tuple[float, ...]
+    q0: tuple[float, float]
+    dq0: tuple[float, float]
+    q_d: tuple[float, float]
+    t_final: float
+    dt: float
+    rtol: float
+    atol: float
+    integrator: str
+    scenario: str | None = None
+
+    def make_controller(self) -> Controller:
+        return controller(self.controller, self.gains)
+
+    def to_dict(self) -> dict:
+        """The resolved parameters, as saved next to outputs and printed by ``--json``."""
+        return {"scenario": self.scenario, "controller": self.controller,
+                "physical": self.params.to_dict(), "gains": self.make_controller().gains.to_dict(),
+                "q0": list(self.q0), "dq0": list(self.dq0), "q_d": list(self.q_d),
+                "t_final": self.t_final, "dt": self.dt, "rtol": self.rtol, "atol": self.atol,
+                "integrator": self.integrator}
+
+
+def normalise(settings: Mapping, source: str, allowed: tuple[str, ...] = RUN_KEYS) -> dict:
+    """``settings`` with ``-`` in keys read as ``_`` and ``q_d`` as ``qd``; unknown keys and
+    ``None`` values dropped/refused."""
+    out = {}
+    for key, value in settings.items():
+        k = str(key).replace("-", "_")
+        k = "qd" if k == "q_d" else k
+        if k not in allowed:
+            raise ParameterError(f"{source}: unknown setting {key!r}")
+        if value is not None:
+            out[k] = value
+    return out
+
+
+def load_config(path: str | Path) -> dict:
+    """The settings of a TOML file (flat keys, see the module docstring, plus ``out``,
+    ``plot``, ``shape``, ``animate``)."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ParameterError(f"config file {path} does not exist") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ParameterError(f"cannot read config file {path}: {err}") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ParameterError(f"config file {path} is not valid TOML: {err}") from None
+    return normalise(data, f"config file {path}", (*RUN_KEYS, *OUTPUT_KEYS))
+
+
+def _text(key: str, value) -> str:
+    if not isinstance(value, str):
+        raise ParameterError(f"{key} must be a string, got {value!r}")
+    return value
+
+
+def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> RunSpec:
+    """The :class:`RunSpec` from explicit ``settings`` over ``config`` over the scenario over
+    the defaults (see the module docstring)."""
+    flags = normalise(settings or {}, "settings")
+    file = {k: v for k, v in normalise(config or {}, "config", (*RUN_KEYS, *OUTPUT_KEYS)).items()
+            if k in RUN_KEYS}
+    scenario_name = flags.get("scenario", file.get("scenario"))
+    preset = get_scenario(_text("scenario", scenario_name)).settings() if scenario_name is not None else {}
+    merged = {**DEFAULTS, **preset, **file, **flags}
+
+    name = _text("controller", merged["controller"])
+    name = {"ida_pbc": "ida-pbc"}.get(name, name)
+    if name not in CONTROLLERS:
+        raise ParameterError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")
+    integrator = _text("integrator", merged["integrator"])
+    if integrator not in INTEGRATORS:
+        raise ParameterError(f"unknown integrator {integrator!r}; choose from {', '.join(INTEGRATORS)}")
+    num = {k: parse_number(merged[k], k.replace("_", "-")) for k in NUMBERS if k in merged}
+    params = PhysicalParams(**{k: num[k] for k in PHYSICAL})
+    for key in ("t_final", "dt", "rtol", "atol"):
+        if num[key] <= 0:
+            raise ParameterError(f"{key.replace('_', '-')} must be > 0, got {num[key]:g}")
+    if num["dt"] > num["t_final"]:
+        raise ParameterError(f"dt ({num['dt']:g}) must not exceed t-final ({num['t_final']:g})")
+    paper = {"ida-pbc": default_ida_gains(params.k), "pd": PAPER_GAINS["pd"], "fl": PAPER_GAINS["fl"],
+             "none": ()}[name]
+    gains = tuple(num.get(key, default) for key, default in zip(GAIN_KEYS[name], paper, strict=True))
+    if name == "ida-pbc" and gains[0] <= 0:
+        raise ParameterError(f"KB (K_B) must be > 0, got {gains[0]:g}")
+    q0 = q_sv(params) if merged["q0"] == Q_SV else parse_pair(merged["q0"], "q0")
+    return RunSpec(controller=name, params=params, gains=gains, q0=tuple(q0),
+                   dq0=parse_pair(merged["dq0"], "dq0"), q_d=parse_pair(merged["qd"], "qd"),
+                   t_final=num["t_final"], dt=num["dt"], rtol=num["rtol"], atol=num["atol"],
+                   integrator=integrator, scenario=scenario_name)
+
+
+def execute(spec: RunSpec, progress: Callable[[float], None] | None = None) -> Trajectory:
+    """Simulate ``spec`` (eq. (1) in closed loop with the chosen controller)."""
+    return simulate(spec.make_controller(), spec.params, spec.q0, dq0=spec.dq0, q_d=spec.q_d,
+                    t_final=spec.t_final, dt_out=spec.dt, integrator=spec.integrator,
+                    rtol=spec.rtol, atol=spec.atol, progress=progress)
+
+
+def _finite_or_none(values) -> list:
+    return [float(v) if math.isfinite(v) else None for v in np.ravel(values)]
+
+
+def summary(traj: Trajectory, spec: RunSpec) -> dict:
+    """The figures of merit of Sec. IV-C for one run, JSON-ready (non-finite numbers as ``null``)."""
+    rmse = traj.rmse() if len(traj.t) else np.full(2, np.nan)
+    return {"status": traj.status, "message": traj.message,
+            "final_state": _finite_or_none(traj.x[-1]) if len(traj.t) else None,
+            "t_end": float(traj.t[-1]) if len(traj.t) else 0.0,
+            "rmse": _finite_or_none(rmse), "control_cost": _finite_or_none([traj.control_cost()])[0],
+            "peak_torque": _finite_or_none([traj.peak_torque()])[0],
+            "wall_time_s": traj.wall_time_s, "integrator": traj.integrator,
+            "samples": len(traj.t), "stats": traj.stats, "params": spec.to_dict()}
+
+
+def run(settings: Mapping | None = None, config: Mapping | None = None,
+        progress: Callable[[float], None] | None = None) -> tuple[RunSpec, Trajectory]:
+    """Resolve and simulate in one call: what ``sipctl simulate`` does."""
+    spec = resolve(settings, config)
+    return spec, execute(spec, progress)
+
+
+def physical_params(settings: Mapping | None = None) -> PhysicalParams:
+    """:class:`PhysicalParams` from ``settings`` (``m l D g beta k``; others ignored) over the
+    defaults, numbers parsed as in :func:`resolve`."""
+    given = {k: v for k, v in (settings or {}).items() if k in PHYSICAL and v is not None}
+    return PhysicalParams(**{k: parse_number(v, k) for k, v in {**DEFAULTS, **given}.items()
+                             if k in PHYSICAL})
+
+
+def check_outputs(outputs: Mapping[str, str | None]) -> None:
+    """Refuse, before anything runs, output paths that cannot be written (``out`` must end in
+    ``.csv`` or ``.npz``)."""
+    from sipctl import io
+
+    for key, path in outputs.items():
+        if path:
+            io.check_writable(path, io.TRAJECTORY_SUFFIXES if key == "out" else None)
+
+
+def write_outputs(traj: Trajectory, spec: RunSpec, out: str | None = None, plot: str | None = None,
+                  shape: str | None = None, animate: str | None = None) -> list[Path]:
+    """Write the requested files for one run (atomically): trajectory and parameters, the
+    Fig. 4a-style time plot, the Fig. 4d-style shape plot, the animation."""
+    from sipctl import io, plots
+
+    written: list[Path] = []
+    title = f"{spec.scenario or spec.controller}: k = {spec.params.k:g}, q0 = " \
+            f"[{spec.q0[0]:.4g}, {spec.q0[1]:.4g}]"
+    if out:
+        written += io.write_trajectory(out, traj, spec.to_dict())
+    if plot:
+        written.append(plots.save(plots.trajectory_figure(traj, "time", title), plot))
+    if shape:
+        written.append(plots.save(plots.trajectory_figure(traj, "shape", title), shape))
+    if animate:
+        written.append(plots.animate(traj, animate))
+    return written

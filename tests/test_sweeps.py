@@ -1,0 +1,115 @@
+"""Sweeps on small grids: the batched integrator agrees with single runs, the Fig. 3 map from
+the generated linearisation agrees with the exact boundary, the mismatched loop reduces to
+the nominal one at zero spread, and interrupted sweeps resume."""
+
+import numpy as np
+import pytest
+
+from sipctl import sweeps
+from sipctl.controllers import controller
+from sipctl.params import ParameterError, PhysicalParams
+from sipctl.simulate import simulate
+
+P = PhysicalParams()
+Q_LEFT = (-6.18754099, 6.87201864)
+
+
+@pytest.mark.parametrize("name", ["ida-pbc", "pd", "fl"])
+def test_rollout_pool_matches_adaptive_simulate(name):
+    rng = np.random.default_rng(1)
+    q0 = np.vstack([Q_LEFT, rng.uniform([-6, -18], [6, 18], (3, 2))])
+    x0 = np.column_stack([q0, np.zeros((4, 2))])
+    ctrl = controller(name)
+    res = sweeps.rollout_pool(ctrl, x0, (0, 0), P.vector(), t_final=3.0)
+    assert np.all(res.status == 1)
+    for i, q in enumerate(q0):
+        tr = simulate(ctrl, P, q, t_final=3.0)
+        assert np.max(np.abs(res.x_final[i] - tr.x[-1])) < 1e-4
+        assert res.peak_torque[i] == pytest.approx(tr.peak_torque(), rel=1e-3)  # sampled differently
+
+
+def test_basin_reports_reach_time_and_peak_torque():
+    res = sweeps.basin(controller("pd"), P, grid=(3, 2), th0_range=(-1, 1), th1_range=(-2, 2),
+                       t_final=4.0, tol=0.5)
+    assert res.reached.shape == (3, 2)
+    assert np.all(res.status == 1)
+    r = res.reached
+    assert np.all(np.isfinite(res.time_to_reach[r])) and np.all(np.isnan(res.time_to_reach[~r]))
+    assert np.all((res.time_to_reach[r] >= 0) & (res.time_to_reach[r] <= 4.0))
+    assert np.all(res.final_error[r] <= 0.5) and np.all(res.final_error[~r] > 0.5)
+    assert np.all(res.peak_torque > 0)
+
+
+def test_basin_resume_continues_an_interrupted_file(tmp_path):
+    out = tmp_path / "basin.npz"
+    kwargs = dict(grid=(4, 2), th0_range=(-1, 1), th1_range=(-2, 2), t_final=2.0)
+    full = sweeps.basin(controller("fl"), P, out=out, **kwargs)
+    meta, arrays = sweeps.load(out)
+    assert meta["sweep"] == "basin" and np.all(arrays["status"] == 1)
+    arrays["status"][::2] = 0  # pretend half of the runs were interrupted
+    arrays["reached"][::2] = False
+    sweeps._save(out, meta, arrays)
+    seen = []
+    resumed = sweeps.basin(controller("fl"), P, out=out, resume=True,
+                           progress=lambda d, t: seen.append((d, t)), **kwargs)
+    assert seen[0] == (4, 8) and seen[-1] == (8, 8)
+    np.testing.assert_array_equal(resumed.reached, full.reached)
+    np.testing.assert_allclose(resumed.final_error, full.final_error)
+    with pytest.raises(ParameterError, match="different settings"):
+        sweeps.basin(controller("fl"), P, out=out, resume=True, **{**kwargs, "t_final": 3.0})
+
+
+def test_gain_map_linearisation_agrees_with_exact_boundary_off_the_boundary():
+    k = np.linspace(0.3, 4.0, 38)
+    kp = np.linspace(-5.0, 60.0, 40)
+    gm = sweeps.gains(k, kp, K_B=10.0, K_V=1.0, params=P)
+    assert gm.stable_boundary.any() and (~gm.stable_boundary).any()
+    assert len(gm.disagreements()) == 0
+    # the boundary is where the slowest eigenvalue crosses zero: just above it the loop is stable
+    i = int(np.argmin(np.abs(k - 1.0)))
+    above = sweeps.gains([k[i]], [gm.kp_min[i] * (1 + 1e-3)], params=P)
+    below = sweeps.gains([k[i]], [gm.kp_min[i] * (1 - 1e-3)], params=P)
+    assert above.stable_linearisation[0, 0] and not below.stable_linearisation[0, 0]
+
+
+def test_gain_map_has_no_stable_point_below_k_min():
+    gm = sweeps.gains([0.5, 0.9], [1.0, 100.0, 1e4], params=P)
+    assert not gm.stable_linearisation.any() and not gm.stable_boundary.any()
+
+
+def test_robustness_at_zero_spread_reproduces_the_nominal_run():
+    ctrl = controller("ida-pbc")
+    res = sweeps.robustness(ctrl, P, spread=0.0, n=2, t_final=3.0, chunk=2)
+    tr = simulate(ctrl, P, Q_LEFT, t_final=3.0)
+    np.testing.assert_allclose(res.rmse[0], tr.rmse(), rtol=1e-4)
+    assert res.cost[0] == pytest.approx(tr.control_cost(), rel=1e-4)
+
+
+def test_robustness_perturbs_only_m_D_k_beta_and_resumes(tmp_path):
+    plants = sweeps.perturbed_plants(P, 0.2, 50, seed=3)
+    nominal = P.vector()
+    assert np.allclose(plants[:, [1, 3]], nominal[[1, 3]])  # l, g untouched
+    ratio = plants[:, [0, 2, 4, 5]] / nominal[[0, 2, 4, 5]]
+    assert np.all((ratio >= 0.8) & (ratio <= 1.2)) and np.ptp(ratio) > 0.2
+    out = tmp_path / "rob.npz"
+    kwargs = dict(spread=0.2, n=4, seed=3, t_final=2.0, chunk=2, out=out)
+    full = sweeps.robustness(controller("pd"), P, **kwargs)
+    meta, arrays = sweeps.load(out)
+    arrays["status"][2:] = 0
+    sweeps._save(out, meta, arrays)
+    resumed = sweeps.robustness(controller("pd"), P, resume=True, **kwargs)
+    np.testing.assert_allclose(resumed.rmse, full.rmse)
+    assert 0.0 <= full.to_dict()["success_rate"] <= 1.0
+
+
+def test_mismatched_loop_differs_from_nominal_when_the_plant_differs():
+    ctrl = controller("pd")
+    plant = P.vector().copy()
+    plant[0] *= 1.3
+    loop = sweeps.MismatchedLoop(ctrl, P, plant[None, :])
+    same = sweeps.MismatchedLoop(ctrl, P, P.vector()[None, :])
+    from sipctl import generated
+    x = np.array([0.4, -0.3, 0.1, 0.2])
+    nominal = np.asarray(generated.function("closed_loop_pd")(x, [0, 0], P.vector(), ctrl.gains.vector())[0])
+    np.testing.assert_allclose(same.rhs(0.0, x), nominal.ravel(), rtol=1e-12, atol=1e-12)
+    assert not np.allclose(loop.rhs(0.0, x), nominal.ravel())
