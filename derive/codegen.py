@@ -48,6 +48,7 @@ from derive.symbols import (
 C_NAME = "sipctl_generated"
 SHAPE_POINTS = 21  # backbone points for drawing, s = 0, 0.05, ..., 1
 ROLLOUT_STEPS = 100  # steps per rollout call (one C call integrates this many steps)
+ATTEMPTS = 250  # adaptive step attempts per `integrate_<c>` call
 BATCH_SIZE = 64  # trajectories per batched rollout call
 BATCH_THREADS = 2
 
@@ -140,9 +141,12 @@ def model_functions(b: Builder) -> list[ca.Function]:
 
 
 def controller_functions(b: Builder, spec: ControllerSpec) -> list[ca.Function]:
-    """``ctrl_<c>``, ``closed_loop_<c>``, ``radau_<c>``, ``radau_adaptive_<c>`` (and its
-    ``_batch`` map), ``rk4_<c>``, ``rollout_radau_<c>``, ``rollout_batch_<c>`` (and
-    ``ida_pbc_energy``)."""
+    """Per controller ``c``: the law ``ctrl_<c>``; ``closed_loop_<c>`` (with its Jacobian);
+    the steps ``radau_<c>``, ``radau_adaptive_<c>`` (with error estimate), ``ros34pw2_<c>``,
+    ``rk4_<c>``; the whole-trajectory drivers ``integrate_radau_<c>``,
+    ``integrate_ros34pw2_<c>`` (hundreds of error-controlled attempts per C call) and
+    ``integrate_batch_<c>`` (64 of them, 2 threads); the fixed-step ``rollout_radau_<c>`` and
+    ``rollout_batch_<c>``; and ``ida_pbc_energy``."""
     gains, L = b.with_gains(spec)
     ins = {"x": b.x, "q_d": b.q_d, "params": b.params, "gains": gains}
     u = L(spec.law)
@@ -161,9 +165,17 @@ def controller_functions(b: Builder, spec: ControllerSpec) -> list[ca.Function]:
     rk4 = integrator.rk4_step(f, f"rk4_{name}")
     rollout = _rollout(radau, out[0], f"rollout_radau_{name}")
     batch = _rename(rollout.map(BATCH_SIZE, "thread", BATCH_THREADS), f"rollout_batch_{name}")
-    adaptive_batch = _rename(radau_adaptive.map(BATCH_SIZE, "thread", BATCH_THREADS),
-                             f"radau_adaptive_batch_{name}")
-    out += [radau, radau_adaptive, adaptive_batch, rk4, rollout, batch]
+    ros = integrator.rosenbrock_step(f, f"ros34pw2_{name}")
+    integrate_ros = _integrate(integrator.adaptive_attempt(ros, integrator.ROS_ORDER,
+                                                           f"ros34pw2_attempt_{name}"),
+                               f"integrate_ros34pw2_{name}")
+    integrate_radau = _integrate(integrator.adaptive_attempt(radau_adaptive, 3,
+                                                             f"radau_attempt_{name}"),
+                                 f"integrate_radau_{name}")
+    integrate_batch = _rename(integrate_radau.map(BATCH_SIZE, "thread", BATCH_THREADS),
+                              f"integrate_batch_{name}")
+    out += [radau, radau_adaptive, rk4, ros, rollout, batch, integrate_radau, integrate_ros,
+            integrate_batch]
     if name == "ida_pbc":
         B = L(lagrangian.inertia_matrix())
         V_d = L(idapbc.desired_potential(kinematics.tip_height()))
@@ -186,6 +198,18 @@ def _rollout(step: ca.Function, ctrl: ca.Function, name: str) -> ca.Function:
     taus = ctrl.map(N)(X, ca.repmat(q_d, 1, N), ca.repmat(params, 1, N), ca.repmat(gains, 1, N))
     return ca.Function(name, [x0, h, q_d, params, gains], [X, taus, upd],
                        ["x0", "h", "q_d", "params", "gains"], ["X", "tau", "newton_update"])
+
+
+def _integrate(attempt: ca.Function, name: str) -> ca.Function:
+    """``ATTEMPTS`` adaptive attempts in one C call: ``s = [t, h, x]`` after each, and
+    whether each one was accepted on an output time."""
+    s0 = ca.MX.sym("s0", attempt.size1_in(0))
+    fixed = [ca.MX.sym(attempt.name_in(i), attempt.sparsity_in(i)) for i in range(1, attempt.n_in())]
+    acc = attempt.mapaccum(f"{name}_attempts", ATTEMPTS, [0], [0])
+    S, on_grid = acc(s0, *[ca.repmat(v, 1, ATTEMPTS) for v in fixed])
+    return ca.Function(name, [s0, *fixed], [S, on_grid],
+                       ["s0", *[attempt.name_in(i) for i in range(1, attempt.n_in())]],
+                       ["S", "on_grid"])
 
 
 def _rename(f: ca.Function, name: str) -> ca.Function:
@@ -248,10 +272,13 @@ def generate(out_dir: Path | str, log=print) -> dict:
         "state": ["theta0", "theta1", "dtheta0", "dtheta1"],
         "controllers": {s.name: {"gains": list(s.gain_names), "equation": s.equation}
                         for s in specs},
-        "integrators": {"radau": {"method": "Radau IIA, 3 stages, order 5",
+        "integrators": {"ros34pw2": {"method": "Rosenbrock-W ROS34PW2, order 3(2), L-stable",
+                                     "step_control": "embedded error, clipped to output times"},
+                        "radau": {"method": "Radau IIA, 3 stages, order 5",
                                   "newton_iterations": integrator.NEWTON_ITERATIONS},
                         "rk4": {"method": "classical explicit RK4"}},
         "rollout_steps": ROLLOUT_STEPS,
+        "integrate_attempts": ATTEMPTS,
         "batch": {"size": BATCH_SIZE, "threads": BATCH_THREADS},
         "shape_points": SHAPE_POINTS,
         "stability": {"open_loop_threshold": sp.sstr(stability.open_loop_threshold()),

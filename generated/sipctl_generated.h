@@ -269,24 +269,6 @@ int radau_adaptive_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, ca
 #define radau_adaptive_ida_pbc_SZ_RES 6
 #define radau_adaptive_ida_pbc_SZ_IW 0
 #define radau_adaptive_ida_pbc_SZ_W 829
-int radau_adaptive_batch_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int radau_adaptive_batch_ida_pbc_checkout(void);
-void radau_adaptive_batch_ida_pbc_release(int mem);
-void radau_adaptive_batch_ida_pbc_incref(void);
-void radau_adaptive_batch_ida_pbc_decref(void);
-casadi_int radau_adaptive_batch_ida_pbc_n_in(void);
-casadi_int radau_adaptive_batch_ida_pbc_n_out(void);
-casadi_real radau_adaptive_batch_ida_pbc_default_in(casadi_int i);
-const char* radau_adaptive_batch_ida_pbc_name_in(casadi_int i);
-const char* radau_adaptive_batch_ida_pbc_name_out(casadi_int i);
-const casadi_int* radau_adaptive_batch_ida_pbc_sparsity_in(casadi_int i);
-const casadi_int* radau_adaptive_batch_ida_pbc_sparsity_out(casadi_int i);
-int radau_adaptive_batch_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int radau_adaptive_batch_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_adaptive_batch_ida_pbc_SZ_ARG 40
-#define radau_adaptive_batch_ida_pbc_SZ_RES 24
-#define radau_adaptive_batch_ida_pbc_SZ_IW 2
-#define radau_adaptive_batch_ida_pbc_SZ_W 2526
 int rk4_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_ida_pbc_checkout(void);
 void rk4_ida_pbc_release(int mem);
@@ -305,6 +287,24 @@ int rk4_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *s
 #define rk4_ida_pbc_SZ_RES 3
 #define rk4_ida_pbc_SZ_IW 0
 #define rk4_ida_pbc_SZ_W 150
+int ros34pw2_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ros34pw2_ida_pbc_checkout(void);
+void ros34pw2_ida_pbc_release(int mem);
+void ros34pw2_ida_pbc_incref(void);
+void ros34pw2_ida_pbc_decref(void);
+casadi_int ros34pw2_ida_pbc_n_in(void);
+casadi_int ros34pw2_ida_pbc_n_out(void);
+casadi_real ros34pw2_ida_pbc_default_in(casadi_int i);
+const char* ros34pw2_ida_pbc_name_in(casadi_int i);
+const char* ros34pw2_ida_pbc_name_out(casadi_int i);
+const casadi_int* ros34pw2_ida_pbc_sparsity_in(casadi_int i);
+const casadi_int* ros34pw2_ida_pbc_sparsity_out(casadi_int i);
+int ros34pw2_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ros34pw2_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ros34pw2_ida_pbc_SZ_ARG 5
+#define ros34pw2_ida_pbc_SZ_RES 2
+#define ros34pw2_ida_pbc_SZ_IW 0
+#define ros34pw2_ida_pbc_SZ_W 0
 int rollout_radau_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rollout_radau_ida_pbc_checkout(void);
 void rollout_radau_ida_pbc_release(int mem);
@@ -341,6 +341,60 @@ int rollout_batch_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, cas
 #define rollout_batch_ida_pbc_SZ_RES 36
 #define rollout_batch_ida_pbc_SZ_IW 2
 #define rollout_batch_ida_pbc_SZ_W 44298
+int integrate_radau_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int integrate_radau_ida_pbc_checkout(void);
+void integrate_radau_ida_pbc_release(int mem);
+void integrate_radau_ida_pbc_incref(void);
+void integrate_radau_ida_pbc_decref(void);
+casadi_int integrate_radau_ida_pbc_n_in(void);
+casadi_int integrate_radau_ida_pbc_n_out(void);
+casadi_real integrate_radau_ida_pbc_default_in(casadi_int i);
+const char* integrate_radau_ida_pbc_name_in(casadi_int i);
+const char* integrate_radau_ida_pbc_name_out(casadi_int i);
+const casadi_int* integrate_radau_ida_pbc_sparsity_in(casadi_int i);
+const casadi_int* integrate_radau_ida_pbc_sparsity_out(casadi_int i);
+int integrate_radau_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int integrate_radau_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define integrate_radau_ida_pbc_SZ_ARG 45
+#define integrate_radau_ida_pbc_SZ_RES 16
+#define integrate_radau_ida_pbc_SZ_IW 0
+#define integrate_radau_ida_pbc_SZ_W 9455
+int integrate_ros34pw2_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int integrate_ros34pw2_ida_pbc_checkout(void);
+void integrate_ros34pw2_ida_pbc_release(int mem);
+void integrate_ros34pw2_ida_pbc_incref(void);
+void integrate_ros34pw2_ida_pbc_decref(void);
+casadi_int integrate_ros34pw2_ida_pbc_n_in(void);
+casadi_int integrate_ros34pw2_ida_pbc_n_out(void);
+casadi_real integrate_ros34pw2_ida_pbc_default_in(casadi_int i);
+const char* integrate_ros34pw2_ida_pbc_name_in(casadi_int i);
+const char* integrate_ros34pw2_ida_pbc_name_out(casadi_int i);
+const casadi_int* integrate_ros34pw2_ida_pbc_sparsity_in(casadi_int i);
+const casadi_int* integrate_ros34pw2_ida_pbc_sparsity_out(casadi_int i);
+int integrate_ros34pw2_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int integrate_ros34pw2_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define integrate_ros34pw2_ida_pbc_SZ_ARG 35
+#define integrate_ros34pw2_ida_pbc_SZ_RES 10
+#define integrate_ros34pw2_ida_pbc_SZ_IW 0
+#define integrate_ros34pw2_ida_pbc_SZ_W 9215
+int integrate_batch_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int integrate_batch_ida_pbc_checkout(void);
+void integrate_batch_ida_pbc_release(int mem);
+void integrate_batch_ida_pbc_incref(void);
+void integrate_batch_ida_pbc_decref(void);
+casadi_int integrate_batch_ida_pbc_n_in(void);
+casadi_int integrate_batch_ida_pbc_n_out(void);
+casadi_real integrate_batch_ida_pbc_default_in(casadi_int i);
+const char* integrate_batch_ida_pbc_name_in(casadi_int i);
+const char* integrate_batch_ida_pbc_name_out(casadi_int i);
+const casadi_int* integrate_batch_ida_pbc_sparsity_in(casadi_int i);
+const casadi_int* integrate_batch_ida_pbc_sparsity_out(casadi_int i);
+int integrate_batch_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int integrate_batch_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define integrate_batch_ida_pbc_SZ_ARG 118
+#define integrate_batch_ida_pbc_SZ_RES 40
+#define integrate_batch_ida_pbc_SZ_IW 2
+#define integrate_batch_ida_pbc_SZ_W 130912
 int ida_pbc_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ida_pbc_energy_checkout(void);
 void ida_pbc_energy_release(int mem);
@@ -431,24 +485,6 @@ int radau_adaptive_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_
 #define radau_adaptive_pd_SZ_RES 6
 #define radau_adaptive_pd_SZ_IW 0
 #define radau_adaptive_pd_SZ_W 827
-int radau_adaptive_batch_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int radau_adaptive_batch_pd_checkout(void);
-void radau_adaptive_batch_pd_release(int mem);
-void radau_adaptive_batch_pd_incref(void);
-void radau_adaptive_batch_pd_decref(void);
-casadi_int radau_adaptive_batch_pd_n_in(void);
-casadi_int radau_adaptive_batch_pd_n_out(void);
-casadi_real radau_adaptive_batch_pd_default_in(casadi_int i);
-const char* radau_adaptive_batch_pd_name_in(casadi_int i);
-const char* radau_adaptive_batch_pd_name_out(casadi_int i);
-const casadi_int* radau_adaptive_batch_pd_sparsity_in(casadi_int i);
-const casadi_int* radau_adaptive_batch_pd_sparsity_out(casadi_int i);
-int radau_adaptive_batch_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int radau_adaptive_batch_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_adaptive_batch_pd_SZ_ARG 40
-#define radau_adaptive_batch_pd_SZ_RES 24
-#define radau_adaptive_batch_pd_SZ_IW 2
-#define radau_adaptive_batch_pd_SZ_W 2522
 int rk4_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_pd_checkout(void);
 void rk4_pd_release(int mem);
@@ -467,6 +503,24 @@ int rk4_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw,
 #define rk4_pd_SZ_RES 3
 #define rk4_pd_SZ_IW 0
 #define rk4_pd_SZ_W 151
+int ros34pw2_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ros34pw2_pd_checkout(void);
+void ros34pw2_pd_release(int mem);
+void ros34pw2_pd_incref(void);
+void ros34pw2_pd_decref(void);
+casadi_int ros34pw2_pd_n_in(void);
+casadi_int ros34pw2_pd_n_out(void);
+casadi_real ros34pw2_pd_default_in(casadi_int i);
+const char* ros34pw2_pd_name_in(casadi_int i);
+const char* ros34pw2_pd_name_out(casadi_int i);
+const casadi_int* ros34pw2_pd_sparsity_in(casadi_int i);
+const casadi_int* ros34pw2_pd_sparsity_out(casadi_int i);
+int ros34pw2_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ros34pw2_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ros34pw2_pd_SZ_ARG 5
+#define ros34pw2_pd_SZ_RES 2
+#define ros34pw2_pd_SZ_IW 0
+#define ros34pw2_pd_SZ_W 0
 int rollout_radau_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rollout_radau_pd_checkout(void);
 void rollout_radau_pd_release(int mem);
@@ -503,6 +557,60 @@ int rollout_batch_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_i
 #define rollout_batch_pd_SZ_RES 36
 #define rollout_batch_pd_SZ_IW 2
 #define rollout_batch_pd_SZ_W 44070
+int integrate_radau_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int integrate_radau_pd_checkout(void);
+void integrate_radau_pd_release(int mem);
+void integrate_radau_pd_incref(void);
+void integrate_radau_pd_decref(void);
+casadi_int integrate_radau_pd_n_in(void);
+casadi_int integrate_radau_pd_n_out(void);
+casadi_real integrate_radau_pd_default_in(casadi_int i);
+const char* integrate_radau_pd_name_in(casadi_int i);
+const char* integrate_radau_pd_name_out(casadi_int i);
+const casadi_int* integrate_radau_pd_sparsity_in(casadi_int i);
+const casadi_int* integrate_radau_pd_sparsity_out(casadi_int i);
+int integrate_radau_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int integrate_radau_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define integrate_radau_pd_SZ_ARG 45
+#define integrate_radau_pd_SZ_RES 16
+#define integrate_radau_pd_SZ_IW 0
+#define integrate_radau_pd_SZ_W 9078
+int integrate_ros34pw2_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int integrate_ros34pw2_pd_checkout(void);
+void integrate_ros34pw2_pd_release(int mem);
+void integrate_ros34pw2_pd_incref(void);
+void integrate_ros34pw2_pd_decref(void);
+casadi_int integrate_ros34pw2_pd_n_in(void);
+casadi_int integrate_ros34pw2_pd_n_out(void);
+casadi_real integrate_ros34pw2_pd_default_in(casadi_int i);
+const char* integrate_ros34pw2_pd_name_in(casadi_int i);
+const char* integrate_ros34pw2_pd_name_out(casadi_int i);
+const casadi_int* integrate_ros34pw2_pd_sparsity_in(casadi_int i);
+const casadi_int* integrate_ros34pw2_pd_sparsity_out(casadi_int i);
+int integrate_ros34pw2_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int integrate_ros34pw2_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define integrate_ros34pw2_pd_SZ_ARG 35
+#define integrate_ros34pw2_pd_SZ_RES 10
+#define integrate_ros34pw2_pd_SZ_IW 0
+#define integrate_ros34pw2_pd_SZ_W 8844
+int integrate_batch_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int integrate_batch_pd_checkout(void);
+void integrate_batch_pd_release(int mem);
+void integrate_batch_pd_incref(void);
+void integrate_batch_pd_decref(void);
+casadi_int integrate_batch_pd_n_in(void);
+casadi_int integrate_batch_pd_n_out(void);
+casadi_real integrate_batch_pd_default_in(casadi_int i);
+const char* integrate_batch_pd_name_in(casadi_int i);
+const char* integrate_batch_pd_name_out(casadi_int i);
+const casadi_int* integrate_batch_pd_sparsity_in(casadi_int i);
+const casadi_int* integrate_batch_pd_sparsity_out(casadi_int i);
+int integrate_batch_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int integrate_batch_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define integrate_batch_pd_SZ_ARG 118
+#define integrate_batch_pd_SZ_RES 40
+#define integrate_batch_pd_SZ_IW 2
+#define integrate_batch_pd_SZ_W 130158
 int ctrl_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ctrl_fl_checkout(void);
 void ctrl_fl_release(int mem);
@@ -575,24 +683,6 @@ int radau_adaptive_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_
 #define radau_adaptive_fl_SZ_RES 6
 #define radau_adaptive_fl_SZ_IW 0
 #define radau_adaptive_fl_SZ_W 897
-int radau_adaptive_batch_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int radau_adaptive_batch_fl_checkout(void);
-void radau_adaptive_batch_fl_release(int mem);
-void radau_adaptive_batch_fl_incref(void);
-void radau_adaptive_batch_fl_decref(void);
-casadi_int radau_adaptive_batch_fl_n_in(void);
-casadi_int radau_adaptive_batch_fl_n_out(void);
-casadi_real radau_adaptive_batch_fl_default_in(casadi_int i);
-const char* radau_adaptive_batch_fl_name_in(casadi_int i);
-const char* radau_adaptive_batch_fl_name_out(casadi_int i);
-const casadi_int* radau_adaptive_batch_fl_sparsity_in(casadi_int i);
-const casadi_int* radau_adaptive_batch_fl_sparsity_out(casadi_int i);
-int radau_adaptive_batch_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int radau_adaptive_batch_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_adaptive_batch_fl_SZ_ARG 40
-#define radau_adaptive_batch_fl_SZ_RES 24
-#define radau_adaptive_batch_fl_SZ_IW 2
-#define radau_adaptive_batch_fl_SZ_W 2662
 int rk4_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_fl_checkout(void);
 void rk4_fl_release(int mem);
@@ -611,6 +701,24 @@ int rk4_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw,
 #define rk4_fl_SZ_RES 3
 #define rk4_fl_SZ_IW 0
 #define rk4_fl_SZ_W 178
+int ros34pw2_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ros34pw2_fl_checkout(void);
+void ros34pw2_fl_release(int mem);
+void ros34pw2_fl_incref(void);
+void ros34pw2_fl_decref(void);
+casadi_int ros34pw2_fl_n_in(void);
+casadi_int ros34pw2_fl_n_out(void);
+casadi_real ros34pw2_fl_default_in(casadi_int i);
+const char* ros34pw2_fl_name_in(casadi_int i);
+const char* ros34pw2_fl_name_out(casadi_int i);
+const casadi_int* ros34pw2_fl_sparsity_in(casadi_int i);
+const casadi_int* ros34pw2_fl_sparsity_out(casadi_int i);
+int ros34pw2_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ros34pw2_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ros34pw2_fl_SZ_ARG 5
+#define ros34pw2_fl_SZ_RES 2
+#define ros34pw2_fl_SZ_IW 0
+#define ros34pw2_fl_SZ_W 0
 int rollout_radau_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rollout_radau_fl_checkout(void);
 void rollout_radau_fl_release(int mem);
@@ -647,6 +755,60 @@ int rollout_batch_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_i
 #define rollout_batch_fl_SZ_RES 36
 #define rollout_batch_fl_SZ_IW 2
 #define rollout_batch_fl_SZ_W 44210
+int integrate_radau_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int integrate_radau_fl_checkout(void);
+void integrate_radau_fl_release(int mem);
+void integrate_radau_fl_incref(void);
+void integrate_radau_fl_decref(void);
+casadi_int integrate_radau_fl_n_in(void);
+casadi_int integrate_radau_fl_n_out(void);
+casadi_real integrate_radau_fl_default_in(casadi_int i);
+const char* integrate_radau_fl_name_in(casadi_int i);
+const char* integrate_radau_fl_name_out(casadi_int i);
+const casadi_int* integrate_radau_fl_sparsity_in(casadi_int i);
+const casadi_int* integrate_radau_fl_sparsity_out(casadi_int i);
+int integrate_radau_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int integrate_radau_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define integrate_radau_fl_SZ_ARG 45
+#define integrate_radau_fl_SZ_RES 16
+#define integrate_radau_fl_SZ_IW 0
+#define integrate_radau_fl_SZ_W 9148
+int integrate_ros34pw2_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int integrate_ros34pw2_fl_checkout(void);
+void integrate_ros34pw2_fl_release(int mem);
+void integrate_ros34pw2_fl_incref(void);
+void integrate_ros34pw2_fl_decref(void);
+casadi_int integrate_ros34pw2_fl_n_in(void);
+casadi_int integrate_ros34pw2_fl_n_out(void);
+casadi_real integrate_ros34pw2_fl_default_in(casadi_int i);
+const char* integrate_ros34pw2_fl_name_in(casadi_int i);
+const char* integrate_ros34pw2_fl_name_out(casadi_int i);
+const casadi_int* integrate_ros34pw2_fl_sparsity_in(casadi_int i);
+const casadi_int* integrate_ros34pw2_fl_sparsity_out(casadi_int i);
+int integrate_ros34pw2_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int integrate_ros34pw2_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define integrate_ros34pw2_fl_SZ_ARG 35
+#define integrate_ros34pw2_fl_SZ_RES 10
+#define integrate_ros34pw2_fl_SZ_IW 0
+#define integrate_ros34pw2_fl_SZ_W 8926
+int integrate_batch_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int integrate_batch_fl_checkout(void);
+void integrate_batch_fl_release(int mem);
+void integrate_batch_fl_incref(void);
+void integrate_batch_fl_decref(void);
+casadi_int integrate_batch_fl_n_in(void);
+casadi_int integrate_batch_fl_n_out(void);
+casadi_real integrate_batch_fl_default_in(casadi_int i);
+const char* integrate_batch_fl_name_in(casadi_int i);
+const char* integrate_batch_fl_name_out(casadi_int i);
+const casadi_int* integrate_batch_fl_sparsity_in(casadi_int i);
+const casadi_int* integrate_batch_fl_sparsity_out(casadi_int i);
+int integrate_batch_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int integrate_batch_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define integrate_batch_fl_SZ_ARG 118
+#define integrate_batch_fl_SZ_RES 40
+#define integrate_batch_fl_SZ_IW 2
+#define integrate_batch_fl_SZ_W 130298
 int ctrl_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ctrl_none_checkout(void);
 void ctrl_none_release(int mem);
@@ -719,24 +881,6 @@ int radau_adaptive_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casad
 #define radau_adaptive_none_SZ_RES 6
 #define radau_adaptive_none_SZ_IW 0
 #define radau_adaptive_none_SZ_W 820
-int radau_adaptive_batch_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int radau_adaptive_batch_none_checkout(void);
-void radau_adaptive_batch_none_release(int mem);
-void radau_adaptive_batch_none_incref(void);
-void radau_adaptive_batch_none_decref(void);
-casadi_int radau_adaptive_batch_none_n_in(void);
-casadi_int radau_adaptive_batch_none_n_out(void);
-casadi_real radau_adaptive_batch_none_default_in(casadi_int i);
-const char* radau_adaptive_batch_none_name_in(casadi_int i);
-const char* radau_adaptive_batch_none_name_out(casadi_int i);
-const casadi_int* radau_adaptive_batch_none_sparsity_in(casadi_int i);
-const casadi_int* radau_adaptive_batch_none_sparsity_out(casadi_int i);
-int radau_adaptive_batch_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int radau_adaptive_batch_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_adaptive_batch_none_SZ_ARG 40
-#define radau_adaptive_batch_none_SZ_RES 24
-#define radau_adaptive_batch_none_SZ_IW 2
-#define radau_adaptive_batch_none_SZ_W 2508
 int rk4_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_none_checkout(void);
 void rk4_none_release(int mem);
@@ -755,6 +899,24 @@ int rk4_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_i
 #define rk4_none_SZ_RES 3
 #define rk4_none_SZ_IW 0
 #define rk4_none_SZ_W 146
+int ros34pw2_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ros34pw2_none_checkout(void);
+void ros34pw2_none_release(int mem);
+void ros34pw2_none_incref(void);
+void ros34pw2_none_decref(void);
+casadi_int ros34pw2_none_n_in(void);
+casadi_int ros34pw2_none_n_out(void);
+casadi_real ros34pw2_none_default_in(casadi_int i);
+const char* ros34pw2_none_name_in(casadi_int i);
+const char* ros34pw2_none_name_out(casadi_int i);
+const casadi_int* ros34pw2_none_sparsity_in(casadi_int i);
+const casadi_int* ros34pw2_none_sparsity_out(casadi_int i);
+int ros34pw2_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ros34pw2_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ros34pw2_none_SZ_ARG 5
+#define ros34pw2_none_SZ_RES 2
+#define ros34pw2_none_SZ_IW 0
+#define ros34pw2_none_SZ_W 0
 int rollout_radau_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rollout_radau_none_checkout(void);
 void rollout_radau_none_release(int mem);
@@ -791,6 +953,60 @@ int rollout_batch_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi
 #define rollout_batch_none_SZ_RES 36
 #define rollout_batch_none_SZ_IW 2
 #define rollout_batch_none_SZ_W 43608
+int integrate_radau_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int integrate_radau_none_checkout(void);
+void integrate_radau_none_release(int mem);
+void integrate_radau_none_incref(void);
+void integrate_radau_none_decref(void);
+casadi_int integrate_radau_none_n_in(void);
+casadi_int integrate_radau_none_n_out(void);
+casadi_real integrate_radau_none_default_in(casadi_int i);
+const char* integrate_radau_none_name_in(casadi_int i);
+const char* integrate_radau_none_name_out(casadi_int i);
+const casadi_int* integrate_radau_none_sparsity_in(casadi_int i);
+const casadi_int* integrate_radau_none_sparsity_out(casadi_int i);
+int integrate_radau_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int integrate_radau_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define integrate_radau_none_SZ_ARG 45
+#define integrate_radau_none_SZ_RES 16
+#define integrate_radau_none_SZ_IW 0
+#define integrate_radau_none_SZ_W 8327
+int integrate_ros34pw2_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int integrate_ros34pw2_none_checkout(void);
+void integrate_ros34pw2_none_release(int mem);
+void integrate_ros34pw2_none_incref(void);
+void integrate_ros34pw2_none_decref(void);
+casadi_int integrate_ros34pw2_none_n_in(void);
+casadi_int integrate_ros34pw2_none_n_out(void);
+casadi_real integrate_ros34pw2_none_default_in(casadi_int i);
+const char* integrate_ros34pw2_none_name_in(casadi_int i);
+const char* integrate_ros34pw2_none_name_out(casadi_int i);
+const casadi_int* integrate_ros34pw2_none_sparsity_in(casadi_int i);
+const casadi_int* integrate_ros34pw2_none_sparsity_out(casadi_int i);
+int integrate_ros34pw2_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int integrate_ros34pw2_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define integrate_ros34pw2_none_SZ_ARG 35
+#define integrate_ros34pw2_none_SZ_RES 10
+#define integrate_ros34pw2_none_SZ_IW 0
+#define integrate_ros34pw2_none_SZ_W 8089
+int integrate_batch_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int integrate_batch_none_checkout(void);
+void integrate_batch_none_release(int mem);
+void integrate_batch_none_incref(void);
+void integrate_batch_none_decref(void);
+casadi_int integrate_batch_none_n_in(void);
+casadi_int integrate_batch_none_n_out(void);
+casadi_real integrate_batch_none_default_in(casadi_int i);
+const char* integrate_batch_none_name_in(casadi_int i);
+const char* integrate_batch_none_name_out(casadi_int i);
+const casadi_int* integrate_batch_none_sparsity_in(casadi_int i);
+const casadi_int* integrate_batch_none_sparsity_out(casadi_int i);
+int integrate_batch_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int integrate_batch_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define integrate_batch_none_SZ_ARG 118
+#define integrate_batch_none_SZ_RES 40
+#define integrate_batch_none_SZ_IW 2
+#define integrate_batch_none_SZ_W 128656
 void sipctl_generated_casadi_version(int* major, int* minor, int* patch);
 int sipctl_generated_casadi_int_size(void);
 int sipctl_generated_casadi_real_size(void);

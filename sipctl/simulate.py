@@ -4,9 +4,11 @@ One path serves every controller: the closed loop ``xdot = f(x, q_d, params, gai
 eq. (1) with ``tau`` from the controller's generated law, integrated by
 
 - ``radau`` (default): the generated 3-stage Radau IIA step (order 5, L-stable) with the
-  embedded error estimate of RADAU5; one C call per step attempt, steps land on the output
-  grid;
-- ``radau-fixed``: the generated fixed-step rollout (``--h``), many steps per C call;
+  embedded error estimate of RADAU5; the step-size loop runs in C too (``integrate_radau_*``:
+  hundreds of attempts per call), and steps land on the output grid;
+- ``ros34pw2``: the same loop around the generated Rosenbrock-W step ROS34PW2 (order 3,
+  L-stable, linearly implicit);
+- ``radau-fixed``: the generated fixed-step Radau IIA (``--h``);
 - ``rk4``: generated explicit RK4 at fixed ``--h`` (the naive method MODEL.md warns about);
 - ``scipy-radau``, ``scipy-bdf``, ``scipy-lsoda``: ``scipy.integrate.solve_ivp`` on the
   generated right-hand side and its generated Jacobian (references).
@@ -18,6 +20,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cache
 
 import numpy as np
 
@@ -25,7 +28,7 @@ from sipctl import generated
 from sipctl.controllers import Controller
 from sipctl.params import ParameterError, PhysicalParams
 
-INTEGRATORS = ("radau", "radau-fixed", "rk4", "scipy-radau", "scipy-bdf", "scipy-lsoda")
+INTEGRATORS = ("radau", "ros34pw2", "radau-fixed", "rk4", "scipy-radau", "scipy-bdf", "scipy-lsoda")
 DIVERGENCE_BOUND = 1e6  # |state| beyond this is called divergence
 
 
@@ -104,10 +107,11 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
     grid = np.linspace(0.0, n_out * dt_out, n_out + 1)
     args = (q_d, params.vector(), ctrl.gains.vector())
     start = time.perf_counter()
-    runner = {"radau": _adaptive_radau, "radau-fixed": _fixed, "rk4": _fixed}.get(integrator, _scipy)
+    runner = {"radau": _generated_loop, "ros34pw2": _generated_loop, "radau-fixed": _fixed,
+              "rk4": _fixed}.get(integrator, _scipy)
     states, status, message, stats = runner(ctrl, integrator, x0, grid, args, rtol, atol, h, progress)
     states = np.asarray(states).reshape(-1, 4)
-    tau_fn = generated.function(f"ctrl_{ctrl.name}").map(len(states))
+    tau_fn = _mapped(f"ctrl_{ctrl.name}", len(states))
     tau = np.array(tau_fn(states.T, *[np.tile(a[:, None], (1, len(states))) for a in args])).ravel() \
         if len(states) else np.zeros(0)
     return Trajectory(t=grid[:len(states)], x=states, tau=tau, controller=ctrl, params=params,
@@ -115,43 +119,53 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
                       wall_time_s=time.perf_counter() - start, stats=stats)
 
 
+@cache
+def _mapped(name: str, n: int):
+    return generated.function(name).map(n)
+
+
 def _diverged(x: np.ndarray) -> bool:
     return not np.all(np.isfinite(x)) or np.max(np.abs(x)) > DIVERGENCE_BOUND
 
 
-def _adaptive_radau(ctrl, integrator, x0, grid, args, rtol, atol, h0, progress):
-    step = _Call(generated.function(f"radau_adaptive_{ctrl.name}"))
-    x, t, h = x0.copy(), 0.0, min(h0, grid[1] - grid[0]) if len(grid) > 1 else h0
-    out = [x.copy()]
-    accepted = rejected = 0
-    for t_next in grid[1:]:
-        while t < t_next - 1e-12 * max(1.0, t_next):
-            h_try = min(h, t_next - t)
-            x_new, err, newton = step(x, h_try, *args)
-            if not np.all(np.isfinite(x_new)) or newton[0] > 1e-8 * (1 + np.max(np.abs(x_new))):
-                h = h_try / 4  # Newton did not converge: shrink hard
-                rejected += 1
-            else:
-                scale = atol + rtol * np.maximum(np.abs(x), np.abs(x_new))
-                e = np.max(np.abs(err) / scale)  # embedded estimate (RADAU5)
-                if e <= 1.0:
-                    x, t = x_new.copy(), t + h_try
-                    accepted += 1
-                    if h_try < h:  # step was clipped to the grid: keep the old proposal
-                        continue
-                else:
-                    rejected += 1
-                h = h_try * min(4.0, max(0.2, 0.9 * (max(e, 1e-10)) ** (-1 / 4)))
-            if h < 1e-14 * max(1.0, t):
-                return out, "failed", f"integrator failed at t = {t:.6g} s: step size underflow " \
-                    f"(h < 1e-14)", {"accepted": accepted, "rejected": rejected}
-        if _diverged(x):
-            return out, "diverged", f"diverged at t = {t:.6g} s: |state| > {DIVERGENCE_BOUND:g}", \
-                {"accepted": accepted, "rejected": rejected}
-        out.append(x.copy())
+MAX_ATTEMPTS = 2_000_000
+
+
+def _generated_loop(ctrl, integrator, x0, grid, args, rtol, atol, h0, progress):
+    """Call ``integrate_<c>`` (hundreds of adaptive attempts per C call) until ``t_final``."""
+    fn = generated.function(f"integrate_{integrator.replace('-', '_')}_{ctrl.name}")
+    call = _Call(fn)
+    n_att = fn.size2_out(0)
+    dt = grid[1] - grid[0] if len(grid) > 1 else grid[-1]
+    s = np.r_[0.0, min(h0, dt), x0]
+    out = [x0.copy()]
+    attempts = accepted = 0
+    while len(out) < len(grid):
+        S, on_grid = call(s, grid[-1], dt, [rtol, atol], *args)
+        S = S.reshape(2 + len(x0), n_att, order="F")
+        hits = S[2:, on_grid.astype(bool)].T
+        accepted += int(np.count_nonzero(np.diff(np.r_[s[0], S[0]])))
+        attempts += n_att
+        stats = {"accepted": accepted, "attempts": attempts}
+        bad = ~np.all(np.abs(hits) <= DIVERGENCE_BOUND, axis=1)  # also catches NaN
+        if bad.any():
+            first = int(np.argmax(bad))
+            out.extend(hits[:first].copy())
+            return out, "diverged", f"diverged at t = {grid[len(out)]:.6g} s: " \
+                f"|state| > {DIVERGENCE_BOUND:g}", stats
+        out.extend(hits.copy())
+        s = S[:, -1].copy()
+        if len(out) >= len(grid):
+            break
+        if s[1] < 1e-14 * max(1.0, s[0]) or not np.isfinite(s[1]):
+            return out, "failed", f"integrator failed at t = {s[0]:.6g} s: step size underflow " \
+                f"(h = {s[1]:.3g})", stats
+        if attempts > MAX_ATTEMPTS:
+            return out, "failed", f"integrator failed at t = {s[0]:.6g} s: more than " \
+                f"{MAX_ATTEMPTS} step attempts", stats
         if progress:
-            progress(t)
-    return out, "ok", "", {"accepted": accepted, "rejected": rejected}
+            progress(s[0])
+    return out, "ok", "", stats
 
 
 def _fixed(ctrl, integrator, x0, grid, args, rtol, atol, h, progress):
