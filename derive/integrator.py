@@ -153,15 +153,21 @@ def adaptive_attempt(step: ca.Function, order: int, name: str) -> ca.Function:
     t, h, x = s[0], s[1], s[2:]
     t_grid = (ca.floor(t / dt_out + 1e-7) + 1) * dt_out
     t_stop = ca.fmin(t_grid, t_end)
-    h_try = ca.fmin(h, t_stop - t)
-    x_new, err, *newton = step(x, h_try, *args)
+    remaining = t_stop - t
+    lands = h >= remaining - 1e-9 * dt_out  # snap: never leave a sliver before an output time
+    h_try = ca.if_else(lands, remaining, h)
+    outs = step(x, h_try, *args)
+    packed = ca.vertcat(*outs)
+    if sym is ca.MX:  # finished runs (h_try = 0) skip the step: a short-circuit branch
+        packed = ca.if_else(h_try > 0, packed, ca.vertcat(x, ca.MX.zeros(packed.numel() - n)), True)
+    x_new, err = packed[:n], packed[n:2 * n]
+    newton = [packed[2 * n]] if len(outs) > 2 else []
     scale = tol[1] + tol[0] * ca.fmax(ca.fabs(x), ca.fabs(x_new))
     e = ca.mmax(ca.fabs(err) / scale)
     converged = ca.mmax(ca.fabs(x_new)) < 1e12  # false for NaN as well
     if newton:
         converged = ca.logic_and(converged, newton[0] <= 1e-8 * (1 + ca.mmax(ca.fabs(x_new))))
     ok = ca.logic_and(ca.logic_and(e <= 1, converged), h_try > 0)
-    lands = h_try >= t_stop - t  # the attempt ends on the output time
     grow = ca.fmin(4.0, ca.fmax(0.2, 0.9 * e ** (-1.0 / (order + 1))))
     factor = ca.if_else(converged, grow, 0.25)
     h_next = ca.if_else(ok, ca.if_else(h_try < h, h, h_try * factor), h_try * factor)

@@ -376,7 +376,7 @@ int integrate_ros34pw2_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res
 #define integrate_ros34pw2_ida_pbc_SZ_ARG 35
 #define integrate_ros34pw2_ida_pbc_SZ_RES 10
 #define integrate_ros34pw2_ida_pbc_SZ_IW 0
-#define integrate_ros34pw2_ida_pbc_SZ_W 9215
+#define integrate_ros34pw2_ida_pbc_SZ_W 9216
 int integrate_batch_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_ida_pbc_checkout(void);
 void integrate_batch_ida_pbc_release(int mem);
@@ -592,7 +592,7 @@ int integrate_ros34pw2_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, cas
 #define integrate_ros34pw2_pd_SZ_ARG 35
 #define integrate_ros34pw2_pd_SZ_RES 10
 #define integrate_ros34pw2_pd_SZ_IW 0
-#define integrate_ros34pw2_pd_SZ_W 8844
+#define integrate_ros34pw2_pd_SZ_W 8845
 int integrate_batch_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_pd_checkout(void);
 void integrate_batch_pd_release(int mem);
@@ -790,7 +790,7 @@ int integrate_ros34pw2_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, cas
 #define integrate_ros34pw2_fl_SZ_ARG 35
 #define integrate_ros34pw2_fl_SZ_RES 10
 #define integrate_ros34pw2_fl_SZ_IW 0
-#define integrate_ros34pw2_fl_SZ_W 8926
+#define integrate_ros34pw2_fl_SZ_W 8927
 int integrate_batch_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_fl_checkout(void);
 void integrate_batch_fl_release(int mem);
@@ -988,7 +988,7 @@ int integrate_ros34pw2_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define integrate_ros34pw2_none_SZ_ARG 35
 #define integrate_ros34pw2_none_SZ_RES 10
 #define integrate_ros34pw2_none_SZ_IW 0
-#define integrate_ros34pw2_none_SZ_W 8089
+#define integrate_ros34pw2_none_SZ_W 8090
 int integrate_batch_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_none_checkout(void);
 void integrate_batch_none_release(int mem);

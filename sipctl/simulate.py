@@ -87,7 +87,7 @@ class _Call:
 
 def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(0.0, 0.0),
              t_final: float = 10.0, dt_out: float = 0.01, integrator: str = "radau",
-             rtol: float = 1e-7, atol: float = 1e-7, h: float = 1e-4,
+             rtol: float = 1e-6, atol: float = 1e-6, h: float = 1e-4,
              progress: Callable[[float], None] | None = None) -> Trajectory:
     """Simulate the closed loop from ``(q0, dq0)`` to ``t_final``, sampled every ``dt_out``.
 
@@ -160,6 +160,9 @@ def _generated_loop(ctrl, integrator, x0, grid, args, rtol, atol, h0, progress):
         if s[1] < 1e-14 * max(1.0, s[0]) or not np.isfinite(s[1]):
             return out, "failed", f"integrator failed at t = {s[0]:.6g} s: step size underflow " \
                 f"(h = {s[1]:.3g})", stats
+        if s[0] >= grid[-1] and len(out) < len(grid):
+            return out, "failed", f"integrator reached t = {s[0]:.6g} s without output at " \
+                f"t = {grid[len(out)]:.6g} s", stats
         if attempts > MAX_ATTEMPTS:
             return out, "failed", f"integrator failed at t = {s[0]:.6g} s: more than " \
                 f"{MAX_ATTEMPTS} step attempts", stats

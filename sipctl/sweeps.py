@@ -3,9 +3,9 @@ robustness to plant-parameter error.
 
 - :func:`basin`: a grid of start configurations ``q0`` at rest, each integrated to ``t_final``
   with the closed loop of eq. (1) under one controller (eq. (21), or the PD / FL laws of
-  Sec. IV-B). Runs are batched through the generated ``rollout_batch_<c>`` (100 steps of
-  Radau IIA for 64 runs per C call, on the generated code's threads), each run with its own
-  step size (:func:`rollout_pool`).
+  Sec. IV-B). Runs are batched through the generated ``integrate_batch_<c>`` (hundreds of
+  error-controlled Radau IIA attempts for 64 runs per C call, on the generated code's
+  threads; :func:`rollout_pool`).
 - :func:`gains`: closed-loop stability of ``q = 0`` over a ``k x K_P`` grid from the
   generated linearisation (the Jacobian of ``closed_loop_ida_pbc`` at the origin, eq. (23))
   next to the exact boundary ``stability_boundary`` of the derivation (Fig. 3).
@@ -41,7 +41,6 @@ Progress = Callable[[int, int], None]
 
 STATUS = ("pending", "ok", "diverged", "failed")  # codes 0..3 in the ``status`` arrays
 DIVERGENCE_BOUND = 1e6
-NEWTON_TOL = 1e-8  # largest accepted last Newton update, relative to 1 + |x|
 
 
 # --- the batched integrator ---------------------------------------------------------------
@@ -73,25 +72,23 @@ class PoolResult:
 
 
 def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params: np.ndarray,
-                 t_final: float = 10.0, tol: float = 0.1, h0: float = 2.5e-5, h_max: float = 0.05,
-                 growth: float = 2.0,
+                 t_final: float = 10.0, tol: float = 0.1, rtol: float = 1e-6, atol: float = 1e-6,
+                 dt_out: float = 0.01,
                  on_done: Callable[[np.ndarray, PoolResult], None] | None = None,
                  lanes: int | None = None) -> PoolResult:
     """Integrate ``n`` closed-loop runs of eq. (1) from ``x0`` (n, 4) to ``t_final``.
 
     ``params`` is one parameter vector ``[m, l, D, g, beta, k]`` or one per run, (n, 6).
     The runs stream through a pool of ``lanes`` slots (a multiple of the generated batch
-    size, 64); each call of ``rollout_batch_<c>`` advances every slot by 100 fixed Radau IIA
-    steps of its own size ``h``. A chunk whose simplified Newton iterations did not converge
-    (or that produced NaN) is redone from its start with ``h / 4``; an accepted one lets ``h``
-    grow by up to ``growth`` (by how far its last Newton update stayed below the tolerance),
-    up to ``h_max``. The start is violent (hundreds of N m at ``t = 0``), so ``h0``
-    is small; ``h_max`` bounds the error on the slow part (measured in benchmarks/results.md).
+    size, 64); each call of ``integrate_batch_<c>`` advances every slot by a few hundred
+    error-controlled Radau IIA attempts (``rtol``, ``atol``; steps land on multiples of
+    ``dt_out``), all in generated C on its threads. The summaries (peak torque, settling,
+    squared error, torque integral) are taken on that ``dt_out`` grid.
     ``on_done(indices, result)`` is called whenever runs finish.
     """
-    fn = generated.function(f"rollout_batch_{ctrl.name}")
+    fn = generated.function(f"integrate_batch_{ctrl.name}")
     batch = fn.size2_in(0)
-    steps = fn.size2_out(0) // batch
+    attempts = fn.size2_out(0) // batch
     x0 = np.atleast_2d(np.asarray(x0, dtype=float))
     n = len(x0)
     params = np.asarray(params, dtype=float)
@@ -107,22 +104,21 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
                      rejected=np.zeros(n, dtype=np.int64))
     if n == 0:
         return res
-    tau_fn = generated.function(f"ctrl_{ctrl.name}").map(n)
-    tau0 = np.array(tau_fn(x0.T, np.tile(q_d[:, None], (1, n)), params.T,
-                           np.tile(gains[:, None], (1, n)))).ravel()
+    tau_all = generated.function(f"ctrl_{ctrl.name}").map(batch * attempts)
+    tau_start = generated.function(f"ctrl_{ctrl.name}").map(n)
+    tau0 = np.array(tau_start(x0.T, np.tile(q_d[:, None], (1, n)), params.T,
+                              np.tile(gains[:, None], (1, n)))).ravel()
     res.peak_torque[:] = np.abs(tau0)
     err0 = np.abs(x0[:, :2] - q_d)
     res.settle_time[:] = np.where(np.max(err0, axis=1) > tol, 0.0, -1.0)  # -1: inside so far
     last_e2, last_tau = err0**2, tau0.copy()
 
-    # lane state: run index (-1 = idle), state, time, step size
-    idx = np.full(lanes, -1)
-    x = np.zeros((lanes, 4))
-    t = np.zeros(lanes)
-    h = np.full(lanes, h0)
+    idx = np.full(lanes, -1)  # run index per lane (-1 = idle)
+    s = np.zeros((lanes, 6))  # [t, h, x] per lane
     queue = list(range(n))[::-1]
-    qd_in = np.tile(q_d[:, None], (1, batch))
-    g_in = np.tile(gains[:, None], (1, batch))
+    fixed = [np.full((1, batch), t_final), np.full((1, batch), dt_out),
+             np.tile([[rtol], [atol]], (1, batch)), np.tile(q_d[:, None], (1, batch)),
+             None, np.tile(gains[:, None], (1, batch))]
     calls = 0
     start = time.perf_counter()
 
@@ -131,7 +127,8 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
             if not queue:
                 break
             i = queue.pop()
-            idx[lane], x[lane], t[lane], h[lane] = i, x0[i], 0.0, h0
+            idx[lane] = i
+            s[lane] = np.r_[0.0, min(1e-4, dt_out), x0[i]]
 
     fill()
     while np.any(idx >= 0):
@@ -140,51 +137,47 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
         for b0 in range(0, len(active), batch):
             sel = active[b0:b0 + batch]
             pad = np.concatenate([sel, np.repeat(sel[:1], batch - len(sel))])
-            h_try = np.minimum(h[pad], (t_final - t[pad]) / steps)
-            X, tau, upd = fn(x[pad].T, h_try[None, :], qd_in, params[idx[pad]].T, g_in)
+            P = params[idx[pad]].T
+            fixed[4] = P
+            S, on_grid = fn(s[pad].T, *fixed)
             calls += 1
-            X = np.asarray(X).reshape(4, batch, steps)[:, :len(sel)].transpose(1, 2, 0)
-            tau = np.asarray(tau).reshape(batch, steps)[:len(sel)]
-            upd = np.asarray(upd).reshape(batch, steps)[:len(sel)]
-            finite = np.all(np.isfinite(X), axis=(1, 2)) & np.all(np.isfinite(upd), axis=1)
-            with np.errstate(invalid="ignore"):
-                scale = 1.0 + np.max(np.abs(X), axis=(1, 2))
-                worst = np.max(upd, axis=1) / (NEWTON_TOL * scale)
-                conv = finite & (worst <= 1.0)
-                # the last update shrinks like h^8 (7 contractions ~ h, first update ~ h):
-                # grow towards 1% of the tolerance, at most by `growth` per chunk
-                grow = np.clip((0.01 / np.maximum(worst, 1e-30)) ** (1 / 8), 1.0, growth)
+            S = np.asarray(S).reshape(6, batch, attempts)
+            on_grid = np.asarray(on_grid).reshape(batch, attempts).astype(bool)
+            tau = np.asarray(tau_all(S[2:].reshape(4, -1), np.repeat(fixed[3], attempts, axis=1),
+                                     np.repeat(P, attempts, axis=1),
+                                     np.repeat(fixed[5], attempts, axis=1))).reshape(batch, attempts)
             for j, lane in enumerate(sel):
                 i = idx[lane]
-                hj = h_try[j]
-                if not conv[j]:
-                    res.rejected[i] += 1
-                    h[lane] = hj / 4
-                    if h[lane] < 1e-12:
-                        res.status[i], res.t_end[i], res.x_final[i] = 3, t[lane], x[lane]
-                        finished.append(lane)
-                    continue
-                times = t[lane] + hj * np.arange(1, steps + 1)
-                e = np.abs(X[j, :, :2] - q_d)
-                outside = np.max(e, axis=1) > tol
-                if outside.any():
-                    res.settle_time[i] = times[np.flatnonzero(outside)[-1]]
-                e2 = e**2
-                res.sq_error[i] += hj * (0.5 * (last_e2[i] + e2[-1]) + e2[:-1].sum(axis=0))
-                res.torque_integral[i] += hj * (0.5 * (last_tau[i] + tau[j, -1]) + tau[j, :-1].sum())
-                last_e2[i], last_tau[i] = e2[-1], tau[j, -1]
-                res.peak_torque[i] = max(res.peak_torque[i], np.max(np.abs(tau[j])))
-                res.steps[i] += steps
-                x[lane], t[lane] = X[j, -1], times[-1]
-                if hj >= h[lane] * (1 - 1e-12):  # not clipped to t_final
-                    h[lane] = min(grow[j] * h[lane], h_max)
-                if np.max(np.abs(x[lane])) > DIVERGENCE_BOUND:
+                t_prev = s[lane, 0]
+                traj = S[:, j, :]
+                moved = np.count_nonzero(np.diff(np.r_[t_prev, traj[0]]))
+                res.steps[i] += moved
+                res.rejected[i] += attempts - moved
+                hits = on_grid[j]
+                times, X, tj = traj[0, hits], traj[2:, hits].T, tau[j, hits]
+                if len(times):
+                    dts = np.diff(np.r_[res.t_end[i], times])
+                    e = np.abs(X[:, :2] - q_d)
+                    outside = np.max(e, axis=1) > tol
+                    if outside.any():
+                        res.settle_time[i] = times[np.flatnonzero(outside)[-1]]
+                    e2 = e**2
+                    prev_e2 = np.vstack([last_e2[i], e2[:-1]])
+                    prev_tau = np.r_[last_tau[i], tj[:-1]]
+                    res.sq_error[i] += np.sum(dts[:, None] * 0.5 * (prev_e2 + e2), axis=0)
+                    res.torque_integral[i] += np.sum(dts * 0.5 * (prev_tau + tj))
+                    res.peak_torque[i] = max(res.peak_torque[i], np.max(np.abs(tj)))
+                    last_e2[i], last_tau[i] = e2[-1], tj[-1]
+                    res.t_end[i], res.x_final[i] = times[-1], X[-1]
+                s[lane] = traj[:, -1]
+                if len(times) and not np.all(np.abs(X) <= DIVERGENCE_BOUND):
                     res.status[i] = 2
-                elif t[lane] >= t_final * (1 - 1e-12):
+                elif res.t_end[i] >= t_final * (1 - 1e-12):
                     res.status[i] = 1
+                elif not s[lane, 1] > 1e-14 * max(1.0, s[lane, 0]):
+                    res.status[i] = 3  # step size underflow
                 else:
                     continue
-                res.t_end[i], res.x_final[i] = t[lane], x[lane]
                 finished.append(lane)
         if finished:
             done = idx[finished].copy()
@@ -194,7 +187,8 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
                 on_done(done, res)
     res.settle_time[res.settle_time < 0] = 0.0
     res.stats = {"calls": calls, "lanes": lanes, "wall_time_s": time.perf_counter() - start,
-                 "h0": h0, "h_max": h_max, "steps_per_call": steps, "batch": batch}
+                 "rtol": rtol, "atol": atol, "dt_out": dt_out, "attempts_per_call": attempts,
+                 "batch": batch}
     return res
 
 
@@ -285,7 +279,7 @@ def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100
           th1_range: tuple[float, float] = (-6 * math.pi, 6 * math.pi),
           q_d: Sequence[float] = (0.0, 0.0), t_final: float = 10.0, tol: float = 0.5,
           out: str | Path | None = None, resume: bool = False, progress: Progress | None = None,
-          h0: float = 2.5e-5, h_max: float = 0.05) -> BasinResult:
+          rtol: float = 1e-6, atol: float = 1e-6, dt_out: float = 0.01) -> BasinResult:
     """Basin of attraction of ``q_d`` on a ``grid`` of start configurations at rest.
 
     Each start ``(theta0, theta1, 0, 0)`` runs the closed loop (eq. (1) with the controller's
@@ -308,7 +302,7 @@ def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100
     meta = {"sweep": "basin", "controller": ctrl.name, "gains": list(ctrl.gains.values),
             "params": params.to_dict(), "grid": [n0, n1], "th0_range": list(th0_range),
             "th1_range": list(th1_range), "q_d": [float(v) for v in q_d], "t_final": t_final,
-            "tol": tol, "h0": h0, "h_max": h_max}
+            "tol": tol, "rtol": rtol, "atol": atol, "dt_out": dt_out}
     arrays = {"th0": th0, "th1": th1, "reached": np.zeros(n, dtype=bool),
               "time_to_reach": np.full(n, np.nan), "peak_torque": np.full(n, np.nan),
               "final_error": np.full(n, np.nan), "status": np.zeros(n, dtype=np.int8)}
@@ -339,8 +333,8 @@ def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100
 
     try:
         if len(todo):
-            rollout_pool(ctrl, x0, q_d, params.vector(), t_final=t_final, tol=tol, h0=h0,
-                         h_max=h_max, on_done=on_done)
+            rollout_pool(ctrl, x0, q_d, params.vector(), t_final=t_final, tol=tol, rtol=rtol,
+                         atol=atol, dt_out=dt_out, on_done=on_done)
     finally:
         checkpoint(force=True)
     shape = (n0, n1)

@@ -1,0 +1,41 @@
+"""The generated whole-trajectory drivers: every output time is hit, at any tolerance."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from sipctl.controllers import controller
+from sipctl.params import PhysicalParams
+from sipctl.simulate import simulate
+
+
+@settings(max_examples=15, deadline=None)
+@given(tol=st.floats(1e-9, 1e-3), dt=st.sampled_from([0.01, 0.02, 0.037]),
+       integrator=st.sampled_from(["radau", "ros34pw2"]))
+def test_every_output_time_is_hit(tol, dt, integrator):
+    tr = simulate(controller("pd"), PhysicalParams(), (-1.0, 2.0), t_final=2.0, dt_out=dt,
+                  rtol=tol, atol=tol, integrator=integrator)
+    assert tr.ok, tr.message
+    n = int(round(2.0 / dt))
+    assert len(tr.t) == n + 1
+    assert np.allclose(tr.t, np.arange(n + 1) * dt)
+
+
+@pytest.mark.parametrize("integrator", ["radau", "ros34pw2"])
+def test_generated_drivers_agree_with_scipy_reference(integrator):
+    """Table I test 1 (IDA-PBC, k = 1, start [pi/4, -pi/4]), 3 s."""
+    args = (controller("ida-pbc"), PhysicalParams(), (np.pi / 4, -np.pi / 4))
+    ref = simulate(*args, t_final=3.0, integrator="scipy-radau", rtol=1e-12, atol=1e-12)
+    tr = simulate(*args, t_final=3.0, integrator=integrator, rtol=1e-9, atol=1e-9)
+    assert tr.ok and ref.ok
+    assert np.max(np.abs(tr.x - ref.x)) < 1e-6
+
+
+def test_unstable_gains_stop_quickly_with_a_reason():
+    tr = simulate(controller("ida-pbc", (10.0, -1000.0, 1.0)), PhysicalParams(), (0.1, 0.0),
+                  t_final=10.0)
+    assert tr.status in ("diverged", "failed")
+    assert "at t = " in tr.message
+    assert tr.stats["attempts"] < 100_000  # stopped early, did not grind on
+    assert len(tr.t) >= 1 and len(tr.t) == len(tr.x)
