@@ -47,7 +47,6 @@ from derive.symbols import (
 
 C_NAME = "sipctl_generated"
 SHAPE_POINTS = 21  # backbone points for drawing, s = 0, 0.05, ..., 1
-ROLLOUT_STEPS = 100  # steps per rollout call (one C call integrates this many steps)
 ATTEMPTS = 250  # adaptive step attempts per `integrate_<c>` call
 BATCH_SIZE = 64  # trajectories per batched rollout call
 BATCH_THREADS = 2
@@ -145,8 +144,8 @@ def controller_functions(b: Builder, spec: ControllerSpec) -> list[ca.Function]:
     the steps ``radau_<c>``, ``radau_adaptive_<c>`` (with error estimate), ``ros34pw2_<c>``,
     ``rk4_<c>``; the whole-trajectory drivers ``integrate_radau_<c>``,
     ``integrate_ros34pw2_<c>`` (hundreds of error-controlled attempts per C call) and
-    ``integrate_batch_<c>`` (64 of them, 2 threads); the fixed-step ``rollout_radau_<c>`` and
-    ``rollout_batch_<c>``; and ``ida_pbc_energy``."""
+    ``integrate_batch_<c>`` (64 of them, 2 threads); and ``ida_pbc_energy``. The steps and
+    drivers take the plant's ``params`` and the controller's ``model`` parameters apart."""
     gains, L = b.with_gains(spec)
     ins = {"x": b.x, "q_d": b.q_d, "params": b.params, "gains": gains}
     u = L(spec.law)
@@ -159,12 +158,15 @@ def controller_functions(b: Builder, spec: ControllerSpec) -> list[ca.Function]:
         _fn(f"closed_loop_{name}", ins, {"xdot": xdot, "tau": u,
                                           "dxdot_dx": ca.densify(ca.jacobian(xdot, b.x))}),
     ]
-    f = ca.Function(f"xdot_{name}", [b.x, b.q_d, b.params, gains], [ca.cse(xdot)],
-                    ["x", "q_d", "params", "gains"], ["xdot"])
+    # The integrators take the controller's model parameters separately from the plant's:
+    # equal for nominal runs, different for robustness studies.
+    model = ca.SX.sym("model", len(PHYSICAL))
+    u_model = ca.substitute(u, b.params, model)
+    xdot_model = ca.vertcat(b.x[2:], ca.substitute(L(num) / L(det), b.tau, u_model))
+    f = ca.Function(f"xdot_{name}", [b.x, b.q_d, b.params, gains, model], [ca.cse(xdot_model)],
+                    ["x", "q_d", "params", "gains", "model"], ["xdot"])
     radau, radau_adaptive = integrator.radau_steps(f, f"radau_{name}", f"radau_adaptive_{name}")
     rk4 = integrator.rk4_step(f, f"rk4_{name}")
-    rollout = _rollout(radau, out[0], f"rollout_radau_{name}")
-    batch = _rename(rollout.map(BATCH_SIZE, "thread", BATCH_THREADS), f"rollout_batch_{name}")
     ros = integrator.rosenbrock_step(f, f"ros34pw2_{name}")
     integrate_ros = _integrate(integrator.adaptive_attempt(ros, integrator.ROS_ORDER,
                                                            f"ros34pw2_attempt_{name}"),
@@ -174,30 +176,13 @@ def controller_functions(b: Builder, spec: ControllerSpec) -> list[ca.Function]:
                                  f"integrate_radau_{name}")
     integrate_batch = _rename(integrate_radau.map(BATCH_SIZE, "thread", BATCH_THREADS),
                               f"integrate_batch_{name}")
-    out += [radau, radau_adaptive, rk4, ros, rollout, batch, integrate_radau, integrate_ros,
-            integrate_batch]
+    out += [radau, radau_adaptive, rk4, ros, integrate_radau, integrate_ros, integrate_batch]
     if name == "ida_pbc":
         B = L(lagrangian.inertia_matrix())
         V_d = L(idapbc.desired_potential(kinematics.tip_height()))
         H_d = 0.5 * ca.dot(b.x[2:], ca.mtimes(B, b.x[2:])) / gains[0] + V_d  # p = B qd, eq. (7)
         out.append(_fn("ida_pbc_energy", ins, {"H_d": H_d, "V_d": V_d}))
     return out
-
-
-def _rollout(step: ca.Function, ctrl: ca.Function, name: str) -> ca.Function:
-    """``ROLLOUT_STEPS`` steps in one call: states after each step, torques, Newton updates."""
-    x0 = ca.MX.sym("x0", 4)
-    h = ca.MX.sym("h")
-    q_d = ca.MX.sym("q_d", 2)
-    params = ca.MX.sym("params", 6)
-    gains = ca.MX.sym("gains", ctrl.size1_in(3))
-    acc = step.mapaccum(f"{name}_steps", ROLLOUT_STEPS, [0], [0])
-    N = ROLLOUT_STEPS
-    X, upd = acc(x0, ca.repmat(h, 1, N), ca.repmat(q_d, 1, N), ca.repmat(params, 1, N),
-                 ca.repmat(gains, 1, N))
-    taus = ctrl.map(N)(X, ca.repmat(q_d, 1, N), ca.repmat(params, 1, N), ca.repmat(gains, 1, N))
-    return ca.Function(name, [x0, h, q_d, params, gains], [X, taus, upd],
-                       ["x0", "h", "q_d", "params", "gains"], ["X", "tau", "newton_update"])
 
 
 def _integrate(attempt: ca.Function, name: str) -> ca.Function:
@@ -277,7 +262,6 @@ def generate(out_dir: Path | str, log=print) -> dict:
                         "radau": {"method": "Radau IIA, 3 stages, order 5",
                                   "newton_iterations": integrator.NEWTON_ITERATIONS},
                         "rk4": {"method": "classical explicit RK4"}},
-        "rollout_steps": ROLLOUT_STEPS,
         "integrate_attempts": ATTEMPTS,
         "batch": {"size": BATCH_SIZE, "threads": BATCH_THREADS},
         "shape_points": SHAPE_POINTS,

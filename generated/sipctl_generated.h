@@ -247,10 +247,10 @@ const casadi_int* radau_ida_pbc_sparsity_in(casadi_int i);
 const casadi_int* radau_ida_pbc_sparsity_out(casadi_int i);
 int radau_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_ida_pbc_SZ_ARG 10
+#define radau_ida_pbc_SZ_ARG 12
 #define radau_ida_pbc_SZ_RES 5
 #define radau_ida_pbc_SZ_IW 0
-#define radau_ida_pbc_SZ_W 793
+#define radau_ida_pbc_SZ_W 799
 int radau_adaptive_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_ida_pbc_checkout(void);
 void radau_adaptive_ida_pbc_release(int mem);
@@ -265,10 +265,10 @@ const casadi_int* radau_adaptive_ida_pbc_sparsity_in(casadi_int i);
 const casadi_int* radau_adaptive_ida_pbc_sparsity_out(casadi_int i);
 int radau_adaptive_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_adaptive_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_adaptive_ida_pbc_SZ_ARG 10
+#define radau_adaptive_ida_pbc_SZ_ARG 12
 #define radau_adaptive_ida_pbc_SZ_RES 6
 #define radau_adaptive_ida_pbc_SZ_IW 0
-#define radau_adaptive_ida_pbc_SZ_W 829
+#define radau_adaptive_ida_pbc_SZ_W 835
 int rk4_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_ida_pbc_checkout(void);
 void rk4_ida_pbc_release(int mem);
@@ -283,10 +283,10 @@ const casadi_int* rk4_ida_pbc_sparsity_in(casadi_int i);
 const casadi_int* rk4_ida_pbc_sparsity_out(casadi_int i);
 int rk4_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int rk4_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define rk4_ida_pbc_SZ_ARG 9
+#define rk4_ida_pbc_SZ_ARG 11
 #define rk4_ida_pbc_SZ_RES 3
 #define rk4_ida_pbc_SZ_IW 0
-#define rk4_ida_pbc_SZ_W 150
+#define rk4_ida_pbc_SZ_W 155
 int ros34pw2_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ros34pw2_ida_pbc_checkout(void);
 void ros34pw2_ida_pbc_release(int mem);
@@ -301,46 +301,10 @@ const casadi_int* ros34pw2_ida_pbc_sparsity_in(casadi_int i);
 const casadi_int* ros34pw2_ida_pbc_sparsity_out(casadi_int i);
 int ros34pw2_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int ros34pw2_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define ros34pw2_ida_pbc_SZ_ARG 5
+#define ros34pw2_ida_pbc_SZ_ARG 6
 #define ros34pw2_ida_pbc_SZ_RES 2
 #define ros34pw2_ida_pbc_SZ_IW 0
 #define ros34pw2_ida_pbc_SZ_W 0
-int rollout_radau_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int rollout_radau_ida_pbc_checkout(void);
-void rollout_radau_ida_pbc_release(int mem);
-void rollout_radau_ida_pbc_incref(void);
-void rollout_radau_ida_pbc_decref(void);
-casadi_int rollout_radau_ida_pbc_n_in(void);
-casadi_int rollout_radau_ida_pbc_n_out(void);
-casadi_real rollout_radau_ida_pbc_default_in(casadi_int i);
-const char* rollout_radau_ida_pbc_name_in(casadi_int i);
-const char* rollout_radau_ida_pbc_name_out(casadi_int i);
-const casadi_int* rollout_radau_ida_pbc_sparsity_in(casadi_int i);
-const casadi_int* rollout_radau_ida_pbc_sparsity_out(casadi_int i);
-int rollout_radau_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int rollout_radau_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define rollout_radau_ida_pbc_SZ_ARG 25
-#define rollout_radau_ida_pbc_SZ_RES 12
-#define rollout_radau_ida_pbc_SZ_IW 0
-#define rollout_radau_ida_pbc_SZ_W 2948
-int rollout_batch_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int rollout_batch_ida_pbc_checkout(void);
-void rollout_batch_ida_pbc_release(int mem);
-void rollout_batch_ida_pbc_incref(void);
-void rollout_batch_ida_pbc_decref(void);
-casadi_int rollout_batch_ida_pbc_n_in(void);
-casadi_int rollout_batch_ida_pbc_n_out(void);
-casadi_real rollout_batch_ida_pbc_default_in(casadi_int i);
-const char* rollout_batch_ida_pbc_name_in(casadi_int i);
-const char* rollout_batch_ida_pbc_name_out(casadi_int i);
-const casadi_int* rollout_batch_ida_pbc_sparsity_in(casadi_int i);
-const casadi_int* rollout_batch_ida_pbc_sparsity_out(casadi_int i);
-int rollout_batch_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int rollout_batch_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define rollout_batch_ida_pbc_SZ_ARG 70
-#define rollout_batch_ida_pbc_SZ_RES 36
-#define rollout_batch_ida_pbc_SZ_IW 2
-#define rollout_batch_ida_pbc_SZ_W 44298
 int integrate_radau_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_radau_ida_pbc_checkout(void);
 void integrate_radau_ida_pbc_release(int mem);
@@ -355,10 +319,10 @@ const casadi_int* integrate_radau_ida_pbc_sparsity_in(casadi_int i);
 const casadi_int* integrate_radau_ida_pbc_sparsity_out(casadi_int i);
 int integrate_radau_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_radau_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_radau_ida_pbc_SZ_ARG 45
+#define integrate_radau_ida_pbc_SZ_ARG 52
 #define integrate_radau_ida_pbc_SZ_RES 16
 #define integrate_radau_ida_pbc_SZ_IW 0
-#define integrate_radau_ida_pbc_SZ_W 9455
+#define integrate_radau_ida_pbc_SZ_W 11693
 int integrate_ros34pw2_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_ros34pw2_ida_pbc_checkout(void);
 void integrate_ros34pw2_ida_pbc_release(int mem);
@@ -373,10 +337,10 @@ const casadi_int* integrate_ros34pw2_ida_pbc_sparsity_in(casadi_int i);
 const casadi_int* integrate_ros34pw2_ida_pbc_sparsity_out(casadi_int i);
 int integrate_ros34pw2_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_ros34pw2_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_ros34pw2_ida_pbc_SZ_ARG 35
+#define integrate_ros34pw2_ida_pbc_SZ_ARG 40
 #define integrate_ros34pw2_ida_pbc_SZ_RES 10
 #define integrate_ros34pw2_ida_pbc_SZ_IW 0
-#define integrate_ros34pw2_ida_pbc_SZ_W 9216
+#define integrate_ros34pw2_ida_pbc_SZ_W 11443
 int integrate_batch_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_ida_pbc_checkout(void);
 void integrate_batch_ida_pbc_release(int mem);
@@ -391,10 +355,10 @@ const casadi_int* integrate_batch_ida_pbc_sparsity_in(casadi_int i);
 const casadi_int* integrate_batch_ida_pbc_sparsity_out(casadi_int i);
 int integrate_batch_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_batch_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_batch_ida_pbc_SZ_ARG 118
+#define integrate_batch_ida_pbc_SZ_ARG 136
 #define integrate_batch_ida_pbc_SZ_RES 40
 #define integrate_batch_ida_pbc_SZ_IW 2
-#define integrate_batch_ida_pbc_SZ_W 130912
+#define integrate_batch_ida_pbc_SZ_W 135388
 int ida_pbc_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ida_pbc_energy_checkout(void);
 void ida_pbc_energy_release(int mem);
@@ -463,10 +427,10 @@ const casadi_int* radau_pd_sparsity_in(casadi_int i);
 const casadi_int* radau_pd_sparsity_out(casadi_int i);
 int radau_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_pd_SZ_ARG 10
+#define radau_pd_SZ_ARG 12
 #define radau_pd_SZ_RES 5
 #define radau_pd_SZ_IW 0
-#define radau_pd_SZ_W 791
+#define radau_pd_SZ_W 800
 int radau_adaptive_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_pd_checkout(void);
 void radau_adaptive_pd_release(int mem);
@@ -481,10 +445,10 @@ const casadi_int* radau_adaptive_pd_sparsity_in(casadi_int i);
 const casadi_int* radau_adaptive_pd_sparsity_out(casadi_int i);
 int radau_adaptive_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_adaptive_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_adaptive_pd_SZ_ARG 10
+#define radau_adaptive_pd_SZ_ARG 12
 #define radau_adaptive_pd_SZ_RES 6
 #define radau_adaptive_pd_SZ_IW 0
-#define radau_adaptive_pd_SZ_W 827
+#define radau_adaptive_pd_SZ_W 836
 int rk4_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_pd_checkout(void);
 void rk4_pd_release(int mem);
@@ -499,10 +463,10 @@ const casadi_int* rk4_pd_sparsity_in(casadi_int i);
 const casadi_int* rk4_pd_sparsity_out(casadi_int i);
 int rk4_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int rk4_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define rk4_pd_SZ_ARG 9
+#define rk4_pd_SZ_ARG 11
 #define rk4_pd_SZ_RES 3
 #define rk4_pd_SZ_IW 0
-#define rk4_pd_SZ_W 151
+#define rk4_pd_SZ_W 154
 int ros34pw2_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ros34pw2_pd_checkout(void);
 void ros34pw2_pd_release(int mem);
@@ -517,46 +481,10 @@ const casadi_int* ros34pw2_pd_sparsity_in(casadi_int i);
 const casadi_int* ros34pw2_pd_sparsity_out(casadi_int i);
 int ros34pw2_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int ros34pw2_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define ros34pw2_pd_SZ_ARG 5
+#define ros34pw2_pd_SZ_ARG 6
 #define ros34pw2_pd_SZ_RES 2
 #define ros34pw2_pd_SZ_IW 0
 #define ros34pw2_pd_SZ_W 0
-int rollout_radau_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int rollout_radau_pd_checkout(void);
-void rollout_radau_pd_release(int mem);
-void rollout_radau_pd_incref(void);
-void rollout_radau_pd_decref(void);
-casadi_int rollout_radau_pd_n_in(void);
-casadi_int rollout_radau_pd_n_out(void);
-casadi_real rollout_radau_pd_default_in(casadi_int i);
-const char* rollout_radau_pd_name_in(casadi_int i);
-const char* rollout_radau_pd_name_out(casadi_int i);
-const casadi_int* rollout_radau_pd_sparsity_in(casadi_int i);
-const casadi_int* rollout_radau_pd_sparsity_out(casadi_int i);
-int rollout_radau_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int rollout_radau_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define rollout_radau_pd_SZ_ARG 25
-#define rollout_radau_pd_SZ_RES 12
-#define rollout_radau_pd_SZ_IW 0
-#define rollout_radau_pd_SZ_W 2834
-int rollout_batch_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int rollout_batch_pd_checkout(void);
-void rollout_batch_pd_release(int mem);
-void rollout_batch_pd_incref(void);
-void rollout_batch_pd_decref(void);
-casadi_int rollout_batch_pd_n_in(void);
-casadi_int rollout_batch_pd_n_out(void);
-casadi_real rollout_batch_pd_default_in(casadi_int i);
-const char* rollout_batch_pd_name_in(casadi_int i);
-const char* rollout_batch_pd_name_out(casadi_int i);
-const casadi_int* rollout_batch_pd_sparsity_in(casadi_int i);
-const casadi_int* rollout_batch_pd_sparsity_out(casadi_int i);
-int rollout_batch_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int rollout_batch_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define rollout_batch_pd_SZ_ARG 70
-#define rollout_batch_pd_SZ_RES 36
-#define rollout_batch_pd_SZ_IW 2
-#define rollout_batch_pd_SZ_W 44070
 int integrate_radau_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_radau_pd_checkout(void);
 void integrate_radau_pd_release(int mem);
@@ -571,10 +499,10 @@ const casadi_int* integrate_radau_pd_sparsity_in(casadi_int i);
 const casadi_int* integrate_radau_pd_sparsity_out(casadi_int i);
 int integrate_radau_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_radau_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_radau_pd_SZ_ARG 45
+#define integrate_radau_pd_SZ_ARG 52
 #define integrate_radau_pd_SZ_RES 16
 #define integrate_radau_pd_SZ_IW 0
-#define integrate_radau_pd_SZ_W 9078
+#define integrate_radau_pd_SZ_W 11319
 int integrate_ros34pw2_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_ros34pw2_pd_checkout(void);
 void integrate_ros34pw2_pd_release(int mem);
@@ -589,10 +517,10 @@ const casadi_int* integrate_ros34pw2_pd_sparsity_in(casadi_int i);
 const casadi_int* integrate_ros34pw2_pd_sparsity_out(casadi_int i);
 int integrate_ros34pw2_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_ros34pw2_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_ros34pw2_pd_SZ_ARG 35
+#define integrate_ros34pw2_pd_SZ_ARG 40
 #define integrate_ros34pw2_pd_SZ_RES 10
 #define integrate_ros34pw2_pd_SZ_IW 0
-#define integrate_ros34pw2_pd_SZ_W 8845
+#define integrate_ros34pw2_pd_SZ_W 11074
 int integrate_batch_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_pd_checkout(void);
 void integrate_batch_pd_release(int mem);
@@ -607,10 +535,10 @@ const casadi_int* integrate_batch_pd_sparsity_in(casadi_int i);
 const casadi_int* integrate_batch_pd_sparsity_out(casadi_int i);
 int integrate_batch_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_batch_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_batch_pd_SZ_ARG 118
+#define integrate_batch_pd_SZ_ARG 136
 #define integrate_batch_pd_SZ_RES 40
 #define integrate_batch_pd_SZ_IW 2
-#define integrate_batch_pd_SZ_W 130158
+#define integrate_batch_pd_SZ_W 134640
 int ctrl_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ctrl_fl_checkout(void);
 void ctrl_fl_release(int mem);
@@ -661,10 +589,10 @@ const casadi_int* radau_fl_sparsity_in(casadi_int i);
 const casadi_int* radau_fl_sparsity_out(casadi_int i);
 int radau_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_fl_SZ_ARG 10
+#define radau_fl_SZ_ARG 12
 #define radau_fl_SZ_RES 5
 #define radau_fl_SZ_IW 0
-#define radau_fl_SZ_W 861
+#define radau_fl_SZ_W 877
 int radau_adaptive_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_fl_checkout(void);
 void radau_adaptive_fl_release(int mem);
@@ -679,10 +607,10 @@ const casadi_int* radau_adaptive_fl_sparsity_in(casadi_int i);
 const casadi_int* radau_adaptive_fl_sparsity_out(casadi_int i);
 int radau_adaptive_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_adaptive_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_adaptive_fl_SZ_ARG 10
+#define radau_adaptive_fl_SZ_ARG 12
 #define radau_adaptive_fl_SZ_RES 6
 #define radau_adaptive_fl_SZ_IW 0
-#define radau_adaptive_fl_SZ_W 897
+#define radau_adaptive_fl_SZ_W 913
 int rk4_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_fl_checkout(void);
 void rk4_fl_release(int mem);
@@ -697,10 +625,10 @@ const casadi_int* rk4_fl_sparsity_in(casadi_int i);
 const casadi_int* rk4_fl_sparsity_out(casadi_int i);
 int rk4_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int rk4_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define rk4_fl_SZ_ARG 9
+#define rk4_fl_SZ_ARG 11
 #define rk4_fl_SZ_RES 3
 #define rk4_fl_SZ_IW 0
-#define rk4_fl_SZ_W 178
+#define rk4_fl_SZ_W 190
 int ros34pw2_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ros34pw2_fl_checkout(void);
 void ros34pw2_fl_release(int mem);
@@ -715,46 +643,10 @@ const casadi_int* ros34pw2_fl_sparsity_in(casadi_int i);
 const casadi_int* ros34pw2_fl_sparsity_out(casadi_int i);
 int ros34pw2_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int ros34pw2_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define ros34pw2_fl_SZ_ARG 5
+#define ros34pw2_fl_SZ_ARG 6
 #define ros34pw2_fl_SZ_RES 2
 #define ros34pw2_fl_SZ_IW 0
 #define ros34pw2_fl_SZ_W 0
-int rollout_radau_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int rollout_radau_fl_checkout(void);
-void rollout_radau_fl_release(int mem);
-void rollout_radau_fl_incref(void);
-void rollout_radau_fl_decref(void);
-casadi_int rollout_radau_fl_n_in(void);
-casadi_int rollout_radau_fl_n_out(void);
-casadi_real rollout_radau_fl_default_in(casadi_int i);
-const char* rollout_radau_fl_name_in(casadi_int i);
-const char* rollout_radau_fl_name_out(casadi_int i);
-const casadi_int* rollout_radau_fl_sparsity_in(casadi_int i);
-const casadi_int* rollout_radau_fl_sparsity_out(casadi_int i);
-int rollout_radau_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int rollout_radau_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define rollout_radau_fl_SZ_ARG 25
-#define rollout_radau_fl_SZ_RES 12
-#define rollout_radau_fl_SZ_IW 0
-#define rollout_radau_fl_SZ_W 2904
-int rollout_batch_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int rollout_batch_fl_checkout(void);
-void rollout_batch_fl_release(int mem);
-void rollout_batch_fl_incref(void);
-void rollout_batch_fl_decref(void);
-casadi_int rollout_batch_fl_n_in(void);
-casadi_int rollout_batch_fl_n_out(void);
-casadi_real rollout_batch_fl_default_in(casadi_int i);
-const char* rollout_batch_fl_name_in(casadi_int i);
-const char* rollout_batch_fl_name_out(casadi_int i);
-const casadi_int* rollout_batch_fl_sparsity_in(casadi_int i);
-const casadi_int* rollout_batch_fl_sparsity_out(casadi_int i);
-int rollout_batch_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int rollout_batch_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define rollout_batch_fl_SZ_ARG 70
-#define rollout_batch_fl_SZ_RES 36
-#define rollout_batch_fl_SZ_IW 2
-#define rollout_batch_fl_SZ_W 44210
 int integrate_radau_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_radau_fl_checkout(void);
 void integrate_radau_fl_release(int mem);
@@ -769,10 +661,10 @@ const casadi_int* integrate_radau_fl_sparsity_in(casadi_int i);
 const casadi_int* integrate_radau_fl_sparsity_out(casadi_int i);
 int integrate_radau_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_radau_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_radau_fl_SZ_ARG 45
+#define integrate_radau_fl_SZ_ARG 52
 #define integrate_radau_fl_SZ_RES 16
 #define integrate_radau_fl_SZ_IW 0
-#define integrate_radau_fl_SZ_W 9148
+#define integrate_radau_fl_SZ_W 11396
 int integrate_ros34pw2_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_ros34pw2_fl_checkout(void);
 void integrate_ros34pw2_fl_release(int mem);
@@ -787,10 +679,10 @@ const casadi_int* integrate_ros34pw2_fl_sparsity_in(casadi_int i);
 const casadi_int* integrate_ros34pw2_fl_sparsity_out(casadi_int i);
 int integrate_ros34pw2_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_ros34pw2_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_ros34pw2_fl_SZ_ARG 35
+#define integrate_ros34pw2_fl_SZ_ARG 40
 #define integrate_ros34pw2_fl_SZ_RES 10
 #define integrate_ros34pw2_fl_SZ_IW 0
-#define integrate_ros34pw2_fl_SZ_W 8927
+#define integrate_ros34pw2_fl_SZ_W 11167
 int integrate_batch_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_fl_checkout(void);
 void integrate_batch_fl_release(int mem);
@@ -805,10 +697,10 @@ const casadi_int* integrate_batch_fl_sparsity_in(casadi_int i);
 const casadi_int* integrate_batch_fl_sparsity_out(casadi_int i);
 int integrate_batch_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_batch_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_batch_fl_SZ_ARG 118
+#define integrate_batch_fl_SZ_ARG 136
 #define integrate_batch_fl_SZ_RES 40
 #define integrate_batch_fl_SZ_IW 2
-#define integrate_batch_fl_SZ_W 130298
+#define integrate_batch_fl_SZ_W 134794
 int ctrl_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ctrl_none_checkout(void);
 void ctrl_none_release(int mem);
@@ -859,10 +751,10 @@ const casadi_int* radau_none_sparsity_in(casadi_int i);
 const casadi_int* radau_none_sparsity_out(casadi_int i);
 int radau_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_none_SZ_ARG 10
+#define radau_none_SZ_ARG 12
 #define radau_none_SZ_RES 5
 #define radau_none_SZ_IW 0
-#define radau_none_SZ_W 784
+#define radau_none_SZ_W 790
 int radau_adaptive_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_none_checkout(void);
 void radau_adaptive_none_release(int mem);
@@ -877,10 +769,10 @@ const casadi_int* radau_adaptive_none_sparsity_in(casadi_int i);
 const casadi_int* radau_adaptive_none_sparsity_out(casadi_int i);
 int radau_adaptive_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_adaptive_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_adaptive_none_SZ_ARG 10
+#define radau_adaptive_none_SZ_ARG 12
 #define radau_adaptive_none_SZ_RES 6
 #define radau_adaptive_none_SZ_IW 0
-#define radau_adaptive_none_SZ_W 820
+#define radau_adaptive_none_SZ_W 826
 int rk4_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_none_checkout(void);
 void rk4_none_release(int mem);
@@ -895,10 +787,10 @@ const casadi_int* rk4_none_sparsity_in(casadi_int i);
 const casadi_int* rk4_none_sparsity_out(casadi_int i);
 int rk4_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int rk4_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define rk4_none_SZ_ARG 9
+#define rk4_none_SZ_ARG 11
 #define rk4_none_SZ_RES 3
 #define rk4_none_SZ_IW 0
-#define rk4_none_SZ_W 146
+#define rk4_none_SZ_W 152
 int ros34pw2_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ros34pw2_none_checkout(void);
 void ros34pw2_none_release(int mem);
@@ -913,46 +805,10 @@ const casadi_int* ros34pw2_none_sparsity_in(casadi_int i);
 const casadi_int* ros34pw2_none_sparsity_out(casadi_int i);
 int ros34pw2_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int ros34pw2_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define ros34pw2_none_SZ_ARG 5
+#define ros34pw2_none_SZ_ARG 6
 #define ros34pw2_none_SZ_RES 2
 #define ros34pw2_none_SZ_IW 0
 #define ros34pw2_none_SZ_W 0
-int rollout_radau_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int rollout_radau_none_checkout(void);
-void rollout_radau_none_release(int mem);
-void rollout_radau_none_incref(void);
-void rollout_radau_none_decref(void);
-casadi_int rollout_radau_none_n_in(void);
-casadi_int rollout_radau_none_n_out(void);
-casadi_real rollout_radau_none_default_in(casadi_int i);
-const char* rollout_radau_none_name_in(casadi_int i);
-const char* rollout_radau_none_name_out(casadi_int i);
-const casadi_int* rollout_radau_none_sparsity_in(casadi_int i);
-const casadi_int* rollout_radau_none_sparsity_out(casadi_int i);
-int rollout_radau_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int rollout_radau_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define rollout_radau_none_SZ_ARG 25
-#define rollout_radau_none_SZ_RES 12
-#define rollout_radau_none_SZ_IW 0
-#define rollout_radau_none_SZ_W 2603
-int rollout_batch_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int rollout_batch_none_checkout(void);
-void rollout_batch_none_release(int mem);
-void rollout_batch_none_incref(void);
-void rollout_batch_none_decref(void);
-casadi_int rollout_batch_none_n_in(void);
-casadi_int rollout_batch_none_n_out(void);
-casadi_real rollout_batch_none_default_in(casadi_int i);
-const char* rollout_batch_none_name_in(casadi_int i);
-const char* rollout_batch_none_name_out(casadi_int i);
-const casadi_int* rollout_batch_none_sparsity_in(casadi_int i);
-const casadi_int* rollout_batch_none_sparsity_out(casadi_int i);
-int rollout_batch_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int rollout_batch_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define rollout_batch_none_SZ_ARG 70
-#define rollout_batch_none_SZ_RES 36
-#define rollout_batch_none_SZ_IW 2
-#define rollout_batch_none_SZ_W 43608
 int integrate_radau_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_radau_none_checkout(void);
 void integrate_radau_none_release(int mem);
@@ -967,10 +823,10 @@ const casadi_int* integrate_radau_none_sparsity_in(casadi_int i);
 const casadi_int* integrate_radau_none_sparsity_out(casadi_int i);
 int integrate_radau_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_radau_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_radau_none_SZ_ARG 45
+#define integrate_radau_none_SZ_ARG 52
 #define integrate_radau_none_SZ_RES 16
 #define integrate_radau_none_SZ_IW 0
-#define integrate_radau_none_SZ_W 8327
+#define integrate_radau_none_SZ_W 10565
 int integrate_ros34pw2_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_ros34pw2_none_checkout(void);
 void integrate_ros34pw2_none_release(int mem);
@@ -985,10 +841,10 @@ const casadi_int* integrate_ros34pw2_none_sparsity_in(casadi_int i);
 const casadi_int* integrate_ros34pw2_none_sparsity_out(casadi_int i);
 int integrate_ros34pw2_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_ros34pw2_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_ros34pw2_none_SZ_ARG 35
+#define integrate_ros34pw2_none_SZ_ARG 40
 #define integrate_ros34pw2_none_SZ_RES 10
 #define integrate_ros34pw2_none_SZ_IW 0
-#define integrate_ros34pw2_none_SZ_W 8090
+#define integrate_ros34pw2_none_SZ_W 10316
 int integrate_batch_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_none_checkout(void);
 void integrate_batch_none_release(int mem);
@@ -1003,10 +859,10 @@ const casadi_int* integrate_batch_none_sparsity_in(casadi_int i);
 const casadi_int* integrate_batch_none_sparsity_out(casadi_int i);
 int integrate_batch_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_batch_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_batch_none_SZ_ARG 118
+#define integrate_batch_none_SZ_ARG 136
 #define integrate_batch_none_SZ_RES 40
 #define integrate_batch_none_SZ_IW 2
-#define integrate_batch_none_SZ_W 128656
+#define integrate_batch_none_SZ_W 133132
 void sipctl_generated_casadi_version(int* major, int* minor, int* patch);
 int sipctl_generated_casadi_int_size(void);
 int sipctl_generated_casadi_real_size(void);

@@ -73,6 +73,7 @@ class StabilityMap:
     k: np.ndarray  # (n,) sampled points
     K_P: np.ndarray
     stable: np.ndarray  # (n,) bool, from the eigenvalues of (23)
+    max_real_eig: np.ndarray  # (n,) largest real part of those eigenvalues
     k_curve: np.ndarray
     kp_curve: np.ndarray
     k_min: float
@@ -80,9 +81,11 @@ class StabilityMap:
 
 
 def stability_map(params: PhysicalParams, K_B: float, k_values: np.ndarray, kp_values: np.ndarray,
-                  K_V: float = 1.0, n_curve: int = 400) -> StabilityMap:
-    """Sample the linearisation (23) on the grid ``k_values x kp_values`` (one batched call)
-    and evaluate the exact boundary; the data of Fig. 3."""
+                  K_V: float = 1.0, n_curve: int = 400, k_curve: np.ndarray | None = None) -> StabilityMap:
+    """Sample the linearisation (23) on the grid ``k_values x kp_values`` (one batched call;
+    points ordered ``K_P``-major, as ``np.meshgrid(k_values, kp_values)``) and evaluate the
+    exact boundary at ``k_curve`` (default: ``n_curve`` points over the ``k`` range); the
+    data of Fig. 3."""
     if not K_B > 0:
         raise ParameterError(f"KB (K_B) must be > 0, got {K_B:g}")
     kk, pp = (a.ravel() for a in np.meshgrid(np.asarray(k_values, float), np.asarray(kp_values, float)))
@@ -93,12 +96,16 @@ def stability_map(params: PhysicalParams, K_B: float, k_values: np.ndarray, kp_v
     closed_loop = generated.function("closed_loop_ida_pbc").map(n)
     _, _, jac = closed_loop(np.zeros((4, n)), np.zeros((2, n)), pv, gains)
     J = np.array(jac).reshape(4, n, 4).transpose(1, 0, 2)
-    stable = np.all(np.linalg.eigvals(J).real < -EIG_TOL, axis=1)
-    k_curve = np.linspace(min(k_values), max(k_values), n_curve)
+    max_re = np.max(np.linalg.eigvals(J).real, axis=1)
+    stable = max_re < -EIG_TOL
+    if k_curve is None:
+        k_curve = np.linspace(min(k_values), max(k_values), n_curve)
+    k_curve = np.asarray(k_curve, dtype=float)
+    n_curve = k_curve.size
     pc = np.tile(params.vector()[:, None], (1, n_curve))
     pc[5] = k_curve
     thr, kp_c, k_min = (np.array(v).ravel() for v in generated.function("stability_boundary").map(n_curve)(
         pc, np.tile(np.array([[K_B], [0.0], [K_V]]), (1, n_curve))))
     kp_c = np.where(k_curve > k_min, kp_c, np.nan)
     lgm = params.l * params.g * params.m
-    return StabilityMap(K_B, kk, pp, stable, k_curve, kp_c, float(k_min[0]), float(thr[0] * lgm))
+    return StabilityMap(K_B, kk, pp, stable, max_re, k_curve, kp_c, float(k_min[0]), float(thr[0] * lgm))

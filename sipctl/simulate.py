@@ -88,11 +88,14 @@ class _Call:
 def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(0.0, 0.0),
              t_final: float = 10.0, dt_out: float = 0.01, integrator: str = "radau",
              rtol: float = 1e-6, atol: float = 1e-6, h: float = 1e-4,
-             progress: Callable[[float], None] | None = None) -> Trajectory:
+             progress: Callable[[float], None] | None = None,
+             model: PhysicalParams | None = None) -> Trajectory:
     """Simulate the closed loop from ``(q0, dq0)`` to ``t_final``, sampled every ``dt_out``.
 
-    A run that diverges or whose integrator fails stops there with ``status`` and
-    ``message`` saying when and why; what was computed until then is kept.
+    ``params`` is the plant; ``model`` (default: the same) is what the controller believes
+    the plant to be, for robustness studies. A run that diverges or whose integrator fails
+    stops there with ``status`` and ``message`` saying when and why; what was computed until
+    then is kept.
     """
     if integrator not in INTEGRATORS:
         raise ParameterError(f"unknown integrator {integrator!r}; choose from {', '.join(INTEGRATORS)}")
@@ -105,14 +108,18 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
     q_d = np.asarray(q_d, dtype=float)
     n_out = int(round(t_final / dt_out))
     grid = np.linspace(0.0, n_out * dt_out, n_out + 1)
-    args = (q_d, params.vector(), ctrl.gains.vector())
+    model = params if model is None else model
+    if model != params and integrator.startswith("scipy"):
+        raise ParameterError("a controller model different from the plant needs a generated integrator")
+    args = (q_d, params.vector(), ctrl.gains.vector(), model.vector())
     start = time.perf_counter()
     runner = {"radau": _generated_loop, "ros34pw2": _generated_loop, "radau-fixed": _fixed,
               "rk4": _fixed}.get(integrator, _scipy)
     states, status, message, stats = runner(ctrl, integrator, x0, grid, args, rtol, atol, h, progress)
     states = np.asarray(states).reshape(-1, 4)
     tau_fn = _mapped(f"ctrl_{ctrl.name}", len(states))
-    tau = np.array(tau_fn(states.T, *[np.tile(a[:, None], (1, len(states))) for a in args])).ravel() \
+    ctrl_args = (q_d, model.vector(), ctrl.gains.vector())  # the controller sees its model
+    tau = np.array(tau_fn(states.T, *[np.tile(a[:, None], (1, len(states))) for a in ctrl_args])).ravel() \
         if len(states) else np.zeros(0)
     return Trajectory(t=grid[:len(states)], x=states, tau=tau, controller=ctrl, params=params,
                       q_d=q_d, integrator=integrator, status=status, message=message,
@@ -199,10 +206,10 @@ def _scipy(ctrl, integrator, x0, grid, args, rtol, atol, h, progress):
     method = {"scipy-radau": "Radau", "scipy-bdf": "BDF", "scipy-lsoda": "LSODA"}[integrator]
 
     def rhs(_t, x):
-        return f(x, *args)[0].copy()
+        return f(x, *args[:3])[0].copy()
 
     def jac(_t, x):
-        return f(x, *args)[2].reshape(4, 4, order="F").copy()
+        return f(x, *args[:3])[2].reshape(4, 4, order="F").copy()
 
     sol = solve_ivp(rhs, (grid[0], grid[-1]), x0, method=method, t_eval=grid, rtol=rtol,
                     atol=atol, jac=jac)

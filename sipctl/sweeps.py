@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sipctl import generated
+from sipctl import analysis, generated
 from sipctl.controllers import Controller
 from sipctl.params import ParameterError, PhysicalParams
 
@@ -55,16 +55,17 @@ class PoolResult:
     status: np.ndarray  # codes into STATUS
     peak_torque: np.ndarray  # max |tau| over the run, t = 0 included
     settle_time: np.ndarray  # last time |q - q_d|_inf > tol (0 if never); inf if not settled
-    sq_error: np.ndarray  # int |q - q_d|^2 dt per coordinate, (n, 2), trapezoidal on the steps
-    torque_integral: np.ndarray  # int tau dt, trapezoidal on the steps
+    sq_error: np.ndarray  # sum of |q - q_d|^2 over the output samples, per coordinate, (n, 2)
+    samples: np.ndarray  # output samples so far (t = 0 included)
+    torque_integral: np.ndarray  # int tau dt, trapezoidal on the output samples
     steps: np.ndarray  # accepted steps
     rejected: np.ndarray  # rejected chunks
     stats: dict = field(default_factory=dict)
 
     def rmse(self) -> np.ndarray:
-        """RMSE of ``theta0, theta1`` against ``q_d`` over ``[0, t_end]`` (Sec. IV-C), (n, 2)."""
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.sqrt(self.sq_error / self.t_end[:, None])
+        """RMSE of ``theta0, theta1`` against ``q_d`` on the uniform output grid (Sec. IV-C),
+        (n, 2): the same number as :meth:`Trajectory.rmse`."""
+        return np.sqrt(self.sq_error / self.samples[:, None])
 
     def control_cost(self) -> np.ndarray:
         """``|int tau dt|``, the paper's cost (Sec. IV-C)."""
@@ -73,12 +74,13 @@ class PoolResult:
 
 def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params: np.ndarray,
                  t_final: float = 10.0, tol: float = 0.1, rtol: float = 1e-6, atol: float = 1e-6,
-                 dt_out: float = 0.01,
+                 dt_out: float = 0.01, model: np.ndarray | None = None,
                  on_done: Callable[[np.ndarray, PoolResult], None] | None = None,
                  lanes: int | None = None) -> PoolResult:
     """Integrate ``n`` closed-loop runs of eq. (1) from ``x0`` (n, 4) to ``t_final``.
 
-    ``params`` is one parameter vector ``[m, l, D, g, beta, k]`` or one per run, (n, 6).
+    ``params`` is one plant parameter vector ``[m, l, D, g, beta, k]`` or one per run, (n, 6);
+    ``model`` (default: ``params``) is what the controller believes, likewise.
     The runs stream through a pool of ``lanes`` slots (a multiple of the generated batch
     size, 64); each call of ``integrate_batch_<c>`` advances every slot by a few hundred
     error-controlled Radau IIA attempts (``rtol``, ``atol``; steps land on multiples of
@@ -93,6 +95,8 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
     n = len(x0)
     params = np.asarray(params, dtype=float)
     params = np.tile(params, (n, 1)) if params.ndim == 1 else params
+    model = params if model is None else np.asarray(model, dtype=float)
+    model = np.tile(model, (n, 1)) if model.ndim == 1 else model
     q_d = np.asarray(q_d, dtype=float)
     gains = ctrl.gains.vector()
     lanes = lanes or batch * max(1, min(8, math.ceil(n / batch)))
@@ -100,25 +104,26 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
 
     res = PoolResult(x_final=x0.copy(), t_end=np.zeros(n), status=np.zeros(n, dtype=np.int8),
                      peak_torque=np.zeros(n), settle_time=np.zeros(n), sq_error=np.zeros((n, 2)),
-                     torque_integral=np.zeros(n), steps=np.zeros(n, dtype=np.int64),
-                     rejected=np.zeros(n, dtype=np.int64))
+                     samples=np.ones(n, dtype=np.int64), torque_integral=np.zeros(n),
+                     steps=np.zeros(n, dtype=np.int64), rejected=np.zeros(n, dtype=np.int64))
     if n == 0:
         return res
     tau_all = generated.function(f"ctrl_{ctrl.name}").map(batch * attempts)
     tau_start = generated.function(f"ctrl_{ctrl.name}").map(n)
-    tau0 = np.array(tau_start(x0.T, np.tile(q_d[:, None], (1, n)), params.T,
+    tau0 = np.array(tau_start(x0.T, np.tile(q_d[:, None], (1, n)), model.T,
                               np.tile(gains[:, None], (1, n)))).ravel()
     res.peak_torque[:] = np.abs(tau0)
     err0 = np.abs(x0[:, :2] - q_d)
     res.settle_time[:] = np.where(np.max(err0, axis=1) > tol, 0.0, -1.0)  # -1: inside so far
-    last_e2, last_tau = err0**2, tau0.copy()
+    res.sq_error[:] = err0**2
+    last_tau = tau0.copy()
 
     idx = np.full(lanes, -1)  # run index per lane (-1 = idle)
     s = np.zeros((lanes, 6))  # [t, h, x] per lane
     queue = list(range(n))[::-1]
     fixed = [np.full((1, batch), t_final), np.full((1, batch), dt_out),
              np.tile([[rtol], [atol]], (1, batch)), np.tile(q_d[:, None], (1, batch)),
-             None, np.tile(gains[:, None], (1, batch))]
+             None, np.tile(gains[:, None], (1, batch)), None]
     calls = 0
     start = time.perf_counter()
 
@@ -137,14 +142,13 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
         for b0 in range(0, len(active), batch):
             sel = active[b0:b0 + batch]
             pad = np.concatenate([sel, np.repeat(sel[:1], batch - len(sel))])
-            P = params[idx[pad]].T
-            fixed[4] = P
+            fixed[4], fixed[6] = params[idx[pad]].T, model[idx[pad]].T
             S, on_grid = fn(s[pad].T, *fixed)
             calls += 1
             S = np.asarray(S).reshape(6, batch, attempts)
             on_grid = np.asarray(on_grid).reshape(batch, attempts).astype(bool)
             tau = np.asarray(tau_all(S[2:].reshape(4, -1), np.repeat(fixed[3], attempts, axis=1),
-                                     np.repeat(P, attempts, axis=1),
+                                     np.repeat(fixed[6], attempts, axis=1),
                                      np.repeat(fixed[5], attempts, axis=1))).reshape(batch, attempts)
             for j, lane in enumerate(sel):
                 i = idx[lane]
@@ -161,13 +165,12 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
                     outside = np.max(e, axis=1) > tol
                     if outside.any():
                         res.settle_time[i] = times[np.flatnonzero(outside)[-1]]
-                    e2 = e**2
-                    prev_e2 = np.vstack([last_e2[i], e2[:-1]])
+                    res.sq_error[i] += np.sum(e**2, axis=0)
+                    res.samples[i] += len(times)
                     prev_tau = np.r_[last_tau[i], tj[:-1]]
-                    res.sq_error[i] += np.sum(dts[:, None] * 0.5 * (prev_e2 + e2), axis=0)
                     res.torque_integral[i] += np.sum(dts * 0.5 * (prev_tau + tj))
                     res.peak_torque[i] = max(res.peak_torque[i], np.max(np.abs(tj)))
-                    last_e2[i], last_tau[i] = e2[-1], tj[-1]
+                    last_tau[i] = tj[-1]
                     res.t_end[i], res.x_final[i] = times[-1], X[-1]
                 s[lane] = traj[:, -1]
                 if len(times) and not np.all(np.abs(X) <= DIVERGENCE_BOUND):
@@ -377,10 +380,11 @@ def gains(k_values: Sequence[float], kp_values: Sequence[float], K_B: float = 10
           params: PhysicalParams | None = None, progress: Progress | None = None) -> GainMap:
     """Fig. 3: closed-loop stability of the upright equilibrium over a ``k x K_P`` grid.
 
-    For each point, the generated Jacobian ``dxdot_dx`` of ``closed_loop_ida_pbc`` at
-    ``x = 0, q_d = 0`` (eq. (23)) gives the eigenvalues; next to it, the exact condition
-    ``k > k_min and K_P > kp_min`` of the derivation (``stability_boundary``).
-    ``params`` supplies ``m, l, D, g, beta`` (its ``k`` is replaced by the grid's).
+    For each point, the eigenvalues of the generated Jacobian of ``closed_loop_ida_pbc`` at
+    ``x = 0, q_d = 0`` (eq. (23)) and, next to them, the exact condition
+    ``k > k_min and K_P > kp_min`` of the derivation (``stability_boundary``), both from
+    :func:`sipctl.analysis.stability_map`. ``params`` supplies ``m, l, D, g, beta`` (its ``k``
+    is replaced by the grid's).
     """
     params = params or PhysicalParams()
     k_values = np.asarray(k_values, dtype=float)
@@ -388,69 +392,23 @@ def gains(k_values: Sequence[float], kp_values: Sequence[float], K_B: float = 10
     nk, npp = len(k_values), len(kp_values)
     if nk == 0 or npp == 0:
         raise ParameterError("k_values and kp_values must not be empty")
-    if K_B <= 0:
-        raise ParameterError(f"K_B must be > 0, got {K_B}")
-    P = np.tile(params.vector()[:, None], (1, nk * npp))
-    K, KP = np.meshgrid(k_values, kp_values, indexing="ij")
-    P[5] = K.ravel()
-    G = np.vstack([np.full(nk * npp, K_B), KP.ravel(), np.full(nk * npp, K_V)])
-    cl = generated.function("closed_loop_ida_pbc").map(nk * npp)
-    jac = np.asarray(cl(np.zeros((4, nk * npp)), np.zeros((2, nk * npp)), P, G)[2])
-    J = jac.reshape(4, nk * npp, 4).transpose(1, 2, 0)  # column-major 4x4 blocks -> (n, row, col)
-    J = np.swapaxes(J, 1, 2)
-    max_re = np.max(np.linalg.eigvals(J).real, axis=1).reshape(nk, npp)
-    sb = generated.function("stability_boundary").map(nk)
-    Pk = np.tile(params.vector()[:, None], (1, nk))
-    Pk[5] = k_values
-    Gk = np.tile(np.array([[K_B], [1.0], [K_V]]), (1, nk))
-    _, kp_min, k_min = (np.asarray(v).ravel() for v in sb(Pk, Gk))
-    kmin = float(k_min[0])
-    feasible = k_values > kmin
-    kp_min = np.where(feasible, kp_min, np.nan)
-    stable_b = feasible[:, None] & (kp_values[None, :] > np.nan_to_num(kp_min, nan=np.inf)[:, None])
+    smap = analysis.stability_map(params, K_B, k_values, kp_values, K_V, k_curve=k_values)
+    max_re = smap.max_real_eig.reshape(npp, nk).T  # meshgrid order is K_P-major
+    kp_min = smap.kp_curve  # NaN where k <= k_min: no K_P stabilises
+    bound = np.nan_to_num(kp_min, nan=np.inf)[:, None]
+    stable_b = np.isfinite(kp_min)[:, None] & (kp_values[None, :] > bound)
     if progress:
         progress(nk * npp, nk * npp)
     meta = {"sweep": "gains", "K_B": K_B, "K_V": K_V, "params": params.to_dict(),
             "k_range": [float(k_values.min()), float(k_values.max())],
             "kp_range": [float(kp_values.min()), float(kp_values.max())], "grid": [nk, npp]}
     return GainMap(k=k_values, K_P=kp_values, max_real_eig=max_re, stable_linearisation=max_re < 0,
-                   stable_boundary=stable_b, kp_min=kp_min, k_min=kmin, meta=meta)
+                   stable_boundary=stable_b, kp_min=kp_min, k_min=smap.k_min, meta=meta)
 
 
 # --- robustness to plant-parameter error -------------------------------------------------------
 
 PERTURBED = ("m", "D", "k", "beta")
-
-
-class MismatchedLoop:
-    """The closed loop with the plant and the controller on different parameters.
-
-    ``xdot = f(x, tau, plant)`` of eq. (1) (``sip_forward_dynamics``) with
-    ``tau = u(x, q_d, nominal, gains)`` (``ctrl_<c>``: eq. (21), or the laws of Sec. IV-B),
-    both generated, both mapped over ``n`` runs; the state of all runs is one stacked vector
-    so that one SciPy integrator handles the batch. Stand-in until a generated
-    ``closed_loop_mismatch_<c>`` exists (see benchmarks/results.md).
-    """
-
-    def __init__(self, ctrl: Controller, nominal: PhysicalParams, plants: np.ndarray,
-                 q_d: Sequence[float] = (0.0, 0.0)):
-        self.n = n = len(plants)
-        self.ctrl_fn = generated.function(f"ctrl_{ctrl.name}").map(n)
-        self.fwd_fn = generated.function("sip_forward_dynamics").map(n)
-        self.plants = np.ascontiguousarray(np.asarray(plants, dtype=float).T)  # (6, n)
-        self.nominal = np.tile(nominal.vector()[:, None], (1, n))
-        self.q_d = np.tile(np.asarray(q_d, dtype=float)[:, None], (1, n))
-        self.gains = np.tile(ctrl.gains.vector()[:, None], (1, n))
-
-    def torque(self, X: np.ndarray) -> np.ndarray:
-        """``tau`` for states ``X`` (4, n), from the controller's nominal model."""
-        return np.asarray(self.ctrl_fn(X, self.q_d, self.nominal, self.gains)).ravel()
-
-    def rhs(self, _t: float, y: np.ndarray) -> np.ndarray:
-        """Stacked ``xdot`` for ``y = [x_1; ...; x_n]``."""
-        X = y.reshape(self.n, 4).T
-        xdot = self.fwd_fn(X, self.torque(X)[None, :], self.plants)[1]
-        return np.asarray(xdot).T.ravel()
 
 
 @dataclass
@@ -496,20 +454,17 @@ def perturbed_plants(nominal: PhysicalParams, spread: float, n: int, seed: int =
 def robustness(ctrl: Controller, nominal: PhysicalParams, spread: float = 0.1, n: int = 100,
                seed: int = 0, q0: Sequence[float] = (-6.18754099, 6.87201864),
                q_d: Sequence[float] = (0.0, 0.0), t_final: float = 10.0, dt_out: float = 0.01,
-               tol: float = 0.5, rtol: float = 1e-6, atol: float = 1e-8, chunk: int = 16,
+               tol: float = 0.5, rtol: float = 1e-6, atol: float = 1e-6,
                out: str | Path | None = None, resume: bool = False,
                progress: Progress | None = None) -> RobustnessResult:
     """Monte-Carlo robustness: the controller keeps ``nominal``, the plant is perturbed.
 
     ``n`` plants from :func:`perturbed_plants`; each starts at ``(q0, 0)`` (default: the
-    left equilibrium of Table I / Fig. 5) and is integrated to ``t_final`` in batches of
-    ``chunk`` runs by SciPy's Radau on the stacked :class:`MismatchedLoop` (generated right-hand
-    side, block-diagonal Jacobian sparsity). Success means ``|q(t_final) - q_d|_inf <= tol``;
-    RMSE and cost as in Sec. IV-C, on the output grid ``dt_out``.
+    left equilibrium of Table I / Fig. 5) and runs to ``t_final`` through
+    :func:`rollout_pool` with the plant's parameters in eq. (1) and ``nominal`` in the control
+    law (the generated drivers take the two apart). Success means
+    ``|q(t_final) - q_d|_inf <= tol``; RMSE and cost as in Sec. IV-C, on the output grid.
     """
-    from scipy.integrate import solve_ivp
-    from scipy.sparse import block_diag
-
     if n < 1:
         raise ParameterError(f"n must be >= 1, got {n}")
     plants = perturbed_plants(nominal, spread, n, seed)
@@ -522,35 +477,30 @@ def robustness(ctrl: Controller, nominal: PhysicalParams, spread: float = 0.1, n
               "status": np.zeros(n, dtype=np.int8)}
     path = Path(out) if out is not None else None
     _resume(path, resume, meta, arrays)
-    checkpoint = _Checkpoint(path, meta, arrays, every_s=0.0)
-    n_out = int(round(t_final / dt_out))
-    grid = np.linspace(0.0, n_out * dt_out, n_out + 1)
-    x0 = np.array([*q0, 0.0, 0.0])
-    q_d_arr = np.asarray(q_d, dtype=float)
+    checkpoint = _Checkpoint(path, meta, arrays)
     todo = np.flatnonzero(arrays["status"] == 0)
+    x0 = np.tile([*q0, 0.0, 0.0], (len(todo), 1))
+    count = [n - len(todo)]
     if progress:
-        progress(n - len(todo), n)
+        progress(count[0], n)
+
+    def on_done(local: np.ndarray, r: PoolResult) -> None:
+        g = todo[local]
+        err = np.max(np.abs(r.x_final[local, :2] - np.asarray(q_d)), axis=1)
+        arrays["final_error"][g] = err
+        arrays["success"][g] = (r.status[local] == 1) & (err <= tol)
+        arrays["rmse"][g] = r.rmse()[local]
+        arrays["cost"][g] = r.control_cost()[local]
+        arrays["status"][g] = r.status[local]
+        count[0] += len(local)
+        checkpoint()
+        if progress:
+            progress(count[0], n)
+
     try:
-        for c0 in range(0, len(todo), chunk):
-            sel = todo[c0:c0 + chunk]
-            loop = MismatchedLoop(ctrl, nominal, plants[sel], q_d)
-            sparsity = block_diag([np.ones((4, 4))] * len(sel), format="csc")
-            sol = solve_ivp(loop.rhs, (0.0, grid[-1]), np.tile(x0, len(sel)), method="Radau",
-                            t_eval=grid, rtol=rtol, atol=atol, jac_sparsity=sparsity)
-            Y = sol.y.reshape(len(sel), 4, -1)  # (runs, state, time)
-            if sol.success and Y.shape[2] == len(grid):
-                err = np.max(np.abs(Y[:, :2, -1] - q_d_arr[None, :]), axis=1)
-                tau = np.stack([loop.torque(Y[:, :, i].T) for i in range(len(grid))], axis=1)
-                arrays["rmse"][sel] = np.sqrt(np.mean((Y[:, :2, :] - q_d_arr[None, :, None]) ** 2, axis=2))
-                arrays["cost"][sel] = np.abs(np.trapezoid(tau, grid, axis=1))
-                arrays["final_error"][sel] = err
-                arrays["success"][sel] = err <= tol
-                arrays["status"][sel] = 1
-            else:  # one failing run stops the stacked solve: mark the chunk failed
-                arrays["status"][sel] = 3
-            checkpoint()
-            if progress:
-                progress(n - len(todo) + c0 + len(sel), n)
+        if len(todo):
+            rollout_pool(ctrl, x0, q_d, plants[todo], t_final=t_final, tol=tol, rtol=rtol,
+                         atol=atol, dt_out=dt_out, model=nominal.vector(), on_done=on_done)
     finally:
         checkpoint(force=True)
     return RobustnessResult(meta=meta, **arrays)

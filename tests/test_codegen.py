@@ -127,10 +127,12 @@ def test_c_and_serialised_backends_agree(name):
         for i in range(c_fn.n_in()):
             shape = c_fn.size_in(i)
             a = rng.uniform(-2, 2, shape)
-            if c_fn.name_in(i) == "params":
+            if c_fn.name_in(i) in ("params", "model"):
                 a = np.tile(PARAMS[:, None], (1, shape[1]))
-            if c_fn.name_in(i) == "h":
+            if c_fn.name_in(i) in ("h", "dt_out", "t_end", "tol"):
                 a = np.full(shape, 1e-3)
+            if c_fn.name_in(i) in ("s", "s0"):
+                a[1, :] = 1e-3  # the step size
             if c_fn.name_in(i) == "gains" and shape[0] >= 1:
                 a[0, :] = 10.0  # K_B > 0
             args.append(a)
@@ -139,18 +141,21 @@ def test_c_and_serialised_backends_agree(name):
             assert np.allclose(a, b, rtol=1e-12, atol=1e-12 * max(1.0, np.max(np.abs(b)))), name
 
 
-def test_batch_rollout_equals_single_rollouts():
-    single, batch = generated.function("rollout_radau_pd"), generated.function("rollout_batch_pd")
+def test_batch_driver_equals_single_driver():
+    single, batch = generated.function("integrate_radau_pd"), generated.function("integrate_batch_pd")
     n = generated.manifest()["batch"]["size"]
     rng = np.random.default_rng(5)
-    x0 = np.vstack([rng.uniform(-1, 1, (2, n)), np.zeros((2, n))])
+    s0 = np.vstack([np.zeros((1, n)), np.full((1, n), 1e-3), rng.uniform(-1, 1, (2, n)), np.zeros((2, n))])
     ones = np.ones((1, n))
-    X, _tau, _upd = batch(x0, 1e-3 * ones, np.zeros((2, n)), PARAMS[:, None] * ones,
-                          GAINS["pd"][:, None] * ones)
-    steps = generated.manifest()["rollout_steps"]
+    fixed = [2.0 * ones, 0.01 * ones, np.tile([[1e-8], [1e-8]], (1, n)), np.zeros((2, n)),
+             PARAMS[:, None] * ones, GAINS["pd"][:, None] * ones, PARAMS[:, None] * ones]
+    S, on_grid = batch(s0, *fixed)
+    attempts = generated.manifest()["integrate_attempts"]
     for j in (0, n - 1):
-        Xj, _, _ = single(x0[:, j], 1e-3, np.zeros(2), PARAMS, GAINS["pd"])
-        assert np.allclose(np.array(X)[:, j * steps:(j + 1) * steps], np.array(Xj), rtol=1e-13, atol=1e-13)
+        Sj, gj = single(s0[:, j], *[f[:, j] for f in fixed])
+        assert np.array_equal(np.array(on_grid)[:, j * attempts:(j + 1) * attempts], np.array(gj))
+        assert np.allclose(np.array(S)[:, j * attempts:(j + 1) * attempts], np.array(Sj),
+                           rtol=1e-13, atol=1e-13)
 
 
 def test_inertia_is_symmetric_positive_definite_and_bdot_minus_2c_is_skew():

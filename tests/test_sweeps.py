@@ -79,7 +79,7 @@ def test_gain_map_has_no_stable_point_below_k_min():
 
 def test_robustness_at_zero_spread_reproduces_the_nominal_run():
     ctrl = controller("ida-pbc")
-    res = sweeps.robustness(ctrl, P, spread=0.0, n=2, t_final=3.0, chunk=2)
+    res = sweeps.robustness(ctrl, P, spread=0.0, n=2, t_final=3.0)
     tr = simulate(ctrl, P, Q_LEFT, t_final=3.0)
     np.testing.assert_allclose(res.rmse[0], tr.rmse(), rtol=1e-4)
     assert res.cost[0] == pytest.approx(tr.control_cost(), rel=1e-4)
@@ -92,7 +92,7 @@ def test_robustness_perturbs_only_m_D_k_beta_and_resumes(tmp_path):
     ratio = plants[:, [0, 2, 4, 5]] / nominal[[0, 2, 4, 5]]
     assert np.all((ratio >= 0.8) & (ratio <= 1.2)) and np.ptp(ratio) > 0.2
     out = tmp_path / "rob.npz"
-    kwargs = dict(spread=0.2, n=4, seed=3, t_final=2.0, chunk=2, out=out)
+    kwargs = dict(spread=0.2, n=4, seed=3, t_final=2.0, out=out)
     full = sweeps.robustness(controller("pd"), P, **kwargs)
     meta, arrays = sweeps.load(out)
     arrays["status"][2:] = 0
@@ -102,14 +102,14 @@ def test_robustness_perturbs_only_m_D_k_beta_and_resumes(tmp_path):
     assert 0.0 <= full.to_dict()["success_rate"] <= 1.0
 
 
-def test_mismatched_loop_differs_from_nominal_when_the_plant_differs():
+def test_mismatched_plant_changes_the_run_and_matching_model_does_not():
     ctrl = controller("pd")
-    plant = P.vector().copy()
-    plant[0] *= 1.3
-    loop = sweeps.MismatchedLoop(ctrl, P, plant[None, :])
-    same = sweeps.MismatchedLoop(ctrl, P, P.vector()[None, :])
-    from sipctl import generated
-    x = np.array([0.4, -0.3, 0.1, 0.2])
-    nominal = np.asarray(generated.function("closed_loop_pd")(x, [0, 0], P.vector(), ctrl.gains.vector())[0])
-    np.testing.assert_allclose(same.rhs(0.0, x), nominal.ravel(), rtol=1e-12, atol=1e-12)
-    assert not np.allclose(loop.rhs(0.0, x), nominal.ravel())
+    heavy = PhysicalParams(m=1.3)
+    x0 = np.array([[0.4, -0.3, 0.0, 0.0]])
+    same = sweeps.rollout_pool(ctrl, x0, (0, 0), P.vector(), t_final=2.0, model=P.vector())
+    nominal = simulate(ctrl, P, x0[0, :2], t_final=2.0)
+    np.testing.assert_allclose(same.x_final[0], nominal.x[-1], atol=1e-6)
+    mismatched = sweeps.rollout_pool(ctrl, x0, (0, 0), heavy.vector(), t_final=2.0, model=P.vector())
+    reference = simulate(ctrl, heavy, x0[0, :2], t_final=2.0, model=P)
+    np.testing.assert_allclose(mismatched.x_final[0], reference.x[-1], atol=1e-6)
+    assert np.max(np.abs(mismatched.x_final[0] - nominal.x[-1])) > 1e-3
