@@ -28,7 +28,7 @@ import math
 import os
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +41,7 @@ Progress = Callable[[int, int], None]
 
 STATUS = ("pending", "ok", "diverged", "failed")  # codes 0..3 in the ``status`` arrays
 DIVERGENCE_BOUND = 1e6
+DASK_CHUNK = 512  # runs per Dask task
 
 
 # --- the batched integrator ---------------------------------------------------------------
@@ -71,6 +72,11 @@ class PoolResult:
         """``|int tau dt|``, the paper's cost (Sec. IV-C)."""
         return np.abs(self.torque_integral)
 
+    def take(self, rows: np.ndarray) -> PoolResult:
+        """The summaries of ``rows`` only, in that order."""
+        return PoolResult(**{f.name: getattr(self, f.name)[rows] for f in fields(self)
+                             if f.name != "stats"}, stats=self.stats)
+
 
 def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params: np.ndarray,
                  t_final: float = 10.0, tol: float = 0.1, rtol: float = 1e-6, atol: float = 1e-6,
@@ -86,7 +92,8 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
     error-controlled Radau IIA attempts (``rtol``, ``atol``; steps land on multiples of
     ``dt_out``), all in generated C on its threads. The summaries (peak torque, settling,
     squared error, torque integral) are taken on that ``dt_out`` grid.
-    ``on_done(indices, result)`` is called whenever runs finish.
+    ``on_done(indices, result)`` is called whenever runs finish, with ``result`` holding the
+    summaries of exactly those runs (:meth:`PoolResult.take`).
     """
     fn = generated.function(f"integrate_batch_{ctrl.name}")
     batch = fn.size2_in(0)
@@ -187,12 +194,53 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
             idx[finished] = -1
             fill()
             if on_done:
-                on_done(done, res)
+                on_done(done, res.take(done))
     res.settle_time[res.settle_time < 0] = 0.0
     res.stats = {"calls": calls, "lanes": lanes, "wall_time_s": time.perf_counter() - start,
                  "rtol": rtol, "atol": atol, "dt_out": dt_out, "attempts_per_call": attempts,
                  "batch": batch}
     return res
+
+
+def _pool_job(ctrl: Controller, x0: np.ndarray, q_d, params: np.ndarray, model: np.ndarray | None,
+              options: dict) -> PoolResult:
+    """One chunk of runs, on whichever process executes it (a Dask worker, say)."""
+    return rollout_pool(ctrl, x0, q_d, params, model=model, **options)
+
+
+def run_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params: np.ndarray,
+             on_done: Callable[[np.ndarray, PoolResult], None], model: np.ndarray | None = None,
+             dask: str | None = None, chunk: int | None = None, **options) -> None:
+    """:func:`rollout_pool` here, or, with ``dask`` (a scheduler address such as
+    ``tcp://127.0.0.1:8786``), in chunks of ``chunk`` runs on that Dask cluster; each
+    finished chunk reaches ``on_done`` as it completes. Needs ``pip install sipctl[dask]``
+    (and ``sipctl`` importable on the workers)."""
+    if dask is None:
+        rollout_pool(ctrl, x0, q_d, params, model=model, on_done=on_done, **options)
+        return
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise ParameterError("--dask needs the optional extra: pip install 'sipctl[dask]'") from None
+    n = len(x0)
+    chunk = chunk or DASK_CHUNK
+    params = np.tile(params, (n, 1)) if np.ndim(params) == 1 else np.asarray(params)
+    model = None if model is None else (np.tile(model, (n, 1)) if np.ndim(model) == 1 else model)
+    try:
+        client = Client(dask, timeout="10s")
+    except OSError as err:
+        raise ParameterError(f"cannot reach the Dask scheduler at {dask}: {err}") from None
+    try:
+        futures = {}
+        for c0 in range(0, n, chunk):
+            rows = np.arange(c0, min(n, c0 + chunk))
+            fut = client.submit(_pool_job, ctrl, x0[rows], q_d, params[rows],
+                                None if model is None else model[rows], options, pure=False)
+            futures[fut] = rows
+        for fut in as_completed(futures):
+            on_done(futures[fut], fut.result())
+    finally:
+        client.close()
 
 
 # --- incremental NPZ results ----------------------------------------------------------------
@@ -282,7 +330,8 @@ def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100
           th1_range: tuple[float, float] = (-6 * math.pi, 6 * math.pi),
           q_d: Sequence[float] = (0.0, 0.0), t_final: float = 10.0, tol: float = 0.5,
           out: str | Path | None = None, resume: bool = False, progress: Progress | None = None,
-          rtol: float = 1e-6, atol: float = 1e-6, dt_out: float = 0.01) -> BasinResult:
+          rtol: float = 1e-6, atol: float = 1e-6, dt_out: float = 0.01,
+          dask: str | None = None) -> BasinResult:
     """Basin of attraction of ``q_d`` on a ``grid`` of start configurations at rest.
 
     Each start ``(theta0, theta1, 0, 0)`` runs the closed loop (eq. (1) with the controller's
@@ -290,7 +339,8 @@ def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100
     ``|q(t_final) - q_d|_inf <= tol``, and its time to reach is when it last left that ball.
     The default ``tol`` is loose because the slowest closed-loop mode of Table I's gains is
     about 0.12 1/s (eq. (23)): in 10 s an error decays only by ``e^-1.2``.
-    With ``out``, results are saved as they finish (``resume=True`` continues that file).
+    With ``out``, results are saved as they finish (``resume=True`` continues that file);
+    with ``dask`` (a scheduler address) the runs go to that cluster in chunks (:func:`run_pool`).
     """
     n0, n1 = (int(v) for v in grid)
     if n0 < 1 or n1 < 1:
@@ -321,14 +371,14 @@ def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100
 
     def on_done(local: np.ndarray, r: PoolResult) -> None:
         g = todo[local]
-        err = np.max(np.abs(r.x_final[local, :2] - np.asarray(q_d)), axis=1)
-        ok = r.status[local] == 1
+        err = np.max(np.abs(r.x_final[:, :2] - np.asarray(q_d)), axis=1)
+        ok = r.status == 1
         reached = ok & (err <= tol)
         arrays["final_error"][g] = err
         arrays["reached"][g] = reached
-        arrays["time_to_reach"][g] = np.where(reached, r.settle_time[local], np.nan)
-        arrays["peak_torque"][g] = r.peak_torque[local]
-        arrays["status"][g] = r.status[local]
+        arrays["time_to_reach"][g] = np.where(reached, r.settle_time, np.nan)
+        arrays["peak_torque"][g] = r.peak_torque
+        arrays["status"][g] = r.status
         count[0] += len(local)
         checkpoint()
         if progress:
@@ -336,8 +386,8 @@ def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100
 
     try:
         if len(todo):
-            rollout_pool(ctrl, x0, q_d, params.vector(), t_final=t_final, tol=tol, rtol=rtol,
-                         atol=atol, dt_out=dt_out, on_done=on_done)
+            run_pool(ctrl, x0, q_d, params.vector(), on_done, dask=dask, t_final=t_final, tol=tol,
+                     rtol=rtol, atol=atol, dt_out=dt_out)
     finally:
         checkpoint(force=True)
     shape = (n0, n1)
@@ -456,7 +506,7 @@ def robustness(ctrl: Controller, nominal: PhysicalParams, spread: float = 0.1, n
                q_d: Sequence[float] = (0.0, 0.0), t_final: float = 10.0, dt_out: float = 0.01,
                tol: float = 0.5, rtol: float = 1e-6, atol: float = 1e-6,
                out: str | Path | None = None, resume: bool = False,
-               progress: Progress | None = None) -> RobustnessResult:
+               progress: Progress | None = None, dask: str | None = None) -> RobustnessResult:
     """Monte-Carlo robustness: the controller keeps ``nominal``, the plant is perturbed.
 
     ``n`` plants from :func:`perturbed_plants`; each starts at ``(q0, 0)`` (default: the
@@ -486,12 +536,12 @@ def robustness(ctrl: Controller, nominal: PhysicalParams, spread: float = 0.1, n
 
     def on_done(local: np.ndarray, r: PoolResult) -> None:
         g = todo[local]
-        err = np.max(np.abs(r.x_final[local, :2] - np.asarray(q_d)), axis=1)
+        err = np.max(np.abs(r.x_final[:, :2] - np.asarray(q_d)), axis=1)
         arrays["final_error"][g] = err
-        arrays["success"][g] = (r.status[local] == 1) & (err <= tol)
-        arrays["rmse"][g] = r.rmse()[local]
-        arrays["cost"][g] = r.control_cost()[local]
-        arrays["status"][g] = r.status[local]
+        arrays["success"][g] = (r.status == 1) & (err <= tol)
+        arrays["rmse"][g] = r.rmse()
+        arrays["cost"][g] = r.control_cost()
+        arrays["status"][g] = r.status
         count[0] += len(local)
         checkpoint()
         if progress:
@@ -499,8 +549,8 @@ def robustness(ctrl: Controller, nominal: PhysicalParams, spread: float = 0.1, n
 
     try:
         if len(todo):
-            rollout_pool(ctrl, x0, q_d, plants[todo], t_final=t_final, tol=tol, rtol=rtol,
-                         atol=atol, dt_out=dt_out, model=nominal.vector(), on_done=on_done)
+            run_pool(ctrl, x0, q_d, plants[todo], on_done, model=nominal.vector(), dask=dask,
+                     t_final=t_final, tol=tol, rtol=rtol, atol=atol, dt_out=dt_out)
     finally:
         checkpoint(force=True)
     return RobustnessResult(meta=meta, **arrays)

@@ -113,3 +113,17 @@ def test_mismatched_plant_changes_the_run_and_matching_model_does_not():
     reference = simulate(ctrl, heavy, x0[0, :2], t_final=2.0, model=P)
     np.testing.assert_allclose(mismatched.x_final[0], reference.x[-1], atol=1e-6)
     assert np.max(np.abs(mismatched.x_final[0] - nominal.x[-1])) > 1e-3
+
+
+def test_basin_on_a_local_dask_cluster_equals_the_local_run(monkeypatch):
+    distributed = pytest.importorskip("distributed")
+    monkeypatch.setattr(sweeps, "DASK_CHUNK", 5)  # 12 runs: three tasks
+    kwargs = dict(grid=(4, 3), th0_range=(-1, 1), th1_range=(-2, 2), t_final=2.0)
+    local = sweeps.basin(controller("pd"), P, **kwargs)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        remote = sweeps.basin(controller("pd"), P, dask=cluster.scheduler_address, **kwargs)
+    assert np.all(remote.status == 1)
+    np.testing.assert_array_equal(remote.reached, local.reached)
+    np.testing.assert_allclose(remote.final_error, local.final_error, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(remote.peak_torque, local.peak_torque, rtol=0, atol=1e-9)
