@@ -13,10 +13,13 @@ import os
 import sys
 from collections.abc import Sequence
 
+from sipctl.params import ParameterError
+
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_SIMULATION = 0, 1, 2, 3
-PAIR_OPTIONS = {"--q0", "--dq0", "--qd", "--box"}
+PAIR_OPTIONS = {"--q0", "--dq0", "--qd", "--box", "--grid", "--th0-range", "--th1-range", "--k-range",
+                "--kp-range"}
 VALUE_OPTIONS = {"--m", "--l", "--D", "--g", "--beta", "--k", "--tau", "--KB", "--KP", "--KV", "--pd-kp",
-                 "--pd-kd", "--fl-kp", "--fl-kd", "--t-final", "--dt", "--rtol", "--atol"}
+                 "--pd-kd", "--fl-kp", "--fl-kd", "--t-final", "--dt", "--rtol", "--atol", "--tol"}
 
 
 class UsageError(Exception):
@@ -64,6 +67,58 @@ def _physical(p: argparse.ArgumentParser, k_default: str | None = None) -> None:
                         ("g", "gravity [m/s^2]"), ("beta", "damping, the beta H qdot of eq. (1)"),
                         ("k", "stiffness, the k H q of eq. (1)")):
         g.add_argument(f"--{name}", metavar="X", help=help_, default=k_default if name == "k" else None)
+
+
+def _controller_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--controller", help="ida-pbc (eq. (21), default), pd, fl (Sec. IV-B) or none")
+    _physical(p)
+    g = p.add_argument_group("gains (defaults: the paper's)")
+    for flag in ("--KB", "--KP", "--KV", "--pd-kp", "--pd-kd", "--fl-kp", "--fl-kd"):
+        g.add_argument(flag, metavar="X")
+
+
+def _sweep_parser(sub) -> None:
+    w = sub.add_parser("sweep", help="thousands of runs: basin of attraction, Fig. 3 gain map, robustness",
+                       allow_abbrev=False)
+    kinds = w.add_subparsers(dest="sweep", metavar="SWEEP", parser_class=_Parser)
+    kinds.required = True
+    b = kinds.add_parser("basin", allow_abbrev=False,
+                         help="which starts (at rest) reach q_d by t-final, how fast, with what torque")
+    _controller_args(b)
+    b.add_argument("--grid", metavar="'N0 N1'", default="100 100", help="starts per axis (default 100 100)")
+    b.add_argument("--th0-range", metavar="'A B'", default="-2*pi 2*pi", help="theta0 range (default +-2 pi)")
+    b.add_argument("--th1-range", metavar="'A B'", default="-6*pi 6*pi", help="theta1 range (default +-6 pi)")
+    b.add_argument("--tol", metavar="RAD", default="0.5", help="reached: |q - q_d|_inf <= tol (default 0.5)")
+    r = kinds.add_parser("robustness", allow_abbrev=False,
+                         help="Monte-Carlo over mismatched plants; the controller keeps its nominal model")
+    _controller_args(r)
+    r.add_argument("--spread", metavar="X", default="0.1",
+                   help="relative spread of m, D, k, beta (default 0.1)")
+    r.add_argument("--n", metavar="N", default="200", help="plants (default 200)")
+    r.add_argument("--seed", metavar="N", default="0")
+    r.add_argument("--q0", metavar="'TH0 TH1'", help="start (default: the left equilibrium of Fig. 5)")
+    r.add_argument("--tol", metavar="RAD", default="0.5", help="success: |q - q_d|_inf <= tol (default 0.5)")
+    for p in (b, r):
+        p.add_argument("--t-final", metavar="S", default="10", help="horizon [s] (default 10)")
+        p.add_argument("--dt", metavar="S", default="0.01", help="output sampling [s] (default 0.01)")
+        p.add_argument("--rtol", metavar="X", default="1e-6", help="rtol = atol (default 1e-6)")
+        p.add_argument("--resume", action="store_true",
+                       help="continue the --out file of an interrupted sweep")
+        p.add_argument("--dask", metavar="ADDRESS",
+                       help="run on this Dask scheduler (pip install 'sipctl[dask]')")
+    g = kinds.add_parser("gains", allow_abbrev=False,
+                         help="Fig. 3: stability over k x K_P from the linearisation, "
+                              "with the exact boundary")
+    _physical(g)
+    g.add_argument("--k-range", metavar="'A B'", default="0.5 5", help="stiffness range (default 0.5 5)")
+    g.add_argument("--kp-range", metavar="'A B'", default="0 40", help="K_P range (default 0 40)")
+    g.add_argument("--grid", metavar="'NK NP'", default="60 60", help="points per axis (default 60 60)")
+    g.add_argument("--KB", metavar="X", default="10", help="K_B (default 10)")
+    g.add_argument("--KV", metavar="X", default="1", help="K_V (default 1)")
+    for p in (b, r, g):
+        p.add_argument("--out", metavar="NPZ", help="results (written as they finish for basin/robustness)")
+        p.add_argument("--plot", metavar="PNG", help="draw the result")
+        p.add_argument("--json", action="store_true", help="print one JSON summary to stdout")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -137,6 +192,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--rtol", metavar="X", default=str(DEFAULTS["rtol"]),
                    help=f"rtol = atol (default {DEFAULTS['rtol']:g})")
     r.add_argument("--integrator", default="radau")
+    _sweep_parser(sub)
     return parser
 
 
@@ -261,7 +317,68 @@ def _reproduce(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-COMMANDS = {"simulate": _simulate, "scenarios": _scenarios, "equilibria": _equilibria,
+def _sweep(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from sipctl import io, plots, sweeps
+    from sipctl.angles import parse_number, parse_pair
+    from sipctl.progress import ProgressBar
+    from sipctl.run import physical_params, resolve
+
+    for path, suffix in ((args.out, (".npz",)), (args.plot, (".png",))):
+        if path:
+            io.check_writable(path, suffix)
+    if args.sweep == "gains":
+        nk, npp = (int(parse_number(v, "grid")) for v in parse_pair(args.grid, "grid"))
+        if nk < 1 or npp < 1:
+            raise ParameterError("grid must be two positive integers")
+        (k0, k1), (p0, p1) = parse_pair(args.k_range, "k-range"), parse_pair(args.kp_range, "kp-range")
+        result = sweeps.gains(np.linspace(k0, k1, nk), np.linspace(p0, p1, npp),
+                              K_B=parse_number(args.KB, "KB"), K_V=parse_number(args.KV, "KV"),
+                              params=physical_params(vars(args)))
+        if args.out:
+            io.atomic_write(args.out, lambda p: np.savez(p, k=result.k, K_P=result.K_P,
+                                                         max_real_eig=result.max_real_eig,
+                                                         stable_boundary=result.stable_boundary,
+                                                         kp_min=result.kp_min))
+        figure = plots.gain_map_figure
+    else:
+        keys = ("controller", "m", "l", "D", "g", "beta", "k", "KB", "KP", "KV", "pd_kp", "pd_kd",
+                "fl_kp", "fl_kd", "t_final", "dt", "rtol")
+        spec = resolve({k: getattr(args, k) for k in keys if getattr(args, k, None) is not None}
+                       | {"atol": args.rtol} | ({"q0": args.q0} if getattr(args, "q0", None) else {}))
+        common = dict(t_final=spec.t_final, tol=parse_number(args.tol, "tol"), rtol=spec.rtol,
+                      atol=spec.atol, dt_out=spec.dt, out=args.out, resume=args.resume, dask=args.dask,
+                      progress=ProgressBar(f"sweep {args.sweep}"))
+        if args.sweep == "basin":
+            n0, n1 = (int(parse_number(v, "grid")) for v in parse_pair(args.grid, "grid"))
+            result = sweeps.basin(spec.make_controller(), spec.params, grid=(n0, n1),
+                                  th0_range=parse_pair(args.th0_range, "th0-range"),
+                                  th1_range=parse_pair(args.th1_range, "th1-range"), q_d=spec.q_d, **common)
+            figure = plots.basin_figure
+        else:
+            q0 = spec.q0 if args.q0 else None  # default: the nominal plant's q_sv
+            result = sweeps.robustness(spec.make_controller(), spec.params,
+                                       spread=parse_number(args.spread, "spread"),
+                                       n=int(parse_number(args.n, "n")),
+                                       seed=int(parse_number(args.seed, "seed")),
+                                       q0=q0, q_d=spec.q_d, **common)
+            figure = plots.robustness_figure
+    if args.plot:
+        plots.save(figure(result), args.plot)
+    summary = result.to_dict()
+    if args.json:
+        _print_json(summary)
+    else:
+        for key, value in summary.items():
+            print(f"{key}: {value}")
+        for path in (args.out, args.plot):
+            if path:
+                print(f"wrote {path}")
+    return EXIT_OK
+
+
+COMMANDS = {"sweep": _sweep, "simulate": _simulate, "scenarios": _scenarios, "equilibria": _equilibria,
             "stability": _stability, "reproduce": _reproduce}
 
 
@@ -269,8 +386,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``sipctl`` with ``argv`` (default ``sys.argv[1:]``); return the exit code."""
     from sipctl.generated import GeneratedCodeError
     from sipctl.io import OutputError
-    from sipctl.params import ParameterError
-
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         args = build_parser().parse_args(join_values(argv))

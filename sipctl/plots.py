@@ -241,3 +241,64 @@ def animate(traj: Trajectory, path: str | Path, fps: int = 20, max_frames: int =
                        duration=int(1000 / fps), loop=0)
 
     return atomic_write(path, write)
+
+
+def basin_figure(res) -> Figure:
+    """Basin of attraction (``sipctl sweep basin``): time to reach ``q_d`` per start, grey
+    where it was not reached by ``t_final``."""
+    fig = new_figure(7.5, 5.2)
+    ax = fig.add_subplot()
+    t = np.where(res.reached, res.time_to_reach, np.nan)
+    extent = (res.th0[0], res.th0[-1], res.th1[0], res.th1[-1])
+    ax.imshow(np.where(res.done & ~res.reached, 1.0, np.nan).T, origin="lower", extent=extent,
+              aspect="auto", cmap="Greys", vmin=0, vmax=2, interpolation="nearest")
+    im = ax.imshow(t.T, origin="lower", extent=extent, aspect="auto", cmap="viridis",
+                   interpolation="nearest")
+    fig.colorbar(im, ax=ax, label="time to reach $q_d$ [s]")
+    meta = res.meta
+    ax.set_xlabel(r"start $\theta_0$ [rad]")
+    ax.set_ylabel(r"start $\theta_1$ [rad]")
+    frac = float(res.reached[res.done].mean()) if res.done.any() else 0.0
+    ax.set_title(f"Basin of attraction, {meta['controller']} {meta['gains']}, k = {meta['params']['k']:g}: "
+                 f"{100 * frac:.1f}% reach |q - q_d| <= {meta['tol']:g} by {meta['t_final']:g} s (grey: not)",
+                 fontsize=9)
+    return fig
+
+
+def gain_map_figure(gm) -> Figure:
+    """``sipctl sweep gains``: the Fig. 3 map from the eigenvalues of (23), with the exact
+    boundary of the derivation drawn over it."""
+    fig = new_figure(7.5, 5.2)
+    ax = fig.add_subplot()
+    K, KP = np.meshgrid(gm.k, gm.K_P, indexing="ij")
+    s = gm.stable_linearisation
+    ax.scatter(K[s], KP[s], s=14, facecolors="none", edgecolors=STABLE, label="stable (eigenvalues of (23))")
+    ax.scatter(K[~s], KP[~s], s=14, c=UNSTABLE, marker="x", lw=0.8, label="unstable")
+    ax.plot(gm.k, gm.kp_min, color="k", lw=1.8, label=r"exact boundary $K_{P,\min}(k)$")
+    ax.axvline(gm.k_min, color="0.3", ls="--", lw=1.0, label=rf"$k_{{\min}} = {gm.k_min:.4g}$")
+    ax.set_ylim(gm.K_P.min(), gm.K_P.max())
+    ax.set_xlabel("stiffness $k$ [N m]")
+    ax.set_ylabel("$K_P$")
+    ax.legend(fontsize=8, loc="upper right", framealpha=0.9)
+    n_bad = len(gm.disagreements())
+    ax.set_title(f"Fig. 3 gain map, $K_B = {gm.meta['K_B']:g}$: {n_bad} disagreements off the boundary",
+                 fontsize=10)
+    return fig
+
+
+def robustness_figure(res) -> Figure:
+    """``sipctl sweep robustness``: distributions of RMSE and cost over mismatched plants."""
+    fig = new_figure(10, 3.6)
+    axes = fig.subplots(1, 3)
+    d = res.status > 0
+    for ax, data, label in ((axes[0], res.rmse[d, 0], r"RMSE $\theta_0$ [rad]"),
+                            (axes[1], res.rmse[d, 1], r"RMSE $\theta_1$ [rad]"),
+                            (axes[2], res.cost[d], r"cost $|\int \tau\, dt|$ [N m s]")):
+        ax.hist(data[np.isfinite(data)], bins=20, color="tab:blue", alpha=0.8)
+        ax.set_xlabel(label)
+    axes[0].set_ylabel("plants")
+    meta = res.meta
+    rate = float(res.success[d].mean()) if d.any() else 0.0
+    fig.suptitle(f"Robustness, {meta['controller']}: m, D, k, beta within +-{100 * meta['spread']:g}%, "
+                 f"{int(d.sum())} plants, success {100 * rate:.1f}%", fontsize=10)
+    return fig

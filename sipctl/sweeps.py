@@ -35,6 +35,7 @@ import numpy as np
 
 from sipctl import analysis, generated
 from sipctl.controllers import Controller
+from sipctl.equilibria import side_equilibrium
 from sipctl.params import ParameterError, PhysicalParams
 
 Progress = Callable[[int, int], None]
@@ -227,7 +228,7 @@ def run_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params: np.
     params = np.tile(params, (n, 1)) if np.ndim(params) == 1 else np.asarray(params)
     model = None if model is None else (np.tile(model, (n, 1)) if np.ndim(model) == 1 else model)
     try:
-        client = Client(dask, timeout="10s")
+        client = Client(dask, timeout="5s")
     except OSError as err:
         raise ParameterError(f"cannot reach the Dask scheduler at {dask}: {err}") from None
     try:
@@ -502,7 +503,7 @@ def perturbed_plants(nominal: PhysicalParams, spread: float, n: int, seed: int =
 
 
 def robustness(ctrl: Controller, nominal: PhysicalParams, spread: float = 0.1, n: int = 100,
-               seed: int = 0, q0: Sequence[float] = (-6.18754099, 6.87201864),
+               seed: int = 0, q0: Sequence[float] | None = None,
                q_d: Sequence[float] = (0.0, 0.0), t_final: float = 10.0, dt_out: float = 0.01,
                tol: float = 0.5, rtol: float = 1e-6, atol: float = 1e-6,
                out: str | Path | None = None, resume: bool = False,
@@ -510,13 +511,15 @@ def robustness(ctrl: Controller, nominal: PhysicalParams, spread: float = 0.1, n
     """Monte-Carlo robustness: the controller keeps ``nominal``, the plant is perturbed.
 
     ``n`` plants from :func:`perturbed_plants`; each starts at ``(q0, 0)`` (default: the
-    left equilibrium of Table I / Fig. 5) and runs to ``t_final`` through
+    left equilibrium ``q_sv`` of the nominal plant, as in Table I / Fig. 5) and runs to ``t_final`` through
     :func:`rollout_pool` with the plant's parameters in eq. (1) and ``nominal`` in the control
     law (the generated drivers take the two apart). Success means
     ``|q(t_final) - q_d|_inf <= tol``; RMSE and cost as in Sec. IV-C, on the output grid.
     """
     if n < 1:
         raise ParameterError(f"n must be >= 1, got {n}")
+    if q0 is None:
+        q0 = side_equilibrium(nominal)
     plants = perturbed_plants(nominal, spread, n, seed)
     meta = {"sweep": "robustness", "controller": ctrl.name, "gains": list(ctrl.gains.values),
             "nominal": nominal.to_dict(), "spread": spread, "perturbed": list(PERTURBED), "n": n,
