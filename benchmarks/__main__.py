@@ -11,6 +11,7 @@ throughput for 1,000 starts; (4) ``make derive`` wall time (into a temporary fol
 from __future__ import annotations
 
 import argparse
+import inspect
 import os
 import platform
 import statistics
@@ -33,8 +34,9 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = {"table1-2": ("ida-pbc", (10.0, 25.0, 1.0)), "fig5-pd": ("pd", (3.0, 0.01)),
              "fig5-fl": ("fl", (1.0, 1.0))}
 # the baseline's candidates, cheapest first within a method; the fastest that meets 1e-6 wins
-CANDIDATES = [("LSODA", 1e-7), ("LSODA", 1e-8), ("LSODA", 1e-9), ("LSODA", 1e-10),
-              ("BDF", 1e-8), ("BDF", 1e-9), ("Radau", 1e-7), ("Radau", 1e-8), ("Radau", 1e-9)]
+CANDIDATES = [("LSODA", 1e-6), ("LSODA", 1e-7), ("LSODA", 1e-8), ("LSODA", 1e-9), ("LSODA", 1e-10),
+              ("BDF", 1e-7), ("BDF", 1e-8), ("BDF", 1e-9), ("Radau", 1e-6), ("Radau", 1e-7),
+              ("Radau", 1e-8), ("Radau", 1e-9)]
 TARGET_ERROR = 1e-6
 
 
@@ -85,8 +87,12 @@ def single(name: str, repeats: int, log) -> dict:
     base_err = float(np.max(np.abs(base[-1][1].y[:, -1] - x_ref)))
     t_ours = statistics.median(tr.wall_time_s for tr in ours)
     t_base = statistics.median(dt for dt, _ in base)
+    attempts = ours[-1].stats["attempts"]
+    rtol = inspect.signature(simulate).parameters["rtol"].default
     return {"scenario": name, "reference_s": t_ref, "sipctl_s": t_ours, "sipctl_error": ours_err,
-            "sipctl_setting": "generated adaptive Radau IIA, rtol = atol = 1e-9",
+            "sipctl_setting": f"`simulate()` defaults: generated Radau IIA, error control and step loop "
+                              f"in C, rtol = atol = {rtol:g}",
+            "sipctl_attempts": attempts, "sipctl_us_per_attempt": 1e6 * t_ours / attempts,
             "baseline_s": t_base, "baseline_error": base_err,
             "baseline_setting": f"solve_ivp {method}, rtol = atol = {tol:g}, FD Jacobian",
             "ratio": t_base / t_ours}
@@ -176,9 +182,9 @@ def write(results: dict, path: Path) -> None:
                      f"| {'met' if r['ratio'] >= 50 else 'missed'} (50x) |")
     b = results["batch"]
     lines += ["", f"## 3. Batch throughput: {b['n']} starts, IDA-PBC, 10 s each", "",
-              "sipctl: `sipctl.sweeps.basin` (generated `rollout_batch_ida_pbc`, 64 runs x 100 Radau IIA "
-              "steps "
-              "per C call, per-run step size). Baseline: `solve_ivp` looped over single runs, "
+              "sipctl: `sipctl.sweeps.basin` with its defaults (rtol = atol = 1e-6; generated "
+              "`integrate_batch_ida_pbc`: 64 runs x 250 error-controlled Radau IIA attempts per C call, "
+              "on 2 threads). Baseline: `solve_ivp` looped over single runs, "
               f"{b['baseline_setting']}; measured on {b['baseline_subset']} random starts of the "
               f"{b['n']} and extrapolated (mean time x {b['n']}).", "",
               "| | trajectories / s | time for all (s) |", "|---|---|---|",
@@ -205,29 +211,27 @@ def write(results: dict, path: Path) -> None:
 
 
 def notes(results: dict) -> list[str]:
-    """Plain words on the targets that were missed, and why."""
+    """Plain words on the targets that were missed, and why (from this run's measurements)."""
     out = []
     worst = min(results["single"], key=lambda r: r["ratio"])
     if worst["ratio"] < 50:
         out.append(
-            "- Target 1-2 (>= 50x) missed: the ratios are "
-            + ", ".join(f"{r['scenario']} {r['ratio']:.0f}x" for r in results["single"])
-            + f" (a factor {50 / worst['ratio']:.0f} short at worst). The fastest baseline that "
-            "reaches 1e-6 is LSODA, which runs non-stiff Adams steps between the stiff phases and needs "
-            "a few thousand "
-            "NumPy right-hand-side calls. sipctl's default integrator spends about 1,300 step attempts "
-            "per run, each one Python round trip (about 40 us) plus one generated step-doubled Radau IIA "
-            "attempt (about 34 us of C: three 3-stage steps, 7 simplified-Newton iterations, a symbolic "
-            "12 x 12 inverse). Reaching 50x needs the whole adaptive run in one C call with a cheaper step "
-            "(see the requests in the issue report).")
+            "- Target 1-2 (>= 50x) missed where marked: "
+            + ", ".join(f"{r['scenario']} {r['ratio']:.0f}x ({r['sipctl_attempts']} step attempts, "
+                        f"{r['sipctl_us_per_attempt']:.1f} us each)" for r in results["single"])
+            + ". The baseline that reaches 1e-6 fastest is LSODA (non-stiff Adams steps between the stiff "
+            "phases). sipctl's cost is the number of Radau IIA attempts times the cost of one (a 12 x 12 "
+            "Newton matrix with its symbolic inverse, then 5 simplified-Newton iterations of 3 right-hand "
+            "sides each, all generated C); steps are also clipped to the 0.01 s output grid, so a 10 s run "
+            "takes at least 1,000 of them.")
     b = results["batch"]
     if b["sipctl_s"] * 10 >= 60:
         out.append(
             f"- Basin target (10,000 runs < 60 s) missed: {b['sipctl_s'] * 10:.0f} s extrapolated from "
-            f"{b['n']} runs. The batched fixed-size Radau chunks (100 steps) cost about 4 us per run-step "
-            "on both cores, and IDA-PBC's violent start (hundreds of N m at t = 0, closed-loop eigenvalues "
-            "near -300 +- 460i) keeps the simplified Newton iterations from converging with steps above "
-            "a few ms, so a run needs about 2,000 steps plus rejected chunks.")
+            f"{b['n']} runs at the default tolerance 1e-6. The starts span |theta1| <= 6 pi, so IDA-PBC "
+            "(K_B K_P = 250) starts with torques of thousands of N m and the error control takes "
+            "thousands of steps per run. `sipctl sweep basin --rtol 1e-4` (final errors within about "
+            "1e-4, the same reached set on a 16 x 16 check) halves the time.")
     if results["machine"]["loadavg_start"][0] > 0.5:
         out.append("- Other processes were running on the 2 cores during this run (load average above): "
                    "all times, both sides, are inflated and noisy.")
