@@ -23,6 +23,13 @@ RADAU_C = np.array([(4 - SQ6) / 10, (4 + SQ6) / 10, 1.0])
 NEWTON_ITERATIONS = 5
 
 
+def _args_like(fn: ca.Function, sym=ca.SX.sym, first: int = 1) -> tuple[list[str], list]:
+    """Names and fresh symbols for the inputs of ``fn`` from index ``first`` on (the
+    arguments a step passes through unchanged)."""
+    idx = range(first, fn.n_in())
+    return [fn.name_in(i) for i in idx], [sym(fn.name_in(i), fn.sparsity_in(i)) for i in idx]
+
+
 RADAU_E = np.array([-13 - 7 * SQ6, -13 + 7 * SQ6, -1]) / 3  # embedded error weights
 RADAU_MU = 3 + 3 ** (2 / 3) - 3 ** (1 / 3)  # the real eigenvalue of RADAU_A^-1
 
@@ -42,9 +49,8 @@ def radau_steps(f: ca.Function, name: str, adaptive_name: str,
     ``(I - h A (x) J(x))^-1`` with ``J`` from CasADi's automatic differentiation.
     """
     n = f.size1_in(0)
-    arg_names = [f.name_in(i) for i in range(1, f.n_in())]
+    arg_names, args_s = _args_like(f)
     xs, hs = ca.SX.sym("x", n), ca.SX.sym("h")
-    args_s = [ca.SX.sym(nm, f.sparsity_in(i + 1)) for i, nm in enumerate(arg_names)]
     f0_s = f(xs, *args_s)
     J = ca.jacobian(f0_s, xs)
     M_inv_s = ca.inv(ca.DM.eye(3 * n) - hs * ca.kron(ca.DM(RADAU_A), J))
@@ -55,7 +61,7 @@ def radau_steps(f: ca.Function, name: str, adaptive_name: str,
                           [ca.cse(ca.inv(RADAU_MU / hs * ca.DM.eye(n) - Js))])
 
     x, h = ca.MX.sym("x", n), ca.MX.sym("h")
-    args = [ca.MX.sym(nm, f.sparsity_in(i + 1)) for i, nm in enumerate(arg_names)]
+    _, args = _args_like(f, ca.MX.sym)
     M_inv, f0, J_x = newton(x, h, *args)
     A_I = ca.DM(np.kron(RADAU_A, np.eye(n)))
     Z = ca.vertcat(*[RADAU_C[i] * h * f0 for i in range(3)])  # explicit predictor
@@ -78,15 +84,14 @@ def radau_steps(f: ca.Function, name: str, adaptive_name: str,
 def rk4_step(f: ca.Function, name: str) -> ca.Function:
     """Classical explicit RK4 ``(x, h, *args) -> x_next`` (for comparison only)."""
     n = f.size1_in(0)
+    arg_names, args = _args_like(f, ca.MX.sym)
     x, h = ca.MX.sym("x", n), ca.MX.sym("h")
-    args = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(1, f.n_in())]
     k1 = f(x, *args)
     k2 = f(x + h / 2 * k1, *args)
     k3 = f(x + h / 2 * k2, *args)
     k4 = f(x + h * k3, *args)
     x_next = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function(name, [x, h, *args], [x_next, ca.MX(0)],
-                       ["x", "h", *[f.name_in(i) for i in range(1, f.n_in())]],
+    return ca.Function(name, [x, h, *args], [x_next, ca.MX(0)], ["x", "h", *arg_names],
                        ["x_next", "newton_update"])
 
 
@@ -116,9 +121,8 @@ def rosenbrock_step(f: ca.Function, name: str) -> ca.Function:
     Jacobian ``J`` from CasADi's automatic differentiation.
     """
     n = f.size1_in(0)
-    arg_names = [f.name_in(i) for i in range(1, f.n_in())]
+    arg_names, args = _args_like(f)
     x, h = ca.SX.sym("x", n), ca.SX.sym("h")
-    args = [ca.SX.sym(nm, f.sparsity_in(i + 1)) for i, nm in enumerate(arg_names)]
     f0 = f(x, *args)
     J = ca.jacobian(f0, x)
     W_inv = ca.inv(ca.SX.eye(n) - h * ROS_GAMMA * J)
@@ -146,10 +150,9 @@ def adaptive_attempt(step: ca.Function, order: int, name: str) -> ca.Function:
     """
     sym = ca.MX.sym if step.is_a("MXFunction") else ca.SX.sym
     n = step.size1_in(0)
-    arg_names = [step.name_in(i) for i in range(2, step.n_in())]
+    arg_names, args = _args_like(step, sym, first=2)
     s = sym("s", 2 + n)
     t_end, dt_out, tol = sym("t_end"), sym("dt_out"), sym("tol", 2)
-    args = [sym(nm, step.sparsity_in(i + 2)) for i, nm in enumerate(arg_names)]
     t, h, x = s[0], s[1], s[2:]
     t_grid = (ca.floor(t / dt_out + 1e-7) + 1) * dt_out
     t_stop = ca.fmin(t_grid, t_end)

@@ -91,6 +91,18 @@ def time_plot(traj: Trajectory, ax: Axes, title: str = "") -> None:
         ax.text(0.02, 0.02, traj.status, transform=ax.transAxes, color="red", fontsize=9)
 
 
+def _backbone_axes(ax: Axes, length: float) -> None:
+    """Equal axes in metres around a backbone of ``length``, the ground drawn at ``y = 0``."""
+    lim = 1.05 * length
+    ax.plot([-lim, lim], [0, 0], color="k", lw=0.8)
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-0.6 * lim, lim)
+    ax.set_aspect("equal")
+    ax.set_xlabel("$x$ [m]")
+    ax.set_ylabel("$y$ [m]")
+    ax.grid(alpha=0.3)
+
+
 def shape_plot(traj: Trajectory, ax: Axes, title: str = "", n_between: int = 12) -> None:
     """The backbone at the start, the end and ``n_between`` times in between (Fig. 4d)."""
     idx = np.unique(np.linspace(0, len(traj.t) - 1, n_between + 2).round().astype(int))
@@ -100,14 +112,7 @@ def shape_plot(traj: Trajectory, ax: Axes, title: str = "", n_between: int = 12)
     ax.plot(xy[0, 0], xy[0, 1], color=START, lw=2.2, label=f"start, t = {traj.t[idx[0]]:g} s")
     ax.plot(xy[-1, 0], xy[-1, 1], color=END, lw=2.2, label=f"end, t = {traj.t[idx[-1]]:g} s")
     ax.plot(xy[[0, -1], 0, -1], xy[[0, -1], 1, -1], "o", color="k", ms=3)
-    lim = 1.05 * traj.params.l
-    ax.plot([-lim, lim], [0, 0], color="k", lw=0.8)
-    ax.set_xlim(-lim, lim)
-    ax.set_ylim(-0.6 * lim, lim)
-    ax.set_aspect("equal")
-    ax.set_xlabel("$x$ [m]")
-    ax.set_ylabel("$y$ [m]")
-    ax.grid(alpha=0.3)
+    _backbone_axes(ax, traj.params.l)
     ax.legend(loc="lower right", fontsize=7, framealpha=0.8)
     if title:
         ax.set_title(title, fontsize=10)
@@ -212,15 +217,8 @@ def animate(traj: Trajectory, path: str | Path, fps: int = 20, max_frames: int =
     fig.set_dpi(80)
     fig.subplots_adjust(left=0.16, right=0.96, bottom=0.13, top=0.92)
     ax = fig.add_subplot()
-    lim = 1.05 * traj.params.l
-    ax.plot([-lim, lim], [0, 0], color="k", lw=0.8)
+    _backbone_axes(ax, traj.params.l)
     ax.plot(xy[0, 0], xy[0, 1], color=START, lw=1.0, alpha=0.6, label="start")
-    ax.set_xlim(-lim, lim)
-    ax.set_ylim(-0.6 * lim, lim)
-    ax.set_aspect("equal")
-    ax.set_xlabel("$x$ [m]")
-    ax.set_ylabel("$y$ [m]")
-    ax.grid(alpha=0.3)
     ax.set_title(f"SIP backbone, {traj.controller.label}, k = {traj.params.k:g}", fontsize=10)
     (line,) = ax.plot([], [], color=END, lw=2.5, animated=True)
     label = ax.text(0.03, 0.93, "", transform=ax.transAxes, fontsize=9, animated=True)
