@@ -141,11 +141,11 @@ def model_functions(b: Builder) -> list[ca.Function]:
 
 def controller_functions(b: Builder, spec: ControllerSpec) -> list[ca.Function]:
     """Per controller ``c``: the law ``ctrl_<c>``; ``closed_loop_<c>`` (with its Jacobian);
-    the steps ``radau_<c>``, ``radau_adaptive_<c>`` (with error estimate), ``ros34pw2_<c>``,
-    ``rk4_<c>``; the whole-trajectory drivers ``integrate_radau_<c>``,
-    ``integrate_ros34pw2_<c>`` (hundreds of error-controlled attempts per C call) and
-    ``integrate_batch_<c>`` (64 of them, 2 threads); and ``ida_pbc_energy``. The steps and
-    drivers take the plant's ``params`` and the controller's ``model`` parameters apart."""
+    the steps ``radau_<c>``, ``radau_adaptive_<c>`` (with error estimate and stages),
+    ``rk4_<c>``; the whole-trajectory driver ``integrate_radau_<c>`` (hundreds of
+    error-controlled attempts per C call, with dense output) and ``integrate_batch_<c>`` (64
+    of them, 2 threads); and ``ida_pbc_energy``. The steps and drivers take the plant's
+    ``params`` and the controller's ``model`` parameters apart."""
     gains, L = b.with_gains(spec)
     ins = {"x": b.x, "q_d": b.q_d, "params": b.params, "gains": gains}
     u = L(spec.law)
@@ -167,16 +167,12 @@ def controller_functions(b: Builder, spec: ControllerSpec) -> list[ca.Function]:
                     ["x", "q_d", "params", "gains", "model"], ["xdot"])
     radau, radau_adaptive = integrator.radau_steps(f, f"radau_{name}", f"radau_adaptive_{name}")
     rk4 = integrator.rk4_step(f, f"rk4_{name}")
-    ros = integrator.rosenbrock_step(f, f"ros34pw2_{name}")
-    integrate_ros = _integrate(integrator.adaptive_attempt(ros, integrator.ROS_ORDER,
-                                                           f"ros34pw2_attempt_{name}"),
-                               f"integrate_ros34pw2_{name}")
     integrate_radau = _integrate(integrator.adaptive_attempt(radau_adaptive, 3,
                                                              f"radau_attempt_{name}"),
                                  f"integrate_radau_{name}")
     integrate_batch = _rename(integrate_radau.map(BATCH_SIZE, "thread", BATCH_THREADS),
                               f"integrate_batch_{name}")
-    out += [radau, radau_adaptive, rk4, ros, integrate_radau, integrate_ros, integrate_batch]
+    out += [radau, radau_adaptive, rk4, integrate_radau, integrate_batch]
     if name == "ida_pbc":
         B = L(lagrangian.inertia_matrix())
         V_d = L(idapbc.desired_potential(kinematics.tip_height()))
@@ -186,15 +182,15 @@ def controller_functions(b: Builder, spec: ControllerSpec) -> list[ca.Function]:
 
 
 def _integrate(attempt: ca.Function, name: str) -> ca.Function:
-    """``ATTEMPTS`` adaptive attempts in one C call: ``s = [t, h, x]`` after each, and
-    whether each one was accepted on an output time."""
+    """``ATTEMPTS`` adaptive attempts in one C call: ``s = [t, h, x]`` after each, and each
+    attempt's record ``[accepted, t, h, stages]`` for dense output."""
     s0 = ca.MX.sym("s0", attempt.size1_in(0))
     fixed = [ca.MX.sym(attempt.name_in(i), attempt.sparsity_in(i)) for i in range(1, attempt.n_in())]
     acc = attempt.mapaccum(f"{name}_attempts", ATTEMPTS, [0], [0])
-    S, on_grid = acc(s0, *[ca.repmat(v, 1, ATTEMPTS) for v in fixed])
-    return ca.Function(name, [s0, *fixed], [S, on_grid],
+    S, records = acc(s0, *[ca.repmat(v, 1, ATTEMPTS) for v in fixed])
+    return ca.Function(name, [s0, *fixed], [S, records],
                        ["s0", *[attempt.name_in(i) for i in range(1, attempt.n_in())]],
-                       ["S", "on_grid"])
+                       ["S", "records"])
 
 
 def _rename(f: ca.Function, name: str) -> ca.Function:
@@ -257,10 +253,11 @@ def generate(out_dir: Path | str, log=print) -> dict:
         "state": ["theta0", "theta1", "dtheta0", "dtheta1"],
         "controllers": {s.name: {"gains": list(s.gain_names), "equation": s.equation}
                         for s in specs},
-        "integrators": {"ros34pw2": {"method": "Rosenbrock-W ROS34PW2, order 3(2), L-stable",
-                                     "step_control": "embedded error, clipped to output times"},
-                        "radau": {"method": "Radau IIA, 3 stages, order 5",
-                                  "newton_iterations": integrator.NEWTON_ITERATIONS},
+        "integrators": {"radau": {"method": "Radau IIA, 3 stages, order 5",
+                                  "newton_iterations": integrator.NEWTON_ITERATIONS,
+                                  "step_control": "RADAU5 embedded error estimate",
+                                  "dense_output": "collocation polynomial of the stages",
+                                  "c": list(integrator.RADAU_C)},
                         "rk4": {"method": "classical explicit RK4"}},
         "integrate_attempts": ATTEMPTS,
         "batch": {"size": BATCH_SIZE, "threads": BATCH_THREADS},

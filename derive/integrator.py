@@ -39,10 +39,11 @@ def radau_steps(f: ca.Function, name: str, adaptive_name: str,
     """Two views of one Radau IIA step for autonomous ``xdot = f(x, *args)``:
 
     - ``name``: ``(x, h, *args) -> (x_next, newton_update)``, for fixed steps;
-    - ``adaptive_name``: ``(x, h, *args) -> (x_next, error, newton_update)`` with the
+    - ``adaptive_name``: ``(x, h, *args) -> (x_next, error, newton_update, stages)`` with the
       embedded error estimate of Hairer & Wanner's RADAU5 (also SciPy's ``Radau``):
       ``(MU/h I - J)^-1 (f(x) + sum_i E_i Z_i / h)``, the local error of a third-order
-      companion, filtered for stiffness.
+      companion, filtered for stiffness; ``stages`` are the increments ``Z_i`` at ``c_i h``,
+      which define the collocation polynomial (dense output, ``sipctl.simulate``).
 
     ``f`` is an SX function; the step is an MX graph that calls it, so the C and the
     serialisation hold ``f`` once. One SX kernel gives the Newton matrix
@@ -76,8 +77,8 @@ def radau_steps(f: ca.Function, name: str, adaptive_name: str,
     error = ca.mtimes(filter_(J_x, h), f0 + ZE)
     names_in = ["x", "h", *arg_names]
     fixed = ca.Function(name, [x, h, *args], [x_next, update], names_in, ["x_next", "newton_update"])
-    adaptive = ca.Function(adaptive_name, [x, h, *args], [x_next, error, update], names_in,
-                           ["x_next", "error", "newton_update"])
+    adaptive = ca.Function(adaptive_name, [x, h, *args], [x_next, error, update, Z], names_in,
+                           ["x_next", "error", "newton_update", "stages"])
     return fixed, adaptive
 
 
@@ -96,87 +97,43 @@ def rk4_step(f: ca.Function, name: str) -> ca.Function:
 
 
 
-# ROS34PW2 (Rang & Angermann 2005): 4 stages, order 3, embedded order 2, L-stable,
-# stiffly accurate; a Rosenbrock-W method, i.e. linearly implicit: one 4x4 matrix inverse
-# per step and no Newton iteration, which suits the violent start transients of the SIP.
-ROS_GAMMA = 0.435866521508459
-ROS_ALPHA = np.array([[0, 0, 0, 0],
-                      [0.87173304301691801, 0, 0, 0],
-                      [0.84457060015369423, -0.11299064236484185, 0, 0],
-                      [0, 0, 1.0, 0]])
-ROS_GAMMAS = np.array([[0, 0, 0, 0],
-                       [-0.87173304301691801, 0, 0, 0],
-                       [-0.90338057013044082, 0.054180672388095326, 0, 0],
-                       [0.24212380706095346, -1.2232505839045147, 0.54526025533510214, 0]])
-ROS_B = np.array([0.24212380706095346, -1.2232505839045147, 1.5452602553351020, ROS_GAMMA])
-ROS_B_HAT = np.array([0.37810903145819369, -0.096042292212423178, 0.5, 0.2179332607542295])
-ROS_ORDER = 3
-
-
-def rosenbrock_step(f: ca.Function, name: str) -> ca.Function:
-    """``(x, h, *args) -> (x_next, error)``: one ROS34PW2 step, all SX.
-
-    Stages ``(I - h gamma J) k_i = h f(x + sum_j alpha_ij k_j) + h J sum_j gamma_ij k_j``,
-    ``x_next = x + sum_i b_i k_i``, ``error = sum_i (b_i - b_hat_i) k_i``, with the exact
-    Jacobian ``J`` from CasADi's automatic differentiation.
-    """
-    n = f.size1_in(0)
-    arg_names, args = _args_like(f)
-    x, h = ca.SX.sym("x", n), ca.SX.sym("h")
-    f0 = f(x, *args)
-    J = ca.jacobian(f0, x)
-    W_inv = ca.inv(ca.SX.eye(n) - h * ROS_GAMMA * J)
-    k: list[ca.SX] = []
-    for i in range(4):
-        x_i = x + sum((ROS_ALPHA[i, j] * k[j] for j in range(i) if ROS_ALPHA[i, j]), ca.SX.zeros(n))
-        f_i = f0 if i == 0 else f(x_i, *args)
-        coupling = sum((ROS_GAMMAS[i, j] * k[j] for j in range(i)), ca.SX.zeros(n))
-        k.append(ca.mtimes(W_inv, h * f_i + h * ca.mtimes(J, coupling)))
-    x_next = x + sum(ROS_B[i] * k[i] for i in range(4))
-    error = sum((ROS_B[i] - ROS_B_HAT[i]) * k[i] for i in range(4))
-    return ca.Function(name, [x, h, *args], [ca.cse(x_next), ca.cse(error)],
-                       ["x", "h", *arg_names], ["x_next", "error"])
-
-
 def adaptive_attempt(step: ca.Function, order: int, name: str) -> ca.Function:
     """One attempt of an error-controlled step, as a pure function for ``mapaccum``.
 
-    ``(s, t_end, dt_out, tol, *args) -> (s_next, on_grid)`` with ``s = [t, h, x]``. The step
-    is clipped to the next output time ``k dt_out`` (and ``t_end``), accepted when the
-    scaled error ``max |err| / (atol + rtol max(|x|, |x_next|)) <= 1``, the result is finite
-    and (for steps that report one) the last Newton update is below ``1e-8 (1 + |x|)``; the
-    next ``h`` is ``h (0.9 / err)^(1/(order+1))`` within ``[0.2 h, 4 h]``. ``on_grid`` is 1
-    when the attempt was accepted and landed on an output time.
+    ``(s, t_end, tol, *args) -> (s_next, record)`` with ``s = [t, h, x]``. The step is
+    clipped to ``t_end``, accepted when the scaled error
+    ``max |err| / (atol + rtol max(|x|, |x_next|)) <= 1``, the result is finite and the last
+    Newton update is below ``1e-8 (1 + |x|)``; the next ``h`` is
+    ``h (0.9 / err)^(1/(order+1))`` within ``[0.2 h, 4 h]`` (``0.25 h`` after a failed Newton
+    solve). ``record = [accepted, t, h, stages]`` lets the caller evaluate the collocation
+    polynomial at any output time inside accepted steps (dense output), so steps are never
+    shortened for the output grid.
     """
     sym = ca.MX.sym if step.is_a("MXFunction") else ca.SX.sym
     n = step.size1_in(0)
     arg_names, args = _args_like(step, sym, first=2)
     s = sym("s", 2 + n)
-    t_end, dt_out, tol = sym("t_end"), sym("dt_out"), sym("tol", 2)
+    t_end, tol = sym("t_end"), sym("tol", 2)
     t, h, x = s[0], s[1], s[2:]
-    t_grid = (ca.floor(t / dt_out + 1e-7) + 1) * dt_out
-    t_stop = ca.fmin(t_grid, t_end)
-    remaining = t_stop - t
-    lands = h >= remaining - 1e-9 * dt_out  # snap: never leave a sliver before an output time
+    remaining = t_end - t
+    lands = h >= remaining * (1 - 1e-12)  # the last step ends exactly at t_end
     h_try = ca.if_else(lands, remaining, h)
     outs = step(x, h_try, *args)
     packed = ca.vertcat(*outs)
     if sym is ca.MX:  # finished runs (h_try = 0) skip the step: a short-circuit branch
         packed = ca.if_else(h_try > 0, packed, ca.vertcat(x, ca.MX.zeros(packed.numel() - n)), True)
-    x_new, err = packed[:n], packed[n:2 * n]
-    newton = [packed[2 * n]] if len(outs) > 2 else []
+    x_new, err, newton, stages = packed[:n], packed[n:2 * n], packed[2 * n], packed[2 * n + 1:]
     scale = tol[1] + tol[0] * ca.fmax(ca.fabs(x), ca.fabs(x_new))
     e = ca.mmax(ca.fabs(err) / scale)
-    converged = ca.mmax(ca.fabs(x_new)) < 1e12  # false for NaN as well
-    if newton:
-        converged = ca.logic_and(converged, newton[0] <= 1e-8 * (1 + ca.mmax(ca.fabs(x_new))))
+    converged = ca.logic_and(ca.mmax(ca.fabs(x_new)) < 1e12,  # false for NaN as well
+                             newton <= 1e-8 * (1 + ca.mmax(ca.fabs(x_new))))
     ok = ca.logic_and(ca.logic_and(e <= 1, converged), h_try > 0)
     grow = ca.fmin(4.0, ca.fmax(0.2, 0.9 * e ** (-1.0 / (order + 1))))
     factor = ca.if_else(converged, grow, 0.25)
     h_next = ca.if_else(ok, ca.if_else(h_try < h, h, h_try * factor), h_try * factor)
     h_next = ca.if_else(h_try > 0, h_next, h)  # finished: keep h
-    t_next = ca.if_else(ok, ca.if_else(lands, t_stop, t + h_try), t)
+    t_next = ca.if_else(ok, ca.if_else(lands, t_end, t + h_try), t)
     s_next = ca.vertcat(t_next, h_next, ca.if_else(ok, x_new, x))
-    on_grid = ca.logic_and(ok, lands)
-    return ca.Function(name, [s, t_end, dt_out, tol, *args], [s_next, on_grid],
-                       ["s", "t_end", "dt_out", "tol", *arg_names], ["s_next", "on_grid"])
+    record = ca.vertcat(ok, t, h_try, stages)
+    return ca.Function(name, [s, t_end, tol, *args], [s_next, record],
+                       ["s", "t_end", "tol", *arg_names], ["s_next", "record"])

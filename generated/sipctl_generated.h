@@ -266,7 +266,7 @@ const casadi_int* radau_adaptive_ida_pbc_sparsity_out(casadi_int i);
 int radau_adaptive_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_adaptive_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define radau_adaptive_ida_pbc_SZ_ARG 12
-#define radau_adaptive_ida_pbc_SZ_RES 6
+#define radau_adaptive_ida_pbc_SZ_RES 7
 #define radau_adaptive_ida_pbc_SZ_IW 0
 #define radau_adaptive_ida_pbc_SZ_W 835
 int rk4_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
@@ -287,24 +287,6 @@ int rk4_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *s
 #define rk4_ida_pbc_SZ_RES 3
 #define rk4_ida_pbc_SZ_IW 0
 #define rk4_ida_pbc_SZ_W 155
-int ros34pw2_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int ros34pw2_ida_pbc_checkout(void);
-void ros34pw2_ida_pbc_release(int mem);
-void ros34pw2_ida_pbc_incref(void);
-void ros34pw2_ida_pbc_decref(void);
-casadi_int ros34pw2_ida_pbc_n_in(void);
-casadi_int ros34pw2_ida_pbc_n_out(void);
-casadi_real ros34pw2_ida_pbc_default_in(casadi_int i);
-const char* ros34pw2_ida_pbc_name_in(casadi_int i);
-const char* ros34pw2_ida_pbc_name_out(casadi_int i);
-const casadi_int* ros34pw2_ida_pbc_sparsity_in(casadi_int i);
-const casadi_int* ros34pw2_ida_pbc_sparsity_out(casadi_int i);
-int ros34pw2_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int ros34pw2_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define ros34pw2_ida_pbc_SZ_ARG 6
-#define ros34pw2_ida_pbc_SZ_RES 2
-#define ros34pw2_ida_pbc_SZ_IW 0
-#define ros34pw2_ida_pbc_SZ_W 0
 int integrate_radau_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_radau_ida_pbc_checkout(void);
 void integrate_radau_ida_pbc_release(int mem);
@@ -319,28 +301,10 @@ const casadi_int* integrate_radau_ida_pbc_sparsity_in(casadi_int i);
 const casadi_int* integrate_radau_ida_pbc_sparsity_out(casadi_int i);
 int integrate_radau_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_radau_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_radau_ida_pbc_SZ_ARG 52
-#define integrate_radau_ida_pbc_SZ_RES 16
+#define integrate_radau_ida_pbc_SZ_ARG 47
+#define integrate_radau_ida_pbc_SZ_RES 17
 #define integrate_radau_ida_pbc_SZ_IW 0
-#define integrate_radau_ida_pbc_SZ_W 11693
-int integrate_ros34pw2_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int integrate_ros34pw2_ida_pbc_checkout(void);
-void integrate_ros34pw2_ida_pbc_release(int mem);
-void integrate_ros34pw2_ida_pbc_incref(void);
-void integrate_ros34pw2_ida_pbc_decref(void);
-casadi_int integrate_ros34pw2_ida_pbc_n_in(void);
-casadi_int integrate_ros34pw2_ida_pbc_n_out(void);
-casadi_real integrate_ros34pw2_ida_pbc_default_in(casadi_int i);
-const char* integrate_ros34pw2_ida_pbc_name_in(casadi_int i);
-const char* integrate_ros34pw2_ida_pbc_name_out(casadi_int i);
-const casadi_int* integrate_ros34pw2_ida_pbc_sparsity_in(casadi_int i);
-const casadi_int* integrate_ros34pw2_ida_pbc_sparsity_out(casadi_int i);
-int integrate_ros34pw2_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int integrate_ros34pw2_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_ros34pw2_ida_pbc_SZ_ARG 40
-#define integrate_ros34pw2_ida_pbc_SZ_RES 10
-#define integrate_ros34pw2_ida_pbc_SZ_IW 0
-#define integrate_ros34pw2_ida_pbc_SZ_W 11443
+#define integrate_radau_ida_pbc_SZ_W 19874
 int integrate_batch_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_ida_pbc_checkout(void);
 void integrate_batch_ida_pbc_release(int mem);
@@ -355,10 +319,10 @@ const casadi_int* integrate_batch_ida_pbc_sparsity_in(casadi_int i);
 const casadi_int* integrate_batch_ida_pbc_sparsity_out(casadi_int i);
 int integrate_batch_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_batch_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_batch_ida_pbc_SZ_ARG 136
-#define integrate_batch_ida_pbc_SZ_RES 40
+#define integrate_batch_ida_pbc_SZ_ARG 122
+#define integrate_batch_ida_pbc_SZ_RES 42
 #define integrate_batch_ida_pbc_SZ_IW 2
-#define integrate_batch_ida_pbc_SZ_W 135388
+#define integrate_batch_ida_pbc_SZ_W 375750
 int ida_pbc_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ida_pbc_energy_checkout(void);
 void ida_pbc_energy_release(int mem);
@@ -446,7 +410,7 @@ const casadi_int* radau_adaptive_pd_sparsity_out(casadi_int i);
 int radau_adaptive_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_adaptive_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define radau_adaptive_pd_SZ_ARG 12
-#define radau_adaptive_pd_SZ_RES 6
+#define radau_adaptive_pd_SZ_RES 7
 #define radau_adaptive_pd_SZ_IW 0
 #define radau_adaptive_pd_SZ_W 836
 int rk4_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
@@ -467,24 +431,6 @@ int rk4_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw,
 #define rk4_pd_SZ_RES 3
 #define rk4_pd_SZ_IW 0
 #define rk4_pd_SZ_W 154
-int ros34pw2_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int ros34pw2_pd_checkout(void);
-void ros34pw2_pd_release(int mem);
-void ros34pw2_pd_incref(void);
-void ros34pw2_pd_decref(void);
-casadi_int ros34pw2_pd_n_in(void);
-casadi_int ros34pw2_pd_n_out(void);
-casadi_real ros34pw2_pd_default_in(casadi_int i);
-const char* ros34pw2_pd_name_in(casadi_int i);
-const char* ros34pw2_pd_name_out(casadi_int i);
-const casadi_int* ros34pw2_pd_sparsity_in(casadi_int i);
-const casadi_int* ros34pw2_pd_sparsity_out(casadi_int i);
-int ros34pw2_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int ros34pw2_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define ros34pw2_pd_SZ_ARG 6
-#define ros34pw2_pd_SZ_RES 2
-#define ros34pw2_pd_SZ_IW 0
-#define ros34pw2_pd_SZ_W 0
 int integrate_radau_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_radau_pd_checkout(void);
 void integrate_radau_pd_release(int mem);
@@ -499,28 +445,10 @@ const casadi_int* integrate_radau_pd_sparsity_in(casadi_int i);
 const casadi_int* integrate_radau_pd_sparsity_out(casadi_int i);
 int integrate_radau_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_radau_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_radau_pd_SZ_ARG 52
-#define integrate_radau_pd_SZ_RES 16
+#define integrate_radau_pd_SZ_ARG 47
+#define integrate_radau_pd_SZ_RES 17
 #define integrate_radau_pd_SZ_IW 0
-#define integrate_radau_pd_SZ_W 11319
-int integrate_ros34pw2_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int integrate_ros34pw2_pd_checkout(void);
-void integrate_ros34pw2_pd_release(int mem);
-void integrate_ros34pw2_pd_incref(void);
-void integrate_ros34pw2_pd_decref(void);
-casadi_int integrate_ros34pw2_pd_n_in(void);
-casadi_int integrate_ros34pw2_pd_n_out(void);
-casadi_real integrate_ros34pw2_pd_default_in(casadi_int i);
-const char* integrate_ros34pw2_pd_name_in(casadi_int i);
-const char* integrate_ros34pw2_pd_name_out(casadi_int i);
-const casadi_int* integrate_ros34pw2_pd_sparsity_in(casadi_int i);
-const casadi_int* integrate_ros34pw2_pd_sparsity_out(casadi_int i);
-int integrate_ros34pw2_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int integrate_ros34pw2_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_ros34pw2_pd_SZ_ARG 40
-#define integrate_ros34pw2_pd_SZ_RES 10
-#define integrate_ros34pw2_pd_SZ_IW 0
-#define integrate_ros34pw2_pd_SZ_W 11074
+#define integrate_radau_pd_SZ_W 19500
 int integrate_batch_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_pd_checkout(void);
 void integrate_batch_pd_release(int mem);
@@ -535,10 +463,10 @@ const casadi_int* integrate_batch_pd_sparsity_in(casadi_int i);
 const casadi_int* integrate_batch_pd_sparsity_out(casadi_int i);
 int integrate_batch_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_batch_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_batch_pd_SZ_ARG 136
-#define integrate_batch_pd_SZ_RES 40
+#define integrate_batch_pd_SZ_ARG 122
+#define integrate_batch_pd_SZ_RES 42
 #define integrate_batch_pd_SZ_IW 2
-#define integrate_batch_pd_SZ_W 134640
+#define integrate_batch_pd_SZ_W 375002
 int ctrl_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ctrl_fl_checkout(void);
 void ctrl_fl_release(int mem);
@@ -608,7 +536,7 @@ const casadi_int* radau_adaptive_fl_sparsity_out(casadi_int i);
 int radau_adaptive_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_adaptive_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define radau_adaptive_fl_SZ_ARG 12
-#define radau_adaptive_fl_SZ_RES 6
+#define radau_adaptive_fl_SZ_RES 7
 #define radau_adaptive_fl_SZ_IW 0
 #define radau_adaptive_fl_SZ_W 913
 int rk4_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
@@ -629,24 +557,6 @@ int rk4_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw,
 #define rk4_fl_SZ_RES 3
 #define rk4_fl_SZ_IW 0
 #define rk4_fl_SZ_W 190
-int ros34pw2_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int ros34pw2_fl_checkout(void);
-void ros34pw2_fl_release(int mem);
-void ros34pw2_fl_incref(void);
-void ros34pw2_fl_decref(void);
-casadi_int ros34pw2_fl_n_in(void);
-casadi_int ros34pw2_fl_n_out(void);
-casadi_real ros34pw2_fl_default_in(casadi_int i);
-const char* ros34pw2_fl_name_in(casadi_int i);
-const char* ros34pw2_fl_name_out(casadi_int i);
-const casadi_int* ros34pw2_fl_sparsity_in(casadi_int i);
-const casadi_int* ros34pw2_fl_sparsity_out(casadi_int i);
-int ros34pw2_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int ros34pw2_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define ros34pw2_fl_SZ_ARG 6
-#define ros34pw2_fl_SZ_RES 2
-#define ros34pw2_fl_SZ_IW 0
-#define ros34pw2_fl_SZ_W 0
 int integrate_radau_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_radau_fl_checkout(void);
 void integrate_radau_fl_release(int mem);
@@ -661,28 +571,10 @@ const casadi_int* integrate_radau_fl_sparsity_in(casadi_int i);
 const casadi_int* integrate_radau_fl_sparsity_out(casadi_int i);
 int integrate_radau_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_radau_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_radau_fl_SZ_ARG 52
-#define integrate_radau_fl_SZ_RES 16
+#define integrate_radau_fl_SZ_ARG 47
+#define integrate_radau_fl_SZ_RES 17
 #define integrate_radau_fl_SZ_IW 0
-#define integrate_radau_fl_SZ_W 11396
-int integrate_ros34pw2_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int integrate_ros34pw2_fl_checkout(void);
-void integrate_ros34pw2_fl_release(int mem);
-void integrate_ros34pw2_fl_incref(void);
-void integrate_ros34pw2_fl_decref(void);
-casadi_int integrate_ros34pw2_fl_n_in(void);
-casadi_int integrate_ros34pw2_fl_n_out(void);
-casadi_real integrate_ros34pw2_fl_default_in(casadi_int i);
-const char* integrate_ros34pw2_fl_name_in(casadi_int i);
-const char* integrate_ros34pw2_fl_name_out(casadi_int i);
-const casadi_int* integrate_ros34pw2_fl_sparsity_in(casadi_int i);
-const casadi_int* integrate_ros34pw2_fl_sparsity_out(casadi_int i);
-int integrate_ros34pw2_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int integrate_ros34pw2_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_ros34pw2_fl_SZ_ARG 40
-#define integrate_ros34pw2_fl_SZ_RES 10
-#define integrate_ros34pw2_fl_SZ_IW 0
-#define integrate_ros34pw2_fl_SZ_W 11167
+#define integrate_radau_fl_SZ_W 19577
 int integrate_batch_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_fl_checkout(void);
 void integrate_batch_fl_release(int mem);
@@ -697,10 +589,10 @@ const casadi_int* integrate_batch_fl_sparsity_in(casadi_int i);
 const casadi_int* integrate_batch_fl_sparsity_out(casadi_int i);
 int integrate_batch_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_batch_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_batch_fl_SZ_ARG 136
-#define integrate_batch_fl_SZ_RES 40
+#define integrate_batch_fl_SZ_ARG 122
+#define integrate_batch_fl_SZ_RES 42
 #define integrate_batch_fl_SZ_IW 2
-#define integrate_batch_fl_SZ_W 134794
+#define integrate_batch_fl_SZ_W 375156
 int ctrl_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ctrl_none_checkout(void);
 void ctrl_none_release(int mem);
@@ -770,7 +662,7 @@ const casadi_int* radau_adaptive_none_sparsity_out(casadi_int i);
 int radau_adaptive_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_adaptive_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define radau_adaptive_none_SZ_ARG 12
-#define radau_adaptive_none_SZ_RES 6
+#define radau_adaptive_none_SZ_RES 7
 #define radau_adaptive_none_SZ_IW 0
 #define radau_adaptive_none_SZ_W 826
 int rk4_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
@@ -791,24 +683,6 @@ int rk4_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_i
 #define rk4_none_SZ_RES 3
 #define rk4_none_SZ_IW 0
 #define rk4_none_SZ_W 152
-int ros34pw2_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int ros34pw2_none_checkout(void);
-void ros34pw2_none_release(int mem);
-void ros34pw2_none_incref(void);
-void ros34pw2_none_decref(void);
-casadi_int ros34pw2_none_n_in(void);
-casadi_int ros34pw2_none_n_out(void);
-casadi_real ros34pw2_none_default_in(casadi_int i);
-const char* ros34pw2_none_name_in(casadi_int i);
-const char* ros34pw2_none_name_out(casadi_int i);
-const casadi_int* ros34pw2_none_sparsity_in(casadi_int i);
-const casadi_int* ros34pw2_none_sparsity_out(casadi_int i);
-int ros34pw2_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int ros34pw2_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define ros34pw2_none_SZ_ARG 6
-#define ros34pw2_none_SZ_RES 2
-#define ros34pw2_none_SZ_IW 0
-#define ros34pw2_none_SZ_W 0
 int integrate_radau_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_radau_none_checkout(void);
 void integrate_radau_none_release(int mem);
@@ -823,28 +697,10 @@ const casadi_int* integrate_radau_none_sparsity_in(casadi_int i);
 const casadi_int* integrate_radau_none_sparsity_out(casadi_int i);
 int integrate_radau_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_radau_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_radau_none_SZ_ARG 52
-#define integrate_radau_none_SZ_RES 16
+#define integrate_radau_none_SZ_ARG 47
+#define integrate_radau_none_SZ_RES 17
 #define integrate_radau_none_SZ_IW 0
-#define integrate_radau_none_SZ_W 10565
-int integrate_ros34pw2_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int integrate_ros34pw2_none_checkout(void);
-void integrate_ros34pw2_none_release(int mem);
-void integrate_ros34pw2_none_incref(void);
-void integrate_ros34pw2_none_decref(void);
-casadi_int integrate_ros34pw2_none_n_in(void);
-casadi_int integrate_ros34pw2_none_n_out(void);
-casadi_real integrate_ros34pw2_none_default_in(casadi_int i);
-const char* integrate_ros34pw2_none_name_in(casadi_int i);
-const char* integrate_ros34pw2_none_name_out(casadi_int i);
-const casadi_int* integrate_ros34pw2_none_sparsity_in(casadi_int i);
-const casadi_int* integrate_ros34pw2_none_sparsity_out(casadi_int i);
-int integrate_ros34pw2_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int integrate_ros34pw2_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_ros34pw2_none_SZ_ARG 40
-#define integrate_ros34pw2_none_SZ_RES 10
-#define integrate_ros34pw2_none_SZ_IW 0
-#define integrate_ros34pw2_none_SZ_W 10316
+#define integrate_radau_none_SZ_W 18746
 int integrate_batch_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_none_checkout(void);
 void integrate_batch_none_release(int mem);
@@ -859,10 +715,10 @@ const casadi_int* integrate_batch_none_sparsity_in(casadi_int i);
 const casadi_int* integrate_batch_none_sparsity_out(casadi_int i);
 int integrate_batch_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_batch_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_batch_none_SZ_ARG 136
-#define integrate_batch_none_SZ_RES 40
+#define integrate_batch_none_SZ_ARG 122
+#define integrate_batch_none_SZ_RES 42
 #define integrate_batch_none_SZ_IW 2
-#define integrate_batch_none_SZ_W 133132
+#define integrate_batch_none_SZ_W 373494
 void sipctl_generated_casadi_version(int* major, int* minor, int* patch);
 int sipctl_generated_casadi_int_size(void);
 int sipctl_generated_casadi_real_size(void);

@@ -5,9 +5,8 @@ eq. (1) with ``tau`` from the controller's generated law, integrated by
 
 - ``radau`` (default): the generated 3-stage Radau IIA step (order 5, L-stable) with the
   embedded error estimate of RADAU5; the step-size loop runs in C too (``integrate_radau_*``:
-  hundreds of attempts per call), and steps land on the output grid;
-- ``ros34pw2``: the same loop around the generated Rosenbrock-W step ROS34PW2 (order 3,
-  L-stable, linearly implicit);
+  hundreds of attempts per call); the output grid is read off each step's collocation
+  polynomial (dense output), so steps are as long as the error control allows;
 - ``radau-fixed``: the generated fixed-step Radau IIA (``--h``);
 - ``rk4``: generated explicit RK4 at fixed ``--h`` (the naive method MODEL.md warns about);
 - ``scipy-radau``, ``scipy-bdf``, ``scipy-lsoda``: ``scipy.integrate.solve_ivp`` on the
@@ -28,7 +27,7 @@ from sipctl import generated
 from sipctl.controllers import Controller
 from sipctl.params import ParameterError, PhysicalParams
 
-INTEGRATORS = ("radau", "ros34pw2", "radau-fixed", "rk4", "scipy-radau", "scipy-bdf", "scipy-lsoda")
+INTEGRATORS = ("radau", "radau-fixed", "rk4", "scipy-radau", "scipy-bdf", "scipy-lsoda")
 DIVERGENCE_BOUND = 1e6  # |state| beyond this is called divergence
 
 
@@ -113,7 +112,7 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
         raise ParameterError("a controller model different from the plant needs a generated integrator")
     args = (q_d, params.vector(), ctrl.gains.vector(), model.vector())
     start = time.perf_counter()
-    runner = {"radau": _generated_loop, "ros34pw2": _generated_loop, "radau-fixed": _fixed,
+    runner = {"radau": _generated_loop, "radau-fixed": _fixed,
               "rk4": _fixed}.get(integrator, _scipy)
     states, status, message, stats = runner(ctrl, integrator, x0, grid, args, rtol, atol, h, progress)
     states = np.asarray(states).reshape(-1, 4)
@@ -138,44 +137,76 @@ def _diverged(x: np.ndarray) -> bool:
 MAX_ATTEMPTS = 2_000_000
 
 
+def dense_weights(tau: np.ndarray) -> np.ndarray:
+    """Weights ``l_i(tau)`` of the generated Radau IIA collocation polynomial (nodes ``c`` from
+    the manifest): inside a step from ``x`` with stage increments ``Z_i``,
+    ``x(t + tau h) = x + sum_i l_i(tau) Z_i``, exact at ``tau = c_i`` (``tau = 1`` is the
+    step's end). Shape ``(len(tau), 3)``."""
+    c = np.asarray(generated.manifest()["integrators"]["radau"]["c"])
+    tau = np.asarray(tau, dtype=float)
+    out = np.empty((tau.size, len(c)))
+    for i in range(len(c)):
+        others = [j for j in range(len(c)) if j != i]
+        out[:, i] = tau / c[i] * np.prod([(tau - c[j]) / (c[i] - c[j]) for j in others], axis=0)
+    return out
+
+
+def dense_output(x_before: np.ndarray, records: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """States at ``times`` from one run's attempts: ``x_before`` (n, 4) the state before each
+    attempt, ``records`` (n, 3 + 12) as ``integrate_radau_*`` returns them. Every time must lie
+    in an accepted step ``(t, t + h]``. Returns ``(len(times), 4)``."""
+    acc = records[:, 0] > 0.5
+    t0, h = records[acc, 1], records[acc, 2]
+    Z = records[acc, 3:].reshape(-1, 3, x_before.shape[1])
+    k = np.searchsorted(t0 + h, times - 1e-12 * np.maximum(1.0, np.abs(times)))
+    k = np.minimum(k, len(t0) - 1)
+    w = dense_weights((times - t0[k]) / h[k])
+    return x_before[acc][k] + np.einsum("gi,gin->gn", w, Z[k])
+
+
+MAX_ATTEMPTS = 2_000_000
+
+
 def _generated_loop(ctrl, integrator, x0, grid, args, rtol, atol, h0, progress):
-    """Call ``integrate_<c>`` (hundreds of adaptive attempts per C call) until ``t_final``."""
-    fn = generated.function(f"integrate_{integrator.replace('-', '_')}_{ctrl.name}")
+    """Call ``integrate_radau_<c>`` (hundreds of adaptive attempts per C call) until
+    ``t_final``; the output grid comes from the collocation polynomial of each step."""
+    fn = generated.function(f"integrate_radau_{ctrl.name}")
     call = _Call(fn)
-    n_att = fn.size2_out(0)
-    dt = grid[1] - grid[0] if len(grid) > 1 else grid[-1]
-    s = np.r_[0.0, min(h0, dt), x0]
+    n_att, n_rec = fn.size2_out(0), fn.size1_out(1)
+    s = np.r_[0.0, h0, x0]
     out = [x0.copy()]
     attempts = accepted = 0
-    while len(out) < len(grid):
-        S, on_grid = call(s, grid[-1], dt, [rtol, atol], *args)
+    while True:
+        S, R = call(s, grid[-1], [rtol, atol], *args)
         S = S.reshape(2 + len(x0), n_att, order="F")
-        hits = S[2:, on_grid.astype(bool)].T
-        accepted += int(np.count_nonzero(np.diff(np.r_[s[0], S[0]])))
+        R = R.reshape(n_rec, n_att, order="F").T
+        x_before = np.vstack([s[2:], S[2:, :-1].T])
         attempts += n_att
+        accepted += int(np.count_nonzero(R[:, 0] > 0.5))
         stats = {"accepted": accepted, "attempts": attempts}
-        bad = ~np.all(np.abs(hits) <= DIVERGENCE_BOUND, axis=1)  # also catches NaN
-        if bad.any():
-            first = int(np.argmax(bad))
-            out.extend(hits[:first].copy())
-            return out, "diverged", f"diverged at t = {grid[len(out)]:.6g} s: " \
-                f"|state| > {DIVERGENCE_BOUND:g}", stats
-        out.extend(hits.copy())
+        t_new = S[0, -1]
+        times = grid[len(out):][grid[len(out):] <= t_new * (1 + 1e-12)]
+        if len(times):
+            X = dense_output(x_before, R, times)
+            bad = ~np.all(np.abs(X) <= DIVERGENCE_BOUND, axis=1)  # also catches NaN
+            if bad.any():
+                first = int(np.argmax(bad))
+                out.extend(X[:first])
+                return out, "diverged", f"diverged at t = {times[first]:.6g} s: " \
+                    f"|state| > {DIVERGENCE_BOUND:g}", stats
+            out.extend(X)
         s = S[:, -1].copy()
         if len(out) >= len(grid):
-            break
-        if s[1] < 1e-14 * max(1.0, s[0]) or not np.isfinite(s[1]):
+            out[-1] = s[2:].copy()  # the last step ends exactly at t_final
+            return out, "ok", "", stats
+        if not s[1] > 1e-14 * max(1.0, s[0]):
             return out, "failed", f"integrator failed at t = {s[0]:.6g} s: step size underflow " \
                 f"(h = {s[1]:.3g})", stats
-        if s[0] >= grid[-1] and len(out) < len(grid):
-            return out, "failed", f"integrator reached t = {s[0]:.6g} s without output at " \
-                f"t = {grid[len(out)]:.6g} s", stats
         if attempts > MAX_ATTEMPTS:
             return out, "failed", f"integrator failed at t = {s[0]:.6g} s: more than " \
                 f"{MAX_ATTEMPTS} step attempts", stats
         if progress:
             progress(s[0])
-    return out, "ok", "", stats
 
 
 def _fixed(ctrl, integrator, x0, grid, args, rtol, atol, h, progress):

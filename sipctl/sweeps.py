@@ -29,6 +29,7 @@ import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +38,7 @@ from sipctl import analysis, generated
 from sipctl.controllers import Controller
 from sipctl.equilibria import side_equilibrium
 from sipctl.params import ParameterError, PhysicalParams
+from sipctl.simulate import dense_output
 
 Progress = Callable[[int, int], None]
 
@@ -79,6 +81,11 @@ class PoolResult:
                              if f.name != "stats"}, stats=self.stats)
 
 
+@cache
+def _tau_map(name: str, n: int):
+    return generated.function(f"ctrl_{name}").map(n)
+
+
 def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params: np.ndarray,
                  t_final: float = 10.0, tol: float = 0.1, rtol: float = 1e-6, atol: float = 1e-6,
                  dt_out: float = 0.01, model: np.ndarray | None = None,
@@ -90,9 +97,10 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
     ``model`` (default: ``params``) is what the controller believes, likewise.
     The runs stream through a pool of ``lanes`` slots (a multiple of the generated batch
     size, 64); each call of ``integrate_batch_<c>`` advances every slot by a few hundred
-    error-controlled Radau IIA attempts (``rtol``, ``atol``; steps land on multiples of
-    ``dt_out``), all in generated C on its threads. The summaries (peak torque, settling,
-    squared error, torque integral) are taken on that ``dt_out`` grid.
+    error-controlled Radau IIA attempts (``rtol``, ``atol``), all in generated C on its
+    threads. The summaries (peak torque, settling, squared error, torque integral) are taken
+    on the ``dt_out`` grid, read off each step's collocation polynomial
+    (:func:`sipctl.simulate.dense_output`), as :func:`sipctl.simulate.simulate` does.
     ``on_done(indices, result)`` is called whenever runs finish, with ``result`` holding the
     summaries of exactly those runs (:meth:`PoolResult.take`).
     """
@@ -116,7 +124,6 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
                      steps=np.zeros(n, dtype=np.int64), rejected=np.zeros(n, dtype=np.int64))
     if n == 0:
         return res
-    tau_all = generated.function(f"ctrl_{ctrl.name}").map(batch * attempts)
     tau_start = generated.function(f"ctrl_{ctrl.name}").map(n)
     tau0 = np.array(tau_start(x0.T, np.tile(q_d[:, None], (1, n)), model.T,
                               np.tile(gains[:, None], (1, n)))).ravel()
@@ -129,9 +136,13 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
     idx = np.full(lanes, -1)  # run index per lane (-1 = idle)
     s = np.zeros((lanes, 6))  # [t, h, x] per lane
     queue = list(range(n))[::-1]
-    fixed = [np.full((1, batch), t_final), np.full((1, batch), dt_out),
-             np.tile([[rtol], [atol]], (1, batch)), np.tile(q_d[:, None], (1, batch)),
-             None, np.tile(gains[:, None], (1, batch)), None]
+    fixed = [np.full((1, batch), t_final), np.tile([[rtol], [atol]], (1, batch)),
+             np.tile(q_d[:, None], (1, batch)), None, np.tile(gains[:, None], (1, batch)), None]
+    n_out = int(round(t_final / dt_out))
+    grid = np.linspace(0.0, n_out * dt_out, n_out + 1)
+    if grid[-1] < t_final * (1 - 1e-12):
+        grid = np.r_[grid, t_final]
+    emitted = np.ones(n, dtype=np.int64)  # grid samples done per run (t = 0 included)
     calls = 0
     start = time.perf_counter()
 
@@ -141,7 +152,7 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
                 break
             i = queue.pop()
             idx[lane] = i
-            s[lane] = np.r_[0.0, min(1e-4, dt_out), x0[i]]
+            s[lane] = np.r_[0.0, 1e-4, x0[i]]
 
     fill()
     while np.any(idx >= 0):
@@ -150,40 +161,46 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
         for b0 in range(0, len(active), batch):
             sel = active[b0:b0 + batch]
             pad = np.concatenate([sel, np.repeat(sel[:1], batch - len(sel))])
-            fixed[4], fixed[6] = params[idx[pad]].T, model[idx[pad]].T
-            S, on_grid = fn(s[pad].T, *fixed)
+            fixed[3], fixed[5] = params[idx[pad]].T, model[idx[pad]].T
+            S, R = fn(s[pad].T, *fixed)
             calls += 1
             S = np.asarray(S).reshape(6, batch, attempts)
-            on_grid = np.asarray(on_grid).reshape(batch, attempts).astype(bool)
-            tau = np.asarray(tau_all(S[2:].reshape(4, -1), np.repeat(fixed[3], attempts, axis=1),
-                                     np.repeat(fixed[6], attempts, axis=1),
-                                     np.repeat(fixed[5], attempts, axis=1))).reshape(batch, attempts)
+            R = np.asarray(R).reshape(-1, batch, attempts)
             for j, lane in enumerate(sel):
                 i = idx[lane]
-                t_prev = s[lane, 0]
-                traj = S[:, j, :]
-                moved = np.count_nonzero(np.diff(np.r_[t_prev, traj[0]]))
+                rec = R[:, j, :].T
+                moved = int(np.count_nonzero(rec[:, 0] > 0.5))
                 res.steps[i] += moved
-                res.rejected[i] += attempts - moved
-                hits = on_grid[j]
-                times, X, tj = traj[0, hits], traj[2:, hits].T, tau[j, hits]
+                res.rejected[i] += int(np.count_nonzero(rec[:, 2] > 0)) - moved
+                t_new = S[0, j, -1]
+                pending = grid[emitted[i]:]
+                times = pending[pending <= t_new * (1 + 1e-12)]
                 if len(times):
-                    dts = np.diff(np.r_[res.t_end[i], times])
+                    x_before = np.vstack([s[lane, 2:], S[2:, j, :-1].T])
+                    X = dense_output(x_before, rec, times)
+                    if t_new >= t_final * (1 - 1e-12) and times[-1] >= t_final * (1 - 1e-12):
+                        X[-1] = S[2:, j, -1]  # the last step ends exactly at t_final
+                    tj = np.asarray(_tau_map(ctrl.name, len(times))(
+                        X.T, np.tile(q_d[:, None], (1, len(times))),
+                        np.tile(model[i][:, None], (1, len(times))),
+                        np.tile(gains[:, None], (1, len(times))))).ravel()
                     e = np.abs(X[:, :2] - q_d)
                     outside = np.max(e, axis=1) > tol
                     if outside.any():
                         res.settle_time[i] = times[np.flatnonzero(outside)[-1]]
                     res.sq_error[i] += np.sum(e**2, axis=0)
                     res.samples[i] += len(times)
+                    dts = np.diff(np.r_[res.t_end[i], times])
                     prev_tau = np.r_[last_tau[i], tj[:-1]]
                     res.torque_integral[i] += np.sum(dts * 0.5 * (prev_tau + tj))
                     res.peak_torque[i] = max(res.peak_torque[i], np.max(np.abs(tj)))
                     last_tau[i] = tj[-1]
                     res.t_end[i], res.x_final[i] = times[-1], X[-1]
-                s[lane] = traj[:, -1]
+                    emitted[i] += len(times)
+                s[lane] = S[:, j, -1]
                 if len(times) and not np.all(np.abs(X) <= DIVERGENCE_BOUND):
                     res.status[i] = 2
-                elif res.t_end[i] >= t_final * (1 - 1e-12):
+                elif emitted[i] >= len(grid):
                     res.status[i] = 1
                 elif not s[lane, 1] > 1e-14 * max(1.0, s[lane, 0]):
                     res.status[i] = 3  # step size underflow

@@ -129,7 +129,7 @@ def test_c_and_serialised_backends_agree(name):
             a = rng.uniform(-2, 2, shape)
             if c_fn.name_in(i) in ("params", "model"):
                 a = np.tile(PARAMS[:, None], (1, shape[1]))
-            if c_fn.name_in(i) in ("h", "dt_out", "t_end", "tol"):
+            if c_fn.name_in(i) in ("h", "t_end", "tol"):
                 a = np.full(shape, 1e-3)
             if c_fn.name_in(i) in ("s", "s0"):
                 a[1, :] = 1e-3  # the step size
@@ -147,13 +147,14 @@ def test_batch_driver_equals_single_driver():
     rng = np.random.default_rng(5)
     s0 = np.vstack([np.zeros((1, n)), np.full((1, n), 1e-3), rng.uniform(-1, 1, (2, n)), np.zeros((2, n))])
     ones = np.ones((1, n))
-    fixed = [2.0 * ones, 0.01 * ones, np.tile([[1e-8], [1e-8]], (1, n)), np.zeros((2, n)),
+    fixed = [2.0 * ones, np.tile([[1e-8], [1e-8]], (1, n)), np.zeros((2, n)),
              PARAMS[:, None] * ones, GAINS["pd"][:, None] * ones, PARAMS[:, None] * ones]
-    S, on_grid = batch(s0, *fixed)
+    S, records = batch(s0, *fixed)
     attempts = generated.manifest()["integrate_attempts"]
     for j in (0, n - 1):
-        Sj, gj = single(s0[:, j], *[f[:, j] for f in fixed])
-        assert np.array_equal(np.array(on_grid)[:, j * attempts:(j + 1) * attempts], np.array(gj))
+        Sj, Rj = single(s0[:, j], *[f[:, j] for f in fixed])
+        assert np.allclose(np.array(records)[:, j * attempts:(j + 1) * attempts], np.array(Rj),
+                           rtol=1e-13, atol=1e-13)
         assert np.allclose(np.array(S)[:, j * attempts:(j + 1) * attempts], np.array(Sj),
                            rtol=1e-13, atol=1e-13)
 

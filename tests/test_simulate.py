@@ -11,25 +11,28 @@ from sipctl.simulate import simulate
 
 
 @settings(max_examples=15, deadline=None)
-@given(tol=st.floats(1e-9, 1e-3), dt=st.sampled_from([0.01, 0.02, 0.037]),
-       integrator=st.sampled_from(["radau", "ros34pw2"]))
-def test_every_output_time_is_hit(tol, dt, integrator):
+@given(tol=st.floats(1e-9, 1e-3), dt=st.sampled_from([0.01, 0.02, 0.037, 0.5]))
+def test_every_output_time_is_sampled(tol, dt):
     tr = simulate(controller("pd"), PhysicalParams(), (-1.0, 2.0), t_final=2.0, dt_out=dt,
-                  rtol=tol, atol=tol, integrator=integrator)
+                  rtol=tol, atol=tol)
     assert tr.ok, tr.message
     n = int(round(2.0 / dt))
     assert len(tr.t) == n + 1
     assert np.allclose(tr.t, np.arange(n + 1) * dt)
 
 
-@pytest.mark.parametrize("integrator", ["radau", "ros34pw2"])
-def test_generated_drivers_agree_with_scipy_reference(integrator):
-    """Table I test 1 (IDA-PBC, k = 1, start [pi/4, -pi/4]), 3 s."""
+@pytest.mark.parametrize("tol", [1e-6, 1e-9])
+def test_dense_output_agrees_with_scipy_reference(tol):
+    """Table I test 1 (IDA-PBC, k = 1, start [pi/4, -pi/4]), 3 s: every sample, not just the
+    end, since the samples come from the steps' collocation polynomials."""
     args = (controller("ida-pbc"), PhysicalParams(), (np.pi / 4, -np.pi / 4))
     ref = simulate(*args, t_final=3.0, integrator="scipy-radau", rtol=1e-12, atol=1e-12)
-    tr = simulate(*args, t_final=3.0, integrator=integrator, rtol=1e-9, atol=1e-9)
+    tr = simulate(*args, t_final=3.0, rtol=tol, atol=tol)
     assert tr.ok and ref.ok
-    assert np.max(np.abs(tr.x - ref.x)) < 1e-6
+    assert np.max(np.abs(tr.x - ref.x)) < 100 * tol
+    assert np.max(np.abs(tr.x[-1] - ref.x[-1])) < tol
+    if tol >= 1e-6:  # at the default tolerance the steps are longer than the sampling
+        assert tr.stats["accepted"] < len(tr.t) - 1
 
 
 def test_unstable_gains_stop_quickly_with_a_reason():
