@@ -116,18 +116,19 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
               "rk4": _fixed}.get(integrator, _scipy)
     states, status, message, stats = runner(ctrl, integrator, x0, grid, args, rtol, atol, h, progress)
     states = np.asarray(states).reshape(-1, 4)
-    tau_fn = _mapped(f"ctrl_{ctrl.name}", len(states))
-    ctrl_args = (q_d, model.vector(), ctrl.gains.vector())  # the controller sees its model
-    tau = np.array(tau_fn(states.T, *[np.tile(a[:, None], (1, len(states))) for a in ctrl_args])).ravel() \
-        if len(states) else np.zeros(0)
+    n = len(states)
+    tau = _mapped_call(f"ctrl_{ctrl.name}", n)(
+        states.ravel(), np.tile(q_d, n), np.tile(model.vector(), n),  # the controller sees its model
+        np.tile(ctrl.gains.vector(), n))[0].copy() if n else np.zeros(0)
     return Trajectory(t=grid[:len(states)], x=states, tau=tau, controller=ctrl, params=params,
                       q_d=q_d, integrator=integrator, status=status, message=message,
                       wall_time_s=time.perf_counter() - start, stats=stats)
 
 
 @cache
-def _mapped(name: str, n: int):
-    return generated.function(name).map(n)
+def _mapped_call(name: str, n: int) -> _Call:
+    """``name`` mapped over ``n`` columns, called zero-copy (column-major flat inputs)."""
+    return _Call(generated.function(name).map(n))
 
 
 def _diverged(x: np.ndarray) -> bool:

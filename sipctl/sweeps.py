@@ -82,8 +82,26 @@ class PoolResult:
 
 
 @cache
-def _tau_map(name: str, n: int):
-    return generated.function(f"ctrl_{name}").map(n)
+def _tau_call(name: str, n: int):
+    from sipctl.simulate import _Call
+
+    return _Call(generated.function(f"ctrl_{name}").map(n))
+
+
+def _torques(ctrl: Controller, samples: list, q_d: np.ndarray, model: np.ndarray,
+             gains: np.ndarray) -> list[np.ndarray]:
+    """The control law at every sampled state of one batch call, in one mapped call (padded
+    to a power of two, so that only a few mapped functions are ever built)."""
+    if not samples:
+        return []
+    X = np.vstack([x for _, _, x in samples])
+    P = np.vstack([np.tile(model[j], (len(t), 1)) for j, t, _ in samples])
+    n = len(X)
+    size = 1 << max(6, (n - 1).bit_length())
+    pad = size - n
+    X, P = np.vstack([X, np.repeat(X[:1], pad, axis=0)]), np.vstack([P, np.repeat(P[:1], pad, axis=0)])
+    tau = _tau_call(ctrl.name, size)(X.ravel(), np.tile(q_d, size), P.ravel(), np.tile(gains, size))[0]
+    return np.split(tau[:n].copy(), np.cumsum([len(t) for _, t, _ in samples])[:-1])
 
 
 def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params: np.ndarray,
@@ -166,6 +184,7 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
             calls += 1
             S = np.asarray(S).reshape(6, batch, attempts)
             R = np.asarray(R).reshape(-1, batch, attempts)
+            samples = []  # (lane slot j, times, states) of every lane that reached grid times
             for j, lane in enumerate(sel):
                 i = idx[lane]
                 rec = R[:, j, :].T
@@ -178,35 +197,37 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
                 if len(times):
                     x_before = np.vstack([s[lane, 2:], S[2:, j, :-1].T])
                     X = dense_output(x_before, rec, times)
-                    if t_new >= t_final * (1 - 1e-12) and times[-1] >= t_final * (1 - 1e-12):
+                    if times[-1] >= t_final * (1 - 1e-12):
                         X[-1] = S[2:, j, -1]  # the last step ends exactly at t_final
-                    tj = np.asarray(_tau_map(ctrl.name, len(times))(
-                        X.T, np.tile(q_d[:, None], (1, len(times))),
-                        np.tile(model[i][:, None], (1, len(times))),
-                        np.tile(gains[:, None], (1, len(times))))).ravel()
-                    e = np.abs(X[:, :2] - q_d)
-                    outside = np.max(e, axis=1) > tol
-                    if outside.any():
-                        res.settle_time[i] = times[np.flatnonzero(outside)[-1]]
-                    res.sq_error[i] += np.sum(e**2, axis=0)
-                    res.samples[i] += len(times)
-                    dts = np.diff(np.r_[res.t_end[i], times])
-                    prev_tau = np.r_[last_tau[i], tj[:-1]]
-                    res.torque_integral[i] += np.sum(dts * 0.5 * (prev_tau + tj))
-                    res.peak_torque[i] = max(res.peak_torque[i], np.max(np.abs(tj)))
-                    last_tau[i] = tj[-1]
-                    res.t_end[i], res.x_final[i] = times[-1], X[-1]
-                    emitted[i] += len(times)
+                    samples.append((j, times, X))
                 s[lane] = S[:, j, -1]
-                if len(times) and not np.all(np.abs(X) <= DIVERGENCE_BOUND):
+            taus = _torques(ctrl, samples, q_d, model[idx[sel]], gains)
+            for (j, times, X), tj in zip(samples, taus, strict=True):
+                i = idx[sel[j]]
+                e = np.abs(X[:, :2] - q_d)
+                outside = np.max(e, axis=1) > tol
+                if outside.any():
+                    res.settle_time[i] = times[np.flatnonzero(outside)[-1]]
+                res.sq_error[i] += np.sum(e**2, axis=0)
+                res.samples[i] += len(times)
+                dts = np.diff(np.r_[res.t_end[i], times])
+                prev_tau = np.r_[last_tau[i], tj[:-1]]
+                res.torque_integral[i] += np.sum(dts * 0.5 * (prev_tau + tj))
+                res.peak_torque[i] = max(res.peak_torque[i], np.max(np.abs(tj)))
+                last_tau[i] = tj[-1]
+                res.t_end[i], res.x_final[i] = times[-1], X[-1]
+                emitted[i] += len(times)
+                if not np.all(np.abs(X) <= DIVERGENCE_BOUND):
                     res.status[i] = 2
-                elif emitted[i] >= len(grid):
-                    res.status[i] = 1
-                elif not s[lane, 1] > 1e-14 * max(1.0, s[lane, 0]):
-                    res.status[i] = 3  # step size underflow
-                else:
-                    continue
-                finished.append(lane)
+            for lane in sel:
+                i = idx[lane]
+                if res.status[i] == 0:
+                    if emitted[i] >= len(grid):
+                        res.status[i] = 1
+                    elif not s[lane, 1] > 1e-14 * max(1.0, s[lane, 0]):
+                        res.status[i] = 3  # step size underflow
+                if res.status[i] != 0:
+                    finished.append(lane)
         if finished:
             done = idx[finished].copy()
             idx[finished] = -1
