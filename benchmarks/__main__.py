@@ -220,10 +220,10 @@ def notes(results: dict) -> list[str]:
             + ", ".join(f"{r['scenario']} {r['ratio']:.0f}x ({r['sipctl_attempts']} step attempts, "
                         f"{r['sipctl_us_per_attempt']:.1f} us each)" for r in results["single"])
             + ". The baseline that reaches 1e-6 fastest is LSODA (non-stiff Adams steps between the stiff "
-            "phases). sipctl's cost is the number of Radau IIA attempts times the cost of one (a 12 x 12 "
-            "Newton matrix with its symbolic inverse, then 5 simplified-Newton iterations of 3 right-hand "
-            "sides each, all generated C); steps are also clipped to the 0.01 s output grid, so a 10 s run "
-            "takes at least 1,000 of them.")
+            "phases). sipctl's cost is the number of Radau IIA attempts (counted per C call of 250, so "
+            "a short run still pays for one call's start) times the cost of one: a 12 x 12 Newton matrix "
+            "with its symbolic inverse, then 5 simplified-Newton iterations of 3 right-hand sides each, "
+            "all generated C.")
     b = results["batch"]
     if b["sipctl_s"] * 10 >= 60:
         out.append(
@@ -231,7 +231,7 @@ def notes(results: dict) -> list[str]:
             f"{b['n']} runs at the default tolerance 1e-6. The starts span |theta1| <= 6 pi, so IDA-PBC "
             "(K_B K_P = 250) starts with torques of thousands of N m and the error control takes "
             "thousands of steps per run. `sipctl sweep basin --rtol 1e-4` (final errors within about "
-            "1e-4, the same reached set on a 16 x 16 check) halves the time.")
+            "1e-4, the same reached set on a 16 x 16 check) is about 1.3x faster.")
     if results["machine"]["loadavg_start"][0] > 0.5:
         out.append("- Other processes were running on the 2 cores during this run (load average above): "
                    "all times, both sides, are inflated and noisy.")
