@@ -63,7 +63,7 @@ class Trajectory:
         return float(np.max(np.abs(self.tau))) if len(self.tau) else 0.0
 
 
-class _Call:
+class BufferedCall:
     """Zero-copy evaluation of a CasADi function on preallocated NumPy arrays."""
 
     def __init__(self, fn, n_out: int | None = None):
@@ -126,9 +126,9 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
 
 
 @cache
-def _mapped_call(name: str, n: int) -> _Call:
+def _mapped_call(name: str, n: int) -> BufferedCall:
     """``name`` mapped over ``n`` columns, called zero-copy (column-major flat inputs)."""
-    return _Call(generated.function(name).map(n))
+    return BufferedCall(generated.function(name).map(n))
 
 
 def _diverged(x: np.ndarray) -> bool:
@@ -172,7 +172,7 @@ def _generated_loop(ctrl, integrator, x0, grid, args, rtol, atol, h0, progress):
     """Call ``integrate_radau_<c>`` (hundreds of adaptive attempts per C call) until
     ``t_final``; the output grid comes from the collocation polynomial of each step."""
     fn = generated.function(f"integrate_radau_{ctrl.name}")
-    call = _Call(fn)
+    call = BufferedCall(fn)
     n_att, n_rec = fn.size2_out(0), fn.size1_out(1)
     s = np.r_[0.0, h0, x0]
     out = [x0.copy()]
@@ -212,7 +212,7 @@ def _generated_loop(ctrl, integrator, x0, grid, args, rtol, atol, h0, progress):
 
 def _fixed(ctrl, integrator, x0, grid, args, rtol, atol, h, progress):
     name = f"radau_{ctrl.name}" if integrator == "radau-fixed" else f"rk4_{ctrl.name}"
-    step = _Call(generated.function(name))
+    step = BufferedCall(generated.function(name))
     dt = grid[1] - grid[0] if len(grid) > 1 else h
     sub = max(1, int(math.ceil(dt / h - 1e-9)))
     h = dt / sub
@@ -234,7 +234,7 @@ def _fixed(ctrl, integrator, x0, grid, args, rtol, atol, h, progress):
 def _scipy(ctrl, integrator, x0, grid, args, rtol, atol, h, progress):
     from scipy.integrate import solve_ivp
 
-    f = _Call(generated.function(f"closed_loop_{ctrl.name}"))
+    f = BufferedCall(generated.function(f"closed_loop_{ctrl.name}"))
     method = {"scipy-radau": "Radau", "scipy-bdf": "BDF", "scipy-lsoda": "LSODA"}[integrator]
 
     def rhs(_t, x):

@@ -38,7 +38,7 @@ from sipctl import analysis, generated
 from sipctl.controllers import Controller
 from sipctl.equilibria import side_equilibrium
 from sipctl.params import ParameterError, PhysicalParams
-from sipctl.simulate import dense_output
+from sipctl.simulate import BufferedCall, dense_output
 
 Progress = Callable[[int, int], None]
 
@@ -82,10 +82,8 @@ class PoolResult:
 
 
 @cache
-def _tau_call(name: str, n: int):
-    from sipctl.simulate import _Call
-
-    return _Call(generated.function(f"ctrl_{name}").map(n))
+def _tau_call(name: str, n: int) -> BufferedCall:
+    return BufferedCall(generated.function(f"ctrl_{name}").map(n))
 
 
 def _torques(ctrl: Controller, samples: list, q_d: np.ndarray, model: np.ndarray,
