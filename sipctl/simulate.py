@@ -105,8 +105,7 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
     if x0.shape != (4,) or not np.all(np.isfinite(x0)):
         raise ParameterError(f"initial state must be 4 finite numbers, got {x0}")
     q_d = np.asarray(q_d, dtype=float)
-    n_out = int(round(t_final / dt_out))
-    grid = np.linspace(0.0, n_out * dt_out, n_out + 1)
+    grid = output_grid(t_final, dt_out)
     model = params if model is None else model
     if model != params and integrator.startswith("scipy"):
         raise ParameterError("a controller model different from the plant needs a generated integrator")
@@ -125,6 +124,17 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
                       wall_time_s=time.perf_counter() - start, stats=stats)
 
 
+def output_grid(t_final: float, dt_out: float) -> np.ndarray:
+    """``0, dt_out, 2 dt_out, ...`` up to ``t_final``, and ``t_final`` itself when it is not a
+    multiple of ``dt_out``: the samples every run (and every sweep) reports."""
+    n = int(math.floor(t_final / dt_out + 1e-9))
+    grid = np.arange(n + 1) * dt_out
+    if grid[-1] < t_final * (1 - 1e-12):
+        grid = np.r_[grid, t_final]
+    grid[-1] = min(grid[-1], t_final)
+    return grid
+
+
 @cache
 def _mapped_call(name: str, n: int) -> BufferedCall:
     """``name`` mapped over ``n`` columns, called zero-copy (column-major flat inputs)."""
@@ -133,9 +143,6 @@ def _mapped_call(name: str, n: int) -> BufferedCall:
 
 def _diverged(x: np.ndarray) -> bool:
     return not np.all(np.isfinite(x)) or np.max(np.abs(x)) > DIVERGENCE_BOUND
-
-
-MAX_ATTEMPTS = 2_000_000
 
 
 def dense_weights(tau: np.ndarray) -> np.ndarray:
@@ -213,22 +220,23 @@ def _generated_loop(ctrl, integrator, x0, grid, args, rtol, atol, h0, progress):
 def _fixed(ctrl, integrator, x0, grid, args, rtol, atol, h, progress):
     name = f"radau_{ctrl.name}" if integrator == "radau-fixed" else f"rk4_{ctrl.name}"
     step = BufferedCall(generated.function(name))
-    dt = grid[1] - grid[0] if len(grid) > 1 else h
-    sub = max(1, int(math.ceil(dt / h - 1e-9)))
-    h = dt / sub
     x = x0.copy()
     out = [x.copy()]
-    for i, _t in enumerate(grid[1:], start=1):
+    steps = 0
+    for i in range(1, len(grid)):
+        interval = grid[i] - grid[i - 1]
+        sub = max(1, int(math.ceil(interval / h - 1e-9)))  # steps of at most h, landing on grid[i]
         for _ in range(sub):
-            x_new, _newton = step(x, h, *args)
+            x_new, _newton = step(x, interval / sub, *args)
             x = x_new.copy()
+        steps += sub
         if _diverged(x):
             return out, "diverged", f"diverged at t = {grid[i]:.6g} s: |state| > {DIVERGENCE_BOUND:g}" \
-                f" (fixed step h = {h:g})", {"steps": i * sub}
+                f" (fixed step h <= {h:g})", {"steps": steps}
         out.append(x)
         if progress:
             progress(grid[i])
-    return out, "ok", "", {"steps": (len(grid) - 1) * sub, "h": h}
+    return out, "ok", "", {"steps": steps, "h": h}
 
 
 def _scipy(ctrl, integrator, x0, grid, args, rtol, atol, h, progress):

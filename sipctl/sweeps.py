@@ -38,7 +38,7 @@ from sipctl import analysis, generated
 from sipctl.controllers import Controller
 from sipctl.equilibria import side_equilibrium
 from sipctl.params import ParameterError, PhysicalParams
-from sipctl.simulate import BufferedCall, dense_output
+from sipctl.simulate import MAX_ATTEMPTS, BufferedCall, dense_output, output_grid
 
 Progress = Callable[[int, int], None]
 
@@ -58,12 +58,13 @@ class PoolResult:
     t_end: np.ndarray  # time reached
     status: np.ndarray  # codes into STATUS
     peak_torque: np.ndarray  # max |tau| over the run, t = 0 included
-    settle_time: np.ndarray  # last time |q - q_d|_inf > tol (0 if never); inf if not settled
+    settle_time: np.ndarray  # last sample time with |q - q_d|_inf > tol (0 if never)
     sq_error: np.ndarray  # sum of |q - q_d|^2 over the output samples, per coordinate, (n, 2)
     samples: np.ndarray  # output samples so far (t = 0 included)
     torque_integral: np.ndarray  # int tau dt, trapezoidal on the output samples
     steps: np.ndarray  # accepted steps
-    rejected: np.ndarray  # rejected chunks
+    rejected: np.ndarray  # rejected attempts
+    attempts: np.ndarray  # attempts paid for (whole calls of the generated driver)
     stats: dict = field(default_factory=dict)
 
     def rmse(self) -> np.ndarray:
@@ -137,7 +138,8 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
     res = PoolResult(x_final=x0.copy(), t_end=np.zeros(n), status=np.zeros(n, dtype=np.int8),
                      peak_torque=np.zeros(n), settle_time=np.zeros(n), sq_error=np.zeros((n, 2)),
                      samples=np.ones(n, dtype=np.int64), torque_integral=np.zeros(n),
-                     steps=np.zeros(n, dtype=np.int64), rejected=np.zeros(n, dtype=np.int64))
+                     steps=np.zeros(n, dtype=np.int64), rejected=np.zeros(n, dtype=np.int64),
+                     attempts=np.zeros(n, dtype=np.int64))
     if n == 0:
         return res
     tau_start = generated.function(f"ctrl_{ctrl.name}").map(n)
@@ -154,10 +156,7 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
     queue = list(range(n))[::-1]
     fixed = [np.full((1, batch), t_final), np.tile([[rtol], [atol]], (1, batch)),
              np.tile(q_d[:, None], (1, batch)), None, np.tile(gains[:, None], (1, batch)), None]
-    n_out = int(round(t_final / dt_out))
-    grid = np.linspace(0.0, n_out * dt_out, n_out + 1)
-    if grid[-1] < t_final * (1 - 1e-12):
-        grid = np.r_[grid, t_final]
+    grid = output_grid(t_final, dt_out)  # the same samples as simulate()
     emitted = np.ones(n, dtype=np.int64)  # grid samples done per run (t = 0 included)
     calls = 0
     start = time.perf_counter()
@@ -197,7 +196,14 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
                     X = dense_output(x_before, rec, times)
                     if times[-1] >= t_final * (1 - 1e-12):
                         X[-1] = S[2:, j, -1]  # the last step ends exactly at t_final
-                    samples.append((j, times, X))
+                    bad = ~np.all(np.abs(X) <= DIVERGENCE_BOUND, axis=1)  # also catches NaN
+                    if bad.any():  # keep the samples before it, as simulate() does
+                        first = int(np.argmax(bad))
+                        times, X = times[:first], X[:first]
+                        res.status[i] = 2
+                    if len(times):
+                        samples.append((j, times, X))
+                res.attempts[i] += attempts
                 s[lane] = S[:, j, -1]
             taus = _torques(ctrl, samples, q_d, model[idx[sel]], gains)
             for (j, times, X), tj in zip(samples, taus, strict=True):
@@ -215,15 +221,13 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
                 last_tau[i] = tj[-1]
                 res.t_end[i], res.x_final[i] = times[-1], X[-1]
                 emitted[i] += len(times)
-                if not np.all(np.abs(X) <= DIVERGENCE_BOUND):
-                    res.status[i] = 2
             for lane in sel:
                 i = idx[lane]
                 if res.status[i] == 0:
                     if emitted[i] >= len(grid):
                         res.status[i] = 1
-                    elif not s[lane, 1] > 1e-14 * max(1.0, s[lane, 0]):
-                        res.status[i] = 3  # step size underflow
+                    elif not s[lane, 1] > 1e-14 * max(1.0, s[lane, 0]) or res.attempts[i] > MAX_ATTEMPTS:
+                        res.status[i] = 3  # step size underflow, or no end in sight
                 if res.status[i] != 0:
                     finished.append(lane)
         if finished:
@@ -231,7 +235,9 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
             idx[finished] = -1
             fill()
             if on_done:
-                on_done(done, res.take(done))
+                r = res.take(done)
+                r.settle_time = np.maximum(r.settle_time, 0.0)  # -1 meant "inside all along"
+                on_done(done, r)
     res.settle_time[res.settle_time < 0] = 0.0
     res.stats = {"calls": calls, "lanes": lanes, "wall_time_s": time.perf_counter() - start,
                  "rtol": rtol, "atol": atol, "dt_out": dt_out, "attempts_per_call": attempts,

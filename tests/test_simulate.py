@@ -16,9 +16,12 @@ def test_every_output_time_is_sampled(tol, dt):
     tr = simulate(controller("pd"), PhysicalParams(), (-1.0, 2.0), t_final=2.0, dt_out=dt,
                   rtol=tol, atol=tol)
     assert tr.ok, tr.message
-    n = int(round(2.0 / dt))
-    assert len(tr.t) == n + 1
-    assert np.allclose(tr.t, np.arange(n + 1) * dt)
+    n = int(np.floor(2.0 / dt + 1e-9))
+    expected = np.arange(n + 1) * dt
+    if expected[-1] < 2.0 - 1e-12:  # t_final itself closes the grid
+        expected = np.r_[expected, 2.0]
+    np.testing.assert_allclose(tr.t, expected, rtol=0, atol=1e-12)
+    assert tr.t[-1] == 2.0
 
 
 @pytest.mark.parametrize("tol", [1e-6, 1e-9])

@@ -127,3 +127,31 @@ def test_basin_on_a_local_dask_cluster_equals_the_local_run(monkeypatch):
     np.testing.assert_array_equal(remote.reached, local.reached)
     np.testing.assert_allclose(remote.final_error, local.final_error, rtol=0, atol=1e-12)
     np.testing.assert_allclose(remote.peak_torque, local.peak_torque, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("dt", [0.4, 0.6, 3.0])
+def test_pool_and_simulate_share_the_output_grid_when_t_final_is_not_a_multiple(dt):
+    ctrl = controller("pd")
+    tr = simulate(ctrl, P, (-1.0, 2.0), t_final=1.0, dt_out=dt)
+    assert tr.ok and tr.t[-1] == 1.0 and np.all(np.diff(tr.t) <= dt + 1e-12)
+    res = sweeps.rollout_pool(ctrl, np.array([[-1.0, 2.0, 0.0, 0.0]]), (0, 0), P.vector(),
+                              t_final=1.0, dt_out=dt)
+    assert res.status[0] == 1 and res.samples[0] == len(tr.t)
+    np.testing.assert_allclose(res.rmse()[0], tr.rmse(), rtol=1e-10)
+    assert res.control_cost()[0] == pytest.approx(tr.control_cost(), rel=1e-10)
+
+
+def test_starts_inside_the_ball_reach_it_at_time_zero():
+    res = sweeps.basin(controller("ida-pbc"), P, grid=(3, 3), th0_range=(-0.2, 0.2),
+                       th1_range=(-0.2, 0.2), t_final=1.0, tol=0.5)
+    assert res.reached.all()
+    assert np.all(res.time_to_reach >= 0)
+
+
+def test_a_diverging_run_keeps_only_the_samples_before_it():
+    ctrl = controller("ida-pbc", (10.0, -1000.0, 1.0))
+    tr = simulate(ctrl, P, (0.1, 0.0), t_final=10.0)
+    res = sweeps.rollout_pool(ctrl, np.array([[0.1, 0.0, 0.0, 0.0]]), (0, 0), P.vector(), t_final=10.0)
+    assert tr.status == "diverged" and res.status[0] == 2
+    assert res.samples[0] == len(tr.t)
+    np.testing.assert_allclose(res.x_final[0], tr.x[-1], rtol=1e-9)
