@@ -141,8 +141,11 @@ def _mapped_call(name: str, n: int) -> BufferedCall:
     return BufferedCall(generated.function(name).map(n))
 
 
-def _diverged(x: np.ndarray) -> bool:
-    return not np.all(np.isfinite(x)) or np.max(np.abs(x)) > DIVERGENCE_BOUND
+def first_diverged(X: np.ndarray) -> int | None:
+    """Index of the first row of states ``X`` (n, 4) that is non-finite or beyond
+    ``DIVERGENCE_BOUND``, or ``None``."""
+    bad = ~np.all(np.abs(X) <= DIVERGENCE_BOUND, axis=1)  # also catches NaN
+    return int(np.argmax(bad)) if bad.any() else None
 
 
 def dense_weights(tau: np.ndarray) -> np.ndarray:
@@ -196,9 +199,8 @@ def _generated_loop(ctrl, integrator, x0, grid, args, rtol, atol, h0, progress):
         times = grid[len(out):][grid[len(out):] <= t_new * (1 + 1e-12)]
         if len(times):
             X = dense_output(x_before, R, times)
-            bad = ~np.all(np.abs(X) <= DIVERGENCE_BOUND, axis=1)  # also catches NaN
-            if bad.any():
-                first = int(np.argmax(bad))
+            first = first_diverged(X)
+            if first is not None:
                 out.extend(X[:first])
                 return out, "diverged", f"diverged at t = {times[first]:.6g} s: " \
                     f"|state| > {DIVERGENCE_BOUND:g}", stats
@@ -230,7 +232,7 @@ def _fixed(ctrl, integrator, x0, grid, args, rtol, atol, h, progress):
             x_new, _newton = step(x, interval / sub, *args)
             x = x_new.copy()
         steps += sub
-        if _diverged(x):
+        if first_diverged(x[None, :]) is not None:
             return out, "diverged", f"diverged at t = {grid[i]:.6g} s: |state| > {DIVERGENCE_BOUND:g}" \
                 f" (fixed step h <= {h:g})", {"steps": steps}
         out.append(x)

@@ -38,12 +38,11 @@ from sipctl import analysis, generated
 from sipctl.controllers import Controller
 from sipctl.equilibria import side_equilibrium
 from sipctl.params import ParameterError, PhysicalParams
-from sipctl.simulate import MAX_ATTEMPTS, BufferedCall, dense_output, output_grid
+from sipctl.simulate import MAX_ATTEMPTS, BufferedCall, dense_output, first_diverged, output_grid
 
 Progress = Callable[[int, int], None]
 
 STATUS = ("pending", "ok", "diverged", "failed")  # codes 0..3 in the ``status`` arrays
-DIVERGENCE_BOUND = 1e6
 DASK_CHUNK = 512  # runs per Dask task
 
 
@@ -196,9 +195,8 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
                     X = dense_output(x_before, rec, times)
                     if times[-1] >= t_final * (1 - 1e-12):
                         X[-1] = S[2:, j, -1]  # the last step ends exactly at t_final
-                    bad = ~np.all(np.abs(X) <= DIVERGENCE_BOUND, axis=1)  # also catches NaN
-                    if bad.any():  # keep the samples before it, as simulate() does
-                        first = int(np.argmax(bad))
+                    first = first_diverged(X)
+                    if first is not None:  # keep the samples before it, as simulate() does
                         times, X = times[:first], X[:first]
                         res.status[i] = 2
                     if len(times):
