@@ -13,13 +13,15 @@ import os
 import sys
 from collections.abc import Sequence
 
+from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
 from sipctl.params import ParameterError
 
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_SIMULATION = 0, 1, 2, 3
 PAIR_OPTIONS = {"--q0", "--dq0", "--qd", "--box", "--grid", "--th0-range", "--th1-range", "--k-range",
                 "--kp-range"}
 VALUE_OPTIONS = {"--m", "--l", "--D", "--g", "--beta", "--k", "--tau", "--KB", "--KP", "--KV", "--pd-kp",
-                 "--pd-kd", "--fl-kp", "--fl-kd", "--t-final", "--dt", "--rtol", "--atol", "--tol"}
+                 "--pd-kd", "--fl-kp", "--fl-kd", "--t-final", "--dt", "--rtol", "--atol", "--tol",
+                 "--settle-tol", "--hold", "--t-cap"}
 
 
 class UsageError(Exception):
@@ -88,7 +90,6 @@ def _sweep_parser(sub) -> None:
     b.add_argument("--grid", metavar="'N0 N1'", default="100 100", help="starts per axis (default 100 100)")
     b.add_argument("--th0-range", metavar="'A B'", default="-2*pi 2*pi", help="theta0 range (default +-2 pi)")
     b.add_argument("--th1-range", metavar="'A B'", default="-6*pi 6*pi", help="theta1 range (default +-6 pi)")
-    b.add_argument("--tol", metavar="RAD", default="0.5", help="reached: |q - q_d|_inf <= tol (default 0.5)")
     r = kinds.add_parser("robustness", allow_abbrev=False,
                          help="Monte-Carlo over mismatched plants; the controller keeps its nominal model")
     _controller_args(r)
@@ -97,9 +98,12 @@ def _sweep_parser(sub) -> None:
     r.add_argument("--n", metavar="N", default="200", help="plants (default 200)")
     r.add_argument("--seed", metavar="N", default="0")
     r.add_argument("--q0", metavar="'TH0 TH1'", help="start (default: the left equilibrium of Fig. 5)")
-    r.add_argument("--tol", metavar="RAD", default="0.5", help="success: |q - q_d|_inf <= tol (default 0.5)")
     for p in (b, r):
-        p.add_argument("--t-final", metavar="S", default="10", help="horizon [s] (default 10)")
+        p.add_argument("--settle-tol", "--tol", dest="settle_tol", metavar="RAD", default=str(SETTLE_TOL),
+                       help="a run succeeds when it settles within this band of q_d by t-final: "
+                            f"max |q - q_d| <= tol from some sample to the end (default {SETTLE_TOL:g})")
+        p.add_argument("--t-final", metavar="S", default=f"{PAPER_HORIZON_S:g}",
+                       help=f"horizon [s] (default {PAPER_HORIZON_S:g}: the paper's runs settle by 33 s)")
         p.add_argument("--dt", metavar="S", default="0.01", help="output sampling [s] (default 0.01)")
         p.add_argument("--rtol", metavar="X", default="1e-6", help="rtol = atol (default 1e-6)")
         p.add_argument("--resume", action="store_true",
@@ -149,8 +153,18 @@ def build_parser() -> argparse.ArgumentParser:
                         ("--pd-kp", "PD K_P (3)"), ("--pd-kd", "PD K_D (0.01)"),
                         ("--fl-kp", "FL phi_P (1)"), ("--fl-kd", "FL phi_D (1)")):
         g.add_argument(flag, metavar="X", help=help_)
+    g = s.add_argument_group("horizon and settling")
+    g.add_argument("--t-final", metavar="S|auto",
+                   help=f"horizon [s] (default {DEFAULTS['t_final']:g}); 'auto': until the run has settled "
+                        "and held (--hold), at most --t-cap")
+    g.add_argument("--settle-tol", metavar="RAD",
+                   help="settling band: the settling time is the first sample from which max |q - q_d| <= "
+                        f"this to the end (default {DEFAULTS['settle_tol']:g})")
+    g.add_argument("--hold", metavar="S",
+                   help=f"--t-final auto: stay settled this long (default {DEFAULTS['hold']:g})")
+    g.add_argument("--t-cap", metavar="S",
+                   help=f"--t-final auto: stop here at the latest (default {DEFAULTS['t_cap']:g})")
     g = s.add_argument_group("integration")
-    g.add_argument("--t-final", metavar="S", help=f"horizon [s] (default {DEFAULTS['t_final']:g})")
     g.add_argument("--dt", metavar="S", help=f"output sampling [s] (default {DEFAULTS['dt']:g})")
     g.add_argument("--rtol", metavar="X", help=f"relative tolerance (default {DEFAULTS['rtol']:g})")
     g.add_argument("--atol", metavar="X", help=f"absolute tolerance (default {DEFAULTS['atol']:g})")
@@ -187,7 +201,8 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("reproduce", help="run Table I and Fig. 5, draw Figs. 2-5, write report.md",
                        allow_abbrev=False)
     r.add_argument("--out", metavar="DIR", default="results", help="output folder (default results)")
-    r.add_argument("--t-final", metavar="S", default="10", help="horizon [s] (default 10)")
+    r.add_argument("--t-final", metavar="S", default=f"{PAPER_HORIZON_S:g}",
+                   help=f"horizon [s] (default {PAPER_HORIZON_S:g}: every run of the paper settles by then)")
     r.add_argument("--dt", metavar="S", default="0.01", help="sampling [s] (default 0.01)")
     r.add_argument("--rtol", metavar="X", default=str(DEFAULTS["rtol"]),
                    help=f"rtol = atol (default {DEFAULTS['rtol']:g})")
@@ -208,17 +223,14 @@ def _simulate(args: argparse.Namespace) -> int:
     run.check_outputs(outputs)
     settings = {k: getattr(args, k, None) for k in run.RUN_KEYS}
     spec, traj = run.run(settings, config)
+    for warning in traj.warnings:
+        print(f"sipctl: warning: {warning}", file=sys.stderr)
     written = run.write_outputs(traj, spec, **outputs)
     result = run.summary(traj, spec)
     if args.json:
         _print_json(result)
     else:
-        fs = result["final_state"]
-        print(f"{spec.scenario or spec.controller}: {traj.status} after {result['t_end']:g} s "
-              f"({traj.integrator}, {traj.wall_time_s:.3f} s wall)")
-        print(f"  final state [th0, th1, dth0, dth1] = {fs}")
-        print(f"  rmse [th0, th1] = {result['rmse']}, control cost = {result['control_cost']}, "
-              f"peak torque = {result['peak_torque']}")
+        print(repr(traj))
         for path in written:
             print(f"  wrote {path}")
     if not traj.ok:
@@ -347,7 +359,7 @@ def _sweep(args: argparse.Namespace) -> int:
                 "fl_kp", "fl_kd", "t_final", "dt", "rtol")
         spec = resolve({k: getattr(args, k) for k in keys if getattr(args, k, None) is not None}
                        | {"atol": args.rtol} | ({"q0": args.q0} if getattr(args, "q0", None) else {}))
-        common = dict(t_final=spec.t_final, tol=parse_number(args.tol, "tol"), rtol=spec.rtol,
+        common = dict(t_final=spec.t_final, tol=parse_number(args.settle_tol, "settle-tol"), rtol=spec.rtol,
                       atol=spec.atol, dt_out=spec.dt, out=args.out, resume=args.resume, dask=args.dask,
                       progress=ProgressBar(f"sweep {args.sweep}"))
         if args.sweep == "basin":

@@ -122,3 +122,15 @@ def load(name: str, which: str) -> ca.Function:
 def function(name: str) -> ca.Function:
     """The generated CasADi function ``name`` (see ``manifest.json`` for the list)."""
     return load(name, backend())
+
+
+# What derive/quadrature_study.py verified before the manifest recorded it (|theta0| <= 4 pi,
+# |theta1| <= 8 pi, moments to 1.4e-15); a manifest with "verified_domain" overrides it.
+_DEFAULT_DOMAIN = {"theta0": 4 * 3.141592653589793, "theta1": 8 * 3.141592653589793,
+                   "max_abs_error": 1.4e-15, "error_outside": "1e-6 (B, G) and 1e-5 (C) near [24.6, 83.1]"}
+
+
+def verified_domain() -> dict:
+    """The box ``|theta0| <= theta0``, ``|theta1| <= theta1`` on which the generated backbone
+    quadrature is verified to round-off, with its error bound (from the manifest)."""
+    return {**_DEFAULT_DOMAIN, **manifest().get("quadrature", {}).get("verified_domain", {})}

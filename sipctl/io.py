@@ -1,8 +1,9 @@
 """Output files, written atomically: each is written to a temporary file in the destination's
 folder and moved into place with :func:`os.replace`, so a crash never leaves half a file.
 
-Trajectories go to CSV (header ``t,theta0,theta1,dtheta0,dtheta1,tau``) or NPZ, with the
-resolved parameters in a JSON file alongside (``traj.csv`` -> ``traj.params.json``).
+Trajectories go to CSV (header ``t,theta0,theta1,dtheta0,dtheta1,tau``) or NPZ (one array per
+column, and the parameters as JSON text under ``params``), with the resolved parameters in a
+JSON file alongside (``traj.csv`` -> ``traj.params.json``).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sipctl.simulate import Trajectory
+from sipctl.trajectory import Trajectory
 
 CSV_HEADER = "t,theta0,theta1,dtheta0,dtheta1,tau"
 TRAJECTORY_SUFFIXES = (".csv", ".npz")
@@ -90,14 +91,16 @@ def write_trajectory(path: str | Path, traj: Trajectory, params: dict) -> tuple[
     """Write ``traj`` to ``path`` (``.csv`` or ``.npz``) and ``params`` next to it as JSON."""
     path = check_writable(path, TRAJECTORY_SUFFIXES)
     table = trajectory_table(traj)
+    meta = {**params, "status": traj.status, "message": traj.message}
     if path.suffix.lower() == ".csv":
         buf = _io.StringIO()
         np.savetxt(buf, table, fmt="%.17g", delimiter=",", header=CSV_HEADER, comments="")
         write_text(path, buf.getvalue())
     else:
         cols = dict(zip(CSV_HEADER.split(","), table.T, strict=True))
-        atomic_write(path, lambda tmp: np.savez(tmp, **cols))
-    side = write_json(params_path(path), {**params, "status": traj.status, "message": traj.message})
+        text = np.array(json.dumps(meta, allow_nan=False))
+        atomic_write(path, lambda tmp: np.savez(tmp, params=text, **cols))
+    side = write_json(params_path(path), meta)
     return path, side
 
 

@@ -30,7 +30,7 @@ from sipctl.analysis import StabilityMap  # noqa: E402
 from sipctl.equilibria import Equilibrium  # noqa: E402
 from sipctl.io import atomic_write, check_writable  # noqa: E402
 from sipctl.params import PhysicalParams  # noqa: E402
-from sipctl.simulate import Trajectory  # noqa: E402
+from sipctl.trajectory import Trajectory  # noqa: E402
 
 THETA0, THETA1, TAU = "tab:green", "tab:red", "goldenrod"  # the paper's colours
 START, END, BETWEEN = "tab:green", "tab:blue", "0.7"

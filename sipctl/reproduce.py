@@ -20,7 +20,7 @@ from sipctl import analysis, equilibria, generated, io, plots
 from sipctl.params import PhysicalParams
 from sipctl.run import DEFAULTS, RunSpec, execute, resolve, summary
 from sipctl.scenarios import SCENARIOS
-from sipctl.simulate import Trajectory
+from sipctl.trajectory import Trajectory
 
 TABLE1 = [f"table1-{i}" for i in range(1, 7)]
 FIG5 = ["fig5-ida", "fig5-pd", "fig5-fl"]
@@ -173,9 +173,9 @@ def reproduce(out_dir: str | Path, t_final: float = DEFAULTS["t_final"], dt: flo
         traj = execute(spec)
         rep.runs[name] = (spec, traj)
         rep.files += io.write_trajectory(out / "data" / f"{name}.csv", traj, spec.to_dict())
-        rmse = traj.rmse() if len(traj.t) else [np.nan, np.nan]
+        rmse = traj.rmse
         say(f"[{i}/{len(names)}] {name}: {spec.controller}, k = {spec.params.k:g}, "
-            f"rmse = [{rmse[0]:.4f}, {rmse[1]:.4f}], cost = {traj.control_cost():.4f}, "
+            f"rmse = [{rmse[0]:.4f}, {rmse[1]:.4f}], cost = {traj.control_cost:.4f}, "
             f"{traj.status} in {traj.wall_time_s:.2f} s" + (f" ({traj.message})" if traj.message else ""))
 
     def titled(name: str, letters: str) -> tuple[Trajectory, str, str]:

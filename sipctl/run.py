@@ -7,8 +7,10 @@ scenario (``scenario`` from the settings or the file), the TOML file, the explic
 Settings use these keys (the CLI flags with ``-`` written ``_``; a TOML file may use either):
 physical ``m l D g beta k``; start and target ``q0 dq0 qd`` (pairs); IDA-PBC gains ``KB KP KV``
 (eq. (21)); PD ``pd_kp pd_kd`` and FL ``fl_kp fl_kd`` (Sec. IV-B); ``controller``,
-``scenario``, ``t_final``, ``dt`` (output sampling), ``rtol``, ``atol``, ``integrator``.
-Numbers may be given as ``pi`` expressions (:mod:`sipctl.angles`).
+``scenario``, ``t_final`` (a number, or ``auto``: until settled and held, see
+:mod:`sipctl.metrics`), ``dt`` (output sampling), ``rtol``, ``atol``, ``integrator``,
+``settle_tol``, ``hold``, ``t_cap``. Numbers may be given as ``pi`` expressions
+(:mod:`sipctl.angles`).
 """
 
 from __future__ import annotations
@@ -20,26 +22,27 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from sipctl.angles import parse_number, parse_pair
 from sipctl.controllers import CONTROLLERS, PAPER_GAINS, Controller, controller
 from sipctl.params import ParameterError, PhysicalParams
 from sipctl.scenarios import Q_SV, default_ida_gains, get_scenario, q_sv
-from sipctl.simulate import INTEGRATORS, Trajectory, simulate
+from sipctl.simulate import INTEGRATORS, simulate
+from sipctl.trajectory import Trajectory
 
 PHYSICAL = ("m", "l", "D", "g", "beta", "k")
 PAIRS = ("q0", "dq0", "qd")
 GAIN_KEYS = {"ida-pbc": ("KB", "KP", "KV"), "pd": ("pd_kp", "pd_kd"), "fl": ("fl_kp", "fl_kd"), "none": ()}
-NUMBERS = (*PHYSICAL, "KB", "KP", "KV", "pd_kp", "pd_kd", "fl_kp", "fl_kd", "t_final", "dt", "rtol", "atol")
+NUMBERS = (*PHYSICAL, "KB", "KP", "KV", "pd_kp", "pd_kd", "fl_kp", "fl_kd", "dt", "rtol", "atol",
+           "settle_tol", "hold", "t_cap")
 TEXTS = ("controller", "scenario", "integrator")
-RUN_KEYS = (*NUMBERS, *PAIRS, *TEXTS)
+RUN_KEYS = (*NUMBERS, "t_final", *PAIRS, *TEXTS)
 OUTPUT_KEYS = ("out", "plot", "shape", "animate")  # allowed in a TOML file, used by the CLI
 _SIM = inspect.signature(simulate).parameters  # the simulator's own defaults, not a copy
 DEFAULTS: dict = {"controller": "ida-pbc", "q0": (math.pi / 4, -math.pi / 4), "dq0": (0.0, 0.0),
                   "qd": (0.0, 0.0), "t_final": _SIM["t_final"].default, "dt": _SIM["dt_out"].default,
                   "rtol": _SIM["rtol"].default, "atol": _SIM["atol"].default,
-                  "integrator": _SIM["integrator"].default, **PhysicalParams().to_dict()}
+                  "integrator": _SIM["integrator"].default, "settle_tol": _SIM["settle_tol"].default,
+                  "hold": _SIM["hold"].default, "t_cap": _SIM["t_cap"].default, **PhysicalParams().to_dict()}
 
 
 @dataclass(frozen=True)
@@ -52,12 +55,15 @@ class RunSpec:
     q0: tuple[float, float]
     dq0: tuple[float, float]
     q_d: tuple[float, float]
-    t_final: float
+    t_final: float | str  # seconds, or "auto"
     dt: float
     rtol: float
     atol: float
     integrator: str
     scenario: str | None = None
+    settle_tol: float = DEFAULTS["settle_tol"]
+    hold: float = DEFAULTS["hold"]
+    t_cap: float = DEFAULTS["t_cap"]
 
     def make_controller(self) -> Controller:
         return controller(self.controller, self.gains)
@@ -68,7 +74,8 @@ class RunSpec:
                 "physical": self.params.to_dict(), "gains": self.make_controller().gains.to_dict(),
                 "q0": list(self.q0), "dq0": list(self.dq0), "q_d": list(self.q_d),
                 "t_final": self.t_final, "dt": self.dt, "rtol": self.rtol, "atol": self.atol,
-                "integrator": self.integrator}
+                "integrator": self.integrator, "settle_tol": self.settle_tol,
+                **({"hold": self.hold, "t_cap": self.t_cap} if self.t_final == "auto" else {})}
 
 
 def normalise(settings: Mapping, source: str, allowed: tuple[str, ...] = RUN_KEYS) -> dict:
@@ -125,11 +132,17 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
         raise ParameterError(f"unknown integrator {integrator!r}; choose from {', '.join(INTEGRATORS)}")
     num = {k: parse_number(merged[k], k.replace("_", "-")) for k in NUMBERS if k in merged}
     params = PhysicalParams(**{k: num[k] for k in PHYSICAL})
-    for key in ("t_final", "dt", "rtol", "atol"):
+    t_final = merged["t_final"]
+    auto = isinstance(t_final, str) and t_final.strip().lower() == "auto"
+    t_final = "auto" if auto else parse_number(t_final, "t-final")
+    for key in ("dt", "rtol", "atol", "settle_tol", "hold", "t_cap"):
         if num[key] <= 0:
             raise ParameterError(f"{key.replace('_', '-')} must be > 0, got {num[key]:g}")
-    if num["dt"] > num["t_final"]:
-        raise ParameterError(f"dt ({num['dt']:g}) must not exceed t-final ({num['t_final']:g})")
+    horizon = num["t_cap"] if auto else t_final
+    if not auto and t_final <= 0:
+        raise ParameterError(f"t-final must be > 0 or 'auto', got {t_final:g}")
+    if num["dt"] > horizon:
+        raise ParameterError(f"dt ({num['dt']:g}) must not exceed t-final ({horizon:g})")
     paper = {"ida-pbc": default_ida_gains(params.k), "pd": PAPER_GAINS["pd"], "fl": PAPER_GAINS["fl"],
              "none": ()}[name]
     gains = tuple(num.get(key, default) for key, default in zip(GAIN_KEYS[name], paper, strict=True))
@@ -138,31 +151,28 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
     q0 = q_sv(params) if merged["q0"] == Q_SV else parse_pair(merged["q0"], "q0")
     return RunSpec(controller=name, params=params, gains=gains, q0=tuple(q0),
                    dq0=parse_pair(merged["dq0"], "dq0"), q_d=parse_pair(merged["qd"], "qd"),
-                   t_final=num["t_final"], dt=num["dt"], rtol=num["rtol"], atol=num["atol"],
-                   integrator=integrator, scenario=scenario_name)
+                   t_final=t_final, dt=num["dt"], rtol=num["rtol"], atol=num["atol"],
+                   integrator=integrator, scenario=scenario_name, settle_tol=num["settle_tol"],
+                   hold=num["hold"], t_cap=num["t_cap"])
 
 
 def execute(spec: RunSpec, progress: Callable[[float], None] | None = None) -> Trajectory:
     """Simulate ``spec`` (eq. (1) in closed loop with the chosen controller)."""
-    return simulate(spec.make_controller(), spec.params, spec.q0, dq0=spec.dq0, q_d=spec.q_d,
+    traj = simulate(spec.make_controller(), spec.params, spec.q0, dq0=spec.dq0, q_d=spec.q_d,
                     t_final=spec.t_final, dt_out=spec.dt, integrator=spec.integrator,
-                    rtol=spec.rtol, atol=spec.atol, progress=progress)
+                    rtol=spec.rtol, atol=spec.atol, progress=progress, settle_tol=spec.settle_tol,
+                    hold=spec.hold, t_cap=spec.t_cap)
+    traj.settings = spec.to_dict()
+    return traj
 
 
-def _finite_or_none(values) -> list:
-    return [float(v) if math.isfinite(v) else None for v in np.ravel(values)]
-
-
-def summary(traj: Trajectory, spec: RunSpec) -> dict:
-    """The figures of merit of Sec. IV-C for one run, JSON-ready (non-finite numbers as ``null``)."""
-    rmse = traj.rmse() if len(traj.t) else np.full(2, np.nan)
-    return {"status": traj.status, "message": traj.message,
-            "final_state": _finite_or_none(traj.x[-1]) if len(traj.t) else None,
-            "t_end": float(traj.t[-1]) if len(traj.t) else 0.0,
-            "rmse": _finite_or_none(rmse), "control_cost": _finite_or_none([traj.control_cost()])[0],
-            "peak_torque": _finite_or_none([traj.peak_torque()])[0],
-            "wall_time_s": traj.wall_time_s, "integrator": traj.integrator,
-            "samples": len(traj.t), "stats": traj.stats, "params": spec.to_dict()}
+def summary(traj: Trajectory, spec: RunSpec | None = None) -> dict:
+    """The figures of merit of one run (:meth:`Trajectory.to_dict`), with ``spec``'s resolved
+    parameters under ``params``."""
+    out = traj.to_dict()
+    if spec is not None:
+        out["params"] = spec.to_dict()
+    return out
 
 
 def run(settings: Mapping | None = None, config: Mapping | None = None,

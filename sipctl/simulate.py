@@ -18,49 +18,18 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from functools import cache
 
 import numpy as np
 
 from sipctl import generated
 from sipctl.controllers import Controller
+from sipctl.metrics import AUTO_CAP_S, HOLD_S, SETTLE_TOL, hold_index, sample_error
 from sipctl.params import ParameterError, PhysicalParams
+from sipctl.trajectory import Trajectory
 
 INTEGRATORS = ("radau", "radau-fixed", "rk4", "scipy-radau", "scipy-bdf", "scipy-lsoda")
 DIVERGENCE_BOUND = 1e6  # |state| beyond this is called divergence
-
-
-@dataclass
-class Trajectory:
-    """A simulated run on a uniform time grid; ``status`` says whether it completed."""
-
-    t: np.ndarray
-    x: np.ndarray  # (n, 4): theta0, theta1, dtheta0, dtheta1
-    tau: np.ndarray
-    controller: Controller
-    params: PhysicalParams
-    q_d: np.ndarray
-    integrator: str
-    status: str = "ok"  # "ok", "diverged", "failed"
-    message: str = ""
-    wall_time_s: float = 0.0
-    stats: dict = field(default_factory=dict)
-
-    @property
-    def ok(self) -> bool:
-        return self.status == "ok"
-
-    def rmse(self) -> np.ndarray:
-        """RMSE of ``theta0, theta1`` against ``q_d`` on the uniform grid (Sec. IV-C)."""
-        return np.sqrt(np.mean((self.x[:, :2] - self.q_d) ** 2, axis=0))
-
-    def control_cost(self) -> float:
-        """``|int tau dt|`` by the trapezoidal rule, the paper's cost (Sec. IV-C)."""
-        return float(abs(np.trapezoid(self.tau, self.t))) if len(self.t) > 1 else 0.0
-
-    def peak_torque(self) -> float:
-        return float(np.max(np.abs(self.tau))) if len(self.tau) else 0.0
 
 
 class BufferedCall:
@@ -85,27 +54,43 @@ class BufferedCall:
 
 
 def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(0.0, 0.0),
-             t_final: float = 10.0, dt_out: float = 0.01, integrator: str = "radau",
+             t_final: float | str = 10.0, dt_out: float = 0.01, integrator: str = "radau",
              rtol: float = 1e-6, atol: float = 1e-6, h: float = 1e-4,
              progress: Callable[[float], None] | None = None,
-             model: PhysicalParams | None = None) -> Trajectory:
+             model: PhysicalParams | None = None, settle_tol: float = SETTLE_TOL,
+             hold: float = HOLD_S, t_cap: float = AUTO_CAP_S) -> Trajectory:
     """Simulate the closed loop from ``(q0, dq0)`` to ``t_final``, sampled every ``dt_out``.
+
+    ``t_final="auto"`` integrates until the run has settled within ``settle_tol`` and stayed
+    there for ``hold`` seconds (:func:`sipctl.metrics.hold_index`), or until ``t_cap``; the
+    run ends at that sample, nothing is integrated twice.
 
     ``params`` is the plant; ``model`` (default: the same) is what the controller believes
     the plant to be, for robustness studies. A run that diverges or whose integrator fails
     stops there with ``status`` and ``message`` saying when and why; what was computed until
-    then is kept.
+    then is kept. ``settle_tol`` is the band of the settling figures (:mod:`sipctl.metrics`).
+    The largest ``|theta0|``, ``|theta1|`` the run visited are in ``stats["max_abs_theta"]``;
+    a run that leaves the quadrature's verified domain says so in ``warnings``.
     """
     if integrator not in INTEGRATORS:
         raise ParameterError(f"unknown integrator {integrator!r}; choose from {', '.join(INTEGRATORS)}")
-    for name, v in (("t-final", t_final), ("dt-out", dt_out), ("rtol", rtol), ("atol", atol), ("h", h)):
+    auto = isinstance(t_final, str)
+    if auto and t_final != "auto":
+        raise ParameterError(f"t-final must be a positive number or 'auto', got {t_final!r}")
+    horizon = t_cap if auto else t_final
+    for name, v in (("t-final" if not auto else "t-cap", horizon), ("dt-out", dt_out), ("rtol", rtol),
+                    ("atol", atol), ("h", h), ("settle-tol", settle_tol), ("hold", hold)):
         if not (math.isfinite(v) and v > 0):
             raise ParameterError(f"{name} must be a positive number, got {v}")
     x0 = np.array([*q0, *dq0], dtype=float)
     if x0.shape != (4,) or not np.all(np.isfinite(x0)):
         raise ParameterError(f"initial state must be 4 finite numbers, got {x0}")
     q_d = np.asarray(q_d, dtype=float)
-    grid = output_grid(t_final, dt_out)
+    grid = output_grid(horizon, dt_out)
+    stop = None
+    if auto:
+        def stop(t: np.ndarray, X: np.ndarray) -> int | None:
+            return hold_index(t, sample_error(X[:, :2], q_d), settle_tol, hold)
     model = params if model is None else model
     if model != params and integrator.startswith("scipy"):
         raise ParameterError("a controller model different from the plant needs a generated integrator")
@@ -113,15 +98,40 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
     start = time.perf_counter()
     runner = {"radau": _generated_loop, "radau-fixed": _fixed,
               "rk4": _fixed}.get(integrator, _scipy)
-    states, status, message, stats = runner(ctrl, integrator, x0, grid, args, rtol, atol, h, progress)
+    states, status, message, stats = runner(ctrl, integrator, x0, grid, args, rtol, atol, h, progress, stop)
     states = np.asarray(states).reshape(-1, 4)
+    if auto:
+        held = status == "ok" and stop(grid[:len(states)], states) == len(states) - 1
+        stats["t_final"] = "auto"
+        stats["stopped"] = "held" if held else "cap"
+        if status == "ok" and not held:
+            message = (f"did not settle within {settle_tol:g} rad and hold {hold:g} s "
+                       f"by the cap, t = {t_cap:g} s")
+
     n = len(states)
     tau = _mapped_call(f"ctrl_{ctrl.name}", n)(
         states.ravel(), np.tile(q_d, n), np.tile(model.vector(), n),  # the controller sees its model
         np.tile(ctrl.gains.vector(), n))[0].copy() if n else np.zeros(0)
+    visited = np.maximum(stats.pop("max_abs_theta", np.zeros(2)), np.max(np.abs(states[:, :2]), axis=0)
+                         if n else np.zeros(2))
+    stats["max_abs_theta"] = [float(v) for v in visited]
     return Trajectory(t=grid[:len(states)], x=states, tau=tau, controller=ctrl, params=params,
                       q_d=q_d, integrator=integrator, status=status, message=message,
-                      wall_time_s=time.perf_counter() - start, stats=stats)
+                      wall_time_s=time.perf_counter() - start, stats=stats, settle_tol=settle_tol,
+                      warnings=domain_warnings(visited), model=None if model == params else model)
+
+
+def domain_warnings(max_abs_theta) -> list[str]:
+    """A warning when ``|theta0|`` or ``|theta1|`` went beyond the domain on which the generated
+    quadrature is verified to round-off (``generated.verified_domain``); empty otherwise."""
+    box = generated.verified_domain()
+    over = [f"|{name}| reached {v:.4g} rad (verified to {b:.4g})"
+            for name, v, b in zip(("theta0", "theta1"), max_abs_theta, (box["theta0"], box["theta1"]),
+                                  strict=True) if v > b]
+    if not over:
+        return []
+    return ["the run left the quadrature's verified domain: " + ", ".join(over)
+            + f"; model error there up to about {box.get('error_outside', 'unknown')}"]
 
 
 def output_grid(t_final: float, dt_out: float) -> np.ndarray:
@@ -178,23 +188,35 @@ def dense_output(x_before: np.ndarray, records: np.ndarray, times: np.ndarray) -
 MAX_ATTEMPTS = 2_000_000
 
 
-def _generated_loop(ctrl, integrator, x0, grid, args, rtol, atol, h0, progress):
+def _held(out: list, grid: np.ndarray, stop) -> int | None:
+    """Where ``stop`` (``--t-final auto``) ends the samples ``out`` so far, or ``None``."""
+    return None if stop is None else stop(grid[:len(out)], np.asarray(out))
+
+
+def _generated_loop(ctrl, integrator, x0, grid, args, rtol, atol, h0, progress, stop):
     """Call ``integrate_radau_<c>`` (hundreds of adaptive attempts per C call) until
-    ``t_final``; the output grid comes from the collocation polynomial of each step."""
+    ``t_final`` (or until ``stop`` says the run has settled and held); the output grid comes
+    from the collocation polynomial of each step."""
     fn = generated.function(f"integrate_radau_{ctrl.name}")
     call = BufferedCall(fn)
     n_att, n_rec = fn.size2_out(0), fn.size1_out(1)
     s = np.r_[0.0, h0, x0]
     out = [x0.copy()]
     attempts = accepted = 0
+    visited = np.abs(x0[:2])
     while True:
         S, R = call(s, grid[-1], [rtol, atol], *args)
         S = S.reshape(2 + len(x0), n_att, order="F")
         R = R.reshape(n_rec, n_att, order="F").T
         x_before = np.vstack([s[2:], S[2:, :-1].T])
         attempts += n_att
-        accepted += int(np.count_nonzero(R[:, 0] > 0.5))
-        stats = {"accepted": accepted, "attempts": attempts}
+        acc = R[:, 0] > 0.5
+        accepted += int(np.count_nonzero(acc))
+        ends = np.abs(S[2:4, acc])
+        ends = ends[:, np.all(ends <= DIVERGENCE_BOUND, axis=0)]  # NaN and diverged states left out
+        if ends.size:
+            visited = np.maximum(visited, ends.max(axis=1))
+        stats = {"accepted": accepted, "attempts": attempts, "max_abs_theta": visited}
         t_new = S[0, -1]
         times = grid[len(out):][grid[len(out):] <= t_new * (1 + 1e-12)]
         if len(times):
@@ -205,6 +227,9 @@ def _generated_loop(ctrl, integrator, x0, grid, args, rtol, atol, h0, progress):
                 return out, "diverged", f"diverged at t = {times[first]:.6g} s: " \
                     f"|state| > {DIVERGENCE_BOUND:g}", stats
             out.extend(X)
+            held = _held(out, grid, stop)
+            if held is not None:
+                return out[:held + 1], "ok", "", stats
         s = S[:, -1].copy()
         if len(out) >= len(grid):
             out[-1] = s[2:].copy()  # the last step ends exactly at t_final
@@ -219,7 +244,7 @@ def _generated_loop(ctrl, integrator, x0, grid, args, rtol, atol, h0, progress):
             progress(s[0])
 
 
-def _fixed(ctrl, integrator, x0, grid, args, rtol, atol, h, progress):
+def _fixed(ctrl, integrator, x0, grid, args, rtol, atol, h, progress, stop):
     name = f"radau_{ctrl.name}" if integrator == "radau-fixed" else f"rk4_{ctrl.name}"
     step = BufferedCall(generated.function(name))
     x = x0.copy()
@@ -236,12 +261,19 @@ def _fixed(ctrl, integrator, x0, grid, args, rtol, atol, h, progress):
             return out, "diverged", f"diverged at t = {grid[i]:.6g} s: |state| > {DIVERGENCE_BOUND:g}" \
                 f" (fixed step h <= {h:g})", {"steps": steps}
         out.append(x)
+        if i % 100 == 0 or i == len(grid) - 1:
+            held = _held(out, grid, stop)
+            if held is not None:
+                return out[:held + 1], "ok", "", {"steps": steps, "h": h}
         if progress:
             progress(grid[i])
     return out, "ok", "", {"steps": steps, "h": h}
 
 
-def _scipy(ctrl, integrator, x0, grid, args, rtol, atol, h, progress):
+SCIPY_SEGMENT_S = 10.0  # --t-final auto: solve_ivp continues in segments this long
+
+
+def _scipy(ctrl, integrator, x0, grid, args, rtol, atol, h, progress, stop):
     from scipy.integrate import solve_ivp
 
     f = BufferedCall(generated.function(f"closed_loop_{ctrl.name}"))
@@ -253,10 +285,22 @@ def _scipy(ctrl, integrator, x0, grid, args, rtol, atol, h, progress):
     def jac(_t, x):
         return f(x, *args[:3])[2].reshape(4, 4, order="F").copy()
 
-    sol = solve_ivp(rhs, (grid[0], grid[-1]), x0, method=method, t_eval=grid, rtol=rtol,
-                    atol=atol, jac=jac)
-    states = sol.y.T
-    stats = {"nfev": int(sol.nfev), "njev": int(sol.njev)}
-    if not sol.success:
-        return list(states), "failed", f"integrator failed at t = {sol.t[-1]:.6g} s: {sol.message}", stats
-    return list(states), "ok", "", stats
+    # One solve to the end, or (auto) segments that continue from where the last one ended.
+    edges = [0, len(grid) - 1] if stop is None else \
+        [*range(0, len(grid) - 1, max(1, int(round(SCIPY_SEGMENT_S / (grid[1] - grid[0]))))), len(grid) - 1]
+    out = [x0.copy()]
+    stats = {"nfev": 0, "njev": 0}
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        sol = solve_ivp(rhs, (grid[a], grid[b]), out[-1], method=method, t_eval=grid[a:b + 1], rtol=rtol,
+                        atol=atol, jac=jac)
+        stats["nfev"] += int(sol.nfev)
+        stats["njev"] += int(sol.njev)
+        out.extend(sol.y.T[1:])
+        if not sol.success:
+            return out, "failed", f"integrator failed at t = {sol.t[-1]:.6g} s: {sol.message}", stats
+        held = _held(out, grid, stop)
+        if held is not None:
+            return out[:held + 1], "ok", "", stats
+        if progress:
+            progress(grid[b])
+    return out, "ok", "", stats

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from sipctl import sweeps
+from sipctl import store
 from tests.test_cli import assert_one_line_error, json_of, sipctl
 
 
@@ -19,10 +19,10 @@ def test_sweep_basin_json_out_plot_and_resume(tmp_path):
     assert {"reached", "reached_fraction", "median_time_to_reach_s", "max_peak_torque"} <= set(summary)
     assert png.stat().st_size > 10_000
     assert "runs" in proc.stderr  # the progress bar
-    meta, arrays = sweeps.load(out)
+    meta, arrays = store.load(out)
     assert np.all(arrays["status"] == 1)
     arrays["status"][3:] = 0  # as if interrupted after three runs
-    sweeps._save(out, meta, arrays)
+    store.save(out, meta, arrays)
     resumed = json_of(sipctl(*args, "--resume"))
     assert resumed["reached"] == summary["reached"]
     assert json.loads(json.dumps(resumed))["runs"] == 6

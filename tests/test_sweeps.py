@@ -5,9 +5,11 @@ the nominal one at zero spread, and interrupted sweeps resume."""
 import numpy as np
 import pytest
 
-from sipctl import sweeps
+import sipctl.cluster
+from sipctl import store, sweeps
 from sipctl.controllers import controller
 from sipctl.params import ParameterError, PhysicalParams
+from sipctl.pool import rollout_pool
 from sipctl.simulate import simulate
 
 P = PhysicalParams()
@@ -20,12 +22,12 @@ def test_rollout_pool_matches_adaptive_simulate(name):
     q0 = np.vstack([Q_LEFT, rng.uniform([-6, -18], [6, 18], (3, 2))])
     x0 = np.column_stack([q0, np.zeros((4, 2))])
     ctrl = controller(name)
-    res = sweeps.rollout_pool(ctrl, x0, (0, 0), P.vector(), t_final=3.0)
+    res = rollout_pool(ctrl, x0, (0, 0), P.vector(), t_final=3.0)
     assert np.all(res.status == 1)
     for i, q in enumerate(q0):
         tr = simulate(ctrl, P, q, t_final=3.0)
         assert np.max(np.abs(res.x_final[i] - tr.x[-1])) < 1e-4
-        assert res.peak_torque[i] == pytest.approx(tr.peak_torque(), rel=1e-3)  # sampled differently
+        assert res.peak_torque[i] == pytest.approx(tr.peak_torque, rel=1e-3)  # sampled differently
 
 
 def test_basin_reports_reach_time_and_peak_torque():
@@ -44,11 +46,11 @@ def test_basin_resume_continues_an_interrupted_file(tmp_path):
     out = tmp_path / "basin.npz"
     kwargs = dict(grid=(4, 2), th0_range=(-1, 1), th1_range=(-2, 2), t_final=2.0)
     full = sweeps.basin(controller("fl"), P, out=out, **kwargs)
-    meta, arrays = sweeps.load(out)
+    meta, arrays = store.load(out)
     assert meta["sweep"] == "basin" and np.all(arrays["status"] == 1)
     arrays["status"][::2] = 0  # pretend half of the runs were interrupted
     arrays["reached"][::2] = False
-    sweeps._save(out, meta, arrays)
+    store.save(out, meta, arrays)
     seen = []
     resumed = sweeps.basin(controller("fl"), P, out=out, resume=True,
                            progress=lambda d, t: seen.append((d, t)), **kwargs)
@@ -81,8 +83,8 @@ def test_robustness_at_zero_spread_reproduces_the_nominal_run():
     ctrl = controller("ida-pbc")
     res = sweeps.robustness(ctrl, P, spread=0.0, n=2, t_final=3.0)
     tr = simulate(ctrl, P, Q_LEFT, t_final=3.0)
-    np.testing.assert_allclose(res.rmse[0], tr.rmse(), rtol=1e-4)
-    assert res.cost[0] == pytest.approx(tr.control_cost(), rel=1e-4)
+    np.testing.assert_allclose(res.rmse[0], tr.rmse, rtol=1e-4)
+    assert res.cost[0] == pytest.approx(tr.control_cost, rel=1e-4)
 
 
 def test_robustness_perturbs_only_m_D_k_beta_and_resumes(tmp_path):
@@ -94,9 +96,9 @@ def test_robustness_perturbs_only_m_D_k_beta_and_resumes(tmp_path):
     out = tmp_path / "rob.npz"
     kwargs = dict(spread=0.2, n=4, seed=3, t_final=2.0, out=out)
     full = sweeps.robustness(controller("pd"), P, **kwargs)
-    meta, arrays = sweeps.load(out)
+    meta, arrays = store.load(out)
     arrays["status"][2:] = 0
-    sweeps._save(out, meta, arrays)
+    store.save(out, meta, arrays)
     resumed = sweeps.robustness(controller("pd"), P, resume=True, **kwargs)
     np.testing.assert_allclose(resumed.rmse, full.rmse)
     assert 0.0 <= full.to_dict()["success_rate"] <= 1.0
@@ -106,10 +108,10 @@ def test_mismatched_plant_changes_the_run_and_matching_model_does_not():
     ctrl = controller("pd")
     heavy = PhysicalParams(m=1.3)
     x0 = np.array([[0.4, -0.3, 0.0, 0.0]])
-    same = sweeps.rollout_pool(ctrl, x0, (0, 0), P.vector(), t_final=2.0, model=P.vector())
+    same = rollout_pool(ctrl, x0, (0, 0), P.vector(), t_final=2.0, model=P.vector())
     nominal = simulate(ctrl, P, x0[0, :2], t_final=2.0)
     np.testing.assert_allclose(same.x_final[0], nominal.x[-1], atol=1e-6)
-    mismatched = sweeps.rollout_pool(ctrl, x0, (0, 0), heavy.vector(), t_final=2.0, model=P.vector())
+    mismatched = rollout_pool(ctrl, x0, (0, 0), heavy.vector(), t_final=2.0, model=P.vector())
     reference = simulate(ctrl, heavy, x0[0, :2], t_final=2.0, model=P)
     np.testing.assert_allclose(mismatched.x_final[0], reference.x[-1], atol=1e-6)
     assert np.max(np.abs(mismatched.x_final[0] - nominal.x[-1])) > 1e-3
@@ -117,7 +119,7 @@ def test_mismatched_plant_changes_the_run_and_matching_model_does_not():
 
 def test_basin_on_a_local_dask_cluster_equals_the_local_run(monkeypatch):
     distributed = pytest.importorskip("distributed")
-    monkeypatch.setattr(sweeps, "DASK_CHUNK", 5)  # 12 runs: three tasks
+    monkeypatch.setattr(sipctl.cluster, "DASK_CHUNK", 5)  # 12 runs: three tasks
     kwargs = dict(grid=(4, 3), th0_range=(-1, 1), th1_range=(-2, 2), t_final=2.0)
     local = sweeps.basin(controller("pd"), P, **kwargs)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
@@ -134,11 +136,11 @@ def test_pool_and_simulate_share_the_output_grid_when_t_final_is_not_a_multiple(
     ctrl = controller("pd")
     tr = simulate(ctrl, P, (-1.0, 2.0), t_final=1.0, dt_out=dt)
     assert tr.ok and tr.t[-1] == 1.0 and np.all(np.diff(tr.t) <= dt + 1e-12)
-    res = sweeps.rollout_pool(ctrl, np.array([[-1.0, 2.0, 0.0, 0.0]]), (0, 0), P.vector(),
+    res = rollout_pool(ctrl, np.array([[-1.0, 2.0, 0.0, 0.0]]), (0, 0), P.vector(),
                               t_final=1.0, dt_out=dt)
     assert res.status[0] == 1 and res.samples[0] == len(tr.t)
-    np.testing.assert_allclose(res.rmse()[0], tr.rmse(), rtol=1e-10)
-    assert res.control_cost()[0] == pytest.approx(tr.control_cost(), rel=1e-10)
+    np.testing.assert_allclose(res.rmse[0], tr.rmse, rtol=1e-10)
+    assert res.control_cost[0] == pytest.approx(tr.control_cost, rel=1e-10)
 
 
 def test_starts_inside_the_ball_reach_it_at_time_zero():
@@ -151,7 +153,7 @@ def test_starts_inside_the_ball_reach_it_at_time_zero():
 def test_a_diverging_run_keeps_only_the_samples_before_it():
     ctrl = controller("ida-pbc", (10.0, -1000.0, 1.0))
     tr = simulate(ctrl, P, (0.1, 0.0), t_final=10.0)
-    res = sweeps.rollout_pool(ctrl, np.array([[0.1, 0.0, 0.0, 0.0]]), (0, 0), P.vector(), t_final=10.0)
+    res = rollout_pool(ctrl, np.array([[0.1, 0.0, 0.0, 0.0]]), (0, 0), P.vector(), t_final=10.0)
     assert tr.status == "diverged" and res.status[0] == 2
     assert res.samples[0] == len(tr.t)
     np.testing.assert_allclose(res.x_final[0], tr.x[-1], rtol=1e-9)

@@ -1,0 +1,84 @@
+"""Figures of merit of one closed-loop run, defined once for single runs and sweeps alike.
+
+Sec. IV-C of the paper compares controllers by the RMSE of ``theta0`` and ``theta1`` against
+``q_d`` and by the cost ``|int tau dt|``. A control engineer first asks whether the run got
+there at all, and when; this module defines that exactly.
+
+**Settling.** With a tolerance ``tol`` (rad, default :data:`SETTLE_TOL`), the error of a
+sample is ``e(t) = max(|theta0(t) - q_d0|, |theta1(t) - q_d1|)``. The *settling time* is the
+first output sample time ``t_s`` such that ``e(t) <= tol`` for every output sample
+``t >= t_s``; it is ``None`` when the last sample is outside ``tol``. A run has *reached*
+``q_d`` when its settling time is not ``None``. A run whose integration did not complete
+(diverged, failed) has no settling time: its last sample is not the end of the horizon.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+SETTLE_TOL = 0.05  # rad
+HOLD_S = 2.0  # --t-final auto: stay within tol this long after settling
+AUTO_CAP_S = 120.0  # --t-final auto: give up here
+# A horizon in which every run of the paper settles within SETTLE_TOL (the slowest, Table I
+# test 2 and Fig. 5's IDA-PBC, at 32.8 s): the default of `reproduce` and of the sweeps.
+PAPER_HORIZON_S = 60.0
+
+
+def sample_error(q: np.ndarray, q_d: np.ndarray) -> np.ndarray:
+    """``e(t) = max_j |q_j(t) - q_d,j|`` for each row of ``q`` ``(n, 2)``."""
+    q = np.asarray(q, dtype=float).reshape(-1, 2)
+    return np.max(np.abs(q - np.asarray(q_d, dtype=float)), axis=1) if len(q) else np.zeros(0)
+
+
+def settling_index(error: np.ndarray, tol: float = SETTLE_TOL) -> int | None:
+    """Index of the first sample from which ``error <= tol`` holds to the end, or ``None``
+    when the last sample is outside ``tol`` (or there is no sample). NaN counts as outside."""
+    error = np.asarray(error, dtype=float)
+    if error.size == 0:
+        return None
+    inside = error <= tol  # False for NaN
+    if not inside[-1]:
+        return None
+    outside = np.flatnonzero(~inside)
+    return int(outside[-1] + 1) if outside.size else 0
+
+
+def settling_time(t: np.ndarray, q: np.ndarray, q_d: np.ndarray, tol: float = SETTLE_TOL) -> float | None:
+    """The settling time of the samples ``(t, q)`` (module docstring), or ``None``."""
+    i = settling_index(sample_error(q, q_d), tol)
+    return None if i is None else float(np.asarray(t)[i])
+
+
+def rmse(q: np.ndarray, q_d: np.ndarray) -> np.ndarray:
+    """RMSE of ``theta0, theta1`` against ``q_d`` over the samples (Sec. IV-C): shape ``(2,)``."""
+    q = np.asarray(q, dtype=float).reshape(-1, 2)
+    if not len(q):
+        return np.full(2, np.nan)
+    return np.sqrt(np.mean((q - np.asarray(q_d, dtype=float)) ** 2, axis=0))
+
+
+def control_cost(t: np.ndarray, tau: np.ndarray) -> float:
+    """``|int tau dt|`` by the trapezoidal rule on the samples, the paper's cost (Sec. IV-C)."""
+    return float(abs(np.trapezoid(tau, t))) if len(t) > 1 else 0.0
+
+
+def peak_torque(tau: np.ndarray) -> float:
+    """``max |tau|`` over the samples (0 for none)."""
+    return float(np.max(np.abs(tau))) if len(tau) else 0.0
+
+
+def hold_index(t: np.ndarray, error: np.ndarray, tol: float = SETTLE_TOL, hold: float = HOLD_S) -> int | None:
+    """The first sample ``j`` at which the run has been within ``tol`` for at least ``hold``
+    seconds without a break (``t[j] - t[i] >= hold`` with every sample ``i..j`` inside), or
+    ``None``: where ``--t-final auto`` ends a run. The settling time of the samples ``0..j``
+    is then ``t[i]``."""
+    error = np.asarray(error, dtype=float)
+    t = np.asarray(t, dtype=float)
+    if error.size == 0:
+        return None
+    inside = error <= tol
+    idx = np.arange(error.size)
+    start = np.maximum.accumulate(np.where(inside, -1, idx)) + 1  # first index of the streak at j
+    held = inside & (t - t[np.minimum(start, error.size - 1)] >= hold)
+    hits = np.flatnonzero(held)
+    return int(hits[0]) if hits.size else None

@@ -1,0 +1,237 @@
+"""The batched closed-loop integrator behind every sweep.
+
+:func:`rollout_pool` streams ``n`` runs of eq. (1) in closed loop through lanes of the
+generated ``integrate_batch_<c>`` (64 runs per C call, each advanced by hundreds of
+error-controlled Radau IIA attempts on the generated code's threads) and keeps, per run, the
+figures of merit of :mod:`sipctl.metrics` on the same output grid as
+:func:`sipctl.simulate.simulate`: settling, RMSE, cost, peak torque.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, fields
+from functools import cache
+
+import numpy as np
+
+from sipctl import generated
+from sipctl.controllers import Controller
+from sipctl.metrics import SETTLE_TOL
+from sipctl.simulate import (
+    DIVERGENCE_BOUND,
+    MAX_ATTEMPTS,
+    BufferedCall,
+    dense_output,
+    first_diverged,
+    output_grid,
+)
+
+STATUS = ("pending", "ok", "diverged", "failed")  # codes 0..3 in the ``status`` arrays
+
+
+@dataclass
+class PoolResult:
+    """Per-run summaries of :func:`rollout_pool` (arrays of length ``n``)."""
+
+    x_final: np.ndarray  # (n, 4) state at t_final (or where the run stopped)
+    t_end: np.ndarray  # time reached
+    status: np.ndarray  # codes into STATUS
+    peak_torque: np.ndarray  # max |tau| over the run, t = 0 included
+    settle_time: np.ndarray  # settling time (sipctl.metrics); NaN if not settled or not finished
+    last_outside: np.ndarray  # index of the last output sample outside tol (-1: none so far)
+    max_abs_theta: np.ndarray  # (n, 2) largest |theta0|, |theta1| at step ends and samples
+    sq_error: np.ndarray  # sum of |q - q_d|^2 over the output samples, per coordinate, (n, 2)
+    samples: np.ndarray  # output samples so far (t = 0 included)
+    torque_integral: np.ndarray  # int tau dt, trapezoidal on the output samples
+    steps: np.ndarray  # accepted steps
+    rejected: np.ndarray  # rejected attempts
+    attempts: np.ndarray  # attempts paid for (whole calls of the generated driver)
+    stats: dict = field(default_factory=dict)
+
+    @property
+    def rmse(self) -> np.ndarray:
+        """RMSE of ``theta0, theta1`` against ``q_d`` on the uniform output grid (Sec. IV-C),
+        (n, 2): the same number as :attr:`Trajectory.rmse`."""
+        return np.sqrt(self.sq_error / self.samples[:, None])
+
+    @property
+    def control_cost(self) -> np.ndarray:
+        """``|int tau dt|``, the paper's cost (Sec. IV-C)."""
+        return np.abs(self.torque_integral)
+
+    def take(self, rows: np.ndarray) -> PoolResult:
+        """The summaries of ``rows`` only, in that order."""
+        return PoolResult(**{f.name: getattr(self, f.name)[rows] for f in fields(self)
+                             if f.name != "stats"}, stats=self.stats)
+
+
+@cache
+def _tau_call(name: str, n: int) -> BufferedCall:
+    return BufferedCall(generated.function(f"ctrl_{name}").map(n))
+
+
+def _torques(ctrl: Controller, samples: list, q_d: np.ndarray, model: np.ndarray,
+             gains: np.ndarray) -> list[np.ndarray]:
+    """The control law at every sampled state of one batch call, in one mapped call (padded
+    to a power of two, so that only a few mapped functions are ever built)."""
+    if not samples:
+        return []
+    X = np.vstack([x for _, _, x in samples])
+    P = np.vstack([np.tile(model[j], (len(t), 1)) for j, t, _ in samples])
+    n = len(X)
+    size = 1 << max(6, (n - 1).bit_length())
+    pad = size - n
+    X, P = np.vstack([X, np.repeat(X[:1], pad, axis=0)]), np.vstack([P, np.repeat(P[:1], pad, axis=0)])
+    tau = _tau_call(ctrl.name, size)(X.ravel(), np.tile(q_d, size), P.ravel(), np.tile(gains, size))[0]
+    return np.split(tau[:n].copy(), np.cumsum([len(t) for _, t, _ in samples])[:-1])
+
+
+def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params: np.ndarray,
+                 t_final: float = 10.0, tol: float = SETTLE_TOL, rtol: float = 1e-6, atol: float = 1e-6,
+                 dt_out: float = 0.01, model: np.ndarray | None = None,
+                 on_done: Callable[[np.ndarray, PoolResult], None] | None = None,
+                 lanes: int | None = None) -> PoolResult:
+    """Integrate ``n`` closed-loop runs of eq. (1) from ``x0`` (n, 4) to ``t_final``.
+
+    ``params`` is one plant parameter vector ``[m, l, D, g, beta, k]`` or one per run, (n, 6);
+    ``model`` (default: ``params``) is what the controller believes, likewise.
+    The runs stream through a pool of ``lanes`` slots (a multiple of the generated batch
+    size, 64); each call of ``integrate_batch_<c>`` advances every slot by a few hundred
+    error-controlled Radau IIA attempts (``rtol``, ``atol``), all in generated C on its
+    threads. The summaries (peak torque, settling within ``tol``, squared error, torque
+    integral) are taken
+    on the ``dt_out`` grid, read off each step's collocation polynomial
+    (:func:`sipctl.simulate.dense_output`), as :func:`sipctl.simulate.simulate` does.
+    ``on_done(indices, result)`` is called whenever runs finish, with ``result`` holding the
+    summaries of exactly those runs (:meth:`PoolResult.take`).
+    """
+    fn = generated.function(f"integrate_batch_{ctrl.name}")
+    batch = fn.size2_in(0)
+    attempts = fn.size2_out(0) // batch
+    x0 = np.atleast_2d(np.asarray(x0, dtype=float))
+    n = len(x0)
+    params = np.asarray(params, dtype=float)
+    params = np.tile(params, (n, 1)) if params.ndim == 1 else params
+    model = params if model is None else np.asarray(model, dtype=float)
+    model = np.tile(model, (n, 1)) if model.ndim == 1 else model
+    q_d = np.asarray(q_d, dtype=float)
+    gains = ctrl.gains.vector()
+    lanes = lanes or batch * max(1, min(8, math.ceil(n / batch)))
+    lanes = batch * math.ceil(lanes / batch)
+
+    res = PoolResult(x_final=x0.copy(), t_end=np.zeros(n), status=np.zeros(n, dtype=np.int8),
+                     peak_torque=np.zeros(n), settle_time=np.full(n, np.nan),
+                     last_outside=np.full(n, -1, dtype=np.int64), max_abs_theta=np.abs(x0[:, :2]),
+                     sq_error=np.zeros((n, 2)),
+                     samples=np.ones(n, dtype=np.int64), torque_integral=np.zeros(n),
+                     steps=np.zeros(n, dtype=np.int64), rejected=np.zeros(n, dtype=np.int64),
+                     attempts=np.zeros(n, dtype=np.int64))
+    if n == 0:
+        return res
+    tau_start = generated.function(f"ctrl_{ctrl.name}").map(n)
+    tau0 = np.array(tau_start(x0.T, np.tile(q_d[:, None], (1, n)), model.T,
+                              np.tile(gains[:, None], (1, n)))).ravel()
+    res.peak_torque[:] = np.abs(tau0)
+    err0 = np.abs(x0[:, :2] - q_d)
+    res.last_outside[:] = np.where(~(np.max(err0, axis=1) <= tol), 0, -1)  # NaN counts as outside
+    res.sq_error[:] = err0**2
+    last_tau = tau0.copy()
+
+    idx = np.full(lanes, -1)  # run index per lane (-1 = idle)
+    s = np.zeros((lanes, 6))  # [t, h, x] per lane
+    queue = list(range(n))[::-1]
+    fixed = [np.full((1, batch), t_final), np.tile([[rtol], [atol]], (1, batch)),
+             np.tile(q_d[:, None], (1, batch)), None, np.tile(gains[:, None], (1, batch)), None]
+    grid = output_grid(t_final, dt_out)  # the same samples as simulate()
+    emitted = np.ones(n, dtype=np.int64)  # grid samples done per run (t = 0 included)
+    calls = 0
+    start = time.perf_counter()
+
+    def fill() -> None:
+        for lane in np.flatnonzero(idx < 0):
+            if not queue:
+                break
+            i = queue.pop()
+            idx[lane] = i
+            s[lane] = np.r_[0.0, 1e-4, x0[i]]
+
+    fill()
+    while np.any(idx >= 0):
+        active = np.flatnonzero(idx >= 0)
+        finished: list[int] = []
+        for b0 in range(0, len(active), batch):
+            sel = active[b0:b0 + batch]
+            pad = np.concatenate([sel, np.repeat(sel[:1], batch - len(sel))])
+            fixed[3], fixed[5] = params[idx[pad]].T, model[idx[pad]].T
+            S, R = fn(s[pad].T, *fixed)
+            calls += 1
+            S = np.asarray(S).reshape(6, batch, attempts)
+            R = np.asarray(R).reshape(-1, batch, attempts)
+            samples = []  # (lane slot j, times, states) of every lane that reached grid times
+            for j, lane in enumerate(sel):
+                i = idx[lane]
+                rec = R[:, j, :].T
+                acc = rec[:, 0] > 0.5
+                moved = int(np.count_nonzero(acc))
+                ends = np.abs(S[2:4, j, acc])
+                ends = ends[:, np.all(ends <= DIVERGENCE_BOUND, axis=0)]
+                if ends.size:
+                    res.max_abs_theta[i] = np.maximum(res.max_abs_theta[i], ends.max(axis=1))
+                res.steps[i] += moved
+                res.rejected[i] += int(np.count_nonzero(rec[:, 2] > 0)) - moved
+                t_new = S[0, j, -1]
+                pending = grid[emitted[i]:]
+                times = pending[pending <= t_new * (1 + 1e-12)]
+                if len(times):
+                    x_before = np.vstack([s[lane, 2:], S[2:, j, :-1].T])
+                    X = dense_output(x_before, rec, times)
+                    if times[-1] >= t_final * (1 - 1e-12):
+                        X[-1] = S[2:, j, -1]  # the last step ends exactly at t_final
+                    first = first_diverged(X)
+                    if first is not None:  # keep the samples before it, as simulate() does
+                        times, X = times[:first], X[:first]
+                        res.status[i] = 2
+                    if len(times):
+                        samples.append((j, times, X))
+                res.attempts[i] += attempts
+                s[lane] = S[:, j, -1]
+            taus = _torques(ctrl, samples, q_d, model[idx[sel]], gains)
+            for (j, times, X), tj in zip(samples, taus, strict=True):
+                i = idx[sel[j]]
+                e = np.abs(X[:, :2] - q_d)
+                outside = ~(np.max(e, axis=1) <= tol)
+                if outside.any():
+                    res.last_outside[i] = emitted[i] + np.flatnonzero(outside)[-1]
+                res.sq_error[i] += np.sum(e**2, axis=0)
+                res.samples[i] += len(times)
+                dts = np.diff(np.r_[res.t_end[i], times])
+                prev_tau = np.r_[last_tau[i], tj[:-1]]
+                res.torque_integral[i] += np.sum(dts * 0.5 * (prev_tau + tj))
+                res.peak_torque[i] = max(res.peak_torque[i], np.max(np.abs(tj)))
+                last_tau[i] = tj[-1]
+                res.t_end[i], res.x_final[i] = times[-1], X[-1]
+                emitted[i] += len(times)
+            for lane in sel:
+                i = idx[lane]
+                if res.status[i] == 0:
+                    if emitted[i] >= len(grid):
+                        res.status[i] = 1
+                        if res.last_outside[i] < len(grid) - 1:  # the last sample is inside tol
+                            res.settle_time[i] = grid[res.last_outside[i] + 1]
+                    elif not s[lane, 1] > 1e-14 * max(1.0, s[lane, 0]) or res.attempts[i] > MAX_ATTEMPTS:
+                        res.status[i] = 3  # step size underflow, or no end in sight
+                if res.status[i] != 0:
+                    finished.append(lane)
+        if finished:
+            done = idx[finished].copy()
+            idx[finished] = -1
+            fill()
+            if on_done:
+                on_done(done, res.take(done))
+    res.stats = {"calls": calls, "lanes": lanes, "wall_time_s": time.perf_counter() - start,
+                 "rtol": rtol, "atol": atol, "dt_out": dt_out, "attempts_per_call": attempts,
+                 "batch": batch}
+    return res

@@ -1,0 +1,185 @@
+"""The result of one closed-loop run: samples, what they mean, and the figures of merit.
+
+Modelled on SciPy's ``OdeResult`` (``status``, ``message``, ``success``) and python-control's
+``TimeResponseData`` (named signals, ``plot()``): a notebook user reads ``traj.reached``,
+``traj.settle_time``, ``traj.rmse`` and ``traj.q`` without knowing how the run was made.
+The metrics are defined in :mod:`sipctl.metrics`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from sipctl import metrics
+from sipctl.controllers import Controller
+from sipctl.params import PhysicalParams
+
+if TYPE_CHECKING:  # plotting pulls in matplotlib; only when asked
+    from matplotlib.figure import Figure
+
+STATE_NAMES = ("theta0", "theta1", "dtheta0", "dtheta1")
+
+
+@dataclass(repr=False)
+class Trajectory:
+    """A simulated run on a uniform output grid.
+
+    ``status`` says whether the *integration* completed (``"ok"``, ``"diverged"``,
+    ``"failed"``); whether the *controller* did its job is ``reached`` and
+    ``settle_time`` (:mod:`sipctl.metrics`, tolerance ``settle_tol``).
+    """
+
+    t: np.ndarray  # (n,) output times [s]
+    x: np.ndarray  # (n, 4): theta0, theta1 [rad], dtheta0, dtheta1 [rad/s]
+    tau: np.ndarray  # (n,) tip torque [N m]
+    controller: Controller
+    params: PhysicalParams  # the plant
+    q_d: np.ndarray  # (2,) target configuration [rad]
+    integrator: str
+    status: str = "ok"  # "ok", "diverged", "failed"
+    message: str = ""
+    wall_time_s: float = 0.0
+    stats: dict = field(default_factory=dict)
+    settle_tol: float = metrics.SETTLE_TOL
+    warnings: list[str] = field(default_factory=list)
+    settings: dict | None = None  # the resolved settings of the run (RunSpec.to_dict()), if any
+    model: PhysicalParams | None = None  # what the controller believed, if not the plant
+
+    state_names = STATE_NAMES
+
+    # --- the samples, by name ---------------------------------------------------------------
+
+    @property
+    def q(self) -> np.ndarray:
+        """Configurations ``[theta0, theta1]`` (n, 2) [rad]."""
+        return self.x[:, :2]
+
+    @property
+    def dq(self) -> np.ndarray:
+        """Velocities ``[dtheta0, dtheta1]`` (n, 2) [rad/s]."""
+        return self.x[:, 2:]
+
+    @property
+    def ok(self) -> bool:
+        """The integration completed to ``t_final`` (says nothing about reaching ``q_d``)."""
+        return self.status == "ok"
+
+    success = ok  # SciPy's OdeResult spelling
+
+    # --- figures of merit ---------------------------------------------------------------------
+
+    @property
+    def error(self) -> np.ndarray:
+        """``max_j |q_j(t) - q_d,j|`` per sample (n,)."""
+        return metrics.sample_error(self.q, self.q_d)
+
+    @property
+    def settle_time(self) -> float | None:
+        """First output time from which the error stays within ``settle_tol`` to the end, or
+        ``None`` (never settles, or the integration did not complete)."""
+        return metrics.settling_time(self.t, self.q, self.q_d, self.settle_tol) if self.ok else None
+
+    @property
+    def reached(self) -> bool:
+        """Did the run settle at ``q_d`` (``settle_time`` is not ``None``)?"""
+        return self.settle_time is not None
+
+    @property
+    def final_error(self) -> float:
+        """``max |q(T) - q_d|`` at the last sample [rad]."""
+        return float(self.error[-1]) if len(self.t) else math.nan
+
+    @property
+    def final_speed(self) -> float:
+        """``max |dq(T)|`` at the last sample [rad/s]."""
+        return float(np.max(np.abs(self.dq[-1]))) if len(self.t) else math.nan
+
+    @property
+    def rmse(self) -> np.ndarray:
+        """RMSE of ``theta0, theta1`` against ``q_d`` over the output samples (Sec. IV-C)."""
+        return metrics.rmse(self.q, self.q_d)
+
+    @property
+    def control_cost(self) -> float:
+        """``|int tau dt|`` by the trapezoidal rule, the paper's cost (Sec. IV-C) [N m s]."""
+        return metrics.control_cost(self.t, self.tau)
+
+    @property
+    def peak_torque(self) -> float:
+        """``max |tau|`` over the output samples [N m]."""
+        return metrics.peak_torque(self.tau)
+
+    @property
+    def t_end(self) -> float:
+        """Time of the last sample [s] (``t_final`` for a completed run)."""
+        return float(self.t[-1]) if len(self.t) else 0.0
+
+    # --- export -------------------------------------------------------------------------------
+
+    def parameters(self) -> dict:
+        """The run's settings: the resolved ``settings`` if the run came from them, else what
+        this object knows (controller, gains, plant, target)."""
+        if self.settings is not None:
+            return dict(self.settings)
+        out = {"controller": self.controller.label, "physical": self.params.to_dict(),
+               "gains": self.controller.gains.to_dict(), "q_d": [float(v) for v in self.q_d],
+               "integrator": self.integrator}
+        if self.model is not None and self.model != self.params:
+            out["model"] = self.model.to_dict()
+        return out
+
+    def to_dict(self) -> dict:
+        """The figures of merit, JSON-ready (non-finite numbers as ``None``): what
+        ``sipctl simulate --json`` prints."""
+        has = bool(len(self.t))
+        return {"reached": self.reached, "settle_time_s": self.settle_time, "settle_tol": self.settle_tol,
+                "final_error": _finite(self.final_error), "final_speed": _finite(self.final_speed),
+                "status": self.status, "message": self.message,
+                "final_state": [_finite(v) for v in self.x[-1]] if has else None,
+                "t_end": self.t_end, "rmse": [_finite(v) for v in self.rmse],
+                "control_cost": _finite(self.control_cost), "peak_torque": _finite(self.peak_torque),
+                "wall_time_s": self.wall_time_s, "integrator": self.integrator, "samples": len(self.t),
+                "stats": self.stats, "warnings": list(self.warnings), "params": self.parameters()}
+
+    def save(self, path: str | Path) -> list[Path]:
+        """Write the samples to ``path`` (``.csv`` or ``.npz`` by suffix; the NPZ holds the
+        parameters too) and the parameters to ``<stem>.params.json`` (:mod:`sipctl.io`)."""
+        from sipctl import io
+
+        return list(io.write_trajectory(path, self, self.parameters()))
+
+    def plot(self, kind: str = "time", title: str = "") -> Figure:
+        """A matplotlib figure: ``kind="time"`` (Fig. 4a style) or ``"shape"`` (Fig. 4d)."""
+        from sipctl import plots
+
+        return plots.trajectory_figure(self, kind, title)
+
+    def __repr__(self) -> str:
+        name = self.controller.label
+        head = (f"Trajectory({name}, k = {self.params.k:g}, {len(self.t)} samples to t = {self.t_end:g} s, "
+                f"{self.integrator}: {self.status})")
+        if self.reached:
+            reach = (f"reached q_d = {_pair(self.q_d)} within {self.settle_tol:g} rad "
+                     f"at t = {self.settle_time:.3g} s")
+        elif self.ok:
+            reach = f"did not settle within {self.settle_tol:g} rad of q_d = {_pair(self.q_d)}"
+        else:
+            reach = self.message
+        r = self.rmse
+        figures = (f"final error {self.final_error:.3g} rad, rmse [{r[0]:.4g}, {r[1]:.4g}] rad, "
+                   f"cost {self.control_cost:.4g} N m s, peak |tau| {self.peak_torque:.4g} N m")
+        return "\n  ".join([head, reach, figures])
+
+
+def _finite(v: float) -> float | None:
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def _pair(v) -> str:
+    return f"[{float(v[0]):.4g}, {float(v[1]):.4g}]"
