@@ -27,7 +27,7 @@ import numpy as np
 from benchmarks import baseline
 from sipctl.controllers import controller
 from sipctl.params import PhysicalParams
-from sipctl.simulate import simulate
+from sipctl.simulation import simulate
 from sipctl.sweeps import basin
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -139,11 +139,11 @@ def startup(repeats: int) -> dict:
     if probe.returncode == 0:
         command = cli
     else:
-        command = [py, "-c", "import sipctl.simulate as s, sipctl.controllers as c, sipctl.params as p;"
+        command = [py, "-c", "import sipctl.simulation as s, sipctl.controllers as c, sipctl.params as p;"
                    "s.simulate(c.controller('ida-pbc'), p.PhysicalParams(), (-6.18754099, 6.87201864))"]
     times = [timed(lambda: subprocess.run(command, capture_output=True, cwd=ROOT, env=env, check=True))[0]
              for _ in range(repeats)]
-    imp = [timed(lambda: subprocess.run([py, "-c", "import sipctl.simulate"], cwd=ROOT, check=True))[0]
+    imp = [timed(lambda: subprocess.run([py, "-c", "import sipctl.simulation"], cwd=ROOT, check=True))[0]
            for _ in range(repeats)]
     return {"command": " ".join(Path(c).name if i == 0 else c for i, c in enumerate(command)),
             "cli": probe.returncode == 0, "median_s": statistics.median(times),
@@ -203,7 +203,7 @@ def write(results: dict, path: Path) -> None:
               f"- `make derive` (`python -m derive --out <tmp>`, proofs + code generation): "
               f"{results['derive']['wall_s']:.1f} s (ok: {results['derive']['ok']}).",
               f"- `{results['startup']['command']}` with a warm compile cache: "
-              f"{results['startup']['median_s']:.2f} s (median); `import sipctl.simulate` alone: "
+              f"{results['startup']['median_s']:.2f} s (median); `import sipctl.simulation` alone: "
               f"{results['startup']['import_s']:.2f} s.", ""]
     if results.get("notes"):
         lines += ["## Notes", "", *results["notes"], ""]

@@ -43,7 +43,7 @@ def radau_steps(f: ca.Function, name: str, adaptive_name: str,
       embedded error estimate of Hairer & Wanner's RADAU5 (also SciPy's ``Radau``):
       ``(MU/h I - J)^-1 (f(x) + sum_i E_i Z_i / h)``, the local error of a third-order
       companion, filtered for stiffness; ``stages`` are the increments ``Z_i`` at ``c_i h``,
-      which define the collocation polynomial (dense output, ``sipctl.simulate``).
+      which define the collocation polynomial (dense output, ``sipctl.simulation``).
 
     ``f`` is an SX function; the step is an MX graph that calls it, so the C and the
     serialisation hold ``f`` once. One SX kernel gives the Newton matrix

@@ -254,16 +254,16 @@ def _scenarios(args: argparse.Namespace) -> int:
 
 
 def _equilibria(args: argparse.Namespace) -> int:
-    from sipctl import equilibria, io, reproduce
+    from sipctl import equilibrium, io, reproduce
     from sipctl.angles import parse_number, parse_pair
     from sipctl.run import physical_params
 
     params = physical_params(vars(args))
     tau = parse_number(args.tau, "tau")
-    box = parse_pair(args.box, "box") if args.box else equilibria.DEFAULT_BOX
+    box = parse_pair(args.box, "box") if args.box else equilibrium.DEFAULT_BOX
     if args.plot:
         io.check_writable(args.plot)
-    eqs = equilibria.find_equilibria(params, tau, box)
+    eqs = equilibrium.find_equilibria(params, tau, box)
     if args.plot:
         reproduce.figure2(params, args.plot, tau=tau, box=box)
     if args.json:

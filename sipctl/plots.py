@@ -27,7 +27,7 @@ from matplotlib.lines import Line2D  # noqa: E402
 
 from sipctl import generated  # noqa: E402
 from sipctl.analysis import StabilityMap  # noqa: E402
-from sipctl.equilibria import Equilibrium  # noqa: E402
+from sipctl.equilibrium import Equilibrium  # noqa: E402
 from sipctl.io import atomic_write, check_writable  # noqa: E402
 from sipctl.params import PhysicalParams  # noqa: E402
 from sipctl.trajectory import Trajectory  # noqa: E402

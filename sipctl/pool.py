@@ -4,7 +4,7 @@
 generated ``integrate_batch_<c>`` (64 runs per C call, each advanced by hundreds of
 error-controlled Radau IIA attempts on the generated code's threads) and keeps, per run, the
 figures of merit of :mod:`sipctl.metrics` on the same output grid as
-:func:`sipctl.simulate.simulate`: settling, RMSE, cost, peak torque.
+:func:`sipctl.simulation.simulate`: settling, RMSE, cost, peak torque.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import numpy as np
 from sipctl import generated
 from sipctl.controllers import Controller
 from sipctl.metrics import SETTLE_TOL
-from sipctl.simulate import (
+from sipctl.simulation import (
     DIVERGENCE_BOUND,
     MAX_ATTEMPTS,
     BufferedCall,
@@ -104,7 +104,7 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
     threads. The summaries (peak torque, settling within ``tol``, squared error, torque
     integral) are taken
     on the ``dt_out`` grid, read off each step's collocation polynomial
-    (:func:`sipctl.simulate.dense_output`), as :func:`sipctl.simulate.simulate` does.
+    (:func:`sipctl.simulation.dense_output`), as :func:`sipctl.simulation.simulate` does.
     ``on_done(indices, result)`` is called whenever runs finish, with ``result`` holding the
     summaries of exactly those runs (:meth:`PoolResult.take`).
     """

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sipctl import analysis, equilibria, generated, io, plots
+from sipctl import analysis, equilibrium, generated, io, plots
 from sipctl.params import PhysicalParams
 from sipctl.run import DEFAULTS, RunSpec, execute, resolve, summary
 from sipctl.scenarios import SCENARIOS
@@ -53,15 +53,15 @@ class Reproduction:
 
 
 def equilibria_data(params: PhysicalParams, tau: float = 0.0, tau_range=TAU_RANGE, k_range=K_RANGE,
-                    box: tuple[float, float] = equilibria.DEFAULT_BOX):
+                    box: tuple[float, float] = equilibrium.DEFAULT_BOX):
     """The two sweeps of Fig. 2: over ``tau`` at ``params.k``, over ``k`` at ``tau``."""
-    by_tau = equilibria.sweep_by_value(params, "tau", np.linspace(*tau_range), box=box)
-    by_k = equilibria.sweep_by_value(params, "k", np.linspace(*k_range), tau=tau, box=box)
+    by_tau = equilibrium.sweep_by_value(params, "tau", np.linspace(*tau_range), box=box)
+    by_k = equilibrium.sweep_by_value(params, "k", np.linspace(*k_range), tau=tau, box=box)
     return by_tau, by_k
 
 
 def figure2(params: PhysicalParams, path: Path, tau: float = 0.0,
-            box: tuple[float, float] = equilibria.DEFAULT_BOX) -> Path:
+            box: tuple[float, float] = equilibrium.DEFAULT_BOX) -> Path:
     """Fig. 2 for ``params`` (panel a at ``params.k``, panel b at torque ``tau``)."""
     by_tau, by_k = equilibria_data(params, tau, box=box)
     return plots.save(plots.equilibria_figure(by_tau, params.k, by_k, tau, box), path)
@@ -91,7 +91,8 @@ def _report(rep: Reproduction, t_final: float, dt: float, integrator: str, rtol:
              "(trapezoidal rule on the same grid), as defined in Sec. IV-C.",
              f"- **Solver**: `{integrator}`"
              + (f" (generated {generated.manifest()['integrators']['radau']['method']}, L-stable, "
-               "adaptive step with error control, see `sipctl/simulate.py`)" if integrator == "radau" else "")
+               "adaptive step with error control, see `sipctl/simulation.py`)"
+               if integrator == "radau" else "")
              + f", rtol = atol = {rtol:g}; model and controllers from the generated code only "
              f"(manifest hash `{generated.manifest()['content_hash'][:16]}`).",
              "- **Parameters**: m = 1, l = 1, D = 0.1, g = 9.81, beta = 0.1 (MODEL.md); k and the "

@@ -26,7 +26,7 @@ from sipctl.angles import parse_number, parse_pair
 from sipctl.controllers import CONTROLLERS, PAPER_GAINS, Controller, controller
 from sipctl.params import ParameterError, PhysicalParams
 from sipctl.scenarios import Q_SV, default_ida_gains, get_scenario, q_sv
-from sipctl.simulate import INTEGRATORS, simulate
+from sipctl.simulation import INTEGRATORS, simulate
 from sipctl.trajectory import Trajectory
 
 PHYSICAL = ("m", "l", "D", "g", "beta", "k")

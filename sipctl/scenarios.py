@@ -4,7 +4,7 @@ Table I: ``k = 1`` with ``K_B, K_P, K_V = 10, 25, 1`` and ``k = 2`` with ``10, 1
 from ``[pi/4, -pi/4]``, from ``q_sv`` and from ``[2 pi, -6 pi]``; ``q_d = 0`` throughout (Sec.
 IV-A). ``q_sv`` is the side equilibrium of eq. (2) at ``tau = 0`` on the branch with
 ``theta0 < 0``, found numerically for the scenario's ``k``
-(:func:`sipctl.equilibria.side_equilibrium`). Fig. 5: ``k = 1``, start at that equilibrium,
+(:func:`sipctl.equilibrium.side_equilibrium`). Fig. 5: ``k = 1``, start at that equilibrium,
 IDA-PBC with the Table I gains, PD (``K_P = 3, K_D = 0.01``) and FL (``phi_P = phi_D = 1``),
 Sec. IV-B.
 """
@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from functools import cache
 
 from sipctl.controllers import PAPER_GAINS
-from sipctl.equilibria import side_equilibrium
+from sipctl.equilibrium import side_equilibrium
 from sipctl.params import ParameterError, PhysicalParams
 
 Q_SV = "q_sv"  # marker: start at the side equilibrium of eq. (2) for the scenario's k
@@ -68,7 +68,7 @@ class Scenario:
 
 @cache
 def q_sv(params: PhysicalParams) -> tuple[float, float]:
-    """``q_sv`` for ``params`` (cached): :func:`sipctl.equilibria.side_equilibrium`."""
+    """``q_sv`` for ``params`` (cached): :func:`sipctl.equilibrium.side_equilibrium`."""
     return side_equilibrium(params)
 
 

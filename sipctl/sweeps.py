@@ -31,7 +31,7 @@ import numpy as np
 from sipctl import analysis, store
 from sipctl.cluster import run_pool
 from sipctl.controllers import Controller
-from sipctl.equilibria import side_equilibrium
+from sipctl.equilibrium import side_equilibrium
 from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
 from sipctl.params import ParameterError, PhysicalParams
 from sipctl.pool import STATUS, PoolResult

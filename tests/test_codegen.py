@@ -179,7 +179,7 @@ def test_inertia_is_symmetric_positive_definite_and_bdot_minus_2c_is_skew():
 def test_energy_is_conserved_along_the_generated_integrator():
     from sipctl.controllers import controller
     from sipctl.params import PhysicalParams
-    from sipctl.simulate import simulate
+    from sipctl.simulation import simulate
 
     params = PhysicalParams(beta=0.0, k=1.0)
     tr = simulate(controller("none"), params, (0.8, -1.1), (0.0, 0.5), t_final=3.0, rtol=1e-11, atol=1e-11)
@@ -194,7 +194,7 @@ def test_desired_energy_never_increases_under_ida_pbc():
     """Prop. 2: dH_d/dt <= 0 along the closed loop (Table I, test 1)."""
     from sipctl.controllers import controller
     from sipctl.params import PhysicalParams
-    from sipctl.simulate import simulate
+    from sipctl.simulation import simulate
 
     params = PhysicalParams(k=1.0)
     ctrl = controller("ida-pbc", (10.0, 25.0, 1.0))
@@ -222,7 +222,7 @@ def test_checked_in_generated_code_is_up_to_date(tmp_path):
 
 def test_runtime_imports_without_sympy():
     code = ("import sys; sys.modules['sympy'] = None; sys.modules['derive'] = None\n"
-            "import sipctl.simulate, sipctl.generated\n"
+            "import sipctl.simulation, sipctl.generated\n"
             "print(float(sipctl.generated.function('sip_gravity')([0.3, 0.1], [1,1,.1,9.81,.1,1])[0]))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stderr

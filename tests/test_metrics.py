@@ -8,7 +8,7 @@ import pytest
 from sipctl import metrics
 from sipctl.controllers import controller
 from sipctl.params import PhysicalParams
-from sipctl.simulate import simulate
+from sipctl.simulation import simulate
 from sipctl.trajectory import Trajectory
 
 T = np.arange(11) * 1.0  # 0, 1, ..., 10 s

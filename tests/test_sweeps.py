@@ -10,7 +10,7 @@ from sipctl import store, sweeps
 from sipctl.controllers import controller
 from sipctl.params import ParameterError, PhysicalParams
 from sipctl.pool import rollout_pool
-from sipctl.simulate import simulate
+from sipctl.simulation import simulate
 
 P = PhysicalParams()
 Q_LEFT = (-6.18754099, 6.87201864)

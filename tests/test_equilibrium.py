@@ -1,4 +1,4 @@
-"""Equilibria of eq. (2) (sipctl.equilibria) and the Table I presets (sipctl.scenarios)."""
+"""Equilibria of eq. (2) (sipctl.equilibrium) and the Table I presets (sipctl.scenarios)."""
 
 import math
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sipctl import generated
-from sipctl.equilibria import find_equilibria, side_equilibrium, sweep_by_value
+from sipctl.equilibrium import find_equilibria, side_equilibrium, sweep_by_value
 from sipctl.params import ParameterError, PhysicalParams
 from sipctl.scenarios import SCENARIOS, get_scenario, list_scenarios
 

@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 
 from sipctl.controllers import controller
 from sipctl.params import PhysicalParams
-from sipctl.simulate import simulate
+from sipctl.simulation import simulate
 
 
 @settings(max_examples=15, deadline=None)
