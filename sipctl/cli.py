@@ -241,7 +241,7 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _scenarios(args: argparse.Namespace) -> int:
-    from sipctl.scenarios import list_scenarios
+    from sipctl.presets import list_scenarios
 
     items = list_scenarios()
     if args.json:

@@ -8,7 +8,8 @@ from sipctl.params import Gains, ParameterError
 
 # CLI name -> generated name; the paper's gains: Table I (k = 1) and Sec. IV-B.
 CONTROLLERS = {"ida-pbc": "ida_pbc", "pd": "pd", "fl": "fl", "none": "none"}
-GAIN_NAMES = {"ida_pbc": ("K_B", "K_P", "K_V"), "pd": ("kp", "kd"), "fl": ("kp", "kd"),
+# Gain names as the paper writes them; the order is the generated functions' ``gains`` input.
+GAIN_NAMES = {"ida_pbc": ("K_B", "K_P", "K_V"), "pd": ("K_P", "K_D"), "fl": ("phi_P", "phi_D"),
               "none": ()}
 PAPER_GAINS = {"ida_pbc": (10.0, 25.0, 1.0), "pd": (3.0, 0.01), "fl": (1.0, 1.0), "none": ()}
 EQUATIONS = {"ida_pbc": "IDA-PBC, eq. (21)", "pd": "PD, Sec. IV-B-1",
@@ -27,10 +28,36 @@ class Controller:
         return {v: k for k, v in CONTROLLERS.items()}[self.name]
 
 
-def controller(name: str, gains: tuple[float, ...] | None = None) -> Controller:
-    """Look a controller up by its CLI name (``ida-pbc``) or generated name (``ida_pbc``)."""
+def generated_name(name: str) -> str:
+    """``ida_pbc`` for ``ida-pbc`` (or ``ida_pbc``); :class:`ParameterError` naming the choices."""
     key = CONTROLLERS.get(name, name)
     if key not in GAIN_NAMES:
         raise ParameterError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")
+    return key
+
+
+def gain_name(name: str, key: str) -> str:
+    """The canonical name of gain ``key`` of controller ``name``: ``K_P`` for ``KP``, ``kp`` or
+    ``K_P``; the FL gains also answer to ``kp``/``kd`` (the CLI's ``--fl-kp``)."""
+    c = generated_name(name)
+    norm = {n.lower().replace("_", ""): n for n in GAIN_NAMES[c]}
+    if c == "fl":
+        norm |= {"kp": "phi_P", "kd": "phi_D"}
+    found = norm.get(str(key).lower().replace("_", ""))
+    if found is None:
+        names = ", ".join(GAIN_NAMES[c]) or "none"
+        raise ParameterError(f"{name} has no gain {key!r}; its gains: {names}")
+    return found
+
+
+def controller(name: str, gains: tuple[float, ...] | dict | None = None) -> Controller:
+    """Look a controller up by its CLI name (``ida-pbc``) or generated name (``ida_pbc``);
+    ``gains`` in the generated order, or by name (``{"K_P": 30}``, missing ones from
+    :data:`PAPER_GAINS`)."""
+    key = generated_name(name)
+    if isinstance(gains, dict):
+        values = dict(zip(GAIN_NAMES[key], PAPER_GAINS[key], strict=True))
+        values |= {gain_name(key, k): v for k, v in gains.items()}
+        gains = tuple(values[n] for n in GAIN_NAMES[key])
     values = PAPER_GAINS[key] if gains is None else tuple(gains)
     return Controller(key, Gains(key, values, GAIN_NAMES[key]))

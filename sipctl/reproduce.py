@@ -18,8 +18,8 @@ import numpy as np
 
 from sipctl import analysis, equilibrium, generated, io, plots
 from sipctl.params import PhysicalParams
+from sipctl.presets import SCENARIOS
 from sipctl.run import DEFAULTS, RunSpec, execute, resolve, summary
-from sipctl.scenarios import SCENARIOS
 from sipctl.trajectory import Trajectory
 
 TABLE1 = [f"table1-{i}" for i in range(1, 7)]

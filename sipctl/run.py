@@ -5,8 +5,10 @@ scenario (``scenario`` from the settings or the file), the TOML file, the explic
 (the command-line flags). Every value is validated here, once, before anything runs.
 
 Settings use these keys (the CLI flags with ``-`` written ``_``; a TOML file may use either):
-physical ``m l D g beta k``; start and target ``q0 dq0 qd`` (pairs); IDA-PBC gains ``KB KP KV``
-(eq. (21)); PD ``pd_kp pd_kd`` and FL ``fl_kp fl_kd`` (Sec. IV-B); ``controller``,
+physical ``m l D g beta k``; start and target ``q0 dq0 qd`` (pairs; ``q_d`` also works);
+gains by name in a mapping ``gains`` (``{"K_P": 30}``: IDA-PBC ``K_B K_P K_V`` of eq. (21),
+PD ``K_P K_D`` and FL ``phi_P phi_D`` of Sec. IV-B; missing ones keep their defaults) or as
+the CLI's flat keys ``KB KP KV``, ``pd_kp pd_kd``, ``fl_kp fl_kd``; ``controller``,
 ``scenario``, ``t_final`` (a number, or ``auto``: until settled and held, see
 :mod:`sipctl.metrics`), ``dt`` (output sampling), ``rtol``, ``atol``, ``integrator``,
 ``settle_tol``, ``hold``, ``t_cap``. Numbers may be given as ``pi`` expressions
@@ -23,19 +25,29 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from sipctl.angles import parse_number, parse_pair
-from sipctl.controllers import CONTROLLERS, PAPER_GAINS, Controller, controller
+from sipctl.controllers import (
+    CONTROLLERS,
+    GAIN_NAMES,
+    PAPER_GAINS,
+    Controller,
+    controller,
+    gain_name,
+    generated_name,
+)
 from sipctl.params import ParameterError, PhysicalParams
-from sipctl.scenarios import Q_SV, default_ida_gains, get_scenario, q_sv
+from sipctl.presets import Q_SV, default_ida_gains, get_scenario, q_sv
 from sipctl.simulation import INTEGRATORS, simulate
 from sipctl.trajectory import Trajectory
 
 PHYSICAL = ("m", "l", "D", "g", "beta", "k")
 PAIRS = ("q0", "dq0", "qd")
-GAIN_KEYS = {"ida-pbc": ("KB", "KP", "KV"), "pd": ("pd_kp", "pd_kd"), "fl": ("fl_kp", "fl_kd"), "none": ()}
-NUMBERS = (*PHYSICAL, "KB", "KP", "KV", "pd_kp", "pd_kd", "fl_kp", "fl_kd", "dt", "rtol", "atol",
-           "settle_tol", "hold", "t_cap")
+# The CLI's gain flags: flag key -> (controller, gain name).
+GAIN_FLAGS = {"KB": ("ida-pbc", "K_B"), "KP": ("ida-pbc", "K_P"), "KV": ("ida-pbc", "K_V"),
+              "pd_kp": ("pd", "K_P"), "pd_kd": ("pd", "K_D"),
+              "fl_kp": ("fl", "phi_P"), "fl_kd": ("fl", "phi_D")}
+NUMBERS = (*PHYSICAL, "dt", "rtol", "atol", "settle_tol", "hold", "t_cap")
 TEXTS = ("controller", "scenario", "integrator")
-RUN_KEYS = (*NUMBERS, "t_final", *PAIRS, *TEXTS)
+RUN_KEYS = (*NUMBERS, *GAIN_FLAGS, "gains", "t_final", *PAIRS, *TEXTS)
 OUTPUT_KEYS = ("out", "plot", "shape", "animate")  # allowed in a TOML file, used by the CLI
 _SIM = inspect.signature(simulate).parameters  # the simulator's own defaults, not a copy
 DEFAULTS: dict = {"controller": "ida-pbc", "q0": (math.pi / 4, -math.pi / 4), "dq0": (0.0, 0.0),
@@ -143,17 +155,54 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
         raise ParameterError(f"t-final must be > 0 or 'auto', got {t_final:g}")
     if num["dt"] > horizon:
         raise ParameterError(f"dt ({num['dt']:g}) must not exceed t-final ({horizon:g})")
-    paper = {"ida-pbc": default_ida_gains(params.k), "pd": PAPER_GAINS["pd"], "fl": PAPER_GAINS["fl"],
-             "none": ()}[name]
-    gains = tuple(num.get(key, default) for key, default in zip(GAIN_KEYS[name], paper, strict=True))
-    if name == "ida-pbc" and gains[0] <= 0:
-        raise ParameterError(f"KB (K_B) must be > 0, got {gains[0]:g}")
+    gains = _gains(name, params, [(preset, None), (file, "config"), (flags, "settings")])
     q0 = q_sv(params) if merged["q0"] == Q_SV else parse_pair(merged["q0"], "q0")
     return RunSpec(controller=name, params=params, gains=gains, q0=tuple(q0),
                    dq0=parse_pair(merged["dq0"], "dq0"), q_d=parse_pair(merged["qd"], "qd"),
                    t_final=t_final, dt=num["dt"], rtol=num["rtol"], atol=num["atol"],
                    integrator=integrator, scenario=scenario_name, settle_tol=num["settle_tol"],
                    hold=num["hold"], t_cap=num["t_cap"])
+
+
+def _gain_level(level: Mapping, controller: str, source: str | None) -> dict:
+    """The gains one precedence level gives ``controller``, by canonical name: its flat flag
+    keys and its ``gains`` mapping. A level that names a gain of another controller, or the
+    same gain twice with two values, is refused (``source``; presets are not checked, since a
+    scenario's gains do not apply when another controller is chosen)."""
+    out: dict = {}
+    for flag, (owner, gain) in GAIN_FLAGS.items():
+        if flag in level:
+            if owner == controller:
+                out[gain] = level[flag]
+            elif source is not None:
+                raise ParameterError(f"{source}: {flag.replace('_', '-')} is a gain of {owner}, "
+                                     f"not of {controller}")
+    given = level.get("gains")
+    if given is None:
+        return out
+    if not isinstance(given, Mapping):
+        raise ParameterError(f"{source or 'scenario'}: gains must be a mapping of names to numbers, "
+                             f"got {given!r}")
+    for key, value in given.items():
+        gain = gain_name(controller, key)
+        if gain in out and out[gain] != value:
+            raise ParameterError(f"{source}: gain {gain} given twice ({out[gain]!r} and {value!r})")
+        out[gain] = value
+    return out
+
+
+def _gains(name: str, params: PhysicalParams, levels) -> tuple[float, ...]:
+    """The gains of controller ``name``: the defaults (the paper's; IDA-PBC per Table I by
+    ``k``) under the levels, lowest first."""
+    key = generated_name(name)
+    default = default_ida_gains(params.k) if name == "ida-pbc" else PAPER_GAINS[key]
+    values = dict(zip(GAIN_NAMES[key], default, strict=True))
+    for level, source in levels:
+        values |= _gain_level(level, name, source)
+    gains = tuple(parse_number(values[g], g) for g in GAIN_NAMES[key])
+    if name == "ida-pbc" and gains[0] <= 0:
+        raise ParameterError(f"KB (K_B) must be > 0, got {gains[0]:g}")
+    return gains
 
 
 def execute(spec: RunSpec, progress: Callable[[float], None] | None = None) -> Trajectory:

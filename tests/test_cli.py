@@ -63,10 +63,10 @@ def test_q0_with_a_leading_minus_is_a_value():
 
 def test_each_controller_and_its_gain_flags():
     pd = json_of(sipctl("simulate", "--controller", "pd", "--pd-kp", "4", "--t-final", "0.1", "--json"))
-    assert pd["params"]["gains"] == {"kp": 4.0, "kd": 0.01}
+    assert pd["params"]["gains"] == {"K_P": 4.0, "K_D": 0.01}
     fl = json_of(sipctl("simulate", "--scenario", "fig5-fl", "--fl-kd", "2", "--t-final", "0.1", "--json"))
-    assert fl["params"]["gains"] == {"kp": 1.0, "kd": 2.0} and fl["params"]["q0"][0] == pytest.approx(-6.1875,
-                                                                                                     abs=1e-3)
+    assert fl["params"]["gains"] == {"phi_P": 1.0, "phi_D": 2.0}
+    assert fl["params"]["q0"][0] == pytest.approx(-6.1875, abs=1e-3)
     k2 = json_of(sipctl("simulate", "--k", "2", "--t-final", "0.1", "--json"))
     assert k2["params"]["gains"] == {"K_B": 10.0, "K_P": 1.0, "K_V": 0.1}  # Table I, k = 2
     none = json_of(sipctl("simulate", "--controller", "none", "--t-final", "0.1", "--json"))
@@ -160,7 +160,8 @@ def test_scenarios_lists_every_preset():
     names = [s["name"] for s in out["scenarios"]]
     assert names == [f"table1-{i}" for i in range(1, 7)] + ["fig5-ida", "fig5-pd", "fig5-fl"]
     t2 = out["scenarios"][1]
-    assert t2["q0"] == pytest.approx([-6.1875, 6.8720], abs=1e-3) and t2["gains"] == [10.0, 25.0, 1.0]
+    assert t2["q0"] == pytest.approx([-6.1875, 6.8720], abs=1e-3)
+    assert t2["gains"] == {"K_B": 10.0, "K_P": 25.0, "K_V": 1.0}
     text = sipctl("scenarios")
     assert text.returncode == 0 and "table1-6" in text.stdout and "fig5-fl" in text.stdout
 

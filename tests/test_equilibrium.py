@@ -1,4 +1,4 @@
-"""Equilibria of eq. (2) (sipctl.equilibrium) and the Table I presets (sipctl.scenarios)."""
+"""Equilibria of eq. (2) (sipctl.equilibrium) and the Table I presets (sipctl.presets)."""
 
 import math
 
@@ -8,7 +8,7 @@ import pytest
 from sipctl import generated
 from sipctl.equilibrium import find_equilibria, side_equilibrium, sweep_by_value
 from sipctl.params import ParameterError, PhysicalParams
-from sipctl.scenarios import SCENARIOS, get_scenario, list_scenarios
+from sipctl.presets import SCENARIOS, get_scenario, list_scenarios
 
 K1 = PhysicalParams()  # MODEL.md's parameters, k = 1
 THRESHOLD = (13 + 2 * math.sqrt(31)) / 60  # eq. (3)

@@ -15,7 +15,7 @@ import math
 from dataclasses import dataclass, field
 from functools import cache
 
-from sipctl.controllers import PAPER_GAINS
+from sipctl.controllers import GAIN_NAMES, PAPER_GAINS, generated_name
 from sipctl.equilibrium import side_equilibrium
 from sipctl.params import ParameterError, PhysicalParams
 
@@ -52,18 +52,20 @@ class Scenario:
         base = params.to_dict() if params is not None else {}
         return q_sv(PhysicalParams(**{**base, "k": self.k}))
 
+    def named_gains(self) -> dict[str, float]:
+        """The preset's gains by name (``{"K_B": 10, "K_P": 25, "K_V": 1}``)."""
+        return dict(zip(GAIN_NAMES[generated_name(self.controller)], self.gains, strict=True))
+
     def settings(self) -> dict:
         """The run settings this preset fixes (keys as in :mod:`sipctl.run`)."""
-        names = {"ida-pbc": ("KB", "KP", "KV"), "pd": ("pd_kp", "pd_kd"), "fl": ("fl_kp", "fl_kd")}
-        out = {"controller": self.controller, "k": self.k, "q0": self.q0, "qd": (0.0, 0.0)}
-        out.update(dict(zip(names.get(self.controller, ()), self.gains, strict=True)))
-        return out
+        return {"controller": self.controller, "k": self.k, "q0": self.q0, "qd": (0.0, 0.0),
+                "gains": self.named_gains()}
 
     def to_dict(self) -> dict:
         q0 = self.start()
         return {"name": self.name, "description": self.description, "figure": self.figure,
                 "controller": self.controller, "k": self.k, "q0": list(q0),
-                "q0_text": self.q0_text, "q_d": [0.0, 0.0], "gains": list(self.gains)}
+                "q0_text": self.q0_text, "q_d": [0.0, 0.0], "gains": self.named_gains()}
 
 
 @cache

@@ -1,0 +1,102 @@
+"""The SIP for python-control (optional extra: ``pip install 'sipctl[control]'``).
+
+- :func:`plant`: eq. (1) as a ``control.NonlinearIOSystem`` with input ``tau`` [N m], states
+  ``theta0, theta1, dtheta0, dtheta1`` and outputs the states and the tip position
+  ``tip_x, tip_y`` [m]; its update function is the generated forward dynamics.
+- :func:`closed_loop`: eq. (1) under one of the generated laws (IDA-PBC (21), PD, FL), with
+  the target ``q_d`` as input and ``tau`` among the outputs.
+- :func:`linearize`: the plant linearised at ``(q, dq, tau)`` as a ``control.StateSpace``
+  from the generated Jacobians (exact, no finite differences), signals named.
+
+Everything is evaluated by the generated functions (``make derive``); nothing of the model
+is re-implemented here. These systems are for design and analysis in python-control; for
+long runs :func:`sipctl.simulate` integrates the same equations in generated C, much faster.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from sipctl import generated
+from sipctl.controllers import controller as make_controller
+from sipctl.params import ParameterError, PhysicalParams
+from sipctl.simulation import BufferedCall
+from sipctl.trajectory import STATE_NAMES
+
+try:
+    import control as ct
+except ImportError as err:  # pragma: no cover - the extra is installed for the tests
+    raise ImportError("sipctl.control needs python-control: pip install 'sipctl[control]'") from err
+
+TIP = ("tip_x", "tip_y")
+
+
+def _params(params: PhysicalParams | None) -> PhysicalParams:
+    return PhysicalParams() if params is None else params
+
+
+def plant(params: PhysicalParams | None = None, name: str = "sip") -> ct.NonlinearIOSystem:
+    """Eq. (1) as a nonlinear I/O system: input ``tau``, the four states, outputs the states
+    and the tip position (``sip_forward_dynamics``, ``sip_tip``)."""
+    pv = _params(params).vector()
+    dyn = BufferedCall(generated.function("sip_forward_dynamics"))
+    tip = BufferedCall(generated.function("sip_tip"))
+
+    def update(_t, x, u, _p):
+        return dyn(x, u[0], pv)[1].copy()
+
+    def output(_t, x, _u, _p):
+        return np.r_[x, tip(x[:2], pv)[0]]
+
+    return ct.nlsys(update, output, inputs=["tau"], states=list(STATE_NAMES),
+                    outputs=[*STATE_NAMES, *TIP], name=name)
+
+
+def closed_loop(controller: str = "ida-pbc", gains: Sequence[float] | Mapping[str, float] | None = None,
+                params: PhysicalParams | None = None, name: str | None = None) -> ct.NonlinearIOSystem:
+    """Eq. (1) under a generated control law (``closed_loop_<c>``), as an I/O system with
+    inputs ``q_d0, q_d1`` (the target, rad), the four states, and outputs the states, ``tau``
+    and the tip position. ``gains`` in the generated order or by name (``{"K_P": 30}``);
+    default: the paper's."""
+    ctrl = make_controller(controller, dict(gains) if isinstance(gains, Mapping) else gains)
+    pv, gv = _params(params).vector(), ctrl.gains.vector()
+    loop = BufferedCall(generated.function(f"closed_loop_{ctrl.name}"))
+    tip = BufferedCall(generated.function("sip_tip"))
+
+    def update(_t, x, u, _p):
+        return loop(x, u, pv, gv)[0].copy()
+
+    def output(_t, x, u, _p):
+        xdot, tau, _ = loop(x, u, pv, gv)
+        return np.r_[x, tau, tip(x[:2], pv)[0]]
+
+    return ct.nlsys(update, output, inputs=["q_d0", "q_d1"], states=list(STATE_NAMES),
+                    outputs=[*STATE_NAMES, "tau", *TIP], name=name or f"sip_{ctrl.name}")
+
+
+def linearize(params: PhysicalParams | None = None, q: Sequence[float] = (0.0, 0.0),
+              tau: float = 0.0, dq: Sequence[float] = (0.0, 0.0), name: str = "sip_linear") -> ct.StateSpace:
+    """The plant (eq. (1)) linearised at ``x = (q, dq)`` and torque ``tau``:
+    ``A = d xdot / d x`` (generated ``dxdot_dx``), ``B = d xdot / d tau``, outputs as
+    :func:`plant` (``C`` holds the generated tip Jacobian).
+
+    ``B`` is exact: ``xdot`` is affine in ``tau`` (the input enters eq. (1) as ``A tau``), so
+    ``xdot(x, tau + 1) - xdot(x, tau)`` is the derivative itself, not an approximation. At an
+    equilibrium (``sipctl.equilibria``) this is Lyapunov's indirect method; at ``q = 0``,
+    ``tau = 0`` its eigenvalues are stable exactly when eq. (3) holds.
+    """
+    pv = _params(params).vector()
+    x = np.array([*q, *dq], dtype=float)
+    if x.shape != (4,) or not np.all(np.isfinite(x)) or not np.isfinite(tau):
+        raise ParameterError(f"linearize needs finite q, dq (pairs) and tau, got {q}, {dq}, {tau}")
+    dyn = generated.function("sip_forward_dynamics")
+    _, f0, jac = dyn(x, tau, pv)
+    _, f1, _ = dyn(x, tau + 1.0, pv)
+    A = np.array(jac)
+    B = np.array(f1 - f0)
+    _, tip_jac = generated.function("sip_tip")(x[:2], pv)
+    C = np.vstack([np.eye(4), np.hstack([np.array(tip_jac), np.zeros((2, 2))])])
+    return ct.ss(A, B, C, np.zeros((6, 1)), inputs=["tau"], states=list(STATE_NAMES),
+                 outputs=[*STATE_NAMES, *TIP], name=name)

@@ -1,0 +1,86 @@
+"""The top-level Python API (issue 10): one call per study, the CLI's settings and defaults."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import sipctl
+from sipctl import generated
+
+SCENARIO_NAMES = [s["name"] for s in sipctl.scenarios()]
+
+
+@pytest.fixture(scope="module", autouse=True)
+def compiled():
+    generated.function("sip_static")  # compile once, before the subprocesses
+
+
+def cli_json(*args) -> dict:
+    proc = subprocess.run([sys.executable, "-m", "sipctl", *map(str, args), "--json"], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)
+
+
+@pytest.mark.parametrize("args, settings", [
+    *[(("--scenario", name), {"scenario": name}) for name in SCENARIO_NAMES],
+    (("--k", "2"), {"k": 2}),
+    (("--controller", "pd", "--pd-kp", "4", "--q0", "0.3", "-0.2"),
+     {"controller": "pd", "gains": {"K_P": 4}, "q0": (0.3, -0.2)}),
+])
+def test_the_api_and_the_cli_give_the_same_run(args, settings):
+    cli = cli_json("simulate", *args, "--t-final", "0.3")
+    traj = sipctl.simulate(**settings, t_final=0.3)
+    assert traj.parameters() == cli["params"]
+    np.testing.assert_array_equal(np.array(cli["final_state"]), traj.x[-1])
+    assert traj.to_dict()["rmse"] == cli["rmse"]
+
+
+def test_scenario_is_the_first_argument_and_keywords_win():
+    traj = sipctl.simulate("table1-4", t_final=0.2, gains={"K_P": 2})
+    p = traj.parameters()
+    assert p["scenario"] == "table1-4" and p["physical"]["k"] == 2.0
+    assert p["gains"] == {"K_B": 10.0, "K_P": 2.0, "K_V": 0.1}  # partial gains keep the preset's others
+
+
+def test_gains_by_name_accept_the_paper_spelling_and_the_flags():
+    a = sipctl.simulate(controller="fl", gains={"phi_D": 2}, t_final=0.1).parameters()["gains"]
+    b = sipctl.simulate(controller="fl", fl_kd=2, t_final=0.1).parameters()["gains"]
+    c = sipctl.simulate(controller="fl", gains={"kd": 2}, t_final=0.1).parameters()["gains"]
+    assert a == b == c == {"phi_P": 1.0, "phi_D": 2.0}
+
+
+@pytest.mark.parametrize("settings, fragment", [
+    ({"colour": 3}, "unknown setting 'colour'"),
+    ({"controller": "pd", "gains": {"K_B": 3}}, "pd has no gain 'K_B'"),
+    ({"controller": "pd", "KP": 3}, "KP is a gain of ida-pbc"),
+    ({"gains": {"K_P": 3}, "KP": 4}, "given twice"),
+    ({"scenario": "table9"}, "unknown scenario"),
+    ({"q0": (1.0,)}, "q0"),
+    ({"t_final": "soon"}, "t-final"),
+    ({"gains": [1, 2, 3]}, "mapping"),
+])
+def test_bad_settings_raise_parameter_error_with_the_cli_message(settings, fragment):
+    with pytest.raises(sipctl.ParameterError, match=fragment):
+        sipctl.simulate(**settings)
+
+
+def test_trajectory_is_a_readable_result(tmp_path):
+    traj = sipctl.simulate("table1-1", t_final=20)
+    assert traj.ok and traj.reached and 0 < traj.settle_time < 20
+    assert traj.q.shape == (len(traj.t), 2) and traj.dq.shape == (len(traj.t), 2)
+    assert traj.x.shape == (len(traj.t), 4) and traj.tau.shape == traj.t.shape
+    assert traj.control_cost > 0 and traj.peak_torque > 0 and traj.rmse.shape == (2,)
+    assert len(repr(traj).splitlines()) <= 4
+    d = traj.to_dict()
+    assert json.loads(json.dumps(d, allow_nan=False)) == d
+    npz, side = traj.save(tmp_path / "run.npz")
+    with np.load(npz) as z:
+        assert json.loads(str(z["params"]))["scenario"] == "table1-1"
+        np.testing.assert_array_equal(z["theta1"], traj.q[:, 1])
+    fig = traj.plot()
+    assert fig.axes and math.isclose(fig.axes[0].get_xlim()[1], 20, rel_tol=0.1)

@@ -1,0 +1,57 @@
+"""sipctl.control: the generated model as python-control systems (issue 10)."""
+
+import numpy as np
+import pytest
+
+import sipctl
+from sipctl.analysis import stability_report
+from sipctl.equilibrium import find_equilibria
+from sipctl.params import PhysicalParams
+
+ct = pytest.importorskip("control")
+sc = pytest.importorskip("sipctl.control")
+
+
+def test_input_output_response_of_the_closed_loop_agrees_with_simulate_on_table1_test1():
+    traj = sipctl.simulate("table1-1", rtol=1e-10, atol=1e-10)  # 10 s, the paper's gains
+    resp = ct.input_output_response(sc.closed_loop("ida-pbc", {"K_B": 10, "K_P": 25, "K_V": 1}), traj.t,
+                                    0.0, traj.x[0], solve_ivp_method="Radau",
+                                    solve_ivp_kwargs={"rtol": 1e-10, "atol": 1e-10})
+    assert np.max(np.abs(resp.states.T - traj.x)) < 1e-5
+    assert np.max(np.abs(resp.outputs[4] - traj.tau)) < 1e-5 * max(1.0, traj.peak_torque)
+    assert resp.output_labels[:5] == ["theta0", "theta1", "dtheta0", "dtheta1", "tau"]
+
+
+def test_the_plant_has_named_signals_and_rests_at_an_equilibrium():
+    sys = sc.plant(PhysicalParams())
+    assert sys.input_labels == ["tau"] and sys.state_labels == ["theta0", "theta1", "dtheta0", "dtheta1"]
+    assert sys.output_labels[-2:] == ["tip_x", "tip_y"]
+    eq = [e for e in find_equilibria(PhysicalParams()) if e.stable]
+    x_eq = np.r_[eq[0].theta, 0.0, 0.0]
+    np.testing.assert_allclose(sys.updfcn(0.0, x_eq, [0.0], None), 0.0, atol=1e-9)
+    tip = sys.outfcn(0.0, np.zeros(4), [0.0], None)[-2:]
+    np.testing.assert_allclose(tip, [0.0, 1.0], atol=1e-14)  # upright: the tip at (0, l)
+
+
+@pytest.mark.parametrize("factor, stable", [(0.999, False), (1.001, True)])
+def test_upright_eigenvalues_of_the_linearisation_follow_eq_3(factor, stable):
+    p = PhysicalParams()
+    threshold = stability_report(p, K_B=10.0)["open_loop_threshold"] * p.l * p.g * p.m  # eq. (3), on k
+    lin = sc.linearize(PhysicalParams(k=factor * threshold))
+    assert isinstance(lin, ct.StateSpace) and lin.input_labels == ["tau"]
+    assert (np.max(lin.poles().real) < 0) == stable
+
+
+def test_linearisation_is_the_jacobian_of_the_generated_dynamics():
+    p = PhysicalParams(k=2)
+    q, dq, tau = (0.4, -1.1), (0.3, 0.2), 1.5
+    lin = sc.linearize(p, q=q, dq=dq, tau=tau)
+    x = np.r_[q, dq]
+    f = sc.plant(p).updfcn
+    for j in range(4):  # central differences agree with the exact Jacobian
+        e = np.zeros(4)
+        e[j] = 1e-6
+        fd = (f(0, x + e, [tau], None) - f(0, x - e, [tau], None)) / 2e-6
+        np.testing.assert_allclose(lin.A[:, j], fd, rtol=1e-5, atol=1e-5)
+    fd_tau = (f(0, x, [tau + 1e-6], None) - f(0, x, [tau - 1e-6], None)) / 2e-6
+    np.testing.assert_allclose(lin.B[:, 0], fd_tau, rtol=1e-6, atol=1e-8)
