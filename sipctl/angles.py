@@ -82,3 +82,19 @@ def parse_pair(value: str | list | tuple, name: str = "value") -> tuple[float, f
     if len(parts) != 2:
         raise ParameterError(f"{name} must be two numbers (e.g. pi/4 -pi/4), got {value!r}")
     return parse_number(parts[0], name), parse_number(parts[1], name)
+
+
+def parse_counts(values, name: str = "value", minimum: int = 1, count: int | None = None) -> tuple[int, ...]:
+    """``count`` whole numbers ``>= minimum`` from a sequence or a text such as ``"100 100"``:
+    ``100``, ``"100"``, ``1e2`` and ``100.0`` are accepted, ``2.7`` is refused (never
+    truncated)."""
+    parts = values.replace(",", " ").split() if isinstance(values, str) else list(values)
+    if count is not None and len(parts) != count:
+        raise ParameterError(f"{name} must be {count} whole number{'s' * (count > 1)}, got {values!r}")
+    out = []
+    for part in parts:
+        v = parse_number(part, name)
+        if v != int(v) or v < minimum:
+            raise ParameterError(f"{name} must be whole numbers >= {minimum}, got {part!r}")
+        out.append(int(v))
+    return tuple(out)

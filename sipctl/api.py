@@ -12,8 +12,16 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
+from sipctl.angles import parse_counts, parse_number, parse_pair
+from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
+from sipctl.params import ParameterError
 from sipctl.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from sipctl.equilibrium import Equilibrium
+    from sipctl.sweeps import BasinResult, GainMap, RobustnessResult
 
 
 def simulate(scenario: str | None = None, *, config: str | Path | None = None,
@@ -46,3 +54,104 @@ def scenarios() -> list[dict]:
     from sipctl.presets import list_scenarios
 
     return list_scenarios()
+
+
+def _physical(settings: dict, command: str):
+    """:class:`PhysicalParams` from the ``m l D g beta k`` of ``settings``; any other key is
+    refused with ``command``'s name."""
+    from sipctl import run
+
+    unknown = sorted(set(settings) - set(run.PHYSICAL))
+    if unknown:
+        raise ParameterError(f"{command}: unknown setting {unknown[0]!r}")
+    return run.physical_params(settings)
+
+
+def equilibria(*, tau: float | str = 0.0, box: tuple | str | None = None, **physical) -> list[Equilibrium]:
+    """Every equilibrium of eq. (2) at torque ``tau`` in the box ``|theta0| <= box[0]``,
+    ``|theta1| <= box[1]`` (default 4 pi, 8 pi), with its stability: ``sipctl equilibria``.
+    ``physical``: ``m l D g beta k``."""
+    from sipctl import equilibrium
+
+    params = _physical(physical, "equilibria")
+    box = equilibrium.DEFAULT_BOX if box is None else parse_pair(box, "box")
+    return equilibrium.find_equilibria(params, parse_number(tau, "tau"), box)
+
+
+def stability(*, KB: float | str = 10.0, KP: float | str | None = None, KV: float | str = 1.0,
+              **physical) -> dict:
+    """Eq. (3)'s open-loop threshold and the exact closed-loop bound on ``K_P`` of IDA-PBC (21)
+    at ``K_B`` (Sec. III-A, Fig. 3); with ``KP``, whether that gain stabilises, by the bound
+    and by the eigenvalues of (23): ``sipctl stability``."""
+    from sipctl import analysis
+
+    params = _physical(physical, "stability")
+    return analysis.stability_report(params, parse_number(KB, "KB"),
+                                     None if KP is None else parse_number(KP, "KP"), parse_number(KV, "KV"))
+
+
+def sweep_gains(*, k_range=(0.5, 5.0), kp_range=(0.0, 40.0), grid=(60, 60), KB: float | str = 10.0,
+                KV: float | str = 1.0, **physical) -> GainMap:
+    """Fig. 3 as a map: stability of the upright closed loop over ``k x K_P`` from the
+    eigenvalues of (23), beside the exact boundary: ``sipctl sweep gains``."""
+    import numpy as np
+
+    from sipctl import sweeps
+
+    params = _physical(physical, "sweep gains")
+    nk, npp = parse_counts(grid, "grid", count=2)
+    (k0, k1), (p0, p1) = parse_pair(k_range, "k-range"), parse_pair(kp_range, "kp-range")
+    return sweeps.gains(np.linspace(k0, k1, nk), np.linspace(p0, p1, npp), K_B=parse_number(KB, "KB"),
+                        K_V=parse_number(KV, "KV"), params=params)
+
+
+def _sweep_spec(settings: dict, t_final, settle_tol):
+    from sipctl import run
+
+    spec = run.resolve({**settings, "t_final": t_final})
+    if spec.t_final == "auto":
+        raise ParameterError("sweeps need a number for t-final, not 'auto'")
+    return spec, parse_number(settle_tol, "settle-tol")
+
+
+def sweep_basin(*, grid=(100, 100), th0_range=("-2*pi", "2*pi"), th1_range=("-6*pi", "6*pi"),
+                t_final: float | str = PAPER_HORIZON_S, settle_tol: float | str = SETTLE_TOL,
+                out: str | Path | None = None, resume: bool = False,
+                progress: Callable[[int, int], None] | None = None, dask: str | None = None,
+                **settings) -> BasinResult:
+    """Basin of attraction of ``q_d``: a ``grid`` of starts at rest over ``th0_range x
+    th1_range``, each a success when it settles within ``settle_tol`` by ``t_final``:
+    ``sipctl sweep basin``. ``settings``: the controller, its gains, the physical parameters,
+    ``q_d``, ``dt``, ``rtol``, ``atol``, as for :func:`simulate`."""
+    from sipctl import sweeps
+
+    if "q0" in settings:
+        raise ParameterError("sweep basin: the starts come from grid and the ranges, not q0")
+    spec, tol = _sweep_spec(settings, t_final, settle_tol)
+    return sweeps.basin(spec.make_controller(), spec.params, grid=parse_counts(grid, "grid", count=2),
+                        th0_range=parse_pair(th0_range, "th0-range"),
+                        th1_range=parse_pair(th1_range, "th1-range"),
+                        q_d=spec.q_d, t_final=spec.t_final, tol=tol, rtol=spec.rtol, atol=spec.atol,
+                        dt_out=spec.dt, out=out, resume=resume, progress=progress, dask=dask)
+
+
+def sweep_robustness(*, spread: float | str = 0.1, n: int | str = 200, seed: int | str = 0,
+                     t_final: float | str = PAPER_HORIZON_S, settle_tol: float | str = SETTLE_TOL,
+                     out: str | Path | None = None, resume: bool = False,
+                     progress: Callable[[int, int], None] | None = None, dask: str | None = None,
+                     **settings) -> RobustnessResult:
+    """Monte-Carlo over ``n`` plants with ``m, D, k, beta`` perturbed by up to ``spread``
+    (relative) while the controller keeps the nominal model; each run a success when it
+    settles within ``settle_tol`` by ``t_final``: ``sipctl sweep robustness``. ``q0``
+    defaults to the nominal plant's left equilibrium (Fig. 5); other settings as for
+    :func:`simulate`."""
+    from sipctl import sweeps
+
+    given_q0 = settings.get("q0") is not None
+    spec, tol = _sweep_spec(settings, t_final, settle_tol)
+    (count,) = parse_counts([n], "n", count=1)
+    (rng_seed,) = parse_counts([seed], "seed", minimum=0, count=1)
+    return sweeps.robustness(spec.make_controller(), spec.params, spread=parse_number(spread, "spread"),
+                             n=count, seed=rng_seed, q0=spec.q0 if given_q0 else None, q_d=spec.q_d,
+                             t_final=spec.t_final, tol=tol, rtol=spec.rtol, atol=spec.atol, dt_out=spec.dt,
+                             out=out, resume=resume, progress=progress, dask=dask)

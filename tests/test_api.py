@@ -84,3 +84,31 @@ def test_trajectory_is_a_readable_result(tmp_path):
         np.testing.assert_array_equal(z["theta1"], traj.q[:, 1])
     fig = traj.plot()
     assert fig.axes and math.isclose(fig.axes[0].get_xlim()[1], 20, rel_tol=0.1)
+
+
+def test_each_study_is_one_call_with_the_cli_defaults():
+    eqs = sipctl.equilibria(k=1)
+    cli = cli_json("equilibria", "--k", "1")
+    assert [list(e.theta) for e in eqs] == [e["theta"] for e in cli["equilibria"]]
+    assert sipctl.stability(k=2, KP=1) == cli_json("stability", "--k", "2", "--KP", "1")
+    gm = sipctl.sweep_gains(grid=(6, 5))
+    assert gm.to_dict() == cli_json("sweep", "gains", "--grid", "6", "5")
+    basin = sipctl.sweep_basin(controller="pd", grid=(2, 2), t_final=3)
+    assert basin.to_dict() == cli_json("sweep", "basin", "--controller", "pd", "--grid", "2", "2",
+                                       "--t-final", "3")
+    rob = sipctl.sweep_robustness(controller="fl", n=2, t_final=3)
+    assert rob.to_dict() == cli_json("sweep", "robustness", "--controller", "fl", "--n", "2",
+                                     "--t-final", "3")
+
+
+@pytest.mark.parametrize("call, fragment", [
+    (lambda: sipctl.equilibria(colour=1), "equilibria: unknown setting 'colour'"),
+    (lambda: sipctl.sweep_basin(grid=(2.7, 3)), "grid must be whole numbers"),
+    (lambda: sipctl.sweep_basin(grid=(3,)), "grid must be 2 whole numbers"),
+    (lambda: sipctl.sweep_robustness(seed=-1), "seed"),
+    (lambda: sipctl.sweep_basin(t_final="auto"), "not 'auto'"),
+    (lambda: sipctl.stability(KB=0), "K_B"),
+])
+def test_bad_study_settings_raise_parameter_error(call, fragment):
+    with pytest.raises(sipctl.ParameterError, match=fragment):
+        call()
