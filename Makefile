@@ -1,32 +1,54 @@
 # sipctl: make demo | make test | make derive | make bench | make lint
-PYTHON ?= python3.11
+#
+# PYTHON: the newest python3.N (N >= 11) on the PATH, else python3 if it is >= 3.11;
+# `make demo PYTHON=/path/to/python` chooses. An existing .venv is kept as it is
+# (`make clean` removes it).
+PYTHON ?= $(shell for p in python3.14 python3.13 python3.12 python3.11 python3; do \
+            command -v $$p >/dev/null 2>&1 && $$p -c 'import sys; sys.exit(sys.version_info < (3, 11))' \
+            2>/dev/null && { echo $$p; exit 0; }; done)
 VENV   := .venv
 PY     := $(VENV)/bin/python
-STAMP  := $(VENV)/.installed
+# -qq: pip says nothing but errors (the project's own lines stay readable; a failed install
+# still stops make with pip's error).
+PIP    := $(PY) -m pip install -qq -c constraints.txt
+RUNTIME_STAMP := $(VENV)/.installed-runtime
+TEST_STAMP    := $(VENV)/.installed-test
 
 .PHONY: venv derive test demo bench lint clean
 
-venv: $(STAMP)
+venv: $(TEST_STAMP)
 
-$(STAMP): pyproject.toml constraints.txt
-	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -c constraints.txt -e '.[test]'
-	touch $(STAMP)
+$(PY):
+	@test -n "$(PYTHON)" || { echo "sipctl: no Python >= 3.11 on the PATH; run make with PYTHON=/path/to/python3.11 or newer" >&2; exit 2; }
+	@echo "sipctl: creating $(VENV) with $(PYTHON) ($$($(PYTHON) -c 'import platform; print("Python", platform.python_version())'))"
+	@$(PYTHON) -m venv $(VENV)
+	@$(PY) -m pip install -qq --upgrade pip
 
-derive: $(STAMP)
+# What `make demo` and `make bench` need: sipctl and its runtime dependencies.
+$(RUNTIME_STAMP): pyproject.toml constraints.txt | $(PY)
+	@echo "sipctl: installing sipctl (editable) and its runtime dependencies into $(VENV)"
+	@$(PIP) -e .
+	@touch $@
+
+# What `make test`, `make derive` and `make lint` need: the runtime and the test extras.
+$(TEST_STAMP): pyproject.toml constraints.txt | $(PY)
+	@echo "sipctl: installing sipctl (editable) with the test extras (SymPy, pytest, ruff, ...) into $(VENV)"
+	@$(PIP) -e '.[test]'
+	@touch $@ $(RUNTIME_STAMP)
+
+derive: $(TEST_STAMP)
 	$(PY) -m derive
 
-test: $(STAMP)
+test: $(TEST_STAMP)
 	$(PY) -m pytest -q
 
-demo: $(STAMP)
+demo: $(RUNTIME_STAMP)
 	$(VENV)/bin/sipctl reproduce --out results
 
-bench: $(STAMP)
+bench: $(RUNTIME_STAMP)
 	$(PY) -m benchmarks
 
-lint: $(STAMP)
+lint: $(TEST_STAMP)
 	$(VENV)/bin/ruff check derive sipctl tests benchmarks
 
 clean:

@@ -13,6 +13,7 @@ import os
 import sys
 from collections.abc import Sequence
 
+from sipctl import progress
 from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
 from sipctl.params import ParameterError
 
@@ -31,6 +32,49 @@ class UsageError(Exception):
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, no usage block
         raise UsageError(f"{message} (see `{self.prog} --help`)")
+
+
+class _Version(argparse.Action):
+    """``--version``: built only when asked (reads the generated manifest if there is one)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(version_text())
+        parser.exit()
+
+
+def version_text() -> str:
+    """``sipctl X.Y.Z (generated code <hash>, CasADi ..., Python ...)``."""
+    import platform
+
+    from sipctl import __version__
+
+    parts = []
+    try:
+        from sipctl import generated
+
+        man = generated.manifest()
+        parts.append(f"generated code {man['content_hash'][:12]}")
+        import casadi
+
+        parts.append(f"CasADi {casadi.__version__}")
+    except Exception:  # --version must answer even without generated code
+        pass
+    parts.append(f"Python {platform.python_version()}")
+    return f"sipctl {__version__} ({', '.join(parts)})"
+
+
+def _verbosity_args(p: argparse.ArgumentParser, top: bool) -> None:
+    """``-q``/``-v``, accepted before or after the command (``sipctl -q sweep ...`` or
+    ``sipctl sweep ... -q``); below the top level they only override when given."""
+    g = p.add_mutually_exclusive_group()
+    default = {} if top else {"default": argparse.SUPPRESS}
+    g.add_argument("-q", "--quiet", action="store_const", dest="verbosity", const=0, **default,
+                   help="print no progress or status lines on stderr (warnings and errors still)")
+    g.add_argument("-v", "--verbose", action="store_const", dest="verbosity", const=2, **default,
+                   help="print more on stderr: resolved settings, integrator statistics, finer progress")
 
 
 def join_values(argv: Sequence[str]) -> list[str]:
@@ -133,6 +177,9 @@ def build_parser() -> argparse.ArgumentParser:
                      description="Soft inverted pendulum: simulate the paper's IDA-PBC, PD and FL "
                                  "controllers, analyse equilibria and stability, reproduce its figures. "
                                  "Numbers accept pi expressions (pi/4, -6*pi).")
+    parser.add_argument("--version", action=_Version, help="print the version (and of the generated code)")
+    _verbosity_args(parser, top=True)
+    parser.set_defaults(verbosity=1)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
@@ -208,7 +255,20 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"rtol = atol (default {DEFAULTS['rtol']:g})")
     r.add_argument("--integrator", default="radau")
     _sweep_parser(sub)
+    for command in _all_subparsers(parser):
+        _verbosity_args(command, top=False)
     return parser
+
+
+def _all_subparsers(parser: argparse.ArgumentParser) -> list[argparse.ArgumentParser]:
+    """Every parser below ``parser`` that runs a command (the leaves: ``sweep basin``, ...)."""
+    out = []
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for child in dict.fromkeys(action.choices.values()):
+                below = _all_subparsers(child)
+                out += below or [child]
+    return out
 
 
 def _print_json(obj) -> None:
@@ -223,6 +283,9 @@ def _simulate(args: argparse.Namespace) -> int:
     run.check_outputs(outputs)
     settings = {k: getattr(args, k, None) for k in run.RUN_KEYS}
     spec, traj = run.run(settings, config)
+    progress.detail(f"sipctl simulate: settings {json.dumps(spec.to_dict())}")
+    progress.detail(f"sipctl simulate: {traj.integrator}: {json.dumps(traj.stats)}, "
+                    f"wall time {traj.wall_time_s:.3f} s")
     for warning in traj.warnings:
         print(f"sipctl: warning: {warning}", file=sys.stderr)
     written = run.write_outputs(traj, spec, **outputs)
@@ -265,7 +328,8 @@ def _equilibria(args: argparse.Namespace) -> int:
         io.check_writable(args.plot)
     eqs = equilibria.find_equilibria(params, tau, box)
     if args.plot:
-        reproduce.figure2(params, args.plot, tau=tau, box=box)
+        reproduce.figure2(params, args.plot, tau=tau, box=box,
+                          progress=progress.ProgressBar("equilibria for Fig. 2", unit="Newton iterations"))
     if args.json:
         _print_json({"equilibria": [e.to_dict() for e in eqs], "k": params.k, "tau": tau,
                      "box": {"theta0": [-box[0], box[0]], "theta1": [-box[1], box[1]]},
@@ -320,7 +384,8 @@ def _reproduce(args: argparse.Namespace) -> int:
     t_final, dt, rtol = (parse_number(v, n) for v, n in ((args.t_final, "t-final"), (args.dt, "dt"),
                                                           (args.rtol, "rtol")))
     resolve({"t_final": t_final, "dt": dt, "rtol": rtol, "integrator": args.integrator})  # validate
-    rep = reproduce(args.out, t_final=t_final, dt=dt, integrator=args.integrator, rtol=rtol)
+    rep = reproduce(args.out, t_final=t_final, dt=dt, integrator=args.integrator, rtol=rtol,
+                    progress=lambda text: progress.status(f"sipctl reproduce: {text}"))
     print(rep.out_dir / "report.md")
     if not rep.ok:
         bad = ", ".join(n for n, (_, t) in rep.runs.items() if not t.ok)
@@ -334,7 +399,6 @@ def _sweep(args: argparse.Namespace) -> int:
 
     from sipctl import io, plots, sweeps
     from sipctl.angles import parse_number, parse_pair
-    from sipctl.progress import ProgressBar
     from sipctl.run import physical_params, resolve
 
     for path, suffix in ((args.out, (".npz",)), (args.plot, (".png",))):
@@ -361,7 +425,7 @@ def _sweep(args: argparse.Namespace) -> int:
                        | {"atol": args.rtol} | ({"q0": args.q0} if getattr(args, "q0", None) else {}))
         common = dict(t_final=spec.t_final, tol=parse_number(args.settle_tol, "settle-tol"), rtol=spec.rtol,
                       atol=spec.atol, dt_out=spec.dt, out=args.out, resume=args.resume, dask=args.dask,
-                      progress=ProgressBar(f"sweep {args.sweep}"))
+                      progress=progress.ProgressBar(f"sweep {args.sweep}"))
         if args.sweep == "basin":
             n0, n1 = (int(parse_number(v, "grid")) for v in parse_pair(args.grid, "grid"))
             result = sweeps.basin(spec.make_controller(), spec.params, grid=(n0, n1),
@@ -401,6 +465,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         args = build_parser().parse_args(join_values(argv))
+        progress.set_verbosity(args.verbosity)
         return COMMANDS[args.command](args)
     except (UsageError, ParameterError, OutputError, GeneratedCodeError) as err:
         print(f"sipctl: error: {err}", file=sys.stderr)

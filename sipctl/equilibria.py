@@ -14,6 +14,7 @@ of starts (one batched call of the generated function per iteration), then dedup
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,16 +50,19 @@ def _static_batch(q: np.ndarray, tau: np.ndarray, pvec: np.ndarray) -> tuple[np.
     return np.array(res), np.array(jac).reshape(2, n, 2).transpose(1, 0, 2)
 
 
-def newton(q: np.ndarray, tau: np.ndarray, pvec: np.ndarray,
-           iterations: int = NEWTON_ITERATIONS) -> tuple[np.ndarray, np.ndarray]:
+def newton(q: np.ndarray, tau: np.ndarray, pvec: np.ndarray, iterations: int = NEWTON_ITERATIONS,
+           progress: Callable[[int, int], None] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Step-limited Newton on eq. (2) for every column of ``q`` (2, n) at once.
 
     ``tau`` (n,) and ``pvec`` (6, n) give each column its own torque and parameters, so a
     whole parameter sweep is one batch. Returns the iterates and a mask of converged columns.
+    ``progress(i, iterations)`` is called after each iteration (and once at the end).
     """
     q = np.array(q, dtype=float)
     active = np.arange(q.shape[1])  # columns still moving
-    for _ in range(iterations):
+    for i in range(iterations):
+        if progress and i:
+            progress(i, iterations)
         if active.size == 0:
             break
         qa = q[:, active]
@@ -72,6 +76,8 @@ def newton(q: np.ndarray, tau: np.ndarray, pvec: np.ndarray,
         q[:, active] = np.where(np.isfinite(qa), qa, 0.0)
         active = active[size >= 1e-12 * (1.0 + np.max(np.abs(qa), axis=0))]
     r, _ = _static_batch(q, tau, pvec)
+    if progress:
+        progress(iterations, iterations)
     scale = 1.0 + np.abs(tau) + pvec[5] * np.max(np.abs(q), axis=0) + pvec[0] * pvec[3] * pvec[1]
     return q, np.max(np.abs(r), axis=0) < RESIDUAL_TOL * scale
 
@@ -144,9 +150,11 @@ def sweep(params: PhysicalParams, variable: str, values: np.ndarray, tau: float 
 
 
 def sweep_by_value(params: PhysicalParams, variable: str, values: np.ndarray, tau: float = 0.0,
-                   box: tuple[float, float] = DEFAULT_BOX,
-                   starts: tuple[int, int] = (15, 29)) -> list[tuple[float, list[Equilibrium]]]:
-    """Like :func:`sweep`, grouped as ``[(value, equilibria), ...]``."""
+                   box: tuple[float, float] = DEFAULT_BOX, starts: tuple[int, int] = (15, 29),
+                   progress: Callable[[int, int], None] | None = None
+                   ) -> list[tuple[float, list[Equilibrium]]]:
+    """Like :func:`sweep`, grouped as ``[(value, equilibria), ...]``; ``progress`` as in
+    :func:`newton`."""
     if variable not in ("tau", "k"):
         raise ParameterError(f"sweep variable must be 'tau' or 'k', got {variable!r}")
     values = np.asarray(values, dtype=float)
@@ -160,7 +168,7 @@ def sweep_by_value(params: PhysicalParams, variable: str, values: np.ndarray, ta
         if variable == "k":
             p[5] = v
         pvecs.append(np.tile(p[:, None], (1, m)))
-    q, ok = newton(q0, taus, np.hstack(pvecs))
+    q, ok = newton(q0, taus, np.hstack(pvecs), progress=progress)
     out = []
     for i, v in enumerate(values):
         sl = slice(i * m, (i + 1) * m)

@@ -53,17 +53,22 @@ class Reproduction:
 
 
 def equilibria_data(params: PhysicalParams, tau: float = 0.0, tau_range=TAU_RANGE, k_range=K_RANGE,
-                    box: tuple[float, float] = equilibria.DEFAULT_BOX):
-    """The two sweeps of Fig. 2: over ``tau`` at ``params.k``, over ``k`` at ``tau``."""
-    by_tau = equilibria.sweep_by_value(params, "tau", np.linspace(*tau_range), box=box)
-    by_k = equilibria.sweep_by_value(params, "k", np.linspace(*k_range), tau=tau, box=box)
+                    box: tuple[float, float] = equilibria.DEFAULT_BOX,
+                    progress: Callable[[int, int], None] | None = None):
+    """The two sweeps of Fig. 2: over ``tau`` at ``params.k``, over ``k`` at ``tau``;
+    ``progress(done, total)`` counts the Newton iterations of both."""
+    first = (lambda d, n: progress(d, 2 * n)) if progress else None
+    second = (lambda d, n: progress(n + d, 2 * n)) if progress else None
+    by_tau = equilibria.sweep_by_value(params, "tau", np.linspace(*tau_range), box=box, progress=first)
+    by_k = equilibria.sweep_by_value(params, "k", np.linspace(*k_range), tau=tau, box=box, progress=second)
     return by_tau, by_k
 
 
 def figure2(params: PhysicalParams, path: Path, tau: float = 0.0,
-            box: tuple[float, float] = equilibria.DEFAULT_BOX) -> Path:
+            box: tuple[float, float] = equilibria.DEFAULT_BOX,
+            progress: Callable[[int, int], None] | None = None) -> Path:
     """Fig. 2 for ``params`` (panel a at ``params.k``, panel b at torque ``tau``)."""
-    by_tau, by_k = equilibria_data(params, tau, box=box)
+    by_tau, by_k = equilibria_data(params, tau, box=box, progress=progress)
     return plots.save(plots.equilibria_figure(by_tau, params.k, by_k, tau, box), path)
 
 

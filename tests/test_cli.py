@@ -188,6 +188,7 @@ def test_stability_json():
 def test_analysis_plots_and_reproduce(tmp_path):
     proc = sipctl("equilibria", "--plot", tmp_path / "fig2.png")
     assert proc.returncode == 0, proc.stderr
+    assert "Newton iterations" in proc.stderr and "\r" not in proc.stderr  # progress, plain in a log
     proc = sipctl("stability", "--plot", tmp_path / "fig3.png")
     assert proc.returncode == 0, proc.stderr
     proc = sipctl("reproduce", "--out", tmp_path / "res", "--t-final", "2")
