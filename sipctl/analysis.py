@@ -98,14 +98,34 @@ def stability_map(params: PhysicalParams, K_B: float, k_values: np.ndarray, kp_v
     J = np.array(jac).reshape(4, n, 4).transpose(1, 0, 2)
     max_re = np.max(np.linalg.eigvals(J).real, axis=1)
     stable = max_re < -EIG_TOL
+    thr, _, k_min = _boundary(params, np.array([K_B, 0.0, K_V]))
     if k_curve is None:
-        k_curve = np.linspace(min(k_values), max(k_values), n_curve)
+        k_curve = boundary_k_grid(k_min, min(k_values), max(k_values), n_curve)
     k_curve = np.asarray(k_curve, dtype=float)
-    n_curve = k_curve.size
-    pc = np.tile(params.vector()[:, None], (1, n_curve))
-    pc[5] = k_curve
-    thr, kp_c, k_min = (np.array(v).ravel() for v in generated.function("stability_boundary").map(n_curve)(
-        pc, np.tile(np.array([[K_B], [0.0], [K_V]]), (1, n_curve))))
-    kp_c = np.where(k_curve > k_min, kp_c, np.nan)
+    kp_c = kp_min_curve(params, K_B, K_V, k_curve)
     lgm = params.l * params.g * params.m
-    return StabilityMap(K_B, kk, pp, stable, max_re, k_curve, kp_c, float(k_min[0]), float(thr[0] * lgm))
+    return StabilityMap(K_B, kk, pp, stable, max_re, k_curve, kp_c, k_min, thr * lgm)
+
+
+def kp_min_curve(params: PhysicalParams, K_B: float, K_V: float, k: np.ndarray) -> np.ndarray:
+    """The exact closed-loop bound ``kp_min(k)`` (``stability_boundary``, eqs. (22)-(23)) at
+    each stiffness in ``k`` (the other parameters from ``params``); NaN where ``k <= k_min``,
+    where no ``K_P`` stabilises."""
+    k = np.asarray(k, dtype=float).ravel()
+    n = k.size
+    pc = np.tile(params.vector()[:, None], (1, n))
+    pc[5] = k
+    _, kp, k_min = (np.array(v).ravel() for v in generated.function("stability_boundary").map(n)(
+        pc, np.tile(np.array([[K_B], [0.0], [K_V]]), (1, n))))
+    return np.where(k > k_min, kp, np.nan)
+
+
+def boundary_k_grid(k_min: float, k_lo: float, k_hi: float, n: int = 400) -> np.ndarray:
+    """Stiffnesses at which to draw ``kp_min(k)`` over ``[k_lo, k_hi]``: ``n`` uniform points
+    and, when the asymptote ``k = k_min`` (``m g l / 10``, where ``kp_min -> +inf``) is inside,
+    ``n`` more crowding geometrically towards it (down to ``1e-7`` of the range), so that the
+    drawn curve climbs out of the top of any axes instead of stopping at a grid point."""
+    k = np.linspace(k_lo, k_hi, n)
+    if k_lo < k_min < k_hi:
+        k = np.concatenate([k, k_min + (k_hi - k_min) * np.geomspace(1e-7, 1.0, n)])
+    return np.unique(k)

@@ -221,7 +221,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--out", metavar="FILE", help="trajectory .csv or .npz (+ FILE.params.json)")
     g.add_argument("--plot", metavar="PNG", help="theta0, theta1, tau against time (Fig. 4a)")
     g.add_argument("--shape", metavar="PNG", help="the backbone over time (Fig. 4d)")
-    g.add_argument("--animate", metavar="GIF", help="animated backbone")
+    g.add_argument("--animate", metavar="GIF|MP4",
+                   help="animated backbone, paced by motion (the start transient in slow motion): "
+                        ".gif, or .mp4 (needs ffmpeg)")
     g.add_argument("--json", action="store_true", help="print one JSON object to stdout")
 
     c = sub.add_parser("scenarios", help="list the paper's presets", allow_abbrev=False)
@@ -281,6 +283,10 @@ def _simulate(args: argparse.Namespace) -> int:
     config = run.load_config(args.config) if args.config else {}
     outputs = {k: getattr(args, k) or config.get(k) for k in run.OUTPUT_KEYS}
     run.check_outputs(outputs)
+    if outputs["animate"]:  # the format, before anything runs
+        from sipctl.plots import check_animation_path
+
+        check_animation_path(outputs["animate"])
     settings = {k: getattr(args, k, None) for k in run.RUN_KEYS}
     spec, traj = run.run(settings, config)
     progress.detail(f"sipctl simulate: settings {json.dumps(spec.to_dict())}")

@@ -186,7 +186,7 @@ def reproduce(out_dir: str | Path, t_final: float = DEFAULTS["t_final"], dt: flo
     def titled(name: str, letters: str) -> tuple[Trajectory, str, str]:
         spec, traj = rep.runs[name]
         sc = SCENARIOS[name]
-        what = f"k = {spec.params.k:g}, start {sc.q0_text}"
+        what = f"$k = {spec.params.k:g}$, $q_0$ = {plots.math_label(sc.q0_text)}"
         label = {"ida-pbc": "IDA-PBC", "pd": "PD", "fl": "FL"}[spec.controller]
         return (traj, f"({letters[0]}) {label}: {what}", f"({letters[1]}) {label}: shape, {what}")
 
@@ -200,7 +200,8 @@ def reproduce(out_dir: str | Path, t_final: float = DEFAULTS["t_final"], dt: flo
     fig5_runs[2] = (fig5_runs[2][0], "IDA-PBC for comparison (= Fig. 4b)", "IDA-PBC: shape (= Fig. 4e)")
     rep.files.append(plots.save(plots.grid_figure(
         fig5_runs, [[0, 1, 2]],
-        f"Fig. 5: PD (a, b) and FL (c, d) from q_sv at k = 1, IDA-PBC for comparison; horizon {t_final:g} s"),
+        f"Fig. 5: PD (a, b) and FL (c, d) from $q_{{sv}}$ at $k = 1$, IDA-PBC for comparison; "
+        f"horizon {t_final:g} s"),
         out / "fig5.png"))
     params = PhysicalParams()
     say(f"Fig. 2: equilibria of eq. (2) over {TAU_RANGE[2]} torques and {K_RANGE[2]} stiffnesses")

@@ -1,0 +1,208 @@
+"""Figures and animations (issue 12, points 12-15, and issue 8's basin plot): what a reader
+must be able to see is on the figure, measured on the drawn artists."""
+
+import math
+
+import numpy as np
+import pytest
+from matplotlib.collections import PathCollection, QuadMesh
+
+from sipctl import plots, sweeps
+from sipctl.io import OutputError
+from sipctl.params import PhysicalParams
+from sipctl.reproduce import FIG3_K, FIG3_KP
+from sipctl.run import run
+from sipctl.scenarios import q_sv
+from tests.test_cli import assert_one_line_error, sipctl
+
+P = PhysicalParams()
+
+
+@pytest.fixture(scope="module")
+def table1_2():
+    """Table I test 2 (from q_sv, k = 1) for 2 s: the start transient and what follows."""
+    return run({"scenario": "table1-2", "t_final": 2.0})[1]
+
+
+@pytest.fixture(scope="module")
+def table1_1():
+    """Table I test 1 (from [pi/4, -pi/4]) to 20 s: it settles (at about 17 s)."""
+    return run({"scenario": "table1-1", "t_final": 20.0})[1]
+
+
+def drawn(fig):
+    fig.canvas.draw()
+    return fig
+
+
+def overlaps(a, b) -> bool:
+    return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
+
+
+# --- point 15: time plots and shapes --------------------------------------------------------------
+
+
+def test_time_plot_has_a_panel_for_the_start_transient(table1_2):
+    fig = drawn(plots.trajectory_figure(table1_2, "time"))
+    axes = fig.axes
+    zoom = [ax for ax in axes if ax.get_xlim() == pytest.approx((0.0, plots.TRANSIENT_S))]
+    whole = [ax for ax in axes if ax.get_xlim() == pytest.approx((0.0, 2.0))]
+    assert len(zoom) == 2 and len(whole) == 2  # angles and torque, each twice
+    early = table1_2.t <= plots.TRANSIENT_S
+    peak_q, peak_tau = np.max(np.abs(table1_2.q[early])), np.max(np.abs(table1_2.tau[early]))
+    assert peak_tau > 600 and peak_q > 25  # the transient of the issue
+    angles_zoom, tau_zoom = sorted(zoom, key=lambda ax: -ax.get_position().y0)
+    assert angles_zoom.get_ylim()[1] >= peak_q and tau_zoom.get_ylim()[1] >= peak_tau  # in full
+    angles_whole, tau_whole = sorted(whole, key=lambda ax: -ax.get_position().y0)
+    assert tau_whole.get_ylim()[1] < peak_tau / 10  # the rest at its own scale, not the spike's
+    assert angles_whole.get_ylim()[1] < peak_q
+    assert not angles_whole.get_xlabel() and tau_whole.get_xlabel()  # x label once, under the ticks
+
+
+def test_time_plot_marks_the_settling_time(table1_1):
+    assert table1_1.reached
+    fig = drawn(plots.trajectory_figure(table1_1, "time"))
+    lines = [ln for ax in fig.axes for ln in ax.get_lines()
+             if np.allclose(ln.get_xdata(), table1_1.settle_time)]
+    assert len(lines) == 2  # on the angles and on the torque
+    texts = [t.get_text() for ax in fig.axes for t in ax.texts]
+    assert any(f"{table1_1.settle_time:.3g}" in t and "settled" in t for t in texts)
+
+
+def test_shape_panels_do_not_spend_height_below_the_ground(table1_1):
+    fig = drawn(plots.trajectory_figure(table1_1, "shape"))
+    ax = fig.axes[0]
+    assert ax.get_ylim()[0] > -0.1  # the backbone of test 1 never goes below y = 0
+
+
+def test_shapes_in_between_follow_the_motion(table1_2):
+    idx = plots.motion_samples(table1_2.t, table1_2.q, 14)
+    assert idx[0] == 0 and idx[-1] == len(table1_2.t) - 1
+    assert np.sum(table1_2.t[idx] <= 0.2) >= 3  # not all in the slow part, as uniform time would
+
+
+def test_titles_write_starts_as_the_axes_do():
+    assert plots.math_label("[pi/4, -pi/4]") == r"$[\pi/4, {-}\pi/4]$"
+    assert plots.math_label("[2*pi, -6*pi]") == r"$[2\pi, {-}6\pi]$"
+    assert plots.math_label("q_sv") == r"$q_{sv}$"
+
+
+# --- point 14: Fig. 3 ------------------------------------------------------------------------------
+
+
+def test_fig3_labels_and_legend_cover_no_data():
+    from sipctl import analysis
+
+    smap = analysis.stability_map(P, 10.0, FIG3_K, FIG3_KP)
+    fig = drawn(plots.stability_figure(smap, [(1.0, 25.0, "Table I, k = 1"), (2.0, 1.0, "Table I, k = 2")]))
+    ax = fig.axes[0]
+    renderer = fig.canvas.get_renderer()
+    points = ax.transData.transform(np.column_stack([smap.k, smap.K_P]))
+    for text in ax.texts:
+        box = text.get_window_extent(renderer)
+        inside = ((points[:, 0] > box.x0) & (points[:, 0] < box.x1)
+                  & (points[:, 1] > box.y0) & (points[:, 1] < box.y1))
+        assert not inside.any(), f"a marker sits on {text.get_text()!r}"
+    assert not overlaps(ax.get_legend().get_window_extent(renderer), ax.get_window_extent(renderer))
+
+
+# --- point 13: the gain map ------------------------------------------------------------------------
+
+
+def test_gain_map_is_an_image_with_the_exact_boundary_up_to_its_asymptote():
+    gm = sweeps.gains(np.linspace(0.5, 5, 60), np.linspace(0, 40, 60))
+    fig = drawn(plots.gain_map_figure(gm))
+    ax = fig.axes[0]
+    assert any(isinstance(c, QuadMesh) for c in ax.collections)
+    assert not any(isinstance(c, PathCollection) and len(c.get_offsets()) > 100 for c in ax.collections)
+    (boundary,) = [ln for ln in ax.get_lines() if "exact boundary" in ln.get_label()]
+    k, kp = boundary.get_xdata(), boundary.get_ydata()
+    k_min = P.m * P.g * P.l / 10
+    assert gm.k_min == pytest.approx(k_min)
+    assert np.nanmax(kp) > ax.get_ylim()[1]  # climbs out of the top: the asymptote is drawn
+    assert np.nanmin(k[np.isfinite(kp)]) - k_min < 1e-4
+    mgl = P.m * P.g * P.l  # the closed form of the README (derive/stability.py), K_B = 10
+    closed = (120 * k**2 - 92 * k * mgl + 3 * mgl**2) / (24 * 10.0 * (mgl - 10 * k))
+    ok = np.isfinite(kp)
+    np.testing.assert_allclose(kp[ok], closed[ok], rtol=1e-9)
+    assert np.all(k[~ok] <= k_min)
+
+
+# --- issue 8: the basin plot ------------------------------------------------------------------------
+
+
+def basin_result(th0_range=(-2 * math.pi, 2 * math.pi), th1_range=(-6 * math.pi, 6 * math.pi)):
+    """A 6 x 5 basin with every kind of cell, built by hand (the figure, not the sweep, is tested)."""
+    n0, n1 = 6, 5
+    status = np.ones((n0, n1), dtype=np.int8)
+    reached = np.ones((n0, n1), dtype=bool)
+    reached[0, :3] = False  # three completed runs that never settled
+    status[1, 0], status[1, 1] = 2, 3  # one diverged, one failed
+    reached[1, :2] = False
+    status[5, 4] = 0  # not run yet
+    reached[5, 4] = False
+    ttr = np.where(reached, np.linspace(1, 30, n0 * n1).reshape(n0, n1), np.nan)
+    meta = {"sweep": "basin", "controller": "ida_pbc", "gains": [10.0, 25.0, 1.0], "params": P.to_dict(),
+            "grid": [n0, n1], "q_d": [0.0, 0.0], "t_final": 60.0, "tol": 0.05}
+    return sweeps.BasinResult(th0=np.linspace(*th0_range, n0), th1=np.linspace(*th1_range, n1),
+                              reached=reached, time_to_reach=ttr, peak_torque=np.ones((n0, n1)),
+                              final_error=np.zeros((n0, n1)), status=status, meta=meta)
+
+
+def test_basin_plot_marks_unsettled_failed_and_paper_starts():
+    fig = drawn(plots.basin_figure(basin_result()))
+    ax = fig.axes[0]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "not settled by 60 s (3)" in labels and "diverged or failed (2)" in labels
+    assert "not run yet (1)" in labels
+    starts = {ln.get_label(): (ln.get_xdata()[0], ln.get_ydata()[0]) for ln in ax.get_lines()
+              if ln.get_label().startswith("Table I start")}
+    assert len(starts) == 3
+    sv = q_sv(P)
+    assert sv == pytest.approx((-6.1875, 6.8720), abs=1e-3)
+    assert sv in [pytest.approx(v) for v in starts.values()]
+    assert (2 * math.pi, -6 * math.pi) in [pytest.approx(v) for v in starts.values()]
+    # cells are centred on the starts: the image spans half a cell beyond the first and last
+    mesh = next(c for c in ax.collections if isinstance(c, QuadMesh))
+    x = mesh.get_coordinates()[0, :, 0]
+    assert x[0] == pytest.approx(-2 * math.pi - 0.4 * math.pi)
+
+
+def test_basin_plot_marks_only_starts_inside_its_range():
+    fig = drawn(plots.basin_figure(basin_result((-1.0, 1.0), (-2.0, 2.0))))
+    labels = [ln.get_label() for ln in fig.axes[0].get_lines()]
+    assert [lb for lb in labels if lb.startswith("Table I start")] == [r"Table I start $[\pi/4, {-}\pi/4]$"]
+
+
+# --- point 12: animations ---------------------------------------------------------------------------
+
+
+def test_the_start_transient_gets_frames():
+    traj = run({"scenario": "table1-2", "t_final": 60.0})[1]
+    idx = plots.motion_samples(traj.t, traj.q, 200, distinct=False)
+    assert len(idx) == 200
+    assert np.sum(traj.t[idx] <= 0.05) >= 20  # uniform frames over 60 s would give it none
+    assert np.all(np.diff(traj.t[idx]) >= 0)
+
+
+def test_animation_gif(tmp_path, table1_2):
+    path = plots.animate(table1_2, tmp_path / "a.gif", max_frames=30)
+    assert path.read_bytes()[:3] == b"GIF"
+
+
+@pytest.mark.skipif(not plots.ffmpeg_available(), reason="ffmpeg is not installed")
+def test_animation_mp4_is_an_mp4(tmp_path, table1_2):
+    path = plots.animate(table1_2, tmp_path / "a.mp4", max_frames=30)
+    assert path.read_bytes()[4:8] == b"ftyp"  # an MP4 container, not a GIF under that name
+
+
+def test_mp4_without_ffmpeg_names_gif(tmp_path, monkeypatch, table1_2):
+    monkeypatch.setattr(plots, "ffmpeg_available", lambda: False)
+    with pytest.raises(OutputError, match=r"needs ffmpeg.*\.gif"):
+        plots.animate(table1_2, tmp_path / "a.mp4")
+    assert not (tmp_path / "a.mp4").exists()
+
+
+def test_other_suffixes_are_refused_before_the_run(tmp_path):
+    assert_one_line_error(sipctl("simulate", "--t-final", "1000", "--animate", tmp_path / "a.avi"),
+                          "must end in .gif or .mp4")
