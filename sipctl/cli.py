@@ -74,7 +74,8 @@ def _verbosity_args(p: argparse.ArgumentParser, top: bool) -> None:
     g.add_argument("-q", "--quiet", action="store_const", dest="verbosity", const=0, **default,
                    help="print no progress or status lines on stderr (warnings and errors still)")
     g.add_argument("-v", "--verbose", action="store_const", dest="verbosity", const=2, **default,
-                   help="print more on stderr: resolved settings, integrator statistics, finer progress")
+                   help="print more on stderr: progress every 10%% in a log; for simulate, the resolved "
+                        "settings and the integrator's statistics")
 
 
 def join_values(argv: Sequence[str]) -> list[str]:
@@ -177,7 +178,8 @@ def build_parser() -> argparse.ArgumentParser:
                      description="Soft inverted pendulum: simulate the paper's IDA-PBC, PD and FL "
                                  "controllers, analyse equilibria and stability, reproduce its figures. "
                                  "Numbers accept pi expressions (pi/4, -6*pi).")
-    parser.add_argument("--version", action=_Version, help="print the version (and of the generated code)")
+    parser.add_argument("--version", action=_Version,
+                        help="print the version of sipctl, of its generated code, CasADi and Python")
     _verbosity_args(parser, top=True)
     parser.set_defaults(verbosity=1)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
