@@ -1,6 +1,6 @@
 # sipctl: make demo | make test | make derive | make bench | make lint
 #
-# PYTHON: the newest python3.N (N >= 11) on the PATH, else python3 if it is >= 3.11;
+# PYTHON: the newest of python3.14 ... python3.11 on the PATH, else python3 if it is >= 3.11;
 # `make demo PYTHON=/path/to/python` chooses. An existing .venv is kept as it is
 # (`make clean` removes it).
 PYTHON ?= $(shell for p in python3.14 python3.13 python3.12 python3.11 python3; do \
