@@ -514,18 +514,24 @@ def check_animation_path(path: str | Path) -> Path:
     return path
 
 
-def animate(traj: Trajectory, path: str | Path, fps: int = 20, max_frames: int = 200) -> Path:
+def animate(traj: Trajectory, path: str | Path, fps: int = 20, max_frames: int = 200,
+            max_hold: int = 4) -> Path:
     """The backbone over time as a GIF (Pillow) or MP4 (matplotlib's ``FFMpegWriter``), by
     ``path``'s suffix, written atomically.
 
     Frames are paced by simulated time warped towards motion (:func:`motion_samples`): a
     fast start transient gets frames in proportion to how far the backbone moves, so it
     plays in slow motion and the slow approach to ``q_d`` faster. Each frame shows its time,
-    its playback speed against real time, and where it is on a time line of the run. The axes
+    its playback speed against real time, and where it is on a time line of the run. A sample
+    is held for at most ``max_hold`` frames (the slowest motion is ``1 / max_hold`` of a
+    sample step per frame; a finer ``dt`` gives a smoother transient). The axes
     are drawn once; each frame redraws only what moves onto that background (Agg blitting).
     """
     path = check_animation_path(path)
     idx = motion_samples(traj.t, traj.q, max_frames, distinct=False)  # a sample held = slow motion
+    first = np.concatenate([[True], idx[1:] != idx[:-1]])
+    run_start = np.maximum.accumulate(np.where(first, np.arange(len(idx)), 0))
+    idx = idx[np.arange(len(idx)) - run_start < max_hold]
     t = traj.t[idx]
     xy = backbones(traj.q[idx], traj.params)
     w = 2  # playback speed, simulated s per shown s, averaged over 2 w frames

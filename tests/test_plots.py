@@ -186,8 +186,16 @@ def test_the_start_transient_gets_frames():
 
 
 def test_animation_gif(tmp_path, table1_2):
-    path = plots.animate(table1_2, tmp_path / "a.gif", max_frames=30)
+    from PIL import Image
+
+    path = plots.animate(table1_2, tmp_path / "a.gif", max_frames=60, max_hold=2)
     assert path.read_bytes()[:3] == b"GIF"
+    with Image.open(path) as gif:
+        durations = []
+        for i in range(gif.n_frames):
+            gif.seek(i)
+            durations.append(gif.info["duration"])
+    assert max(durations) <= 2 * 50  # a sample is held for at most 2 frames of 50 ms
 
 
 @pytest.mark.skipif(not plots.ffmpeg_available(), reason="ffmpeg is not installed")
