@@ -53,17 +53,22 @@ class Reproduction:
 
 
 def equilibria_data(params: PhysicalParams, tau: float = 0.0, tau_range=TAU_RANGE, k_range=K_RANGE,
-                    box: tuple[float, float] = equilibrium.DEFAULT_BOX):
-    """The two sweeps of Fig. 2: over ``tau`` at ``params.k``, over ``k`` at ``tau``."""
-    by_tau = equilibrium.sweep_by_value(params, "tau", np.linspace(*tau_range), box=box)
-    by_k = equilibrium.sweep_by_value(params, "k", np.linspace(*k_range), tau=tau, box=box)
+                    box: tuple[float, float] = equilibrium.DEFAULT_BOX,
+                    progress: Callable[[int, int], None] | None = None):
+    """The two sweeps of Fig. 2: over ``tau`` at ``params.k``, over ``k`` at ``tau``;
+    ``progress(done, total)`` counts the Newton iterations of both."""
+    first = (lambda d, n: progress(d, 2 * n)) if progress else None
+    second = (lambda d, n: progress(n + d, 2 * n)) if progress else None
+    by_tau = equilibrium.sweep_by_value(params, "tau", np.linspace(*tau_range), box=box, progress=first)
+    by_k = equilibrium.sweep_by_value(params, "k", np.linspace(*k_range), tau=tau, box=box, progress=second)
     return by_tau, by_k
 
 
 def figure2(params: PhysicalParams, path: Path, tau: float = 0.0,
-            box: tuple[float, float] = equilibrium.DEFAULT_BOX) -> Path:
+            box: tuple[float, float] = equilibrium.DEFAULT_BOX,
+            progress: Callable[[int, int], None] | None = None) -> Path:
     """Fig. 2 for ``params`` (panel a at ``params.k``, panel b at torque ``tau``)."""
-    by_tau, by_k = equilibria_data(params, tau, box=box)
+    by_tau, by_k = equilibria_data(params, tau, box=box, progress=progress)
     return plots.save(plots.equilibria_figure(by_tau, params.k, by_k, tau, box), path)
 
 
@@ -182,7 +187,7 @@ def reproduce(out_dir: str | Path, t_final: float = DEFAULTS["t_final"], dt: flo
     def titled(name: str, letters: str) -> tuple[Trajectory, str, str]:
         spec, traj = rep.runs[name]
         sc = SCENARIOS[name]
-        what = f"k = {spec.params.k:g}, start {sc.q0_text}"
+        what = f"$k = {spec.params.k:g}$, $q_0$ = {plots.math_label(sc.q0_text)}"
         label = {"ida-pbc": "IDA-PBC", "pd": "PD", "fl": "FL"}[spec.controller]
         return (traj, f"({letters[0]}) {label}: {what}", f"({letters[1]}) {label}: shape, {what}")
 
@@ -196,7 +201,8 @@ def reproduce(out_dir: str | Path, t_final: float = DEFAULTS["t_final"], dt: flo
     fig5_runs[2] = (fig5_runs[2][0], "IDA-PBC for comparison (= Fig. 4b)", "IDA-PBC: shape (= Fig. 4e)")
     rep.files.append(plots.save(plots.grid_figure(
         fig5_runs, [[0, 1, 2]],
-        f"Fig. 5: PD (a, b) and FL (c, d) from q_sv at k = 1, IDA-PBC for comparison; horizon {t_final:g} s"),
+        f"Fig. 5: PD (a, b) and FL (c, d) from $q_{{sv}}$ at $k = 1$, IDA-PBC for comparison; "
+        f"horizon {t_final:g} s"),
         out / "fig5.png"))
     params = PhysicalParams()
     say(f"Fig. 2: equilibria of eq. (2) over {TAU_RANGE[2]} torques and {K_RANGE[2]} stiffnesses")

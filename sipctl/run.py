@@ -165,15 +165,16 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
 
 
 def _gain_level(level: Mapping, controller: str, source: str | None) -> dict:
-    """The gains one precedence level gives ``controller``, by canonical name: its flat flag
-    keys and its ``gains`` mapping. A level that names a gain of another controller, or the
-    same gain twice with two values, is refused (``source``; presets are not checked, since a
-    scenario's gains do not apply when another controller is chosen)."""
+    """The gains one precedence level gives ``controller``: canonical name -> (value, the key
+    the user wrote), from its flat flag keys and its ``gains`` mapping. A level that names a
+    gain of another controller, or the same gain twice with two values, is refused
+    (``source``; presets are not checked, since a scenario's gains do not apply when another
+    controller is chosen)."""
     out: dict = {}
     for flag, (owner, gain) in GAIN_FLAGS.items():
         if flag in level:
             if owner == controller:
-                out[gain] = level[flag]
+                out[gain] = (level[flag], flag.replace("_", "-"))
             elif source is not None:
                 raise ParameterError(f"{source}: {flag.replace('_', '-')} is a gain of {owner}, "
                                      f"not of {controller}")
@@ -185,9 +186,9 @@ def _gain_level(level: Mapping, controller: str, source: str | None) -> dict:
                              f"got {given!r}")
     for key, value in given.items():
         gain = gain_name(controller, key)
-        if gain in out and out[gain] != value:
-            raise ParameterError(f"{source}: gain {gain} given twice ({out[gain]!r} and {value!r})")
-        out[gain] = value
+        if gain in out and out[gain][0] != value:
+            raise ParameterError(f"{source}: gain {gain} given twice ({out[gain][0]!r} and {value!r})")
+        out[gain] = (value, gain)
     return out
 
 
@@ -196,10 +197,10 @@ def _gains(name: str, params: PhysicalParams, levels) -> tuple[float, ...]:
     ``k``) under the levels, lowest first."""
     key = generated_name(name)
     default = default_ida_gains(params.k) if name == "ida-pbc" else PAPER_GAINS[key]
-    values = dict(zip(GAIN_NAMES[key], default, strict=True))
+    values = {g: (v, g) for g, v in zip(GAIN_NAMES[key], default, strict=True)}
     for level, source in levels:
         values |= _gain_level(level, name, source)
-    gains = tuple(parse_number(values[g], g) for g in GAIN_NAMES[key])
+    gains = tuple(parse_number(*values[g]) for g in GAIN_NAMES[key])
     if name == "ida-pbc" and gains[0] <= 0:
         raise ParameterError(f"KB (K_B) must be > 0, got {gains[0]:g}")
     return gains

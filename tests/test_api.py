@@ -1,7 +1,6 @@
 """The top-level Python API (issue 10): one call per study, the CLI's settings and defaults."""
 
 import json
-import math
 import subprocess
 import sys
 
@@ -83,7 +82,7 @@ def test_trajectory_is_a_readable_result(tmp_path):
         assert json.loads(str(z["params"]))["scenario"] == "table1-1"
         np.testing.assert_array_equal(z["theta1"], traj.q[:, 1])
     fig = traj.plot()
-    assert fig.axes and math.isclose(fig.axes[0].get_xlim()[1], 20, rel_tol=0.1)
+    assert max(ax.get_xlim()[1] for ax in fig.axes) == pytest.approx(20, rel=0.1)  # the whole run drawn
 
 
 def test_each_study_is_one_call_with_the_cli_defaults():

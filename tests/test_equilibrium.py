@@ -69,9 +69,9 @@ def test_scenarios_follow_table_1_and_fig_5():
     assert list(SCENARIOS) == [f"table1-{i}" for i in range(1, 7)] + ["fig5-ida", "fig5-pd", "fig5-fl"]
     for i in (1, 2, 3):
         s = get_scenario(f"table1-{i}").settings()
-        assert (s["k"], s["KB"], s["KP"], s["KV"]) == (1.0, 10.0, 25.0, 1.0)
+        assert s["k"] == 1.0 and s["gains"] == {"K_B": 10.0, "K_P": 25.0, "K_V": 1.0}
         s = get_scenario(f"table1-{i + 3}").settings()
-        assert (s["k"], s["KB"], s["KP"], s["KV"]) == (2.0, 10.0, 1.0, 0.1)
+        assert s["k"] == 2.0 and s["gains"] == {"K_B": 10.0, "K_P": 1.0, "K_V": 0.1}
     listed = {s["name"]: s for s in list_scenarios()}
     assert listed["table1-3"]["q0"] == pytest.approx([2 * math.pi, -6 * math.pi])
     assert listed["table1-4"]["q0"] == pytest.approx([math.pi / 4, -math.pi / 4])
