@@ -76,6 +76,7 @@ def test_scenarios_follow_table_1_and_fig_5():
     assert listed["table1-3"]["q0"] == pytest.approx([2 * math.pi, -6 * math.pi])
     assert listed["table1-4"]["q0"] == pytest.approx([math.pi / 4, -math.pi / 4])
     np.testing.assert_allclose(listed["fig5-pd"]["q0"], [-6.1875, 6.8720], atol=1e-3)
-    assert (listed["fig5-pd"]["gains"], listed["fig5-fl"]["gains"]) == ([3.0, 0.01], [1.0, 1.0])
+    assert listed["fig5-pd"]["gains"] == {"K_P": 3.0, "K_D": 0.01}
+    assert listed["fig5-fl"]["gains"] == {"phi_P": 1.0, "phi_D": 1.0}
     with pytest.raises(ParameterError, match="unknown scenario"):
         get_scenario("table1-7")
