@@ -208,6 +208,23 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"rtol = atol (default {DEFAULTS['rtol']:g})")
     r.add_argument("--integrator", default="radau")
     _sweep_parser(sub)
+    x = sub.add_parser("export", help="a controller as a standalone C99 library (tested, timed, documented)",
+                       allow_abbrev=False,
+                       description="Write the control law of generated/ as a self-contained C99 "
+                                   "package into DIR: sip_<c>.c/.h (no heap, re-entrant, libm only), "
+                                   "reference vectors from the paper's runs, test_<c>.c, bench_<c>.c, a "
+                                   "Makefile and a README. The package is built and tested before it is "
+                                   "moved into place (when a C compiler and make are present).")
+    x.add_argument("--controller", required=True, help="ida-pbc (eq. (21)), pd or fl (Sec. IV-B)")
+    x.add_argument("--out", required=True, metavar="DIR",
+                   help="the package folder (must not exist, or be empty)")
+    x.add_argument("--force", action="store_true", help="replace DIR if it holds a previous export")
+    x.add_argument("--precision", default="double", help="double (default) or float (for MCUs without a "
+                                                          "double FPU; the loss is measured and reported)")
+    x.add_argument("--with-model", action="store_true",
+                   help="also the forward dynamics (double) and closed_loop_<c>.c: the law at 1 kHz with "
+                        "zero-order hold on the plant, for hardware-in-the-loop tests")
+    x.add_argument("--json", action="store_true", help="print one JSON summary to stdout")
     return parser
 
 
@@ -390,8 +407,32 @@ def _sweep(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _export(args: argparse.Namespace) -> int:
+    from sipctl import cexport
+
+    try:
+        result = cexport.export(args.controller, args.out, force=args.force, precision=args.precision,
+                                with_model=args.with_model)
+    except cexport.ExportError as err:
+        print(f"sipctl: export failed, nothing written: {err}", file=sys.stderr)
+        return EXIT_SIMULATION
+    if args.json:
+        _print_json(result.to_dict())
+        return EXIT_OK
+    man = result.manifest
+    print(f"wrote {result.out}: {', '.join(result.files)}")
+    if result.check is None:
+        print(f"  not built or tested here: {result.skipped}")
+    else:
+        print(f"  make test passed: {result.vectors} vectors, max |tau - tau_ref| = "
+              f"{result.check['max_abs_error']:.3g} N m, max relative {result.check['max_rel_error']:.3g}"
+              + (" (float against double)" if man["precision"] == "float" else ""))
+    print(f"  make -C {result.out} test bench")
+    return EXIT_OK
+
+
 COMMANDS = {"sweep": _sweep, "simulate": _simulate, "scenarios": _scenarios, "equilibria": _equilibria,
-            "stability": _stability, "reproduce": _reproduce}
+            "stability": _stability, "reproduce": _reproduce, "export": _export}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

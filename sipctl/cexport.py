@@ -1,0 +1,941 @@
+"""``sipctl export``: one controller of ``generated/`` as a standalone C99 package.
+
+The package is written from the same CasADi functions as ``generated/`` (their serialised
+form, :func:`sipctl.generated.load`), lowered to C by :class:`casadi.CodeGenerator`, with no
+SymPy and nothing re-derived. What goes into ``DIR``:
+
+- ``sip_<c>.c``/``.h``: the control law ``ctrl_<c>`` (CasADi's array interface
+  ``sip_<c>_ctrl``) and a plain wrapper with named arguments ``sip_<c>_tau``; no heap, no
+  mutable globals (re-entrant), only ``libm``; in ``double`` or ``float``;
+- with ``--with-model``: ``sip_<c>_model.c``/``.h``, the forward dynamics of eq. (1)
+  (``sip_forward_dynamics``, always ``double``: it stands for the plant in a
+  hardware-in-the-loop rig) and ``closed_loop_<c>.c``, the law at a fixed rate with
+  zero-order hold on the plant (:func:`closed_loop` runs it);
+- ``vectors_<c>.h``/``.csv``: reference inputs and outputs, states of the paper's runs
+  (:func:`reference_vectors`), the outputs evaluated by the generated functions in double;
+- ``test_<c>.c`` (exits non-zero on a mismatch), ``bench_<c>.c`` (ns per call), a
+  ``Makefile``, ``README.md`` and ``export.json`` (what was exported, from what, measured how).
+
+The package is assembled in a temporary folder next to ``DIR``, built and tested there when
+a C compiler and ``make`` are present (a package that fails its own test is not published;
+with ``float`` that run measures the loss against double), and moved into place with one
+rename, so ``DIR`` is never half-written.
+
+Adding a controller is one entry of :data:`LAWS`, provided its generated ``ctrl_<c>``
+takes ``(x, q_d, params, gains)`` and returns ``tau`` like the others.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+import uuid
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import cache
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from sipctl import generated
+from sipctl.controllers import GAIN_NAMES, PAPER_GAINS
+from sipctl.controllers import controller as make_controller
+from sipctl.io import OutputError
+from sipctl.params import ParameterError, PhysicalParams
+from sipctl.trajectory import Trajectory
+
+TEMPLATES = Path(__file__).parent / "templates" / "cexport"
+PRECISIONS = ("double", "float")
+MARKER = "export.json"  # what says that a folder holds an export (and which)
+PARAM_DOC = (("m", "kg", "tip mass"), ("l", "m", "length"), ("D", "m", "diameter"),
+             ("g", "m/s^2", "gravity"), ("beta", "N m s/rad", "damping, the beta H qd of eq. (1)"),
+             ("k", "N m/rad", "stiffness, the k H q of eq. (1)"))
+LAW_INPUTS = ("x", "q_d", "params", "gains")  # what every exported ctrl_<c> takes
+
+# The reference states: every run of the paper (Table I, Fig. 5), sampled at these times,
+# plus each run's state at its theta1 sign changes with theta1 set to exactly 0, plus rest at
+# the target q = q_d = 0 for k = 1 and 2.
+VECTOR_RUNS = ("table1-1", "table1-2", "table1-3", "table1-4", "table1-5", "table1-6", "fig5-pd",
+               "fig5-fl")
+VECTOR_T_FINAL = 10.0
+VECTOR_TIMES = (0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0)
+
+# The C test's tolerance, |tau - tau_ref| <= abs + rel |tau_ref|, for any compiler and libm.
+# Double: the same operations as generated/ (no difference at all with gcc -O2 on x86-64);
+# fusing a*b+c (FMA, -ffp-contract=fast) or -ffast-math moves FL by up to 4e-13 relative.
+# Float: the loss against double measured on the vectors is 3e-5 (IDA-PBC) and 4e-6 (PD)
+# relative, about what rounding the inputs to float costs, and 2e-4 for FL (30 times that).
+TOLERANCE = {"double": (1e-11, 1e-11), "float": (1e-3, 1e-3)}
+CLOSED_LOOP_BOUND = 1e6  # |state| beyond this stops the C closed loop (sipctl.simulation's bound)
+
+
+class ExportError(RuntimeError):
+    """The exported package failed its own build or test (nothing was published)."""
+
+
+@dataclass(frozen=True)
+class Law:
+    """One exportable controller: the generated function, how its header documents it, and
+    which preset the closed-loop program starts from."""
+
+    name: str  # CLI name, e.g. "ida-pbc"
+    generated: str  # generated name: ctrl_<generated>
+    title: str
+    formula: str  # the law as the header states it
+    gains: Mapping[str, str]  # gain -> meaning and unit, in the generated order
+    closed_loop: str  # preset whose start, parameters and gains the closed-loop program defaults to
+    quadrature: bool  # does the law contain backbone integrals (the verified domain applies)?
+
+    @property
+    def c(self) -> str:
+        """The C identifier stem: ``sip_<c>_tau``."""
+        return self.generated
+
+
+LAWS: dict[str, Law] = {law.name: law for law in (
+    Law("ida-pbc", "ida_pbc", "IDA-PBC (eq. (21), Proposition 2)",
+        "tau = -K_B K_P A^T (q - q_d) + k/2 A^T q - K_V/K_B A^T qd,  A = [1, 1/2]^T",
+        {"K_B": "desired inertia B_d = K_B B, dimensionless, > 0",
+         "K_P": "potential shaping; K_B K_P in N m/rad",
+         "K_V": "damping injection; K_V / K_B in N m s/rad"},
+        "table1-2", quadrature=False),
+    Law("pd", "pd", "PD (Sec. IV-B-1)",
+        "tau = A^L (k H q + G(q)) + K_P A^T (q_d - q) - K_D A^T qd,  A^L = (A^T A)^-1 A^T",
+        {"K_P": "proportional gain, N m/rad", "K_D": "derivative gain, N m s/rad"},
+        "fig5-pd", quadrature=True),
+    Law("fl", "fl", "collocated partial feedback linearization (Sec. IV-B-2)",
+        "tau = (h_1 - B~_21/B~_22 h_2) + (B~_11 - B~_21^2/B~_22) v,  "
+        "v = -phi_P (z_0 - z_d0) - phi_D zd_0,  z = H q",
+        {"phi_P": "outer-loop stiffness, 1/s^2", "phi_D": "outer-loop damping, 1/s"},
+        "fig5-fl", quadrature=True),
+)}
+for _law in LAWS.values():  # the documented gains are the generated function's, in order
+    assert tuple(_law.gains) == GAIN_NAMES[_law.generated], _law.name
+
+
+def law(name: str) -> Law:
+    """The exportable controller ``name`` (``ida-pbc``, ``pd``, ``fl``); :class:`ParameterError`
+    naming the choices otherwise."""
+    key = {law.generated: law.name for law in LAWS.values()}.get(name, name)
+    if key not in LAWS:
+        raise ParameterError(f"cannot export controller {name!r}; choose from {', '.join(LAWS)}")
+    return LAWS[key]
+
+
+# --- reference vectors ----------------------------------------------------------------------
+
+@dataclass
+class Vectors:
+    """Reference inputs and outputs of one law (and the plant), one row per vector."""
+
+    x: np.ndarray  # (n, 4) theta0, theta1 [rad], dtheta0, dtheta1 [rad/s]
+    q_d: np.ndarray  # (n, 2) [rad]
+    params: np.ndarray  # (n, 6) [m, l, D, g, beta, k]
+    gains: np.ndarray  # (n, n_gains)
+    tau: np.ndarray  # (n,) ctrl_<c> of generated/ [N m]
+    xdot: np.ndarray  # (n, 4) sip_forward_dynamics of generated/ at tau
+    source: list[str]  # where each state comes from
+
+    def __len__(self) -> int:
+        return len(self.tau)
+
+
+def _law_gains(lw: Law, scenario_controller: str, scenario_gains: tuple, k: float) -> tuple:
+    """The run's own gains if it ran this law, else the paper's for this law and ``k``."""
+    if scenario_controller == lw.name:
+        return tuple(scenario_gains)
+    if lw.generated == "ida_pbc":
+        from sipctl.presets import default_ida_gains
+
+        return default_ida_gains(k)
+    return PAPER_GAINS[lw.generated]
+
+
+@cache
+def _reference_run(name: str, t_final: float) -> Trajectory:
+    """``sipctl.simulate(name, t_final=t_final)`` once per process (every law samples them)."""
+    from sipctl.api import simulate
+
+    traj = simulate(name, t_final=t_final)
+    if not traj.ok:
+        raise ExportError(f"reference run {name} did not complete: {traj.message}")
+    return traj
+
+
+def reference_vectors(lw: Law, runs: Sequence[str] = VECTOR_RUNS, t_final: float = VECTOR_T_FINAL,
+                      times: Sequence[float] = VECTOR_TIMES) -> Vectors:
+    """Reference vectors for ``lw``: the states of ``sipctl.simulate(run, t_final=...)`` for
+    each of the paper's runs at ``times``, and at each sign change of ``theta1`` with
+    ``theta1`` set to exactly 0, and the target at rest; with each run's parameters and this
+    law's gains (the run's own if it ran this law). ``tau`` and ``xdot`` are the generated
+    functions' (serialised backend, double): the values the export must reproduce."""
+    from sipctl.presets import get_scenario
+
+    rows: list[tuple] = []
+    for name in runs:
+        sc = get_scenario(name)
+        traj = _reference_run(name, t_final)
+        params, q_d = traj.params.vector(), np.asarray(traj.q_d, dtype=float)
+        gains = _law_gains(lw, sc.controller, sc.gains, traj.params.k)
+        picks = sorted({int(np.argmin(np.abs(traj.t - t))) for t in times if t <= traj.t[-1] + 1e-12})
+        for i in picks:
+            rows.append((traj.x[i], q_d, params, gains, f"{name} t={traj.t[i]:g} s"))
+        th1 = traj.x[:, 1]
+        for i in np.flatnonzero(np.sign(th1[:-1]) * np.sign(th1[1:]) < 0):
+            j = i if abs(th1[i]) <= abs(th1[i + 1]) else i + 1
+            x = traj.x[j].copy()
+            x[1] = 0.0
+            rows.append((x, q_d, params, gains, f"{name} t={traj.t[j]:g} s, theta1 := 0"))
+    for k in (1.0, 2.0):
+        params = PhysicalParams(k=k).vector()
+        rows.append((np.zeros(4), np.zeros(2), params, _law_gains(lw, "", (), k),
+                     f"rest at q = q_d = 0, k={k:g}"))
+    ctrl = generated.load(f"ctrl_{lw.generated}", "serialized")
+    plant = generated.load("sip_forward_dynamics", "serialized")
+    x, q_d, params, gains, source = (list(c) for c in zip(*rows, strict=True))
+    X, Qd, P = np.array(x, dtype=float), np.array(q_d, dtype=float), np.array(params, dtype=float)
+    G = np.array(gains, dtype=float).reshape(len(rows), -1)
+    tau = np.array([float(ctrl(X[i], Qd[i], P[i], G[i])) for i in range(len(rows))])
+    xdot = np.array([np.asarray(plant(X[i], tau[i], P[i])[1]).ravel() for i in range(len(rows))])
+    return Vectors(X, Qd, P, G, tau, xdot, source)
+
+
+# --- C code ---------------------------------------------------------------------------------
+
+def _renamed(f: ca.Function, name: str, outputs: Sequence[str] | None = None) -> ca.Function:
+    """``f`` under a new C name (optionally only some outputs): the same expression graph,
+    evaluated by the same operations."""
+    xs = f.sx_in()
+    outs = f.call(xs)
+    keep = [f.name_out().index(o) for o in outputs] if outputs else range(f.n_out())
+    return ca.Function(name, xs, [outs[i] for i in keep], f.name_in(), [f.name_out(i) for i in keep])
+
+
+_FLOAT_LITERAL = re.compile(r"(?<![\w.])(\d+\.\d*(?:[eE][+-]?\d+)?)(?![\w.])")
+
+
+def _single_precision(c: str) -> str:
+    """CasADi's C with ``casadi_real = float`` kept in float throughout: ``<tgmath.h>`` so
+    ``sin``, ``sqrt``, ... take the float versions, and float literals (``2.F*a``, not
+    ``2.*a``, which would promote to double) in the generated statements."""
+    c = c.replace("#include <math.h>\n", "#include <math.h>\n#include <tgmath.h>\n", 1)
+    return "\n".join(_FLOAT_LITERAL.sub(r"\1F", line) if re.match(r"\s+a\w*=", line) else line
+                     for line in c.split("\n"))
+
+
+def _casadi_c(functions: Sequence[ca.Function], stem: str, real: str) -> tuple[str, list[str]]:
+    """CasADi's C for ``functions`` in one file, and the declarations of its header with
+    ``casadi_real``/``casadi_int`` spelled out (so headers of different precision mix)."""
+    opts = {"with_header": True, "casadi_real": real, "casadi_int": "long long int",
+            "prefix": f"{stem}_", "indent": 2}
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator(f"{stem}.c", opts)
+        for f in functions:
+            cg.add(f)
+        cg.generate(tmp + os.sep)
+        c = (Path(tmp) / f"{stem}.c").read_text()
+        h = (Path(tmp) / f"{stem}.h").read_text()
+    if real == "float":
+        c = _single_precision(c)
+    decls = []
+    for line in h.splitlines():
+        if line.endswith(";") or re.match(r"#define \w+_SZ_(ARG|RES|IW|W) ", line):
+            line = re.sub(r"\bcasadi_real\b", real, line)
+            decls.append(re.sub(r"\bcasadi_int\b", "long long int", line))
+    return c, decls
+
+
+def _fmt(v: float) -> str:
+    return repr(float(v)) if math.isfinite(v) else "NAN"
+
+
+def _c_array(values: np.ndarray) -> str:
+    """A C initializer, 17 significant digits (round-trips every double)."""
+    values = np.asarray(values, dtype=float)
+    if values.ndim == 1:
+        return "{" + ", ".join(f"{v:.17g}" for v in values) + "}"
+    return "{\n" + ",\n".join("  " + _c_array(r) for r in values) + "\n}"
+
+
+def _params_doc(indent: str) -> str:
+    return "\n".join(f"{indent}params[{i}] = {n:<5} {u:<10} {d}" for i, (n, u, d) in enumerate(PARAM_DOC))
+
+
+def _law_files(lw: Law, real: str, ctrl: ca.Function, vectors: Vectors) -> dict[str, str]:
+    """``sip_<c>.c`` and ``sip_<c>.h``: CasADi's code of the law and the plain wrapper."""
+    c, stem = lw.c, f"sip_{lw.c}"
+    fn = _renamed(ctrl, f"{stem}_ctrl")
+    body, decls = _casadi_c([fn], stem, real)
+    gains = list(lw.gains)
+    xs = fn.sx_in()
+    tau = fn.call(xs)[0]
+    reads = ", ".join(n for j, (n, _, _) in enumerate(PARAM_DOC) if ca.depends_on(tau, xs[2][j])) or "none"
+    gain_args = "".join(f", {real} {g}" for g in gains)
+    proto = (f"{real} {stem}_tau(const {real} q[2], const {real} qd[2], const {real} q_ref[2],\n"
+             f"{' ' * (len(real) + len(stem) + 6)}const {real} params[6]{gain_args})")
+    gain_doc = "\n".join(f" *   {g:<6} {doc}" for g, doc in lw.gains.items())
+    domain = generated.verified_domain()
+    quad = (f"It evaluates the backbone integrals by {quadrature_rule()}, verified to "
+            f"{domain['max_abs_error']:g} on |theta0| <= {domain['theta0']:.6g}, "
+            f"|theta1| <= {domain['theta1']:.6g} rad (outside: {domain['error_outside']})."
+            if lw.quadrature else
+            "It contains no backbone integral (eq. (21) is affine in q and qd): no domain limit.")
+    man = generated.manifest()
+    header = f"""/* {stem}.h: the {lw.title} control law of the soft inverted pendulum as a
+ * standalone C99 library ({real} precision).
+ *
+ * Written by `sipctl export --controller {lw.name}{' --precision float' if real == 'float' else ''}` \
+from ctrl_{lw.generated} of sipctl's generated/
+ * (content hash {man['content_hash'][:16]}, CasADi {ca.__version__}); see README.md.
+ * Re-entrant: no heap allocation, no mutable global state; needs only libm. Stack: about
+ * {fn.sz_w()} {real} locals per call.
+ *
+ *   {lw.formula}
+ *
+ * {_wrap(quad, ' * ')}
+ *
+ * Inputs (SI units; angles are the curvature coefficients of kappa(s) = theta0 + theta1 s):
+ *   q      = [theta0, theta1]            rad
+ *   qd     = [dtheta0, dtheta1]          rad/s (the time derivative of q)
+ *   q_ref  = [theta0_d, theta1_d]        rad, the target configuration (the paper's q_d)
+ *   params = [m, l, D, g, beta, k]       the model the law uses (this law reads {reads}):
+{_params_doc(' *     ')}
+ *   gains, in this order:
+{gain_doc}
+ * Output: tau, the torque at the tip, N m.
+ */
+#ifndef SIP_{c.upper()}_H
+#define SIP_{c.upper()}_H
+
+#ifdef __cplusplus
+extern "C" {{
+#endif
+
+/* The control law with named arguments: returns tau [N m]. */
+{proto};
+
+/* CasADi's array interface to the same function:
+ *   arg[0] = x = [theta0, theta1, dtheta0, dtheta1], arg[1] = q_d (= q_ref), arg[2] = params,
+ *   arg[3] = gains = [{', '.join(gains)}];  res[0] = &tau;
+ *   iw, w: work arrays of {stem}_ctrl_SZ_IW and {stem}_ctrl_SZ_W entries (may be 0: pass
+ *   arrays of one element); mem: 0. Returns 0. The rest is CasADi's metadata. */
+{chr(10).join(decls)}
+
+#ifdef __cplusplus
+}} /* extern "C" */
+#endif
+
+#endif /* SIP_{c.upper()}_H */
+"""
+    loads = "\n  ".join(f"gains[{i}] = {g};" for i, g in enumerate(gains))
+    wrapper = f"""
+/* ---- the plain interface (sipctl export) ------------------------------------------------ */
+#include "{stem}.h"
+
+{proto}
+{{
+  {real} x[4], gains[{len(gains)} + 1], tau = 0;
+  const {real} *arg[{stem}_ctrl_SZ_ARG];
+  {real} *res[{stem}_ctrl_SZ_RES];
+  long long int iw[{stem}_ctrl_SZ_IW + 1];
+  {real} w[{stem}_ctrl_SZ_W + 1];
+  x[0] = q[0];
+  x[1] = q[1];
+  x[2] = qd[0];
+  x[3] = qd[1];
+  {loads}
+  gains[{len(gains)}] = 0;
+  arg[0] = x;
+  arg[1] = q_ref;
+  arg[2] = params;
+  arg[3] = gains;
+  res[0] = &tau;
+  {stem}_ctrl(arg, res, iw, w, 0);
+  return tau;
+}}
+"""
+    return {f"{stem}.h": header, f"{stem}.c": body + wrapper}
+
+
+def _wrap(text: str, prefix: str, width: int = 92) -> str:
+    words, lines, line = text.split(), [], ""
+    for w in words:
+        if line and len(line) + 1 + len(w) > width:
+            lines.append(line)
+            line = w
+        else:
+            line = f"{line} {w}" if line else w
+    lines.append(line)
+    return f"\n{prefix}".join(lines)
+
+
+def quadrature_rule() -> str:
+    q = generated.manifest().get("quadrature", {})
+    return f"{q.get('rule', 'Gauss-Legendre')} quadrature with {q.get('nodes', '?')} nodes"
+
+
+def _model_files(lw: Law) -> dict[str, str]:
+    """``sip_<c>_model.c``/``.h``: the forward dynamics of eq. (1), always double."""
+    stem = f"sip_{lw.c}_model"
+    fd = generated.load("sip_forward_dynamics", "serialized")
+    full = _renamed(fd, f"sip_{lw.c}_forward_dynamics")
+    rhs = _renamed(fd, f"sip_{lw.c}_rhs", outputs=["xdot"])
+    body, decls = _casadi_c([full, rhs], stem, "double")
+    domain = generated.verified_domain()
+    proto = (f"void sip_{lw.c}_xdot(const double x[4], double tau, const double params[6], "
+             f"double xdot[4])")
+    header = f"""/* {stem}.h: the soft inverted pendulum, eq. (1), for hardware-in-the-loop tests of
+ * sip_{lw.c} (always double precision: it stands for the plant, not for the controller).
+ *
+ * Written by `sipctl export --with-model` from sip_forward_dynamics of sipctl's generated/.
+ * Re-entrant: no heap allocation, no mutable global state; needs only libm.
+ *   B(q) qdd + C(q, qd) qd + G(q) + k H q + beta H qd = A tau,   x = [q, qd]
+ * The backbone integrals are evaluated by {quadrature_rule()}, verified to
+ * {domain['max_abs_error']:g} on |theta0| <= {domain['theta0']:.6g}, |theta1| <= \
+{domain['theta1']:.6g} rad (outside: {domain['error_outside']}).
+ *
+ * Inputs: x = [theta0, theta1, dtheta0, dtheta1] (rad, rad/s), tau (N m), params as in
+ * sip_{lw.c}.h ([m, l, D, g, beta, k]). Output: xdot = [dtheta0, dtheta1, ddtheta0, ddtheta1].
+ */
+#ifndef SIP_{lw.c.upper()}_MODEL_H
+#define SIP_{lw.c.upper()}_MODEL_H
+
+#ifdef __cplusplus
+extern "C" {{
+#endif
+
+/* xdot = f(x, tau) (only xdot is computed: {rhs.n_instructions()} operations). */
+{proto};
+
+/* CasADi's array interfaces:
+ *   sip_{lw.c}_forward_dynamics: arg = {{x, &tau, params}}, res = {{qdd[2], xdot[4], dxdot_dx[16]
+ *   (column-major)}}, the whole of sip_forward_dynamics ({full.n_instructions()} operations);
+ *   sip_{lw.c}_rhs: arg = {{x, &tau, params}}, res = {{xdot}}, what sip_{lw.c}_xdot calls. */
+{chr(10).join(decls)}
+
+#ifdef __cplusplus
+}} /* extern "C" */
+#endif
+
+#endif /* SIP_{lw.c.upper()}_MODEL_H */
+"""
+    s = f"sip_{lw.c}_rhs"
+    wrapper = f"""
+/* ---- the plain interface (sipctl export) ------------------------------------------------ */
+#include "{stem}.h"
+
+{proto}
+{{
+  const double *arg[{s}_SZ_ARG];
+  double *res[{s}_SZ_RES];
+  long long int iw[{s}_SZ_IW + 1];
+  double w[{s}_SZ_W + 1];
+  arg[0] = x;
+  arg[1] = &tau;
+  arg[2] = params;
+  res[0] = xdot;
+  {s}(arg, res, iw, w, 0);
+}}
+"""
+    return {f"{stem}.h": header, f"{stem}.c": body + wrapper}
+
+
+def _vector_files(lw: Law, v: Vectors, with_model: bool) -> dict[str, str]:
+    n_g = v.gains.shape[1]
+    model_doc = "; xdot: sip_forward_dynamics at tau." if with_model else "."
+    gains = np.hstack([v.gains, np.zeros((len(v), 1))])  # one spare column: never zero-length
+    src = ",\n".join(f"  {json.dumps(s)}" for s in v.source)
+    h = f"""/* vectors_{lw.c}.h: reference vectors for sip_{lw.c}, written by `sipctl export`.
+ * States: the paper's runs (sipctl.simulate(preset, t_final={VECTOR_T_FINAL:g}): {', '.join(VECTOR_RUNS)})
+ * at t = {', '.join(f'{t:g}' for t in VECTOR_TIMES)} s, each run's state at its theta1 sign
+ * changes with theta1 set to 0, and rest at q = q_d = 0; each run's parameters, and the gains
+ * of {lw.name} (the run's own if it ran {lw.name}, else the paper's).
+ * tau: ctrl_{lw.generated} of generated/ (double){model_doc}
+ */
+#define VEC_N {len(v)}
+#define VEC_N_GAINS {n_g}
+#define VEC_WITH_MODEL {int(with_model)}
+
+static const double vec_x[VEC_N][4] = {_c_array(v.x)};
+static const double vec_q_ref[VEC_N][2] = {_c_array(v.q_d)};
+static const double vec_params[VEC_N][6] = {_c_array(v.params)};
+static const double vec_gains[VEC_N][VEC_N_GAINS + 1] = {_c_array(gains)};
+static const double vec_tau[VEC_N] = {_c_array(v.tau)};
+"""
+    if with_model:
+        h += f"static const double vec_xdot[VEC_N][4] = {_c_array(v.xdot)};\n"
+    h += f"static const char *const vec_source[VEC_N] = {{\n{src}\n}};\n"
+    head = ["source", "theta0", "theta1", "dtheta0", "dtheta1", "theta0_d", "theta1_d",
+            *(n for n, _, _ in PARAM_DOC), *lw.gains, "tau"]
+    if with_model:
+        head += ["xdot0", "xdot1", "xdot2", "xdot3"]
+    lines = [",".join(head)]
+    for i in range(len(v)):
+        vals = [*v.x[i], *v.q_d[i], *v.params[i], *v.gains[i], v.tau[i], *(v.xdot[i] if with_model else ())]
+        lines.append(",".join([json.dumps(v.source[i]), *(f"{x:.17g}" for x in vals)]))
+    return {f"vectors_{lw.c}.h": h, f"vectors_{lw.c}.csv": "\n".join(lines) + "\n"}
+
+
+_PLACEHOLDER = re.compile(r"@([A-Z0-9_]+)@")
+
+
+def render(template: str, values: Mapping[str, object]) -> str:
+    """Fill ``@NAME@`` placeholders of a template in :data:`TEMPLATES`; every one must be given."""
+    text = (TEMPLATES / template).read_text()
+    missing = sorted({m for m in _PLACEHOLDER.findall(text) if m not in values})
+    if missing:
+        raise KeyError(f"{template}: no value for {', '.join(missing)}")
+    return _PLACEHOLDER.sub(lambda m: str(values[m.group(1)]), text)
+
+
+def _program_files(lw: Law, real: str, with_model: bool, v: Vectors) -> dict[str, str]:
+    c, stem = lw.c, f"sip_{lw.c}"
+    n_g = len(lw.gains)
+    tol_abs, tol_rel = TOLERANCE[real]
+    tol_doc = ("double: the same operations as generated/; the margin allows a compiler that fuses "
+               "a*b+c (FMA), -ffast-math or another libm (measured: up to 4e-13 relative for FL)"
+               if real == "double" else
+               "float: single-precision round-off of the inputs and of every operation; the loss "
+               "measured at export is in README.md")
+    base = {"C": c, "GEN": lw.generated, "REAL": real, "TAU_FN": f"{stem}_tau", "CTRL_FN": f"{stem}_ctrl",
+            "N_GAINS": n_g, "LABEL": lw.title}
+    loads = ["  load(x, vec_x[i], 4);", "  load(q_ref, vec_q_ref[i], 2);",
+             "  load(params, vec_params[i], 6);", f"  load(gains, vec_gains[i], {n_g});"]
+    gain_args = "".join(f", gains[{i}]" for i in range(n_g))
+    files = {
+        f"test_{c}.c": render("test.c.in", {
+            **base, "TOL_DOC": tol_doc, "TOL_ABS": f"{tol_abs:g}", "TOL_REL": f"{tol_rel:g}",
+            "LAW_LOCALS": f"  real x[4], q_ref[2], params[6], gains[{n_g} + 1];",
+            "LAW_LOADS": "\n".join(loads), "PLAIN_ARGS": f"&x[0], &x[2], q_ref, params{gain_args}",
+            "ARRAY_ARGS": "\n".join(f"  arg[{i}] = {a};" for i, a in
+                                    enumerate(("x", "q_ref", "params", "gains")))}),
+        f"bench_{c}.c": render("bench.c.in", {
+            **base, "BENCH_PLAIN_ARGS": "&in_x[i][0], &in_x[i][2], in_q_ref[i], in_params[i]"
+                                        + "".join(f", in_gains[i][{j}]" for j in range(n_g)),
+            "BENCH_ARRAY_ARGS": "      arg[0] = in_x[i];\n      arg[1] = in_q_ref[i];\n"
+                                "      arg[2] = in_params[i];\n      arg[3] = in_gains[i];"}),
+    }
+    objs = f"sip_{c}.o" + (f" sip_{c}_model.o" if with_model else "")
+    model_rules = ""
+    if with_model:
+        model_rules = (f"\nsip_{c}_model.o: sip_{c}_model.c sip_{c}_model.h\n"
+                       f"\t$(CC) $(STD) $(CFLAGS) -c sip_{c}_model.c -o $@\n\n"
+                       f"closed_loop_{c}: closed_loop_{c}.c $(LIB)\n"
+                       f"\t$(CC) $(STD) $(CFLAGS) $(LDFLAGS) closed_loop_{c}.c $(LIB) $(LDLIBS) -o $@\n\n"
+                       f"closed-loop: closed_loop_{c}\n"
+                       f"\t./closed_loop_{c} > closed_loop_{c}.csv\n")
+    files["Makefile"] = render("Makefile.in", {
+        "C": c, "OBJS": objs, "MODEL_RULES": model_rules,
+        "MODEL_ALL_DOC": f" and closed_loop_{c}\n#   make closed-loop  run closed_loop_{c} "
+                         f"(its defaults) into closed_loop_{c}.csv" if with_model else "",
+        "MODEL_BINS": f" closed_loop_{c}" if with_model else "",
+        "MODEL_PHONY": " closed-loop" if with_model else "",
+        "MODEL_CLEAN": f" closed_loop_{c}.csv" if with_model else ""})
+    if with_model:
+        files[f"closed_loop_{c}.c"] = render("closed_loop.c.in", {
+            **base, "BOUND": f"{CLOSED_LOOP_BOUND:g}", **closed_loop_defaults(lw),
+            "GAIN_NAMES_USAGE": " ".join(lw.gains) or "(none)",
+            "LAW_GAIN_ARGS": "".join(f", g[{i}]" for i in range(n_g))})
+    return files
+
+
+def closed_loop_defaults(lw: Law) -> dict[str, str]:
+    """The closed-loop program's defaults: the start, parameters and gains of ``lw``'s preset,
+    10 s (placeholders of ``closed_loop.c.in``)."""
+    from sipctl.presets import get_scenario
+
+    sc = get_scenario(lw.closed_loop)
+    params = PhysicalParams(k=sc.k)
+    q0 = sc.start(params)
+    gains = _law_gains(lw, sc.controller, sc.gains, sc.k)
+    doc = (f"{sc.name}: k = {sc.k:g}, q0 = {sc.q0_text or list(q0)}, q_ref = 0, "
+           f"{', '.join(f'{n} = {g:g}' for n, g in zip(lw.gains, gains, strict=True))}, 10 s at 1000 Hz, "
+           f"10 RK4 substeps")
+    return {"SCENARIO": sc.name, "SCENARIO_DOC": doc, "T_FINAL": "10.0",
+            "Q0": ", ".join(f"{v:.17g}" for v in q0), "DQ0": "0.0, 0.0",
+            "PARAMS": ", ".join(f"{v:.17g}" for v in params.vector()),
+            "GAINS": ", ".join(f"{v:.17g}" for v in gains) or "0"}
+
+
+# --- the destination ------------------------------------------------------------------------
+
+def check_destination(out: str | Path, force: bool = False) -> Path:
+    """``out`` as an absolute :class:`Path` if an export may be written there: it does not
+    exist, or is an empty folder, or (with ``force``) holds a previous export; its parent
+    folder must be writable (the package is assembled next to it). :class:`OutputError` with
+    the reason otherwise, before any work is done."""
+    out = Path(out).expanduser().absolute()
+    parent = out.parent
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"cannot export to {out}: it is a file, not a folder")
+    if not parent.is_dir():
+        raise OutputError(f"cannot export to {out}: folder {parent} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"cannot export to {out}: {parent} is not writable (the package is assembled "
+                          "next to it and moved into place)")
+    if out.is_dir() and any(out.iterdir()):
+        if not force:
+            raise OutputError(f"cannot export to {out}: the folder is not empty (--force replaces a "
+                              "previous export)")
+        if not (out / MARKER).is_file():
+            raise OutputError(f"cannot export to {out}: the folder is not empty and holds no sipctl "
+                              f"export ({MARKER}); --force replaces only a previous export")
+    return out
+
+
+def _publish(staging: Path, out: Path) -> None:
+    """Move ``staging`` onto ``out`` (which is absent, empty, or a previous export)."""
+    if out.is_dir() and any(out.iterdir()):
+        old = out.with_name(f".{out.name}.old-{uuid.uuid4().hex[:8]}")
+        os.rename(out, old)
+        try:
+            os.rename(staging, out)
+        except OSError:
+            os.rename(old, out)
+            raise
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        os.replace(staging, out)  # an empty folder is replaced too
+
+
+# --- building and running the package --------------------------------------------------------
+
+def toolchain() -> tuple[str | None, str | None]:
+    """``(cc, make)`` found on the path, or ``None`` each (``CC`` as in :mod:`sipctl.generated`)."""
+    return generated.find_compiler(), shutil.which("make")
+
+
+def build(package: str | Path, *targets: str) -> Path:
+    """``make -C package targets`` with the compiler of :func:`toolchain`; :class:`ExportError`
+    with the compiler's message on failure, :class:`OutputError` without a toolchain."""
+    cc, make = toolchain()
+    if cc is None or make is None:
+        raise OutputError("cannot build the exported package: no " + ("C compiler (cc, gcc, clang)"
+                                                                        if cc is None else "make"))
+    package = Path(package)
+    proc = subprocess.run([make, "-C", str(package), f"CC={cc}", *targets], capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise ExportError(f"make {' '.join(targets)} failed in {package}: "
+                          f"{(proc.stderr or proc.stdout).strip()[-2000:]}")
+    return package
+
+
+def _self_test(staging: Path, lw: Law, real: str, v: Vectors, with_model: bool) -> dict:
+    """Build the package in a scratch copy, run ``test_<c> --print``, compare with ``v``."""
+    with tempfile.TemporaryDirectory(prefix="sipctl-export-check-") as tmp:
+        work = Path(tmp) / "pkg"
+        shutil.copytree(staging, work)
+        build(work, f"test_{lw.c}")
+        proc = subprocess.run([str(work / f"test_{lw.c}"), "--print"], capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise ExportError(f"the exported package failed its own test: {proc.stderr.strip()[-2000:]}")
+    rows = np.loadtxt(proc.stdout.splitlines()[1:], delimiter=",", ndmin=2)
+    tau = rows[:, 1]
+    err = np.abs(tau - v.tau)
+    big = np.abs(v.tau) >= 1e-6
+    out = {"passed": True, "vectors": len(v), "max_abs_error": float(err.max()),
+           "max_rel_error": float((err[big] / np.abs(v.tau[big])).max()) if big.any() else 0.0,
+           "worst_vector": v.source[int(np.argmax(err))], "tau": tau.tolist(),
+           "summary": proc.stderr.strip().splitlines()}
+    if with_model:
+        out["model_max_abs_error"] = float(np.abs(rows[:, 4:8] - v.xdot).max())
+    return out
+
+
+# --- the export -----------------------------------------------------------------------------
+
+@dataclass
+class ExportResult:
+    """What :func:`export` wrote and what its self-test measured."""
+
+    out: Path
+    law: Law
+    precision: str
+    with_model: bool
+    files: list[str]
+    vectors: int
+    check: dict | None  # the self-test (None: not run, see ``skipped``)
+    skipped: str | None = None
+    manifest: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """The ``--json`` summary."""
+        return {"out": str(self.out), **self.manifest}
+
+
+def export(controller: str, out: str | Path, *, force: bool = False, precision: str = "double",
+           with_model: bool = False, check: bool = True) -> ExportResult:
+    """Write the C99 package of ``controller`` (``ida-pbc``, ``pd``, ``fl``) into ``out``:
+    ``sipctl export`` as a function (see the module docstring for what goes in).
+
+    ``precision`` is the law's (``double`` or ``float``); the plant of ``with_model`` is
+    always double. Bad input raises :class:`ParameterError` (unknown controller or
+    precision) or :class:`OutputError` (``out`` unusable: see :func:`check_destination`)
+    before anything is computed; a package that fails its own test raises
+    :class:`ExportError`. Either way nothing is left in ``out``. ``check=False`` skips that
+    self-test (and so the measurement of the float loss).
+    """
+    lw = law(controller)
+    if precision not in PRECISIONS:
+        raise ParameterError(f"unknown precision {precision!r}; choose from {', '.join(PRECISIONS)}")
+    out = check_destination(out, force)
+    ctrl = generated.load(f"ctrl_{lw.generated}", "serialized")
+    if tuple(ctrl.name_in()) != LAW_INPUTS or tuple(ctrl.name_out()) != ("tau",):
+        raise ExportError(f"ctrl_{lw.generated} takes {ctrl.name_in()} -> {ctrl.name_out()}; the export "
+                          f"expects {list(LAW_INPUTS)} -> ['tau']")
+    v = reference_vectors(lw)
+    files = {**_law_files(lw, precision, ctrl, v), **_vector_files(lw, v, with_model),
+             **_program_files(lw, precision, with_model, v)}
+    if with_model:
+        files |= _model_files(lw)
+    staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.tmp-"))
+    try:
+        for name, text in files.items():
+            (staging / name).write_text(text)
+        cc, make = toolchain()
+        tested, skipped = None, None
+        if not check:
+            skipped = "not asked for (check=False)"
+        elif cc is None or make is None:
+            skipped = "no C compiler (cc, gcc, clang) found" if cc is None else "no make found"
+        else:
+            tested = _self_test(staging, lw, precision, v, with_model)
+        manifest = _manifest(lw, precision, with_model, v, tested, skipped, cc,
+                             [*sorted(files), "README.md", MARKER])
+        (staging / "README.md").write_text(package_readme(lw, precision, with_model, v, manifest))
+        (staging / MARKER).write_text(json.dumps(manifest, indent=2, allow_nan=False) + "\n")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(staging, 0o777 & ~umask)
+        _publish(staging, out)
+    except OSError as err:
+        raise OutputError(f"cannot export to {out}: {err.strerror or err}") from None
+    finally:
+        if staging.exists():
+            shutil.rmtree(staging, ignore_errors=True)
+    return ExportResult(out, lw, precision, with_model, manifest["files"], len(v), tested, skipped, manifest)
+
+
+def _manifest(lw: Law, real: str, with_model: bool, v: Vectors, check: dict | None, skipped: str | None,
+              cc: str | None, files: list[str]) -> dict:
+    from sipctl import __version__
+
+    man = generated.manifest()
+    tol_abs, tol_rel = TOLERANCE[real]
+    checked = None
+    if check is not None:
+        checked = {k: check[k] for k in ("passed", "max_abs_error", "max_rel_error", "worst_vector")}
+        checked["compiler"] = cc
+        if with_model:
+            checked["model_max_abs_error"] = check["model_max_abs_error"]
+    return {
+        "generator": "sipctl export", "sipctl": __version__, "casadi": ca.__version__,
+        "command": (f"sipctl export --controller {lw.name} --out DIR"
+                    + (" --precision float" if real == "float" else "")
+                    + (" --with-model" if with_model else "")),
+        "controller": lw.name, "function": f"ctrl_{lw.generated}", "law": lw.title,
+        "generated_content_hash": man["content_hash"], "precision": real, "with_model": with_model,
+        "plain_interface": f"sip_{lw.c}_tau", "array_interface": f"sip_{lw.c}_ctrl",
+        "gains": list(lw.gains), "params": [n for n, _, _ in PARAM_DOC],
+        "vectors": len(v), "vector_runs": list(VECTOR_RUNS), "vector_t_final": VECTOR_T_FINAL,
+        "vectors_outside_verified_domain": outside_domain(v.x),
+        "tolerance": {"abs": tol_abs, "rel": tol_rel},
+        "check": checked, "check_skipped": skipped,
+        "float_vs_double": ({k: checked[k] for k in ("max_abs_error", "max_rel_error", "worst_vector")}
+                            if real == "float" and checked else None),
+        "quadrature": quadrature_rule() if lw.quadrature else None,
+        "verified_domain": generated.verified_domain(),
+        "closed_loop": {"program": f"closed_loop_{lw.c}", "scenario": lw.closed_loop} if with_model else None,
+        "files": files,
+    }
+
+
+def outside_domain(x: np.ndarray) -> int:
+    """How many states ``x`` (n, 4) lie outside :func:`sipctl.generated.verified_domain`."""
+    d = generated.verified_domain()
+    return int(np.sum((np.abs(x[:, 0]) > d["theta0"]) | (np.abs(x[:, 1]) > d["theta1"])))
+
+
+def _outside_note(v: Vectors) -> str:
+    d = generated.verified_domain()
+    out = [i for i in range(len(v)) if abs(v.x[i, 0]) > d["theta0"] or abs(v.x[i, 1]) > d["theta1"]]
+    if not out:
+        return ""
+    where = "; ".join(f"{v.source[i]}: q = [{v.x[i, 0]:.4g}, {v.x[i, 1]:.4g}]" for i in out)
+    return (f"{len(out)} of the vectors lie outside the verified domain below ({where}): there the "
+            "reference is the same quadrature, so the test still checks this C against generated/, "
+            "but not the quadrature's accuracy.")
+
+
+def package_readme(lw: Law, real: str, with_model: bool, v: Vectors, man: dict) -> str:
+    """The package's ``README.md``."""
+    c, stem = lw.c, f"sip_{lw.c}"
+    domain = man["verified_domain"]
+    gains = ", ".join(lw.gains)
+    check = man["check"]
+    if check is None:
+        measured = (f"Not measured at export ({man['check_skipped']}); `make test` prints it.")
+    elif real == "float":
+        measured = (f"Measured at export on the {len(v)} vectors (float law against the double "
+                    f"reference): max |tau - tau_ref| = {check['max_abs_error']:.3g} N m, max relative "
+                    f"error {check['max_rel_error']:.3g} (worst: {check['worst_vector']}). The test's "
+                    f"tolerance is {man['tolerance']['abs']:g} N m + {man['tolerance']['rel']:g} |tau_ref|.")
+    else:
+        measured = (f"Measured at export on the {len(v)} vectors: max |tau - tau_ref| = "
+                    f"{check['max_abs_error']:.3g} N m (tolerance {man['tolerance']['abs']:g} N m + "
+                    f"{man['tolerance']['rel']:g} |tau_ref|).")
+    quad = (f"The law evaluates backbone integrals by {man['quadrature']}; it is verified to "
+            f"{domain['max_abs_error']:g} (moments) on |theta0| <= {domain['theta0']:.6g} rad, "
+            f"|theta1| <= {domain['theta1']:.6g} rad; outside that box the error grows "
+            f"({domain['error_outside']}). Keep the robot inside it, or check there."
+            if lw.quadrature else
+            "This law contains no backbone integral (eq. (21) is affine in q and qd), so it has no "
+            f"domain limit; the plant model of `--with-model` does ({man['verified_domain']['theta0']:.6g}, "
+            f"{man['verified_domain']['theta1']:.6g} rad, see `{stem}_model.h`).")
+    values = {
+        "TITLE": lw.title, "C": c, "STEM": stem, "REAL": real, "COMMAND": man["command"],
+        "FORMULA": lw.formula, "GAINS": gains,
+        "GAIN_ROWS": "\n".join(f"| `{g}` | {doc} |" for g, doc in lw.gains.items()),
+        "PARAM_ROWS": "\n".join(f"| `params[{i}]` = `{n}` | {u} | {d} |"
+                                for i, (n, u, d) in enumerate(PARAM_DOC)),
+        "GAIN_VARS": ", ".join(f"{g} = {_fmt(x)}" for g, x in zip(lw.gains, v.gains[-2], strict=True)),
+        "GAIN_ARGS": ", ".join(lw.gains),
+        "N": len(v), "RUNS": ", ".join(VECTOR_RUNS), "T_FINAL": f"{VECTOR_T_FINAL:g}",
+        "TIMES": ", ".join(f"{t:g}" for t in VECTOR_TIMES), "MEASURED": measured, "QUADRATURE": quad,
+        "OUTSIDE": _outside_note(v),
+        "HASH": man["generated_content_hash"][:16], "CASADI": man["casadi"], "SIPCTL": man["sipctl"],
+        "FUNCTION": man["function"],
+        "PRECISION_NOTE": ("The law computes in single precision throughout (`<tgmath.h>`, float "
+                           "literals): no double arithmetic on an MCU without a double FPU."
+                           if real == "float" else
+                           "The law computes in double precision; `--precision float` exports it "
+                           "for MCUs without a double FPU."),
+        "MODEL": _model_readme(lw, real) if with_model else "",
+        "MODEL_FILES": (f"| `{stem}_model.c`, `{stem}_model.h` | the plant, eq. (1), always double "
+                        f"(`sip_{c}_xdot`, and CasADi's `sip_{c}_forward_dynamics` with `dxdot_dx`) |\n"
+                        f"| `closed_loop_{c}.c` | the law at a fixed rate with zero-order hold on the "
+                        f"plant, CSV out (below) |\n" if with_model else ""),
+    }
+    return render("README.md.in", values)
+
+
+def _model_readme(lw: Law, real: str) -> str:
+    c = lw.c
+    d = closed_loop_defaults(lw)
+    return f"""
+## The closed loop from this package alone (`--with-model`)
+
+```sh
+make closed_loop_{c}
+./closed_loop_{c} > run.csv                 # defaults: {d['SCENARIO_DOC']}
+./closed_loop_{c} --rate 200 --t-final 20 --q0 0.785 -0.785 > slow.csv
+./closed_loop_{c} --help
+```
+
+Exactly what it computes: control instants `t_k = k / rate`, `k = 0..K`, `K = round(t_final
+rate)`; at each `t_k` the law is evaluated once on the state `x(t_k)` ({real}) and its `tau_k`
+held on `[t_k, t_(k+1))` (zero-order hold); on each period the plant `sip_{c}_xdot` (double) is
+integrated by `--substeps` classical RK4 steps of `h = 1 / (rate substeps)` (default 10, so
+100 µs at 1 kHz). Output: CSV `t,theta0,theta1,dtheta0,dtheta1,tau`, one row per control
+instant (`--every N`: every N-th, and the last), `tau` being `tau_k`. `--params` is the model
+the law uses, `--plant` the simulated plant (default: the same). A state beyond
+{CLOSED_LOOP_BOUND:g} or not finite stops the run with exit status 3 (rows so far kept); bad
+arguments exit 2. From Python: `sipctl.cexport.closed_loop(DIR, rate=..., ...)` builds it, runs
+it and returns a `sipctl.Trajectory`.
+"""
+
+
+# --- running the exported programs ----------------------------------------------------------
+
+def _read_marker(package: str | Path) -> dict:
+    path = Path(package) / MARKER
+    if not path.is_file():
+        raise OutputError(f"{package} holds no sipctl export ({MARKER})")
+    return json.loads(path.read_text())
+
+
+def _vector(value, n: int, what: str) -> list[float]:
+    vals = [float(x) for x in np.ravel(value)]
+    if len(vals) != n or not all(math.isfinite(x) for x in vals):
+        raise ParameterError(f"{what} must be {n} finite numbers, got {value!r}")
+    return vals
+
+
+def closed_loop(package: str | Path, *, t_final: float = 10.0, rate: float = 1000.0, substeps: int = 10,
+                q0: Sequence[float] | None = None, dq0: Sequence[float] = (0.0, 0.0),
+                q_d: Sequence[float] = (0.0, 0.0), params: PhysicalParams | None = None,
+                plant: PhysicalParams | None = None,
+                gains: Mapping[str, float] | Sequence[float] | None = None, every: int = 1) -> Trajectory:
+    """Build and run the exported ``closed_loop_<c>`` of ``package`` (``--with-model``) and
+    return its run as a :class:`~sipctl.trajectory.Trajectory`.
+
+    Semantics, exactly (the program's, see its source):
+
+    - control instants ``t_k = k / rate``, ``k = 0 .. K``, ``K = round(t_final * rate)``
+      (``t_final`` is rounded to whole periods);
+    - at ``t_k`` the exported law is evaluated once at ``x(t_k)`` (in the package's
+      precision), with ``params`` as its model, and ``tau_k`` is held on ``[t_k, t_{k+1})``
+      (zero-order hold);
+    - each period integrates the exported plant (``sip_<c>_xdot``, double, parameters
+      ``plant``, default ``params``) by ``substeps`` classical RK4 steps of
+      ``h = 1 / (rate * substeps)``; no error control (at 1 kHz and 10 substeps, h = 100 µs
+      against the open-loop plant's fastest mode of about 470 1/s);
+    - the samples are ``t_k``, ``x(t_k)`` and ``tau = tau_k`` at every ``every``-th instant and
+      the last (whose ``tau`` is the torque the law would apply next);
+    - a state beyond ``1e6`` or non-finite stops the run: ``status = "diverged"``, the
+      samples so far kept.
+
+    Defaults (``None``): the start, parameters and gains of the controller's preset
+    (``table1-2``, ``fig5-pd``, ``fig5-fl``). ``gains`` by name (partial) or in order.
+    """
+    man = _read_marker(package)
+    if not man.get("with_model"):
+        raise OutputError(f"{package}: exported without --with-model, so it has no closed-loop program")
+    lw = law(man["controller"])
+    from sipctl.presets import get_scenario
+
+    sc = get_scenario(lw.closed_loop)
+    params = params if params is not None else PhysicalParams(k=sc.k)
+    plant = plant if plant is not None else params
+    ctrl = make_controller(lw.generated, gains if gains is not None else
+                           _law_gains(lw, sc.controller, sc.gains, sc.k))
+    q0 = _vector(q0 if q0 is not None else sc.start(params), 2, "q0")
+    if not (rate > 0 and t_final >= 0 and int(substeps) == substeps >= 1 and int(every) == every >= 1):
+        raise ParameterError("need rate > 0, t_final >= 0 and whole substeps, every >= 1")
+    prog = build(package, f"closed_loop_{lw.c}") / f"closed_loop_{lw.c}"
+    args = [str(prog), "--t-final", repr(float(t_final)), "--rate", repr(float(rate)),
+            "--substeps", str(int(substeps)), "--every", str(int(every)),
+            "--q0", *map(repr, q0), "--dq0", *map(repr, _vector(dq0, 2, "dq0")),
+            "--q-ref", *map(repr, _vector(q_d, 2, "q_d")),
+            "--params", *map(repr, params.vector().tolist()), "--plant", *map(repr, plant.vector().tolist())]
+    if len(ctrl.gains.values):
+        args += ["--gains", *map(repr, ctrl.gains.values)]
+    proc = subprocess.run(args, capture_output=True, text=True)
+    if proc.returncode not in (0, 3):
+        raise ExportError(f"{prog.name} failed (exit {proc.returncode}): {proc.stderr.strip()}")
+    table = np.loadtxt(proc.stdout.splitlines()[1:], delimiter=",", ndmin=2) \
+        if len(proc.stdout.splitlines()) > 1 else np.zeros((0, 6))
+    status, message = ("ok", "") if proc.returncode == 0 else ("diverged", proc.stderr.strip())
+    integrator = (f"exported C ({man['precision']} law): zero-order hold at {rate:g} Hz, "
+                  f"RK4 with {int(substeps)} steps per period")
+    return Trajectory(t=table[:, 0], x=table[:, 1:5], tau=table[:, 5], controller=ctrl, params=plant,
+                      q_d=np.asarray(q_d, dtype=float), integrator=integrator, status=status,
+                      message=message, stats={"rate_hz": float(rate), "substeps": int(substeps),
+                                              "h": 1.0 / (rate * substeps), "precision": man["precision"]},
+                      model=params if params != plant else None)
+
+
+def bench(package: str | Path, calls: int = 200000) -> dict[str, float]:
+    """Build and run ``bench_<c>`` of ``package``: ns per call of each function it times."""
+    man = _read_marker(package)
+    c = law(man["controller"]).c
+    prog = build(package, f"bench_{c}") / f"bench_{c}"
+    proc = subprocess.run([str(prog), str(int(calls))], capture_output=True, text=True, check=True)
+    found = re.findall(r"^bench_\w+: (\w+) ([\d.]+) ns/call", proc.stdout, flags=re.M)
+    return {name: float(ns) for name, ns in found}
