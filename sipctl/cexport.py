@@ -932,7 +932,8 @@ def closed_loop(package: str | Path, *, t_final: float = 10.0, rate: float = 100
 
 
 def bench(package: str | Path, calls: int = 200000) -> dict[str, float]:
-    """Build and run ``bench_<c>`` of ``package``: ns per call of each function it times."""
+    """Build and run ``bench_<c>`` of ``package``: ns per call of each function it times (the
+    best of its 7 runs of ``calls`` calls)."""
     man = _read_marker(package)
     c = law(man["controller"]).c
     prog = build(package, f"bench_{c}") / f"bench_{c}"

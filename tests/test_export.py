@@ -281,3 +281,10 @@ def test_export_help_explains():
     assert proc.returncode == 0
     for flag in ("--controller", "--out", "--force", "--precision", "--with-model", "--json"):
         assert flag in proc.stdout
+
+
+@needs_c
+def test_bench_times_every_exported_function(exports):
+    timings = cexport.bench(exports("pd", with_model=True), calls=2000)
+    assert set(timings) == {"sip_pd_tau", "sip_pd_ctrl", "sip_pd_xdot"}
+    assert all(0 < ns < 1e6 for ns in timings.values())
