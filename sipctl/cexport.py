@@ -267,7 +267,7 @@ def _params_doc(indent: str) -> str:
     return "\n".join(f"{indent}params[{i}] = {n:<5} {u:<10} {d}" for i, (n, u, d) in enumerate(PARAM_DOC))
 
 
-def _law_files(lw: Law, real: str, ctrl: ca.Function, vectors: Vectors) -> dict[str, str]:
+def _law_files(lw: Law, real: str, ctrl: ca.Function) -> dict[str, str]:
     """``sip_<c>.c`` and ``sip_<c>.h``: CasADi's code of the law and the plain wrapper."""
     c, stem = lw.c, f"sip_{lw.c}"
     fn = _renamed(ctrl, f"{stem}_ctrl")
@@ -494,7 +494,7 @@ def render(template: str, values: Mapping[str, object]) -> str:
     return _PLACEHOLDER.sub(lambda m: str(values[m.group(1)]), text)
 
 
-def _program_files(lw: Law, real: str, with_model: bool, v: Vectors) -> dict[str, str]:
+def _program_files(lw: Law, real: str, with_model: bool) -> dict[str, str]:
     c, stem = lw.c, f"sip_{lw.c}"
     n_g = len(lw.gains)
     tol_abs, tol_rel = TOLERANCE[real]
@@ -626,12 +626,13 @@ def build(package: str | Path, *targets: str) -> Path:
     return package
 
 
-def _self_test(staging: Path, lw: Law, real: str, v: Vectors, with_model: bool) -> dict:
-    """Build the package in a scratch copy, run ``test_<c> --print``, compare with ``v``."""
+def _self_test(staging: Path, lw: Law, v: Vectors, with_model: bool) -> dict:
+    """Build the whole package (``make all``) in a scratch copy, run ``test_<c> --print`` and
+    compare its results with ``v``."""
     with tempfile.TemporaryDirectory(prefix="sipctl-export-check-") as tmp:
         work = Path(tmp) / "pkg"
         shutil.copytree(staging, work)
-        build(work, f"test_{lw.c}")
+        build(work, "all")
         proc = subprocess.run([str(work / f"test_{lw.c}"), "--print"], capture_output=True, text=True)
     if proc.returncode != 0:
         raise ExportError(f"the exported package failed its own test: {proc.stderr.strip()[-2000:]}")
@@ -641,8 +642,7 @@ def _self_test(staging: Path, lw: Law, real: str, v: Vectors, with_model: bool) 
     big = np.abs(v.tau) >= 1e-6
     out = {"passed": True, "vectors": len(v), "max_abs_error": float(err.max()),
            "max_rel_error": float((err[big] / np.abs(v.tau[big])).max()) if big.any() else 0.0,
-           "worst_vector": v.source[int(np.argmax(err))], "tau": tau.tolist(),
-           "summary": proc.stderr.strip().splitlines()}
+           "worst_vector": v.source[int(np.argmax(err))]}
     if with_model:
         out["model_max_abs_error"] = float(np.abs(rows[:, 4:8] - v.xdot).max())
     return out
@@ -690,11 +690,14 @@ def export(controller: str, out: str | Path, *, force: bool = False, precision: 
         raise ExportError(f"ctrl_{lw.generated} takes {ctrl.name_in()} -> {ctrl.name_out()}; the export "
                           f"expects {list(LAW_INPUTS)} -> ['tau']")
     v = reference_vectors(lw)
-    files = {**_law_files(lw, precision, ctrl, v), **_vector_files(lw, v, with_model),
-             **_program_files(lw, precision, with_model, v)}
+    files = {**_law_files(lw, precision, ctrl), **_vector_files(lw, v, with_model),
+             **_program_files(lw, precision, with_model)}
     if with_model:
         files |= _model_files(lw)
-    staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.tmp-"))
+    try:
+        staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.tmp-"))
+    except OSError as err:
+        raise OutputError(f"cannot export to {out}: {err.strerror or err}") from None
     try:
         for name, text in files.items():
             (staging / name).write_text(text)
@@ -705,7 +708,7 @@ def export(controller: str, out: str | Path, *, force: bool = False, precision: 
         elif cc is None or make is None:
             skipped = "no C compiler (cc, gcc, clang) found" if cc is None else "no make found"
         else:
-            tested = _self_test(staging, lw, precision, v, with_model)
+            tested = _self_test(staging, lw, v, with_model)
         manifest = _manifest(lw, precision, with_model, v, tested, skipped, cc,
                              [*sorted(files), "README.md", MARKER])
         (staging / "README.md").write_text(package_readme(lw, precision, with_model, v, manifest))
@@ -872,8 +875,8 @@ def closed_loop(package: str | Path, *, t_final: float = 10.0, rate: float = 100
                 q_d: Sequence[float] = (0.0, 0.0), params: PhysicalParams | None = None,
                 plant: PhysicalParams | None = None,
                 gains: Mapping[str, float] | Sequence[float] | None = None, every: int = 1) -> Trajectory:
-    """Build and run the exported ``closed_loop_<c>`` of ``package`` (``--with-model``) and
-    return its run as a :class:`~sipctl.trajectory.Trajectory`.
+    """Build (``make`` in ``package``) and run the exported ``closed_loop_<c>`` of ``package``
+    (``--with-model``) and return its run as a :class:`~sipctl.trajectory.Trajectory`.
 
     Semantics, exactly (the program's, see its source):
 
