@@ -896,6 +896,11 @@ def closed_loop(package: str | Path, *, t_final: float = 10.0, rate: float = 100
 
     Defaults (``None``): the start, parameters and gains of the controller's preset
     (``table1-2``, ``fig5-pd``, ``fig5-fl``). ``gains`` by name (partial) or in order.
+
+    To compare with the toolkit's own sampled control, put both on the same grid, e.g.
+    ``c = closed_loop(pkg, t_final=10, rate=1000, every=10)`` against a simulation of the
+    preset with the same hold at 1000 Hz and ``dt = 0.01``: then ``c.t`` equals its ``t``
+    and ``np.abs(c.x - s.x).max()`` is the difference of the two integrators alone.
     """
     man = _read_marker(package)
     if not man.get("with_model"):
