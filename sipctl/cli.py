@@ -207,6 +207,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--rtol", metavar="X", default=str(DEFAULTS["rtol"]),
                    help=f"rtol = atol (default {DEFAULTS['rtol']:g})")
     r.add_argument("--integrator", default="radau")
+    r.add_argument("--study", choices=("standard", "full", "none"), default="standard",
+                   help="the Sec. IV-C study in the report (horizons 10-60 s, and the tests of why the "
+                        "paper's numbers differ; sipctl.comparison): standard (default, about 10 s), full "
+                        "(adds SciPy's RK45, Radau IIA at h = 1e-3 and Euler at h = 1e-4; about 30 s more) "
+                        "or none")
     _sweep_parser(sub)
     return parser
 
@@ -320,7 +325,7 @@ def _reproduce(args: argparse.Namespace) -> int:
     t_final, dt, rtol = (parse_number(v, n) for v, n in ((args.t_final, "t-final"), (args.dt, "dt"),
                                                           (args.rtol, "rtol")))
     resolve({"t_final": t_final, "dt": dt, "rtol": rtol, "integrator": args.integrator})  # validate
-    rep = reproduce(args.out, t_final=t_final, dt=dt, integrator=args.integrator, rtol=rtol)
+    rep = reproduce(args.out, t_final=t_final, dt=dt, integrator=args.integrator, rtol=rtol, study=args.study)
     print(rep.out_dir / "report.md")
     if not rep.ok:
         bad = ", ".join(n for n, (_, t) in rep.runs.items() if not t.ok)

@@ -137,6 +137,7 @@ def test_simulate_writes_every_output(tmp_path):
     (["stability", "--m", "-1"], "m must be > 0"),
     (["reproduce", "--out", "/dev/null/x"], "cannot"),
     (["reproduce", "--t-final", "0"], "t-final must be > 0"),
+    (["reproduce", "--study", "most"], "invalid choice"),
     (["frobnicate"], "invalid choice"),
 ])
 def test_bad_input_is_one_line_and_exit_2(args, fragment):
@@ -190,13 +191,15 @@ def test_analysis_plots_and_reproduce(tmp_path):
     assert proc.returncode == 0, proc.stderr
     proc = sipctl("stability", "--plot", tmp_path / "fig3.png")
     assert proc.returncode == 0, proc.stderr
-    proc = sipctl("reproduce", "--out", tmp_path / "res", "--t-final", "2")
+    proc = sipctl("reproduce", "--out", tmp_path / "res", "--t-final", "2", "--study", "none")
     assert proc.returncode == 0, proc.stderr
     assert "[9/9] fig5-fl" in proc.stderr and "done in" in proc.stderr  # progress
     res = tmp_path / "res"
     for name in ("fig2.png", "fig3.png", "fig4.png", "fig5.png", "report.md", "data/table1-6.csv"):
         assert (res / name).stat().st_size > 0
     report = (res / "report.md").read_text()
-    for text in ("1.0989", "7.4893", "6.7094", "Horizon", "2 s", "Sampling", "Solver", "radau"):
+    for text in ("1.0989", "7.4893", "6.7094", "Horizon", "2 s", "Sampling", "Solver", "radau",
+                 "| controller | reached q_d | settling time [s] |", "Not every run settles"):
         assert text in report
+    assert "Sec. IV-C: horizon study" not in report  # --study none
     assert not [p for p in res.rglob("*") if ".tmp" in p.name]
