@@ -527,6 +527,7 @@ class Variant:
     figures: dict[str, Figures | None]
     notes: dict[str, str] = field(default_factory=dict)
     per_controller: bool = False  # True: each controller with a setting of its own (a best T)
+    check: bool = False  # True: a check of the emulation, not an explanation (left out of "best")
 
 
 @dataclass
@@ -569,7 +570,7 @@ def verdict(h: Hypothesis, baseline: Variant) -> str:
         if not which:
             continue
         for name in COMPARED:
-            tested = [v for v in h.variants if name in v.figures]
+            tested = [v for v in h.variants if name in v.figures and not v.check]
             if not tested:
                 continue
             hits = [v for v in tested if within(v.figures[name], name, which)]
@@ -609,7 +610,7 @@ class Study:
         """The hypothesis and variant that bring controller ``name``'s figures ``which``
         closest to the paper's (smallest largest relative deviation)."""
         pairs = [(h, v) for h in self.hypotheses if set(which) <= set(h.which)
-                 for v in h.variants if name in v.figures]
+                 for v in h.variants if name in v.figures and not v.check]
         return min(pairs, key=lambda hv: worst(hv[1].figures[name], name, which))
 
 
@@ -672,6 +673,16 @@ def _sampling(c: _Context) -> Hypothesis:
         variants.append(Variant(f"ode45's own points (Refine 4), T = {T:g} s", {
             n: _figs(r.t, r.x, r.tau, r.status) for n, r in runs.items()},
             {n: f"{r.n_steps} steps" for n, r in runs.items()}))
+    # how much of that is the emulation's own sensitivity: the best of those horizons again, from
+    # a start moved at rounding level (the stiff runs' step sequences are chaotic at that level)
+    own_T = [v for v in variants if v.label.startswith("ode45's own points")]
+    best = min(own_T, key=lambda v: max(worst(v.figures.get(n), n, (0, 1)) for n in ("fig5-ida", "fig5-fl")))
+    T_best = float(best.label.rsplit("T = ", 1)[1].split(" s")[0])
+    moved = {n: ode45(dataclasses.replace(c.loops[n], x0=c.loops[n].x0 * (1 + 1e-12)), T_best)
+             for n in COMPARED}
+    variants.append(Variant(f"ode45's own points (Refine 4), T = {T_best:g} s, start x (1 + 1e-12)", {
+        n: _figs(r.t, r.x, r.tau, r.status) for n, r in moved.items()},
+        {n: f"{r.n_steps} steps" for n, r in moved.items()}, check=True))
     return Hypothesis("b", "the sampling of the RMSE",
                       "Does the spacing of uniform samples, or taking the samples at the solver's own "
                       "points instead of uniformly in time (MATLAB's `[t, y] = ode45(f, [0 T], y0)` "
@@ -905,7 +916,7 @@ def hypothesis_markdown(h: Hypothesis, baseline: Variant) -> list[str]:
 
 def _joint_best(s: Study, names: Sequence[str], which: Sequence[int]) -> tuple[Hypothesis, Variant, float]:
     pairs = [(h, v) for h in s.hypotheses if set(which) <= set(h.which) for v in h.variants
-             if all(n in v.figures for n in names) and not v.per_controller]
+             if all(n in v.figures for n in names) and not (v.per_controller or v.check)]
     h, v = min(pairs, key=lambda hv: max(worst(hv[1].figures[n], n, which) for n in names))
     return h, v, max(worst(v.figures[n], n, which) for n in names)
 
@@ -922,8 +933,7 @@ def conclusion_markdown(s: Study) -> list[str]:
         h, v = s.best(name, (0, 1))
         hc, vc = s.best(name, (2,))
         r, c = worst(v.figures[name], name, (0, 1)), worst(vc.figures[name], name, (2,))
-        when = [hs.best[name][i][0] for i in range(3)]
-        spread = max(when) - min(when)
+        T_all, dev_all = hs.common([name], (0, 1, 2))
         for what, dev in (("RMSE", r), ("cost", c)):
             if dev > MATCH_TOL:
                 unexplained.append(f"{LABELS[name]}'s {what} (closest {_pct(dev)})")
@@ -932,9 +942,8 @@ def conclusion_markdown(s: Study) -> list[str]:
             f"- **{LABELS[name]}**: ours is off by up to {_pct(ours_r)} on the "
             f"RMSE and {_pct(ours_c)} on the cost. Closest RMSE: ({h.key}) "
             f"'{v.label}', off by up to {_pct(r)}; closest cost: ({hc.key}) '{vc.label}', off by {_pct(c)}. "
-            f"Our run comes closest to the paper's three figures at T = "
-            + ", ".join(f"{t:.1f}" for t in when) + " s"
-            + (f": no single horizon gives them all (they lie {spread:.0f} s apart)." if spread > 5 else "."))
+            f"On our uniform samples the best single horizon for all three figures, T = {T_all:.2f} s, "
+            f"leaves them up to {_pct(dev_all)} off.")
     pair = ("fig5-ida", "fig5-fl")
     h, v, dev = _joint_best(s, pair, (0, 1))
     T_c, dev_c = hs.common(pair)
@@ -943,6 +952,14 @@ def conclusion_markdown(s: Study) -> list[str]:
     late = (f", but FL's horizon would end before FL settles ({fl_ts:.1f} s)"
             if fl_ts is not None and fl_T < fl_ts else "")
     each = ", ".join(f"{LABELS[n]} {hs.joint[n][0]:.1f} s" for n in pair)
+    sampling = next((x for x in s.hypotheses if x.key == "b"), None)
+    moved = next((x for x in (sampling.variants if sampling else []) if x.label.endswith("(1 + 1e-12)")),
+                 None)
+    if moved is not None and moved.label.startswith(v.label + ","):
+        spread = max(abs(moved.figures[n].deviation(v.figures[n])[i]) for n in pair for i in (0, 1)
+                     if moved.figures.get(n) and v.figures.get(n))
+        late += (f"; a rounding-level change of the start moves these figures by up to {_pct(spread)}, "
+                 "the emulation's own uncertainty")
     lines += ["", (f"- **Supported**: ({h.key}) '{v.label}' gives IDA-PBC's and FL's RMSE (all four numbers) "
                    f"within {_pct(dev)} of the paper's, one setting for both. Uniform sampling at one "
                    f"horizon for both comes no closer than {_pct(dev_c)} (T = {T_c:.1f} s); with a horizon "
@@ -965,7 +982,7 @@ def conclusion_markdown(s: Study) -> list[str]:
                  f"most {_pct(max(move[0], move[1]))}")
     lines += [text + ".", "", "Orderings (lowest first):", "",
               "| | RMSE theta0 | RMSE theta1 | cost |", "|---|---|---|---|"]
-    rows = [("paper", PAPER), (f"ours ({base.label})", base.figures)]
+    rows = [("paper", PAPER), (base.label, base.figures)]
     if dev <= MATCH_TOL:
         rows.append((v.label, v.figures))
     for label, figs in rows:
