@@ -198,8 +198,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--plot", metavar="PNG", help="draw Fig. 3 at this K_B")
     t.add_argument("--json", action="store_true")
 
-    r = sub.add_parser("reproduce", help="run Table I and Fig. 5, draw Figs. 2-5, write report.md",
-                       allow_abbrev=False)
+    r = sub.add_parser("reproduce", help="run Table I and Fig. 5, draw Figs. 2-5, write report.md with the "
+                                         "Sec. IV-C study", allow_abbrev=False,
+                       description="Run Table I and Fig. 5 to the horizon, draw Figs. 2-5, and write "
+                                   "report.md: whether and when each run settled, RMSE and cost beside the "
+                                   "paper's, and the Sec. IV-C study (horizon study and the tests of why the "
+                                   "paper's numbers differ, sipctl.comparison).")
     r.add_argument("--out", metavar="DIR", default="results", help="output folder (default results)")
     r.add_argument("--t-final", metavar="S", default=f"{PAPER_HORIZON_S:g}",
                    help=f"horizon [s] (default {PAPER_HORIZON_S:g}: every run of the paper settles by then)")

@@ -109,7 +109,7 @@ def _report(rep: Reproduction, t_final: float, dt: float, integrator: str, rtol:
              "## How these numbers were computed", "",
              f"- **Horizon**: {t_final:g} s from rest (`dq0 = 0`), target `q_d = [0, 0]`. The paper does "
              "not state its horizon; RMSE and cost depend on it"
-             + (" (see the horizon study below)." if rep.study else " (`sipctl reproduce` without "
+             + (" (see the Sec. IV-C study below)." if rep.study else " (`sipctl reproduce` without "
                 "`--study none` adds a horizon study)."),
              f"- **Settling**: a run has *reached* q_d when, from some output sample t_s on, "
              f"max(|theta0 - q_d0|, |theta1 - q_d1|) <= {tol:g} rad at every sample to the end; t_s is "
@@ -142,8 +142,6 @@ def _report(rep: Reproduction, t_final: float, dt: float, integrator: str, rtol:
                      f"{_fmt(s['rmse'][1])} | {p1:.4f} | {_fmt(s['control_cost'])} | {pc:.4f} | "
                      f"{_fmt(s['peak_torque'], 2)} | "
                      f"[{_fmt(fs[0], 3)}, {_fmt(fs[1], 3)}] | {traj.status} |")
-    if rep.study is not None:
-        lines += _study_sections(rep.study)
     lines += ["", "## Table I (Fig. 4): IDA-PBC swing-up", "",
               "| test | reached q_d | settling time [s] | k | start q | K_B, K_P, K_V | RMSE theta0 "
               "| RMSE theta1 | cost | peak torque [N m] | final state [th0, th1, dth0, dth1] | wall time [s] "
@@ -170,6 +168,8 @@ def _report(rep: Reproduction, t_final: float, dt: float, integrator: str, rtol:
     if warned:
         lines += ["", "**Warnings:**", ""]
         lines += [f"- {n}: {w}" for n, w in warned]
+    if rep.study is not None:
+        lines += _study_sections(rep.study)
     lines += ["", "## Figures", "",
               "Fig. 2: equilibria of eq. (2) over the torque at k = 1 (a) and over the stiffness at "
               "tau = 0 (b); stable = the potential's Hessian is positive definite.", "",
@@ -192,11 +192,12 @@ def _report(rep: Reproduction, t_final: float, dt: float, integrator: str, rtol:
 
 def _study_sections(st: comparison.Study) -> list[str]:
     dt = float(st.runs["fig5-ida"].t[1] - st.runs["fig5-ida"].t[0])
-    lines = ["", "### Sec. IV-C: what the evidence says", ""]
+    lines = ["", "## Sec. IV-C study: horizon, sampling, solver, cost", "",
+             "### What the evidence says", ""]
     lines += comparison.conclusion_markdown(st)
-    lines += ["", "### Sec. IV-C: horizon study", ""]
+    lines += ["", "### Horizon study", ""]
     lines += comparison.horizon_markdown(st.horizon, dt)
-    lines += ["", "### Sec. IV-C: why the paper's numbers differ from ours", "",
+    lines += ["", "### Why the paper's numbers differ from ours: the tests", "",
               "Each explanation is tested on the same three runs (k = 1, start q_sv, the paper's gains); "
               "the first row of each table is ours, every cell is our value and its deviation from the "
               f"paper's. A figure *matches* when within {100 * comparison.MATCH_TOL:g} % of the paper's. "

@@ -201,5 +201,5 @@ def test_analysis_plots_and_reproduce(tmp_path):
     for text in ("1.0989", "7.4893", "6.7094", "Horizon", "2 s", "Sampling", "Solver", "radau",
                  "| controller | reached q_d | settling time [s] |", "Not every run settles"):
         assert text in report
-    assert "Sec. IV-C: horizon study" not in report  # --study none
+    assert "Sec. IV-C study" not in report and "Horizon study" not in report  # --study none
     assert not [p for p in res.rglob("*") if ".tmp" in p.name]

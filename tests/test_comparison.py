@@ -228,7 +228,7 @@ def test_study_runs_every_hypothesis_on_the_same_runs(short_study):
 
 def test_study_sections_render_the_tables(short_study):
     text = "\n".join(_study_sections(short_study))
-    for heading in ("what the evidence says", "horizon study", "(a) the horizon", "(h) a plant"):
+    for heading in ("What the evidence says", "Horizon study", "(a) the horizon", "(h) a plant"):
         assert heading in text
     assert "**paper** | **1.0989** | **2.1263** | **4.2764**" in text
     assert "Orderings" in text and "Verdict" in text
