@@ -249,8 +249,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--plot", metavar="PNG", help="draw Fig. 3 at this K_B")
     t.add_argument("--json", action="store_true")
 
-    r = sub.add_parser("reproduce", help="run Table I and Fig. 5, draw Figs. 2-5, write report.md",
-                       allow_abbrev=False)
+    r = sub.add_parser("reproduce", help="run Table I and Fig. 5, draw Figs. 2-5, write report.md with the "
+                                         "Sec. IV-C study", allow_abbrev=False,
+                       description="Run Table I and Fig. 5 to the horizon, draw Figs. 2-5, and write "
+                                   "report.md: whether and when each run settled, RMSE and cost beside the "
+                                   "paper's, and the Sec. IV-C study (horizon study and the tests of why the "
+                                   "paper's numbers differ, sipctl.comparison).")
     r.add_argument("--out", metavar="DIR", default="results", help="output folder (default results)")
     r.add_argument("--t-final", metavar="S", default=f"{PAPER_HORIZON_S:g}",
                    help=f"horizon [s] (default {PAPER_HORIZON_S:g}: every run of the paper settles by then)")
@@ -258,6 +262,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--rtol", metavar="X", default=str(DEFAULTS["rtol"]),
                    help=f"rtol = atol (default {DEFAULTS['rtol']:g})")
     r.add_argument("--integrator", default="radau")
+    r.add_argument("--study", choices=("standard", "full", "none"), default="standard",
+                   help="the Sec. IV-C study in the report (horizons 10-60 s, and the tests of why the "
+                        "paper's numbers differ; sipctl.comparison): standard (default, about 10 s), full "
+                        "(adds SciPy's RK45, Radau IIA at h = 1e-3 and Euler at h = 1e-4; about 30 s more) "
+                        "or none")
     _sweep_parser(sub)
     x = sub.add_parser("export", help="a controller as a standalone C99 library (tested, timed, documented)",
                        allow_abbrev=False,
@@ -409,7 +418,7 @@ def _reproduce(args: argparse.Namespace) -> int:
     t_final, dt, rtol = (parse_number(v, n) for v, n in ((args.t_final, "t-final"), (args.dt, "dt"),
                                                           (args.rtol, "rtol")))
     resolve({"t_final": t_final, "dt": dt, "rtol": rtol, "integrator": args.integrator})  # validate
-    rep = reproduce(args.out, t_final=t_final, dt=dt, integrator=args.integrator, rtol=rtol,
+    rep = reproduce(args.out, t_final=t_final, dt=dt, integrator=args.integrator, rtol=rtol, study=args.study,
                     progress=lambda text: progress.status(f"sipctl reproduce: {text}"))
     print(rep.out_dir / "report.md")
     if not rep.ok:
