@@ -23,7 +23,7 @@ from pathlib import Path
 import casadi as ca
 import sympy as sp
 
-from derive import baselines, idapbc, integrator, kinematics, lagrangian, stability
+from derive import baselines, idapbc, kinematics, lagrangian, stability
 from derive.hamiltonian import hamiltonian
 from derive.lowering import QUADRATURE_NODES, Lowering
 from derive.symbols import (
@@ -44,12 +44,10 @@ from derive.symbols import (
     qd,
     tau,
 )
+from sipctl import radau
 
 C_NAME = "sipctl_generated"
 SHAPE_POINTS = 21  # backbone points for drawing, s = 0, 0.05, ..., 1
-ATTEMPTS = 250  # adaptive step attempts per `integrate_<c>` call
-BATCH_SIZE = 64  # trajectories per batched rollout call
-BATCH_THREADS = 2
 
 
 @dataclass(frozen=True)
@@ -165,37 +163,13 @@ def controller_functions(b: Builder, spec: ControllerSpec) -> list[ca.Function]:
     xdot_model = ca.vertcat(b.x[2:], ca.substitute(L(num) / L(det), b.tau, u_model))
     f = ca.Function(f"xdot_{name}", [b.x, b.q_d, b.params, gains, model], [ca.cse(xdot_model)],
                     ["x", "q_d", "params", "gains", "model"], ["xdot"])
-    radau, radau_adaptive = integrator.radau_steps(f, f"radau_{name}", f"radau_adaptive_{name}")
-    rk4 = integrator.rk4_step(f, f"rk4_{name}")
-    integrate_radau = _integrate(integrator.adaptive_attempt(radau_adaptive, 3,
-                                                             f"radau_attempt_{name}"),
-                                 f"integrate_radau_{name}")
-    integrate_batch = _rename(integrate_radau.map(BATCH_SIZE, "thread", BATCH_THREADS),
-                              f"integrate_batch_{name}")
-    out += [radau, radau_adaptive, rk4, integrate_radau, integrate_batch]
+    out += list(radau.build_drivers(f, name).values())  # one definition, shared with sipctl
     if name == "ida_pbc":
         B = L(lagrangian.inertia_matrix())
         V_d = L(idapbc.desired_potential(kinematics.tip_height()))
         H_d = 0.5 * ca.dot(b.x[2:], ca.mtimes(B, b.x[2:])) / gains[0] + V_d  # p = B qd, eq. (7)
         out.append(_fn("ida_pbc_energy", ins, {"H_d": H_d, "V_d": V_d}))
     return out
-
-
-def _integrate(attempt: ca.Function, name: str) -> ca.Function:
-    """``ATTEMPTS`` adaptive attempts in one C call: ``s = [t, h, x]`` after each, and each
-    attempt's record ``[accepted, t, h, stages]`` for dense output."""
-    s0 = ca.MX.sym("s0", attempt.size1_in(0))
-    fixed = [ca.MX.sym(attempt.name_in(i), attempt.sparsity_in(i)) for i in range(1, attempt.n_in())]
-    acc = attempt.mapaccum(f"{name}_attempts", ATTEMPTS, [0], [0])
-    S, records = acc(s0, *[ca.repmat(v, 1, ATTEMPTS) for v in fixed])
-    return ca.Function(name, [s0, *fixed], [S, records],
-                       ["s0", *[attempt.name_in(i) for i in range(1, attempt.n_in())]],
-                       ["S", "records"])
-
-
-def _rename(f: ca.Function, name: str) -> ca.Function:
-    args = f.mx_in()
-    return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())
 
 
 def stability_functions(b: Builder) -> list[ca.Function]:
@@ -254,13 +228,13 @@ def generate(out_dir: Path | str, log=print) -> dict:
         "controllers": {s.name: {"gains": list(s.gain_names), "equation": s.equation}
                         for s in specs},
         "integrators": {"radau": {"method": "Radau IIA, 3 stages, order 5",
-                                  "newton_iterations": integrator.NEWTON_ITERATIONS,
+                                  "newton_iterations": radau.NEWTON_ITERATIONS,
                                   "step_control": "RADAU5 embedded error estimate",
                                   "dense_output": "collocation polynomial of the stages",
-                                  "c": list(integrator.RADAU_C)},
+                                  "c": list(radau.RADAU_C)},
                         "rk4": {"method": "classical explicit RK4"}},
-        "integrate_attempts": ATTEMPTS,
-        "batch": {"size": BATCH_SIZE, "threads": BATCH_THREADS},
+        "integrate_attempts": radau.ATTEMPTS,
+        "batch": {"size": radau.BATCH_SIZE, "threads": radau.BATCH_THREADS},
         "shape_points": SHAPE_POINTS,
         "stability": {"open_loop_threshold": sp.sstr(stability.open_loop_threshold()),
                       "open_loop_condition": "k/(l*g*m) > open_loop_threshold, eq. (3)",

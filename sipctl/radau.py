@@ -1,4 +1,10 @@
-"""Implicit integrator steps emitted as CasADi SX, so they run entirely in generated C.
+"""The integrator of every closed loop: Radau IIA steps and whole-trajectory drivers as CasADi graphs.
+
+One definition serves the generated library and the runtime. ``derive/codegen.py`` calls
+:func:`build_drivers` for each controller's closed loop and emits the result as C and as
+serialised functions; the runtime can call the same function on a closed loop of its own (a
+user's control law as a CasADi expression) and compile or serialise the result. This module
+needs CasADi and NumPy only (no SymPy, nothing from ``derive/``).
 
 The closed loop is stiff (MODEL.md: eigenvalues of several hundred 1/s next to 0.1 1/s):
 the default step is the 3-stage Radau IIA collocation method (order 5, L-stable, stiffly
@@ -21,6 +27,10 @@ RADAU_A = np.array([
 ])
 RADAU_C = np.array([(4 - SQ6) / 10, (4 + SQ6) / 10, 1.0])
 NEWTON_ITERATIONS = 5
+ATTEMPTS = 250  # adaptive step attempts per `integrate_radau_<name>` call
+BATCH_SIZE = 64  # trajectories per `integrate_batch_<name>` call
+BATCH_THREADS = 2
+XDOT_INPUTS = ("x", "q_d", "params", "gains", "model")
 
 
 def _args_like(fn: ca.Function, sym=ca.SX.sym, first: int = 1) -> tuple[list[str], list]:
@@ -137,3 +147,49 @@ def adaptive_attempt(step: ca.Function, order: int, name: str) -> ca.Function:
     record = ca.vertcat(ok, t, h_try, stages)
     return ca.Function(name, [s, t_end, tol, *args], [s_next, record],
                        ["s", "t_end", "tol", *arg_names], ["s_next", "record"])
+
+
+def _integrate(attempt: ca.Function, name: str) -> ca.Function:
+    """``ATTEMPTS`` adaptive attempts in one C call: ``s = [t, h, x]`` after each, and each
+    attempt's record ``[accepted, t, h, stages]`` for dense output."""
+    s0 = ca.MX.sym("s0", attempt.size1_in(0))
+    fixed = [ca.MX.sym(attempt.name_in(i), attempt.sparsity_in(i)) for i in range(1, attempt.n_in())]
+    acc = attempt.mapaccum(f"{name}_attempts", ATTEMPTS, [0], [0])
+    S, records = acc(s0, *[ca.repmat(v, 1, ATTEMPTS) for v in fixed])
+    return ca.Function(name, [s0, *fixed], [S, records],
+                       ["s0", *[attempt.name_in(i) for i in range(1, attempt.n_in())]],
+                       ["S", "records"])
+
+
+def _rename(f: ca.Function, name: str) -> ca.Function:
+    args = f.mx_in()
+    return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())
+
+
+def build_drivers(xdot: ca.Function, name: str) -> dict[str, ca.Function]:
+    """Every integrator function of one closed loop, as the generated library has them.
+
+    ``xdot`` is the closed loop ``(x, q_d, params, gains, model) -> xdot`` (an SX or MX
+    function; ``x`` has 4 entries ``[theta0, theta1, dtheta0, dtheta1]``, ``q_d`` 2,
+    ``params`` and ``model`` 6, ``gains`` any number). Returns, keyed by function name:
+
+    - ``radau_<name>``: ``(x, h, q_d, params, gains, model) -> (x_next, newton_update)``;
+    - ``radau_adaptive_<name>``: the same step with ``error`` and ``stages`` as well;
+    - ``rk4_<name>``: ``(x, h, ...) -> (x_next, 0)``;
+    - ``integrate_radau_<name>``: ``(s0, t_end, tol, q_d, params, gains, model) -> (S, records)``,
+      ``ATTEMPTS`` error-controlled attempts from ``s0 = [t, h, x]`` (``tol = [rtol, atol]``);
+      ``S`` holds ``s`` after each attempt, ``records`` each attempt's
+      ``[accepted, t, h, stages]`` for dense output (``sipctl.simulate.dense_output``);
+    - ``integrate_batch_<name>``: ``integrate_radau_<name>`` mapped over ``BATCH_SIZE``
+      columns on ``BATCH_THREADS`` threads.
+
+    ``sipctl.simulate`` and ``sipctl.pool`` drive exactly these signatures.
+    """
+    names = tuple(xdot.name_in(i) for i in range(xdot.n_in()))
+    if names != XDOT_INPUTS or xdot.size1_in(0) != 4 or xdot.n_out() != 1:
+        raise ValueError(f"xdot must be (x[4], q_d, params, gains, model) -> xdot, got {names}")
+    radau, adaptive = radau_steps(xdot, f"radau_{name}", f"radau_adaptive_{name}")
+    rk4 = rk4_step(xdot, f"rk4_{name}")
+    driver = _integrate(adaptive_attempt(adaptive, 3, f"radau_attempt_{name}"), f"integrate_radau_{name}")
+    batch = _rename(driver.map(BATCH_SIZE, "thread", BATCH_THREADS), f"integrate_batch_{name}")
+    return {f.name(): f for f in (radau, adaptive, rk4, driver, batch)}
