@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import sympy as sp
 
 from derive import lagrangian
-from derive.symbols import A, H, beta, fl_kd, fl_kp, k, pd_kd, pd_kp, q, q_d, qd
+from derive.symbols import A, H, beta, fl_kd, fl_kp, k, pd_kd, pd_kp, q, q_d, qd, sf_K, tau_ff
 
 A_left_inverse = (A.T * A).inv() * A.T  # A^L of Sec. IV-B-1
 
@@ -61,3 +61,11 @@ def sip_collocated_form() -> CollocatedForm:
     """The collocated form of the SIP's own model."""
     B = lagrangian.inertia_matrix()
     return collocated_form(B, lagrangian.coriolis_matrix(B), lagrangian.gravity_vector())
+
+
+def state_feedback_control() -> sp.Expr:
+    """Linear state feedback ``tau = tau_ff - K (x - x_d)`` with ``x = [q, qd]`` and
+    ``x_d = [q_d, 0, 0]`` (issue 10): LQR designs on the linearisation, and, with ``K = 0``, a
+    torque held constant (zero-order hold)."""
+    err = [q[0] - q_d[0], q[1] - q_d[1], qd[0], qd[1]]
+    return tau_ff - sum(k_i * e for k_i, e in zip(sf_K, err, strict=True))

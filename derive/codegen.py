@@ -25,7 +25,15 @@ import sympy as sp
 
 from derive import baselines, idapbc, kinematics, lagrangian, stability
 from derive.hamiltonian import hamiltonian
-from derive.lowering import QUADRATURE_NODES, Lowering
+from derive.lowering import (
+    ERROR_OUTSIDE,
+    INNER_BOX,
+    INNER_NODES,
+    QUADRATURE_NODES,
+    VERIFIED_BOX,
+    VERIFIED_MAX_ERROR,
+    Lowering,
+)
 from derive.symbols import (
     K_B,
     K_P,
@@ -42,7 +50,9 @@ from derive.symbols import (
     q,
     q_d,
     qd,
+    sf_K,
     tau,
+    tau_ff,
 )
 from sipctl import radau
 
@@ -62,7 +72,8 @@ class ControllerSpec:
 
 
 def controller_specs() -> tuple[ControllerSpec, ...]:
-    """IDA-PBC (21), PD (Sec. IV-B-1), collocated FL (Sec. IV-B-2) and no control."""
+    """IDA-PBC (21), PD (Sec. IV-B-1), collocated FL (Sec. IV-B-2), no control, and linear
+    state feedback (issue 10)."""
     G = lagrangian.gravity_vector()
     return (
         ControllerSpec("ida_pbc", (K_B, K_P, K_V), ("K_B", "K_P", "K_V"),
@@ -73,6 +84,8 @@ def controller_specs() -> tuple[ControllerSpec, ...]:
                        baselines.feedback_linearization_control(baselines.sip_collocated_form()),
                        "Sec. IV-B-2"),
         ControllerSpec("none", (), (), sp.Integer(0), "tau = 0"),
+        ControllerSpec("state_feedback", (*sf_K, tau_ff), ("K0", "K1", "K2", "K3", "tau_ff"),
+                       baselines.state_feedback_control(), "tau = tau_ff - K (x - x_d)"),
     )
 
 
@@ -92,10 +105,10 @@ class Builder:
         self.env = env
         self.lower = Lowering(env)
 
-    def with_gains(self, spec: ControllerSpec) -> tuple[ca.SX, Lowering]:
+    def with_gains(self, spec: ControllerSpec, nodes: int = QUADRATURE_NODES) -> tuple[ca.SX, Lowering]:
         gains = ca.SX.sym("gains", len(spec.gains))
         env = self.env | {sym: gains[i] for i, sym in enumerate(spec.gains)}
-        return gains, Lowering(env)
+        return gains, Lowering(env, nodes)
 
 
 def _fn(name: str, inputs: dict, outputs: dict) -> ca.Function:
@@ -159,10 +172,7 @@ def controller_functions(b: Builder, spec: ControllerSpec) -> list[ca.Function]:
     # The integrators take the controller's model parameters separately from the plant's:
     # equal for nominal runs, different for robustness studies.
     model = ca.SX.sym("model", len(PHYSICAL))
-    u_model = ca.substitute(u, b.params, model)
-    xdot_model = ca.vertcat(b.x[2:], ca.substitute(L(num) / L(det), b.tau, u_model))
-    f = ca.Function(f"xdot_{name}", [b.x, b.q_d, b.params, gains, model], [ca.cse(xdot_model)],
-                    ["x", "q_d", "params", "gains", "model"], ["xdot"])
+    f = _integrated_closed_loop(b, spec, model)
     out += list(radau.build_drivers(f, name).values())  # one definition, shared with sipctl
     if name == "ida_pbc":
         B = L(lagrangian.inertia_matrix())
@@ -170,6 +180,27 @@ def controller_functions(b: Builder, spec: ControllerSpec) -> list[ca.Function]:
         H_d = 0.5 * ca.dot(b.x[2:], ca.mtimes(B, b.x[2:])) / gains[0] + V_d  # p = B qd, eq. (7)
         out.append(_fn("ida_pbc_energy", ins, {"H_d": H_d, "V_d": V_d}))
     return out
+
+
+def _integrated_closed_loop(b: Builder, spec: ControllerSpec, model: ca.SX) -> ca.Function:
+    """``xdot_<c>(x, q_d, params, gains, model)``, the closed loop the integrators step: inside
+    ``|theta0| <= INNER_BOX[0]``, ``|theta1| <= INNER_BOX[1]`` with ``INNER_NODES`` quadrature
+    nodes, elsewhere with ``QUADRATURE_NODES`` (one Switch: only one of the two runs). Both
+    rules are at round-off on their boxes (derive/quadrature_study.py), so the switch changes
+    nothing but the cost, which the inner rule halves where the runs spend their time."""
+    num, det = lagrangian.forward_dynamics(tau)
+    names = ["x", "q_d", "params", "gains", "model"]
+    rules = []
+    for nodes in (INNER_NODES, QUADRATURE_NODES):
+        gains, L = b.with_gains(spec, nodes)
+        u_model = ca.substitute(L(spec.law), b.params, model)  # the controller sees its model
+        xdot = ca.vertcat(b.x[2:], ca.substitute(L(num) / L(det), b.tau, u_model))
+        rules.append(ca.Function(f"xdot_{spec.name}_{nodes}_nodes", [b.x, b.q_d, b.params, gains, model],
+                                 [ca.cse(xdot)], names, ["xdot"]))
+    args = [ca.MX.sym(n, rules[0].sparsity_in(i)) for i, n in enumerate(names)]
+    inside = ca.logic_and(ca.fabs(args[0][0]) <= INNER_BOX[0], ca.fabs(args[0][1]) <= INNER_BOX[1])
+    switch = ca.Function.if_else(f"xdot_{spec.name}_switch", rules[0], rules[1])
+    return ca.Function(f"xdot_{spec.name}", args, [switch.call([inside, *args])[0]], names, ["xdot"])
 
 
 def stability_functions(b: Builder) -> list[ca.Function]:
@@ -222,7 +253,11 @@ def generate(out_dir: Path | str, log=print) -> dict:
         "c_library": f"{C_NAME}.c",
         "serialized": f"{C_NAME}.casadi",
         "order": [f.name() for f in fns],
-        "quadrature": {"rule": "Gauss-Legendre", "nodes": QUADRATURE_NODES},
+        "quadrature": {
+            "rule": "Gauss-Legendre", "nodes": QUADRATURE_NODES,
+            "integrators_inner_rule": {"nodes": INNER_NODES, "theta0": INNER_BOX[0], "theta1": INNER_BOX[1]},
+            "verified_domain": {"theta0": VERIFIED_BOX[0], "theta1": VERIFIED_BOX[1],
+                                "max_abs_error": VERIFIED_MAX_ERROR, "error_outside": ERROR_OUTSIDE}},
         "params": [s.name for s in PHYSICAL],
         "state": ["theta0", "theta1", "dtheta0", "dtheta1"],
         "controllers": {s.name: {"gains": list(s.gain_names), "equation": s.equation}
@@ -232,6 +267,14 @@ def generate(out_dir: Path | str, log=print) -> dict:
                                   "step_control": "RADAU5 embedded error estimate",
                                   "dense_output": "collocation polynomial of the stages",
                                   "c": list(radau.RADAU_C)},
+                        "integrate_radau": {
+                            "method": "Radau IIA (RADAU5's strategy): simplified Newton in the eigenbasis "
+                                      "of A^-1, at most " + str(radau.NEWTON_MAX_ITERATIONS)
+                                      + " iterations with early exit, predictor from the last "
+                                      "collocation polynomial, Jacobian kept while theta <= "
+                                      + f"{radau.THET:g}, Gustafsson step control",
+                            "state": [f"{k}[{sl.stop - sl.start}]" for k, sl in radau.STATE_LAYOUT.items()],
+                            "record": list(radau.RECORD)},
                         "rk4": {"method": "classical explicit RK4"}},
         "integrate_attempts": radau.ATTEMPTS,
         "batch": {"size": radau.BATCH_SIZE, "threads": radau.BATCH_THREADS},

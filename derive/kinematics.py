@@ -138,7 +138,9 @@ def evaluate_moments(atoms: list[sp.Symbol], th0: float, th1: float, dps: int = 
         for atom in atoms:
             trig, n = moment_index(atom)
             f = mpmath.cos if trig == "cos" else mpmath.sin
-            # Split [0, 1] so oscillatory integrands at |theta| ~ 8 pi stay accurate.
-            nodes = mpmath.linspace(0, 1, 9)
+            # Split [0, 1] so oscillatory integrands stay accurate: at least 8 pieces, and no
+            # piece over which the phase turns by more than about 4 rad.
+            pieces = max(8, int(mpmath.ceil((abs(t0) + abs(t1)) / 4)))
+            nodes = mpmath.linspace(0, 1, pieces + 1)
             out[atom] = mpmath.quad(lambda x, n=n, f=f: x**n * f(t0 * x + t1 * x**2 / 2), nodes)
         return out

@@ -19,10 +19,17 @@ import sympy as sp
 from derive import kinematics
 from derive.symbols import theta0, theta1
 
-# Chosen from the convergence study (derive/quadrature_study.py, tests/test_quadrature.py): over
-# |th0| <= 4 pi, |th1| <= 8 pi the moments reach round-off (~1e-15) from 24 nodes on; 32 leave
-# a margin for states beyond that box.
-QUADRATURE_NODES = 32
+# Chosen from the convergence study (derive/quadrature_study.py, tests/test_quadrature.py):
+# QUADRATURE_NODES reach round-off over the verified domain VERIFIED_BOX (the paper's runs and
+# the default basin sweeps stay inside it); INNER_NODES over INNER_BOX, where the integrators
+# switch to the cheaper rule (derive/codegen.py).
+QUADRATURE_NODES = 72
+VERIFIED_BOX = (24 * np.pi, 48 * np.pi)
+INNER_NODES = 32
+INNER_BOX = (5 * np.pi, 10 * np.pi)
+# measured by the study (python -m derive.quadrature_study) and checked by tests/test_quadrature.py
+VERIFIED_MAX_ERROR = 5e-15
+ERROR_OUTSIDE = "7e-15 at 1.1x the box, 4e-10 at 1.25x, 2e-4 at 1.5x (moments, at the corner)"
 
 
 def gauss_legendre(n: int, lo: float = 0.0, hi: float = 1.0) -> tuple[np.ndarray, np.ndarray]:

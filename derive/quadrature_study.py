@@ -1,9 +1,13 @@
-"""Convergence study for the Gauss-Legendre order of the backbone integrals.
+"""Convergence study for the Gauss-Legendre orders of the backbone integrals.
 
 The moments ``C_n, S_n = int_0^1 s^n cos/sin(theta0 s + theta1 s^2/2) ds`` (n <= 6, all the
-model uses) are computed with ``N`` nodes and compared with 30-digit mpmath quadrature at
-the corners of the working range ``|theta0| <= 4 pi``, ``|theta1| <= 8 pi``, where the
-integrands oscillate most. ``python -m derive.quadrature_study`` prints the table.
+model uses) are computed with ``N`` nodes and compared with 30-digit mpmath quadrature
+(:func:`derive.kinematics.evaluate_moments`) over two boxes ``|theta0| <= b0``,
+``|theta1| <= b1``: ``VERIFIED_BOX``, the domain every generated function is verified on
+(``QUADRATURE_NODES``), and ``INNER_BOX``, where the integrators switch to ``INNER_NODES``
+(derive/codegen.py). The points are the corners and the axes, where the integrands oscillate
+most, and a few fixed interior and edge points. ``python -m derive.quadrature_study`` prints
+the tables and the error just outside the verified domain.
 """
 
 from __future__ import annotations
@@ -14,26 +18,35 @@ from functools import cache
 import numpy as np
 
 from derive import kinematics
-from derive.lowering import gauss_legendre
+from derive.lowering import INNER_BOX, INNER_NODES, QUADRATURE_NODES, VERIFIED_BOX, gauss_legendre
 
-NODES = (8, 12, 16, 20, 24, 28, 32, 40)
-PI = np.pi
-CORNERS = [(a * 4 * PI, b * 8 * PI) for a, b in itertools.product((-1, 1), repeat=2)]
-CORNERS += [(0.0, 8 * PI), (4 * PI, 0.0), (2 * PI, -6 * PI)]
+NODES = {"inner": (8, 12, 16, 20, 24, 28, 32, 40), "verified": (48, 56, 60, 64, 68, 72, 80)}
+BOXES = {"inner": INNER_BOX, "verified": VERIFIED_BOX}
 ATOMS = [kinematics.moment(t, n) for t in ("cos", "sin") for n in range(7)]
 
 
+def points(box: tuple[float, float], extra: int = 8) -> list[tuple[float, float]]:
+    """Corners and axis ends of ``box``, then ``extra`` fixed interior and edge points."""
+    b0, b1 = box
+    out = [(a * b0, c * b1) for a, c in itertools.product((-1, 1), repeat=2)] + [(b0, 0.0), (0.0, b1)]
+    rng = np.random.default_rng(0)
+    for i in range(extra):
+        a, c = rng.uniform(-1, 1, 2)
+        out.append((a * b0, c * b1) if i % 2 == 0 else (b0, c * b1) if i % 4 == 1 else (a * b0, b1))
+    return out
+
+
 @cache
-def _reference(th0: float, th1: float) -> dict:
-    return kinematics.evaluate_moments(ATOMS, th0, th1)
+def _reference(th0: float, th1: float, dps: int = 30) -> dict:
+    return kinematics.evaluate_moments(ATOMS, th0, th1, dps=dps)
 
 
-def max_error(nodes: int) -> float:
-    """Largest absolute moment error with ``nodes`` Gauss-Legendre nodes over ``CORNERS``."""
+def max_error(nodes: int, pts: list[tuple[float, float]], dps: int = 30) -> float:
+    """Largest absolute moment error with ``nodes`` Gauss-Legendre nodes over ``pts``."""
     s, w = gauss_legendre(nodes)
     worst = 0.0
-    for th0, th1 in CORNERS:
-        ref = _reference(th0, th1)
+    for th0, th1 in pts:
+        ref = _reference(float(th0), float(th1), dps)
         phi = th0 * s + th1 * s**2 / 2
         for atom in ATOMS:
             trig, n = kinematics.moment_index(atom)
@@ -42,11 +55,19 @@ def max_error(nodes: int) -> float:
     return worst
 
 
-def table() -> list[tuple[int, float]]:
-    return [(n, max_error(n)) for n in NODES]
+def table(box: str = "inner", extra: int = 8) -> list[tuple[int, float]]:
+    pts = points(BOXES[box], extra)
+    return [(n, max_error(n, pts)) for n in NODES[box]]
 
 
 if __name__ == "__main__":
-    print("| nodes | max abs moment error |\n|---|---|")
-    for n, e in table():
-        print(f"| {n} | {e:.1e} |")
+    for key, chosen in (("inner", INNER_NODES), ("verified", QUADRATURE_NODES)):
+        b0, b1 = BOXES[key]
+        print(f"\n{key} box |theta0| <= {b0:.4g}, |theta1| <= {b1:.4g} (chosen: {chosen} nodes)")
+        print("| nodes | max abs moment error |\n|---|---|")
+        for n, e in table(key):
+            print(f"| {n} | {e:.1e} |")
+    b0, b1 = VERIFIED_BOX
+    for f in (1.1, 1.25, 1.5):
+        print(f"{QUADRATURE_NODES} nodes at {f} x the verified box corner ({f * b0:.4g}, {f * b1:.4g}): "
+              f"{max_error(QUADRATURE_NODES, [(f * b0, f * b1)]):.1e}")

@@ -48,6 +48,11 @@ ONE_HALF = sp.Rational(1, 2)  # the gamma of Proposition 1
 pd_kp, pd_kd = sp.symbols("K_P^PD K_D^PD", real=True)
 fl_kp, fl_kd = sp.symbols("varphi_P varphi_D", real=True)
 
+# Linear state feedback tau = tau_ff - K (x - x_d), x_d = [q_d, 0, 0] (issue 10): the gain row
+# K = [K0, K1, K2, K3] and the constant (feed-forward) torque tau_ff.
+sf_K = sp.symbols("K0:4", real=True)
+tau_ff = sp.Symbol("tau_ff", real=True)
+
 # The Hankel matrix H_ij = 1/(i+j-1) of eq. (1), the input vector A of eq. (5) (which is
 # also H [1, 0]^T and dphi(1)/dq), and a full-rank left annihilator of A for eq. (15).
 H = sp.Matrix(2, 2, lambda i, j: sp.Rational(1, i + j + 1))

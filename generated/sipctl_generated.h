@@ -247,10 +247,10 @@ const casadi_int* radau_ida_pbc_sparsity_in(casadi_int i);
 const casadi_int* radau_ida_pbc_sparsity_out(casadi_int i);
 int radau_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_ida_pbc_SZ_ARG 12
-#define radau_ida_pbc_SZ_RES 5
+#define radau_ida_pbc_SZ_ARG 58
+#define radau_ida_pbc_SZ_RES 8
 #define radau_ida_pbc_SZ_IW 0
-#define radau_ida_pbc_SZ_W 799
+#define radau_ida_pbc_SZ_W 1402
 int radau_adaptive_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_ida_pbc_checkout(void);
 void radau_adaptive_ida_pbc_release(int mem);
@@ -265,10 +265,10 @@ const casadi_int* radau_adaptive_ida_pbc_sparsity_in(casadi_int i);
 const casadi_int* radau_adaptive_ida_pbc_sparsity_out(casadi_int i);
 int radau_adaptive_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_adaptive_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_adaptive_ida_pbc_SZ_ARG 12
-#define radau_adaptive_ida_pbc_SZ_RES 7
+#define radau_adaptive_ida_pbc_SZ_ARG 58
+#define radau_adaptive_ida_pbc_SZ_RES 10
 #define radau_adaptive_ida_pbc_SZ_IW 0
-#define radau_adaptive_ida_pbc_SZ_W 835
+#define radau_adaptive_ida_pbc_SZ_W 1406
 int rk4_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_ida_pbc_checkout(void);
 void rk4_ida_pbc_release(int mem);
@@ -283,10 +283,10 @@ const casadi_int* rk4_ida_pbc_sparsity_in(casadi_int i);
 const casadi_int* rk4_ida_pbc_sparsity_out(casadi_int i);
 int rk4_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int rk4_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define rk4_ida_pbc_SZ_ARG 11
-#define rk4_ida_pbc_SZ_RES 3
+#define rk4_ida_pbc_SZ_ARG 22
+#define rk4_ida_pbc_SZ_RES 5
 #define rk4_ida_pbc_SZ_IW 0
-#define rk4_ida_pbc_SZ_W 155
+#define rk4_ida_pbc_SZ_W 303
 int integrate_radau_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_radau_ida_pbc_checkout(void);
 void integrate_radau_ida_pbc_release(int mem);
@@ -301,10 +301,10 @@ const casadi_int* integrate_radau_ida_pbc_sparsity_in(casadi_int i);
 const casadi_int* integrate_radau_ida_pbc_sparsity_out(casadi_int i);
 int integrate_radau_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_radau_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_radau_ida_pbc_SZ_ARG 47
-#define integrate_radau_ida_pbc_SZ_RES 17
+#define integrate_radau_ida_pbc_SZ_ARG 121
+#define integrate_radau_ida_pbc_SZ_RES 24
 #define integrate_radau_ida_pbc_SZ_IW 0
-#define integrate_radau_ida_pbc_SZ_W 19874
+#define integrate_radau_ida_pbc_SZ_W 34667
 int integrate_batch_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_ida_pbc_checkout(void);
 void integrate_batch_ida_pbc_release(int mem);
@@ -319,10 +319,10 @@ const casadi_int* integrate_batch_ida_pbc_sparsity_in(casadi_int i);
 const casadi_int* integrate_batch_ida_pbc_sparsity_out(casadi_int i);
 int integrate_batch_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_batch_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_batch_ida_pbc_SZ_ARG 122
-#define integrate_batch_ida_pbc_SZ_RES 42
+#define integrate_batch_ida_pbc_SZ_ARG 270
+#define integrate_batch_ida_pbc_SZ_RES 56
 #define integrate_batch_ida_pbc_SZ_IW 2
-#define integrate_batch_ida_pbc_SZ_W 375750
+#define integrate_batch_ida_pbc_SZ_W 981414
 int ida_pbc_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ida_pbc_energy_checkout(void);
 void ida_pbc_energy_release(int mem);
@@ -391,10 +391,10 @@ const casadi_int* radau_pd_sparsity_in(casadi_int i);
 const casadi_int* radau_pd_sparsity_out(casadi_int i);
 int radau_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_pd_SZ_ARG 12
-#define radau_pd_SZ_RES 5
+#define radau_pd_SZ_ARG 58
+#define radau_pd_SZ_RES 8
 #define radau_pd_SZ_IW 0
-#define radau_pd_SZ_W 800
+#define radau_pd_SZ_W 1385
 int radau_adaptive_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_pd_checkout(void);
 void radau_adaptive_pd_release(int mem);
@@ -409,10 +409,10 @@ const casadi_int* radau_adaptive_pd_sparsity_in(casadi_int i);
 const casadi_int* radau_adaptive_pd_sparsity_out(casadi_int i);
 int radau_adaptive_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_adaptive_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_adaptive_pd_SZ_ARG 12
-#define radau_adaptive_pd_SZ_RES 7
+#define radau_adaptive_pd_SZ_ARG 58
+#define radau_adaptive_pd_SZ_RES 10
 #define radau_adaptive_pd_SZ_IW 0
-#define radau_adaptive_pd_SZ_W 836
+#define radau_adaptive_pd_SZ_W 1389
 int rk4_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_pd_checkout(void);
 void rk4_pd_release(int mem);
@@ -427,10 +427,10 @@ const casadi_int* rk4_pd_sparsity_in(casadi_int i);
 const casadi_int* rk4_pd_sparsity_out(casadi_int i);
 int rk4_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int rk4_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define rk4_pd_SZ_ARG 11
-#define rk4_pd_SZ_RES 3
+#define rk4_pd_SZ_ARG 22
+#define rk4_pd_SZ_RES 5
 #define rk4_pd_SZ_IW 0
-#define rk4_pd_SZ_W 154
+#define rk4_pd_SZ_W 301
 int integrate_radau_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_radau_pd_checkout(void);
 void integrate_radau_pd_release(int mem);
@@ -445,10 +445,10 @@ const casadi_int* integrate_radau_pd_sparsity_in(casadi_int i);
 const casadi_int* integrate_radau_pd_sparsity_out(casadi_int i);
 int integrate_radau_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_radau_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_radau_pd_SZ_ARG 47
-#define integrate_radau_pd_SZ_RES 17
+#define integrate_radau_pd_SZ_ARG 121
+#define integrate_radau_pd_SZ_RES 24
 #define integrate_radau_pd_SZ_IW 0
-#define integrate_radau_pd_SZ_W 19500
+#define integrate_radau_pd_SZ_W 34274
 int integrate_batch_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_pd_checkout(void);
 void integrate_batch_pd_release(int mem);
@@ -463,10 +463,10 @@ const casadi_int* integrate_batch_pd_sparsity_in(casadi_int i);
 const casadi_int* integrate_batch_pd_sparsity_out(casadi_int i);
 int integrate_batch_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_batch_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_batch_pd_SZ_ARG 122
-#define integrate_batch_pd_SZ_RES 42
+#define integrate_batch_pd_SZ_ARG 270
+#define integrate_batch_pd_SZ_RES 56
 #define integrate_batch_pd_SZ_IW 2
-#define integrate_batch_pd_SZ_W 375002
+#define integrate_batch_pd_SZ_W 980628
 int ctrl_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ctrl_fl_checkout(void);
 void ctrl_fl_release(int mem);
@@ -517,10 +517,10 @@ const casadi_int* radau_fl_sparsity_in(casadi_int i);
 const casadi_int* radau_fl_sparsity_out(casadi_int i);
 int radau_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_fl_SZ_ARG 12
-#define radau_fl_SZ_RES 5
+#define radau_fl_SZ_ARG 58
+#define radau_fl_SZ_RES 8
 #define radau_fl_SZ_IW 0
-#define radau_fl_SZ_W 877
+#define radau_fl_SZ_W 1482
 int radau_adaptive_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_fl_checkout(void);
 void radau_adaptive_fl_release(int mem);
@@ -535,10 +535,10 @@ const casadi_int* radau_adaptive_fl_sparsity_in(casadi_int i);
 const casadi_int* radau_adaptive_fl_sparsity_out(casadi_int i);
 int radau_adaptive_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_adaptive_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_adaptive_fl_SZ_ARG 12
-#define radau_adaptive_fl_SZ_RES 7
+#define radau_adaptive_fl_SZ_ARG 58
+#define radau_adaptive_fl_SZ_RES 10
 #define radau_adaptive_fl_SZ_IW 0
-#define radau_adaptive_fl_SZ_W 913
+#define radau_adaptive_fl_SZ_W 1486
 int rk4_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_fl_checkout(void);
 void rk4_fl_release(int mem);
@@ -553,10 +553,10 @@ const casadi_int* rk4_fl_sparsity_in(casadi_int i);
 const casadi_int* rk4_fl_sparsity_out(casadi_int i);
 int rk4_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int rk4_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define rk4_fl_SZ_ARG 11
-#define rk4_fl_SZ_RES 3
+#define rk4_fl_SZ_ARG 22
+#define rk4_fl_SZ_RES 5
 #define rk4_fl_SZ_IW 0
-#define rk4_fl_SZ_W 190
+#define rk4_fl_SZ_W 377
 int integrate_radau_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_radau_fl_checkout(void);
 void integrate_radau_fl_release(int mem);
@@ -571,10 +571,10 @@ const casadi_int* integrate_radau_fl_sparsity_in(casadi_int i);
 const casadi_int* integrate_radau_fl_sparsity_out(casadi_int i);
 int integrate_radau_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_radau_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_radau_fl_SZ_ARG 47
-#define integrate_radau_fl_SZ_RES 17
+#define integrate_radau_fl_SZ_ARG 121
+#define integrate_radau_fl_SZ_RES 24
 #define integrate_radau_fl_SZ_IW 0
-#define integrate_radau_fl_SZ_W 19577
+#define integrate_radau_fl_SZ_W 34371
 int integrate_batch_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_fl_checkout(void);
 void integrate_batch_fl_release(int mem);
@@ -589,10 +589,10 @@ const casadi_int* integrate_batch_fl_sparsity_in(casadi_int i);
 const casadi_int* integrate_batch_fl_sparsity_out(casadi_int i);
 int integrate_batch_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_batch_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_batch_fl_SZ_ARG 122
-#define integrate_batch_fl_SZ_RES 42
+#define integrate_batch_fl_SZ_ARG 270
+#define integrate_batch_fl_SZ_RES 56
 #define integrate_batch_fl_SZ_IW 2
-#define integrate_batch_fl_SZ_W 375156
+#define integrate_batch_fl_SZ_W 980822
 int ctrl_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ctrl_none_checkout(void);
 void ctrl_none_release(int mem);
@@ -643,10 +643,10 @@ const casadi_int* radau_none_sparsity_in(casadi_int i);
 const casadi_int* radau_none_sparsity_out(casadi_int i);
 int radau_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_none_SZ_ARG 12
-#define radau_none_SZ_RES 5
+#define radau_none_SZ_ARG 58
+#define radau_none_SZ_RES 8
 #define radau_none_SZ_IW 0
-#define radau_none_SZ_W 790
+#define radau_none_SZ_W 1333
 int radau_adaptive_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_none_checkout(void);
 void radau_adaptive_none_release(int mem);
@@ -661,10 +661,10 @@ const casadi_int* radau_adaptive_none_sparsity_in(casadi_int i);
 const casadi_int* radau_adaptive_none_sparsity_out(casadi_int i);
 int radau_adaptive_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_adaptive_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_adaptive_none_SZ_ARG 12
-#define radau_adaptive_none_SZ_RES 7
+#define radau_adaptive_none_SZ_ARG 58
+#define radau_adaptive_none_SZ_RES 10
 #define radau_adaptive_none_SZ_IW 0
-#define radau_adaptive_none_SZ_W 826
+#define radau_adaptive_none_SZ_W 1337
 int rk4_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_none_checkout(void);
 void rk4_none_release(int mem);
@@ -679,10 +679,10 @@ const casadi_int* rk4_none_sparsity_in(casadi_int i);
 const casadi_int* rk4_none_sparsity_out(casadi_int i);
 int rk4_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int rk4_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define rk4_none_SZ_ARG 11
-#define rk4_none_SZ_RES 3
+#define rk4_none_SZ_ARG 22
+#define rk4_none_SZ_RES 5
 #define rk4_none_SZ_IW 0
-#define rk4_none_SZ_W 152
+#define rk4_none_SZ_W 297
 int integrate_radau_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_radau_none_checkout(void);
 void integrate_radau_none_release(int mem);
@@ -697,10 +697,10 @@ const casadi_int* integrate_radau_none_sparsity_in(casadi_int i);
 const casadi_int* integrate_radau_none_sparsity_out(casadi_int i);
 int integrate_radau_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_radau_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_radau_none_SZ_ARG 47
-#define integrate_radau_none_SZ_RES 17
+#define integrate_radau_none_SZ_ARG 121
+#define integrate_radau_none_SZ_RES 24
 #define integrate_radau_none_SZ_IW 0
-#define integrate_radau_none_SZ_W 18746
+#define integrate_radau_none_SZ_W 33476
 int integrate_batch_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_none_checkout(void);
 void integrate_batch_none_release(int mem);
@@ -715,10 +715,136 @@ const casadi_int* integrate_batch_none_sparsity_in(casadi_int i);
 const casadi_int* integrate_batch_none_sparsity_out(casadi_int i);
 int integrate_batch_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_batch_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_batch_none_SZ_ARG 122
-#define integrate_batch_none_SZ_RES 42
+#define integrate_batch_none_SZ_ARG 270
+#define integrate_batch_none_SZ_RES 56
 #define integrate_batch_none_SZ_IW 2
-#define integrate_batch_none_SZ_W 373494
+#define integrate_batch_none_SZ_W 979032
+int ctrl_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ctrl_state_feedback_checkout(void);
+void ctrl_state_feedback_release(int mem);
+void ctrl_state_feedback_incref(void);
+void ctrl_state_feedback_decref(void);
+casadi_int ctrl_state_feedback_n_in(void);
+casadi_int ctrl_state_feedback_n_out(void);
+casadi_real ctrl_state_feedback_default_in(casadi_int i);
+const char* ctrl_state_feedback_name_in(casadi_int i);
+const char* ctrl_state_feedback_name_out(casadi_int i);
+const casadi_int* ctrl_state_feedback_sparsity_in(casadi_int i);
+const casadi_int* ctrl_state_feedback_sparsity_out(casadi_int i);
+int ctrl_state_feedback_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ctrl_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ctrl_state_feedback_SZ_ARG 4
+#define ctrl_state_feedback_SZ_RES 1
+#define ctrl_state_feedback_SZ_IW 0
+#define ctrl_state_feedback_SZ_W 0
+int closed_loop_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int closed_loop_state_feedback_checkout(void);
+void closed_loop_state_feedback_release(int mem);
+void closed_loop_state_feedback_incref(void);
+void closed_loop_state_feedback_decref(void);
+casadi_int closed_loop_state_feedback_n_in(void);
+casadi_int closed_loop_state_feedback_n_out(void);
+casadi_real closed_loop_state_feedback_default_in(casadi_int i);
+const char* closed_loop_state_feedback_name_in(casadi_int i);
+const char* closed_loop_state_feedback_name_out(casadi_int i);
+const casadi_int* closed_loop_state_feedback_sparsity_in(casadi_int i);
+const casadi_int* closed_loop_state_feedback_sparsity_out(casadi_int i);
+int closed_loop_state_feedback_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int closed_loop_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define closed_loop_state_feedback_SZ_ARG 4
+#define closed_loop_state_feedback_SZ_RES 3
+#define closed_loop_state_feedback_SZ_IW 0
+#define closed_loop_state_feedback_SZ_W 0
+int radau_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int radau_state_feedback_checkout(void);
+void radau_state_feedback_release(int mem);
+void radau_state_feedback_incref(void);
+void radau_state_feedback_decref(void);
+casadi_int radau_state_feedback_n_in(void);
+casadi_int radau_state_feedback_n_out(void);
+casadi_real radau_state_feedback_default_in(casadi_int i);
+const char* radau_state_feedback_name_in(casadi_int i);
+const char* radau_state_feedback_name_out(casadi_int i);
+const casadi_int* radau_state_feedback_sparsity_in(casadi_int i);
+const casadi_int* radau_state_feedback_sparsity_out(casadi_int i);
+int radau_state_feedback_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int radau_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define radau_state_feedback_SZ_ARG 58
+#define radau_state_feedback_SZ_RES 8
+#define radau_state_feedback_SZ_IW 0
+#define radau_state_feedback_SZ_W 1439
+int radau_adaptive_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int radau_adaptive_state_feedback_checkout(void);
+void radau_adaptive_state_feedback_release(int mem);
+void radau_adaptive_state_feedback_incref(void);
+void radau_adaptive_state_feedback_decref(void);
+casadi_int radau_adaptive_state_feedback_n_in(void);
+casadi_int radau_adaptive_state_feedback_n_out(void);
+casadi_real radau_adaptive_state_feedback_default_in(casadi_int i);
+const char* radau_adaptive_state_feedback_name_in(casadi_int i);
+const char* radau_adaptive_state_feedback_name_out(casadi_int i);
+const casadi_int* radau_adaptive_state_feedback_sparsity_in(casadi_int i);
+const casadi_int* radau_adaptive_state_feedback_sparsity_out(casadi_int i);
+int radau_adaptive_state_feedback_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int radau_adaptive_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define radau_adaptive_state_feedback_SZ_ARG 58
+#define radau_adaptive_state_feedback_SZ_RES 10
+#define radau_adaptive_state_feedback_SZ_IW 0
+#define radau_adaptive_state_feedback_SZ_W 1443
+int rk4_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int rk4_state_feedback_checkout(void);
+void rk4_state_feedback_release(int mem);
+void rk4_state_feedback_incref(void);
+void rk4_state_feedback_decref(void);
+casadi_int rk4_state_feedback_n_in(void);
+casadi_int rk4_state_feedback_n_out(void);
+casadi_real rk4_state_feedback_default_in(casadi_int i);
+const char* rk4_state_feedback_name_in(casadi_int i);
+const char* rk4_state_feedback_name_out(casadi_int i);
+const casadi_int* rk4_state_feedback_sparsity_in(casadi_int i);
+const casadi_int* rk4_state_feedback_sparsity_out(casadi_int i);
+int rk4_state_feedback_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int rk4_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define rk4_state_feedback_SZ_ARG 22
+#define rk4_state_feedback_SZ_RES 5
+#define rk4_state_feedback_SZ_IW 0
+#define rk4_state_feedback_SZ_W 306
+int integrate_radau_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int integrate_radau_state_feedback_checkout(void);
+void integrate_radau_state_feedback_release(int mem);
+void integrate_radau_state_feedback_incref(void);
+void integrate_radau_state_feedback_decref(void);
+casadi_int integrate_radau_state_feedback_n_in(void);
+casadi_int integrate_radau_state_feedback_n_out(void);
+casadi_real integrate_radau_state_feedback_default_in(casadi_int i);
+const char* integrate_radau_state_feedback_name_in(casadi_int i);
+const char* integrate_radau_state_feedback_name_out(casadi_int i);
+const casadi_int* integrate_radau_state_feedback_sparsity_in(casadi_int i);
+const casadi_int* integrate_radau_state_feedback_sparsity_out(casadi_int i);
+int integrate_radau_state_feedback_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int integrate_radau_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define integrate_radau_state_feedback_SZ_ARG 121
+#define integrate_radau_state_feedback_SZ_RES 24
+#define integrate_radau_state_feedback_SZ_IW 0
+#define integrate_radau_state_feedback_SZ_W 35452
+int integrate_batch_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int integrate_batch_state_feedback_checkout(void);
+void integrate_batch_state_feedback_release(int mem);
+void integrate_batch_state_feedback_incref(void);
+void integrate_batch_state_feedback_decref(void);
+casadi_int integrate_batch_state_feedback_n_in(void);
+casadi_int integrate_batch_state_feedback_n_out(void);
+casadi_real integrate_batch_state_feedback_default_in(casadi_int i);
+const char* integrate_batch_state_feedback_name_in(casadi_int i);
+const char* integrate_batch_state_feedback_name_out(casadi_int i);
+const casadi_int* integrate_batch_state_feedback_sparsity_in(casadi_int i);
+const casadi_int* integrate_batch_state_feedback_sparsity_out(casadi_int i);
+int integrate_batch_state_feedback_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int integrate_batch_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define integrate_batch_state_feedback_SZ_ARG 270
+#define integrate_batch_state_feedback_SZ_RES 56
+#define integrate_batch_state_feedback_SZ_IW 2
+#define integrate_batch_state_feedback_SZ_W 982984
 void sipctl_generated_casadi_version(int* major, int* minor, int* patch);
 int sipctl_generated_casadi_int_size(void);
 int sipctl_generated_casadi_real_size(void);

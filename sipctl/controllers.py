@@ -7,12 +7,16 @@ from dataclasses import dataclass
 from sipctl.params import Gains, ParameterError
 
 # CLI name -> generated name; the paper's gains: Table I (k = 1) and Sec. IV-B.
-CONTROLLERS = {"ida-pbc": "ida_pbc", "pd": "pd", "fl": "fl", "none": "none"}
+CONTROLLERS = {"ida-pbc": "ida_pbc", "pd": "pd", "fl": "fl", "none": "none",
+               "state-feedback": "state_feedback"}
 GAIN_NAMES = {"ida_pbc": ("K_B", "K_P", "K_V"), "pd": ("kp", "kd"), "fl": ("kp", "kd"),
-              "none": ()}
-PAPER_GAINS = {"ida_pbc": (10.0, 25.0, 1.0), "pd": (3.0, 0.01), "fl": (1.0, 1.0), "none": ()}
+              "none": (), "state_feedback": ("K0", "K1", "K2", "K3", "tau_ff")}
+# state feedback has no paper gains: by default K = 0 and tau_ff = 0 (no torque)
+PAPER_GAINS = {"ida_pbc": (10.0, 25.0, 1.0), "pd": (3.0, 0.01), "fl": (1.0, 1.0), "none": (),
+               "state_feedback": (0.0, 0.0, 0.0, 0.0, 0.0)}
 EQUATIONS = {"ida_pbc": "IDA-PBC, eq. (21)", "pd": "PD, Sec. IV-B-1",
-             "fl": "collocated feedback linearization, Sec. IV-B-2", "none": "tau = 0"}
+             "fl": "collocated feedback linearization, Sec. IV-B-2", "none": "tau = 0",
+             "state_feedback": "linear state feedback, tau = tau_ff - K (x - x_d), x_d = [q_d, 0, 0]"}
 
 
 @dataclass(frozen=True)

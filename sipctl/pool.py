@@ -17,7 +17,7 @@ from functools import cache
 
 import numpy as np
 
-from sipctl import generated
+from sipctl import generated, radau
 from sipctl.controllers import Controller
 from sipctl.metrics import SETTLE_TOL
 from sipctl.simulate import (
@@ -48,7 +48,7 @@ class PoolResult:
     torque_integral: np.ndarray  # int tau dt, trapezoidal on the output samples
     steps: np.ndarray  # accepted steps
     rejected: np.ndarray  # rejected attempts
-    attempts: np.ndarray  # attempts paid for (whole calls of the generated driver)
+    attempts: np.ndarray  # step attempts tried (accepted + rejected)
     stats: dict = field(default_factory=dict)
 
     @property
@@ -141,13 +141,16 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
     last_tau = tau0.copy()
 
     idx = np.full(lanes, -1)  # run index per lane (-1 = idle)
-    s = np.zeros((lanes, 6))  # [t, h, x] per lane
+    n_s = fn.size1_in(0)
+    s = np.zeros((lanes, n_s))  # [t, h, x, integrator memory] per lane (sipctl.radau.STATE_LAYOUT)
     queue = list(range(n))[::-1]
     fixed = [np.full((1, batch), t_final), np.tile([[rtol], [atol]], (1, batch)),
              np.tile(q_d[:, None], (1, batch)), None, np.tile(gains[:, None], (1, batch)), None]
     grid = output_grid(t_final, dt_out)  # the same samples as simulate()
     emitted = np.ones(n, dtype=np.int64)  # grid samples done per run (t = 0 included)
-    calls = 0
+    threads = generated.manifest()["batch"]["threads"]
+    finished_state = radau.initial_state(t_final, 1.0, np.zeros(4))
+    calls = computed = 0
     start = time.perf_counter()
 
     def fill() -> None:
@@ -156,7 +159,7 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
                 break
             i = queue.pop()
             idx[lane] = i
-            s[lane] = np.r_[0.0, 1e-4, x0[i]]
+            s[lane] = radau.initial_state(0.0, 1e-4, x0[i])
 
     fill()
     while np.any(idx >= 0):
@@ -164,12 +167,21 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
         finished: list[int] = []
         for b0 in range(0, len(active), batch):
             sel = active[b0:b0 + batch]
-            pad = np.concatenate([sel, np.repeat(sel[:1], batch - len(sel))])
-            fixed[3], fixed[5] = params[idx[pad]].T, model[idx[pad]].T
-            S, R = fn(s[pad].T, *fixed)
+            # Columns of the call: the lanes spread over the generated code's threads, the rest
+            # padded with a finished run (t = t_end), whose attempts cost nothing.
+            cols = (np.arange(len(sel)) % threads) * (batch // threads) + np.arange(len(sel)) // threads
+            S_in = np.tile(finished_state[:, None], (1, batch))
+            S_in[:, cols] = s[sel].T
+            P_in = np.tile(params[idx[sel[0]]][:, None], (1, batch))
+            M_in = np.tile(model[idx[sel[0]]][:, None], (1, batch))
+            P_in[:, cols], M_in[:, cols] = params[idx[sel]].T, model[idx[sel]].T
+            fixed[3], fixed[5] = P_in, M_in
+            S, R = fn(S_in, *fixed)
             calls += 1
-            S = np.asarray(S).reshape(6, batch, attempts)
+            S = np.asarray(S).reshape(n_s, batch, attempts)
             R = np.asarray(R).reshape(-1, batch, attempts)
+            computed += int(np.count_nonzero(R[2] > 0))
+            S, R = S[:, cols], R[:, cols]
             samples = []  # (lane slot j, times, states) of every lane that reached grid times
             for j, lane in enumerate(sel):
                 i = idx[lane]
@@ -186,17 +198,17 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
                 pending = grid[emitted[i]:]
                 times = pending[pending <= t_new * (1 + 1e-12)]
                 if len(times):
-                    x_before = np.vstack([s[lane, 2:], S[2:, j, :-1].T])
+                    x_before = np.vstack([s[lane, 2:6], S[2:6, j, :-1].T])
                     X = dense_output(x_before, rec, times)
                     if times[-1] >= t_final * (1 - 1e-12):
-                        X[-1] = S[2:, j, -1]  # the last step ends exactly at t_final
+                        X[-1] = S[2:6, j, -1]  # the last step ends exactly at t_final
                     first = first_diverged(X)
                     if first is not None:  # keep the samples before it, as simulate() does
                         times, X = times[:first], X[:first]
                         res.status[i] = 2
                     if len(times):
                         samples.append((j, times, X))
-                res.attempts[i] += attempts
+                res.attempts[i] += int(np.count_nonzero(rec[:, 2] > 0))
                 s[lane] = S[:, j, -1]
             taus = _torques(ctrl, samples, q_d, model[idx[sel]], gains)
             for (j, times, X), tj in zip(samples, taus, strict=True):
@@ -231,7 +243,9 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
             fill()
             if on_done:
                 on_done(done, res.take(done))
-    res.stats = {"calls": calls, "lanes": lanes, "wall_time_s": time.perf_counter() - start,
+    # attempts_computed: every attempt the C calls ran, padding included (it should have none)
+    res.stats = {"calls": calls, "lanes": lanes, "attempts_computed": computed,
+                 "wall_time_s": time.perf_counter() - start,
                  "rtol": rtol, "atol": atol, "dt_out": dt_out, "attempts_per_call": attempts,
                  "batch": batch}
     return res

@@ -31,7 +31,8 @@ from sipctl.trajectory import Trajectory
 
 PHYSICAL = ("m", "l", "D", "g", "beta", "k")
 PAIRS = ("q0", "dq0", "qd")
-GAIN_KEYS = {"ida-pbc": ("KB", "KP", "KV"), "pd": ("pd_kp", "pd_kd"), "fl": ("fl_kp", "fl_kd"), "none": ()}
+GAIN_KEYS = {"ida-pbc": ("KB", "KP", "KV"), "pd": ("pd_kp", "pd_kd"), "fl": ("fl_kp", "fl_kd"), "none": (),
+             "state-feedback": ("K0", "K1", "K2", "K3", "tau_ff")}  # no flags yet: its defaults (zeros)
 NUMBERS = (*PHYSICAL, "KB", "KP", "KV", "pd_kp", "pd_kd", "fl_kp", "fl_kd", "dt", "rtol", "atol",
            "settle_tol", "hold", "t_cap")
 TEXTS = ("controller", "scenario", "integrator")
@@ -144,7 +145,7 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
     if num["dt"] > horizon:
         raise ParameterError(f"dt ({num['dt']:g}) must not exceed t-final ({horizon:g})")
     paper = {"ida-pbc": default_ida_gains(params.k), "pd": PAPER_GAINS["pd"], "fl": PAPER_GAINS["fl"],
-             "none": ()}[name]
+             "none": (), "state-feedback": PAPER_GAINS["state_feedback"]}[name]
     gains = tuple(num.get(key, default) for key, default in zip(GAIN_KEYS[name], paper, strict=True))
     if name == "ida-pbc" and gains[0] <= 0:
         raise ParameterError(f"KB (K_B) must be > 0, got {gains[0]:g}")
@@ -204,13 +205,15 @@ def write_outputs(traj: Trajectory, spec: RunSpec, out: str | None = None, plot:
                   shape: str | None = None, animate: str | None = None) -> list[Path]:
     """Write the requested files for one run (atomically): trajectory and parameters, the
     Fig. 4a-style time plot, the Fig. 4d-style shape plot, the animation."""
-    from sipctl import io, plots
+    from sipctl import io
 
     written: list[Path] = []
     title = f"{spec.scenario or spec.controller}: k = {spec.params.k:g}, q0 = " \
             f"[{spec.q0[0]:.4g}, {spec.q0[1]:.4g}]"
     if out:
         written += io.write_trajectory(out, traj, spec.to_dict())
+    if plot or shape or animate:
+        from sipctl import plots  # matplotlib: only when a figure is asked for (start-up time)
     if plot:
         written.append(plots.save(plots.trajectory_figure(traj, "time", title), plot))
     if shape:

@@ -11,10 +11,13 @@ Sec. IV-B.
 
 from __future__ import annotations
 
+import json
 import math
+import os
 from dataclasses import dataclass, field
 from functools import cache
 
+from sipctl import generated
 from sipctl.controllers import PAPER_GAINS
 from sipctl.equilibria import side_equilibrium
 from sipctl.params import ParameterError, PhysicalParams
@@ -68,8 +71,29 @@ class Scenario:
 
 @cache
 def q_sv(params: PhysicalParams) -> tuple[float, float]:
-    """``q_sv`` for ``params`` (cached): :func:`sipctl.equilibria.side_equilibrium`."""
-    return side_equilibrium(params)
+    """``q_sv`` for ``params``: :func:`sipctl.equilibria.side_equilibrium`, remembered in this
+    process and on disk next to the compiled library (``side_equilibria.json``, keyed by the
+    generated code's hash and the parameters), since the multi-start search costs about half a
+    second and every ``table1-2``-like run needs it."""
+    path = generated.cache_dir() / generated.manifest()["content_hash"][:16] / "side_equilibria.json"
+    key = json.dumps(list(params.vector()))
+    try:
+        known = json.loads(path.read_text())
+    except (OSError, ValueError):
+        known = {}
+    hit = known.get(key) if isinstance(known, dict) else None
+    if isinstance(hit, list) and len(hit) == 2 and all(isinstance(v, float) for v in hit):
+        return hit[0], hit[1]
+    known = known if isinstance(known, dict) else {}
+    theta = side_equilibrium(params)
+    try:  # best effort, atomic: a read-only or shared cache only costs the search again
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(json.dumps({**known, key: list(theta)}))
+        os.replace(tmp, path)
+    except OSError:
+        pass
+    return theta
 
 
 def _table1() -> list[Scenario]:

@@ -22,7 +22,7 @@ from functools import cache
 
 import numpy as np
 
-from sipctl import generated
+from sipctl import generated, radau
 from sipctl.controllers import Controller
 from sipctl.metrics import AUTO_CAP_S, HOLD_S, SETTLE_TOL, hold_index, sample_error
 from sipctl.params import ParameterError, PhysicalParams
@@ -174,11 +174,13 @@ def dense_weights(tau: np.ndarray) -> np.ndarray:
 
 def dense_output(x_before: np.ndarray, records: np.ndarray, times: np.ndarray) -> np.ndarray:
     """States at ``times`` from one run's attempts: ``x_before`` (n, 4) the state before each
-    attempt, ``records`` (n, 3 + 12) as ``integrate_radau_*`` returns them. Every time must lie
-    in an accepted step ``(t, t + h]``. Returns ``(len(times), 4)``."""
+    attempt, ``records`` (n, >= 3 + 12) as ``integrate_radau_*`` returns them
+    (``[accepted, t, h, Z, ...]``, :data:`sipctl.radau.RECORD`). Every time must lie in an
+    accepted step ``(t, t + h]``. Returns ``(len(times), 4)``."""
     acc = records[:, 0] > 0.5
     t0, h = records[acc, 1], records[acc, 2]
-    Z = records[acc, 3:].reshape(-1, 3, x_before.shape[1])
+    n = x_before.shape[1]
+    Z = records[acc, 3:3 + 3 * n].reshape(-1, 3, n)
     k = np.searchsorted(t0 + h, times - 1e-12 * np.maximum(1.0, np.abs(times)))
     k = np.minimum(k, len(t0) - 1)
     w = dense_weights((times - t0[k]) / h[k])
@@ -199,24 +201,30 @@ def _generated_loop(ctrl, integrator, x0, grid, args, rtol, atol, h0, progress, 
     from the collocation polynomial of each step."""
     fn = generated.function(f"integrate_radau_{ctrl.name}")
     call = BufferedCall(fn)
-    n_att, n_rec = fn.size2_out(0), fn.size1_out(1)
-    s = np.r_[0.0, h0, x0]
+    n_att, n_rec, n_s = fn.size2_out(0), fn.size1_out(1), fn.size1_in(0)
+    nx = len(x0)
+    s = radau.initial_state(0.0, h0, x0)
     out = [x0.copy()]
-    attempts = accepted = 0
+    counts = np.zeros(5, dtype=np.int64)  # tried, accepted, Newton iterations, f evaluations, Jacobians
     visited = np.abs(x0[:2])
+    calls = 0
     while True:
         S, R = call(s, grid[-1], [rtol, atol], *args)
-        S = S.reshape(2 + len(x0), n_att, order="F")
+        calls += 1
+        S = S.reshape(n_s, n_att, order="F")
         R = R.reshape(n_rec, n_att, order="F").T
-        x_before = np.vstack([s[2:], S[2:, :-1].T])
-        attempts += n_att
+        x_before = np.vstack([s[2:2 + nx], S[2:2 + nx, :-1].T])
         acc = R[:, 0] > 0.5
-        accepted += int(np.count_nonzero(acc))
+        counts += [np.count_nonzero(R[:, 2] > 0), np.count_nonzero(acc),
+                   *R[:, -3:].sum(axis=0).astype(np.int64)]
         ends = np.abs(S[2:4, acc])
         ends = ends[:, np.all(ends <= DIVERGENCE_BOUND, axis=0)]  # NaN and diverged states left out
         if ends.size:
             visited = np.maximum(visited, ends.max(axis=1))
-        stats = {"accepted": accepted, "attempts": attempts, "max_abs_theta": visited}
+        stats = {"accepted": int(counts[1]), "rejected": int(counts[0] - counts[1]),
+                 "attempts": int(counts[0]),
+                 "newton_iterations": int(counts[2]), "rhs_evaluations": int(counts[3]),
+                 "jacobians": int(counts[4]), "calls": calls, "max_abs_theta": visited}
         t_new = S[0, -1]
         times = grid[len(out):][grid[len(out):] <= t_new * (1 + 1e-12)]
         if len(times):
@@ -232,12 +240,12 @@ def _generated_loop(ctrl, integrator, x0, grid, args, rtol, atol, h0, progress, 
                 return out[:held + 1], "ok", "", stats
         s = S[:, -1].copy()
         if len(out) >= len(grid):
-            out[-1] = s[2:].copy()  # the last step ends exactly at t_final
+            out[-1] = s[2:2 + nx].copy()  # the last step ends exactly at t_final
             return out, "ok", "", stats
         if not s[1] > 1e-14 * max(1.0, s[0]):
             return out, "failed", f"integrator failed at t = {s[0]:.6g} s: step size underflow " \
                 f"(h = {s[1]:.3g})", stats
-        if attempts > MAX_ATTEMPTS:
+        if counts[0] > MAX_ATTEMPTS:
             return out, "failed", f"integrator failed at t = {s[0]:.6g} s: more than " \
                 f"{MAX_ATTEMPTS} step attempts", stats
         if progress:

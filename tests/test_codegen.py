@@ -22,12 +22,22 @@ from sipctl import generated
 ROOT = Path(__file__).resolve().parents[1]
 PI = np.pi
 SPECIAL = [(0.0, 0.0), (1.1, 0.0), (0.0, -2.3), (2 * PI, -6 * PI), (4 * PI, 8 * PI), (-4 * PI, -8 * PI)]
+V0, V1 = generated.verified_domain()["theta0"], generated.verified_domain()["theta1"]
+# the verified domain's corner and edges, where the 72-node rule works hardest
+FAR = [(V0, V1), (-V0, 0.9 * V1), (0.6 * V0, -V1), (V0, 0.0)]
 
 
-def sample_states(n: int = 14, seed: int = 7) -> list[np.ndarray]:
+def sample_states(n: int = 14, seed: int = 7, far: bool = True) -> list[np.ndarray]:
     rng = np.random.default_rng(seed)
     qs = SPECIAL + [(rng.uniform(-4 * PI, 4 * PI), rng.uniform(-8 * PI, 8 * PI)) for _ in range(n)]
+    qs += FAR if far else []
     return [np.array([a, b, *rng.uniform(-3, 3, 2)]) for a, b in qs]
+
+
+@cache
+def _moments(th0: float, th1: float) -> dict:
+    atoms = [kinematics.moment(t, n) for t in ("cos", "sin") for n in range(7)]
+    return kinematics.evaluate_moments(atoms, th0, th1, dps=25)
 
 
 PARAMS = np.array([1.3, 0.9, 0.12, 9.81, 0.2, 1.7])
@@ -67,7 +77,7 @@ def references() -> dict:
 def reference_value(key, x: np.ndarray, tau_value: float = 0.7, p_value=(0.4, -1.1)) -> np.ndarray:
     f, atoms = references()[key]
     with mpmath.workdps(30):
-        mom = kinematics.evaluate_moments(atoms, x[0], x[1])
+        mom = _moments(float(x[0]), float(x[1]))
         vals = [*x, *PARAMS, *Q_D, tau_value, *p_value, *GAINS["ida_pbc"], *GAINS["pd"], *GAINS["fl"]]
         res = f(*[mpmath.mpf(float(v)) for v in vals], *[mom[a] for a in atoms])
         return np.array(res.tolist() if hasattr(res, "tolist") else [[res]], dtype=float).ravel()
@@ -107,13 +117,18 @@ def _key_id(key) -> str:
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("key", KEYS, ids=_key_id)
 def test_generated_code_matches_high_precision_derivation(key, backend):
-    """Over |th0| <= 4 pi, |th1| <= 8 pi and the special points: within 1e-12 x max entry."""
+    """Over |th0| <= 4 pi, |th1| <= 8 pi, the special points and the corner and edges of the
+    verified domain (|th0| <= 24 pi, |th1| <= 48 pi): within 1e-12 (1e-10 at the verified
+    domain's corner and edges) x max(max entry, 0.01)."""
     fn = generated.load(key[0], backend)
-    for x in sample_states():
+    for i, x in enumerate(sample_states()):
+        far = i >= len(sample_states()) - len(FAR)
         ref = reference_value(key, x)
         got = call(fn, key, x)
-        scale = max(np.max(np.abs(ref)), 1e-300)
-        assert np.max(np.abs(got - ref)) <= 1e-12 * scale, (key, x, got, ref)
+        scale = max(np.max(np.abs(ref)), 1e-2)  # outputs that cancel to ~1e-4 far out: absolute
+        # far out the laws (FL divides by the inertia) amplify the moments' 5e-15 to ~1e-11;
+        # a rule with too few nodes is off by 1e-7 or more there
+        assert np.max(np.abs(got - ref)) <= (1e-10 if far else 1e-12) * scale, (key, x, got, ref)
 
 
 @pytest.mark.parametrize("name", sorted(n for n in generated.manifest()["functions"]
@@ -133,6 +148,7 @@ def test_c_and_serialised_backends_agree(name):
                 a = np.full(shape, 1e-3)
             if c_fn.name_in(i) in ("s", "s0"):
                 a[1, :] = 1e-3  # the step size
+                a[6:, :] = 0.0  # an empty integrator memory (sipctl.radau.initial_state)
             if c_fn.name_in(i) == "gains" and shape[0] >= 1:
                 a[0, :] = 10.0  # K_B > 0
             args.append(a)
@@ -145,7 +161,8 @@ def test_batch_driver_equals_single_driver():
     single, batch = generated.function("integrate_radau_pd"), generated.function("integrate_batch_pd")
     n = generated.manifest()["batch"]["size"]
     rng = np.random.default_rng(5)
-    s0 = np.vstack([np.zeros((1, n)), np.full((1, n), 1e-3), rng.uniform(-1, 1, (2, n)), np.zeros((2, n))])
+    s0 = np.vstack([np.zeros((1, n)), np.full((1, n), 1e-3), rng.uniform(-1, 1, (2, n)),
+                    np.zeros((single.size1_in(0) - 4, n))])
     ones = np.ones((1, n))
     fixed = [2.0 * ones, np.tile([[1e-8], [1e-8]], (1, n)), np.zeros((2, n)),
              PARAMS[:, None] * ones, GAINS["pd"][:, None] * ones, PARAMS[:, None] * ones]
@@ -166,7 +183,7 @@ def test_inertia_is_symmetric_positive_definite_and_bdot_minus_2c_is_skew():
 
     qs = ca.MX.sym("q", 2)
     dB = ca.Function("dB", [qs], [ca.jacobian(B_fn(qs, PARAMS), qs)])  # AD on the serialised B
-    for x in sample_states(40):
+    for x in sample_states(40, far=False):
         B = np.array(B_fn(x[:2], PARAMS))
         assert np.allclose(B, B.T, rtol=0, atol=1e-14 * np.max(np.abs(B)))
         assert np.min(np.linalg.eigvalsh(B)) > 0
@@ -243,3 +260,22 @@ def test_falls_back_to_serialised_functions_without_a_compiler(tmp_path):
     ref = generated.function("sip_tip")([0.4, -0.2], [1, 1, .1, 9.81, .1, 1])[0][1]
     assert abs(float(value) - float(ref)) < 1e-14
     assert not (tmp_path / "cache").exists()  # nothing was compiled
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_state_feedback_law_is_tau_ff_minus_K_times_the_state_error(backend):
+    """Issue 10: tau = tau_ff - K (x - x_d) with x_d = [q_d, 0, 0]; with K = 0 the closed loop is
+    the plant under the constant torque tau_ff."""
+    ctrl = generated.load("ctrl_state_feedback", backend)
+    loop = generated.load("closed_loop_state_feedback", backend)
+    fd = generated.load("sip_forward_dynamics", backend)
+    gains = generated.manifest()["controllers"]["state_feedback"]["gains"]
+    assert gains == ["K0", "K1", "K2", "K3", "tau_ff"]
+    rng = np.random.default_rng(11)
+    for x in sample_states(6, far=False):
+        K, tau_ff = rng.uniform(-20, 20, 4), rng.uniform(-5, 5)
+        expected = tau_ff - K @ (x - np.r_[Q_D, 0.0, 0.0])
+        got = float(ctrl(x, Q_D, PARAMS, np.r_[K, tau_ff]))
+        assert got == pytest.approx(expected, rel=1e-14, abs=1e-12)
+        held = np.array(loop(x, Q_D, PARAMS, np.r_[np.zeros(4), tau_ff])[0]).ravel()
+        np.testing.assert_allclose(held, np.array(fd(x, tau_ff, PARAMS)[1]).ravel(), rtol=1e-13, atol=1e-13)

@@ -157,3 +157,12 @@ def test_a_diverging_run_keeps_only_the_samples_before_it():
     assert tr.status == "diverged" and res.status[0] == 2
     assert res.samples[0] == len(tr.t)
     np.testing.assert_allclose(res.x_final[0], tr.x[-1], rtol=1e-9)
+
+
+def test_a_lone_run_in_the_pool_is_padded_with_finished_lanes():
+    """Issue 9: a batch call with fewer live runs than columns pads with a finished run, whose
+    attempts cost nothing (it used to pad with copies of the live run: 64 times the work)."""
+    res = rollout_pool(controller("pd"), np.array([[Q_LEFT[0], Q_LEFT[1], 0.0, 0.0]]), (0, 0), P.vector(),
+                       t_final=1.0)
+    assert res.status[0] == 1 and res.attempts[0] > 0
+    assert res.stats["attempts_computed"] == res.attempts[0]
