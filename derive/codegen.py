@@ -117,33 +117,37 @@ def _fn(name: str, inputs: dict, outputs: dict) -> ca.Function:
 
 
 def model_functions(b: Builder) -> list[ca.Function]:
-    """The SIP model of eq. (1) and (4)."""
+    """The SIP model of eq. (1) and (4). The functions a run calls often (forward dynamics,
+    eq. (2)'s residual for the equilibria) switch to the inner quadrature rule inside its box
+    (:func:`_switched`); the others use ``QUADRATURE_NODES`` throughout."""
     L = b.lower
     q_sx, x_q = b.x[:2], {"x": b.x, "params": b.params}
     B = L(lagrangian.inertia_matrix())
     Cm = L(lagrangian.coriolis_matrix(lagrangian.inertia_matrix()))
     G = L(lagrangian.gravity_vector())
     num, det = lagrangian.forward_dynamics()
-    qdd = L(num) / L(det)
-    xdot = ca.vertcat(b.x[2:], qdd)
+    dynamics, statics = [], []
+    for rule in (Lowering(b.env, INNER_NODES), L):
+        qdd = rule(num) / rule(det)
+        xdot = ca.vertcat(b.x[2:], qdd)
+        dynamics.append({"qdd": qdd, "xdot": xdot, "dxdot_dx": ca.densify(ca.jacobian(xdot, b.x))})
+        static = rule(lagrangian.gravity_vector()) + rule(k * H * q) - rule(A * tau)
+        statics.append({"residual": static, "jacobian": ca.densify(ca.jacobian(static, q_sx))})
     kin = L(kinematics.tip_position())
     Hqp = L(hamiltonian(lagrangian.inertia_matrix(), kinematics.tip_height()))
     energy = 0.5 * ca.dot(b.x[2:], ca.mtimes(B, b.x[2:])) + L(
         lagrangian.elastic_potential() + lagrangian.gravity_potential())
-    static = G + L(k * H * q) - L(A * tau)
     shape = ca.horzcat(*[L(kinematics.backbone_point(sp.Rational(j, SHAPE_POINTS - 1)))
                          for j in range(SHAPE_POINTS)])
     return [
         _fn("sip_inertia", {"q": q_sx, "params": b.params}, {"B": B}),
         _fn("sip_coriolis", x_q, {"C": Cm, "Cqd": ca.mtimes(Cm, b.x[2:])}),
         _fn("sip_gravity", {"q": q_sx, "params": b.params}, {"G": G}),
-        _fn("sip_forward_dynamics", {"x": b.x, "tau": b.tau, "params": b.params},
-            {"qdd": qdd, "xdot": xdot, "dxdot_dx": ca.densify(ca.jacobian(xdot, b.x))}),
+        _switched("sip_forward_dynamics", {"x": b.x, "tau": b.tau, "params": b.params}, dynamics),
         _fn("sip_hamiltonian", {"q": q_sx, "p": b.p, "params": b.params},
             {"H": Hqp, "dH_dq": ca.gradient(Hqp, q_sx), "dH_dp": ca.gradient(Hqp, b.p)}),
         _fn("sip_energy", x_q, {"H": energy}),
-        _fn("sip_static", {"q": q_sx, "tau": b.tau, "params": b.params},
-            {"residual": static, "jacobian": ca.densify(ca.jacobian(static, q_sx))}),
+        _switched("sip_static", {"q": q_sx, "tau": b.tau, "params": b.params}, statics),
         _fn("sip_tip", {"q": q_sx, "params": b.params},
             {"tip": kin, "jacobian": ca.densify(ca.jacobian(kin, q_sx))}),
         _fn("sip_backbone", {"q": q_sx, "params": b.params}, {"xy": shape}),
@@ -159,21 +163,20 @@ def controller_functions(b: Builder, spec: ControllerSpec) -> list[ca.Function]:
     ``params`` and the controller's ``model`` parameters apart."""
     gains, L = b.with_gains(spec)
     ins = {"x": b.x, "q_d": b.q_d, "params": b.params, "gains": gains}
-    u = L(spec.law)
     num, det = lagrangian.forward_dynamics(tau)
-    qdd = ca.substitute(L(num) / L(det), b.tau, u)
-    xdot = ca.vertcat(b.x[2:], qdd)
     name = spec.name
-    out = [
-        _fn(f"ctrl_{name}", ins, {"tau": u}),
-        _fn(f"closed_loop_{name}", ins, {"xdot": xdot, "tau": u,
-                                          "dxdot_dx": ca.densify(ca.jacobian(xdot, b.x))}),
-    ]
+    laws, loops = [], []
+    for rule in (Lowering(L.env, INNER_NODES), L):  # the law and the closed loop, per rule
+        u = rule(spec.law)
+        xdot = ca.vertcat(b.x[2:], ca.substitute(rule(num) / rule(det), b.tau, u))
+        laws.append({"tau": u})
+        loops.append({"xdot": xdot, "tau": u, "dxdot_dx": ca.densify(ca.jacobian(xdot, b.x))})
+    out = [_switched(f"ctrl_{name}", ins, laws), _switched(f"closed_loop_{name}", ins, loops)]
     # The integrators take the controller's model parameters separately from the plant's:
     # equal for nominal runs, different for robustness studies.
     model = ca.SX.sym("model", len(PHYSICAL))
-    f = _integrated_closed_loop(b, spec, model)
-    out += list(radau.build_drivers(f, name).values())  # one definition, shared with sipctl
+    f, fj = _integrated_closed_loop(b, spec, model)
+    out += list(radau.build_drivers(f, name, fj).values())  # one definition, shared with sipctl
     if name == "ida_pbc":
         B = L(lagrangian.inertia_matrix())
         V_d = L(idapbc.desired_potential(kinematics.tip_height()))
@@ -182,25 +185,47 @@ def controller_functions(b: Builder, spec: ControllerSpec) -> list[ca.Function]:
     return out
 
 
-def _integrated_closed_loop(b: Builder, spec: ControllerSpec, model: ca.SX) -> ca.Function:
-    """``xdot_<c>(x, q_d, params, gains, model)``, the closed loop the integrators step: inside
-    ``|theta0| <= INNER_BOX[0]``, ``|theta1| <= INNER_BOX[1]`` with ``INNER_NODES`` quadrature
-    nodes, elsewhere with ``QUADRATURE_NODES`` (one Switch: only one of the two runs). Both
-    rules are at round-off on their boxes (derive/quadrature_study.py), so the switch changes
-    nothing but the cost, which the inner rule halves where the runs spend their time."""
+def _switched(name: str, inputs: dict, outputs: list[dict]) -> ca.Function:
+    """``name`` with ``outputs[0]`` (built with ``INNER_NODES``) where the angles (the first two
+    entries of the first input) are inside ``INNER_BOX``, ``outputs[1]`` (``QUADRATURE_NODES``)
+    elsewhere: one Switch over two SX functions, only one of which runs (see
+    :func:`_integrated_closed_loop`)."""
+    rules = [_fn(f"{name}_{n}_nodes", inputs, o) for n, o in zip((INNER_NODES, QUADRATURE_NODES), outputs,
+                                                                  strict=True)]
+    args = [ca.MX.sym(k, rules[0].sparsity_in(i)) for i, k in enumerate(inputs)]
+    inside = ca.logic_and(ca.fabs(args[0][0]) <= INNER_BOX[0], ca.fabs(args[0][1]) <= INNER_BOX[1])
+    switch = ca.Function.if_else(f"{name}_switch", rules[0], rules[1])
+    return ca.Function(name, args, switch.call([inside, *args]), list(inputs), list(outputs[0]))
+
+
+def _integrated_closed_loop(b: Builder, spec: ControllerSpec,
+                            model: ca.SX) -> tuple[ca.Function, ca.Function]:
+    """``xdot_<c>(x, q_d, params, gains, model)``, the closed loop the integrators step, and its
+    Jacobian function ``(x, ...) -> (xdot, d qdd / dx)``: inside ``|theta0| <= INNER_BOX[0]``,
+    ``|theta1| <= INNER_BOX[1]`` with ``INNER_NODES`` quadrature nodes, elsewhere with
+    ``QUADRATURE_NODES`` (a Switch: only one of the two runs; each rule an SX function with its
+    own CSE and AD). Both rules are at round-off on their boxes (derive/quadrature_study.py), so
+    the switch changes nothing but the cost, which the inner rule halves where runs spend their
+    time."""
     num, det = lagrangian.forward_dynamics(tau)
     names = ["x", "q_d", "params", "gains", "model"]
-    rules = []
+    rules, jacobians = [], []
     for nodes in (INNER_NODES, QUADRATURE_NODES):
         gains, L = b.with_gains(spec, nodes)
         u_model = ca.substitute(L(spec.law), b.params, model)  # the controller sees its model
         xdot = ca.vertcat(b.x[2:], ca.substitute(L(num) / L(det), b.tau, u_model))
-        rules.append(ca.Function(f"xdot_{spec.name}_{nodes}_nodes", [b.x, b.q_d, b.params, gains, model],
-                                 [ca.cse(xdot)], names, ["xdot"]))
+        ins = [b.x, b.q_d, b.params, gains, model]
+        rules.append(ca.Function(f"xdot_{spec.name}_{nodes}_nodes", ins, [ca.cse(xdot)], names, ["xdot"]))
+        jac = ca.densify(ca.jacobian(xdot[2:], b.x))
+        jacobians.append(ca.Function(f"closed_loop_jacobian_{spec.name}_{nodes}_nodes", ins,
+                                     [ca.cse(xdot), ca.cse(jac)], names, ["f", "jac"]))
     args = [ca.MX.sym(n, rules[0].sparsity_in(i)) for i, n in enumerate(names)]
     inside = ca.logic_and(ca.fabs(args[0][0]) <= INNER_BOX[0], ca.fabs(args[0][1]) <= INNER_BOX[1])
-    switch = ca.Function.if_else(f"xdot_{spec.name}_switch", rules[0], rules[1])
-    return ca.Function(f"xdot_{spec.name}", args, [switch.call([inside, *args])[0]], names, ["xdot"])
+    out = []
+    for fns, label, outs in ((rules, "xdot", ["xdot"]), (jacobians, "closed_loop_jacobian", ["f", "jac"])):
+        switch = ca.Function.if_else(f"{label}_{spec.name}_switch", fns[0], fns[1])
+        out.append(ca.Function(f"{label}_{spec.name}", args, switch.call([inside, *args]), names, outs))
+    return out[0], out[1]
 
 
 def stability_functions(b: Builder) -> list[ca.Function]:

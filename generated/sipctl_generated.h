@@ -85,10 +85,10 @@ const casadi_int* sip_forward_dynamics_sparsity_in(casadi_int i);
 const casadi_int* sip_forward_dynamics_sparsity_out(casadi_int i);
 int sip_forward_dynamics_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int sip_forward_dynamics_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define sip_forward_dynamics_SZ_ARG 3
-#define sip_forward_dynamics_SZ_RES 3
+#define sip_forward_dynamics_SZ_ARG 10
+#define sip_forward_dynamics_SZ_RES 9
 #define sip_forward_dynamics_SZ_IW 0
-#define sip_forward_dynamics_SZ_W 0
+#define sip_forward_dynamics_SZ_W 475
 int sip_hamiltonian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int sip_hamiltonian_checkout(void);
 void sip_hamiltonian_release(int mem);
@@ -139,10 +139,10 @@ const casadi_int* sip_static_sparsity_in(casadi_int i);
 const casadi_int* sip_static_sparsity_out(casadi_int i);
 int sip_static_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int sip_static_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define sip_static_SZ_ARG 3
-#define sip_static_SZ_RES 2
+#define sip_static_SZ_ARG 10
+#define sip_static_SZ_RES 6
 #define sip_static_SZ_IW 0
-#define sip_static_SZ_W 0
+#define sip_static_SZ_W 168
 int sip_tip(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int sip_tip_checkout(void);
 void sip_tip_release(int mem);
@@ -211,10 +211,10 @@ const casadi_int* ctrl_ida_pbc_sparsity_in(casadi_int i);
 const casadi_int* ctrl_ida_pbc_sparsity_out(casadi_int i);
 int ctrl_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int ctrl_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define ctrl_ida_pbc_SZ_ARG 4
-#define ctrl_ida_pbc_SZ_RES 1
+#define ctrl_ida_pbc_SZ_ARG 13
+#define ctrl_ida_pbc_SZ_RES 3
 #define ctrl_ida_pbc_SZ_IW 0
-#define ctrl_ida_pbc_SZ_W 0
+#define ctrl_ida_pbc_SZ_W 22
 int closed_loop_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int closed_loop_ida_pbc_checkout(void);
 void closed_loop_ida_pbc_release(int mem);
@@ -229,10 +229,46 @@ const casadi_int* closed_loop_ida_pbc_sparsity_in(casadi_int i);
 const casadi_int* closed_loop_ida_pbc_sparsity_out(casadi_int i);
 int closed_loop_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int closed_loop_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define closed_loop_ida_pbc_SZ_ARG 4
-#define closed_loop_ida_pbc_SZ_RES 3
+#define closed_loop_ida_pbc_SZ_ARG 13
+#define closed_loop_ida_pbc_SZ_RES 9
 #define closed_loop_ida_pbc_SZ_IW 0
-#define closed_loop_ida_pbc_SZ_W 0
+#define closed_loop_ida_pbc_SZ_W 483
+int xdot_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int xdot_ida_pbc_checkout(void);
+void xdot_ida_pbc_release(int mem);
+void xdot_ida_pbc_incref(void);
+void xdot_ida_pbc_decref(void);
+casadi_int xdot_ida_pbc_n_in(void);
+casadi_int xdot_ida_pbc_n_out(void);
+casadi_real xdot_ida_pbc_default_in(casadi_int i);
+const char* xdot_ida_pbc_name_in(casadi_int i);
+const char* xdot_ida_pbc_name_out(casadi_int i);
+const casadi_int* xdot_ida_pbc_sparsity_in(casadi_int i);
+const casadi_int* xdot_ida_pbc_sparsity_out(casadi_int i);
+int xdot_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int xdot_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define xdot_ida_pbc_SZ_ARG 16
+#define xdot_ida_pbc_SZ_RES 3
+#define xdot_ida_pbc_SZ_IW 0
+#define xdot_ida_pbc_SZ_W 267
+int closed_loop_jacobian_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int closed_loop_jacobian_ida_pbc_checkout(void);
+void closed_loop_jacobian_ida_pbc_release(int mem);
+void closed_loop_jacobian_ida_pbc_incref(void);
+void closed_loop_jacobian_ida_pbc_decref(void);
+casadi_int closed_loop_jacobian_ida_pbc_n_in(void);
+casadi_int closed_loop_jacobian_ida_pbc_n_out(void);
+casadi_real closed_loop_jacobian_ida_pbc_default_in(casadi_int i);
+const char* closed_loop_jacobian_ida_pbc_name_in(casadi_int i);
+const char* closed_loop_jacobian_ida_pbc_name_out(casadi_int i);
+const casadi_int* closed_loop_jacobian_ida_pbc_sparsity_in(casadi_int i);
+const casadi_int* closed_loop_jacobian_ida_pbc_sparsity_out(casadi_int i);
+int closed_loop_jacobian_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int closed_loop_jacobian_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define closed_loop_jacobian_ida_pbc_SZ_ARG 16
+#define closed_loop_jacobian_ida_pbc_SZ_RES 6
+#define closed_loop_jacobian_ida_pbc_SZ_IW 0
+#define closed_loop_jacobian_ida_pbc_SZ_W 481
 int radau_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_ida_pbc_checkout(void);
 void radau_ida_pbc_release(int mem);
@@ -247,10 +283,10 @@ const casadi_int* radau_ida_pbc_sparsity_in(casadi_int i);
 const casadi_int* radau_ida_pbc_sparsity_out(casadi_int i);
 int radau_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_ida_pbc_SZ_ARG 58
+#define radau_ida_pbc_SZ_ARG 22
 #define radau_ida_pbc_SZ_RES 8
 #define radau_ida_pbc_SZ_IW 0
-#define radau_ida_pbc_SZ_W 1402
+#define radau_ida_pbc_SZ_W 565
 int radau_adaptive_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_ida_pbc_checkout(void);
 void radau_adaptive_ida_pbc_release(int mem);
@@ -265,10 +301,10 @@ const casadi_int* radau_adaptive_ida_pbc_sparsity_in(casadi_int i);
 const casadi_int* radau_adaptive_ida_pbc_sparsity_out(casadi_int i);
 int radau_adaptive_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_adaptive_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_adaptive_ida_pbc_SZ_ARG 58
+#define radau_adaptive_ida_pbc_SZ_ARG 22
 #define radau_adaptive_ida_pbc_SZ_RES 10
 #define radau_adaptive_ida_pbc_SZ_IW 0
-#define radau_adaptive_ida_pbc_SZ_W 1406
+#define radau_adaptive_ida_pbc_SZ_W 569
 int rk4_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_ida_pbc_checkout(void);
 void rk4_ida_pbc_release(int mem);
@@ -301,10 +337,10 @@ const casadi_int* integrate_radau_ida_pbc_sparsity_in(casadi_int i);
 const casadi_int* integrate_radau_ida_pbc_sparsity_out(casadi_int i);
 int integrate_radau_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_radau_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_radau_ida_pbc_SZ_ARG 121
+#define integrate_radau_ida_pbc_SZ_ARG 101
 #define integrate_radau_ida_pbc_SZ_RES 24
 #define integrate_radau_ida_pbc_SZ_IW 0
-#define integrate_radau_ida_pbc_SZ_W 34667
+#define integrate_radau_ida_pbc_SZ_W 33830
 int integrate_batch_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_ida_pbc_checkout(void);
 void integrate_batch_ida_pbc_release(int mem);
@@ -319,10 +355,10 @@ const casadi_int* integrate_batch_ida_pbc_sparsity_in(casadi_int i);
 const casadi_int* integrate_batch_ida_pbc_sparsity_out(casadi_int i);
 int integrate_batch_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_batch_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_batch_ida_pbc_SZ_ARG 270
+#define integrate_batch_ida_pbc_SZ_ARG 230
 #define integrate_batch_ida_pbc_SZ_RES 56
 #define integrate_batch_ida_pbc_SZ_IW 2
-#define integrate_batch_ida_pbc_SZ_W 981414
+#define integrate_batch_ida_pbc_SZ_W 979740
 int ida_pbc_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ida_pbc_energy_checkout(void);
 void ida_pbc_energy_release(int mem);
@@ -355,10 +391,10 @@ const casadi_int* ctrl_pd_sparsity_in(casadi_int i);
 const casadi_int* ctrl_pd_sparsity_out(casadi_int i);
 int ctrl_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int ctrl_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define ctrl_pd_SZ_ARG 4
-#define ctrl_pd_SZ_RES 1
+#define ctrl_pd_SZ_ARG 13
+#define ctrl_pd_SZ_RES 3
 #define ctrl_pd_SZ_IW 0
-#define ctrl_pd_SZ_W 0
+#define ctrl_pd_SZ_W 92
 int closed_loop_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int closed_loop_pd_checkout(void);
 void closed_loop_pd_release(int mem);
@@ -373,10 +409,46 @@ const casadi_int* closed_loop_pd_sparsity_in(casadi_int i);
 const casadi_int* closed_loop_pd_sparsity_out(casadi_int i);
 int closed_loop_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int closed_loop_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define closed_loop_pd_SZ_ARG 4
-#define closed_loop_pd_SZ_RES 3
+#define closed_loop_pd_SZ_ARG 13
+#define closed_loop_pd_SZ_RES 9
 #define closed_loop_pd_SZ_IW 0
-#define closed_loop_pd_SZ_W 0
+#define closed_loop_pd_SZ_W 488
+int xdot_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int xdot_pd_checkout(void);
+void xdot_pd_release(int mem);
+void xdot_pd_incref(void);
+void xdot_pd_decref(void);
+casadi_int xdot_pd_n_in(void);
+casadi_int xdot_pd_n_out(void);
+casadi_real xdot_pd_default_in(casadi_int i);
+const char* xdot_pd_name_in(casadi_int i);
+const char* xdot_pd_name_out(casadi_int i);
+const casadi_int* xdot_pd_sparsity_in(casadi_int i);
+const casadi_int* xdot_pd_sparsity_out(casadi_int i);
+int xdot_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int xdot_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define xdot_pd_SZ_ARG 16
+#define xdot_pd_SZ_RES 3
+#define xdot_pd_SZ_IW 0
+#define xdot_pd_SZ_W 266
+int closed_loop_jacobian_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int closed_loop_jacobian_pd_checkout(void);
+void closed_loop_jacobian_pd_release(int mem);
+void closed_loop_jacobian_pd_incref(void);
+void closed_loop_jacobian_pd_decref(void);
+casadi_int closed_loop_jacobian_pd_n_in(void);
+casadi_int closed_loop_jacobian_pd_n_out(void);
+casadi_real closed_loop_jacobian_pd_default_in(casadi_int i);
+const char* closed_loop_jacobian_pd_name_in(casadi_int i);
+const char* closed_loop_jacobian_pd_name_out(casadi_int i);
+const casadi_int* closed_loop_jacobian_pd_sparsity_in(casadi_int i);
+const casadi_int* closed_loop_jacobian_pd_sparsity_out(casadi_int i);
+int closed_loop_jacobian_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int closed_loop_jacobian_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define closed_loop_jacobian_pd_SZ_ARG 16
+#define closed_loop_jacobian_pd_SZ_RES 6
+#define closed_loop_jacobian_pd_SZ_IW 0
+#define closed_loop_jacobian_pd_SZ_W 487
 int radau_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_pd_checkout(void);
 void radau_pd_release(int mem);
@@ -391,10 +463,10 @@ const casadi_int* radau_pd_sparsity_in(casadi_int i);
 const casadi_int* radau_pd_sparsity_out(casadi_int i);
 int radau_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_pd_SZ_ARG 58
+#define radau_pd_SZ_ARG 22
 #define radau_pd_SZ_RES 8
 #define radau_pd_SZ_IW 0
-#define radau_pd_SZ_W 1385
+#define radau_pd_SZ_W 570
 int radau_adaptive_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_pd_checkout(void);
 void radau_adaptive_pd_release(int mem);
@@ -409,10 +481,10 @@ const casadi_int* radau_adaptive_pd_sparsity_in(casadi_int i);
 const casadi_int* radau_adaptive_pd_sparsity_out(casadi_int i);
 int radau_adaptive_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_adaptive_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_adaptive_pd_SZ_ARG 58
+#define radau_adaptive_pd_SZ_ARG 22
 #define radau_adaptive_pd_SZ_RES 10
 #define radau_adaptive_pd_SZ_IW 0
-#define radau_adaptive_pd_SZ_W 1389
+#define radau_adaptive_pd_SZ_W 574
 int rk4_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_pd_checkout(void);
 void rk4_pd_release(int mem);
@@ -445,10 +517,10 @@ const casadi_int* integrate_radau_pd_sparsity_in(casadi_int i);
 const casadi_int* integrate_radau_pd_sparsity_out(casadi_int i);
 int integrate_radau_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_radau_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_radau_pd_SZ_ARG 121
+#define integrate_radau_pd_SZ_ARG 101
 #define integrate_radau_pd_SZ_RES 24
 #define integrate_radau_pd_SZ_IW 0
-#define integrate_radau_pd_SZ_W 34274
+#define integrate_radau_pd_SZ_W 33459
 int integrate_batch_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_pd_checkout(void);
 void integrate_batch_pd_release(int mem);
@@ -463,10 +535,10 @@ const casadi_int* integrate_batch_pd_sparsity_in(casadi_int i);
 const casadi_int* integrate_batch_pd_sparsity_out(casadi_int i);
 int integrate_batch_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_batch_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_batch_pd_SZ_ARG 270
+#define integrate_batch_pd_SZ_ARG 230
 #define integrate_batch_pd_SZ_RES 56
 #define integrate_batch_pd_SZ_IW 2
-#define integrate_batch_pd_SZ_W 980628
+#define integrate_batch_pd_SZ_W 978998
 int ctrl_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ctrl_fl_checkout(void);
 void ctrl_fl_release(int mem);
@@ -481,10 +553,10 @@ const casadi_int* ctrl_fl_sparsity_in(casadi_int i);
 const casadi_int* ctrl_fl_sparsity_out(casadi_int i);
 int ctrl_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int ctrl_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define ctrl_fl_SZ_ARG 4
-#define ctrl_fl_SZ_RES 1
+#define ctrl_fl_SZ_ARG 13
+#define ctrl_fl_SZ_RES 3
 #define ctrl_fl_SZ_IW 0
-#define ctrl_fl_SZ_W 0
+#define ctrl_fl_SZ_W 328
 int closed_loop_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int closed_loop_fl_checkout(void);
 void closed_loop_fl_release(int mem);
@@ -499,10 +571,46 @@ const casadi_int* closed_loop_fl_sparsity_in(casadi_int i);
 const casadi_int* closed_loop_fl_sparsity_out(casadi_int i);
 int closed_loop_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int closed_loop_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define closed_loop_fl_SZ_ARG 4
-#define closed_loop_fl_SZ_RES 3
+#define closed_loop_fl_SZ_ARG 13
+#define closed_loop_fl_SZ_RES 9
 #define closed_loop_fl_SZ_IW 0
-#define closed_loop_fl_SZ_W 0
+#define closed_loop_fl_SZ_W 537
+int xdot_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int xdot_fl_checkout(void);
+void xdot_fl_release(int mem);
+void xdot_fl_incref(void);
+void xdot_fl_decref(void);
+casadi_int xdot_fl_n_in(void);
+casadi_int xdot_fl_n_out(void);
+casadi_real xdot_fl_default_in(casadi_int i);
+const char* xdot_fl_name_in(casadi_int i);
+const char* xdot_fl_name_out(casadi_int i);
+const casadi_int* xdot_fl_sparsity_in(casadi_int i);
+const casadi_int* xdot_fl_sparsity_out(casadi_int i);
+int xdot_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int xdot_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define xdot_fl_SZ_ARG 16
+#define xdot_fl_SZ_RES 3
+#define xdot_fl_SZ_IW 0
+#define xdot_fl_SZ_W 342
+int closed_loop_jacobian_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int closed_loop_jacobian_fl_checkout(void);
+void closed_loop_jacobian_fl_release(int mem);
+void closed_loop_jacobian_fl_incref(void);
+void closed_loop_jacobian_fl_decref(void);
+casadi_int closed_loop_jacobian_fl_n_in(void);
+casadi_int closed_loop_jacobian_fl_n_out(void);
+casadi_real closed_loop_jacobian_fl_default_in(casadi_int i);
+const char* closed_loop_jacobian_fl_name_in(casadi_int i);
+const char* closed_loop_jacobian_fl_name_out(casadi_int i);
+const casadi_int* closed_loop_jacobian_fl_sparsity_in(casadi_int i);
+const casadi_int* closed_loop_jacobian_fl_sparsity_out(casadi_int i);
+int closed_loop_jacobian_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int closed_loop_jacobian_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define closed_loop_jacobian_fl_SZ_ARG 16
+#define closed_loop_jacobian_fl_SZ_RES 6
+#define closed_loop_jacobian_fl_SZ_IW 0
+#define closed_loop_jacobian_fl_SZ_W 550
 int radau_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_fl_checkout(void);
 void radau_fl_release(int mem);
@@ -517,10 +625,10 @@ const casadi_int* radau_fl_sparsity_in(casadi_int i);
 const casadi_int* radau_fl_sparsity_out(casadi_int i);
 int radau_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_fl_SZ_ARG 58
+#define radau_fl_SZ_ARG 22
 #define radau_fl_SZ_RES 8
 #define radau_fl_SZ_IW 0
-#define radau_fl_SZ_W 1482
+#define radau_fl_SZ_W 633
 int radau_adaptive_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_fl_checkout(void);
 void radau_adaptive_fl_release(int mem);
@@ -535,10 +643,10 @@ const casadi_int* radau_adaptive_fl_sparsity_in(casadi_int i);
 const casadi_int* radau_adaptive_fl_sparsity_out(casadi_int i);
 int radau_adaptive_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_adaptive_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_adaptive_fl_SZ_ARG 58
+#define radau_adaptive_fl_SZ_ARG 22
 #define radau_adaptive_fl_SZ_RES 10
 #define radau_adaptive_fl_SZ_IW 0
-#define radau_adaptive_fl_SZ_W 1486
+#define radau_adaptive_fl_SZ_W 637
 int rk4_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_fl_checkout(void);
 void rk4_fl_release(int mem);
@@ -571,10 +679,10 @@ const casadi_int* integrate_radau_fl_sparsity_in(casadi_int i);
 const casadi_int* integrate_radau_fl_sparsity_out(casadi_int i);
 int integrate_radau_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_radau_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_radau_fl_SZ_ARG 121
+#define integrate_radau_fl_SZ_ARG 101
 #define integrate_radau_fl_SZ_RES 24
 #define integrate_radau_fl_SZ_IW 0
-#define integrate_radau_fl_SZ_W 34371
+#define integrate_radau_fl_SZ_W 33522
 int integrate_batch_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_fl_checkout(void);
 void integrate_batch_fl_release(int mem);
@@ -589,10 +697,10 @@ const casadi_int* integrate_batch_fl_sparsity_in(casadi_int i);
 const casadi_int* integrate_batch_fl_sparsity_out(casadi_int i);
 int integrate_batch_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_batch_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_batch_fl_SZ_ARG 270
+#define integrate_batch_fl_SZ_ARG 230
 #define integrate_batch_fl_SZ_RES 56
 #define integrate_batch_fl_SZ_IW 2
-#define integrate_batch_fl_SZ_W 980822
+#define integrate_batch_fl_SZ_W 979124
 int ctrl_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ctrl_none_checkout(void);
 void ctrl_none_release(int mem);
@@ -607,10 +715,10 @@ const casadi_int* ctrl_none_sparsity_in(casadi_int i);
 const casadi_int* ctrl_none_sparsity_out(casadi_int i);
 int ctrl_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int ctrl_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define ctrl_none_SZ_ARG 4
-#define ctrl_none_SZ_RES 1
+#define ctrl_none_SZ_ARG 13
+#define ctrl_none_SZ_RES 3
 #define ctrl_none_SZ_IW 0
-#define ctrl_none_SZ_W 0
+#define ctrl_none_SZ_W 13
 int closed_loop_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int closed_loop_none_checkout(void);
 void closed_loop_none_release(int mem);
@@ -625,10 +733,46 @@ const casadi_int* closed_loop_none_sparsity_in(casadi_int i);
 const casadi_int* closed_loop_none_sparsity_out(casadi_int i);
 int closed_loop_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int closed_loop_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define closed_loop_none_SZ_ARG 4
-#define closed_loop_none_SZ_RES 3
+#define closed_loop_none_SZ_ARG 13
+#define closed_loop_none_SZ_RES 9
 #define closed_loop_none_SZ_IW 0
-#define closed_loop_none_SZ_W 0
+#define closed_loop_none_SZ_W 476
+int xdot_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int xdot_none_checkout(void);
+void xdot_none_release(int mem);
+void xdot_none_incref(void);
+void xdot_none_decref(void);
+casadi_int xdot_none_n_in(void);
+casadi_int xdot_none_n_out(void);
+casadi_real xdot_none_default_in(casadi_int i);
+const char* xdot_none_name_in(casadi_int i);
+const char* xdot_none_name_out(casadi_int i);
+const casadi_int* xdot_none_sparsity_in(casadi_int i);
+const casadi_int* xdot_none_sparsity_out(casadi_int i);
+int xdot_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int xdot_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define xdot_none_SZ_ARG 16
+#define xdot_none_SZ_RES 3
+#define xdot_none_SZ_IW 0
+#define xdot_none_SZ_W 264
+int closed_loop_jacobian_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int closed_loop_jacobian_none_checkout(void);
+void closed_loop_jacobian_none_release(int mem);
+void closed_loop_jacobian_none_incref(void);
+void closed_loop_jacobian_none_decref(void);
+casadi_int closed_loop_jacobian_none_n_in(void);
+casadi_int closed_loop_jacobian_none_n_out(void);
+casadi_real closed_loop_jacobian_none_default_in(casadi_int i);
+const char* closed_loop_jacobian_none_name_in(casadi_int i);
+const char* closed_loop_jacobian_none_name_out(casadi_int i);
+const casadi_int* closed_loop_jacobian_none_sparsity_in(casadi_int i);
+const casadi_int* closed_loop_jacobian_none_sparsity_out(casadi_int i);
+int closed_loop_jacobian_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int closed_loop_jacobian_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define closed_loop_jacobian_none_SZ_ARG 16
+#define closed_loop_jacobian_none_SZ_RES 6
+#define closed_loop_jacobian_none_SZ_IW 0
+#define closed_loop_jacobian_none_SZ_W 474
 int radau_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_none_checkout(void);
 void radau_none_release(int mem);
@@ -643,10 +787,10 @@ const casadi_int* radau_none_sparsity_in(casadi_int i);
 const casadi_int* radau_none_sparsity_out(casadi_int i);
 int radau_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_none_SZ_ARG 58
+#define radau_none_SZ_ARG 22
 #define radau_none_SZ_RES 8
 #define radau_none_SZ_IW 0
-#define radau_none_SZ_W 1333
+#define radau_none_SZ_W 555
 int radau_adaptive_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_none_checkout(void);
 void radau_adaptive_none_release(int mem);
@@ -661,10 +805,10 @@ const casadi_int* radau_adaptive_none_sparsity_in(casadi_int i);
 const casadi_int* radau_adaptive_none_sparsity_out(casadi_int i);
 int radau_adaptive_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_adaptive_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_adaptive_none_SZ_ARG 58
+#define radau_adaptive_none_SZ_ARG 22
 #define radau_adaptive_none_SZ_RES 10
 #define radau_adaptive_none_SZ_IW 0
-#define radau_adaptive_none_SZ_W 1337
+#define radau_adaptive_none_SZ_W 559
 int rk4_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_none_checkout(void);
 void rk4_none_release(int mem);
@@ -697,10 +841,10 @@ const casadi_int* integrate_radau_none_sparsity_in(casadi_int i);
 const casadi_int* integrate_radau_none_sparsity_out(casadi_int i);
 int integrate_radau_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_radau_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_radau_none_SZ_ARG 121
+#define integrate_radau_none_SZ_ARG 101
 #define integrate_radau_none_SZ_RES 24
 #define integrate_radau_none_SZ_IW 0
-#define integrate_radau_none_SZ_W 33476
+#define integrate_radau_none_SZ_W 32698
 int integrate_batch_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_none_checkout(void);
 void integrate_batch_none_release(int mem);
@@ -715,10 +859,10 @@ const casadi_int* integrate_batch_none_sparsity_in(casadi_int i);
 const casadi_int* integrate_batch_none_sparsity_out(casadi_int i);
 int integrate_batch_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_batch_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_batch_none_SZ_ARG 270
+#define integrate_batch_none_SZ_ARG 230
 #define integrate_batch_none_SZ_RES 56
 #define integrate_batch_none_SZ_IW 2
-#define integrate_batch_none_SZ_W 979032
+#define integrate_batch_none_SZ_W 977476
 int ctrl_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ctrl_state_feedback_checkout(void);
 void ctrl_state_feedback_release(int mem);
@@ -733,10 +877,10 @@ const casadi_int* ctrl_state_feedback_sparsity_in(casadi_int i);
 const casadi_int* ctrl_state_feedback_sparsity_out(casadi_int i);
 int ctrl_state_feedback_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int ctrl_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define ctrl_state_feedback_SZ_ARG 4
-#define ctrl_state_feedback_SZ_RES 1
+#define ctrl_state_feedback_SZ_ARG 13
+#define ctrl_state_feedback_SZ_RES 3
 #define ctrl_state_feedback_SZ_IW 0
-#define ctrl_state_feedback_SZ_W 0
+#define ctrl_state_feedback_SZ_W 21
 int closed_loop_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int closed_loop_state_feedback_checkout(void);
 void closed_loop_state_feedback_release(int mem);
@@ -751,10 +895,46 @@ const casadi_int* closed_loop_state_feedback_sparsity_in(casadi_int i);
 const casadi_int* closed_loop_state_feedback_sparsity_out(casadi_int i);
 int closed_loop_state_feedback_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int closed_loop_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define closed_loop_state_feedback_SZ_ARG 4
-#define closed_loop_state_feedback_SZ_RES 3
+#define closed_loop_state_feedback_SZ_ARG 13
+#define closed_loop_state_feedback_SZ_RES 9
 #define closed_loop_state_feedback_SZ_IW 0
-#define closed_loop_state_feedback_SZ_W 0
+#define closed_loop_state_feedback_SZ_W 484
+int xdot_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int xdot_state_feedback_checkout(void);
+void xdot_state_feedback_release(int mem);
+void xdot_state_feedback_incref(void);
+void xdot_state_feedback_decref(void);
+casadi_int xdot_state_feedback_n_in(void);
+casadi_int xdot_state_feedback_n_out(void);
+casadi_real xdot_state_feedback_default_in(casadi_int i);
+const char* xdot_state_feedback_name_in(casadi_int i);
+const char* xdot_state_feedback_name_out(casadi_int i);
+const casadi_int* xdot_state_feedback_sparsity_in(casadi_int i);
+const casadi_int* xdot_state_feedback_sparsity_out(casadi_int i);
+int xdot_state_feedback_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int xdot_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define xdot_state_feedback_SZ_ARG 16
+#define xdot_state_feedback_SZ_RES 3
+#define xdot_state_feedback_SZ_IW 0
+#define xdot_state_feedback_SZ_W 268
+int closed_loop_jacobian_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int closed_loop_jacobian_state_feedback_checkout(void);
+void closed_loop_jacobian_state_feedback_release(int mem);
+void closed_loop_jacobian_state_feedback_incref(void);
+void closed_loop_jacobian_state_feedback_decref(void);
+casadi_int closed_loop_jacobian_state_feedback_n_in(void);
+casadi_int closed_loop_jacobian_state_feedback_n_out(void);
+casadi_real closed_loop_jacobian_state_feedback_default_in(casadi_int i);
+const char* closed_loop_jacobian_state_feedback_name_in(casadi_int i);
+const char* closed_loop_jacobian_state_feedback_name_out(casadi_int i);
+const casadi_int* closed_loop_jacobian_state_feedback_sparsity_in(casadi_int i);
+const casadi_int* closed_loop_jacobian_state_feedback_sparsity_out(casadi_int i);
+int closed_loop_jacobian_state_feedback_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int closed_loop_jacobian_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define closed_loop_jacobian_state_feedback_SZ_ARG 16
+#define closed_loop_jacobian_state_feedback_SZ_RES 6
+#define closed_loop_jacobian_state_feedback_SZ_IW 0
+#define closed_loop_jacobian_state_feedback_SZ_W 482
 int radau_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_state_feedback_checkout(void);
 void radau_state_feedback_release(int mem);
@@ -769,10 +949,10 @@ const casadi_int* radau_state_feedback_sparsity_in(casadi_int i);
 const casadi_int* radau_state_feedback_sparsity_out(casadi_int i);
 int radau_state_feedback_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_state_feedback_SZ_ARG 58
+#define radau_state_feedback_SZ_ARG 22
 #define radau_state_feedback_SZ_RES 8
 #define radau_state_feedback_SZ_IW 0
-#define radau_state_feedback_SZ_W 1439
+#define radau_state_feedback_SZ_W 568
 int radau_adaptive_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_state_feedback_checkout(void);
 void radau_adaptive_state_feedback_release(int mem);
@@ -787,10 +967,10 @@ const casadi_int* radau_adaptive_state_feedback_sparsity_in(casadi_int i);
 const casadi_int* radau_adaptive_state_feedback_sparsity_out(casadi_int i);
 int radau_adaptive_state_feedback_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int radau_adaptive_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define radau_adaptive_state_feedback_SZ_ARG 58
+#define radau_adaptive_state_feedback_SZ_ARG 22
 #define radau_adaptive_state_feedback_SZ_RES 10
 #define radau_adaptive_state_feedback_SZ_IW 0
-#define radau_adaptive_state_feedback_SZ_W 1443
+#define radau_adaptive_state_feedback_SZ_W 572
 int rk4_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_state_feedback_checkout(void);
 void rk4_state_feedback_release(int mem);
@@ -823,10 +1003,10 @@ const casadi_int* integrate_radau_state_feedback_sparsity_in(casadi_int i);
 const casadi_int* integrate_radau_state_feedback_sparsity_out(casadi_int i);
 int integrate_radau_state_feedback_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_radau_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_radau_state_feedback_SZ_ARG 121
+#define integrate_radau_state_feedback_SZ_ARG 101
 #define integrate_radau_state_feedback_SZ_RES 24
 #define integrate_radau_state_feedback_SZ_IW 0
-#define integrate_radau_state_feedback_SZ_W 35452
+#define integrate_radau_state_feedback_SZ_W 34581
 int integrate_batch_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_state_feedback_checkout(void);
 void integrate_batch_state_feedback_release(int mem);
@@ -841,10 +1021,10 @@ const casadi_int* integrate_batch_state_feedback_sparsity_in(casadi_int i);
 const casadi_int* integrate_batch_state_feedback_sparsity_out(casadi_int i);
 int integrate_batch_state_feedback_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int integrate_batch_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define integrate_batch_state_feedback_SZ_ARG 270
+#define integrate_batch_state_feedback_SZ_ARG 230
 #define integrate_batch_state_feedback_SZ_RES 56
 #define integrate_batch_state_feedback_SZ_IW 2
-#define integrate_batch_state_feedback_SZ_W 982984
+#define integrate_batch_state_feedback_SZ_W 981242
 void sipctl_generated_casadi_version(int* major, int* minor, int* patch);
 int sipctl_generated_casadi_int_size(void);
 int sipctl_generated_casadi_real_size(void);

@@ -118,34 +118,52 @@ def _rename(f: ca.Function, name: str) -> ca.Function:
     return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())
 
 
-def build_drivers(xdot: ca.Function, name: str) -> dict[str, ca.Function]:
+def build_drivers(xdot: ca.Function, name: str,
+                  jacobian: ca.Function | None = None) -> dict[str, ca.Function]:
     """Every integrator function of one closed loop, as the generated library has them.
 
     ``xdot`` is the closed loop ``(x, q_d, params, gains, model) -> xdot`` (an SX or MX
-    function; ``x`` has 4 entries ``[theta0, theta1, dtheta0, dtheta1]``, ``q_d`` 2,
-    ``params`` and ``model`` 6, ``gains`` any number). Returns, keyed by function name:
+    function with inputs of these names; ``x = [theta0, theta1, dtheta0, dtheta1]``, ``q_d`` 2
+    entries, ``params`` and ``model`` 6 (plant and controller's model, ``[m, l, D, g, beta,
+    k]``), ``gains`` any number), in mechanical second-order form: ``xdot[:2] == x[2:]``.
+    Returns, keyed by function name:
 
-    - ``radau_<name>``: ``(x, h, q_d, params, gains, model) -> (x_next, newton_update)``;
-    - ``radau_adaptive_<name>``: the same step with ``error`` and ``stages`` as well;
+    - ``xdot_<name>``: ``xdot`` itself, and ``closed_loop_jacobian_<name>``:
+      ``(x, q_d, params, gains, model) -> (f, jac)`` with ``f = xdot`` and ``jac = d qdd / dx``
+      (2 x 4): ``jacobian`` if given (named so), else CasADi's AD of ``xdot``;
+    - ``radau_<name>``: ``(x, h, q_d, params, gains, model) -> (x_next, newton_update)``, one
+      fixed step; ``radau_adaptive_<name>``: the same step with ``error`` and ``stages``;
     - ``rk4_<name>``: ``(x, h, ...) -> (x_next, 0)``;
     - ``integrate_radau_<name>``: ``(s0, t_end, tol, q_d, params, gains, model) -> (S, records)``,
-      ``ATTEMPTS`` error-controlled attempts from ``s0 = [t, h, x]`` (``tol = [rtol, atol]``);
-      ``S`` holds ``s`` after each attempt, ``records`` each attempt's
-      ``[accepted, t, h, stages]`` for dense output (``sipctl.simulate.dense_output``);
+      ``ATTEMPTS`` error-controlled attempts (:func:`radau5_attempt`) from
+      ``s0 = initial_state(t, h, x)`` with ``tol = [rtol, atol]``: ``S`` (``STATE_SIZE`` x
+      ``ATTEMPTS``) holds the state after each attempt, ``records`` each attempt's
+      :data:`RECORD` (dense output: ``sipctl.simulate.dense_output``);
     - ``integrate_batch_<name>``: ``integrate_radau_<name>`` mapped over ``BATCH_SIZE``
       columns on ``BATCH_THREADS`` threads.
 
-    ``sipctl.simulate`` and ``sipctl.pool`` drive exactly these signatures.
+    ``sipctl.simulate`` and ``sipctl.pool`` drive exactly these signatures. To run a closed
+    loop built at run time, pass the returned functions to ``casadi.CodeGenerator`` and load
+    the compiled library with ``casadi.external`` (or call them as they are: CasADi's virtual
+    machine, slower).
     """
     names = tuple(xdot.name_in(i) for i in range(xdot.n_in()))
     if names != XDOT_INPUTS or xdot.size1_in(0) != 4 or xdot.n_out() != 1:
         raise ValueError(f"xdot must be (x[4], q_d, params, gains, model) -> xdot, got {names}")
-    fj = _jacobian_function(xdot, f"closed_loop_jacobian_{name}")
+    probe = np.array([0.3, -0.7, 1.1, -1.9])
+    sample = [probe, *[np.full(xdot.size1_in(i), 0.5) for i in range(1, xdot.n_in())]]
+    if not np.allclose(np.array(xdot.call(sample)[0]).ravel()[:2], probe[2:]):
+        raise ValueError("xdot must be in second-order form: xdot[:2] == x[2:]")
+    if xdot.name() != f"xdot_{name}":
+        xdot = _rename(xdot, f"xdot_{name}")
+    fj = jacobian if jacobian is not None else _jacobian_function(xdot, f"closed_loop_jacobian_{name}")
+    if fj.name() != f"closed_loop_jacobian_{name}":
+        fj = _rename(fj, f"closed_loop_jacobian_{name}")
     radau, adaptive = radau_steps(xdot, f"radau_{name}", f"radau_adaptive_{name}", fj=fj)
     rk4 = rk4_step(xdot, f"rk4_{name}")
     driver = _integrate(radau5_attempt(xdot, f"radau_attempt_{name}", fj), f"integrate_radau_{name}")
     batch = _rename(driver.map(BATCH_SIZE, "thread", BATCH_THREADS), f"integrate_batch_{name}")
-    return {f.name(): f for f in (radau, adaptive, rk4, driver, batch)}
+    return {f.name(): f for f in (xdot, fj, radau, adaptive, rk4, driver, batch)}
 
 
 # --- The whole-trajectory driver: RADAU5's strategy in generated code ------------------------
@@ -194,6 +212,7 @@ def _eigenbasis() -> tuple[np.ndarray, np.ndarray, float, complex]:
 
 RADAU_T, RADAU_TI, _MU_REAL, _MU_COMPLEX = _eigenbasis()
 NEWTON_MAX_ITERATIONS = 7  # RADAU5's NIT
+NEWTON_TOL = 1.0  # fnewt = max(10 eps / rtol, min(0.03, NEWTON_TOL rtol^0.5)), RADAU5's and SciPy's
 THET = 0.001  # keep the Jacobian while the contraction factor theta stays below this (RADAU5)
 SAFE, FAC_MIN, FAC_MAX = 0.9, 0.2, 8.0  # step-size factor limits (RADAU5's FACL = 5, FACR = 1/8)
 N_STATE = 4
@@ -397,7 +416,7 @@ def radau5_attempt(xdot: ca.Function, name: str, fj: ca.Function | None = None) 
     n_jac = ca.if_else(ready, 0, 1)
     n_rhs = ca.if_else(ready, 0, 1)
     scale = at + rt * ca.fabs(xb)
-    fnewt = ca.fmax(10 * 2.22e-16 / rt, ca.fmin(0.03, ca.sqrt(rt)))
+    fnewt = ca.fmax(10 * 2.22e-16 / rt, ca.fmin(0.03, NEWTON_TOL * ca.sqrt(rt)))
     have_poly = g["have_poly"] > 0.5
     r_poly = hb / ca.fmax(g["h_poly"], 1e-300)
     Z0 = ca.if_else(have_poly, k["predictor"](g["poly"], r_poly), ca.MX.zeros(3 * n))

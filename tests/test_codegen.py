@@ -37,7 +37,7 @@ def sample_states(n: int = 14, seed: int = 7, far: bool = True) -> list[np.ndarr
 @cache
 def _moments(th0: float, th1: float) -> dict:
     atoms = [kinematics.moment(t, n) for t in ("cos", "sin") for n in range(7)]
-    return kinematics.evaluate_moments(atoms, th0, th1, dps=25)
+    return kinematics.evaluate_moments(atoms, th0, th1, dps=20)
 
 
 PARAMS = np.array([1.3, 0.9, 0.12, 9.81, 0.2, 1.7])
@@ -279,3 +279,22 @@ def test_state_feedback_law_is_tau_ff_minus_K_times_the_state_error(backend):
         assert got == pytest.approx(expected, rel=1e-14, abs=1e-12)
         held = np.array(loop(x, Q_D, PARAMS, np.r_[np.zeros(4), tau_ff])[0]).ravel()
         np.testing.assert_allclose(held, np.array(fd(x, tau_ff, PARAMS)[1]).ravel(), rtol=1e-13, atol=1e-13)
+
+
+def test_runtime_builder_reproduces_the_generated_driver():
+    """sipctl.radau.build_drivers is the one definition: built at run time on the generated
+    closed loop, its driver gives the generated driver's steps (issue 10, STYLE.md)."""
+    from sipctl import radau
+
+    xdot = generated.load("xdot_pd", "serialized")
+    fns = radau.build_drivers(xdot, "user", generated.load("closed_loop_jacobian_pd", "serialized"))
+    assert sorted(fns) == sorted(["xdot_user", "closed_loop_jacobian_user", "radau_user",
+                                  "radau_adaptive_user", "rk4_user", "integrate_radau_user",
+                                  "integrate_batch_user"])
+    args = [radau.initial_state(0.0, 1e-3, [-1.0, 2.0, 0.0, 0.0]), 2.0, [1e-6, 1e-6], [0.0, 0.0], PARAMS,
+            GAINS["pd"], PARAMS]
+    built = fns["integrate_radau_user"].call(args)
+    shipped = generated.function("integrate_radau_pd").call(args)
+    for a, b in zip(built, shipped, strict=True):
+        np.testing.assert_allclose(np.array(a), np.array(b), rtol=1e-12, atol=1e-12)
+    assert np.array(built[1])[0].sum() > 10  # it did take steps
