@@ -25,7 +25,7 @@ from derive.symbols import theta0, theta1
 # switch to the cheaper rule (derive/codegen.py).
 QUADRATURE_NODES = 72
 VERIFIED_BOX = (24 * np.pi, 48 * np.pi)
-INNER_NODES = 32
+INNER_NODES = 28
 INNER_BOX = (5 * np.pi, 10 * np.pi)
 # measured by the study (python -m derive.quadrature_study) and checked by tests/test_quadrature.py
 VERIFIED_MAX_ERROR = 5e-15
