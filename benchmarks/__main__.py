@@ -247,7 +247,10 @@ def write(results: dict, path: Path) -> None:
               "\"Evaluations alone\" is RHS x its cost + Jacobians x theirs: what this method's function "
               "evaluations cost with nothing else, the limit of Radau IIA at these step counts. The last "
               "column is the limit of a method that needed only LSODA's evaluations (the baseline's count at "
-              "its calibrated setting, finite-difference Jacobians included) at sipctl's cost per RHS."]
+              "its calibrated setting, finite-difference Jacobians included) at sipctl's cost per RHS. The "
+              "unit costs come from a mapped call of the generated function over the run's own states, "
+              "which adds the map's per-call overhead: an upper bound, which can exceed the driver's own "
+              "time."]
     b = results["basin"]
     lines += ["", f"## 2. Basin sweep: {b['grid']} x {b['grid']} starts, IDA-PBC, 10 s each", "",
               "sipctl: `sipctl.sweeps.basin(..., grid=(n, n), t_final=10)` with its default tolerance "
