@@ -109,6 +109,7 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
     summaries of exactly those runs (:meth:`PoolResult.take`).
     """
     fn = generated.function(f"integrate_batch_{ctrl.name}")
+    call = BufferedCall(fn)
     batch = fn.size2_in(0)
     attempts = fn.size2_out(0) // batch
     x0 = np.atleast_2d(np.asarray(x0, dtype=float))
@@ -176,10 +177,10 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
             M_in = np.tile(model[idx[sel[0]]][:, None], (1, batch))
             P_in[:, cols], M_in[:, cols] = params[idx[sel]].T, model[idx[sel]].T
             fixed[3], fixed[5] = P_in, M_in
-            S, R = fn(S_in, *fixed)
+            S, R = call(*[np.ravel(a, order="F") for a in (S_in, *fixed)])  # zero-copy outputs
             calls += 1
-            S = np.asarray(S).reshape(n_s, batch, attempts)
-            R = np.asarray(R).reshape(-1, batch, attempts)
+            S = S.reshape(batch * attempts, n_s).T.reshape(n_s, batch, attempts)
+            R = R.reshape(batch * attempts, -1).T.reshape(-1, batch, attempts)
             computed += int(np.count_nonzero(R[2] > 0))
             S, R = S[:, cols], R[:, cols]
             samples = []  # (lane slot j, times, states) of every lane that reached grid times
