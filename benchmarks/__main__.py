@@ -18,6 +18,7 @@ import argparse
 import inspect
 import os
 import platform
+import resource
 import statistics
 import subprocess
 import sys
@@ -154,7 +155,10 @@ def basin_sweep(n: int, subset: int, log) -> dict:
     default tolerance; accuracy checked on ``subset`` random starts against single runs at
     1e-11; the baseline (``solve_ivp`` looped) measured on the subset and extrapolated."""
     ctrl, params = controller("ida-pbc"), PhysicalParams()
+    cpu0 = resource.getrusage(resource.RUSAGE_SELF)
     t_ours, res = timed(lambda: basin(ctrl, params, grid=(n, n), t_final=10.0))
+    cpu1 = resource.getrusage(resource.RUSAGE_SELF)
+    cpu = (cpu1.ru_utime - cpu0.ru_utime) + (cpu1.ru_stime - cpu0.ru_stime)
     th0, th1 = np.meshgrid(res.th0, res.th1, indexing="ij")
     starts = np.column_stack([th0.ravel(), th1.ravel()])
     pick = np.random.default_rng(0).choice(len(starts), subset, replace=False)
@@ -169,7 +173,7 @@ def basin_sweep(n: int, subset: int, log) -> dict:
         errs.append(abs(res.final_error.ravel()[i] - float(np.max(np.abs(ref.x[-1, :2])))))
     t_base = float(np.mean(times)) * n * n
     log(f"    baseline: {subset} of {n * n} runs measured ({np.sum(times):.1f} s), extrapolated")
-    return {"n": n * n, "grid": n, "sipctl_s": t_ours, "sipctl_per_s": n * n / t_ours,
+    return {"n": n * n, "grid": n, "sipctl_s": t_ours, "sipctl_per_s": n * n / t_ours, "cpu_s": cpu,
             "baseline_s_extrapolated": t_base, "baseline_per_s": n * n / t_base, "subset": subset,
             "baseline_setting": f"solve_ivp {method}, rtol = atol = {tol:g}",
             "max_error_subset": float(np.max(errs)), "baseline_max_error_subset": float(np.max(base_errs)),
@@ -271,7 +275,9 @@ def write(results: dict, path: Path) -> None:
               f"rtol = atol = 1e-11 differs by at most {b['max_error_subset']:.1e} (the baseline's end "
               f"states by "
               f"{b['baseline_max_error_subset']:.1e}). Status counts (pending, ok, diverged, failed): "
-              f"{b['status_counts']}; settled within 0.05 rad by 10 s: {b['reached']}.",
+              f"{b['status_counts']}; settled within 0.05 rad by 10 s: {b['reached']}. CPU time of the "
+              f"process during the sweep: {b['cpu_s']:.1f} s, {b['cpu_s'] / b['sipctl_s']:.2f} x the wall "
+              "time (2.0 when the batch's two threads each have a core; less when other processes hold one).",
               "", "## 3. Start-up and derivation", "",
               f"- `{results['startup']['command']}` as a whole process, warm caches: "
               f"**{results['startup']['median_s']:.2f} s** (median; target <= 0.3 s). Its pieces, each a "

@@ -1,0 +1,19 @@
+"""q_sv is remembered next to the compiled library, and a damaged memo only costs a search."""
+
+import json
+
+from sipctl import generated, scenarios
+from sipctl.params import PhysicalParams
+
+
+def test_q_sv_is_remembered_on_disk_and_a_damaged_memo_is_recomputed(tmp_path, monkeypatch):
+    monkeypatch.setenv("SIPCTL_CACHE", str(tmp_path))
+    params = PhysicalParams()
+    memo = tmp_path / generated.manifest()["content_hash"][:16] / "side_equilibria.json"
+    first = scenarios.q_sv.__wrapped__(params)
+    assert abs(first[0] + 6.18754) < 1e-4 and abs(first[1] - 6.87202) < 1e-4 and memo.is_file()  # MODEL.md
+    assert list(json.loads(memo.read_text()).values()) == [list(first)]
+    memo.write_text(json.dumps({json.dumps(list(params.vector())): [1.0, 2.0]}))
+    assert scenarios.q_sv.__wrapped__(params) == (1.0, 2.0)  # read back, not searched again
+    memo.write_text("{not json")
+    assert scenarios.q_sv.__wrapped__(params) == first
