@@ -7,6 +7,7 @@ from sipctl.params import PhysicalParams
 
 
 def test_q_sv_is_remembered_on_disk_and_a_damaged_memo_is_recomputed(tmp_path, monkeypatch):
+    generated.function("sip_static")  # loaded from the usual cache before the memo moves to tmp_path
     monkeypatch.setenv("SIPCTL_CACHE", str(tmp_path))
     params = PhysicalParams()
     memo = tmp_path / generated.manifest()["content_hash"][:16] / "side_equilibria.json"
