@@ -23,9 +23,17 @@ from pathlib import Path
 import casadi as ca
 import sympy as sp
 
-from derive import baselines, idapbc, integrator, kinematics, lagrangian, stability
+from derive import baselines, idapbc, kinematics, lagrangian, stability
 from derive.hamiltonian import hamiltonian
-from derive.lowering import QUADRATURE_NODES, Lowering
+from derive.lowering import (
+    ERROR_OUTSIDE,
+    INNER_BOX,
+    INNER_NODES,
+    QUADRATURE_NODES,
+    VERIFIED_BOX,
+    VERIFIED_MAX_ERROR,
+    Lowering,
+)
 from derive.symbols import (
     K_B,
     K_P,
@@ -42,14 +50,14 @@ from derive.symbols import (
     q,
     q_d,
     qd,
+    sf_K,
     tau,
+    tau_ff,
 )
+from sipctl import radau
 
 C_NAME = "sipctl_generated"
 SHAPE_POINTS = 21  # backbone points for drawing, s = 0, 0.05, ..., 1
-ATTEMPTS = 250  # adaptive step attempts per `integrate_<c>` call
-BATCH_SIZE = 64  # trajectories per batched rollout call
-BATCH_THREADS = 2
 
 
 @dataclass(frozen=True)
@@ -64,7 +72,8 @@ class ControllerSpec:
 
 
 def controller_specs() -> tuple[ControllerSpec, ...]:
-    """IDA-PBC (21), PD (Sec. IV-B-1), collocated FL (Sec. IV-B-2) and no control."""
+    """IDA-PBC (21), PD (Sec. IV-B-1), collocated FL (Sec. IV-B-2), no control, and linear
+    state feedback (issue 10)."""
     G = lagrangian.gravity_vector()
     return (
         ControllerSpec("ida_pbc", (K_B, K_P, K_V), ("K_B", "K_P", "K_V"),
@@ -75,6 +84,8 @@ def controller_specs() -> tuple[ControllerSpec, ...]:
                        baselines.feedback_linearization_control(baselines.sip_collocated_form()),
                        "Sec. IV-B-2"),
         ControllerSpec("none", (), (), sp.Integer(0), "tau = 0"),
+        ControllerSpec("state_feedback", (*sf_K, tau_ff), ("K0", "K1", "K2", "K3", "tau_ff"),
+                       baselines.state_feedback_control(), "tau = tau_ff - K (x - x_d)"),
     )
 
 
@@ -94,10 +105,10 @@ class Builder:
         self.env = env
         self.lower = Lowering(env)
 
-    def with_gains(self, spec: ControllerSpec) -> tuple[ca.SX, Lowering]:
+    def with_gains(self, spec: ControllerSpec, nodes: int = QUADRATURE_NODES) -> tuple[ca.SX, Lowering]:
         gains = ca.SX.sym("gains", len(spec.gains))
         env = self.env | {sym: gains[i] for i, sym in enumerate(spec.gains)}
-        return gains, Lowering(env)
+        return gains, Lowering(env, nodes)
 
 
 def _fn(name: str, inputs: dict, outputs: dict) -> ca.Function:
@@ -106,33 +117,37 @@ def _fn(name: str, inputs: dict, outputs: dict) -> ca.Function:
 
 
 def model_functions(b: Builder) -> list[ca.Function]:
-    """The SIP model of eq. (1) and (4)."""
+    """The SIP model of eq. (1) and (4). The functions a run calls often (forward dynamics,
+    eq. (2)'s residual for the equilibria) switch to the inner quadrature rule inside its box
+    (:func:`_switched`); the others use ``QUADRATURE_NODES`` throughout."""
     L = b.lower
     q_sx, x_q = b.x[:2], {"x": b.x, "params": b.params}
     B = L(lagrangian.inertia_matrix())
     Cm = L(lagrangian.coriolis_matrix(lagrangian.inertia_matrix()))
     G = L(lagrangian.gravity_vector())
     num, det = lagrangian.forward_dynamics()
-    qdd = L(num) / L(det)
-    xdot = ca.vertcat(b.x[2:], qdd)
+    dynamics, statics = [], []
+    for rule in (Lowering(b.env, INNER_NODES), L):
+        qdd = rule(num) / rule(det)
+        xdot = ca.vertcat(b.x[2:], qdd)
+        dynamics.append({"qdd": qdd, "xdot": xdot, "dxdot_dx": ca.densify(ca.jacobian(xdot, b.x))})
+        static = rule(lagrangian.gravity_vector()) + rule(k * H * q) - rule(A * tau)
+        statics.append({"residual": static, "jacobian": ca.densify(ca.jacobian(static, q_sx))})
     kin = L(kinematics.tip_position())
     Hqp = L(hamiltonian(lagrangian.inertia_matrix(), kinematics.tip_height()))
     energy = 0.5 * ca.dot(b.x[2:], ca.mtimes(B, b.x[2:])) + L(
         lagrangian.elastic_potential() + lagrangian.gravity_potential())
-    static = G + L(k * H * q) - L(A * tau)
     shape = ca.horzcat(*[L(kinematics.backbone_point(sp.Rational(j, SHAPE_POINTS - 1)))
                          for j in range(SHAPE_POINTS)])
     return [
         _fn("sip_inertia", {"q": q_sx, "params": b.params}, {"B": B}),
         _fn("sip_coriolis", x_q, {"C": Cm, "Cqd": ca.mtimes(Cm, b.x[2:])}),
         _fn("sip_gravity", {"q": q_sx, "params": b.params}, {"G": G}),
-        _fn("sip_forward_dynamics", {"x": b.x, "tau": b.tau, "params": b.params},
-            {"qdd": qdd, "xdot": xdot, "dxdot_dx": ca.densify(ca.jacobian(xdot, b.x))}),
+        _switched("sip_forward_dynamics", {"x": b.x, "tau": b.tau, "params": b.params}, dynamics),
         _fn("sip_hamiltonian", {"q": q_sx, "p": b.p, "params": b.params},
             {"H": Hqp, "dH_dq": ca.gradient(Hqp, q_sx), "dH_dp": ca.gradient(Hqp, b.p)}),
         _fn("sip_energy", x_q, {"H": energy}),
-        _fn("sip_static", {"q": q_sx, "tau": b.tau, "params": b.params},
-            {"residual": static, "jacobian": ca.densify(ca.jacobian(static, q_sx))}),
+        _switched("sip_static", {"q": q_sx, "tau": b.tau, "params": b.params}, statics),
         _fn("sip_tip", {"q": q_sx, "params": b.params},
             {"tip": kin, "jacobian": ca.densify(ca.jacobian(kin, q_sx))}),
         _fn("sip_backbone", {"q": q_sx, "params": b.params}, {"xy": shape}),
@@ -148,31 +163,20 @@ def controller_functions(b: Builder, spec: ControllerSpec) -> list[ca.Function]:
     ``params`` and the controller's ``model`` parameters apart."""
     gains, L = b.with_gains(spec)
     ins = {"x": b.x, "q_d": b.q_d, "params": b.params, "gains": gains}
-    u = L(spec.law)
     num, det = lagrangian.forward_dynamics(tau)
-    qdd = ca.substitute(L(num) / L(det), b.tau, u)
-    xdot = ca.vertcat(b.x[2:], qdd)
     name = spec.name
-    out = [
-        _fn(f"ctrl_{name}", ins, {"tau": u}),
-        _fn(f"closed_loop_{name}", ins, {"xdot": xdot, "tau": u,
-                                          "dxdot_dx": ca.densify(ca.jacobian(xdot, b.x))}),
-    ]
+    laws, loops = [], []
+    for rule in (Lowering(L.env, INNER_NODES), L):  # the law and the closed loop, per rule
+        u = rule(spec.law)
+        xdot = ca.vertcat(b.x[2:], ca.substitute(rule(num) / rule(det), b.tau, u))
+        laws.append({"tau": u})
+        loops.append({"xdot": xdot, "tau": u, "dxdot_dx": ca.densify(ca.jacobian(xdot, b.x))})
+    out = [_switched(f"ctrl_{name}", ins, laws), _switched(f"closed_loop_{name}", ins, loops)]
     # The integrators take the controller's model parameters separately from the plant's:
     # equal for nominal runs, different for robustness studies.
     model = ca.SX.sym("model", len(PHYSICAL))
-    u_model = ca.substitute(u, b.params, model)
-    xdot_model = ca.vertcat(b.x[2:], ca.substitute(L(num) / L(det), b.tau, u_model))
-    f = ca.Function(f"xdot_{name}", [b.x, b.q_d, b.params, gains, model], [ca.cse(xdot_model)],
-                    ["x", "q_d", "params", "gains", "model"], ["xdot"])
-    radau, radau_adaptive = integrator.radau_steps(f, f"radau_{name}", f"radau_adaptive_{name}")
-    rk4 = integrator.rk4_step(f, f"rk4_{name}")
-    integrate_radau = _integrate(integrator.adaptive_attempt(radau_adaptive, 3,
-                                                             f"radau_attempt_{name}"),
-                                 f"integrate_radau_{name}")
-    integrate_batch = _rename(integrate_radau.map(BATCH_SIZE, "thread", BATCH_THREADS),
-                              f"integrate_batch_{name}")
-    out += [radau, radau_adaptive, rk4, integrate_radau, integrate_batch]
+    f, fj = _integrated_closed_loop(b, spec, model)
+    out += list(radau.build_drivers(f, name, fj).values())  # one definition, shared with sipctl
     if name == "ida_pbc":
         B = L(lagrangian.inertia_matrix())
         V_d = L(idapbc.desired_potential(kinematics.tip_height()))
@@ -181,21 +185,47 @@ def controller_functions(b: Builder, spec: ControllerSpec) -> list[ca.Function]:
     return out
 
 
-def _integrate(attempt: ca.Function, name: str) -> ca.Function:
-    """``ATTEMPTS`` adaptive attempts in one C call: ``s = [t, h, x]`` after each, and each
-    attempt's record ``[accepted, t, h, stages]`` for dense output."""
-    s0 = ca.MX.sym("s0", attempt.size1_in(0))
-    fixed = [ca.MX.sym(attempt.name_in(i), attempt.sparsity_in(i)) for i in range(1, attempt.n_in())]
-    acc = attempt.mapaccum(f"{name}_attempts", ATTEMPTS, [0], [0])
-    S, records = acc(s0, *[ca.repmat(v, 1, ATTEMPTS) for v in fixed])
-    return ca.Function(name, [s0, *fixed], [S, records],
-                       ["s0", *[attempt.name_in(i) for i in range(1, attempt.n_in())]],
-                       ["S", "records"])
+def _switched(name: str, inputs: dict, outputs: list[dict]) -> ca.Function:
+    """``name`` with ``outputs[0]`` (built with ``INNER_NODES``) where the angles (the first two
+    entries of the first input) are inside ``INNER_BOX``, ``outputs[1]`` (``QUADRATURE_NODES``)
+    elsewhere: one Switch over two SX functions, only one of which runs (see
+    :func:`_integrated_closed_loop`)."""
+    rules = [_fn(f"{name}_{n}_nodes", inputs, o) for n, o in zip((INNER_NODES, QUADRATURE_NODES), outputs,
+                                                                  strict=True)]
+    args = [ca.MX.sym(k, rules[0].sparsity_in(i)) for i, k in enumerate(inputs)]
+    inside = ca.logic_and(ca.fabs(args[0][0]) <= INNER_BOX[0], ca.fabs(args[0][1]) <= INNER_BOX[1])
+    switch = ca.Function.if_else(f"{name}_switch", rules[0], rules[1])
+    return ca.Function(name, args, switch.call([inside, *args]), list(inputs), list(outputs[0]))
 
 
-def _rename(f: ca.Function, name: str) -> ca.Function:
-    args = f.mx_in()
-    return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())
+def _integrated_closed_loop(b: Builder, spec: ControllerSpec,
+                            model: ca.SX) -> tuple[ca.Function, ca.Function]:
+    """``xdot_<c>(x, q_d, params, gains, model)``, the closed loop the integrators step, and its
+    Jacobian function ``(x, ...) -> (xdot, d qdd / dx)``: inside ``|theta0| <= INNER_BOX[0]``,
+    ``|theta1| <= INNER_BOX[1]`` with ``INNER_NODES`` quadrature nodes, elsewhere with
+    ``QUADRATURE_NODES`` (a Switch: only one of the two runs; each rule an SX function with its
+    own CSE and AD). Both rules are at round-off on their boxes (derive/quadrature_study.py), so
+    the switch changes nothing but the cost, which the inner rule halves where runs spend their
+    time."""
+    num, det = lagrangian.forward_dynamics(tau)
+    names = ["x", "q_d", "params", "gains", "model"]
+    rules, jacobians = [], []
+    for nodes in (INNER_NODES, QUADRATURE_NODES):
+        gains, L = b.with_gains(spec, nodes)
+        u_model = ca.substitute(L(spec.law), b.params, model)  # the controller sees its model
+        xdot = ca.vertcat(b.x[2:], ca.substitute(L(num) / L(det), b.tau, u_model))
+        ins = [b.x, b.q_d, b.params, gains, model]
+        rules.append(ca.Function(f"xdot_{spec.name}_{nodes}_nodes", ins, [ca.cse(xdot)], names, ["xdot"]))
+        jac = ca.densify(ca.jacobian(xdot[2:], b.x))
+        jacobians.append(ca.Function(f"closed_loop_jacobian_{spec.name}_{nodes}_nodes", ins,
+                                     [ca.cse(xdot), ca.cse(jac)], names, ["f", "jac"]))
+    args = [ca.MX.sym(n, rules[0].sparsity_in(i)) for i, n in enumerate(names)]
+    inside = ca.logic_and(ca.fabs(args[0][0]) <= INNER_BOX[0], ca.fabs(args[0][1]) <= INNER_BOX[1])
+    out = []
+    for fns, label, outs in ((rules, "xdot", ["xdot"]), (jacobians, "closed_loop_jacobian", ["f", "jac"])):
+        switch = ca.Function.if_else(f"{label}_{spec.name}_switch", fns[0], fns[1])
+        out.append(ca.Function(f"{label}_{spec.name}", args, switch.call([inside, *args]), names, outs))
+    return out[0], out[1]
 
 
 def stability_functions(b: Builder) -> list[ca.Function]:
@@ -248,19 +278,31 @@ def generate(out_dir: Path | str, log=print) -> dict:
         "c_library": f"{C_NAME}.c",
         "serialized": f"{C_NAME}.casadi",
         "order": [f.name() for f in fns],
-        "quadrature": {"rule": "Gauss-Legendre", "nodes": QUADRATURE_NODES},
+        "quadrature": {
+            "rule": "Gauss-Legendre", "nodes": QUADRATURE_NODES,
+            "integrators_inner_rule": {"nodes": INNER_NODES, "theta0": INNER_BOX[0], "theta1": INNER_BOX[1]},
+            "verified_domain": {"theta0": VERIFIED_BOX[0], "theta1": VERIFIED_BOX[1],
+                                "max_abs_error": VERIFIED_MAX_ERROR, "error_outside": ERROR_OUTSIDE}},
         "params": [s.name for s in PHYSICAL],
         "state": ["theta0", "theta1", "dtheta0", "dtheta1"],
         "controllers": {s.name: {"gains": list(s.gain_names), "equation": s.equation}
                         for s in specs},
         "integrators": {"radau": {"method": "Radau IIA, 3 stages, order 5",
-                                  "newton_iterations": integrator.NEWTON_ITERATIONS,
+                                  "newton_iterations": radau.NEWTON_ITERATIONS,
                                   "step_control": "RADAU5 embedded error estimate",
                                   "dense_output": "collocation polynomial of the stages",
-                                  "c": list(integrator.RADAU_C)},
+                                  "c": list(radau.RADAU_C)},
+                        "integrate_radau": {
+                            "method": "Radau IIA (RADAU5's strategy): simplified Newton in the eigenbasis "
+                                      "of A^-1, at most " + str(radau.NEWTON_MAX_ITERATIONS)
+                                      + " iterations with early exit, predictor from the last "
+                                      "collocation polynomial, Jacobian kept while theta <= "
+                                      + f"{radau.THET:g}, Gustafsson step control",
+                            "state": [f"{k}[{sl.stop - sl.start}]" for k, sl in radau.STATE_LAYOUT.items()],
+                            "record": list(radau.RECORD)},
                         "rk4": {"method": "classical explicit RK4"}},
-        "integrate_attempts": ATTEMPTS,
-        "batch": {"size": BATCH_SIZE, "threads": BATCH_THREADS},
+        "integrate_attempts": radau.ATTEMPTS,
+        "batch": {"size": radau.BATCH_SIZE, "threads": radau.BATCH_THREADS},
         "shape_points": SHAPE_POINTS,
         "stability": {"open_loop_threshold": sp.sstr(stability.open_loop_threshold()),
                       "open_loop_condition": "k/(l*g*m) > open_loop_threshold, eq. (3)",

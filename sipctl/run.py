@@ -254,13 +254,15 @@ def write_outputs(traj: Trajectory, spec: RunSpec, out: str | None = None, plot:
                   shape: str | None = None, animate: str | None = None) -> list[Path]:
     """Write the requested files for one run (atomically): trajectory and parameters, the
     Fig. 4a-style time plot, the Fig. 4d-style shape plot, the animation."""
-    from sipctl import io, plots
+    from sipctl import io
 
     written: list[Path] = []
     title = f"{spec.scenario or spec.controller}: k = {spec.params.k:g}, q0 = " \
             f"[{spec.q0[0]:.4g}, {spec.q0[1]:.4g}]"
     if out:
         written += io.write_trajectory(out, traj, spec.to_dict())
+    if plot or shape or animate:
+        from sipctl import plots  # matplotlib: only when a figure is asked for (start-up time)
     if plot:
         written.append(plots.save(plots.trajectory_figure(traj, "time", title), plot))
     if shape:
