@@ -20,9 +20,10 @@ from sipctl.params import ParameterError
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_SIMULATION = 0, 1, 2, 3
 PAIR_OPTIONS = {"--q0", "--dq0", "--qd", "--box", "--grid", "--th0-range", "--th1-range", "--k-range",
                 "--kp-range"}
+MULTI_OPTIONS = {**dict.fromkeys(PAIR_OPTIONS, 2), "--K": 4}  # options that take several values
 VALUE_OPTIONS = {"--m", "--l", "--D", "--g", "--beta", "--k", "--tau", "--KB", "--KP", "--KV", "--pd-kp",
                  "--pd-kd", "--fl-kp", "--fl-kd", "--t-final", "--dt", "--rtol", "--atol", "--tol",
-                 "--settle-tol", "--hold", "--t-cap"}
+                 "--settle-tol", "--hold", "--t-cap", "--tau-ff"}
 
 
 class UsageError(Exception):
@@ -79,8 +80,9 @@ def _verbosity_args(p: argparse.ArgumentParser, top: bool) -> None:
 
 
 def join_values(argv: Sequence[str]) -> list[str]:
-    """Let values start with ``-``: ``--q0 pi/4 -pi/4`` becomes ``--q0=pi/4 -pi/4`` and
-    ``--KP -1`` becomes ``--KP=-1``, so argparse does not read ``-pi/4`` as an option."""
+    """Let values start with ``-``: ``--q0 pi/4 -pi/4`` becomes ``--q0=pi/4 -pi/4`` (``--K``
+    takes four values) and ``--KP -1`` becomes ``--KP=-1``, so argparse does not read
+    ``-pi/4`` as an option."""
     out: list[str] = []
     i = 0
     while i < len(argv):
@@ -88,15 +90,16 @@ def join_values(argv: Sequence[str]) -> list[str]:
         if tok == "--":
             out += argv[i:]
             break
-        if tok in PAIR_OPTIONS:
+        if tok in MULTI_OPTIONS:
+            count = MULTI_OPTIONS[tok]
             vals = []
-            for nxt in argv[i + 1:i + 3]:
+            for nxt in argv[i + 1:i + 1 + count]:
                 if nxt.startswith("--"):
                     break
                 vals.append(nxt)
-            if len(vals) == 2:
-                out.append(f"{tok}={vals[0]} {vals[1]}")
-                i += 3
+            if vals:  # too few values: the resolver says how many it needs
+                out.append(f"{tok}={' '.join(vals)}")
+                i += 1 + len(vals)
                 continue
         elif tok in VALUE_OPTIONS and i + 1 < len(argv) and argv[i + 1].startswith("-") \
                 and not argv[i + 1].startswith("--"):
@@ -122,6 +125,14 @@ def _controller_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("gains (defaults: the paper's)")
     for flag in ("--KB", "--KP", "--KV", "--pd-kp", "--pd-kd", "--fl-kp", "--fl-kd"):
         g.add_argument(flag, metavar="X")
+    _state_feedback_args(g)
+
+
+def _state_feedback_args(g) -> None:
+    g.add_argument("--K", metavar="'K0 K1 K2 K3'",
+                   help="state-feedback gain: tau = tau_ff - K (x - x_d), x = [theta0, theta1, dtheta0, "
+                        "dtheta1], x_d = [q_d, 0, 0] (e.g. from sipctl.control.lqr)")
+    g.add_argument("--tau-ff", metavar="NM", help="state-feedback feed-forward torque [N m] (default 0)")
 
 
 def _sweep_parser(sub) -> None:
@@ -202,6 +213,7 @@ def build_parser() -> argparse.ArgumentParser:
                         ("--pd-kp", "PD K_P (3)"), ("--pd-kd", "PD K_D (0.01)"),
                         ("--fl-kp", "FL phi_P (1)"), ("--fl-kd", "FL phi_D (1)")):
         g.add_argument(flag, metavar="X", help=help_)
+    _state_feedback_args(g)
     g = s.add_argument_group("horizon and settling")
     g.add_argument("--t-final", metavar="S|auto",
                    help=f"horizon [s] (default {DEFAULTS['t_final']:g}); 'auto': until the run has settled "
@@ -454,7 +466,7 @@ def _sweep(args: argparse.Namespace) -> int:
         figure = plots.gain_map_figure
     else:
         keys = ("controller", "m", "l", "D", "g", "beta", "k", "KB", "KP", "KV", "pd_kp", "pd_kd",
-                "fl_kp", "fl_kd", "t_final", "dt", "rtol")
+                "fl_kp", "fl_kd", "K", "tau_ff", "t_final", "dt", "rtol")
         spec = resolve({k: getattr(args, k) for k in keys if getattr(args, k, None) is not None}
                        | {"atol": args.rtol} | ({"q0": args.q0} if getattr(args, "q0", None) else {}))
         common = dict(t_final=spec.t_final, tol=parse_number(args.settle_tol, "settle-tol"), rtol=spec.rtol,

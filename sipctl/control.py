@@ -100,3 +100,15 @@ def linearize(params: PhysicalParams | None = None, q: Sequence[float] = (0.0, 0
     C = np.vstack([np.eye(4), np.hstack([np.array(tip_jac), np.zeros((2, 2))])])
     return ct.ss(A, B, C, np.zeros((6, 1)), inputs=["tau"], states=list(STATE_NAMES),
                  outputs=[*STATE_NAMES, *TIP], name=name)
+
+
+def lqr(params: PhysicalParams | None = None, Q=None, R=1.0) -> dict[str, list[float] | float]:
+    """An LQR design for the upright configuration: ``control.lqr`` on :func:`linearize` at
+    ``q = 0, tau = 0`` with state weight ``Q`` (4 x 4, default ``diag(1, 1, 0.1, 0.1)``) and
+    input weight ``R``. Returns the gains of the generated ``state-feedback`` controller,
+    ``{"K": [K0, K1, K2, K3], "tau_ff": 0.0}`` (``tau = -K x`` about the upright), ready for
+    ``sipctl.simulate(controller="state-feedback", gains=...)``, which runs it on the
+    nonlinear plant in generated code."""
+    Q = np.diag([1.0, 1.0, 0.1, 0.1]) if Q is None else np.asarray(Q, dtype=float)
+    K, _, _ = ct.lqr(linearize(params), Q, np.atleast_2d(np.asarray(R, dtype=float)))
+    return {"K": [float(v) for v in np.ravel(K)], "tau_ff": 0.0}

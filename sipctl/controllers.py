@@ -47,6 +47,8 @@ def gain_name(name: str, key: str) -> str:
     norm = {n.lower().replace("_", ""): n for n in GAIN_NAMES[c]}
     if c == "fl":
         norm |= {"kp": "phi_P", "kd": "phi_D"}
+    if c == "state_feedback":
+        norm |= {"k": "K"}  # the vector of K0..K3
     found = norm.get(str(key).lower().replace("_", ""))
     if found is None:
         names = ", ".join(GAIN_NAMES[c]) or "none"

@@ -24,6 +24,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from sipctl.angles import parse_number, parse_pair
 from sipctl.controllers import (
     CONTROLLERS,
@@ -44,7 +46,8 @@ PAIRS = ("q0", "dq0", "qd")
 # The CLI's gain flags: flag key -> (controller, gain name).
 GAIN_FLAGS = {"KB": ("ida-pbc", "K_B"), "KP": ("ida-pbc", "K_P"), "KV": ("ida-pbc", "K_V"),
               "pd_kp": ("pd", "K_P"), "pd_kd": ("pd", "K_D"),
-              "fl_kp": ("fl", "phi_P"), "fl_kd": ("fl", "phi_D")}
+              "fl_kp": ("fl", "phi_P"), "fl_kd": ("fl", "phi_D"), "tau_ff": ("state-feedback", "tau_ff"),
+              "K": ("state-feedback", "K")}  # K: the four K0..K3 at once
 NUMBERS = (*PHYSICAL, "dt", "rtol", "atol", "settle_tol", "hold", "t_cap")
 TEXTS = ("controller", "scenario", "integrator")
 RUN_KEYS = (*NUMBERS, *GAIN_FLAGS, "gains", "t_final", *PAIRS, *TEXTS)
@@ -166,11 +169,14 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
 
 def _gain_level(level: Mapping, controller: str, source: str | None) -> dict:
     """The gains one precedence level gives ``controller``: canonical name -> (value, the key
-    the user wrote), from its flat flag keys and its ``gains`` mapping. A level that names a
-    gain of another controller, or the same gain twice with two values, is refused
-    (``source``; presets are not checked, since a scenario's gains do not apply when another
-    controller is chosen)."""
+    the user wrote), from its flat flag keys and its ``gains`` mapping. A level that chose
+    another controller (a preset, a config file) gives none: its gains are that
+    controller's. Otherwise a gain of another controller, or the same gain twice with two
+    values, is refused (naming ``source``)."""
     out: dict = {}
+    own = level.get("controller")
+    if own is not None and {"ida_pbc": "ida-pbc"}.get(own, own) != controller:
+        return out  # a level that chose another controller: its gains are that controller's
     for flag, (owner, gain) in GAIN_FLAGS.items():
         if flag in level:
             if owner == controller:
@@ -200,6 +206,12 @@ def _gains(name: str, params: PhysicalParams, levels) -> tuple[float, ...]:
     values = {g: (v, g) for g, v in zip(GAIN_NAMES[key], default, strict=True)}
     for level, source in levels:
         values |= _gain_level(level, name, source)
+    if "K" in values:  # state feedback: the vector K stands for K0..K3
+        vector, label = values.pop("K")
+        parts = vector.replace(",", " ").split() if isinstance(vector, str) else list(np.ravel(vector))
+        if len(parts) != 4:
+            raise ParameterError(f"{label} must be 4 numbers (K0 K1 K2 K3), got {vector!r}")
+        values |= {f"K{i}": (v, label) for i, v in enumerate(parts)}
     gains = tuple(parse_number(*values[g]) for g in GAIN_NAMES[key])
     if name == "ida-pbc" and gains[0] <= 0:
         raise ParameterError(f"KB (K_B) must be > 0, got {gains[0]:g}")

@@ -55,3 +55,25 @@ def test_linearisation_is_the_jacobian_of_the_generated_dynamics():
         np.testing.assert_allclose(lin.A[:, j], fd, rtol=1e-5, atol=1e-5)
     fd_tau = (f(0, x, [tau + 1e-6], None) - f(0, x, [tau - 1e-6], None)) / 2e-6
     np.testing.assert_allclose(lin.B[:, 0], fd_tau, rtol=1e-6, atol=1e-8)
+
+
+def test_an_lqr_design_runs_on_the_nonlinear_plant_in_generated_code():
+    p = PhysicalParams(k=1)
+    gains = sc.lqr(p)
+    lin = sc.linearize(p)
+    K = np.array(gains["K"])[None, :]
+    assert np.max(np.linalg.eigvals(lin.A - lin.B @ K).real) < 0  # the design is stabilising
+    traj = sipctl.simulate("table1-1", controller="state-feedback", gains=gains, t_final=20)
+    assert traj.ok and traj.reached and traj.controller.name == "state_feedback"
+    x = traj.x[5]
+    np.testing.assert_allclose(traj.tau[5], -K[0] @ x, rtol=1e-12)  # tau = tau_ff - K (x - x_d)
+    assert traj.stats["attempts"] > 0  # the generated Radau IIA driver, not SciPy
+
+
+def test_state_feedback_with_zero_gain_holds_its_feed_forward_torque():
+    traj = sipctl.simulate(controller="state-feedback", tau_ff=0.7, t_final=1.0)
+    np.testing.assert_array_equal(traj.tau, 0.7)
+    flags = sipctl.simulate(controller="state-feedback", K="0 0 0 0", gains={"tau_ff": 0.7}, t_final=1.0)
+    np.testing.assert_array_equal(flags.x, traj.x)
+    with pytest.raises(sipctl.ParameterError, match="4 numbers"):
+        sipctl.simulate(controller="state-feedback", gains={"K": [1, 2]})
