@@ -91,6 +91,7 @@ class Law:
     gains: Mapping[str, str]  # gain -> meaning and unit, in the generated order
     closed_loop: str  # preset whose start, parameters and gains the closed-loop program defaults to
     quadrature: bool  # does the law contain backbone integrals (the verified domain applies)?
+    example_gains: tuple[float, ...] | None = None  # for a law without paper gains: vectors, closed loop
 
     @property
     def c(self) -> str:
@@ -114,6 +115,14 @@ LAWS: dict[str, Law] = {law.name: law for law in (
         "v = -phi_P (z_0 - z_d0) - phi_D zd_0,  z = H q",
         {"phi_P": "outer-loop stiffness, 1/s^2", "phi_D": "outer-loop damping, 1/s"},
         "fig5-fl", quadrature=True),
+    Law("state-feedback", "state_feedback", "linear state feedback (e.g. an LQR design, sipctl.control.lqr)",
+        "tau = tau_ff - K (x - x_d),  x = [theta0, theta1, dtheta0, dtheta1],  x_d = [q_d, 0, 0]",
+        {"K0": "gain on theta0, N m/rad", "K1": "gain on theta1, N m/rad", "K2": "gain on dtheta0, N m s/rad",
+         "K3": "gain on dtheta1, N m s/rad", "tau_ff": "feed-forward torque, N m"},
+        "table1-1", quadrature=False,
+        # no paper gains: the LQR design of `sipctl.control.lqr` at k = 1 (rounded), and a
+        # feed-forward torque so that every input of the law is exercised
+        example_gains=(19.104, 8.0134, 6.0607, 2.2945, 0.1)),
 )}
 for _law in LAWS.values():  # the documented gains are the generated function's, in order
     assert tuple(_law.gains) == GAIN_NAMES[_law.generated], _law.name
@@ -147,9 +156,12 @@ class Vectors:
 
 
 def _law_gains(lw: Law, scenario_controller: str, scenario_gains: tuple, k: float) -> tuple:
-    """The run's own gains if it ran this law, else the paper's for this law and ``k``."""
+    """The run's own gains if it ran this law, else the paper's for this law and ``k`` (or the
+    law's example gains, where the paper has none)."""
     if scenario_controller == lw.name:
         return tuple(scenario_gains)
+    if lw.example_gains is not None:
+        return lw.example_gains
     if lw.generated == "ida_pbc":
         from sipctl.presets import default_ida_gains
 

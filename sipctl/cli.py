@@ -23,7 +23,7 @@ PAIR_OPTIONS = {"--q0", "--dq0", "--qd", "--box", "--grid", "--th0-range", "--th
 MULTI_OPTIONS = {**dict.fromkeys(PAIR_OPTIONS, 2), "--K": 4}  # options that take several values
 VALUE_OPTIONS = {"--m", "--l", "--D", "--g", "--beta", "--k", "--tau", "--KB", "--KP", "--KV", "--pd-kp",
                  "--pd-kd", "--fl-kp", "--fl-kd", "--t-final", "--dt", "--rtol", "--atol", "--tol",
-                 "--settle-tol", "--hold", "--t-cap", "--tau-ff"}
+                 "--settle-tol", "--hold", "--t-cap", "--tau-ff", "--control-rate"}
 
 
 class UsageError(Exception):
@@ -225,6 +225,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"--t-final auto: stay settled this long (default {DEFAULTS['hold']:g})")
     g.add_argument("--t-cap", metavar="S",
                    help=f"--t-final auto: stop here at the latest (default {DEFAULTS['t_cap']:g})")
+    g.add_argument("--control-rate", metavar="HZ",
+                   help="a discrete controller: the law is evaluated this many times a second and its torque "
+                        "held in between (zero-order hold); default: continuous")
     g = s.add_argument_group("integration")
     g.add_argument("--dt", metavar="S", help=f"output sampling [s] (default {DEFAULTS['dt']:g})")
     g.add_argument("--rtol", metavar="X", help=f"relative tolerance (default {DEFAULTS['rtol']:g})")
@@ -287,7 +290,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "reference vectors from the paper's runs, test_<c>.c, bench_<c>.c, a "
                                    "Makefile and a README. The package is built and tested before it is "
                                    "moved into place (when a C compiler and make are present).")
-    x.add_argument("--controller", required=True, help="ida-pbc (eq. (21)), pd or fl (Sec. IV-B)")
+    x.add_argument("--controller", required=True,
+                   help="ida-pbc (eq. (21)), pd, fl (Sec. IV-B) or state-feedback "
+                        "(tau = tau_ff - K (x - x_d))")
     x.add_argument("--out", required=True, metavar="DIR",
                    help="the package folder (must not exist, or be empty)")
     x.add_argument("--force", action="store_true", help="replace DIR if it holds a previous export")

@@ -243,6 +243,17 @@ def initial_state(t: float, h: float, x) -> np.ndarray:
     return s
 
 
+def restart(s: np.ndarray) -> np.ndarray:
+    """``s`` for a right-hand side that changed discontinuously at ``t`` (a newly held torque,
+    ``--control-rate``): ``f`` and the Jacobian are evaluated afresh and the predictor from
+    the last collocation polynomial is dropped; ``t``, ``h``, ``x`` and the step-size
+    controller's history are kept."""
+    s = np.array(s, dtype=float)
+    s[STATE_LAYOUT["ready"]] = 0.0
+    s[STATE_LAYOUT["have_poly"]] = 0.0
+    return s
+
+
 class _Cx:
     """A complex number of SX expressions (CasADi has no complex type)."""
 

@@ -50,7 +50,7 @@ GAIN_FLAGS = {"KB": ("ida-pbc", "K_B"), "KP": ("ida-pbc", "K_P"), "KV": ("ida-pb
               "K": ("state-feedback", "K")}  # K: the four K0..K3 at once
 NUMBERS = (*PHYSICAL, "dt", "rtol", "atol", "settle_tol", "hold", "t_cap")
 TEXTS = ("controller", "scenario", "integrator")
-RUN_KEYS = (*NUMBERS, *GAIN_FLAGS, "gains", "t_final", *PAIRS, *TEXTS)
+RUN_KEYS = (*NUMBERS, *GAIN_FLAGS, "gains", "t_final", "control_rate", *PAIRS, *TEXTS)
 OUTPUT_KEYS = ("out", "plot", "shape", "animate")  # allowed in a TOML file, used by the CLI
 _SIM = inspect.signature(simulate).parameters  # the simulator's own defaults, not a copy
 DEFAULTS: dict = {"controller": "ida-pbc", "q0": (math.pi / 4, -math.pi / 4), "dq0": (0.0, 0.0),
@@ -79,6 +79,7 @@ class RunSpec:
     settle_tol: float = DEFAULTS["settle_tol"]
     hold: float = DEFAULTS["hold"]
     t_cap: float = DEFAULTS["t_cap"]
+    control_rate: float | None = None  # Hz: sampled control with zero-order hold; None: continuous
 
     def make_controller(self) -> Controller:
         return controller(self.controller, self.gains)
@@ -90,7 +91,8 @@ class RunSpec:
                 "q0": list(self.q0), "dq0": list(self.dq0), "q_d": list(self.q_d),
                 "t_final": self.t_final, "dt": self.dt, "rtol": self.rtol, "atol": self.atol,
                 "integrator": self.integrator, "settle_tol": self.settle_tol,
-                **({"hold": self.hold, "t_cap": self.t_cap} if self.t_final == "auto" else {})}
+                **({"hold": self.hold, "t_cap": self.t_cap} if self.t_final == "auto" else {}),
+                **({"control_rate": self.control_rate} if self.control_rate is not None else {})}
 
 
 def normalise(settings: Mapping, source: str, allowed: tuple[str, ...] = RUN_KEYS) -> dict:
@@ -159,12 +161,16 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
     if num["dt"] > horizon:
         raise ParameterError(f"dt ({num['dt']:g}) must not exceed t-final ({horizon:g})")
     gains = _gains(name, params, [(preset, None), (file, "config"), (flags, "settings")])
+    rate = merged.get("control_rate")
+    rate = None if rate is None else parse_number(rate, "control-rate")
+    if rate is not None and rate <= 0:
+        raise ParameterError(f"control-rate must be > 0 Hz, got {rate:g}")
     q0 = q_sv(params) if merged["q0"] == Q_SV else parse_pair(merged["q0"], "q0")
     return RunSpec(controller=name, params=params, gains=gains, q0=tuple(q0),
                    dq0=parse_pair(merged["dq0"], "dq0"), q_d=parse_pair(merged["qd"], "qd"),
                    t_final=t_final, dt=num["dt"], rtol=num["rtol"], atol=num["atol"],
                    integrator=integrator, scenario=scenario_name, settle_tol=num["settle_tol"],
-                   hold=num["hold"], t_cap=num["t_cap"])
+                   hold=num["hold"], t_cap=num["t_cap"], control_rate=rate)
 
 
 def _gain_level(level: Mapping, controller: str, source: str | None) -> dict:
@@ -223,7 +229,7 @@ def execute(spec: RunSpec, progress: Callable[[float], None] | None = None) -> T
     traj = simulate(spec.make_controller(), spec.params, spec.q0, dq0=spec.dq0, q_d=spec.q_d,
                     t_final=spec.t_final, dt_out=spec.dt, integrator=spec.integrator,
                     rtol=spec.rtol, atol=spec.atol, progress=progress, settle_tol=spec.settle_tol,
-                    hold=spec.hold, t_cap=spec.t_cap)
+                    hold=spec.hold, t_cap=spec.t_cap, control_rate=spec.control_rate)
     traj.settings = spec.to_dict()
     return traj
 

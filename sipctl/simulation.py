@@ -26,6 +26,7 @@ from sipctl import generated, radau
 from sipctl.controllers import Controller
 from sipctl.metrics import AUTO_CAP_S, HOLD_S, SETTLE_TOL, hold_index, sample_error
 from sipctl.params import ParameterError, PhysicalParams
+from sipctl.radau import N_STATE
 from sipctl.trajectory import Trajectory
 
 INTEGRATORS = ("radau", "radau-fixed", "rk4", "scipy-radau", "scipy-bdf", "scipy-lsoda")
@@ -58,8 +59,13 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
              rtol: float = 1e-6, atol: float = 1e-6, h: float = 1e-4,
              progress: Callable[[float], None] | None = None,
              model: PhysicalParams | None = None, settle_tol: float = SETTLE_TOL,
-             hold: float = HOLD_S, t_cap: float = AUTO_CAP_S) -> Trajectory:
+             hold: float = HOLD_S, t_cap: float = AUTO_CAP_S,
+             control_rate: float | None = None) -> Trajectory:
     """Simulate the closed loop from ``(q0, dq0)`` to ``t_final``, sampled every ``dt_out``.
+
+    ``control_rate`` (Hz) makes the controller discrete: its law is evaluated every
+    ``1 / control_rate`` seconds and the torque held in between (zero-order hold, as a
+    controller on a real-time computer would act; :func:`_sampled_loop`); default: continuous.
 
     ``t_final="auto"`` integrates until the run has settled within ``settle_tol`` and stayed
     there for ``hold`` seconds (:func:`sipctl.metrics.hold_index`), or until ``t_cap``; the
@@ -82,6 +88,12 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
                     ("atol", atol), ("h", h), ("settle-tol", settle_tol), ("hold", hold)):
         if not (math.isfinite(v) and v > 0):
             raise ParameterError(f"{name} must be a positive number, got {v}")
+    if control_rate is not None:
+        if not (math.isfinite(control_rate) and control_rate > 0):
+            raise ParameterError(f"control-rate must be a positive number of Hz, got {control_rate}")
+        if integrator != "radau":
+            raise ParameterError("--control-rate runs on the generated adaptive Radau IIA driver "
+                                 f"(integrator radau), not {integrator}")
     x0 = np.array([*q0, *dq0], dtype=float)
     if x0.shape != (4,) or not np.all(np.isfinite(x0)):
         raise ParameterError(f"initial state must be 4 finite numbers, got {x0}")
@@ -96,9 +108,15 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
         raise ParameterError("a controller model different from the plant needs a generated integrator")
     args = (q_d, params.vector(), ctrl.gains.vector(), model.vector())
     start = time.perf_counter()
-    runner = {"radau": _generated_loop, "radau-fixed": _fixed,
-              "rk4": _fixed}.get(integrator, _scipy)
-    states, status, message, stats = runner(ctrl, integrator, x0, grid, args, rtol, atol, h, progress, stop)
+    held_tau = None
+    if control_rate is not None:
+        states, held_tau, status, message, stats = _sampled_loop(ctrl, x0, grid, args, rtol, atol, h,
+                                                                 progress, stop, control_rate)
+    else:
+        runner = {"radau": _generated_loop, "radau-fixed": _fixed,
+                  "rk4": _fixed}.get(integrator, _scipy)
+        states, status, message, stats = runner(ctrl, integrator, x0, grid, args, rtol, atol, h, progress,
+                                                stop)
     states = np.asarray(states).reshape(-1, 4)
     if auto:
         held = status == "ok" and stop(grid[:len(states)], states) == len(states) - 1
@@ -109,9 +127,12 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
                        f"by the cap, t = {t_cap:g} s")
 
     n = len(states)
-    tau = _mapped_call(f"ctrl_{ctrl.name}", n)(
-        states.ravel(), np.tile(q_d, n), np.tile(model.vector(), n),  # the controller sees its model
-        np.tile(ctrl.gains.vector(), n))[0].copy() if n else np.zeros(0)
+    if held_tau is not None:
+        tau = held_tau
+    else:
+        tau = _mapped_call(f"ctrl_{ctrl.name}", n)(
+            states.ravel(), np.tile(q_d, n), np.tile(model.vector(), n),  # the controller sees its model
+            np.tile(ctrl.gains.vector(), n))[0].copy() if n else np.zeros(0)
     visited = np.maximum(stats.pop("max_abs_theta", np.zeros(2)), np.max(np.abs(states[:, :2]), axis=0)
                          if n else np.zeros(2))
     stats["max_abs_theta"] = [float(v) for v in visited]
@@ -195,61 +216,162 @@ def _held(out: list, grid: np.ndarray, stop) -> int | None:
     return None if stop is None else stop(grid[:len(out)], np.asarray(out))
 
 
+class IntegrationFailure(Exception):
+    """The generated driver gave up (step size underflow, or too many attempts)."""
+
+
+class _Driver:
+    """The generated whole-trajectory driver ``integrate_radau_<name>``, called zero-copy, with
+    the counts of its records (attempts, accepted steps, Newton iterations, right-hand sides,
+    Jacobians) and the largest ``|theta|`` at accepted step ends."""
+
+    def __init__(self, name: str, rtol: float, atol: float, x0: np.ndarray):
+        fn = generated.function(f"integrate_radau_{name}")
+        self.call = BufferedCall(fn)
+        self.n_att, self.n_rec, self.n_s = fn.size2_out(0), fn.size1_out(1), fn.size1_in(0)
+        self.tol = [rtol, atol]
+        self.counts = np.zeros(5, dtype=np.int64)  # tried, accepted, Newton its, f evaluations, Jacobians
+        self.calls = 0
+        self.visited = np.abs(np.asarray(x0, dtype=float)[:2])
+
+    @property
+    def stats(self) -> dict:
+        c = self.counts
+        return {"accepted": int(c[1]), "rejected": int(c[0] - c[1]), "attempts": int(c[0]),
+                "newton_iterations": int(c[2]), "rhs_evaluations": int(c[3]), "jacobians": int(c[4]),
+                "calls": self.calls, "max_abs_theta": self.visited}
+
+    def segment(self, s: np.ndarray, t_end: float, times: np.ndarray, args):
+        """Advance the driver state ``s`` to ``t_end`` (the last step lands on it), one C call
+        at a time; after each call yield ``(s, sample_times, samples)`` for the ``times`` (all in
+        ``(t, t_end]``) that the call passed, read off its steps' collocation polynomials.
+        Raises :class:`IntegrationFailure` when the step size underflows or the attempts run
+        out."""
+        nx = N_STATE
+        done = 0
+        while True:
+            S, R = self.call(s, t_end, self.tol, *args)
+            self.calls += 1
+            S = S.reshape(self.n_s, self.n_att, order="F")
+            R = R.reshape(self.n_rec, self.n_att, order="F").T
+            x_before = np.vstack([s[2:2 + nx], S[2:2 + nx, :-1].T])
+            acc = R[:, 0] > 0.5
+            self.counts += [np.count_nonzero(R[:, 2] > 0), np.count_nonzero(acc),
+                            *R[:, -3:].sum(axis=0).astype(np.int64)]
+            ends = np.abs(S[2:4, acc])
+            ends = ends[:, np.all(ends <= DIVERGENCE_BOUND, axis=0)]  # NaN and diverged states left out
+            if ends.size:
+                self.visited = np.maximum(self.visited, ends.max(axis=1))
+            s = S[:, -1].copy()
+            finished = s[0] >= t_end
+            pending = times[done:]
+            passed = pending if finished else pending[pending <= s[0] * (1 + 1e-12)]
+            X = dense_output(x_before, R, passed) if len(passed) else np.zeros((0, nx))
+            if finished and len(passed) and passed[-1] >= t_end * (1 - 1e-12):
+                X[-1] = s[2:2 + nx]  # the last step ends exactly at t_end
+            done += len(passed)
+            yield s, passed, X
+            if finished:
+                return
+            if not s[1] > 1e-14 * max(1.0, s[0]):
+                raise IntegrationFailure(f"integrator failed at t = {s[0]:.6g} s: step size underflow "
+                                         f"(h = {s[1]:.3g})")
+            if self.counts[0] > MAX_ATTEMPTS:
+                raise IntegrationFailure(f"integrator failed at t = {s[0]:.6g} s: more than "
+                                         f"{MAX_ATTEMPTS} step attempts")
+
+
+def _diverged(times: np.ndarray, X: np.ndarray) -> tuple[int, str] | None:
+    """The first diverged sample of a chunk and the message, or ``None``."""
+    first = first_diverged(X)
+    if first is None:
+        return None
+    return first, f"diverged at t = {times[first]:.6g} s: |state| > {DIVERGENCE_BOUND:g}"
+
+
 def _generated_loop(ctrl, integrator, x0, grid, args, rtol, atol, h0, progress, stop):
     """Call ``integrate_radau_<c>`` (hundreds of adaptive attempts per C call) until
     ``t_final`` (or until ``stop`` says the run has settled and held); the output grid comes
     from the collocation polynomial of each step."""
-    fn = generated.function(f"integrate_radau_{ctrl.name}")
-    call = BufferedCall(fn)
-    n_att, n_rec, n_s = fn.size2_out(0), fn.size1_out(1), fn.size1_in(0)
-    nx = len(x0)
-    s = radau.initial_state(0.0, h0, x0)
+    drv = _Driver(ctrl.name, rtol, atol, x0)
     out = [x0.copy()]
-    counts = np.zeros(5, dtype=np.int64)  # tried, accepted, Newton iterations, f evaluations, Jacobians
-    visited = np.abs(x0[:2])
-    calls = 0
-    while True:
-        S, R = call(s, grid[-1], [rtol, atol], *args)
-        calls += 1
-        S = S.reshape(n_s, n_att, order="F")
-        R = R.reshape(n_rec, n_att, order="F").T
-        x_before = np.vstack([s[2:2 + nx], S[2:2 + nx, :-1].T])
-        acc = R[:, 0] > 0.5
-        counts += [np.count_nonzero(R[:, 2] > 0), np.count_nonzero(acc),
-                   *R[:, -3:].sum(axis=0).astype(np.int64)]
-        ends = np.abs(S[2:4, acc])
-        ends = ends[:, np.all(ends <= DIVERGENCE_BOUND, axis=0)]  # NaN and diverged states left out
-        if ends.size:
-            visited = np.maximum(visited, ends.max(axis=1))
-        stats = {"accepted": int(counts[1]), "rejected": int(counts[0] - counts[1]),
-                 "attempts": int(counts[0]),
-                 "newton_iterations": int(counts[2]), "rhs_evaluations": int(counts[3]),
-                 "jacobians": int(counts[4]), "calls": calls, "max_abs_theta": visited}
-        t_new = S[0, -1]
-        times = grid[len(out):][grid[len(out):] <= t_new * (1 + 1e-12)]
-        if len(times):
-            X = dense_output(x_before, R, times)
-            first = first_diverged(X)
-            if first is not None:
-                out.extend(X[:first])
-                return out, "diverged", f"diverged at t = {times[first]:.6g} s: " \
-                    f"|state| > {DIVERGENCE_BOUND:g}", stats
-            out.extend(X)
-            held = _held(out, grid, stop)
-            if held is not None:
-                return out[:held + 1], "ok", "", stats
-        s = S[:, -1].copy()
-        if len(out) >= len(grid):
-            out[-1] = s[2:2 + nx].copy()  # the last step ends exactly at t_final
-            return out, "ok", "", stats
-        if not s[1] > 1e-14 * max(1.0, s[0]):
-            return out, "failed", f"integrator failed at t = {s[0]:.6g} s: step size underflow " \
-                f"(h = {s[1]:.3g})", stats
-        if counts[0] > MAX_ATTEMPTS:
-            return out, "failed", f"integrator failed at t = {s[0]:.6g} s: more than " \
-                f"{MAX_ATTEMPTS} step attempts", stats
+    try:
+        for s, times, X in drv.segment(radau.initial_state(0.0, h0, x0), grid[-1], grid[1:], args):
+            if len(times):
+                bad = _diverged(times, X)
+                if bad is not None:
+                    out.extend(X[:bad[0]])
+                    return out, "diverged", bad[1], drv.stats
+                out.extend(X)
+                held = _held(out, grid, stop)
+                if held is not None:
+                    return out[:held + 1], "ok", "", drv.stats
+            if progress:
+                progress(s[0])
+    except IntegrationFailure as err:
+        return out, "failed", str(err), drv.stats
+    return out, "ok", "", drv.stats
+
+
+HOLD_CONTROLLER = "state_feedback"  # with K = 0 it holds tau_ff: the zero-order hold
+
+
+def _sampled_loop(ctrl, x0, grid, args, rtol, atol, h0, progress, stop, rate: float):
+    """Sampled control with zero-order hold (``--control-rate``): at ``t_k = k / rate`` the
+    controller's generated law ``ctrl_<c>`` reads the state ``x(t_k)`` (through its model
+    parameters) and its torque ``tau_k`` is held on ``[t_k, t_k+1)``, while the plant is
+    integrated by the generated Radau IIA driver of ``state_feedback`` with ``K = 0`` and
+    ``tau_ff = tau_k``, each period's last step landing on ``t_k+1``. Returns the states on
+    ``grid``, the torque applied at each sample (at a period boundary the new one; at the
+    last sample the one the law gives there), the status, the message and the statistics."""
+    q_d, plant, gains, model = args
+    law = BufferedCall(generated.function(f"ctrl_{ctrl.name}"))
+
+    def control(x) -> float:
+        return float(law(x, q_d, model, gains)[0][0])
+
+    drv = _Driver(HOLD_CONTROLLER, rtol, atol, x0)
+    T = grid[-1]
+    edges = np.arange(int(math.floor(T * rate + 1e-9)) + 1) / rate
+    edges = np.r_[edges, T] if edges[-1] < T * (1 - 1e-12) else edges
+    edges[-1] = T
+    out, held_tau = [x0.copy()], []
+    status, message = "ok", ""
+    s = radau.initial_state(0.0, h0, x0)
+    j = 1  # the next grid sample
+    for k in range(len(edges) - 1):
+        tau_k = control(s[2:2 + N_STATE])
+        if not math.isfinite(tau_k):
+            status, message = "diverged", f"diverged at t = {edges[k]:.6g} s: the law gave tau = {tau_k}"
+            break
+        held_tau.append(tau_k)
+        s = radau.restart(s)  # the right-hand side jumps with the new torque
+        n_in = int(np.searchsorted(grid, edges[k + 1] * (1 + 1e-12), side="right")) - j
+        hold_args = (q_d, plant, np.array([0.0, 0.0, 0.0, 0.0, tau_k]), model)
+        try:
+            for state, passed, X in drv.segment(s, edges[k + 1], grid[j:j + n_in], hold_args):
+                s = state  # noqa: B020 - the driver state moves on with each call
+                bad = _diverged(passed, X) if len(passed) else None
+                if bad is not None:
+                    out.extend(X[:bad[0]])
+                    status, message = "diverged", bad[1]
+                    break
+                out.extend(X)
+        except IntegrationFailure as err:
+            status, message = "failed", str(err)
+        if status != "ok":
+            break
+        j += n_in
+        held = _held(out, grid, stop)
+        if held is not None:
+            out = out[:held + 1]
+            break
         if progress:
-            progress(s[0])
+            progress(edges[k + 1])
+    period = np.searchsorted(edges, grid[:len(out)] * (1 + 1e-12), side="right") - 1
+    taus = [held_tau[p] if p < len(held_tau) else control(out[i]) for i, p in enumerate(period)]
+    stats = {**drv.stats, "control_rate_hz": rate, "control_updates": len(held_tau)}
+    return out, np.array(taus), status, message, stats
 
 
 def _fixed(ctrl, integrator, x0, grid, args, rtol, atol, h, progress, stop):

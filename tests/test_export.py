@@ -18,6 +18,7 @@ import sys
 import numpy as np
 import pytest
 
+import sipctl
 from sipctl import cexport, cli, generated
 from sipctl.io import OutputError
 from sipctl.params import ParameterError
@@ -63,7 +64,7 @@ def run_c_test(package, c):
 
 
 @needs_c
-@pytest.mark.parametrize("controller", ["ida-pbc", "pd", "fl"])
+@pytest.mark.parametrize("controller", ["ida-pbc", "pd", "fl", "state-feedback"])
 def test_exported_law_equals_the_generated_law(exports, controller):
     """make test passes, and tau of the exported C equals ctrl_<c> of generated/ (the
     runtime's backend) to 1e-12 at every reference vector, both interfaces."""
@@ -196,10 +197,10 @@ def export_cli(*args, capsys):
     return code, err
 
 
-@pytest.mark.parametrize("controller", ["bogus", "none", "state-feedback"])
+@pytest.mark.parametrize("controller", ["bogus", "none"])
 def test_unknown_controller_is_one_line_and_exit_2(tmp_path, capsys, controller):
     code, err = export_cli("--controller", controller, "--out", tmp_path / "x", capsys=capsys)
-    assert code == 2 and len(err) == 1 and "choose from ida-pbc, pd, fl" in err[0]
+    assert code == 2 and len(err) == 1 and "choose from ida-pbc, pd, fl, state-feedback" in err[0]
     assert not (tmp_path / "x").exists()
 
 
@@ -288,3 +289,19 @@ def test_bench_times_every_exported_function(exports):
     timings = cexport.bench(exports("pd", with_model=True), calls=2000)
     assert set(timings) == {"sip_pd_tau", "sip_pd_ctrl", "sip_pd_xdot"}
     assert all(0 < ns < 1e6 for ns in timings.values())
+
+
+@needs_c
+def test_the_exported_c_closed_loop_matches_sampled_control_in_the_toolkit(exports):
+    """The export's C program (law at 1 kHz, zero-order hold, RK4 substeps) and
+    ``sipctl.simulate(..., control_rate=1000)`` (the same hold, adaptive Radau IIA) are the same
+    discrete closed loop: they agree to the RK4 substeps' error, which falls as they shrink."""
+    package = exports("pd", with_model=True)
+    toolkit = sipctl.simulate("fig5-pd", t_final=2, control_rate=1000, rtol=1e-10, atol=1e-10)
+    errors = []
+    for substeps in (10, 40):
+        c = cexport.closed_loop(package, t_final=2, rate=1000, every=10, substeps=substeps)
+        np.testing.assert_allclose(c.t, toolkit.t, rtol=0, atol=1e-12)
+        errors.append(np.abs(c.x - toolkit.x).max())
+        assert np.abs(c.tau - toolkit.tau).max() < 1e-9
+    assert errors[1] < 1e-9 < errors[0] < 1e-6  # RK4: 4^4 = 256 times smaller with 4x the substeps

@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sipctl.controllers import controller
-from sipctl.params import PhysicalParams
+from sipctl.params import ParameterError, PhysicalParams
 from sipctl.simulation import simulate
 
 
@@ -45,3 +45,48 @@ def test_unstable_gains_stop_quickly_with_a_reason():
     assert "at t = " in tr.message
     assert tr.stats["attempts"] < 100_000  # stopped early, did not grind on
     assert len(tr.t) >= 1 and len(tr.t) == len(tr.x)
+
+
+def test_sampled_control_is_a_zero_order_hold_checked_against_scipy():
+    """--control-rate: the law at t_k = k / rate, its torque held on [t_k, t_k+1). An
+    independent implementation (SciPy's Radau period by period on the generated forward
+    dynamics) gives the same run."""
+    from scipy.integrate import solve_ivp
+
+    from sipctl import generated
+    from sipctl.simulation import BufferedCall
+
+    p, ctrl, rate, T = PhysicalParams(), controller("ida-pbc"), 1000.0, 0.2
+    q0 = (-6.18754099, 6.87201864)  # Table I test 2: the stiffest start transient
+    tr = simulate(ctrl, p, q0, t_final=T, control_rate=rate, rtol=1e-10, atol=1e-10)
+    law = BufferedCall(generated.function("ctrl_ida_pbc"))
+    fd = BufferedCall(generated.function("sip_forward_dynamics"))
+    x, xs, taus = np.r_[q0, 0.0, 0.0], [], []
+    for k in range(int(T * rate)):
+        tau = float(law(x, [0, 0], p.vector(), ctrl.gains.vector())[0][0])
+        if k % 10 == 0:
+            xs.append(x.copy())
+            taus.append(tau)
+        sol = solve_ivp(lambda _t, y, u=tau: fd(y, u, p.vector())[1].copy(), (k / rate, (k + 1) / rate), x,
+                        method="Radau", rtol=1e-11, atol=1e-11,
+                        jac=lambda _t, y, u=tau: fd(y, u, p.vector())[2].reshape(4, 4, order="F").copy())
+        x = sol.y[:, -1]
+    np.testing.assert_allclose(tr.x[:-1], xs, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(tr.tau[:-1], taus, rtol=1e-9)  # the torque held at each sample
+    assert tr.stats["control_updates"] == 200 and tr.stats["control_rate_hz"] == rate
+
+
+def test_sampled_control_tends_to_the_continuous_law_as_the_rate_grows():
+    args = (controller("pd"), PhysicalParams(), (-1.0, 2.0))
+    continuous = simulate(*args, t_final=1.0, rtol=1e-9, atol=1e-9)
+    gaps = [np.abs(simulate(*args, t_final=1.0, control_rate=r, rtol=1e-9, atol=1e-9).x - continuous.x).max()
+            for r in (250, 1000, 4000)]
+    assert gaps[0] > gaps[1] > gaps[2] and gaps[2] < 0.3 * gaps[1]  # first order in the period
+
+
+def test_sampled_control_needs_the_generated_driver_and_a_positive_rate():
+    args = (controller("pd"), PhysicalParams(), (0.1, 0.0))
+    with pytest.raises(ParameterError, match="integrator radau"):
+        simulate(*args, t_final=0.1, control_rate=100, integrator="scipy-radau")
+    with pytest.raises(ParameterError, match="control-rate"):
+        simulate(*args, t_final=0.1, control_rate=0.0)
