@@ -1,33 +1,61 @@
 """Load the functions that ``make derive`` wrote into ``generated/``.
 
-The C library is compiled once (``-O2``) into a cache outside the source tree, keyed by the
-manifest's content hash, and reused; with no C compiler on the path the runtime falls back
-to CasADi's serialised functions with a one-line warning. Nothing here knows the model:
-every number comes from a generated function.
+Before anything is used, the generated sources (C, header, CasADi's serialisation) are
+checked against the manifest's ``content_hash``: edited or stale code is refused with one
+line that says to run ``make derive``.
+
+The C library is compiled once into a cache outside the source tree, in a folder named by
+the hash of what is compiled (the C source and header, the compiler command and
+:data:`C_FLAGS`); the build records the library's SHA-256 in ``build.json`` beside it, and
+every process checks the library against that record before loading it. A library that does
+not match (truncated, overwritten, another file) is rebuilt. Concurrent first runs compile
+once: the others wait on a lock file. Build folders left by a killed compile are removed.
+With no C compiler, a failing compile or an unusable cache folder the runtime falls back to
+CasADi's serialised functions with one warning line. Nothing here knows the model: every
+number comes from a generated function.
 
 Environment: ``SIPCTL_GENERATED`` (folder with the manifest), ``SIPCTL_CACHE`` (compile
 cache, default ``$XDG_CACHE_HOME/sipctl``), ``SIPCTL_BACKEND`` (``c`` or ``serialized``),
-``CC`` (the compiler).
+``CC`` (the compiler, a command line as for ``make``: ``CC="ccache gcc"``).
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
+import hashlib
 import json
 import os
+import shlex
 import shutil
 import subprocess
 import sys
 import tempfile
+import time
+from collections.abc import Iterator
 from functools import cache
 from pathlib import Path
 
 import casadi as ca
 
 C_FLAGS = ("-O2", "-shared", "-fPIC", "-pthread", "-Wno-int-conversion")
+LIBRARY = "libsipctl_generated.so"
+BUILD_RECORD = "build.json"
+BUILD_PREFIX = ".build-"  # temporary build folders inside a cache entry
+LOCK_WAIT_S = 900.0  # how long a process waits for another one's compile
 
 
 class GeneratedCodeError(RuntimeError):
     """The generated code is missing, stale or cannot be built."""
+
+
+class CacheUnusable(GeneratedCodeError):
+    """The compiled library cannot be had (no compiler, compile failed, cache not writable):
+    the serialised functions can stand in."""
+
+
+def _reason(err: OSError) -> str:
+    return err.strerror or str(err)
 
 
 def generated_dir() -> Path:
@@ -42,7 +70,45 @@ def generated_dir() -> Path:
 @cache
 def manifest() -> dict:
     """The manifest written by ``python -m derive``."""
-    return json.loads((generated_dir() / "manifest.json").read_text())
+    path = generated_dir() / "manifest.json"
+    try:
+        man = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise GeneratedCodeError(f"cannot read {path} ({err}): run `make derive`") from None
+    if not isinstance(man, dict) or not all(k in man for k in ("content_hash", "c_library", "serialized",
+                                                               "order", "functions")):
+        raise GeneratedCodeError(f"{path} is not a sipctl manifest: run `make derive`")
+    return man
+
+
+def _sources() -> list[Path]:
+    """The generated files the manifest's ``content_hash`` covers, in its order (C, header,
+    serialisation; ``derive/codegen.py``)."""
+    man, folder = manifest(), generated_dir()
+    c = folder / man["c_library"]
+    return [c, c.with_suffix(".h"), folder / man["serialized"]]
+
+
+@cache
+def verified_sources() -> str:
+    """Check ``generated/`` against the manifest's ``content_hash`` (SHA-256 of the C source,
+    the header and the serialisation); return the SHA-256 of the C source and header, which
+    is what the compiler sees. Edited, stale or missing files raise
+    :class:`GeneratedCodeError` ("run `make derive`")."""
+    content, compiled = hashlib.sha256(), hashlib.sha256()
+    for i, path in enumerate(_sources()):
+        try:
+            data = path.read_bytes()
+        except OSError as err:
+            raise GeneratedCodeError(f"cannot read generated file {path} ({_reason(err)}): "
+                                     "run `make derive`") from None
+        content.update(data)
+        if i < 2:
+            compiled.update(data)
+    if content.hexdigest() != manifest()["content_hash"]:
+        raise GeneratedCodeError(f"the generated code in {generated_dir()} does not match its manifest "
+                                 "(edited or stale): run `make derive`")
+    return compiled.hexdigest()
 
 
 def cache_dir() -> Path:
@@ -54,52 +120,193 @@ def cache_dir() -> Path:
     return Path(base) / "sipctl"
 
 
-def find_compiler() -> str | None:
-    """``$CC`` if set, else the first of ``cc``, ``gcc``, ``clang`` on the path."""
-    candidates = [os.environ["CC"]] if os.environ.get("CC") else ["cc", "gcc", "clang"]
-    for name in candidates:
-        found = shutil.which(name)
+def find_compiler() -> list[str] | None:
+    """The compiler command: ``$CC`` if set (a command line, split as the shell would:
+    ``ccache gcc``, ``gcc -O0``), else the first of ``cc``, ``gcc``, ``clang`` on the path;
+    ``None`` if there is none. The program is resolved to its full path."""
+    env = os.environ.get("CC", "").strip()
+    if env:
+        try:
+            argv = shlex.split(env)
+        except ValueError:
+            return None
+        candidates = [argv]
+    else:
+        candidates = [[name] for name in ("cc", "gcc", "clang")]
+    for argv in candidates:
+        found = shutil.which(argv[0])
         if found:
-            return found
+            return [found, *argv[1:]]
     return None
 
 
-def compiled_library(compiler: str) -> Path:
-    """Compile the generated C once per content hash; return the shared library."""
-    man = manifest()
-    target = cache_dir() / man["content_hash"][:16] / "libsipctl_generated.so"
-    if target.is_file():
-        return target
-    target.parent.mkdir(parents=True, exist_ok=True)
-    source = generated_dir() / man["c_library"]
-    print(f"sipctl: compiling generated code once into {target.parent} ...", file=sys.stderr)
-    with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
-        partial = Path(tmp) / target.name
-        proc = subprocess.run([compiler, *C_FLAGS, str(source), "-o", str(partial), "-lm"],
-                              capture_output=True, text=True)
-        if proc.returncode != 0:
-            raise GeneratedCodeError(f"{compiler} failed on {source}:\n{proc.stderr[-2000:]}")
-        os.replace(partial, target)  # atomic: concurrent processes never see half a library
-    return target
+def build_key(compiler: list[str]) -> str:
+    """SHA-256 of what is compiled: the C source and header, the compiler command and the
+    flags. The cache folder is named by its first 16 hex digits."""
+    record = {"sources": verified_sources(), "command": [*compiler, *C_FLAGS, "-lm"]}
+    return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
+
+
+def _file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _library_ok(folder: Path, key: str) -> bool:
+    """Is ``folder`` holding the library built for ``key``, byte for byte as recorded?"""
+    try:
+        record = json.loads((folder / BUILD_RECORD).read_text())
+        return (isinstance(record, dict) and record.get("key") == key
+                and record.get("library_sha256") == _file_sha256(folder / LIBRARY))
+    except (OSError, ValueError):
+        return False
+
+
+@contextlib.contextmanager
+def _locked(path: Path) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on ``path`` (created if needed); the kernel releases it when
+    the holder exits, even after kill -9, so a lock is never stale."""
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        deadline = time.monotonic() + LOCK_WAIT_S
+        told = False
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if not told:
+                    print(f"sipctl: waiting for another process compiling into {path.parent} ...",
+                          file=sys.stderr)
+                    told = True
+                if time.monotonic() > deadline:
+                    raise CacheUnusable(f"another process has held {path} for more than "
+                                        f"{LOCK_WAIT_S:g} s") from None
+                time.sleep(0.1)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
+def _remove_builds(entry: Path) -> None:
+    for build in entry.glob(f"{BUILD_PREFIX}*"):
+        if build.is_dir() and not build.is_symlink():
+            shutil.rmtree(build, ignore_errors=True)
+
+
+def _remove_stale_builds(folder: Path) -> None:
+    """Remove build folders that no live compile owns (a kill -9 during a compile leaves
+    one): those in ``folder``, whose lock this process holds, and those of every other cache
+    entry whose lock is free."""
+    _remove_builds(folder)
+    try:
+        others = [e for e in folder.parent.iterdir() if e != folder and not e.is_symlink() and e.is_dir()]
+    except OSError:
+        return
+    for entry in others:
+        if not any(entry.glob(f"{BUILD_PREFIX}*")):
+            continue
+        try:
+            fd = os.open(entry / ".lock", os.O_RDWR)
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            _remove_builds(entry)
+        except OSError:
+            pass  # a compile is running there
+        finally:
+            os.close(fd)
+
+
+def _compile(compiler: list[str], folder: Path, key: str) -> None:
+    """Compile into a fresh build folder, record the library's hash, move both into place."""
+    source = generated_dir() / manifest()["c_library"]
+    print(f"sipctl: compiling generated code once into {folder} ...", file=sys.stderr)
+    build = Path(tempfile.mkdtemp(prefix=BUILD_PREFIX, dir=folder))
+    try:
+        lib = build / LIBRARY
+        command = [*compiler, *C_FLAGS, str(source), "-o", str(lib), "-lm"]
+        try:
+            proc = subprocess.run(command, capture_output=True, text=True, errors="replace")
+        except OSError as err:
+            raise CacheUnusable(f"cannot run the C compiler {shlex.join(compiler)}: {_reason(err)}") from None
+        if proc.returncode != 0 or not lib.is_file():
+            last = (proc.stderr.strip().splitlines() or ["no output"])[-1][:300]
+            raise CacheUnusable(f"the C compiler {shlex.join(compiler)} failed on {source.name} "
+                                f"(exit {proc.returncode}: {last})")
+        record = {"key": key, "library_sha256": _file_sha256(lib), "command": shlex.join(command),
+                  "sources_sha256": verified_sources(), "casadi": ca.__version__}
+        (build / BUILD_RECORD).write_text(json.dumps(record, indent=1) + "\n")
+        # The library first, then its record: a reader that sees the new record before the
+        # new library finds a mismatch, waits for the lock and checks again.
+        os.replace(lib, folder / LIBRARY)
+        os.replace(build / BUILD_RECORD, folder / BUILD_RECORD)
+    finally:
+        shutil.rmtree(build, ignore_errors=True)
+
+
+def compiled_library(compiler: list[str] | None = None) -> Path:
+    """The shared library of the generated C, compiled on first use (see the module
+    docstring): checked against its build record, rebuilt when it does not match.
+    Raises :class:`CacheUnusable` when there is no compiler, it fails, or the cache folder
+    cannot be used."""
+    compiler = compiler or find_compiler()
+    if compiler is None:
+        raise CacheUnusable("no C compiler found (cc, gcc, clang; or set CC)")
+    key = build_key(compiler)
+    folder = cache_dir() / key[:16]
+    if _library_ok(folder, key):
+        return folder / LIBRARY
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with _locked(folder / ".lock"):
+            if _library_ok(folder, key):  # another process built it while this one waited
+                return folder / LIBRARY
+            if (folder / LIBRARY).exists():
+                print(f"sipctl: the library in {folder} does not match its build record; rebuilding",
+                      file=sys.stderr)
+            _remove_stale_builds(folder)
+            _compile(compiler, folder, key)
+    except OSError as err:  # a file where the folder should be, read-only, full, /proc/...
+        raise CacheUnusable(f"cannot use the compile cache {folder}: {_reason(err)}") from None
+    if not _library_ok(folder, key):
+        raise CacheUnusable(f"the library compiled into {folder} does not match its build record")
+    return folder / LIBRARY
+
+
+@cache
+def _library() -> Path:
+    return compiled_library()
 
 
 @cache
 def backend() -> str:
-    """``'c'`` (compiled generated C) or ``'serialized'`` (CasADi's virtual machine)."""
+    """``'c'`` (compiled generated C) or ``'serialized'`` (CasADi's virtual machine).
+
+    The generated sources are checked first (refused if edited or stale, whatever the
+    backend). ``SIPCTL_BACKEND=c`` makes a missing compiler or an unusable cache an error;
+    otherwise the serialised functions stand in, with one warning line."""
+    verified_sources()
     choice = os.environ.get("SIPCTL_BACKEND", "").lower()
     if choice in ("serialized", "serialised"):
         return "serialized"
-    if find_compiler() is None:
+    try:
+        _library()
+    except CacheUnusable as err:
         if choice == "c":
-            raise GeneratedCodeError("SIPCTL_BACKEND=c but no C compiler (cc, gcc, clang) found")
-        print("sipctl: warning: no C compiler found; using the serialised CasADi functions "
-              "(slower)", file=sys.stderr)
+            raise GeneratedCodeError(f"SIPCTL_BACKEND=c but {err}") from None
+        print(f"sipctl: warning: {err}; using the serialised CasADi functions (slower)", file=sys.stderr)
         return "serialized"
     return "c"
 
 
 @cache
 def _serialized() -> dict[str, ca.Function]:
+    verified_sources()
     man = manifest()
     text = (generated_dir() / man["serialized"]).read_text()
     funcs = ca.StringDeserializer(text).unpack()
@@ -111,10 +318,12 @@ def load(name: str, which: str) -> ca.Function:
     if name not in manifest()["functions"]:
         raise KeyError(f"no generated function {name!r}")
     if which == "c":
-        compiler = find_compiler()
-        if compiler is None:
-            raise GeneratedCodeError("no C compiler (cc, gcc, clang) found")
-        return ca.external(name, str(compiled_library(compiler)))
+        path = _library()
+        try:
+            return ca.external(name, str(path))
+        except RuntimeError as err:
+            first = str(err).strip().splitlines()[0] if str(err).strip() else "unknown error"
+            raise GeneratedCodeError(f"cannot load {name} from {path}: {first}") from None
     return _serialized()[name]
 
 
