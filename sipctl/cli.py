@@ -215,6 +215,43 @@ def _print_json(obj) -> None:
     sys.stdout.write(json.dumps(obj, indent=2, allow_nan=False) + "\n")
 
 
+class _Stdout:
+    """``sys.stdout`` whose write errors (``> /dev/full``, a full disk) are an
+    :class:`OutputError`, so that they are reported in one line with exit code 2."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def _guard(self, call, *args):
+        try:
+            return call(*args)
+        except BrokenPipeError:
+            raise
+        except OSError as err:
+            from sipctl.io import StdoutError
+
+            raise StdoutError(f"cannot write to standard output: {err.strerror or err}") from None
+
+    def write(self, text: str) -> int:
+        return self._guard(self._stream.write, text)
+
+    def flush(self) -> None:
+        self._guard(self._stream.flush)
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+def _silence_stdout() -> None:
+    """Point file descriptor 1 at /dev/null, so that the interpreter's final flush of what
+    could not be written raises nothing more (Python's advice for SIGPIPE)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.__stdout__.fileno())
+    except (OSError, AttributeError, ValueError):
+        pass
+
+
 def _simulate(args: argparse.Namespace) -> int:
     from sipctl import run
 
@@ -262,7 +299,7 @@ def _equilibria(args: argparse.Namespace) -> int:
     tau = parse_number(args.tau, "tau")
     box = parse_pair(args.box, "box") if args.box else equilibria.DEFAULT_BOX
     if args.plot:
-        io.check_writable(args.plot)
+        io.check_writable(args.plot, io.IMAGE_SUFFIXES)
     eqs = equilibria.find_equilibria(params, tau, box)
     if args.plot:
         reproduce.figure2(params, args.plot, tau=tau, box=box)
@@ -289,7 +326,7 @@ def _stability(args: argparse.Namespace) -> int:
     K_B, K_V = parse_number(args.KB, "KB"), parse_number(args.KV, "KV")
     K_P = parse_number(args.KP, "KP") if args.KP is not None else None
     if args.plot:
-        io.check_writable(args.plot)
+        io.check_writable(args.plot, io.IMAGE_SUFFIXES)
     report = analysis.stability_report(params, K_B, K_P, K_V)
     if args.plot:
         reproduce.figure3(params, K_B, args.plot, K_V=K_V)
@@ -337,7 +374,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from sipctl.progress import ProgressBar
     from sipctl.run import physical_params, resolve
 
-    for path, suffix in ((args.out, (".npz",)), (args.plot, (".png",))):
+    for path, suffix in ((args.out, (".npz",)), (args.plot, io.IMAGE_SUFFIXES)):
         if path:
             io.check_writable(path, suffix)
     if args.sweep == "gains":
@@ -397,18 +434,25 @@ COMMANDS = {"sweep": _sweep, "simulate": _simulate, "scenarios": _scenarios, "eq
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``sipctl`` with ``argv`` (default ``sys.argv[1:]``); return the exit code."""
     from sipctl.generated import GeneratedCodeError
-    from sipctl.io import OutputError
+    from sipctl.io import OutputError, StdoutError
     argv = list(sys.argv[1:] if argv is None else argv)
+    real_stdout = sys.stdout
+    sys.stdout = _Stdout(real_stdout)
     try:
         args = build_parser().parse_args(join_values(argv))
-        return COMMANDS[args.command](args)
+        code = COMMANDS[args.command](args)
+        sys.stdout.flush()  # a failing stdout is reported here, not at exit
+        return code
     except (UsageError, ParameterError, OutputError, GeneratedCodeError) as err:
+        if isinstance(err, StdoutError):
+            _silence_stdout()
         print(f"sipctl: error: {err}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("sipctl: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:
+        _silence_stdout()
         return EXIT_OK
     except Exception as err:  # never a traceback for the user, unless asked
         if os.environ.get("SIPCTL_DEBUG"):
@@ -416,3 +460,5 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"sipctl: internal error: {type(err).__name__}: {err} (SIPCTL_DEBUG=1 shows the traceback)",
               file=sys.stderr)
         return EXIT_INTERNAL
+    finally:
+        sys.stdout = real_stdout

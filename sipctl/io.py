@@ -1,5 +1,17 @@
-"""Output files, written atomically: each is written to a temporary file in the destination's
-folder and moved into place with :func:`os.replace`, so a crash never leaves half a file.
+"""Output files, written atomically and only where a file belongs.
+
+- Every file is written to a unique temporary file in the destination's folder (created
+  with ``O_EXCL``, so nothing planted there is followed), flushed to disk and moved into
+  place with :func:`os.replace`; on any failure (a full disk, Ctrl-C) the temporary file is
+  removed and the old file is left as it was.
+- Only regular files are replaced: a path that names a device, a FIFO, a socket or a folder
+  is refused. A symbolic link is followed on purpose: the file it points to is replaced and
+  the link stays a link.
+- A new file gets the permissions the user's umask allows; a replaced file keeps its mode.
+- A trajectory and its parameters are a pair: both temporary files are complete before
+  either is moved, the two moves happen under the file's lock (:func:`exclusive`), and the
+  parameters record the SHA-256 of the data file (``data_sha256``), so a reader can check
+  that the two belong together.
 
 Trajectories go to CSV (header ``t,theta0,theta1,dtheta0,dtheta1,tau``) or NPZ (one array per
 column, and the parameters as JSON text under ``params``), with the resolved parameters in a
@@ -8,11 +20,16 @@ JSON file alongside (``traj.csv`` -> ``traj.params.json``).
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
+import hashlib
 import io as _io
 import json
 import os
-import tempfile
-from collections.abc import Callable
+import secrets
+import stat
+import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -21,51 +38,155 @@ from sipctl.trajectory import Trajectory
 
 CSV_HEADER = "t,theta0,theta1,dtheta0,dtheta1,tau"
 TRAJECTORY_SUFFIXES = (".csv", ".npz")
+IMAGE_SUFFIXES = (".png", ".pdf", ".svg", ".eps", ".ps", ".jpg", ".jpeg", ".tif", ".tiff", ".webp")
+ANIMATION_SUFFIXES = (".gif",)
+LOCK_WAIT_S = 30.0  # how long a trajectory write waits for another writer of the same file
 
 
 class OutputError(OSError):
     """An output path cannot be written."""
 
 
-def check_writable(path: str | Path, suffixes: tuple[str, ...] | None = None) -> Path:
-    """``path`` as a :class:`Path` if a file can be created there (before any work is done);
-    :class:`OutputError` with the reason otherwise."""
+class StdoutError(OutputError):
+    """Standard output cannot be written (``> /dev/full``, a full disk)."""
+
+
+def _reason(err: OSError) -> str:
+    return err.strerror or str(err)
+
+
+_KINDS = {stat.S_ISDIR: "a directory", stat.S_ISCHR: "a character device", stat.S_ISBLK: "a block device",
+          stat.S_ISFIFO: "a FIFO", stat.S_ISSOCK: "a socket"}
+
+
+def _kind(mode: int) -> str | None:
+    """What a non-regular file is, or ``None`` for a regular file."""
+    if stat.S_ISREG(mode):
+        return None
+    return next((name for test, name in _KINDS.items() if test(mode)), "not a regular file")
+
+
+def target_of(path: str | Path) -> Path:
+    """The file a write to ``path`` replaces: ``path`` itself, or, for a symbolic link, the
+    file the link points to (followed through every link)."""
     path = Path(path)
-    if path.is_dir():
-        raise OutputError(f"cannot write {path}: it is a directory")
+    return Path(os.path.realpath(path)) if path.is_symlink() else path
+
+
+def check_writable(path: str | Path, suffixes: tuple[str, ...] | None = None) -> Path:
+    """``path`` as a :class:`Path` if a regular file can be written there (before any work
+    is done); :class:`OutputError` with the reason otherwise."""
+    path = Path(path)
+    target = target_of(path)
+    try:
+        mode = target.stat().st_mode
+    except FileNotFoundError:
+        mode = None
+    except OSError as err:
+        raise OutputError(f"cannot write {path}: {_reason(err)}") from None
+    if mode is not None and _kind(mode):
+        raise OutputError(f"cannot write {path}: it is {_kind(mode)}" +
+                          ("" if stat.S_ISDIR(mode) else ", not a regular file"))
     if suffixes is not None and path.suffix.lower() not in suffixes:
-        raise OutputError(f"cannot write {path}: the file name must end in {' or '.join(suffixes)}")
-    parent = path.parent if str(path.parent) else Path(".")
+        raise OutputError(f"cannot write {path}: the file name must end in {', '.join(suffixes[:-1])}"
+                          f"{' or ' if len(suffixes) > 1 else ''}{suffixes[-1]}")
+    parent = target.parent if str(target.parent) else Path(".")
     if not parent.is_dir():
         raise OutputError(f"cannot write {path}: folder {parent} does not exist")
-    if not os.access(parent, os.W_OK | os.X_OK) or (path.exists() and not os.access(path, os.W_OK)):
+    if not os.access(parent, os.W_OK | os.X_OK) or (mode is not None and not os.access(target, os.W_OK)):
         raise OutputError(f"cannot write {path}: permission denied")
     return path
 
 
-def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
-    """Call ``write(tmp)`` on a temporary file next to ``path`` (same suffix, so writers that
-    infer the format from it work), flush it to disk, then move it onto ``path``."""
-    path = Path(path)
+def _stage(path: Path, write: Callable[[Path], None]) -> tuple[Path, Path]:
+    """Write a complete temporary file next to ``path``'s target; return ``(tmp, target)``."""
+    target = target_of(path)
     try:
-        fd, tmp_name = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".",
-                                        prefix=f".{path.name}.", suffix=f".tmp{path.suffix}")
+        mode = target.stat().st_mode
+    except FileNotFoundError:
+        mode = None
     except OSError as err:
-        raise OutputError(f"cannot write {path}: {err.strerror or err}") from None
+        raise OutputError(f"cannot write {path}: {_reason(err)}") from None
+    if mode is not None and _kind(mode):  # checked again: the path may have changed since
+        raise OutputError(f"cannot write {path}: it is {_kind(mode)}, not a regular file")
+    folder = target.parent if str(target.parent) else Path(".")
+    tmp = folder / f".{target.name}.{secrets.token_hex(6)}.tmp{target.suffix}"
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # the umask applies
+    except OSError as err:
+        raise OutputError(f"cannot write {path}: {_reason(err)}") from None
     os.close(fd)
-    tmp = Path(tmp_name)
     try:
         write(tmp)
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
+        if mode is not None:
+            os.chmod(tmp, stat.S_IMODE(mode))  # a replaced file keeps its permissions
     except BaseException as err:
         tmp.unlink(missing_ok=True)
         if isinstance(err, OSError) and not isinstance(err, OutputError):
-            raise OutputError(f"cannot write {path}: {err.strerror or err}") from None
+            raise OutputError(f"cannot write {path}: {_reason(err)}") from None
         raise
+    return tmp, target
+
+
+def _commit(path: Path, tmp: Path, target: Path) -> None:
+    try:
+        os.replace(tmp, target)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        raise OutputError(f"cannot write {path}: {_reason(err)}") from None
+
+
+def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
+    """Call ``write(tmp)`` on a new temporary file next to ``path`` (same suffix, so writers
+    that infer the format from it work), flush it to disk, then move it onto ``path`` (the
+    rules are in the module docstring). Returns ``path``."""
+    path = Path(path)
+    tmp, target = _stage(path, write)
+    _commit(path, tmp, target)
     return path
+
+
+@contextlib.contextmanager
+def exclusive(path: str | Path, wait_s: float = 0.0, what: str = "writing") -> Iterator[None]:
+    """Hold the lock of output file ``path`` (an ``flock`` on ``.<name>.lock`` beside it,
+    removed on release; a lock left by a killed process is free). Waits up to ``wait_s``
+    seconds for another holder, then raises :class:`OutputError` naming the file."""
+    path = Path(path)
+    target = target_of(path)
+    lock = (target.parent if str(target.parent) else Path(".")) / f".{target.name}.lock"
+    deadline = time.monotonic() + wait_s
+    while True:
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
+        except OSError as err:
+            raise OutputError(f"cannot lock {path}: {_reason(err)}") from None
+        try:
+            while True:
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    break
+                except BlockingIOError:
+                    if time.monotonic() >= deadline:
+                        raise OutputError(f"another sipctl process is {what} {path} (lock {lock}); "
+                                          "wait for it to finish or choose another output") from None
+                    time.sleep(0.005)
+            held, now = os.fstat(fd), None
+            with contextlib.suppress(FileNotFoundError):
+                now = os.stat(lock)
+        except BaseException:
+            os.close(fd)
+            raise
+        if now is not None and (now.st_ino, now.st_dev) == (held.st_ino, held.st_dev):
+            break  # the lock file is still the one this process locked
+        os.close(fd)  # its holder removed it meanwhile: take the new one
+    try:
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(lock)
+        os.close(fd)
 
 
 def write_text(path: str | Path, text: str) -> Path:
@@ -87,20 +208,48 @@ def trajectory_table(traj: Trajectory) -> np.ndarray:
     return np.column_stack([traj.t, traj.x, traj.tau]) if len(traj.t) else np.zeros((0, 6))
 
 
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
 def write_trajectory(path: str | Path, traj: Trajectory, params: dict) -> tuple[Path, Path]:
-    """Write ``traj`` to ``path`` (``.csv`` or ``.npz``) and ``params`` next to it as JSON."""
+    """Write ``traj`` to ``path`` (``.csv`` or ``.npz``) and ``params`` next to it as JSON,
+    as a pair: either both files are new or neither is (module docstring)."""
     path = check_writable(path, TRAJECTORY_SUFFIXES)
+    side = check_writable(params_path(path))
     table = trajectory_table(traj)
     meta = {**params, "status": traj.status, "message": traj.message}
     if path.suffix.lower() == ".csv":
-        buf = _io.StringIO()
-        np.savetxt(buf, table, fmt="%.17g", delimiter=",", header=CSV_HEADER, comments="")
-        write_text(path, buf.getvalue())
+        def write(tmp: Path) -> None:
+            buf = _io.StringIO()
+            np.savetxt(buf, table, fmt="%.17g", delimiter=",", header=CSV_HEADER, comments="")
+            tmp.write_text(buf.getvalue())
     else:
         cols = dict(zip(CSV_HEADER.split(","), table.T, strict=True))
         text = np.array(json.dumps(meta, allow_nan=False))
-        atomic_write(path, lambda tmp: np.savez(tmp, params=text, **cols))
-    side = write_json(params_path(path), meta)
+
+        def write(tmp: Path) -> None:
+            with open(tmp, "wb") as fh:  # a file object: savez adds no suffix
+                np.savez(fh, params=text, **cols)
+    data_tmp, data_target = _stage(path, write)
+    try:
+        sidecar = {**meta, "data_file": path.name, "data_sha256": _sha256(data_tmp)}
+        side_text = json.dumps(sidecar, indent=2, allow_nan=False) + "\n"
+        side_tmp, side_target = _stage(side, lambda tmp: tmp.write_text(side_text))
+    except BaseException:
+        data_tmp.unlink(missing_ok=True)
+        raise
+    try:
+        with exclusive(path, wait_s=LOCK_WAIT_S):  # concurrent writers: the last pair wins whole
+            _commit(path, data_tmp, data_target)
+            _commit(side, side_tmp, side_target)
+    finally:
+        data_tmp.unlink(missing_ok=True)
+        side_tmp.unlink(missing_ok=True)
     return path, side
 
 
@@ -111,3 +260,13 @@ def read_trajectory(path: str | Path) -> np.ndarray:
         return np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     with np.load(path) as data:
         return np.column_stack([data[c] for c in CSV_HEADER.split(",")])
+
+
+def pair_matches(path: str | Path) -> bool:
+    """Do the trajectory file ``path`` and its ``.params.json`` belong together (the data
+    file's SHA-256 is the one its parameters recorded)?"""
+    try:
+        side = json.loads(params_path(path).read_text())
+        return isinstance(side, dict) and side.get("data_sha256") == _sha256(Path(path))
+    except (OSError, ValueError):
+        return False

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import inspect
 import math
+import os
 import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -190,14 +191,30 @@ def physical_params(settings: Mapping | None = None) -> PhysicalParams:
                              if k in PHYSICAL})
 
 
-def check_outputs(outputs: Mapping[str, str | None]) -> None:
-    """Refuse, before anything runs, output paths that cannot be written (``out`` must end in
-    ``.csv`` or ``.npz``)."""
+def check_outputs(outputs: Mapping[str, object]) -> None:
+    """Refuse, before anything runs, outputs that cannot be written: a value that is not a
+    file name, a format the output cannot have (``out``: ``.csv`` or ``.npz``; ``plot`` and
+    ``shape``: an image, ``.png``, ``.pdf``, ``.svg``, ...; ``animate``: ``.gif``), a path
+    that is not a regular file or whose folder does not exist, and two outputs that name
+    one file (the trajectory's ``.params.json`` included)."""
     from sipctl import io
 
+    suffixes = {"out": io.TRAJECTORY_SUFFIXES, "plot": io.IMAGE_SUFFIXES, "shape": io.IMAGE_SUFFIXES,
+                "animate": io.ANIMATION_SUFFIXES}
+    seen: dict[str, str] = {}
     for key, path in outputs.items():
-        if path:
-            io.check_writable(path, io.TRAJECTORY_SUFFIXES if key == "out" else None)
+        if path is None:
+            continue
+        if not isinstance(path, str | os.PathLike) or not str(path):
+            raise ParameterError(f"{key} must be a file name, got {path!r}")
+        files = [(key, io.check_writable(path, suffixes.get(key)))]
+        if key == "out":
+            files.append((f"{key}'s parameters", io.check_writable(io.params_path(path))))
+        for name, file in files:
+            real = os.path.realpath(file)
+            if real in seen:
+                raise ParameterError(f"{seen[real]} and {name} name the same file {file}")
+            seen[real] = name
 
 
 def write_outputs(traj: Trajectory, spec: RunSpec, out: str | None = None, plot: str | None = None,
@@ -206,6 +223,7 @@ def write_outputs(traj: Trajectory, spec: RunSpec, out: str | None = None, plot:
     Fig. 4a-style time plot, the Fig. 4d-style shape plot, the animation."""
     from sipctl import io, plots
 
+    check_outputs({"out": out, "plot": plot, "shape": shape, "animate": animate})
     written: list[Path] = []
     title = f"{spec.scenario or spec.controller}: k = {spec.params.k:g}, q0 = " \
             f"[{spec.q0[0]:.4g}, {spec.q0[1]:.4g}]"

@@ -1,29 +1,55 @@
 """Sweep results on disk: one NPZ file with a JSON ``meta`` entry, saved as runs finish.
 
-Every save is atomic (a reader, or a resume after Ctrl-C, never sees half a file), and a
-sweep started with ``resume=True`` fills its arrays from a file written with the same
-settings.
+Every save goes through :func:`sipctl.io.atomic_write` (a unique temporary file in the
+target's folder, removed on failure; a reader, or a resume after Ctrl-C, never sees half a
+file), and a sweep holds its file's lock while it runs (:func:`holding`): a second sweep on
+the same file fails at once with one line. A sweep started with ``resume=True`` fills its
+arrays from a file written with the same settings.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
-import os
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
+from sipctl import io
 from sipctl.params import ParameterError
 
 
 def save(path: Path, meta: dict, arrays: dict[str, np.ndarray]) -> None:
     """Write atomically: a reader (or a resume after Ctrl-C) never sees half a file."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".partial.npz")
-    np.savez(tmp, meta=np.array(json.dumps(meta, sort_keys=True)), **arrays)
-    os.replace(tmp, path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise io.OutputError(f"cannot write {path}: {err.strerror or err}") from None
+    text = np.array(json.dumps(meta, sort_keys=True))
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:  # a file object: savez adds no suffix
+            np.savez(fh, meta=text, **arrays)
+
+    io.atomic_write(path, write)
+
+
+@contextlib.contextmanager
+def holding(path: Path | None) -> Iterator[None]:
+    """Hold the lock of sweep file ``path`` for the whole sweep (nothing for ``None``): a
+    second sweep on the same file fails at once (:class:`sipctl.io.OutputError`)."""
+    if path is None:
+        yield
+        return
+    try:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise io.OutputError(f"cannot write {path}: {err.strerror or err}") from None
+    with io.exclusive(path, wait_s=0.0, what="running a sweep into"):
+        yield
 
 
 def load(path: str | Path) -> tuple[dict, dict[str, np.ndarray]]:

@@ -111,34 +111,35 @@ def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100
               "time_to_reach": np.full(n, np.nan), "peak_torque": np.full(n, np.nan),
               "final_error": np.full(n, np.nan), "status": np.zeros(n, dtype=np.int8)}
     path = Path(out) if out is not None else None
-    store.resume_into(path, resume, meta, arrays)
-    todo = np.flatnonzero(arrays["status"] == 0)
-    x0 = np.column_stack([Q0.ravel()[todo], Q1.ravel()[todo], np.zeros((len(todo), 2))])
-    checkpoint = store.Checkpoint(path, meta, arrays)
-    total, done0 = n, n - len(todo)
-    count = [done0]
-    if progress:
-        progress(done0, total)
-
-    def on_done(local: np.ndarray, r: PoolResult) -> None:
-        g = todo[local]
-        err = np.max(np.abs(r.x_final[:, :2] - np.asarray(q_d)), axis=1)
-        arrays["final_error"][g] = err
-        arrays["reached"][g] = np.isfinite(r.settle_time)  # finite only for completed runs
-        arrays["time_to_reach"][g] = r.settle_time
-        arrays["peak_torque"][g] = r.peak_torque
-        arrays["status"][g] = r.status
-        count[0] += len(local)
-        checkpoint()
+    with store.holding(path):  # a second sweep on this file fails at once
+        store.resume_into(path, resume, meta, arrays)
+        todo = np.flatnonzero(arrays["status"] == 0)
+        x0 = np.column_stack([Q0.ravel()[todo], Q1.ravel()[todo], np.zeros((len(todo), 2))])
+        checkpoint = store.Checkpoint(path, meta, arrays)
+        total, done0 = n, n - len(todo)
+        count = [done0]
         if progress:
-            progress(count[0], total)
+            progress(done0, total)
 
-    try:
-        if len(todo):
-            run_pool(ctrl, x0, q_d, params.vector(), on_done, dask=dask, t_final=t_final, tol=tol,
-                     rtol=rtol, atol=atol, dt_out=dt_out)
-    finally:
-        checkpoint(force=True)
+        def on_done(local: np.ndarray, r: PoolResult) -> None:
+            g = todo[local]
+            err = np.max(np.abs(r.x_final[:, :2] - np.asarray(q_d)), axis=1)
+            arrays["final_error"][g] = err
+            arrays["reached"][g] = np.isfinite(r.settle_time)  # finite only for completed runs
+            arrays["time_to_reach"][g] = r.settle_time
+            arrays["peak_torque"][g] = r.peak_torque
+            arrays["status"][g] = r.status
+            count[0] += len(local)
+            checkpoint()
+            if progress:
+                progress(count[0], total)
+
+        try:
+            if len(todo):
+                run_pool(ctrl, x0, q_d, params.vector(), on_done, dask=dask, t_final=t_final, tol=tol,
+                         rtol=rtol, atol=atol, dt_out=dt_out)
+        finally:
+            checkpoint(force=True)
     shape = (n0, n1)
     return BasinResult(th0=th0, th1=th1, meta=meta,
                        **{k: arrays[k].reshape(shape) for k in
@@ -278,31 +279,32 @@ def robustness(ctrl: Controller, nominal: PhysicalParams, spread: float = 0.1, n
               "cost": np.full(n, np.nan), "final_error": np.full(n, np.nan),
               "status": np.zeros(n, dtype=np.int8)}
     path = Path(out) if out is not None else None
-    store.resume_into(path, resume, meta, arrays)
-    checkpoint = store.Checkpoint(path, meta, arrays)
-    todo = np.flatnonzero(arrays["status"] == 0)
-    x0 = np.tile([*q0, 0.0, 0.0], (len(todo), 1))
-    count = [n - len(todo)]
-    if progress:
-        progress(count[0], n)
-
-    def on_done(local: np.ndarray, r: PoolResult) -> None:
-        g = todo[local]
-        err = np.max(np.abs(r.x_final[:, :2] - np.asarray(q_d)), axis=1)
-        arrays["final_error"][g] = err
-        arrays["success"][g] = np.isfinite(r.settle_time)
-        arrays["rmse"][g] = r.rmse
-        arrays["cost"][g] = r.control_cost
-        arrays["status"][g] = r.status
-        count[0] += len(local)
-        checkpoint()
+    with store.holding(path):  # a second sweep on this file fails at once
+        store.resume_into(path, resume, meta, arrays)
+        checkpoint = store.Checkpoint(path, meta, arrays)
+        todo = np.flatnonzero(arrays["status"] == 0)
+        x0 = np.tile([*q0, 0.0, 0.0], (len(todo), 1))
+        count = [n - len(todo)]
         if progress:
             progress(count[0], n)
 
-    try:
-        if len(todo):
-            run_pool(ctrl, x0, q_d, plants[todo], on_done, model=nominal.vector(), dask=dask,
-                     t_final=t_final, tol=tol, rtol=rtol, atol=atol, dt_out=dt_out)
-    finally:
-        checkpoint(force=True)
+        def on_done(local: np.ndarray, r: PoolResult) -> None:
+            g = todo[local]
+            err = np.max(np.abs(r.x_final[:, :2] - np.asarray(q_d)), axis=1)
+            arrays["final_error"][g] = err
+            arrays["success"][g] = np.isfinite(r.settle_time)
+            arrays["rmse"][g] = r.rmse
+            arrays["cost"][g] = r.control_cost
+            arrays["status"][g] = r.status
+            count[0] += len(local)
+            checkpoint()
+            if progress:
+                progress(count[0], n)
+
+        try:
+            if len(todo):
+                run_pool(ctrl, x0, q_d, plants[todo], on_done, model=nominal.vector(), dask=dask,
+                         t_final=t_final, tol=tol, rtol=rtol, atol=atol, dt_out=dt_out)
+        finally:
+            checkpoint(force=True)
     return RobustnessResult(meta=meta, **arrays)
