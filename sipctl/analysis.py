@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sipctl import generated
-from sipctl.params import ParameterError, PhysicalParams
+from sipctl.params import ParameterError, PhysicalParams, check_gain
 
 EIG_TOL = 1e-9
 
@@ -31,18 +31,22 @@ def stability_report(params: PhysicalParams, K_B: float, K_P: float | None = Non
     """The open-loop threshold of eq. (3) and the exact closed-loop bound on ``K_P``.
 
     Keys: ``open_loop_threshold`` (the bound on ``k/(l g m)`` of eq. (3)), ``k_over_lgm``,
-    ``open_loop_stable``, ``kp_min`` (``None`` when ``k <= k_min``: then no ``K_P``
+    ``open_loop_stable`` (``k > threshold l g m``; ``k_over_lgm`` is ``None`` when
+    ``l g m = 0``), ``kp_min`` (``None`` when ``k <= k_min``: then no ``K_P``
     stabilises), ``k_min``, ``formula`` and ``open_loop_formula`` (text), and, if ``K_P`` is
     given, ``closed_loop_stable`` from the formula and from the eigenvalues of (23).
     """
+    K_B, K_V = check_gain("KB (K_B)", K_B), check_gain("KV (K_V)", K_V)
+    K_P = None if K_P is None else check_gain("KP (K_P)", K_P)
     if not K_B > 0:
         raise ParameterError(f"KB (K_B) must be > 0, got {K_B:g}")
     kp = 0.0 if K_P is None else K_P
     thr, kp_min, k_min = _boundary(params, np.array([K_B, kp, K_V]))
-    ratio = params.k / (params.l * params.g * params.m)
+    lgm = params.l * params.g * params.m  # 0 without gravity: then k/(l g m) is infinite
+    ratio = params.k / lgm if lgm > 0 else None
     man = generated.manifest()["stability"]
     out = {"k": params.k, "K_B": K_B, "open_loop_threshold": thr, "k_over_lgm": ratio,
-           "open_loop_stable": bool(ratio > thr),
+           "open_loop_stable": bool(params.k > thr * lgm),
            "open_loop_formula": f"k/(l*g*m) > {man['open_loop_threshold']}  (eq. (3))",
            "k_min": k_min, "kp_min": kp_min if params.k > k_min else None,
            "formula": man["closed_loop"]}
@@ -60,7 +64,11 @@ def linear_stability(params: PhysicalParams, gains: tuple[float, float, float]) 
     all have negative real part."""
     _, _, jac = generated.function("closed_loop_ida_pbc")(np.zeros(4), np.zeros(2), params.vector(),
                                                           np.asarray(gains, dtype=float))
-    eig = np.linalg.eigvals(np.array(jac))
+    jac = np.array(jac)
+    if not np.all(np.isfinite(jac)):
+        raise ParameterError("the linearisation (23) is not finite at these parameters and gains "
+                             "(they overflow double precision)")
+    eig = np.linalg.eigvals(jac)
     return bool(np.all(eig.real < -EIG_TOL)), eig
 
 
@@ -96,6 +104,9 @@ def stability_map(params: PhysicalParams, K_B: float, k_values: np.ndarray, kp_v
     closed_loop = generated.function("closed_loop_ida_pbc").map(n)
     _, _, jac = closed_loop(np.zeros((4, n)), np.zeros((2, n)), pv, gains)
     J = np.array(jac).reshape(4, n, 4).transpose(1, 0, 2)
+    if not np.all(np.isfinite(J)):
+        raise ParameterError("the linearisation (23) is not finite on this grid "
+                             "(the values overflow double precision)")
     max_re = np.max(np.linalg.eigvals(J).real, axis=1)
     stable = max_re < -EIG_TOL
     if k_curve is None:

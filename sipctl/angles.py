@@ -46,14 +46,22 @@ def parse_number(value: str | float | int, name: str = "value") -> float:
     """
     if isinstance(value, bool):
         raise ParameterError(f"{name} must be a number, got {value!r}")
-    if isinstance(value, int | float):
-        result = float(value)
+    if isinstance(value, int):
+        try:
+            result = float(value)
+        except OverflowError:  # a TOML integer of hundreds of digits
+            raise ParameterError(f"{name} is out of range (an integer of about "
+                                 f"{round(value.bit_length() * math.log10(2))} digits)") from None
+    elif isinstance(value, float):
+        result = value
     elif isinstance(value, str):
         text = value.strip()
         if not text:
             raise ParameterError(f"{name} must be a number, got an empty string")
         if len(text) > MAX_LENGTH:
             raise ParameterError(f"{name}: expression longer than {MAX_LENGTH} characters")
+        if not text.isascii():  # numbers and pi are ASCII; also keeps undecodable bytes out of ast
+            raise ParameterError(f"{name} must be a number or pi expression, got {value!r}")
         try:
             tree = ast.parse(text, mode="eval")
         except SyntaxError:
@@ -68,6 +76,29 @@ def parse_number(value: str | float | int, name: str = "value") -> float:
         raise ParameterError(f"{name} must be a number, got {value!r}")
     if not math.isfinite(result):
         raise ParameterError(f"{name} must be finite, got {value!r}")
+    return result
+
+
+def parse_integer(value: str | float | int, name: str = "value", minimum: int | None = None,
+                  maximum: int | None = None) -> int:
+    """An integer from an ``int`` or a text (``"100"``, ``"1e3"``, or any expression of
+    :func:`parse_number` with an integral value); ``"2.7"`` is refused, as are values outside
+    ``[minimum, maximum]``."""
+    if isinstance(value, bool):
+        raise ParameterError(f"{name} must be an integer, got {value!r}")
+    if isinstance(value, int):
+        result = value
+    elif isinstance(value, str) and value.strip().lstrip("+-").isdigit() and len(value.strip()) <= MAX_LENGTH:
+        result = int(value.strip())
+    else:
+        number = parse_number(value, name)
+        if number != math.floor(number):
+            raise ParameterError(f"{name} must be an integer, got {value!r}")
+        result = int(number)
+    if minimum is not None and result < minimum:
+        raise ParameterError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    if maximum is not None and result > maximum:
+        raise ParameterError(f"{name} must be an integer <= {maximum}, got {value!r}")
     return result
 
 

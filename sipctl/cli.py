@@ -11,6 +11,7 @@ import argparse
 import json
 import os
 import sys
+import warnings
 from collections.abc import Sequence
 
 from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
@@ -211,6 +212,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _words(value: str, name: str) -> list[str]:
+    """The two words of a pair option such as ``--grid '100 100'``."""
+    parts = value.replace(",", " ").split()
+    if len(parts) != 2:
+        raise ParameterError(f"{name} must be two numbers, got {value!r}")
+    return parts
+
+
 def _print_json(obj) -> None:
     sys.stdout.write(json.dumps(obj, indent=2, allow_nan=False) + "\n")
 
@@ -233,13 +242,23 @@ class _Stdout:
             raise StdoutError(f"cannot write to standard output: {err.strerror or err}") from None
 
     def write(self, text: str) -> int:
-        return self._guard(self._stream.write, text)
+        try:
+            return self._guard(self._stream.write, text)
+        except UnicodeEncodeError:  # e.g. a file name of undecodable bytes from the command line
+            encoding = getattr(self._stream, "encoding", None) or "utf-8"
+            return self._guard(self._stream.write, text.encode(encoding, "backslashreplace").decode(encoding))
 
     def flush(self) -> None:
         self._guard(self._stream.flush)
 
     def __getattr__(self, name):
         return getattr(self._stream, name)
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings (NumPy's RuntimeWarnings, say) as one line, without the source line."""
+    where = f"{os.path.basename(filename)}:{lineno}"
+    print(f"sipctl: warning: {category.__name__}: {message} ({where})", file=sys.stderr)
 
 
 def _silence_stdout() -> None:
@@ -291,7 +310,7 @@ def _scenarios(args: argparse.Namespace) -> int:
 
 
 def _equilibria(args: argparse.Namespace) -> int:
-    from sipctl import equilibria, io, reproduce
+    from sipctl import equilibria, generated, io, reproduce
     from sipctl.angles import parse_number, parse_pair
     from sipctl.run import physical_params
 
@@ -300,16 +319,22 @@ def _equilibria(args: argparse.Namespace) -> int:
     box = parse_pair(args.box, "box") if args.box else equilibria.DEFAULT_BOX
     if args.plot:
         io.check_writable(args.plot, io.IMAGE_SUFFIXES)
-    eqs = equilibria.find_equilibria(params, tau, box)
+    starts = equilibria.start_grid(box)  # refuses a box it cannot cover
+    domain = generated.verified_domain()
+    if box[0] > domain["theta0"] + 1e-9 or box[1] > domain["theta1"] + 1e-9:
+        print(f"sipctl: warning: the box goes beyond the quadrature's verified domain (|th0| <= "
+              f"{domain['theta0']:.4g}, |th1| <= {domain['theta1']:.4g}); model error there up to about "
+              f"{domain.get('error_outside', 'unknown')}", file=sys.stderr)
+    eqs = equilibria.find_equilibria(params, tau, box, starts)
     if args.plot:
         reproduce.figure2(params, args.plot, tau=tau, box=box)
     if args.json:
         _print_json({"equilibria": [e.to_dict() for e in eqs], "k": params.k, "tau": tau,
                      "box": {"theta0": [-box[0], box[0]], "theta1": [-box[1], box[1]]},
-                     "params": params.to_dict()})
+                     "starts": list(starts), "params": params.to_dict()})
     else:
         print(f"equilibria of eq. (2) at k = {params.k:g}, tau = {tau:g} in |th0| <= {box[0]:.4g}, "
-              f"|th1| <= {box[1]:.4g}:")
+              f"|th1| <= {box[1]:.4g} (Newton from a {starts[0]} x {starts[1]} grid of starts):")
         for e in eqs:
             print(f"  theta = [{e.theta[0]:+.6f}, {e.theta[1]:+.6f}]  {'stable' if e.stable else 'unstable'}")
         if args.plot:
@@ -334,7 +359,8 @@ def _stability(args: argparse.Namespace) -> int:
         _print_json(report)
     else:
         word = {True: "stable", False: "unstable"}
-        print(f"open loop (eq. (3)): k/(l g m) = {report['k_over_lgm']:.6g} vs threshold "
+        ratio = "undefined (l g m = 0)" if report["k_over_lgm"] is None else f"{report['k_over_lgm']:.6g}"
+        print(f"open loop (eq. (3)): k/(l g m) = {ratio} vs threshold "
               f"{report['open_loop_threshold']:.6g}: {word[report['open_loop_stable']]}")
         if report["kp_min"] is None:
             print(f"closed loop: k = {params.k:g} <= k_min = {report['k_min']:.6g}: no K_P stabilises")
@@ -370,17 +396,17 @@ def _sweep(args: argparse.Namespace) -> int:
     import numpy as np
 
     from sipctl import io, plots, sweeps
-    from sipctl.angles import parse_number, parse_pair
+    from sipctl.angles import parse_integer, parse_number, parse_pair
     from sipctl.progress import ProgressBar
     from sipctl.run import physical_params, resolve
 
     for path, suffix in ((args.out, (".npz",)), (args.plot, io.IMAGE_SUFFIXES)):
         if path:
             io.check_writable(path, suffix)
+    if getattr(args, "resume", False) and not args.out:
+        raise ParameterError("--resume continues the file of --out: give --out")
     if args.sweep == "gains":
-        nk, npp = (int(parse_number(v, "grid")) for v in parse_pair(args.grid, "grid"))
-        if nk < 1 or npp < 1:
-            raise ParameterError("grid must be two positive integers")
+        nk, npp = (parse_integer(v, "grid", minimum=1) for v in _words(args.grid, "grid"))
         (k0, k1), (p0, p1) = parse_pair(args.k_range, "k-range"), parse_pair(args.kp_range, "kp-range")
         result = sweeps.gains(np.linspace(k0, k1, nk), np.linspace(p0, p1, npp),
                               K_B=parse_number(args.KB, "KB"), K_V=parse_number(args.KV, "KV"),
@@ -400,7 +426,7 @@ def _sweep(args: argparse.Namespace) -> int:
                       atol=spec.atol, dt_out=spec.dt, out=args.out, resume=args.resume, dask=args.dask,
                       progress=ProgressBar(f"sweep {args.sweep}"))
         if args.sweep == "basin":
-            n0, n1 = (int(parse_number(v, "grid")) for v in parse_pair(args.grid, "grid"))
+            n0, n1 = (parse_integer(v, "grid", minimum=1) for v in _words(args.grid, "grid"))
             result = sweeps.basin(spec.make_controller(), spec.params, grid=(n0, n1),
                                   th0_range=parse_pair(args.th0_range, "th0-range"),
                                   th1_range=parse_pair(args.th1_range, "th1-range"), q_d=spec.q_d, **common)
@@ -409,8 +435,8 @@ def _sweep(args: argparse.Namespace) -> int:
             q0 = spec.q0 if args.q0 else None  # default: the nominal plant's q_sv
             result = sweeps.robustness(spec.make_controller(), spec.params,
                                        spread=parse_number(args.spread, "spread"),
-                                       n=int(parse_number(args.n, "n")),
-                                       seed=int(parse_number(args.seed, "seed")),
+                                       n=parse_integer(args.n, "n", minimum=1),
+                                       seed=parse_integer(args.seed, "seed", minimum=0, maximum=2**64 - 1),
                                        q0=q0, q_d=spec.q_d, **common)
             figure = plots.robustness_figure
     if args.plot:
@@ -436,8 +462,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     from sipctl.generated import GeneratedCodeError
     from sipctl.io import OutputError, StdoutError
     argv = list(sys.argv[1:] if argv is None else argv)
-    real_stdout = sys.stdout
-    sys.stdout = _Stdout(real_stdout)
+    real_stdout, real_showwarning = sys.stdout, warnings.showwarning
+    sys.stdout, warnings.showwarning = _Stdout(real_stdout), _one_line_warning
     try:
         args = build_parser().parse_args(join_values(argv))
         code = COMMANDS[args.command](args)
@@ -454,6 +480,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:
         _silence_stdout()
         return EXIT_OK
+    except MemoryError:  # the estimate (sipctl.limits) let it start, the machine did not
+        print("sipctl: error: out of memory: make the run smaller (t-final, dt, grid, n) or free memory",
+              file=sys.stderr)
+        return EXIT_USAGE
     except Exception as err:  # never a traceback for the user, unless asked
         if os.environ.get("SIPCTL_DEBUG"):
             raise
@@ -461,4 +491,4 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)
         return EXIT_INTERNAL
     finally:
-        sys.stdout = real_stdout
+        sys.stdout, warnings.showwarning = real_stdout, real_showwarning

@@ -19,9 +19,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from sipctl import generated
-from sipctl.params import ParameterError, PhysicalParams
+from sipctl.params import MAX_TORQUE, ParameterError, PhysicalParams
 
 DEFAULT_BOX = (4 * math.pi, 8 * math.pi)  # |theta0| <= 4 pi, |theta1| <= 8 pi
+DEFAULT_STARTS = (41, 81)  # Newton starts over DEFAULT_BOX: one every pi/5 rad
+START_SPACING = 2 * DEFAULT_BOX[0] / (DEFAULT_STARTS[0] - 1)  # pi/5: kept for larger boxes
+MAX_STARTS = 20_000  # about 10 s of Newton iterations on 2 cores
 RESIDUAL_TOL = 1e-9
 NEWTON_ITERATIONS = 60
 MAX_STEP = 1.0  # rad: Newton steps are clipped to this (max-norm) length
@@ -58,6 +61,11 @@ def newton(q: np.ndarray, tau: np.ndarray, pvec: np.ndarray,
     """
     q = np.array(q, dtype=float)
     active = np.arange(q.shape[1])  # columns still moving
+    with np.errstate(all="ignore"):  # columns that overflow are reset and never converge
+        return _newton(q, active, tau, pvec, iterations)
+
+
+def _newton(q, active, tau, pvec, iterations):
     for _ in range(iterations):
         if active.size == 0:
             break
@@ -72,8 +80,8 @@ def newton(q: np.ndarray, tau: np.ndarray, pvec: np.ndarray,
         q[:, active] = np.where(np.isfinite(qa), qa, 0.0)
         active = active[size >= 1e-12 * (1.0 + np.max(np.abs(qa), axis=0))]
     r, _ = _static_batch(q, tau, pvec)
-    scale = 1.0 + np.abs(tau) + pvec[5] * np.max(np.abs(q), axis=0) + pvec[0] * pvec[3] * pvec[1]
-    return q, np.max(np.abs(r), axis=0) < RESIDUAL_TOL * scale
+    scale = 1.0 + np.abs(tau) + np.abs(pvec[5]) * np.max(np.abs(q), axis=0) + pvec[0] * pvec[3] * pvec[1]
+    return q, np.all(np.isfinite(r), axis=0) & (np.max(np.abs(r), axis=0) < RESIDUAL_TOL * scale)
 
 
 def _grid(box: tuple[float, float], n0: int, n1: int) -> np.ndarray:
@@ -88,6 +96,8 @@ def _classify(params: PhysicalParams, tau: float, q: np.ndarray) -> list[Equilib
     taus = np.full(q.shape[1], tau)
     _, J = _static_batch(q, taus, params.vector()[:, None])
     for x, Jx in zip(q.T, J, strict=True):
+        if not np.all(np.isfinite(Jx)):
+            continue
         ev = np.linalg.eigvalsh(0.5 * (Jx + Jx.T))
         out.append(Equilibrium((float(x[0]), float(x[1])), float(tau), bool(ev[0] > 1e-9),
                                (float(ev[0]), float(ev[1]))))
@@ -106,13 +116,32 @@ def _dedupe(points: np.ndarray, box: tuple[float, float]) -> np.ndarray:
     return np.array(kept).T.reshape(2, -1)
 
 
-def find_equilibria(params: PhysicalParams, tau: float = 0.0, box: tuple[float, float] = DEFAULT_BOX,
-                    starts: tuple[int, int] = (41, 81)) -> list[Equilibrium]:
-    """Every equilibrium of eq. (2) with ``|theta0| <= box[0]``, ``|theta1| <= box[1]``, sorted by
-    ``theta0``, each with its stability. Newton starts from a ``starts[0] x starts[1]`` grid."""
-    if not (box[0] > 0 and box[1] > 0 and all(math.isfinite(b) for b in box)):
+def start_grid(box: tuple[float, float]) -> tuple[int, int]:
+    """Newton starts per axis for ``box``: :data:`DEFAULT_STARTS`, or, for a box larger than
+    :data:`DEFAULT_BOX`, as many as keep the spacing at :data:`START_SPACING` (``pi/5``).
+    A box that needs more than :data:`MAX_STARTS` is refused (:class:`ParameterError`):
+    a coarser grid would miss equilibria, and would not say so."""
+    if not (len(box) == 2 and all(math.isfinite(b) and b > 0 for b in box)):
         raise ParameterError(f"the box must be two positive numbers, got {box}")
+    n = tuple(max(d, math.ceil(2 * b / START_SPACING - 1e-9) + 1) for b, d in zip(box, DEFAULT_STARTS,
+                                                                                    strict=True))
+    if n[0] * n[1] > MAX_STARTS:
+        raise ParameterError(f"a search box of |th0| <= {box[0]:.4g}, |th1| <= {box[1]:.4g} needs "
+                             f"{n[0] * n[1]:.3g} Newton starts at the spacing of pi/5 rad, more than "
+                             f"the limit of {MAX_STARTS}: choose a smaller --box "
+                             f"(the default is 4*pi 8*pi)")
+    return n
+
+
+def find_equilibria(params: PhysicalParams, tau: float = 0.0, box: tuple[float, float] = DEFAULT_BOX,
+                    starts: tuple[int, int] | None = None) -> list[Equilibrium]:
+    """Every equilibrium of eq. (2) with ``|theta0| <= box[0]``, ``|theta1| <= box[1]``, sorted by
+    ``theta0``, each with its stability. Newton starts from a ``starts[0] x starts[1]`` grid
+    (default :func:`start_grid`: a start every ``pi/5`` rad at least)."""
+    starts = start_grid(box) if starts is None else starts
     tau = float(tau)
+    if not (math.isfinite(tau) and abs(tau) <= MAX_TORQUE):
+        raise ParameterError(f"tau must be at most {MAX_TORQUE:g} N m in magnitude, got {tau:g}")
     q0 = _grid(box, *starts)
     n = q0.shape[1]
     q, ok = newton(q0, np.full(n, tau), np.tile(params.vector()[:, None], (1, n)))

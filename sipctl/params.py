@@ -7,19 +7,33 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
+# Magnitudes beyond these overflow double precision somewhere in the model, the closed-loop
+# Jacobian or the stability formula (products such as (m g l)^2 K_B K_P); nothing physical
+# needs them.
+MAX_PARAMETER = 1e6  # |m|, |l|, |D|, |g|, |beta|, |k|
+MAX_GAIN = 1e9  # every controller gain
+MAX_TORQUE = 1e6  # a constant torque, as `equilibria --tau` takes
+
 
 class ParameterError(ValueError):
     """A parameter is missing, non-numeric, non-finite or out of range."""
 
 
-def _finite(name: str, value: float) -> float:
+def _finite(name: str, value: float, bound: float = math.inf) -> float:
     try:
         v = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ParameterError(f"{name} must be a number, got {value!r}") from None
     if not math.isfinite(v):
         raise ParameterError(f"{name} must be finite, got {value!r}")
+    if abs(v) > bound:
+        raise ParameterError(f"{name} must be at most {bound:g} in magnitude, got {v:g}")
     return v
+
+
+def check_gain(name: str, value: float) -> float:
+    """``value`` as a float if it is a finite gain within :data:`MAX_GAIN`."""
+    return _finite(name, value, MAX_GAIN)
 
 
 @dataclass(frozen=True)
@@ -36,7 +50,7 @@ class PhysicalParams:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            object.__setattr__(self, f.name, _finite(f.name, getattr(self, f.name)))
+            object.__setattr__(self, f.name, _finite(f.name, getattr(self, f.name), MAX_PARAMETER))
         for name in ("m", "l", "D"):
             if getattr(self, name) <= 0:
                 raise ParameterError(f"{name} must be > 0, got {getattr(self, name)}")
@@ -64,7 +78,7 @@ class Gains:
     def __post_init__(self) -> None:
         if len(self.values) != len(self.names):
             raise ParameterError(f"{self.controller}: expected gains {self.names}")
-        vals = tuple(_finite(f"{self.controller} gain {n}", v)
+        vals = tuple(_finite(f"{self.controller} gain {n}", v, MAX_GAIN)
                      for n, v in zip(self.names, self.values, strict=True))
         object.__setattr__(self, "values", vals)
         if self.controller == "ida_pbc" and vals[0] <= 0:

@@ -105,6 +105,8 @@ def load_config(path: str | Path) -> dict:
         raise ParameterError(f"cannot read config file {path}: {err}") from None
     except tomllib.TOMLDecodeError as err:
         raise ParameterError(f"config file {path} is not valid TOML: {err}") from None
+    except ValueError:  # Python reads integers of at most 4300 digits
+        raise ParameterError(f"config file {path} holds an integer with too many digits to read") from None
     return normalise(data, f"config file {path}", (*RUN_KEYS, *OUTPUT_KEYS))
 
 

@@ -22,7 +22,7 @@ from functools import cache
 
 import numpy as np
 
-from sipctl import generated
+from sipctl import generated, limits
 from sipctl.controllers import Controller
 from sipctl.metrics import AUTO_CAP_S, HOLD_S, SETTLE_TOL, hold_index, sample_error
 from sipctl.params import ParameterError, PhysicalParams
@@ -86,6 +86,13 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
     if x0.shape != (4,) or not np.all(np.isfinite(x0)):
         raise ParameterError(f"initial state must be 4 finite numbers, got {x0}")
     q_d = np.asarray(q_d, dtype=float)
+    if q_d.shape != (2,) or not np.all(np.isfinite(q_d)):
+        raise ParameterError(f"q_d must be 2 finite numbers, got {q_d}")
+    for name, v in (("q0", x0[:2]), ("dq0", x0[2:]), ("q_d", q_d)):
+        if np.any(np.abs(v) > DIVERGENCE_BOUND):  # a run there has diverged before it starts
+            raise ParameterError(f"{name} must be within +-{DIVERGENCE_BOUND:g} (the divergence bound), "
+                                 f"got [{v[0]:g}, {v[1]:g}]")
+    limits.check_run(horizon, dt_out)
     grid = output_grid(horizon, dt_out)
     stop = None
     if auto:

@@ -28,18 +28,43 @@ from pathlib import Path
 
 import numpy as np
 
-from sipctl import analysis, store
+from sipctl import analysis, limits, store
+from sipctl.angles import parse_integer
 from sipctl.cluster import run_pool
 from sipctl.controllers import Controller
 from sipctl.equilibria import side_equilibrium
 from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
-from sipctl.params import ParameterError, PhysicalParams
+from sipctl.params import MAX_GAIN, MAX_PARAMETER, ParameterError, PhysicalParams
 from sipctl.pool import STATUS, PoolResult
+from sipctl.simulate import DIVERGENCE_BOUND
 
 Progress = Callable[[int, int], None]
 SWEEP_T_FINAL = PAPER_HORIZON_S  # the paper's runs settle within 0.05 rad by 33 s (table1-2, fig5-ida)
 
 __all__ = ["STATUS", "SWEEP_T_FINAL", "basin", "gains", "robustness", "perturbed_plants"]
+
+
+GAIN_MAP_BYTES_PER_POINT = 1000  # the 4 x 4 Jacobian, its eigenvalues and the grid, with copies
+
+
+def _check_run_settings(t_final: float, tol: float, dt_out: float) -> None:
+    for name, v in (("t_final", t_final), ("tol", tol), ("dt_out", dt_out)):
+        try:
+            ok = math.isfinite(float(v)) and float(v) > 0
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise ParameterError(f"{name} must be a positive number, got {v!r}")
+    if dt_out > t_final:
+        raise ParameterError(f"dt_out ({dt_out:g}) must not exceed t_final ({t_final:g})")
+
+
+def _check_states(name: str, values: Sequence[float]) -> None:
+    """Start configurations (or their ranges) must be finite and within the divergence bound:
+    a run that starts beyond it has diverged before it starts."""
+    v = np.asarray(values, dtype=float)
+    if v.shape != (2,) or not np.all(np.isfinite(v) & (np.abs(v) <= DIVERGENCE_BOUND)):
+        raise ParameterError(f"{name} must be two finite numbers within +-{DIVERGENCE_BOUND:g}, got {values}")
 
 
 # --- basins of attraction ---------------------------------------------------------------------
@@ -93,12 +118,13 @@ def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100
     With ``out``, results are saved as they finish (``resume=True`` continues that file);
     with ``dask`` (a scheduler address) the runs go to that cluster in chunks (:func:`run_pool`).
     """
-    n0, n1 = (int(v) for v in grid)
-    if n0 < 1 or n1 < 1:
+    if len(grid) != 2:
         raise ParameterError(f"grid must be two positive integers, got {grid}")
-    for name, v in (("t_final", t_final), ("tol", tol)):
-        if not (math.isfinite(v) and v > 0):
-            raise ParameterError(f"{name} must be a positive number, got {v}")
+    n0, n1 = (parse_integer(v, "grid", minimum=1) for v in grid)
+    _check_run_settings(t_final, tol, dt_out)
+    for name, r in (("th0_range", th0_range), ("th1_range", th1_range)):
+        _check_states(name, r)
+    limits.check_sweep(float(n0) * n1, t_final, dt_out)
     th0 = np.linspace(*th0_range, n0)
     th1 = np.linspace(*th1_range, n1)
     Q0, Q1 = np.meshgrid(th0, th1, indexing="ij")
@@ -192,6 +218,10 @@ def gains(k_values: Sequence[float], kp_values: Sequence[float], K_B: float = 10
     nk, npp = len(k_values), len(kp_values)
     if nk == 0 or npp == 0:
         raise ParameterError("k_values and kp_values must not be empty")
+    for name, values, bound in (("k", k_values, MAX_PARAMETER), ("K_P", kp_values, MAX_GAIN)):
+        if not np.all(np.isfinite(values) & (np.abs(values) <= bound)):
+            raise ParameterError(f"the {name} values must be finite and at most {bound:g} in magnitude")
+    limits.check_points(float(nk) * npp, GAIN_MAP_BYTES_PER_POINT, "a gain map")
     smap = analysis.stability_map(params, K_B, k_values, kp_values, K_V, k_curve=k_values)
     max_re = smap.max_real_eig.reshape(npp, nk).T  # meshgrid order is K_P-major
     kp_min = smap.kp_curve  # NaN where k <= k_min: no K_P stabilises
@@ -266,10 +296,13 @@ def robustness(ctrl: Controller, nominal: PhysicalParams, spread: float = 0.1, n
     ``tol`` by ``t_final`` (:mod:`sipctl.metrics`); RMSE and cost as in Sec. IV-C, on the
     output grid.
     """
-    if n < 1:
-        raise ParameterError(f"n must be >= 1, got {n}")
+    n = parse_integer(n, "n", minimum=1)
+    seed = parse_integer(seed, "seed", minimum=0, maximum=2**64 - 1)
+    _check_run_settings(t_final, tol, dt_out)
+    limits.check_sweep(n, t_final, dt_out)
     if q0 is None:
         q0 = side_equilibrium(nominal)
+    _check_states("q0", q0)
     plants = perturbed_plants(nominal, spread, n, seed)
     meta = {"sweep": "robustness", "controller": ctrl.name, "gains": list(ctrl.gains.values),
             "nominal": nominal.to_dict(), "spread": spread, "perturbed": list(PERTURBED), "n": n,
