@@ -1,8 +1,9 @@
 """The ``sipctl`` command line: parse, call one library function, write or print.
 
-Exit codes: 0 success; 2 bad input (one line on stderr, no traceback); 3 a simulation that
-diverged or whose integrator failed (what was computed is still written); 1 an unexpected
-internal error (set ``SIPCTL_DEBUG=1`` for the traceback).
+Exit codes: 0 success; 2 bad input or environment (one line on stderr, no traceback); 3 a
+simulation that diverged or whose integrator failed (what was computed is still written);
+130 interrupted (Ctrl-C; a sweep says what it saved and how to resume); 1 only for an
+unexpected internal error, a bug (set ``SIPCTL_DEBUG=1`` for the traceback).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from collections.abc import Sequence
 from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
 from sipctl.params import ParameterError
 
-EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_SIMULATION = 0, 1, 2, 3
+EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_SIMULATION, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 PAIR_OPTIONS = {"--q0", "--dq0", "--qd", "--box", "--grid", "--th0-range", "--th1-range", "--k-range",
                 "--kp-range"}
 VALUE_OPTIONS = {"--m", "--l", "--D", "--g", "--beta", "--k", "--tau", "--KB", "--KP", "--KV", "--pd-kp",
@@ -453,6 +454,19 @@ def _sweep(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _interrupted(err: BaseException) -> None:
+    """One line for Ctrl-C: for a sweep (:class:`sipctl.store.Interrupted`), what is saved
+    and how to continue."""
+    total, path = getattr(err, "total", None), getattr(err, "path", None)
+    if total is None:
+        print("sipctl: interrupted", file=sys.stderr)
+    elif path is None:
+        print("sipctl: interrupted; nothing was saved (the sweep had no --out)", file=sys.stderr)
+    else:
+        print(f"sipctl: interrupted: {err.saved} of {total} runs are saved in {path}; run the same "
+              "command with --resume to continue", file=sys.stderr)
+
+
 COMMANDS = {"sweep": _sweep, "simulate": _simulate, "scenarios": _scenarios, "equilibria": _equilibria,
             "stability": _stability, "reproduce": _reproduce}
 
@@ -474,9 +488,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             _silence_stdout()
         print(f"sipctl: error: {err}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("sipctl: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as err:
+        _interrupted(err)
+        return EXIT_INTERRUPTED
     except BrokenPipeError:
         _silence_stdout()
         return EXIT_OK
@@ -485,6 +499,11 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)
         return EXIT_USAGE
     except Exception as err:  # never a traceback for the user, unless asked
+        from sipctl.store import caused_by_interrupt
+
+        if caused_by_interrupt(err):  # a Ctrl-C that CasADi wrapped into a SystemError
+            _interrupted(err)
+            return EXIT_INTERRUPTED
         if os.environ.get("SIPCTL_DEBUG"):
             raise
         print(f"sipctl: internal error: {type(err).__name__}: {err} (SIPCTL_DEBUG=1 shows the traceback)",

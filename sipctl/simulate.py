@@ -277,14 +277,37 @@ def _fixed(ctrl, integrator, x0, grid, args, rtol, atol, h, progress, stop):
     return out, "ok", "", {"steps": steps, "h": h}
 
 
-SCIPY_SEGMENT_S = 10.0  # --t-final auto: solve_ivp continues in segments this long
+SCIPY_METHODS = {"scipy-radau": "Radau", "scipy-bdf": "BDF", "scipy-lsoda": "LSODA"}
+STOP_CHECK_SAMPLES = 100  # --t-final auto: how often (in new samples) the stop predicate is asked
+
+
+def _crossing(dense, t0: float, t1: float) -> float:
+    """The time in ``[t0, t1]`` where the dense output ``dense`` of one step reaches
+    :data:`DIVERGENCE_BOUND` (within at ``t0``, beyond or non-finite at ``t1``): what a
+    terminal event of ``solve_ivp`` locates."""
+    from scipy.optimize import brentq
+
+    def margin(t: float) -> float:
+        x = np.asarray(dense(t), dtype=float)
+        return DIVERGENCE_BOUND - float(np.max(np.abs(x))) if np.all(np.isfinite(x)) else -1.0
+
+    if t1 <= t0 or margin(t0) <= 0:
+        return float(t1)
+    return float(brentq(margin, t0, t1, xtol=1e-12 * max(1.0, abs(t1))))
 
 
 def _scipy(ctrl, integrator, x0, grid, args, rtol, atol, h, progress, stop):
-    from scipy.integrate import solve_ivp
+    """SciPy's Radau, BDF or LSODA (``scipy.integrate``'s solver classes, as ``solve_ivp``
+    drives them) on the generated right-hand side and Jacobian, stepped here so that they
+    share the generated integrators' rules: the samples are read off each step's dense
+    output; the divergence check is :func:`first_diverged` (``|state| >``
+    :data:`DIVERGENCE_BOUND`) as a terminal event, on the samples and at every step's end,
+    located inside the step on its dense output (:func:`_crossing`); at most
+    :data:`MAX_ATTEMPTS` step attempts; and the ``stop`` predicate of ``--t-final auto``
+    (asked every :data:`STOP_CHECK_SAMPLES` samples)."""
+    import scipy.integrate
 
     f = BufferedCall(generated.function(f"closed_loop_{ctrl.name}"))
-    method = {"scipy-radau": "Radau", "scipy-bdf": "BDF", "scipy-lsoda": "LSODA"}[integrator]
 
     def rhs(_t, x):
         return f(x, *args[:3])[0].copy()
@@ -292,22 +315,43 @@ def _scipy(ctrl, integrator, x0, grid, args, rtol, atol, h, progress, stop):
     def jac(_t, x):
         return f(x, *args[:3])[2].reshape(4, 4, order="F").copy()
 
-    # One solve to the end, or (auto) segments that continue from where the last one ended.
-    edges = [0, len(grid) - 1] if stop is None else \
-        [*range(0, len(grid) - 1, max(1, int(round(SCIPY_SEGMENT_S / (grid[1] - grid[0]))))), len(grid) - 1]
+    solver = getattr(scipy.integrate, SCIPY_METHODS[integrator])(rhs, grid[0], x0, grid[-1], rtol=rtol,
+                                                                 atol=atol, jac=jac)
     out = [x0.copy()]
-    stats = {"nfev": 0, "njev": 0}
-    for a, b in zip(edges[:-1], edges[1:], strict=True):
-        sol = solve_ivp(rhs, (grid[a], grid[b]), out[-1], method=method, t_eval=grid[a:b + 1], rtol=rtol,
-                        atol=atol, jac=jac)
-        stats["nfev"] += int(sol.nfev)
-        stats["njev"] += int(sol.njev)
-        out.extend(sol.y.T[1:])
-        if not sol.success:
-            return out, "failed", f"integrator failed at t = {sol.t[-1]:.6g} s: {sol.message}", stats
-        held = _held(out, grid, stop)
-        if held is not None:
-            return out[:held + 1], "ok", "", stats
+    steps, checked = 0, 1
+
+    def stats() -> dict:
+        return {"steps": steps, "nfev": int(solver.nfev), "njev": int(solver.njev), "nlu": int(solver.nlu)}
+
+    while solver.status == "running":
+        message = solver.step()
+        steps += 1
+        if solver.status == "failed":
+            return out, "failed", f"integrator failed at t = {solver.t:.6g} s: {message}", stats()
+        pending = grid[len(out):]
+        times = pending[pending <= solver.t * (1 + 1e-12)]
+        X = np.zeros((0, 4))
+        if len(times):
+            X = solver.dense_output()(times).T.reshape(-1, 4)
+            if solver.status == "finished":
+                X[-1] = solver.y  # the last step ends exactly at t_final
+        first = first_diverged(X)
+        if first is not None or first_diverged(solver.y[None, :]) is not None:
+            # The terminal event: where in this step |state| first reaches the bound.
+            t_bad = times[first] if first is not None else solver.t
+            t_hit = _crossing(solver.dense_output(), solver.t_old, t_bad)
+            keep = X[:first] if first is not None else X
+            out.extend(keep[times[:len(keep)] < t_hit])
+            return out, "diverged", f"diverged at t = {t_hit:.6g} s: |state| > {DIVERGENCE_BOUND:g}", stats()
+        out.extend(X)
+        if stop is not None and (len(out) - checked >= STOP_CHECK_SAMPLES or solver.status == "finished"):
+            checked = len(out)
+            held = _held(out, grid, stop)
+            if held is not None:
+                return out[:held + 1], "ok", "", stats()
+        if steps >= MAX_ATTEMPTS and solver.status == "running":
+            return out, "failed", f"integrator failed at t = {solver.t:.6g} s: more than {MAX_ATTEMPTS} " \
+                "step attempts", stats()
         if progress:
-            progress(grid[b])
-    return out, "ok", "", stats
+            progress(solver.t)
+    return out, "ok", "", stats()

@@ -138,7 +138,7 @@ def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100
               "final_error": np.full(n, np.nan), "status": np.zeros(n, dtype=np.int8)}
     path = Path(out) if out is not None else None
     with store.holding(path):  # a second sweep on this file fails at once
-        store.resume_into(path, resume, meta, arrays)
+        store.resume_into(path, resume, meta, arrays, inputs=("th0", "th1"))
         todo = np.flatnonzero(arrays["status"] == 0)
         x0 = np.column_stack([Q0.ravel()[todo], Q1.ravel()[todo], np.zeros((len(todo), 2))])
         checkpoint = store.Checkpoint(path, meta, arrays)
@@ -160,12 +160,10 @@ def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100
             if progress:
                 progress(count[0], total)
 
-        try:
+        with store.saving(checkpoint):  # saved at the end, on error and on Ctrl-C
             if len(todo):
                 run_pool(ctrl, x0, q_d, params.vector(), on_done, dask=dask, t_final=t_final, tol=tol,
                          rtol=rtol, atol=atol, dt_out=dt_out)
-        finally:
-            checkpoint(force=True)
     shape = (n0, n1)
     return BasinResult(th0=th0, th1=th1, meta=meta,
                        **{k: arrays[k].reshape(shape) for k in
@@ -313,7 +311,7 @@ def robustness(ctrl: Controller, nominal: PhysicalParams, spread: float = 0.1, n
               "status": np.zeros(n, dtype=np.int8)}
     path = Path(out) if out is not None else None
     with store.holding(path):  # a second sweep on this file fails at once
-        store.resume_into(path, resume, meta, arrays)
+        store.resume_into(path, resume, meta, arrays, inputs=("plants",))
         checkpoint = store.Checkpoint(path, meta, arrays)
         todo = np.flatnonzero(arrays["status"] == 0)
         x0 = np.tile([*q0, 0.0, 0.0], (len(todo), 1))
@@ -334,10 +332,8 @@ def robustness(ctrl: Controller, nominal: PhysicalParams, spread: float = 0.1, n
             if progress:
                 progress(count[0], n)
 
-        try:
+        with store.saving(checkpoint):  # saved at the end, on error and on Ctrl-C
             if len(todo):
                 run_pool(ctrl, x0, q_d, plants[todo], on_done, model=nominal.vector(), dask=dask,
                          t_final=t_final, tol=tol, rtol=rtol, atol=atol, dt_out=dt_out)
-        finally:
-            checkpoint(force=True)
     return RobustnessResult(meta=meta, **arrays)

@@ -1,0 +1,235 @@
+"""Runs and sweeps that diverge, fail or are interrupted say so (issue 9): every integrator
+stops at divergence and within the attempt limit (no false "ok"), Ctrl-C keeps the finished
+runs and says how to resume, a file to resume from is checked before it is used, and a
+Dask address that does not work is one line, in bounded time."""
+
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import warnings
+import zipfile
+
+import numpy as np
+import pytest
+
+from sipctl import cli, simulate, store, sweeps
+from sipctl.controllers import controller
+from sipctl.params import PhysicalParams
+from sipctl.simulate import DIVERGENCE_BOUND
+
+P = PhysicalParams()
+Q0 = (math.pi / 4, -math.pi / 4)
+SCIPY = ("scipy-radau", "scipy-bdf", "scipy-lsoda")
+
+
+def main(capsys, *args) -> tuple[int, str, str]:
+    capsys.readouterr()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        code = cli.main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def one_line(err: str, fragment: str) -> str:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0], err
+    return lines[0]
+
+
+# --- no false "ok" ----------------------------------------------------------------------------
+
+
+def test_every_scipy_integrator_stops_where_the_state_crosses_the_divergence_bound():
+    ctrl = controller("ida-pbc", (10.0, -100.0, 1.0))  # unstable: blows up within 0.02 s
+    hits = []
+    for name in SCIPY:
+        tr = simulate.simulate(ctrl, P, Q0, t_final=2.0, integrator=name)
+        assert tr.status == "diverged" and tr.message.startswith("diverged at t = "), (name, tr.message)
+        hits.append(float(tr.message.split("t = ")[1].split(" s")[0]))
+        assert np.all(np.abs(tr.x) <= DIVERGENCE_BOUND) and tr.t[-1] < hits[-1]  # kept what came before
+    assert max(hits) - min(hits) < 1e-5  # the same event, located inside the step
+
+
+def test_lsoda_with_a_negative_gain_exits_3_diverged_not_0_ok(capsys):
+    start = time.perf_counter()
+    code, out, err = main(capsys, "simulate", "--integrator", "scipy-lsoda", "--KP", "-1", "--t-final", "6",
+                          "--json")
+    assert code == 3, err
+    res = json.loads(out)
+    assert res["status"] == "diverged" and 1.0 < res["t_end"] < 1.5, res["message"]
+    assert "diverged at t = 1.2" in err
+    assert time.perf_counter() - start < 30  # was 97 s to an "ok" with |state| 1.9e6
+
+
+@pytest.mark.parametrize("name", SCIPY)
+def test_scipy_integrators_keep_the_attempt_limit(monkeypatch, name):
+    monkeypatch.setattr(simulate, "MAX_ATTEMPTS", 20)
+    tr = simulate.simulate(controller("pd"), P, Q0, t_final=10.0, integrator=name)
+    assert tr.status == "failed" and "more than 20 step attempts" in tr.message
+    assert tr.stats["steps"] == 20 and len(tr.t) == len(tr.x) >= 1
+
+
+def test_t_final_auto_with_a_scipy_integrator_stops_once_settled_and_held():
+    args = (controller("ida-pbc"), P, (0.3, -0.2))
+    auto = simulate.simulate(*args, t_final="auto", hold=2.0, integrator="scipy-lsoda")
+    assert auto.ok and auto.reached and auto.stats["stopped"] == "held"
+    assert auto.t[-1] == pytest.approx(auto.settle_time + 2.0, abs=0.011)
+    fixed = simulate.simulate(*args, t_final=float(auto.t[-1]), integrator="scipy-lsoda")
+    np.testing.assert_allclose(auto.x, fixed.x, atol=1e-4)  # LSODA's steps depend on the horizon
+
+
+# --- Ctrl-C -------------------------------------------------------------------------------------
+
+BASIN = ["sweep", "basin", "--controller", "pd", "--grid", "4", "2", "--th0-range", "-1", "1",
+         "--th1-range", "-2", "2", "--t-final", "0.5"]
+
+
+def test_a_ctrl_c_that_casadi_wrapped_keeps_the_finished_runs_and_says_how_to_resume(capsys, tmp_path,
+                                                                                      monkeypatch):
+    out = tmp_path / "basin.npz"
+    real = sweeps.run_pool
+
+    def interrupted_pool(ctrl, x0, q_d, params, on_done, **kwargs):
+        real(ctrl, x0[:3], q_d, params, on_done, **kwargs)  # three runs finish, then Ctrl-C lands in CasADi
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as ki:
+            raise SystemError("<built-in method __array__ of DM> returned a result with an exception set") \
+                from ki
+
+    monkeypatch.setattr(sweeps, "run_pool", interrupted_pool)
+    code, _, err = main(capsys, *BASIN, "--out", out)
+    assert code == 130
+    line = one_line(err.strip().splitlines()[-1], "--resume")
+    assert "3 of 8 runs are saved in" in line and "SystemError" not in err
+    assert np.count_nonzero(store.load(out)[1]["status"] > 0) == 3
+    monkeypatch.setattr(sweeps, "run_pool", real)
+    code, resumed, err = main(capsys, *BASIN, "--out", out, "--resume", "--json")
+    assert code == 0, err
+    code, fresh, err = main(capsys, *BASIN, "--json")
+    assert json.loads(resumed)["reached"] == json.loads(fresh)["reached"] and json.loads(resumed)["runs"] == 8
+
+
+def test_sigint_during_a_basin_sweep_saves_and_says_how_to_resume(tmp_path):
+    out = tmp_path / "basin.npz"
+    proc = subprocess.Popen([sys.executable, "-m", "sipctl", "sweep", "basin", "--grid", "8", "8",
+                             "--t-final", "30", "--out", str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not out.exists() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.05)  # the first save: runs are being finished
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "SystemError" not in err and "internal error" not in err
+    assert "runs are saved in" in err.strip().splitlines()[-1] and "--resume" in err
+    meta, arrays = store.load(out)  # a whole file
+    assert meta["grid"] == [8, 8] and np.count_nonzero(arrays["status"] > 0) >= 1
+
+
+# --- --resume checks the file --------------------------------------------------------------------
+
+SMALL = ["sweep", "basin", "--controller", "pd", "--grid", "2", "1", "--t-final", "0.1"]
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory) -> bytes:
+    out = tmp_path_factory.mktemp("resume") / "b.npz"
+    assert cli.main([*SMALL, "--out", str(out)]) == 0
+    return out.read_bytes()
+
+
+def _rewrite(path, **changes) -> None:
+    """Write the sweep file at ``path`` again with entries replaced (``None``: removed)."""
+    with np.load(path, allow_pickle=False) as z:
+        entries = {k: z[k] for k in z.files}
+    for k, v in changes.items():
+        if v is None:
+            entries.pop(k)
+        else:
+            entries[k] = v
+    with open(path, "wb") as fh:
+        np.savez(fh, **entries)
+
+
+def _meta(path) -> dict:
+    with np.load(path) as z:
+        return json.loads(str(z["meta"]))
+
+
+CORRUPTIONS = {
+    "truncated": lambda p: p.write_bytes(p.read_bytes()[: len(p.read_bytes()) // 2]),
+    "empty": lambda p: p.write_bytes(b""),
+    "zeroed": lambda p: p.write_bytes(b"\0" * len(p.read_bytes())),
+    "text": lambda p: p.write_text("status,reached\n1,1\n"),
+    "wrong-shape": lambda p: _rewrite(p, status=np.ones(5, dtype=np.int8)),
+    "wrong-dtype": lambda p: _rewrite(p, status=np.ones(2, dtype=np.float64)),
+    "missing-key": lambda p: _rewrite(p, time_to_reach=None),
+    "extra-key": lambda p: _rewrite(p, surprise=np.zeros(2)),
+    "no-meta": lambda p: _rewrite(p, meta=None),
+    "meta-not-json": lambda p: _rewrite(p, meta=np.array("{not json")),
+    "meta-a-list": lambda p: _rewrite(p, meta=np.array("[1, 2]")),
+    "meta-numbers": lambda p: _rewrite(p, meta=np.arange(3)),
+    "other-settings": lambda p: _rewrite(p, meta=np.array(json.dumps({**_meta(p), "t_final": 9.0}))),
+    "status-7": lambda p: _rewrite(p, status=np.array([7, 1], dtype=np.int8)),
+    "other-grid": lambda p: _rewrite(p, th0=np.array([-5.0, 5.0])),
+    "reached-but-diverged": lambda p: _rewrite(p, status=np.array([2, 1], dtype=np.int8),
+                                               reached=np.array([True, True])),
+    "nan-result": lambda p: _rewrite(p, final_error=np.array([np.nan, 0.1])),
+}
+
+
+@pytest.mark.parametrize("corrupt", CORRUPTIONS.values(), ids=CORRUPTIONS.keys())
+def test_resume_from_a_bad_file_is_one_line_and_exit_2(capsys, tmp_path, finished, corrupt):
+    out = tmp_path / "b.npz"
+    out.write_bytes(finished)
+    corrupt(out)
+    before = out.read_bytes()
+    code, _, err = main(capsys, *SMALL, "--out", out, "--resume")
+    assert code == 2, err
+    line = one_line(err, "sipctl: error: ")
+    assert "cannot resume" in line or "is not a sweep file" in line
+    assert out.read_bytes() == before  # left as it was
+
+
+def test_a_good_file_resumes(capsys, tmp_path, finished):
+    out = tmp_path / "b.npz"
+    out.write_bytes(finished)
+    code, res, err = main(capsys, *SMALL, "--out", out, "--resume", "--json")
+    assert code == 0 and json.loads(res)["runs"] == 2, err
+    assert zipfile.is_zipfile(out)
+
+
+# --- Dask -------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("address", ["foo://bar", "::::", "tcp://127.0.0.1:notaport", "tcp://[::1", " "])
+def test_a_malformed_dask_address_is_one_line_and_exit_2(capsys, address):
+    pytest.importorskip("distributed")
+    code, _, err = main(capsys, *SMALL, "--dask", address)
+    assert code == 2, err
+    one_line(err, "scheduler")
+
+
+def test_a_port_that_accepts_but_never_answers_times_out_in_one_line():
+    pytest.importorskip("distributed")
+    silent = socket.socket()
+    silent.bind(("127.0.0.1", 0))
+    silent.listen(16)  # the kernel accepts connections; nobody ever answers
+    try:
+        start = time.monotonic()
+        proc = subprocess.run([sys.executable, "-m", "sipctl", *SMALL, "--dask",
+                               f"tcp://127.0.0.1:{silent.getsockname()[1]}"], capture_output=True, text=True,
+                              timeout=90, env={**os.environ, "SIPCTL_DASK_TIMEOUT": "1"})
+    finally:
+        silent.close()
+    assert proc.returncode == 2, proc.stderr
+    one_line(proc.stderr, "did not answer within 2 s")
+    assert time.monotonic() - start < 30
