@@ -256,7 +256,9 @@ def compiled_library(compiler: list[str] | None = None) -> Path:
     cannot be used."""
     compiler = compiler or find_compiler()
     if compiler is None:
-        raise CacheUnusable("no C compiler found (cc, gcc, clang; or set CC)")
+        cc = os.environ.get("CC", "").strip()
+        raise CacheUnusable(f"the compiler of CC={cc!r} was not found" if cc else
+                            "no C compiler found (cc, gcc, clang; or set CC)")
     key = build_key(compiler)
     folder = cache_dir() / key[:16]
     if _library_ok(folder, key):

@@ -70,6 +70,8 @@ def load(path: str | Path) -> tuple[dict, dict[str, np.ndarray]]:
         raise ParameterError(f"sweep file {path} does not exist") from None
     except Exception as err:  # noqa: BLE001 - whatever np.load, zipfile or json make of a bad file
         reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        if "pickle" in reason:  # what np.load says of a file that is neither NPZ nor NPY
+            reason = "not an NPZ archive"
         raise ParameterError(f"{path} is not a sweep file written by sipctl ({reason})") from None
     if not isinstance(meta, dict):
         raise ParameterError(f"{path} is not a sweep file written by sipctl (its 'meta' is not an object)")

@@ -118,8 +118,8 @@ def test_a_ctrl_c_that_casadi_wrapped_keeps_the_finished_runs_and_says_how_to_re
 
 def test_sigint_during_a_basin_sweep_saves_and_says_how_to_resume(tmp_path):
     out = tmp_path / "basin.npz"
-    proc = subprocess.Popen([sys.executable, "-m", "sipctl", "sweep", "basin", "--grid", "8", "8",
-                             "--t-final", "30", "--out", str(out)], stdout=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, "-m", "sipctl", "sweep", "basin", "--grid", "16", "16",
+                             "--out", str(out)], stdout=subprocess.PIPE,  # 256 runs of 60 s: a while
                             stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
     while not out.exists() and time.monotonic() < deadline and proc.poll() is None:
@@ -131,7 +131,7 @@ def test_sigint_during_a_basin_sweep_saves_and_says_how_to_resume(tmp_path):
     assert "Traceback" not in err and "SystemError" not in err and "internal error" not in err
     assert "runs are saved in" in err.strip().splitlines()[-1] and "--resume" in err
     meta, arrays = store.load(out)  # a whole file
-    assert meta["grid"] == [8, 8] and np.count_nonzero(arrays["status"] > 0) >= 1
+    assert meta["grid"] == [16, 16] and 1 <= np.count_nonzero(arrays["status"] > 0) < 256
 
 
 # --- --resume checks the file --------------------------------------------------------------------
