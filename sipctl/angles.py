@@ -46,14 +46,22 @@ def parse_number(value: str | float | int, name: str = "value") -> float:
     """
     if isinstance(value, bool):
         raise ParameterError(f"{name} must be a number, got {value!r}")
-    if isinstance(value, int | float):
-        result = float(value)
+    if isinstance(value, int):
+        try:
+            result = float(value)
+        except OverflowError:  # a TOML integer of hundreds of digits
+            raise ParameterError(f"{name} is out of range (an integer of about "
+                                 f"{round(value.bit_length() * math.log10(2))} digits)") from None
+    elif isinstance(value, float):
+        result = value
     elif isinstance(value, str):
         text = value.strip()
         if not text:
             raise ParameterError(f"{name} must be a number, got an empty string")
         if len(text) > MAX_LENGTH:
             raise ParameterError(f"{name}: expression longer than {MAX_LENGTH} characters")
+        if not text.isascii():  # numbers and pi are ASCII; also keeps undecodable bytes out of ast
+            raise ParameterError(f"{name} must be a number or pi expression, got {value!r}")
         try:
             tree = ast.parse(text, mode="eval")
         except SyntaxError:
@@ -71,6 +79,29 @@ def parse_number(value: str | float | int, name: str = "value") -> float:
     return result
 
 
+def parse_integer(value: str | float | int, name: str = "value", minimum: int | None = None,
+                  maximum: int | None = None) -> int:
+    """An integer from an ``int`` or a text (``"100"``, ``"1e3"``, or any expression of
+    :func:`parse_number` with an integral value); ``"2.7"`` is refused, as are values outside
+    ``[minimum, maximum]``."""
+    if isinstance(value, bool):
+        raise ParameterError(f"{name} must be an integer, got {value!r}")
+    if isinstance(value, int):
+        result = value
+    elif isinstance(value, str) and value.strip().lstrip("+-").isdigit() and len(value.strip()) <= MAX_LENGTH:
+        result = int(value.strip())
+    else:
+        number = parse_number(value, name)
+        if number != math.floor(number):
+            raise ParameterError(f"{name} must be an integer, got {value!r}")
+        result = int(number)
+    if minimum is not None and result < minimum:
+        raise ParameterError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    if maximum is not None and result > maximum:
+        raise ParameterError(f"{name} must be an integer <= {maximum}, got {value!r}")
+    return result
+
+
 def parse_pair(value: str | list | tuple, name: str = "value") -> tuple[float, float]:
     """Two numbers, from ``[a, b]`` or from text ``"a b"`` / ``"a,b"`` (each as in :func:`parse_number`)."""
     if isinstance(value, str):
@@ -82,19 +113,3 @@ def parse_pair(value: str | list | tuple, name: str = "value") -> tuple[float, f
     if len(parts) != 2:
         raise ParameterError(f"{name} must be two numbers (e.g. pi/4 -pi/4), got {value!r}")
     return parse_number(parts[0], name), parse_number(parts[1], name)
-
-
-def parse_counts(values, name: str = "value", minimum: int = 1, count: int | None = None) -> tuple[int, ...]:
-    """``count`` whole numbers ``>= minimum`` from a sequence or a text such as ``"100 100"``:
-    ``100``, ``"100"``, ``1e2`` and ``100.0`` are accepted, ``2.7`` is refused (never
-    truncated)."""
-    parts = values.replace(",", " ").split() if isinstance(values, str) else list(values)
-    if count is not None and len(parts) != count:
-        raise ParameterError(f"{name} must be {count} whole number{'s' * (count > 1)}, got {values!r}")
-    out = []
-    for part in parts:
-        v = parse_number(part, name)
-        if v != int(v) or v < minimum:
-            raise ParameterError(f"{name} must be whole numbers >= {minimum}, got {part!r}")
-        out.append(int(v))
-    return tuple(out)

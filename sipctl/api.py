@@ -10,11 +10,12 @@ Each function takes the same settings as its ``sipctl`` command, as keywords (fl
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from sipctl.angles import parse_counts, parse_number, parse_pair
+from sipctl.angles import parse_integer, parse_number, parse_pair
 from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
 from sipctl.params import ParameterError
 from sipctl.trajectory import Trajectory
@@ -70,12 +71,19 @@ def _physical(settings: dict, command: str):
 def equilibria(*, tau: float | str = 0.0, box: tuple | str | None = None, **physical) -> list[Equilibrium]:
     """Every equilibrium of eq. (2) at torque ``tau`` in the box ``|theta0| <= box[0]``,
     ``|theta1| <= box[1]`` (default 4 pi, 8 pi), with its stability: ``sipctl equilibria``.
-    ``physical``: ``m l D g beta k``."""
-    from sipctl import equilibrium
+    ``physical``: ``m l D g beta k``. The Newton start grid scales with the box (a box it
+    cannot cover is refused); a box beyond the quadrature's verified domain gets a warning."""
+    from sipctl import equilibrium, generated
 
     params = _physical(physical, "equilibria")
     box = equilibrium.DEFAULT_BOX if box is None else parse_pair(box, "box")
-    return equilibrium.find_equilibria(params, parse_number(tau, "tau"), box)
+    starts = equilibrium.start_grid(box)  # refuses a box it cannot cover
+    domain = generated.verified_domain()
+    if box[0] > domain["theta0"] + 1e-9 or box[1] > domain["theta1"] + 1e-9:
+        warnings.warn(f"the box goes beyond the quadrature's verified domain (|th0| <= "
+                      f"{domain['theta0']:.4g}, |th1| <= {domain['theta1']:.4g}); model error there up "
+                      f"to about {domain.get('error_outside', 'unknown')}", stacklevel=2)
+    return equilibrium.find_equilibria(params, parse_number(tau, "tau"), box, starts)
 
 
 def stability(*, KB: float | str = 10.0, KP: float | str | None = None, KV: float | str = 1.0,
@@ -99,15 +107,25 @@ def sweep_gains(*, k_range=(0.5, 5.0), kp_range=(0.0, 40.0), grid=(60, 60), KB: 
     from sipctl import sweeps
 
     params = _physical(physical, "sweep gains")
-    nk, npp = parse_counts(grid, "grid", count=2)
+    nk, npp = _grid(grid)
     (k0, k1), (p0, p1) = parse_pair(k_range, "k-range"), parse_pair(kp_range, "kp-range")
     return sweeps.gains(np.linspace(k0, k1, nk), np.linspace(p0, p1, npp), K_B=parse_number(KB, "KB"),
                         K_V=parse_number(KV, "KV"), params=params)
 
 
-def _sweep_spec(settings: dict, t_final, settle_tol):
+def _grid(value, name: str = "grid") -> tuple[int, int]:
+    """Two whole numbers >= 1 (``(100, 100)`` or ``"100 100"``), never truncated."""
+    parts = value.replace(",", " ").split() if isinstance(value, str) else list(value)
+    if len(parts) != 2:
+        raise ParameterError(f"{name} must be two integers, got {value!r}")
+    return parse_integer(parts[0], name, minimum=1), parse_integer(parts[1], name, minimum=1)
+
+
+def _sweep_spec(settings: dict, t_final, settle_tol, out, resume: bool):
     from sipctl import run
 
+    if resume and out is None:
+        raise ParameterError("--resume continues the file of --out: give --out")
     spec = run.resolve({**settings, "t_final": t_final})
     if spec.t_final == "auto":
         raise ParameterError("sweeps need a number for t-final, not 'auto'")
@@ -127,8 +145,8 @@ def sweep_basin(*, grid=(100, 100), th0_range=("-2*pi", "2*pi"), th1_range=("-6*
 
     if "q0" in settings:
         raise ParameterError("sweep basin: the starts come from grid and the ranges, not q0")
-    spec, tol = _sweep_spec(settings, t_final, settle_tol)
-    return sweeps.basin(spec.make_controller(), spec.params, grid=parse_counts(grid, "grid", count=2),
+    spec, tol = _sweep_spec(settings, t_final, settle_tol, out, resume)
+    return sweeps.basin(spec.make_controller(), spec.params, grid=_grid(grid),
                         th0_range=parse_pair(th0_range, "th0-range"),
                         th1_range=parse_pair(th1_range, "th1-range"),
                         q_d=spec.q_d, t_final=spec.t_final, tol=tol, rtol=spec.rtol, atol=spec.atol,
@@ -148,9 +166,9 @@ def sweep_robustness(*, spread: float | str = 0.1, n: int | str = 200, seed: int
     from sipctl import sweeps
 
     given_q0 = settings.get("q0") is not None
-    spec, tol = _sweep_spec(settings, t_final, settle_tol)
-    (count,) = parse_counts([n], "n", count=1)
-    (rng_seed,) = parse_counts([seed], "seed", minimum=0, count=1)
+    spec, tol = _sweep_spec(settings, t_final, settle_tol, out, resume)
+    count = parse_integer(n, "n", minimum=1)
+    rng_seed = parse_integer(seed, "seed", minimum=0, maximum=2**64 - 1)
     return sweeps.robustness(spec.make_controller(), spec.params, spread=parse_number(spread, "spread"),
                              n=count, seed=rng_seed, q0=spec.q0 if given_q0 else None, q_d=spec.q_d,
                              t_final=spec.t_final, tol=tol, rtol=spec.rtol, atol=spec.atol, dt_out=spec.dt,

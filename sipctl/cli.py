@@ -1,8 +1,9 @@
 """The ``sipctl`` command line: parse, call one library function, write or print.
 
-Exit codes: 0 success; 2 bad input (one line on stderr, no traceback); 3 a simulation that
-diverged or whose integrator failed (what was computed is still written); 1 an unexpected
-internal error (set ``SIPCTL_DEBUG=1`` for the traceback).
+Exit codes: 0 success; 2 bad input or environment (one line on stderr, no traceback); 3 a
+simulation that diverged or whose integrator failed (what was computed is still written);
+130 interrupted (Ctrl-C; a sweep says what it saved and how to resume); 1 only for an
+unexpected internal error, a bug (set ``SIPCTL_DEBUG=1`` for the traceback).
 """
 
 from __future__ import annotations
@@ -11,13 +12,14 @@ import argparse
 import json
 import os
 import sys
+import warnings
 from collections.abc import Sequence
 
 from sipctl import progress
 from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
 from sipctl.params import ParameterError
 
-EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_SIMULATION = 0, 1, 2, 3
+EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_SIMULATION, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 PAIR_OPTIONS = {"--q0", "--dq0", "--qd", "--box", "--grid", "--th0-range", "--th1-range", "--k-range",
                 "--kp-range"}
 MULTI_OPTIONS = {**dict.fromkeys(PAIR_OPTIONS, 2), "--K": 4}  # options that take several values
@@ -322,6 +324,53 @@ def _print_json(obj) -> None:
     sys.stdout.write(json.dumps(obj, indent=2, allow_nan=False) + "\n")
 
 
+class _Stdout:
+    """``sys.stdout`` whose write errors (``> /dev/full``, a full disk) are an
+    :class:`OutputError`, so that they are reported in one line with exit code 2."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def _guard(self, call, *args):
+        try:
+            return call(*args)
+        except BrokenPipeError:
+            raise
+        except OSError as err:
+            from sipctl.io import StdoutError
+
+            raise StdoutError(f"cannot write to standard output: {err.strerror or err}") from None
+
+    def write(self, text: str) -> int:
+        try:
+            return self._guard(self._stream.write, text)
+        except UnicodeEncodeError:  # e.g. a file name of undecodable bytes from the command line
+            encoding = getattr(self._stream, "encoding", None) or "utf-8"
+            return self._guard(self._stream.write, text.encode(encoding, "backslashreplace").decode(encoding))
+
+    def flush(self) -> None:
+        self._guard(self._stream.flush)
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings (NumPy's RuntimeWarnings, say) as one line, without the source line."""
+    where = f"{os.path.basename(filename)}:{lineno}"
+    print(f"sipctl: warning: {category.__name__}: {message} ({where})", file=sys.stderr)
+
+
+def _silence_stdout() -> None:
+    """Point file descriptor 1 at /dev/null, so that the interpreter's final flush of what
+    could not be written raises nothing more (Python's advice for SIGPIPE)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.__stdout__.fileno())
+    except (OSError, AttributeError, ValueError):
+        pass
+
+
 def _simulate(args: argparse.Namespace) -> int:
     from sipctl import run
 
@@ -368,26 +417,27 @@ def _scenarios(args: argparse.Namespace) -> int:
 
 
 def _equilibria(args: argparse.Namespace) -> int:
-    from sipctl import equilibrium, io, reproduce
+    from sipctl import api, equilibrium, io, reproduce
     from sipctl.angles import parse_number, parse_pair
-    from sipctl.run import physical_params
+    from sipctl.run import PHYSICAL, physical_params
 
-    params = physical_params(vars(args))
-    tau = parse_number(args.tau, "tau")
-    box = parse_pair(args.box, "box") if args.box else equilibrium.DEFAULT_BOX
     if args.plot:
-        io.check_writable(args.plot)
-    eqs = equilibrium.find_equilibria(params, tau, box)
+        io.check_writable(args.plot, io.IMAGE_SUFFIXES)
+    physical = {k: getattr(args, k) for k in PHYSICAL if getattr(args, k) is not None}
+    eqs = api.equilibria(tau=args.tau, box=args.box, **physical)
+    params, tau = physical_params(physical), parse_number(args.tau, "tau")
+    box = parse_pair(args.box, "box") if args.box else equilibrium.DEFAULT_BOX
+    starts = equilibrium.start_grid(box)
     if args.plot:
         reproduce.figure2(params, args.plot, tau=tau, box=box,
                           progress=progress.ProgressBar("equilibria for Fig. 2", unit="Newton iterations"))
     if args.json:
         _print_json({"equilibria": [e.to_dict() for e in eqs], "k": params.k, "tau": tau,
                      "box": {"theta0": [-box[0], box[0]], "theta1": [-box[1], box[1]]},
-                     "params": params.to_dict()})
+                     "starts": list(starts), "params": params.to_dict()})
     else:
         print(f"equilibria of eq. (2) at k = {params.k:g}, tau = {tau:g} in |th0| <= {box[0]:.4g}, "
-              f"|th1| <= {box[1]:.4g}:")
+              f"|th1| <= {box[1]:.4g} (Newton from a {starts[0]} x {starts[1]} grid of starts):")
         for e in eqs:
             print(f"  theta = [{e.theta[0]:+.6f}, {e.theta[1]:+.6f}]  {'stable' if e.stable else 'unstable'}")
         if args.plot:
@@ -404,7 +454,7 @@ def _stability(args: argparse.Namespace) -> int:
     K_B, K_V = parse_number(args.KB, "KB"), parse_number(args.KV, "KV")
     K_P = parse_number(args.KP, "KP") if args.KP is not None else None
     if args.plot:
-        io.check_writable(args.plot)
+        io.check_writable(args.plot, io.IMAGE_SUFFIXES)
     report = analysis.stability_report(params, K_B, K_P, K_V)
     if args.plot:
         reproduce.figure3(params, K_B, args.plot, K_V=K_V)
@@ -412,7 +462,8 @@ def _stability(args: argparse.Namespace) -> int:
         _print_json(report)
     else:
         word = {True: "stable", False: "unstable"}
-        print(f"open loop (eq. (3)): k/(l g m) = {report['k_over_lgm']:.6g} vs threshold "
+        ratio = "undefined (l g m = 0)" if report["k_over_lgm"] is None else f"{report['k_over_lgm']:.6g}"
+        print(f"open loop (eq. (3)): k/(l g m) = {ratio} vs threshold "
               f"{report['open_loop_threshold']:.6g}: {word[report['open_loop_stable']]}")
         if report["kp_min"] is None:
             print(f"closed loop: k = {params.k:g} <= k_min = {report['k_min']:.6g}: no K_P stabilises")
@@ -445,24 +496,23 @@ def _reproduce(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+SWEEP_SETTINGS = ("controller", "m", "l", "D", "g", "beta", "k", "KB", "KP", "KV", "pd_kp", "pd_kd",
+                  "fl_kp", "fl_kd", "K", "tau_ff", "dt", "rtol", "q0", "qd")
+
+
 def _sweep(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from sipctl import io, plots, sweeps
-    from sipctl.angles import parse_number, parse_pair
-    from sipctl.run import physical_params, resolve
+    from sipctl import api, io, plots
+    from sipctl.run import PHYSICAL
 
-    for path, suffix in ((args.out, (".npz",)), (args.plot, (".png",))):
+    for path, suffix in ((args.out, (".npz",)), (args.plot, io.IMAGE_SUFFIXES)):
         if path:
             io.check_writable(path, suffix)
     if args.sweep == "gains":
-        nk, npp = (int(parse_number(v, "grid")) for v in parse_pair(args.grid, "grid"))
-        if nk < 1 or npp < 1:
-            raise ParameterError("grid must be two positive integers")
-        (k0, k1), (p0, p1) = parse_pair(args.k_range, "k-range"), parse_pair(args.kp_range, "kp-range")
-        result = sweeps.gains(np.linspace(k0, k1, nk), np.linspace(p0, p1, npp),
-                              K_B=parse_number(args.KB, "KB"), K_V=parse_number(args.KV, "KV"),
-                              params=physical_params(vars(args)))
+        physical = {k: getattr(args, k) for k in PHYSICAL if getattr(args, k) is not None}
+        result = api.sweep_gains(k_range=args.k_range, kp_range=args.kp_range, grid=args.grid, KB=args.KB,
+                                 KV=args.KV, **physical)
         if args.out:
             io.atomic_write(args.out, lambda p: np.savez(p, k=result.k, K_P=result.K_P,
                                                          max_real_eig=result.max_real_eig,
@@ -470,26 +520,16 @@ def _sweep(args: argparse.Namespace) -> int:
                                                          kp_min=result.kp_min))
         figure = plots.gain_map_figure
     else:
-        keys = ("controller", "m", "l", "D", "g", "beta", "k", "KB", "KP", "KV", "pd_kp", "pd_kd",
-                "fl_kp", "fl_kd", "K", "tau_ff", "t_final", "dt", "rtol")
-        spec = resolve({k: getattr(args, k) for k in keys if getattr(args, k, None) is not None}
-                       | {"atol": args.rtol} | ({"q0": args.q0} if getattr(args, "q0", None) else {}))
-        common = dict(t_final=spec.t_final, tol=parse_number(args.settle_tol, "settle-tol"), rtol=spec.rtol,
-                      atol=spec.atol, dt_out=spec.dt, out=args.out, resume=args.resume, dask=args.dask,
+        settings = {k: getattr(args, k) for k in SWEEP_SETTINGS if getattr(args, k, None) is not None}
+        common = dict(t_final=args.t_final, settle_tol=args.settle_tol, atol=args.rtol, out=args.out,
+                      resume=args.resume, dask=args.dask,
                       progress=progress.ProgressBar(f"sweep {args.sweep}"))
         if args.sweep == "basin":
-            n0, n1 = (int(parse_number(v, "grid")) for v in parse_pair(args.grid, "grid"))
-            result = sweeps.basin(spec.make_controller(), spec.params, grid=(n0, n1),
-                                  th0_range=parse_pair(args.th0_range, "th0-range"),
-                                  th1_range=parse_pair(args.th1_range, "th1-range"), q_d=spec.q_d, **common)
+            result = api.sweep_basin(grid=args.grid, th0_range=args.th0_range, th1_range=args.th1_range,
+                                     **common, **settings)
             figure = plots.basin_figure
         else:
-            q0 = spec.q0 if args.q0 else None  # default: the nominal plant's q_sv
-            result = sweeps.robustness(spec.make_controller(), spec.params,
-                                       spread=parse_number(args.spread, "spread"),
-                                       n=int(parse_number(args.n, "n")),
-                                       seed=int(parse_number(args.seed, "seed")),
-                                       q0=q0, q_d=spec.q_d, **common)
+            result = api.sweep_robustness(spread=args.spread, n=args.n, seed=args.seed, **common, **settings)
             figure = plots.robustness_figure
     if args.plot:
         plots.save(figure(result), args.plot)
@@ -529,6 +569,19 @@ def _export(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _interrupted(err: BaseException) -> None:
+    """One line for Ctrl-C: for a sweep (:class:`sipctl.store.Interrupted`), what is saved
+    and how to continue."""
+    total, path = getattr(err, "total", None), getattr(err, "path", None)
+    if total is None:
+        print("sipctl: interrupted", file=sys.stderr)
+    elif path is None:
+        print("sipctl: interrupted; nothing was saved (the sweep had no --out)", file=sys.stderr)
+    else:
+        print(f"sipctl: interrupted: {err.saved} of {total} runs are saved in {path}; run the same "
+              "command with --resume to continue", file=sys.stderr)
+
+
 COMMANDS = {"sweep": _sweep, "simulate": _simulate, "scenarios": _scenarios, "equilibria": _equilibria,
             "stability": _stability, "reproduce": _reproduce, "export": _export}
 
@@ -536,23 +589,41 @@ COMMANDS = {"sweep": _sweep, "simulate": _simulate, "scenarios": _scenarios, "eq
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``sipctl`` with ``argv`` (default ``sys.argv[1:]``); return the exit code."""
     from sipctl.generated import GeneratedCodeError
-    from sipctl.io import OutputError
+    from sipctl.io import OutputError, StdoutError
     argv = list(sys.argv[1:] if argv is None else argv)
+    real_stdout, real_showwarning = sys.stdout, warnings.showwarning
+    sys.stdout, warnings.showwarning = _Stdout(real_stdout), _one_line_warning
     try:
         args = build_parser().parse_args(join_values(argv))
         progress.set_verbosity(args.verbosity)
-        return COMMANDS[args.command](args)
+        code = COMMANDS[args.command](args)
+        sys.stdout.flush()  # a failing stdout is reported here, not at exit
+        return code
     except (UsageError, ParameterError, OutputError, GeneratedCodeError) as err:
+        if isinstance(err, StdoutError):
+            _silence_stdout()
         print(f"sipctl: error: {err}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("sipctl: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as err:
+        _interrupted(err)
+        return EXIT_INTERRUPTED
     except BrokenPipeError:
+        _silence_stdout()
         return EXIT_OK
+    except MemoryError:  # the estimate (sipctl.limits) let it start, the machine did not
+        print("sipctl: error: out of memory: make the run smaller (t-final, dt, grid, n) or free memory",
+              file=sys.stderr)
+        return EXIT_USAGE
     except Exception as err:  # never a traceback for the user, unless asked
+        from sipctl.store import caused_by_interrupt
+
+        if caused_by_interrupt(err):  # a Ctrl-C that CasADi wrapped into a SystemError
+            _interrupted(err)
+            return EXIT_INTERRUPTED
         if os.environ.get("SIPCTL_DEBUG"):
             raise
         print(f"sipctl: internal error: {type(err).__name__}: {err} (SIPCTL_DEBUG=1 shows the traceback)",
               file=sys.stderr)
         return EXIT_INTERNAL
+    finally:
+        sys.stdout, warnings.showwarning = real_stdout, real_showwarning

@@ -28,18 +28,43 @@ from pathlib import Path
 
 import numpy as np
 
-from sipctl import analysis, store
+from sipctl import analysis, limits, store
+from sipctl.angles import parse_integer
 from sipctl.cluster import run_pool
 from sipctl.controllers import Controller
 from sipctl.equilibrium import side_equilibrium
 from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
-from sipctl.params import ParameterError, PhysicalParams
+from sipctl.params import MAX_GAIN, MAX_PARAMETER, ParameterError, PhysicalParams
 from sipctl.pool import STATUS, PoolResult
+from sipctl.simulation import DIVERGENCE_BOUND
 
 Progress = Callable[[int, int], None]
 SWEEP_T_FINAL = PAPER_HORIZON_S  # the paper's runs settle within 0.05 rad by 33 s (table1-2, fig5-ida)
 
 __all__ = ["STATUS", "SWEEP_T_FINAL", "basin", "gains", "robustness", "perturbed_plants"]
+
+
+GAIN_MAP_BYTES_PER_POINT = 1000  # the 4 x 4 Jacobian, its eigenvalues and the grid, with copies
+
+
+def _check_run_settings(t_final: float, tol: float, dt_out: float) -> None:
+    for name, v in (("t_final", t_final), ("tol", tol), ("dt_out", dt_out)):
+        try:
+            ok = math.isfinite(float(v)) and float(v) > 0
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise ParameterError(f"{name} must be a positive number, got {v!r}")
+    if dt_out > t_final:
+        raise ParameterError(f"dt_out ({dt_out:g}) must not exceed t_final ({t_final:g})")
+
+
+def _check_states(name: str, values: Sequence[float]) -> None:
+    """Start configurations (or their ranges) must be finite and within the divergence bound:
+    a run that starts beyond it has diverged before it starts."""
+    v = np.asarray(values, dtype=float)
+    if v.shape != (2,) or not np.all(np.isfinite(v) & (np.abs(v) <= DIVERGENCE_BOUND)):
+        raise ParameterError(f"{name} must be two finite numbers within +-{DIVERGENCE_BOUND:g}, got {values}")
 
 
 # --- basins of attraction ---------------------------------------------------------------------
@@ -93,12 +118,13 @@ def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100
     With ``out``, results are saved as they finish (``resume=True`` continues that file);
     with ``dask`` (a scheduler address) the runs go to that cluster in chunks (:func:`run_pool`).
     """
-    n0, n1 = (int(v) for v in grid)
-    if n0 < 1 or n1 < 1:
+    if len(grid) != 2:
         raise ParameterError(f"grid must be two positive integers, got {grid}")
-    for name, v in (("t_final", t_final), ("tol", tol)):
-        if not (math.isfinite(v) and v > 0):
-            raise ParameterError(f"{name} must be a positive number, got {v}")
+    n0, n1 = (parse_integer(v, "grid", minimum=1) for v in grid)
+    _check_run_settings(t_final, tol, dt_out)
+    for name, r in (("th0_range", th0_range), ("th1_range", th1_range)):
+        _check_states(name, r)
+    limits.check_sweep(float(n0) * n1, t_final, dt_out)
     th0 = np.linspace(*th0_range, n0)
     th1 = np.linspace(*th1_range, n1)
     Q0, Q1 = np.meshgrid(th0, th1, indexing="ij")
@@ -111,34 +137,33 @@ def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100
               "time_to_reach": np.full(n, np.nan), "peak_torque": np.full(n, np.nan),
               "final_error": np.full(n, np.nan), "status": np.zeros(n, dtype=np.int8)}
     path = Path(out) if out is not None else None
-    store.resume_into(path, resume, meta, arrays)
-    todo = np.flatnonzero(arrays["status"] == 0)
-    x0 = np.column_stack([Q0.ravel()[todo], Q1.ravel()[todo], np.zeros((len(todo), 2))])
-    checkpoint = store.Checkpoint(path, meta, arrays)
-    total, done0 = n, n - len(todo)
-    count = [done0]
-    if progress:
-        progress(done0, total)
-
-    def on_done(local: np.ndarray, r: PoolResult) -> None:
-        g = todo[local]
-        err = np.max(np.abs(r.x_final[:, :2] - np.asarray(q_d)), axis=1)
-        arrays["final_error"][g] = err
-        arrays["reached"][g] = np.isfinite(r.settle_time)  # finite only for completed runs
-        arrays["time_to_reach"][g] = r.settle_time
-        arrays["peak_torque"][g] = r.peak_torque
-        arrays["status"][g] = r.status
-        count[0] += len(local)
-        checkpoint()
+    with store.holding(path):  # a second sweep on this file fails at once
+        store.resume_into(path, resume, meta, arrays, inputs=("th0", "th1"))
+        todo = np.flatnonzero(arrays["status"] == 0)
+        x0 = np.column_stack([Q0.ravel()[todo], Q1.ravel()[todo], np.zeros((len(todo), 2))])
+        checkpoint = store.Checkpoint(path, meta, arrays)
+        total, done0 = n, n - len(todo)
+        count = [done0]
         if progress:
-            progress(count[0], total)
+            progress(done0, total)
 
-    try:
-        if len(todo):
-            run_pool(ctrl, x0, q_d, params.vector(), on_done, dask=dask, t_final=t_final, tol=tol,
-                     rtol=rtol, atol=atol, dt_out=dt_out)
-    finally:
-        checkpoint(force=True)
+        def on_done(local: np.ndarray, r: PoolResult) -> None:
+            g = todo[local]
+            err = np.max(np.abs(r.x_final[:, :2] - np.asarray(q_d)), axis=1)
+            arrays["final_error"][g] = err
+            arrays["reached"][g] = np.isfinite(r.settle_time)  # finite only for completed runs
+            arrays["time_to_reach"][g] = r.settle_time
+            arrays["peak_torque"][g] = r.peak_torque
+            arrays["status"][g] = r.status
+            count[0] += len(local)
+            checkpoint()
+            if progress:
+                progress(count[0], total)
+
+        with store.saving(checkpoint):  # saved at the end, on error and on Ctrl-C
+            if len(todo):
+                run_pool(ctrl, x0, q_d, params.vector(), on_done, dask=dask, t_final=t_final, tol=tol,
+                         rtol=rtol, atol=atol, dt_out=dt_out)
     shape = (n0, n1)
     return BasinResult(th0=th0, th1=th1, meta=meta,
                        **{k: arrays[k].reshape(shape) for k in
@@ -191,6 +216,10 @@ def gains(k_values: Sequence[float], kp_values: Sequence[float], K_B: float = 10
     nk, npp = len(k_values), len(kp_values)
     if nk == 0 or npp == 0:
         raise ParameterError("k_values and kp_values must not be empty")
+    for name, values, bound in (("k", k_values, MAX_PARAMETER), ("K_P", kp_values, MAX_GAIN)):
+        if not np.all(np.isfinite(values) & (np.abs(values) <= bound)):
+            raise ParameterError(f"the {name} values must be finite and at most {bound:g} in magnitude")
+    limits.check_points(float(nk) * npp, GAIN_MAP_BYTES_PER_POINT, "a gain map")
     smap = analysis.stability_map(params, K_B, k_values, kp_values, K_V, k_curve=k_values)
     max_re = smap.max_real_eig.reshape(npp, nk).T  # meshgrid order is K_P-major
     kp_min = smap.kp_curve  # NaN where k <= k_min: no K_P stabilises
@@ -265,10 +294,13 @@ def robustness(ctrl: Controller, nominal: PhysicalParams, spread: float = 0.1, n
     ``tol`` by ``t_final`` (:mod:`sipctl.metrics`); RMSE and cost as in Sec. IV-C, on the
     output grid.
     """
-    if n < 1:
-        raise ParameterError(f"n must be >= 1, got {n}")
+    n = parse_integer(n, "n", minimum=1)
+    seed = parse_integer(seed, "seed", minimum=0, maximum=2**64 - 1)
+    _check_run_settings(t_final, tol, dt_out)
+    limits.check_sweep(n, t_final, dt_out)
     if q0 is None:
         q0 = side_equilibrium(nominal)
+    _check_states("q0", q0)
     plants = perturbed_plants(nominal, spread, n, seed)
     meta = {"sweep": "robustness", "controller": ctrl.name, "gains": list(ctrl.gains.values),
             "nominal": nominal.to_dict(), "spread": spread, "perturbed": list(PERTURBED), "n": n,
@@ -278,31 +310,30 @@ def robustness(ctrl: Controller, nominal: PhysicalParams, spread: float = 0.1, n
               "cost": np.full(n, np.nan), "final_error": np.full(n, np.nan),
               "status": np.zeros(n, dtype=np.int8)}
     path = Path(out) if out is not None else None
-    store.resume_into(path, resume, meta, arrays)
-    checkpoint = store.Checkpoint(path, meta, arrays)
-    todo = np.flatnonzero(arrays["status"] == 0)
-    x0 = np.tile([*q0, 0.0, 0.0], (len(todo), 1))
-    count = [n - len(todo)]
-    if progress:
-        progress(count[0], n)
-
-    def on_done(local: np.ndarray, r: PoolResult) -> None:
-        g = todo[local]
-        err = np.max(np.abs(r.x_final[:, :2] - np.asarray(q_d)), axis=1)
-        arrays["final_error"][g] = err
-        arrays["success"][g] = np.isfinite(r.settle_time)
-        arrays["rmse"][g] = r.rmse
-        arrays["cost"][g] = r.control_cost
-        arrays["status"][g] = r.status
-        count[0] += len(local)
-        checkpoint()
+    with store.holding(path):  # a second sweep on this file fails at once
+        store.resume_into(path, resume, meta, arrays, inputs=("plants",))
+        checkpoint = store.Checkpoint(path, meta, arrays)
+        todo = np.flatnonzero(arrays["status"] == 0)
+        x0 = np.tile([*q0, 0.0, 0.0], (len(todo), 1))
+        count = [n - len(todo)]
         if progress:
             progress(count[0], n)
 
-    try:
-        if len(todo):
-            run_pool(ctrl, x0, q_d, plants[todo], on_done, model=nominal.vector(), dask=dask,
-                     t_final=t_final, tol=tol, rtol=rtol, atol=atol, dt_out=dt_out)
-    finally:
-        checkpoint(force=True)
+        def on_done(local: np.ndarray, r: PoolResult) -> None:
+            g = todo[local]
+            err = np.max(np.abs(r.x_final[:, :2] - np.asarray(q_d)), axis=1)
+            arrays["final_error"][g] = err
+            arrays["success"][g] = np.isfinite(r.settle_time)
+            arrays["rmse"][g] = r.rmse
+            arrays["cost"][g] = r.control_cost
+            arrays["status"][g] = r.status
+            count[0] += len(local)
+            checkpoint()
+            if progress:
+                progress(count[0], n)
+
+        with store.saving(checkpoint):  # saved at the end, on error and on Ctrl-C
+            if len(todo):
+                run_pool(ctrl, x0, q_d, plants[todo], on_done, model=nominal.vector(), dask=dask,
+                         t_final=t_final, tol=tol, rtol=rtol, atol=atol, dt_out=dt_out)
     return RobustnessResult(meta=meta, **arrays)
