@@ -102,8 +102,8 @@ def test_each_study_is_one_call_with_the_cli_defaults():
 
 @pytest.mark.parametrize("call, fragment", [
     (lambda: sipctl.equilibria(colour=1), "equilibria: unknown setting 'colour'"),
-    (lambda: sipctl.sweep_basin(grid=(2.7, 3)), "grid must be whole numbers"),
-    (lambda: sipctl.sweep_basin(grid=(3,)), "grid must be 2 whole numbers"),
+    (lambda: sipctl.sweep_basin(grid=(2.7, 3)), "grid must be an integer"),
+    (lambda: sipctl.sweep_basin(grid=(3,)), "grid must be two integers"),
     (lambda: sipctl.sweep_robustness(seed=-1), "seed"),
     (lambda: sipctl.sweep_basin(t_final="auto"), "not 'auto'"),
     (lambda: sipctl.stability(KB=0), "K_B"),
