@@ -121,12 +121,19 @@ def _grid(value, name: str = "grid") -> tuple[int, int]:
     return parse_integer(parts[0], name, minimum=1), parse_integer(parts[1], name, minimum=1)
 
 
-def _sweep_spec(settings: dict, t_final, settle_tol, out, resume: bool):
+def _sweep_spec(settings: dict, t_final, settle_tol, out, resume: bool, dask: str | None = None):
     from sipctl import run
+    from sipctl.controllers import BUILT_IN
 
     if resume and out is None:
         raise ParameterError("--resume continues the file of --out: give --out")
     spec = run.resolve({**settings, "t_final": t_final})
+    if spec.law is not None:
+        raise ParameterError("sweeps run their batches in generated code: write the controller as a "
+                             "sipctl.laws.Law, not a Python callable")
+    if dask and spec.make_controller().name not in BUILT_IN:
+        raise ParameterError("--dask workers have only the built-in controllers, "
+                             f"not the law {spec.controller}")
     if spec.t_final == "auto":
         raise ParameterError("sweeps need a number for t-final, not 'auto'")
     return spec, parse_number(settle_tol, "settle-tol")
@@ -145,7 +152,7 @@ def sweep_basin(*, grid=(100, 100), th0_range=("-2*pi", "2*pi"), th1_range=("-6*
 
     if "q0" in settings:
         raise ParameterError("sweep basin: the starts come from grid and the ranges, not q0")
-    spec, tol = _sweep_spec(settings, t_final, settle_tol, out, resume)
+    spec, tol = _sweep_spec(settings, t_final, settle_tol, out, resume, dask)
     return sweeps.basin(spec.make_controller(), spec.params, grid=_grid(grid),
                         th0_range=parse_pair(th0_range, "th0-range"),
                         th1_range=parse_pair(th1_range, "th1-range"),
@@ -166,7 +173,7 @@ def sweep_robustness(*, spread: float | str = 0.1, n: int | str = 200, seed: int
     from sipctl import sweeps
 
     given_q0 = settings.get("q0") is not None
-    spec, tol = _sweep_spec(settings, t_final, settle_tol, out, resume)
+    spec, tol = _sweep_spec(settings, t_final, settle_tol, out, resume, dask)
     count = parse_integer(n, "n", minimum=1)
     rng_seed = parse_integer(seed, "seed", minimum=0, maximum=2**64 - 1)
     return sweeps.robustness(spec.make_controller(), spec.params, spread=parse_number(spread, "spread"),

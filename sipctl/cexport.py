@@ -31,6 +31,7 @@ import json
 import math
 import os
 import re
+import shlex
 import shutil
 import subprocess
 import tempfile
@@ -619,8 +620,10 @@ def _publish(staging: Path, out: Path) -> None:
 # --- building and running the package --------------------------------------------------------
 
 def toolchain() -> tuple[str | None, str | None]:
-    """``(cc, make)`` found on the path, or ``None`` each (``CC`` as in :mod:`sipctl.generated`)."""
-    return generated.find_compiler(), shutil.which("make")
+    """``(cc, make)`` found on the path, or ``None`` each: ``cc`` the compiler's command line
+    (``CC`` as in :mod:`sipctl.generated`: ``ccache gcc`` works), as ``make`` reads ``CC=``."""
+    compiler = generated.find_compiler()
+    return (shlex.join(compiler) if compiler else None), shutil.which("make")
 
 
 def build(package: str | Path, *targets: str) -> Path:

@@ -424,7 +424,11 @@ def _equilibria(args: argparse.Namespace) -> int:
     if args.plot:
         io.check_writable(args.plot, io.IMAGE_SUFFIXES)
     physical = {k: getattr(args, k) for k in PHYSICAL if getattr(args, k) is not None}
-    eqs = api.equilibria(tau=args.tau, box=args.box, **physical)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        eqs = api.equilibria(tau=args.tau, box=args.box, **physical)
+    for w in caught:  # the API's warnings (a box beyond the verified domain) as one line each
+        print(f"sipctl: warning: {w.message}", file=sys.stderr)
     params, tau = physical_params(physical), parse_number(args.tau, "tau")
     box = parse_pair(args.box, "box") if args.box else equilibrium.DEFAULT_BOX
     starts = equilibrium.start_grid(box)

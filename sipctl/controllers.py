@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from sipctl.params import Gains, ParameterError
@@ -12,6 +13,7 @@ CONTROLLERS = {"ida-pbc": "ida_pbc", "pd": "pd", "fl": "fl", "none": "none",
 # Gain names as the paper writes them; the order is the generated functions' ``gains`` input.
 GAIN_NAMES = {"ida_pbc": ("K_B", "K_P", "K_V"), "pd": ("K_P", "K_D"), "fl": ("phi_P", "phi_D"),
               "none": (), "state_feedback": ("K0", "K1", "K2", "K3", "tau_ff")}
+BUILT_IN = frozenset(GAIN_NAMES)  # the generated library's controllers; others are registered laws
 # state feedback has no paper gains: by default K = 0 and tau_ff = 0 (no torque)
 PAPER_GAINS = {"ida_pbc": (10.0, 25.0, 1.0), "pd": (3.0, 0.01), "fl": (1.0, 1.0), "none": (),
                "state_feedback": (0.0, 0.0, 0.0, 0.0, 0.0)}
@@ -67,3 +69,17 @@ def controller(name: str, gains: tuple[float, ...] | dict | None = None) -> Cont
         gains = tuple(values[n] for n in GAIN_NAMES[key])
     values = PAPER_GAINS[key] if gains is None else tuple(gains)
     return Controller(key, Gains(key, values, GAIN_NAMES[key]))
+
+
+def register_controller(name: str, gains: tuple[str, ...], defaults: tuple[float, ...] | None,
+                        description: str) -> None:
+    """Make ``name`` a controller like the built-in ones (a user's law, :mod:`sipctl.laws`,
+    whose functions ``ctrl_<name>``, ``integrate_radau_<name>``, ... are registered with
+    :func:`sipctl.generated.register`). Without ``defaults`` its gains must be given."""
+    if name in BUILT_IN or name in CONTROLLERS:
+        raise ParameterError(f"{name!r} is a built-in controller")
+    CONTROLLERS[name] = name
+    GAIN_NAMES[name] = tuple(gains)
+    PAPER_GAINS[name] = (tuple(float(v) for v in defaults) if defaults is not None
+                         else (math.nan,) * len(gains))  # NaN: to be given (sipctl.run)
+    EQUATIONS[name] = description

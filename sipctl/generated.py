@@ -32,7 +32,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from functools import cache
 from pathlib import Path
 
@@ -222,9 +222,9 @@ def _remove_stale_builds(folder: Path) -> None:
             os.close(fd)
 
 
-def _compile(compiler: list[str], folder: Path, key: str) -> None:
-    """Compile into a fresh build folder, record the library's hash, move both into place."""
-    source = generated_dir() / manifest()["c_library"]
+def _compile(compiler: list[str], folder: Path, key: str, source: Path, sources_sha256: str) -> None:
+    """Compile ``source`` into a fresh build folder, record the library's hash, move both
+    into place."""
     print(f"sipctl: compiling generated code once into {folder} ...", file=sys.stderr)
     build = Path(tempfile.mkdtemp(prefix=BUILD_PREFIX, dir=folder))
     try:
@@ -239,7 +239,7 @@ def _compile(compiler: list[str], folder: Path, key: str) -> None:
             raise CacheUnusable(f"the C compiler {shlex.join(compiler)} failed on {source.name} "
                                 f"(exit {proc.returncode}: {last})")
         record = {"key": key, "library_sha256": _file_sha256(lib), "command": shlex.join(command),
-                  "sources_sha256": verified_sources(), "casadi": ca.__version__}
+                  "sources_sha256": sources_sha256, "casadi": ca.__version__}
         (build / BUILD_RECORD).write_text(json.dumps(record, indent=1) + "\n")
         # The library first, then its record: a reader that sees the new record before the
         # new library finds a mismatch, waits for the lock and checks again.
@@ -249,18 +249,18 @@ def _compile(compiler: list[str], folder: Path, key: str) -> None:
         shutil.rmtree(build, ignore_errors=True)
 
 
-def compiled_library(compiler: list[str] | None = None) -> Path:
-    """The shared library of the generated C, compiled on first use (see the module
-    docstring): checked against its build record, rebuilt when it does not match.
-    Raises :class:`CacheUnusable` when there is no compiler, it fails, or the cache folder
-    cannot be used."""
-    compiler = compiler or find_compiler()
-    if compiler is None:
-        cc = os.environ.get("CC", "").strip()
-        raise CacheUnusable(f"the compiler of CC={cc!r} was not found" if cc else
-                            "no C compiler found (cc, gcc, clang; or set CC)")
-    key = build_key(compiler)
-    folder = cache_dir() / key[:16]
+def _no_compiler() -> CacheUnusable:
+    cc = os.environ.get("CC", "").strip()
+    return CacheUnusable(f"the compiler of CC={cc!r} was not found" if cc else
+                         "no C compiler found (cc, gcc, clang; or set CC)")
+
+
+def _cached_build(folder: Path, key: str, compiler: list[str], write_source: Callable[[Path], Path],
+                  sources_sha256: str) -> Path:
+    """The library of cache entry ``folder`` built for ``key``: checked against its build
+    record, else (re)built under the entry's lock from the source that ``write_source(dir)``
+    puts into ``dir``. Raises :class:`CacheUnusable` when the compile fails or the cache
+    folder cannot be used."""
     if _library_ok(folder, key):
         return folder / LIBRARY
     try:
@@ -272,12 +272,26 @@ def compiled_library(compiler: list[str] | None = None) -> Path:
                 print(f"sipctl: the library in {folder} does not match its build record; rebuilding",
                       file=sys.stderr)
             _remove_stale_builds(folder)
-            _compile(compiler, folder, key)
+            with tempfile.TemporaryDirectory(prefix=BUILD_PREFIX, dir=folder) as tmp:
+                _compile(compiler, folder, key, write_source(Path(tmp)), sources_sha256)
     except OSError as err:  # a file where the folder should be, read-only, full, /proc/...
         raise CacheUnusable(f"cannot use the compile cache {folder}: {_reason(err)}") from None
     if not _library_ok(folder, key):
         raise CacheUnusable(f"the library compiled into {folder} does not match its build record")
     return folder / LIBRARY
+
+
+def compiled_library(compiler: list[str] | None = None) -> Path:
+    """The shared library of the generated C, compiled on first use (see the module
+    docstring): checked against its build record, rebuilt when it does not match.
+    Raises :class:`CacheUnusable` when there is no compiler, it fails, or the cache folder
+    cannot be used."""
+    compiler = compiler or find_compiler()
+    if compiler is None:
+        raise _no_compiler()
+    key = build_key(compiler)
+    return _cached_build(cache_dir() / key[:16], key, compiler,
+                         lambda _tmp: generated_dir() / manifest()["c_library"], verified_sources())
 
 
 @cache
@@ -329,10 +343,72 @@ def load(name: str, which: str) -> ca.Function:
     return _serialized()[name]
 
 
-@cache
+_RUNTIME: dict[str, ca.Function] = {}  # functions built at run time (sipctl.laws), by name
+
+
+def register(functions: dict[str, ca.Function]) -> None:
+    """Make ``functions`` (built at run time, e.g. by :func:`runtime_library`) answer to
+    :func:`function` by name, as the generated ones do. Names of ``generated/`` are refused."""
+    taken = sorted(set(functions) & set(manifest()["functions"]))
+    if taken:
+        raise ValueError(f"{taken[0]!r} is a function of generated/; run-time functions need other names")
+    _RUNTIME.update(functions)
+
+
 def function(name: str) -> ca.Function:
-    """The generated CasADi function ``name`` (see ``manifest.json`` for the list)."""
+    """The CasADi function ``name``: one that ``make derive`` generated (see ``manifest.json``
+    for the list) or one :func:`register` added."""
+    found = _RUNTIME.get(name)
+    return found if found is not None else _generated_function(name)
+
+
+@cache
+def _generated_function(name: str) -> ca.Function:
     return load(name, backend())
+
+
+def runtime_library(name: str, functions: list[ca.Function]) -> dict[str, ca.Function]:
+    """``functions`` (built at run time, e.g. a user's control law with its integrators) as
+    compiled C: generated by ``casadi.CodeGenerator``, compiled once into the compile cache
+    under ``<name>-<hash>``, keyed, like the generated library, by the SHA-256 of the C and of
+    the compiler command, and checked against its build record at every load. Without a
+    compiler, with an unusable cache, or with ``SIPCTL_BACKEND=serialized`` the functions
+    are returned as they are (CasADi's virtual machine, slower), with one warning line."""
+    if os.environ.get("SIPCTL_BACKEND", "").lower() in ("serialized", "serialised"):
+        return {f.name(): f for f in functions}
+    with tempfile.TemporaryDirectory() as tmp:
+        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        for f in functions:
+            gen.add(f)
+        source = Path(gen.generate(tmp + os.sep))
+        text = source.read_bytes()
+    try:
+        compiler = find_compiler()
+        if compiler is None:
+            raise _no_compiler()
+        sha = hashlib.sha256(text).hexdigest()
+        key = hashlib.sha256(json.dumps({"source": sha, "command": [*compiler, *C_FLAGS, "-lm"]},
+                                        sort_keys=True).encode()).hexdigest()
+
+        def write(tmp_dir: Path) -> Path:
+            path = tmp_dir / f"{name}.c"
+            path.write_bytes(text)
+            return path
+
+        library = _cached_build(cache_dir() / f"{name}-{key[:16]}", key, compiler, write, sha)
+        out = {}
+        for f in functions:
+            try:
+                out[f.name()] = ca.external(f.name(), str(library))
+            except RuntimeError as err:
+                first = str(err).strip().splitlines()[0] if str(err).strip() else "unknown error"
+                raise CacheUnusable(f"cannot load {f.name()} from {library}: {first}") from None
+        return out
+    except CacheUnusable as err:
+        if os.environ.get("SIPCTL_BACKEND", "").lower() == "c":
+            raise GeneratedCodeError(f"SIPCTL_BACKEND=c but {err}") from None
+        print(f"sipctl: warning: {err}; running {name} on CasADi's virtual machine (slower)", file=sys.stderr)
+        return {f.name(): f for f in functions}
 
 
 # What derive/quadrature_study.py verified before the manifest recorded it (|theta0| <= 4 pi,

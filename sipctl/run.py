@@ -81,9 +81,10 @@ class RunSpec:
     hold: float = DEFAULTS["hold"]
     t_cap: float = DEFAULTS["t_cap"]
     control_rate: float | None = None  # Hz: sampled control with zero-order hold; None: continuous
+    law: object | None = None  # a Python callable's controller (sipctl.laws.PythonLaw), else None
 
     def make_controller(self) -> Controller:
-        return controller(self.controller, self.gains)
+        return self.law if self.law is not None else controller(self.controller, self.gains)
 
     def to_dict(self) -> dict:
         """The resolved parameters, as saved next to outputs and printed by ``--json``."""
@@ -137,6 +138,17 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
     """The :class:`RunSpec` from explicit ``settings`` over ``config`` over the scenario over
     the defaults (see the module docstring)."""
     flags = normalise(settings or {}, "settings")
+    python_law = None
+    if "controller" in flags and not isinstance(flags["controller"], str):
+        # A law of one's own: a Law (compiled and registered as a controller) or a callable.
+        from sipctl import laws
+
+        own = flags["controller"]
+        if isinstance(own, laws.Law):
+            flags["controller"] = laws.compile_law(own).name
+        elif callable(own):
+            python_law, flags["controller"] = laws.PythonLaw(own), laws.PYTHON
+            _check_python_law(flags)
     file = {k: v for k, v in normalise(config or {}, "config", (*RUN_KEYS, *OUTPUT_KEYS)).items()
             if k in RUN_KEYS}
     scenario_name = flags.get("scenario", file.get("scenario"))
@@ -145,7 +157,9 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
 
     name = _text("controller", merged["controller"])
     name = {"ida_pbc": "ida-pbc"}.get(name, name)
-    if name not in CONTROLLERS:
+    if python_law is not None:
+        merged["integrator"] = flags.get("integrator", PYTHON_LAW_INTEGRATOR)
+    elif name not in CONTROLLERS:
         raise ParameterError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")
     integrator = _text("integrator", merged["integrator"])
     if integrator not in INTEGRATORS:
@@ -163,7 +177,8 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
         raise ParameterError(f"t-final must be > 0 or 'auto', got {t_final:g}")
     if num["dt"] > horizon:
         raise ParameterError(f"dt ({num['dt']:g}) must not exceed t-final ({horizon:g})")
-    gains = _gains(name, params, [(preset, None), (file, "config"), (flags, "settings")])
+    gains = () if python_law is not None else _gains(name, params, [(preset, None), (file, "config"),
+                                                                       (flags, "settings")])
     rate = merged.get("control_rate")
     rate = None if rate is None else parse_number(rate, "control-rate")
     if rate is not None and rate <= 0:
@@ -173,7 +188,26 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
                    dq0=parse_pair(merged["dq0"], "dq0"), q_d=parse_pair(merged["qd"], "qd"),
                    t_final=t_final, dt=num["dt"], rtol=num["rtol"], atol=num["atol"],
                    integrator=integrator, scenario=scenario_name, settle_tol=num["settle_tol"],
-                   hold=num["hold"], t_cap=num["t_cap"], control_rate=rate)
+                   hold=num["hold"], t_cap=num["t_cap"], control_rate=rate, law=python_law)
+
+
+PYTHON_LAW_INTEGRATOR = "scipy-radau"  # a callable runs on SciPy (see benchmarks/results.md)
+
+
+def _check_python_law(flags: dict) -> None:
+    """A Python callable ``tau(t, x)`` takes no gains (close over them), runs on SciPy's
+    integrators, and is continuous (no ``control_rate``)."""
+    given = sorted(k for k in flags if k in GAIN_FLAGS or k == "gains")
+    if given:
+        raise ParameterError(f"a controller given as a Python callable takes no gains ({given[0]}); "
+                             "let the callable hold them")
+    integrator = flags.get("integrator")
+    if integrator is not None and not str(integrator).startswith("scipy-"):
+        raise ParameterError(f"a controller given as a Python callable runs on scipy-radau, scipy-bdf or "
+                             f"scipy-lsoda, not {integrator}; for generated-code speed write it as a "
+                             "sipctl.laws.Law")
+    if flags.get("control_rate") is not None:
+        raise ParameterError("control_rate needs a generated law (sipctl.laws.Law), not a Python callable")
 
 
 def _gain_level(level: Mapping, controller: str, source: str | None) -> dict:
@@ -221,6 +255,10 @@ def _gains(name: str, params: PhysicalParams, levels) -> tuple[float, ...]:
         if len(parts) != 4:
             raise ParameterError(f"{label} must be 4 numbers (K0 K1 K2 K3), got {vector!r}")
         values |= {f"K{i}": (v, label) for i, v in enumerate(parts)}
+    missing = [g for g in GAIN_NAMES[key] if isinstance(values[g][0], float) and math.isnan(values[g][0])]
+    if missing:  # a registered law without defaults
+        raise ParameterError(f"controller {name} has no default for {', '.join(missing)}: give "
+                             f"gains={{{', '.join(repr(g) + ': ...' for g in missing)}}}")
     gains = tuple(parse_number(*values[g]) for g in GAIN_NAMES[key])
     if name == "ida-pbc" and gains[0] <= 0:
         raise ParameterError(f"KB (K_B) must be > 0, got {gains[0]:g}")

@@ -111,6 +111,13 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
         def stop(t: np.ndarray, X: np.ndarray) -> int | None:
             return hold_index(t, sample_error(X[:, :2], q_d), settle_tol, hold)
     model = params if model is None else model
+    python_law = getattr(ctrl, "fn", None) is not None  # sipctl.laws.PythonLaw: tau = fn(t, x)
+    if python_law and not integrator.startswith("scipy"):
+        raise ParameterError("a controller given as a Python callable runs on SciPy's integrators, "
+                             f"not {integrator}")
+    if python_law and (model != params or control_rate is not None):
+        raise ParameterError("a Python callable is its own model and runs continuously: "
+                             "no model, no control_rate")
     if model != params and integrator.startswith("scipy"):
         raise ParameterError("a controller model different from the plant needs a generated integrator")
     args = (q_d, params.vector(), ctrl.gains.vector(), model.vector())
@@ -136,6 +143,8 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
     n = len(states)
     if held_tau is not None:
         tau = held_tau
+    elif python_law:
+        tau = np.array([ctrl.torque(t, x) for t, x in zip(grid, states, strict=False)])
     else:
         tau = _mapped_call(f"ctrl_{ctrl.name}", n)(
             states.ravel(), np.tile(q_d, n), np.tile(model.vector(), n),  # the controller sees its model
@@ -426,6 +435,29 @@ def _crossing(dense, t0: float, t1: float) -> float:
     return float(brentq(margin, t0, t1, xtol=1e-12 * max(1.0, abs(t1))))
 
 
+def _scipy_rhs(ctrl, args) -> tuple[Callable, Callable | None]:
+    """The closed loop's right-hand side and Jacobian for SciPy: the generated
+    ``closed_loop_<c>``; for a Python callable ``tau(t, x)`` the generated plant
+    ``sip_forward_dynamics`` with that torque, and no Jacobian (SciPy's finite differences)."""
+    if getattr(ctrl, "fn", None) is not None:
+        plant = BufferedCall(generated.function("sip_forward_dynamics"))
+        params = args[1]
+
+        def rhs_python(t, x):
+            return plant(x, ctrl.torque(t, x), params)[1].copy()
+
+        return rhs_python, None
+    f = BufferedCall(generated.function(f"closed_loop_{ctrl.name}"))
+
+    def rhs(_t, x):
+        return f(x, *args[:3])[0].copy()
+
+    def jac(_t, x):
+        return f(x, *args[:3])[2].reshape(4, 4, order="F").copy()
+
+    return rhs, jac
+
+
 def _scipy(ctrl, integrator, x0, grid, args, rtol, atol, h, progress, stop):
     """SciPy's Radau, BDF or LSODA (``scipy.integrate``'s solver classes, as ``solve_ivp``
     drives them) on the generated right-hand side and Jacobian, stepped here so that they
@@ -437,14 +469,7 @@ def _scipy(ctrl, integrator, x0, grid, args, rtol, atol, h, progress, stop):
     (asked every :data:`STOP_CHECK_SAMPLES` samples)."""
     import scipy.integrate
 
-    f = BufferedCall(generated.function(f"closed_loop_{ctrl.name}"))
-
-    def rhs(_t, x):
-        return f(x, *args[:3])[0].copy()
-
-    def jac(_t, x):
-        return f(x, *args[:3])[2].reshape(4, 4, order="F").copy()
-
+    rhs, jac = _scipy_rhs(ctrl, args)
     solver = getattr(scipy.integrate, SCIPY_METHODS[integrator])(rhs, grid[0], x0, grid[-1], rtol=rtol,
                                                                  atol=atol, jac=jac)
     out = [x0.copy()]

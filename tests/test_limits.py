@@ -141,13 +141,17 @@ def test_the_equilibrium_start_grid_scales_with_the_box():
         equilibrium.start_grid((1e4, 1e4))
 
 
-def test_equilibria_in_a_larger_box_say_how_they_searched(capsys):
+def test_equilibria_in_a_larger_box_say_how_they_searched(capsys, monkeypatch):
     code, out, err = main(capsys, "equilibria", "--box", "20", "30", "--json")
-    assert code == 0
+    assert code == 0 and err == ""  # inside the verified domain (24 pi x 48 pi): no warning
     res = json.loads(out)
     assert res["starts"] == list(equilibrium.start_grid((20, 30)))
     assert [e["stable"] for e in res["equilibria"]] == [True, False, True]
-    assert "verified domain" in err and len(err.strip().splitlines()) == 1
+    from sipctl import generated  # a box beyond the verified domain says so, in one line
+
+    monkeypatch.setattr(generated, "verified_domain", lambda: {"theta0": 15.0, "theta1": 30.0})
+    code, out, err = main(capsys, "equilibria", "--box", "20", "30", "--json")
+    assert code == 0 and "verified domain" in err and len(err.strip().splitlines()) == 1, err
 
 
 def test_parameters_and_gains_have_ranges():

@@ -1,0 +1,212 @@
+"""Control laws of one's own, written as CasADi expressions and run like the built-in ones.
+
+A :class:`Law` is a Python function that *builds* the torque as a CasADi expression of the
+configuration ``q``, the velocity ``dq``, the target ``q_d``, the gains (by name) and the
+model (:class:`Model`: the generated ``B``, ``C``, ``G``, the Hamiltonian, the tip, and the
+parameters, all CasADi functions of ``generated/``). :func:`compile_law` closes the loop with
+the generated forward dynamics of eq. (1), builds every integrator function with the same
+builder as ``generated/`` (:func:`sipctl.radau.build_drivers`: the error-controlled Radau IIA
+driver, its batch version, the fixed steps), emits them as C, compiles them once into the
+compile cache (keyed by the hash of that C), and registers them; from then on the law is a
+controller like ``ida-pbc``: ``sipctl.simulate(controller=law)``, the sweeps, ``--control-rate``.
+Without a C compiler the same functions run on CasADi's virtual machine (slower).
+
+The runtime stays free of SymPy: the law is CasADi from the start.
+
+Example, IDA-PBC's law (21) written by hand::
+
+    def ida_pbc(q, dq, q_d, g, model):
+        e = (q[0] - q_d[0]) + (q[1] - q_d[1]) / 2
+        return (-g["K_B"] * g["K_P"] * e + model.k * (q[0] / 2 + q[1] / 4)
+                - g["K_V"] / g["K_B"] * (dq[0] + dq[1] / 2))
+
+    law = Law("my_ida_pbc", ("K_B", "K_P", "K_V"), ida_pbc, defaults=(10, 25, 1))
+    traj = sipctl.simulate("table1-2", controller=law)
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import cache
+
+import casadi as ca
+
+from sipctl import generated, radau
+from sipctl.params import ParameterError
+
+PHYSICAL = ("m", "l", "D", "g", "beta", "k")
+_NAME = re.compile(r"[a-z][a-z0-9_]{0,40}\Z")
+
+
+class Model:
+    """What a law may use of the SIP, as CasADi expressions of the controller's model
+    parameters ``params = [m, l, D, g, beta, k]`` (symbols while the law is built):
+
+    - ``m, l, D, g, beta, k``: the parameters themselves;
+    - ``B(q)`` (eq. (1), ``sip_inertia``), ``C(q, dq)`` and ``Cqd(q, dq)`` (``sip_coriolis``),
+      ``G(q)`` (``sip_gravity``), ``hamiltonian(q, p)`` and its gradients (eq. (4),
+      ``sip_hamiltonian``), ``energy(q, dq)`` (``sip_energy``), ``tip(q)`` (``sip_tip``);
+    - ``A = [1, 1/2]^T`` (the input vector of eq. (5)) and ``H`` (the Hankel matrix of eq. (1)).
+    """
+
+    A = ca.DM([1.0, 0.5])
+    H = ca.DM([[1.0, 0.5], [0.5, 1.0 / 3.0]])
+
+    def __init__(self, params):
+        self.params = params
+        for i, name in enumerate(PHYSICAL):
+            setattr(self, name, params[i])
+
+    @staticmethod
+    def _f(name: str) -> ca.Function:
+        return generated.load(name, "serialized")  # CasADi graphs: they code-generate with the law
+
+    def B(self, q):
+        return self._f("sip_inertia")(q, self.params)
+
+    def C(self, q, dq):
+        return self._f("sip_coriolis")(ca.vertcat(q, dq), self.params)[0]
+
+    def Cqd(self, q, dq):
+        return self._f("sip_coriolis")(ca.vertcat(q, dq), self.params)[1]
+
+    def G(self, q):
+        return self._f("sip_gravity")(q, self.params)
+
+    def hamiltonian(self, q, p):
+        """``(H, dH/dq, dH/dp)`` of eq. (4) at ``(q, p)``, ``p = B(q) dq``."""
+        return self._f("sip_hamiltonian")(q, p, self.params)
+
+    def energy(self, q, dq):
+        return self._f("sip_energy")(ca.vertcat(q, dq), self.params)
+
+    def tip(self, q):
+        return self._f("sip_tip")(q, self.params)[0]
+
+
+@dataclass(frozen=True)
+class Law:
+    """A control law ``tau = build(q, dq, q_d, gains, model)``: ``build`` returns a scalar
+    CasADi expression; ``gains`` maps the names in ``gains`` to symbols; ``model`` is a
+    :class:`Model`. ``name`` (lower case, digits, ``_``) names its generated functions
+    (``ctrl_<name>``, ``integrate_radau_<name>``, ...) and the controller; ``defaults`` are
+    its gains when none are given."""
+
+    name: str
+    gains: tuple[str, ...]
+    build: Callable
+    defaults: tuple[float, ...] | None = None
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not _NAME.match(self.name):
+            raise ParameterError(f"a law's name must be lower case letters, digits and _, got {self.name!r}")
+        from sipctl.controllers import BUILT_IN
+
+        if self.name in BUILT_IN or self.name == PYTHON:
+            raise ParameterError(f"{self.name!r} names a built-in controller; give the law another name")
+        object.__setattr__(self, "gains", tuple(self.gains))
+        if len(set(self.gains)) != len(self.gains):
+            raise ParameterError(f"law {self.name}: gain names repeat: {self.gains}")
+        if self.defaults is not None and len(self.defaults) != len(self.gains):
+            raise ParameterError(f"law {self.name}: {len(self.defaults)} defaults for "
+                                 f"{len(self.gains)} gains")
+
+    @property
+    def label(self) -> str:
+        return self.name
+
+
+def closed_loop_functions(law: Law) -> list[ca.Function]:
+    """Every function a controller has in ``generated/``, for ``law``: ``ctrl_<name>``
+    ``(x, q_d, params, gains) -> tau``; ``closed_loop_<name>`` ``-> (xdot, tau, dxdot_dx)``;
+    and the integrators of :func:`sipctl.radau.build_drivers` (the plant's ``params`` and the
+    controller's ``model`` apart)."""
+    x, q_d = ca.MX.sym("x", 4), ca.MX.sym("q_d", 2)
+    params, model = ca.MX.sym("params", 6), ca.MX.sym("model", 6)
+    gains = ca.MX.sym("gains", len(law.gains))
+
+    def torque(model_params):
+        named = {g: gains[i] for i, g in enumerate(law.gains)}
+        tau = law.build(x[:2], x[2:], q_d, named, Model(model_params))
+        tau = ca.MX(tau) if not isinstance(tau, ca.MX) else tau
+        if tau.numel() != 1:
+            raise ParameterError(f"law {law.name} must return one torque, got shape {tau.shape}")
+        return tau
+
+    forward = generated.load("sip_forward_dynamics", "serialized")
+    tau_model, tau_plant = torque(model), torque(params)
+    names = ["x", "q_d", "params", "gains"]
+    xdot = forward(x, tau_model, params)[1]
+    xdot_fn = ca.Function(f"xdot_{law.name}", [x, q_d, params, gains, model], [xdot],
+                          list(radau.XDOT_INPUTS), ["xdot"])
+    xdot_plant = forward(x, tau_plant, params)[1]
+    ctrl = ca.Function(f"ctrl_{law.name}", [x, q_d, params, gains], [tau_plant], names, ["tau"])
+    loop = ca.Function(f"closed_loop_{law.name}", [x, q_d, params, gains],
+                       [xdot_plant, tau_plant, ca.jacobian(xdot_plant, x)], names,
+                       ["xdot", "tau", "dxdot_dx"])
+    return [ctrl, loop, *radau.build_drivers(xdot_fn, law.name).values()]
+
+
+# --- registry: compiled laws are controllers ------------------------------------------------
+
+_REGISTRY: dict[str, Law] = {}
+
+
+@cache
+def _compiled(law: Law) -> dict[str, ca.Function]:
+    fns = closed_loop_functions(law)
+    return generated.runtime_library(f"law_{law.name}", fns)
+
+
+def compile_law(law: Law) -> Law:
+    """Build, compile (once per content: the compile cache is keyed by the C's hash) and
+    register ``law``; returns it. A second law under a name in use is refused."""
+    known = _REGISTRY.get(law.name)
+    if known is not None:
+        if known == law:
+            return known
+        raise ParameterError(f"a different law named {law.name!r} is already in use; name this one otherwise")
+    generated.register(_compiled(law))
+    from sipctl.controllers import register_controller
+
+    register_controller(law.name, law.gains, law.defaults, law.description or f"user law {law.name}")
+    _REGISTRY[law.name] = law
+    return law
+
+
+# --- the slow, general path: any Python callable -----------------------------------------------
+
+PYTHON = "python"  # the controller name of a Python callable
+
+
+@dataclass(frozen=True)
+class PythonLaw:
+    """A control law given as a Python callable ``tau = fn(t, x)`` (``x = [theta0, theta1,
+    dtheta0, dtheta1]``, ``tau`` in N m): integrated on the generated plant of eq. (1) by
+    SciPy's solvers (``scipy-radau``, ``scipy-bdf``, ``scipy-lsoda``), one Python call per
+    right-hand side: the slow, general path (:mod:`sipctl.simulation`, ``_scipy``)."""
+
+    fn: Callable
+    name: str = PYTHON
+
+    @property
+    def label(self) -> str:
+        return PYTHON
+
+    @property
+    def gains(self):
+        from sipctl.params import Gains
+
+        return Gains(PYTHON, (), ())
+
+    def torque(self, t: float, x) -> float:
+        """``fn(t, x)`` as a float; anything else raises :class:`ParameterError`."""
+        try:
+            tau = float(self.fn(t, x))
+        except (TypeError, ValueError) as err:
+            raise ParameterError("the controller callable must return one number tau(t, x), "
+                                 f"got: {err}") from None
+        return tau
