@@ -47,6 +47,7 @@ demo: $(RUNTIME_STAMP)
 
 bench: $(RUNTIME_STAMP)
 	$(PY) -m benchmarks
+	$(PY) -m benchmarks.laws
 
 lint: $(TEST_STAMP)
 	$(VENV)/bin/ruff check derive sipctl tests benchmarks

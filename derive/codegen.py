@@ -192,10 +192,7 @@ def _switched(name: str, inputs: dict, outputs: list[dict]) -> ca.Function:
     :func:`_integrated_closed_loop`)."""
     rules = [_fn(f"{name}_{n}_nodes", inputs, o) for n, o in zip((INNER_NODES, QUADRATURE_NODES), outputs,
                                                                   strict=True)]
-    args = [ca.MX.sym(k, rules[0].sparsity_in(i)) for i, k in enumerate(inputs)]
-    inside = ca.logic_and(ca.fabs(args[0][0]) <= INNER_BOX[0], ca.fabs(args[0][1]) <= INNER_BOX[1])
-    switch = ca.Function.if_else(f"{name}_switch", rules[0], rules[1])
-    return ca.Function(name, args, switch.call([inside, *args]), list(inputs), list(outputs[0]))
+    return radau.switched(name, rules, INNER_BOX)
 
 
 def _integrated_closed_loop(b: Builder, spec: ControllerSpec,
@@ -219,13 +216,8 @@ def _integrated_closed_loop(b: Builder, spec: ControllerSpec,
         jac = ca.densify(ca.jacobian(xdot[2:], b.x))
         jacobians.append(ca.Function(f"closed_loop_jacobian_{spec.name}_{nodes}_nodes", ins,
                                      [ca.cse(xdot), ca.cse(jac)], names, ["f", "jac"]))
-    args = [ca.MX.sym(n, rules[0].sparsity_in(i)) for i, n in enumerate(names)]
-    inside = ca.logic_and(ca.fabs(args[0][0]) <= INNER_BOX[0], ca.fabs(args[0][1]) <= INNER_BOX[1])
-    out = []
-    for fns, label, outs in ((rules, "xdot", ["xdot"]), (jacobians, "closed_loop_jacobian", ["f", "jac"])):
-        switch = ca.Function.if_else(f"{label}_{spec.name}_switch", fns[0], fns[1])
-        out.append(ca.Function(f"{label}_{spec.name}", args, switch.call([inside, *args]), names, outs))
-    return out[0], out[1]
+    return (radau.switched(f"xdot_{spec.name}", rules, INNER_BOX),
+            radau.switched(f"closed_loop_jacobian_{spec.name}", jacobians, INNER_BOX))
 
 
 def stability_functions(b: Builder) -> list[ca.Function]:

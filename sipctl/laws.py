@@ -1,6 +1,6 @@
 """Control laws of one's own, written as CasADi expressions and run like the built-in ones.
 
-A :class:`Law` is a Python function that *builds* the torque as a CasADi expression of the
+A :class:`Law` is a Python function that *builds* the torque as a CasADi SX expression of the
 configuration ``q``, the velocity ``dq``, the target ``q_d``, the gains (by name) and the
 model (:class:`Model`: the generated ``B``, ``C``, ``G``, the Hamiltonian, the tip, and the
 parameters, all CasADi functions of ``generated/``). :func:`compile_law` closes the loop with
@@ -89,7 +89,8 @@ class Model:
 @dataclass(frozen=True)
 class Law:
     """A control law ``tau = build(q, dq, q_d, gains, model)``: ``build`` returns a scalar
-    CasADi expression; ``gains`` maps the names in ``gains`` to symbols; ``model`` is a
+    CasADi SX expression of its arguments (SX symbols: ``q``, ``dq``, ``q_d`` 2 x 1);
+    ``gains`` maps the names in ``gains`` to symbols; ``model`` is a
     :class:`Model`. ``name`` (lower case, digits, ``_``) names its generated functions
     (``ctrl_<name>``, ``integrate_radau_<name>``, ...) and the controller; ``defaults`` are
     its gains when none are given."""
@@ -119,35 +120,61 @@ class Law:
         return self.name
 
 
-def closed_loop_functions(law: Law) -> list[ca.Function]:
-    """Every function a controller has in ``generated/``, for ``law``: ``ctrl_<name>``
-    ``(x, q_d, params, gains) -> tau``; ``closed_loop_<name>`` ``-> (xdot, tau, dxdot_dx)``;
-    and the integrators of :func:`sipctl.radau.build_drivers` (the plant's ``params`` and the
-    controller's ``model`` apart)."""
-    x, q_d = ca.MX.sym("x", 4), ca.MX.sym("q_d", 2)
-    params, model = ca.MX.sym("params", 6), ca.MX.sym("model", 6)
-    gains = ca.MX.sym("gains", len(law.gains))
+def _quadrature_rules() -> tuple[list[tuple[int, ca.Function]], tuple[float, float]]:
+    """The generated forward dynamics of eq. (1) per quadrature rule, ``(x, tau, params) ->
+    (qdd, xdot, dxdot_dx)`` as SX functions, inner rule first, and the box of the inner rule
+    (``manifest.json``: ``quadrature``), as ``derive/codegen.py`` switches between them."""
+    forward = generated.load("sip_forward_dynamics", "serialized")
+    quad = generated.manifest()["quadrature"]
+    inner = quad["integrators_inner_rule"]
+    nodes = (inner["nodes"], quad["nodes"])
+    return ([(n, forward.find_function(f"sip_forward_dynamics_{n}_nodes")) for n in nodes],
+            (inner["theta0"], inner["theta1"]))
 
-    def torque(model_params):
+
+def closed_loop_functions(law: Law) -> list[ca.Function]:
+    """Every function a controller has in ``generated/``, for ``law``, built as
+    ``derive/codegen.py`` builds the built-in ones: SX expressions per quadrature rule (each
+    with its own CSE and AD), switched to the inner rule inside its box. ``ctrl_<name>``
+    ``(x, q_d, params, gains) -> tau``; ``closed_loop_<name>`` ``-> (xdot, tau, dxdot_dx)``;
+    ``xdot_<name>`` and ``closed_loop_jacobian_<name>`` with the plant's ``params`` and the
+    controller's ``model`` apart; and the integrators of :func:`sipctl.radau.build_drivers`."""
+    x, q_d = ca.SX.sym("x", 4), ca.SX.sym("q_d", 2)
+    params, model = ca.SX.sym("params", 6), ca.SX.sym("model", 6)
+    gains = ca.SX.sym("gains", len(law.gains))
+
+    def torque(model_params: ca.SX) -> ca.SX:
         named = {g: gains[i] for i, g in enumerate(law.gains)}
         tau = law.build(x[:2], x[2:], q_d, named, Model(model_params))
-        tau = ca.MX(tau) if not isinstance(tau, ca.MX) else tau
+        try:
+            tau = ca.SX(tau)
+        except (NotImplementedError, TypeError, RuntimeError):
+            raise ParameterError(f"law {law.name} must return a CasADi SX expression (or a number), "
+                                 f"got {type(tau).__name__}") from None
         if tau.numel() != 1:
             raise ParameterError(f"law {law.name} must return one torque, got shape {tau.shape}")
         return tau
 
-    forward = generated.load("sip_forward_dynamics", "serialized")
     tau_model, tau_plant = torque(model), torque(params)
-    names = ["x", "q_d", "params", "gains"]
-    xdot = forward(x, tau_model, params)[1]
-    xdot_fn = ca.Function(f"xdot_{law.name}", [x, q_d, params, gains, model], [xdot],
-                          list(radau.XDOT_INPUTS), ["xdot"])
-    xdot_plant = forward(x, tau_plant, params)[1]
-    ctrl = ca.Function(f"ctrl_{law.name}", [x, q_d, params, gains], [tau_plant], names, ["tau"])
-    loop = ca.Function(f"closed_loop_{law.name}", [x, q_d, params, gains],
-                       [xdot_plant, tau_plant, ca.jacobian(xdot_plant, x)], names,
-                       ["xdot", "tau", "dxdot_dx"])
-    return [ctrl, loop, *radau.build_drivers(xdot_fn, law.name).values()]
+    loop_in, names = [x, q_d, params, gains], ["x", "q_d", "params", "gains"]
+    drive_in, drive_names = [x, q_d, params, gains, model], list(radau.XDOT_INPUTS)
+    rules, box = _quadrature_rules()
+    built: dict[str, list[ca.Function]] = {"closed_loop": [], "xdot": [], "closed_loop_jacobian": []}
+    for nodes, forward in rules:
+        xdot_plant = forward(x, tau_plant, params)[1]
+        built["closed_loop"].append(ca.Function(
+            f"closed_loop_{law.name}_{nodes}_nodes", loop_in,
+            [ca.cse(xdot_plant), tau_plant, ca.cse(ca.densify(ca.jacobian(xdot_plant, x)))],
+            names, ["xdot", "tau", "dxdot_dx"]))
+        xdot = forward(x, tau_model, params)[1]  # the controller sees its model
+        built["xdot"].append(ca.Function(f"xdot_{law.name}_{nodes}_nodes", drive_in, [ca.cse(xdot)],
+                                         drive_names, ["xdot"]))
+        built["closed_loop_jacobian"].append(ca.Function(
+            f"closed_loop_jacobian_{law.name}_{nodes}_nodes", drive_in,
+            [ca.cse(xdot), ca.cse(ca.densify(ca.jacobian(xdot[2:], x)))], drive_names, ["f", "jac"]))
+    loop, xdot_fn, jac_fn = (radau.switched(f"{label}_{law.name}", fns, box) for label, fns in built.items())
+    ctrl = ca.Function(f"ctrl_{law.name}", loop_in, [tau_plant], names, ["tau"])
+    return [ctrl, loop, *radau.build_drivers(xdot_fn, law.name, jac_fn).values()]
 
 
 # --- registry: compiled laws are controllers ------------------------------------------------

@@ -118,6 +118,19 @@ def _rename(f: ca.Function, name: str) -> ca.Function:
     return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())
 
 
+def switched(name: str, rules: list[ca.Function], box: tuple[float, float]) -> ca.Function:
+    """``rules[0]`` (the inner quadrature rule) where ``|theta0| <= box[0]`` and
+    ``|theta1| <= box[1]`` (the first input's first two entries), ``rules[1]`` elsewhere: one
+    CasADi Switch, so only one of the two runs. Both rules take the same inputs and give the
+    same outputs (names from ``rules[0]``). ``derive/codegen.py`` builds the generated
+    functions with it, :mod:`sipctl.laws` a user's law."""
+    f = rules[0]
+    args = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
+    inside = ca.logic_and(ca.fabs(args[0][0]) <= box[0], ca.fabs(args[0][1]) <= box[1])
+    switch = ca.Function.if_else(f"{name}_switch", rules[0], rules[1])
+    return ca.Function(name, args, switch.call([inside, *args]), f.name_in(), f.name_out())
+
+
 def build_drivers(xdot: ca.Function, name: str,
                   jacobian: ca.Function | None = None) -> dict[str, ca.Function]:
     """Every integrator function of one closed loop, as the generated library has them.

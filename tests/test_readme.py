@@ -18,6 +18,12 @@ def test_the_readme_python_examples_run(tmp_path, monkeypatch):
     blocks = python_blocks()
     assert len(blocks) >= 2
     monkeypatch.chdir(tmp_path)
+    # the Law example runs on CasADi's virtual machine here (its C compile, ~10 s, is timed by
+    # benchmarks/laws.py; tests/test_laws.py holds the compile path)
+    from sipctl import generated
+
+    generated.backend()  # the built-in functions keep their backend (compiled C where there is a compiler)
+    monkeypatch.setenv("SIPCTL_BACKEND", "serialized")
     namespace: dict = {}
     for block in blocks:  # one namespace, as in a notebook
         exec(compile(block, str(README), "exec"), namespace)
