@@ -503,7 +503,7 @@ SWEEP_SETTINGS = ("controller", "m", "l", "D", "g", "beta", "k", "KB", "KP", "KV
 def _sweep(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from sipctl import api, io, plots
+    from sipctl import api, io, plots, store
     from sipctl.run import PHYSICAL
 
     for path, suffix in ((args.out, (".npz",)), (args.plot, io.IMAGE_SUFFIXES)):
@@ -514,10 +514,11 @@ def _sweep(args: argparse.Namespace) -> int:
         result = api.sweep_gains(k_range=args.k_range, kp_range=args.kp_range, grid=args.grid, KB=args.KB,
                                  KV=args.KV, **physical)
         if args.out:
-            io.atomic_write(args.out, lambda p: np.savez(p, k=result.k, K_P=result.K_P,
-                                                         max_real_eig=result.max_real_eig,
-                                                         stable_boundary=result.stable_boundary,
-                                                         kp_min=result.kp_min))
+            store.save(args.out, result.meta, {
+                "k": result.k, "K_P": result.K_P, "max_real_eig": result.max_real_eig,
+                "stable_linearisation": result.stable_linearisation,
+                "stable_boundary": result.stable_boundary, "kp_min": result.kp_min,
+                "k_min": np.array(result.k_min)})
         figure = plots.gain_map_figure
     else:
         settings = {k: getattr(args, k) for k in SWEEP_SETTINGS if getattr(args, k, None) is not None}

@@ -5,12 +5,27 @@ target's folder, removed on failure; a reader, or a resume after Ctrl-C, never s
 file), and a sweep holds its file's lock while it runs (:func:`holding`): a second sweep on
 the same file fails at once with one line. A sweep started with ``resume=True`` fills its
 arrays from a file written with the same settings.
+
+A file describes itself (format version :data:`FORMAT_VERSION`; the README's "Files" section):
+
+- ``meta``: the sweep's settings as JSON text (the keys of the sweep's ``to_dict``);
+- the results, per run; a basin's are shaped like its grid, ``(N0, N1)``, element ``[i, j]``
+  being the start ``(th0[i], th1[j])`` (the order of ``numpy.meshgrid(..., indexing="ij")``);
+- ``axes``: the names of the entries that index those shapes (``th0``, ``th1``; ``k``, ``K_P``);
+- ``<name>_codes`` for every integer code: ``status_codes[c]`` is what ``status == c`` means,
+  so ``status_codes[status]`` reads the whole array;
+- ``<name>_columns`` for every array with named columns (``plants``: ``m l D g beta k``;
+  ``rmse``: ``theta0 theta1``), and ``gain_names`` for ``meta["gains"]``;
+- ``format_version``: :data:`FORMAT_VERSION`. Files without it (written before version 2)
+  hold flat arrays of ``N0 * N1`` runs in the same order; :func:`load` returns them as stored
+  and ``--resume`` accepts them.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import math
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -18,22 +33,89 @@ from pathlib import Path
 import numpy as np
 
 from sipctl import io
-from sipctl.params import ParameterError
+from sipctl.controllers import GAIN_NAMES
+from sipctl.params import ParameterError, PhysicalParams
 from sipctl.pool import STATUS
+
+FORMAT_VERSION = 2
+CODES = {"status": STATUS}  # integer codes -> meaning, stored as "<name>_codes"
+COLUMNS = {"plants": tuple(PhysicalParams().to_dict()), "rmse": ("theta0", "theta1")}
+AXES = {"basin": ("th0", "th1"), "gains": ("k", "K_P")}  # what indexes a sweep's shaped results
+DESCRIPTIVE = ("axes", "gain_names", "format_version")  # + "<name>_codes", "<name>_columns"
+
+
+def _is_descriptive(key: str) -> bool:
+    return key in DESCRIPTIVE or key.endswith(("_codes", "_columns"))
+
+
+def _grid(meta: dict) -> tuple[int, ...] | None:
+    """The shape a basin's per-run results are stored in (``None``: stored as they are)."""
+    grid = meta.get("grid")
+    if meta.get("sweep") != "basin" or not isinstance(grid, list) or not all(
+            isinstance(v, int) and v > 0 for v in grid):
+        return None
+    return tuple(grid)
+
+
+def to_file(meta: dict, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The entries as stored: a basin's per-run arrays (flat, ``N0 * N1`` runs in the grid's
+    C order) reshaped to the grid's shape; already shaped ones and the axes as they are."""
+    grid = _grid(meta)
+    if grid is None:
+        return dict(arrays)
+    n, axes = math.prod(grid), AXES["basin"]
+    out = {}
+    for k, a in arrays.items():
+        a = np.asarray(a)
+        shaped = a.shape[:len(grid)] == grid
+        out[k] = a.reshape(grid + a.shape[1:]) if k not in axes and not shaped and a.ndim and \
+            a.shape[0] == n else a
+    return out
+
+
+def from_file(meta: dict, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The inverse of :func:`to_file`: a basin's per-run arrays flat again (``N0 * N1`` runs)."""
+    grid = _grid(meta)
+    if grid is None:
+        return dict(arrays)
+    n, axes = math.prod(grid), AXES["basin"]
+    return {k: a.reshape((n,) + a.shape[len(grid):]) if k not in axes and a.shape[:len(grid)] == grid else a
+            for k, a in arrays.items()}
+
+
+def describe(meta: dict, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The entries that say what the others mean: code tables, column names, axes, gain names
+    and the format version (module docstring)."""
+    out: dict[str, np.ndarray] = {"format_version": np.array(FORMAT_VERSION, dtype=np.int64)}
+    if meta.get("sweep") in AXES:
+        out["axes"] = np.array(AXES[meta["sweep"]])
+    for name, codes in CODES.items():
+        if name in arrays:
+            out[f"{name}_codes"] = np.array(codes)
+    for name, columns in COLUMNS.items():
+        if name in arrays and np.ndim(arrays[name]) == 2 and np.shape(arrays[name])[1] == len(columns):
+            out[f"{name}_columns"] = np.array(columns)
+    names = GAIN_NAMES.get(str(meta.get("controller")))
+    if names is not None and isinstance(meta.get("gains"), list) and len(meta["gains"]) == len(names):
+        out["gain_names"] = np.array(names) if names else np.zeros(0, dtype="<U1")
+    return out
 
 
 def save(path: Path, meta: dict, arrays: dict[str, np.ndarray]) -> None:
-    """Write atomically: a reader (or a resume after Ctrl-C) never sees half a file."""
+    """Write atomically (a reader, or a resume after Ctrl-C, never sees half a file), shaped
+    and described as the module docstring says; ``arrays`` may be flat or shaped."""
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise io.OutputError(f"cannot write {path}: {err.strerror or err}") from None
     text = np.array(json.dumps(meta, sort_keys=True))
+    data = {k: v for k, v in arrays.items() if not _is_descriptive(k)}
+    entries = {**to_file(meta, data), **describe(meta, data)}
 
     def write(tmp: Path) -> None:
         with open(tmp, "wb") as fh:  # a file object: savez adds no suffix
-            np.savez(fh, meta=text, **arrays)
+            np.savez(fh, meta=text, **entries)
 
     io.atomic_write(path, write)
 
@@ -53,15 +135,14 @@ def holding(path: Path | None) -> Iterator[None]:
         yield
 
 
-def load(path: str | Path) -> tuple[dict, dict[str, np.ndarray]]:
-    """Read a sweep file written by :func:`basin` or :func:`robustness`: ``(meta, arrays)``.
-    A file that is not one (truncated, empty, zeroed, text, no ``meta``, a ``meta`` that is
-    not a JSON object) raises :class:`ParameterError` saying so."""
+def _read(path: str | Path) -> tuple[dict, dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """``(meta, results, descriptive entries)`` of a sweep file; :class:`ParameterError` for a
+    file that is not one."""
     try:
         with np.load(path, allow_pickle=False) as z:
             if "meta" not in z.files:
                 raise ValueError("it has no 'meta' entry")
-            arrays = {k: z[k] for k in z.files if k != "meta"}
+            entries = {k: z[k] for k in z.files if k != "meta"}
             text = z["meta"]
             if text.dtype.kind != "U" or text.shape != ():
                 raise ValueError("its 'meta' entry is not JSON text")
@@ -75,6 +156,17 @@ def load(path: str | Path) -> tuple[dict, dict[str, np.ndarray]]:
         raise ParameterError(f"{path} is not a sweep file written by sipctl ({reason})") from None
     if not isinstance(meta, dict):
         raise ParameterError(f"{path} is not a sweep file written by sipctl (its 'meta' is not an object)")
+    described = {k: v for k, v in entries.items() if _is_descriptive(k)}
+    return meta, {k: v for k, v in entries.items() if k not in described}, described
+
+
+def load(path: str | Path) -> tuple[dict, dict[str, np.ndarray]]:
+    """Read a sweep file written by :func:`basin`, :func:`robustness` or ``sweep gains``:
+    ``(meta, arrays)``, the arrays as stored (a basin's shaped like its grid; flat in files
+    before format version 2), without the entries that describe them (:func:`describe`). A
+    file that is not one (truncated, empty, zeroed, text, no ``meta``, a ``meta`` that is not
+    a JSON object) raises :class:`ParameterError` saying so."""
+    meta, arrays, _ = _read(path)
     return meta, arrays
 
 
@@ -89,7 +181,7 @@ def resume_into(path: Path | None, resume: bool, meta: dict, arrays: dict[str, n
     :data:`sipctl.pool.STATUS`, and results consistent with them."""
     if not (resume and path is not None and Path(path).is_file()):
         return
-    old_meta, old = load(path)
+    old_meta, old, described = _read(path)
 
     def refuse(reason: str) -> ParameterError:
         return ParameterError(f"cannot resume {path}: {reason}; delete it or run without --resume")
@@ -97,13 +189,26 @@ def resume_into(path: Path | None, resume: bool, meta: dict, arrays: dict[str, n
     if old_meta != meta:
         diff = sorted(str(k) for k in set(meta) | set(old_meta) if meta.get(k) != old_meta.get(k))
         raise refuse(f"it was written with different settings ({', '.join(diff)})")
+    if described:  # format version 2: shaped, with the entries that describe them
+        expected = describe(meta, arrays)
+        bad = sorted(k for k in set(described) | set(expected)
+                     if k not in described or k not in expected
+                     or described[k].dtype.kind != expected[k].dtype.kind
+                     or not np.array_equal(described[k], expected[k]))
+        if bad:
+            raise refuse(f"its {', '.join(repr(k) for k in bad)} differ from what format version "
+                         f"{FORMAT_VERSION} writes (code tables, column names, axes)")
+        shapes = to_file(meta, arrays)
+    else:  # written before format version 2: flat arrays
+        shapes = arrays
     if set(old) != set(arrays):
         missing, extra = sorted(set(arrays) - set(old)), sorted(set(old) - set(arrays))
         raise refuse("its entries differ" + (f", missing {', '.join(missing)}" if missing else "")
                      + (f", unexpected {', '.join(extra)}" if extra else ""))
-    for k, v in arrays.items():
+    for k, v in shapes.items():
         if old[k].shape != v.shape or old[k].dtype != v.dtype:
             raise refuse(f"'{k}' is {old[k].dtype}{list(old[k].shape)}, expected {v.dtype}{list(v.shape)}")
+    old = from_file(meta, old) if described else old
     for k in inputs:
         if not np.array_equal(old[k], arrays[k]):
             raise refuse(f"its '{k}' differ from this sweep's")

@@ -21,7 +21,8 @@ def test_sweep_basin_json_out_plot_and_resume(tmp_path):
     assert "runs" in proc.stderr  # the progress bar
     meta, arrays = store.load(out)
     assert np.all(arrays["status"] == 1)
-    arrays["status"][3:] = 0  # as if interrupted after three runs
+    assert arrays["status"].shape == (3, 2)  # the grid's shape
+    arrays["status"].reshape(-1)[3:] = 0  # as if interrupted after three runs
     store.save(out, meta, arrays)
     resumed = json_of(sipctl(*args, "--resume"))
     assert resumed["reached"] == summary["reached"]

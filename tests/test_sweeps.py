@@ -48,8 +48,9 @@ def test_basin_resume_continues_an_interrupted_file(tmp_path):
     full = sweeps.basin(controller("fl"), P, out=out, **kwargs)
     meta, arrays = store.load(out)
     assert meta["sweep"] == "basin" and np.all(arrays["status"] == 1)
-    arrays["status"][::2] = 0  # pretend half of the runs were interrupted
-    arrays["reached"][::2] = False
+    assert arrays["status"].shape == (4, 2)  # the grid's shape
+    arrays["status"].reshape(-1)[::2] = 0  # pretend half of the runs were interrupted
+    arrays["reached"].reshape(-1)[::2] = False
     store.save(out, meta, arrays)
     seen = []
     resumed = sweeps.basin(controller("fl"), P, out=out, resume=True,
