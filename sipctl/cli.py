@@ -113,20 +113,31 @@ def join_values(argv: Sequence[str]) -> list[str]:
     return out
 
 
+PHYSICAL_HELP = (("m", "tip mass [kg] (default 1)"), ("l", "length [m] (default 1)"),
+                 ("D", "diameter [m] (default 0.1)"), ("g", "gravity [m/s^2] (default 9.81)"),
+                 ("beta", "damping, the beta H qdot of eq. (1) (default 0.1)"),
+                 ("k", "stiffness, the k H q of eq. (1) (default 1; Table I also uses 2)"))
+GAIN_HELP = (("--KB", "IDA-PBC K_B (> 0; default 10)"),
+             ("--KP", "IDA-PBC K_P (default 25, or 1 if k >= 2: Table I)"),
+             ("--KV", "IDA-PBC K_V (default 1, or 0.1 if k >= 2: Table I)"),
+             ("--pd-kp", "PD K_P (default 3, Sec. IV-B-1)"), ("--pd-kd", "PD K_D (default 0.01)"),
+             ("--fl-kp", "FL phi_P (default 1, Sec. IV-B-2)"), ("--fl-kd", "FL phi_D (default 1)"))
+CONTROLLER_HELP = ("ida-pbc (eq. (21), default), pd, fl (Sec. IV-B), state-feedback (--K, --tau-ff) or none "
+                   "(tau = 0)")
+
+
 def _physical(p: argparse.ArgumentParser, k_default: str | None = None) -> None:
-    g = p.add_argument_group("physical parameters (MODEL.md defaults: m=1 l=1 D=0.1 g=9.81 beta=0.1 k=1)")
-    for name, help_ in (("m", "tip mass [kg]"), ("l", "length [m]"), ("D", "diameter [m]"),
-                        ("g", "gravity [m/s^2]"), ("beta", "damping, the beta H qdot of eq. (1)"),
-                        ("k", "stiffness, the k H q of eq. (1)")):
+    g = p.add_argument_group("physical parameters (defaults: the paper's, m=1 l=1 D=0.1 g=9.81 beta=0.1 k=1)")
+    for name, help_ in PHYSICAL_HELP:
         g.add_argument(f"--{name}", metavar="X", help=help_, default=k_default if name == "k" else None)
 
 
 def _controller_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--controller", help="ida-pbc (eq. (21), default), pd, fl (Sec. IV-B) or none")
+    p.add_argument("--controller", help=CONTROLLER_HELP)
     _physical(p)
-    g = p.add_argument_group("gains (defaults: the paper's)")
-    for flag in ("--KB", "--KP", "--KV", "--pd-kp", "--pd-kd", "--fl-kp", "--fl-kd"):
-        g.add_argument(flag, metavar="X")
+    g = p.add_argument_group("gains (defaults: the paper's; each applies to its controller only)")
+    for flag, help_ in GAIN_HELP:
+        g.add_argument(flag, metavar="X", help=help_)
     _state_feedback_args(g)
 
 
@@ -154,7 +165,8 @@ def _sweep_parser(sub) -> None:
     r.add_argument("--spread", metavar="X", default="0.1",
                    help="relative spread of m, D, k, beta (default 0.1)")
     r.add_argument("--n", metavar="N", default="200", help="plants (default 200)")
-    r.add_argument("--seed", metavar="N", default="0")
+    r.add_argument("--seed", metavar="N", default="0",
+                   help="seed of the random plants (default 0; the same seed gives the same plants)")
     r.add_argument("--q0", metavar="'TH0 TH1'", help="start (default: the left equilibrium of Fig. 5)")
     for p in (b, r):
         p.add_argument("--settle-tol", "--tol", dest="settle_tol", metavar="RAD", default=str(SETTLE_TOL),
@@ -178,7 +190,9 @@ def _sweep_parser(sub) -> None:
     g.add_argument("--KB", metavar="X", default="10", help="K_B (default 10)")
     g.add_argument("--KV", metavar="X", default="1", help="K_V (default 1)")
     for p in (b, r, g):
-        p.add_argument("--out", metavar="NPZ", help="results (written as they finish for basin/robustness)")
+        p.add_argument("--out", metavar="NPZ",
+                       help="results and settings as NPZ (basin, robustness: saved as runs finish; the "
+                            "format: README, Files)")
         p.add_argument("--plot", metavar="PNG", help="draw the result")
         p.add_argument("--json", action="store_true", help="print one JSON summary to stdout")
 
@@ -203,7 +217,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "< --config file < flags.")
     s.add_argument("--scenario", help="preset: table1-1..table1-6, fig5-ida, fig5-pd, fig5-fl")
     s.add_argument("--config", metavar="FILE.toml", help="TOML file with the same keys as the flags")
-    s.add_argument("--controller", help="ida-pbc (eq. (21)), pd, fl (Sec. IV-B) or none; default ida-pbc")
+    s.add_argument("--controller", help=CONTROLLER_HELP)
     _physical(s)
     g = s.add_argument_group("start and target")
     g.add_argument("--q0", metavar="'TH0 TH1'", help="start configuration [rad], e.g. --q0 pi/4 -pi/4")
@@ -211,9 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--qd", metavar="'TH0 TH1'", help="target q_d [rad] (default 0 0)")
     g = s.add_argument_group("gains (defaults: the paper's; IDA-PBC per Table I: "
                              "10 25 1, or 10 1 0.1 if k >= 2)")
-    for flag, help_ in (("--KB", "IDA-PBC K_B (> 0)"), ("--KP", "IDA-PBC K_P"), ("--KV", "IDA-PBC K_V"),
-                        ("--pd-kp", "PD K_P (3)"), ("--pd-kd", "PD K_D (0.01)"),
-                        ("--fl-kp", "FL phi_P (1)"), ("--fl-kd", "FL phi_D (1)")):
+    for flag, help_ in GAIN_HELP:
         g.add_argument(flag, metavar="X", help=help_)
     _state_feedback_args(g)
     g = s.add_argument_group("horizon and settling")
@@ -237,7 +249,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--integrator",
                    help="radau (default), radau-fixed, rk4, scipy-radau, scipy-bdf, scipy-lsoda")
     g = s.add_argument_group("outputs")
-    g.add_argument("--out", metavar="FILE", help="trajectory .csv or .npz (+ FILE.params.json)")
+    g.add_argument("--out", metavar="FILE",
+                   help="trajectory .csv or .npz, and its settings beside it: traj.csv -> traj.params.json "
+                        "(the format: README, Files)")
     g.add_argument("--plot", metavar="PNG", help="theta0, theta1, tau against time (Fig. 4a)")
     g.add_argument("--shape", metavar="PNG", help="the backbone over time (Fig. 4d)")
     g.add_argument("--animate", metavar="GIF|MP4",
@@ -246,7 +260,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--json", action="store_true", help="print one JSON object to stdout")
 
     c = sub.add_parser("scenarios", help="list the paper's presets", allow_abbrev=False)
-    c.add_argument("--json", action="store_true")
+    c.add_argument("--json", action="store_true",
+                   help="print one JSON object to stdout: every preset with its start (q_sv solved) and "
+                        "gains")
 
     e = sub.add_parser("equilibria", help="equilibria of eq. (2) and their stability (Fig. 2)",
                        allow_abbrev=False)
@@ -255,7 +271,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--box", metavar="'TH0MAX TH1MAX'", help="search box (default 4*pi 8*pi)")
     e.add_argument("--plot", metavar="PNG",
                    help="draw Fig. 2: (a) over tau at this k, (b) over k at this tau")
-    e.add_argument("--json", action="store_true")
+    e.add_argument("--json", action="store_true",
+                   help="print one JSON object to stdout: each equilibrium with its stability, the box, the "
+                        "start grid and the parameters")
 
     t = sub.add_parser("stability", help="open-loop threshold (3) and the closed-loop K_P bound (Fig. 3)",
                        allow_abbrev=False)
@@ -264,7 +282,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--KP", metavar="X", help="also check this K_P")
     t.add_argument("--KV", metavar="X", default="1", help="IDA-PBC K_V (default 1)")
     t.add_argument("--plot", metavar="PNG", help="draw Fig. 3 at this K_B")
-    t.add_argument("--json", action="store_true")
+    t.add_argument("--json", action="store_true",
+                   help="print one JSON object to stdout: thresholds, the K_P bound and, with --KP, the "
+                        "eigenvalues of (23)")
 
     r = sub.add_parser("reproduce", help="run Table I and Fig. 5, draw Figs. 2-5, write report.md with the "
                                          "Sec. IV-C study", allow_abbrev=False,
@@ -278,7 +298,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--dt", metavar="S", default="0.01", help="sampling [s] (default 0.01)")
     r.add_argument("--rtol", metavar="X", default=str(DEFAULTS["rtol"]),
                    help=f"rtol = atol (default {DEFAULTS['rtol']:g})")
-    r.add_argument("--integrator", default="radau")
+    r.add_argument("--integrator", default="radau",
+                   help="radau (default), radau-fixed, rk4, scipy-radau, scipy-bdf or scipy-lsoda "
+                        "(as for simulate)")
     r.add_argument("--study", choices=("standard", "full", "none"), default="standard",
                    help="the Sec. IV-C study in the report (horizons 10-60 s, and the tests of why the "
                         "paper's numbers differ; sipctl.comparison): standard (default, about 10 s), full "
@@ -371,6 +393,94 @@ def _silence_stdout() -> None:
         pass
 
 
+# --- human-readable output: aligned, rounded, named ----------------------------------------------
+
+
+def number(v) -> str:
+    """A value for people: 4 significant digits (``7.02``, not ``7.0200000000000005``),
+    integers as they are, ``None`` as ``none``."""
+    if v is None:
+        return "none"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def controller_label(name: str) -> str:
+    """The CLI's name of a controller (``ida-pbc`` for the generated ``ida_pbc``)."""
+    from sipctl.controllers import CONTROLLERS
+
+    return {v: k for k, v in CONTROLLERS.items()}.get(name, name)
+
+
+def named(values: dict) -> str:
+    """``K_B = 10, K_P = 25, K_V = 1`` (``none`` for no values)."""
+    return ", ".join(f"{k} = {number(v)}" for k, v in values.items()) or "none"
+
+
+def named_gains(controller: str, gains) -> str:
+    """A controller's gains by their names in the paper; ``gains`` a dict or a list in the
+    generated order."""
+    from sipctl.controllers import GAIN_NAMES, generated_name
+
+    if isinstance(gains, dict):
+        return named(gains)
+    names = GAIN_NAMES.get(generated_name(controller), ())
+    return named(dict(zip(names, gains, strict=True))) if len(names) == len(gains) else str(gains)
+
+
+UNITS = {"th0_range": "rad", "th1_range": "rad", "q0": "rad", "q_d": "rad", "t_final": "s", "dt_out": "s",
+         "tol": "rad", "median_time_to_reach_s": "s", "max_peak_torque": "N m"}
+
+
+def _summary_value(key: str, value, summary: dict) -> str:
+    text = _summary_text(key, value, summary)
+    return f"{text} {UNITS[key]}" if key in UNITS and value is not None else text
+
+
+def _summary_text(key: str, value, summary: dict) -> str:
+    if key == "controller":
+        return controller_label(value)
+    if key == "gains":
+        return named_gains(summary.get("controller", ""), value)
+    if key == "grid" and isinstance(value, list):
+        return " x ".join(map(str, value))
+    if (key.endswith("_fraction") or key.endswith("_rate")) and isinstance(value, float):
+        return f"{100 * value:.1f} %"
+    if isinstance(value, dict):
+        return named(value)
+    if isinstance(value, list):
+        return "[" + ", ".join(number(v) for v in value) + "]"
+    return number(value)
+
+
+def aligned(rows: Sequence[tuple[str, str]], indent: str = "  ") -> str:
+    """``key   value`` lines with the values in one column."""
+    width = max((len(k) for k, _ in rows), default=0)
+    return "\n".join(f"{indent}{k:<{width}}  {v}" for k, v in rows)
+
+
+def table(rows: Sequence[Sequence[str]], header: Sequence[str]) -> str:
+    """Rows of text in aligned columns under ``header``."""
+    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip()
+                     for r in [header, *rows])
+
+
+def eigenvalues_text(pairs: Sequence[Sequence[float]]) -> str:
+    """``[re, im]`` pairs as ``-300 +- 460i, -0.12`` (a conjugate pair once)."""
+    out = []
+    for re, im in pairs:
+        if im < 0 and [re, -im] in [list(p) for p in pairs]:
+            continue
+        out.append(f"{re:.4g} +- {abs(im):.4g}i" if im else f"{re:.4g}")
+    return ", ".join(out)
+
+
 def _simulate(args: argparse.Namespace) -> int:
     from sipctl import run
 
@@ -393,7 +503,11 @@ def _simulate(args: argparse.Namespace) -> int:
     if args.json:
         _print_json(result)
     else:
-        print(repr(traj))
+        head, *rest = repr(traj).split("\n")
+        given = spec.to_dict()
+        start = (f"  gains {named_gains(spec.controller, given['gains'])}; q0 = "
+                 f"[{number(given['q0'][0])}, {number(given['q0'][1])}] rad")
+        print("\n".join([head, start, *rest]))
         for path in written:
             print(f"  wrote {path}")
     if not traj.ok:
@@ -410,9 +524,11 @@ def _scenarios(args: argparse.Namespace) -> int:
     if args.json:
         _print_json({"scenarios": items})
         return EXIT_OK
-    for s in items:
-        print(f"{s['name']:<9} {s['controller']:<8} k={s['k']:g}  q0={s['q0_text']:<14} = "
-              f"[{s['q0'][0]:+.4f}, {s['q0'][1]:+.4f}]  gains={s['gains']}  ({s['figure']})")
+    rows = [(s["name"], s["controller"], number(s["k"]), s["q0_text"],
+             f"[{s['q0'][0]:+.4f}, {s['q0'][1]:+.4f}]", named_gains(s["controller"], s["gains"]), s["figure"])
+            for s in items]
+    print(table(rows, ("scenario", "controller", "k", "start", "q0 [rad]", "gains", "paper")))
+    print("every preset targets q_d = [0, 0]; q_sv is the left equilibrium of eq. (2) for its k")
     return EXIT_OK
 
 
@@ -470,8 +586,9 @@ def _stability(args: argparse.Namespace) -> int:
         else:
             print(f"closed loop at K_B = {K_B:g}: stable iff K_P > kp_min = {report['kp_min']:.6g}")
         if K_P is not None:
-            print(f"  K_P = {K_P:g}: {word[report['closed_loop_stable']]} "
+            print(f"  K_P = {K_P:g}, K_V = {K_V:g}: {word[report['closed_loop_stable']]} "
                   f"(eigenvalues of (23): {word[report['closed_loop_stable_eigenvalues']]})")
+            print(f"  eigenvalues of (23) at q = q_d = 0 [1/s]: {eigenvalues_text(report['eigenvalues'])}")
         print(f"  {report['formula']}")
         if args.plot:
             print(f"wrote {args.plot}")
@@ -538,8 +655,12 @@ def _sweep(args: argparse.Namespace) -> int:
     if args.json:
         _print_json(summary)
     else:
-        for key, value in summary.items():
-            print(f"{key}: {value}")
+        settings = set(result.meta) - {"sweep"}
+        print(f"sweep {args.sweep}, settings:")
+        print(aligned([(k, _summary_value(k, v, summary)) for k, v in summary.items() if k in settings]))
+        print("results:")
+        print(aligned([(k, _summary_value(k, v, summary)) for k, v in summary.items()
+                       if k not in settings and k != "sweep"]))
         for path in (args.out, args.plot):
             if path:
                 print(f"wrote {path}")

@@ -39,7 +39,7 @@ from sipctl.trajectory import Trajectory
 CSV_HEADER = "t,theta0,theta1,dtheta0,dtheta1,tau"
 TRAJECTORY_SUFFIXES = (".csv", ".npz")
 IMAGE_SUFFIXES = (".png", ".pdf", ".svg", ".eps", ".ps", ".jpg", ".jpeg", ".tif", ".tiff", ".webp")
-ANIMATION_SUFFIXES = (".gif",)
+ANIMATION_SUFFIXES = (".gif", ".mp4")  # .mp4 needs ffmpeg (sipctl.plots.check_animation_path)
 LOCK_WAIT_S = 30.0  # how long a trajectory write waits for another writer of the same file
 
 

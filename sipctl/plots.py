@@ -33,7 +33,7 @@ from matplotlib.patches import Patch  # noqa: E402
 from sipctl import analysis, generated  # noqa: E402
 from sipctl.analysis import StabilityMap  # noqa: E402
 from sipctl.equilibrium import Equilibrium  # noqa: E402
-from sipctl.io import OutputError, atomic_write, check_writable  # noqa: E402
+from sipctl.io import ANIMATION_SUFFIXES, OutputError, atomic_write, check_writable  # noqa: E402, F401
 from sipctl.params import ParameterError, PhysicalParams  # noqa: E402
 from sipctl.trajectory import Trajectory  # noqa: E402
 
@@ -44,7 +44,6 @@ STABLE, UNSTABLE = "tab:green", "tab:red"
 STABLE_FILL, UNSTABLE_FILL = "#cdebd0", "#f6cccc"  # the gain map's regions
 TRANSIENT_S = 0.2  # the start transient's panel: the first 0.2 s of a run ...
 TRANSIENT_MIN_HORIZON = 5 * TRANSIENT_S  # ... drawn when the run is at least this long
-ANIMATION_SUFFIXES = (".gif", ".mp4")
 
 
 def new_figure(width: float, height: float, layout: str | None = "constrained") -> Figure:
@@ -469,7 +468,8 @@ def basin_figure(res) -> Figure:
 
 
 def _controller_label(name: str) -> str:
-    return {"ida_pbc": "IDA-PBC", "pd": "PD", "fl": "FL", "none": "no control"}.get(name, name)
+    return {"ida_pbc": "IDA-PBC", "pd": "PD", "fl": "FL", "none": "no control",
+            "state_feedback": "state feedback"}.get(name, name)
 
 
 def _pair(v: Sequence[float]) -> str:
@@ -489,7 +489,8 @@ def robustness_figure(res) -> Figure:
     axes[0].set_ylabel("plants")
     meta = res.meta
     rate = float(res.success[d].mean()) if d.any() else 0.0
-    fig.suptitle(f"Robustness, {meta['controller']}: m, D, k, beta within +-{100 * meta['spread']:g}%, "
+    fig.suptitle(f"Robustness, {_gains_text(meta['controller'], meta['gains'])}: m, D, k, beta within "
+                 f"+-{100 * meta['spread']:g}%, "
                  f"{int(d.sum())} plants, success {100 * rate:.1f}%", fontsize=10)
     return fig
 

@@ -54,7 +54,9 @@ def is_terminal(stream: TextIO) -> bool:
 
 
 class ProgressBar:
-    """``bar(done, total)`` draws ``label [#####.....] done/total unit, elapsed, ETA``.
+    """``bar(done, total)`` draws ``label [#####.....] done/total unit, elapsed, ETA``; the
+    ETA is from the rate since the first call, so a resumed sweep that starts at ``done > 0``
+    is not taken to have done those runs in no time.
 
     Silent with ``-q``. On a terminal the bar is redrawn in place; on anything else it is a
     plain line at every quarter (every tenth with ``-v``).
@@ -63,6 +65,7 @@ class ProgressBar:
     def __init__(self, label: str, stream: TextIO | None = None, width: int = 30, unit: str = "runs"):
         self.label, self.stream, self.width, self.unit = label, stream or sys.stderr, width, unit
         self.start = time.perf_counter()
+        self.first: int | None = None  # done at the first call: runs a resumed sweep did not do now
         self.tty = is_terminal(self.stream)
         self._last_step = -1
         self._last_draw = -float("inf")
@@ -71,12 +74,15 @@ class ProgressBar:
         """The bar as one line of text, without ``\\r`` or newline."""
         frac = min(done / total, 1.0) if total else 1.0
         elapsed = time.perf_counter() - self.start
-        eta = elapsed / frac - elapsed if frac > 0 else 0.0
+        first = self.first or 0  # the rate is that of this process's runs (a resume starts at first)
+        eta = elapsed * (total - done) / (done - first) if done > first else 0.0
         filled = int(round(frac * self.width))
         return (f"{self.label} [{'#' * filled}{'.' * (self.width - filled)}] {done}/{total} {self.unit}, "
-                f"{elapsed:.1f} s" + (f", about {eta:.0f} s left" if 0 < frac < 1 else ""))
+                f"{elapsed:.1f} s" + (f", about {eta:.0f} s left" if 0 < frac < 1 and done > first else ""))
 
     def __call__(self, done: int, total: int) -> None:
+        if self.first is None:
+            self.first = done
         if _level < NORMAL or (done == 0 and total):
             return  # quiet, or nothing to show yet
         finished = done >= total

@@ -295,8 +295,9 @@ def write_outputs(traj: Trajectory, spec: RunSpec, out: str | None = None, plot:
 
     check_outputs({"out": out, "plot": plot, "shape": shape, "animate": animate})
     written: list[Path] = []
-    title = f"{spec.scenario or spec.controller}: k = {spec.params.k:g}, q0 = " \
-            f"[{spec.q0[0]:.4g}, {spec.q0[1]:.4g}]"
+    gains = ", ".join(f"{n} = {v:g}" for n, v in spec.make_controller().gains.to_dict().items())
+    title = f"{spec.scenario or spec.controller}" + (f" ({gains})" if gains else "") + \
+        f": k = {spec.params.k:g}, q0 = [{spec.q0[0]:.4g}, {spec.q0[1]:.4g}]"
     if out:
         written += io.write_trajectory(out, traj, spec.to_dict())
     if plot or shape or animate:

@@ -1,0 +1,126 @@
+"""What the CLI prints for people (issue 12): ``--help`` that explains every option (point 6);
+aligned, rounded, named values, CLI names and gains by their paper names (point 7); a
+resumed sweep's ETA from this process's rate (point 9); ``stability --KP`` with the
+eigenvalues its JSON has (point 10). In-process, small runs."""
+
+import argparse
+import io
+import json
+import re
+
+import pytest
+
+from sipctl import cli, progress
+from sipctl.simulation import INTEGRATORS
+
+LONG_FLOAT = re.compile(r"\d\.\d{7,}")  # 7.0200000000000005, -0.04611196855471261
+
+
+def run(capsys, *args) -> tuple[int, str, str]:
+    code = cli.main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def leaves():
+    parser = cli.build_parser()
+    return [(p.prog, p) for p in cli._all_subparsers(parser)]
+
+
+@pytest.mark.parametrize("prog, parser", leaves(), ids=[name for name, _ in leaves()])
+def test_every_option_of_every_command_has_help(prog, parser):
+    for action in parser._actions:
+        if isinstance(action, argparse._HelpAction) or not action.option_strings:
+            continue
+        assert action.help and action.help.strip(), f"{prog} {action.option_strings[0]} has no help"
+    text = parser.format_help()
+    assert "MODEL.md" not in text  # a file users do not have
+    assert "FILE.params.json" not in text  # what --out writes is <stem>.params.json
+
+
+def helps_of(parser) -> str:
+    return "\n".join(f"{' '.join(a.option_strings)}: {a.help}" for a in parser._actions if a.help)
+
+
+def test_help_names_the_choices_and_defaults_it_used_to_leave_out():
+    helps = {prog: helps_of(p) for prog, p in leaves()}
+    for prog in ("sipctl simulate", "sipctl reproduce"):
+        assert all(name in helps[prog] for name in INTEGRATORS), prog
+    assert "default 0" in next(line for line in helps["sipctl sweep robustness"].splitlines()
+                               if line.startswith("--seed"))
+    assert "traj.csv -> traj.params.json" in helps["sipctl simulate"]
+    for prog in ("sipctl sweep basin", "sipctl sweep robustness", "sipctl simulate"):
+        assert "state-feedback" in helps[prog] and "K_B (> 0; default 10)" in helps[prog], prog
+
+
+def test_scenarios_are_a_table_with_cli_names_and_named_gains(capsys):
+    code, out, _ = run(capsys, "scenarios")
+    assert code == 0
+    lines = out.splitlines()
+    assert lines[0].split() == ["scenario", "controller", "k", "start", "q0", "[rad]", "gains", "paper"]
+    t2 = next(line for line in lines if line.startswith("table1-2"))
+    assert "K_B = 10, K_P = 25, K_V = 1" in t2 and "{" not in out and "ida_pbc" not in out
+    gains_at = {line.index("K_") for line in lines[1:8] if "K_" in line}
+    assert len(gains_at) == 1  # one column
+
+
+def test_sweep_summaries_are_aligned_rounded_and_named(capsys):
+    code, out, _ = run(capsys, "-q", "sweep", "robustness", "--controller", "ida-pbc", "--n", "2",
+                       "--t-final", "0.2", "--spread", "0.1")
+    assert code == 0
+    assert "gains" in out and "K_B = 10, K_P = 25, K_V = 1" in out
+    assert "m = 1, l = 1, D = 0.1, g = 9.81, beta = 0.1, k = 1" in out
+    assert not LONG_FLOAT.search(out) and "{" not in out and "ida_pbc" not in out, out
+    rows = [line for line in out.splitlines() if line.startswith("  ")]
+    settings = rows[:rows.index(next(r for r in rows if r.strip().startswith("runs")))]
+    assert len({len(r) - len(r[2:].split("  ", 1)[1].lstrip()) for r in settings}) == 1  # values in a column
+
+
+def test_stability_with_a_gain_prints_the_eigenvalues_of_its_json(capsys):
+    code, out, _ = run(capsys, "stability", "--KP", "5")
+    assert code == 0 and "unstable" in out
+    line = next(line for line in out.splitlines() if "eigenvalues of (23) at" in line)
+    code, js, _ = run(capsys, "stability", "--KP", "5", "--json")
+    for re_, im in json.loads(js)["eigenvalues"]:
+        assert im == 0 and f"{re_:.4g}" in line
+    code, out, _ = run(capsys, "stability", "--KP", "25")
+    line = next(line for line in out.splitlines() if "eigenvalues of (23) at" in line)
+    assert re.search(r"-300 \+- 460\.\di", line), line  # a complex pair, once
+
+
+def test_simulate_names_its_gains_and_rounds(capsys):
+    code, out, _ = run(capsys, "simulate", "--scenario", "fig5-pd", "--t-final", "0.2")
+    assert code == 0
+    assert "gains K_P = 3, K_D = 0.01" in out and not LONG_FLOAT.search(out), out
+
+
+def test_eta_after_a_resume_is_from_this_process_rate(monkeypatch):
+    clock = [0.0]
+    monkeypatch.setattr(progress.time, "perf_counter", lambda: clock[0])
+    progress.set_verbosity(progress.NORMAL)
+    bar = progress.ProgressBar("sweep basin", stream=io.StringIO())
+    bar(50, 100)  # 50 runs from the file
+    assert "left" not in bar.text(50, 100)  # no rate yet: no ETA, not "about 0 s left"
+    clock[0] = 10.0
+    assert "about 40 s left" in bar.text(60, 100)  # 10 runs in 10 s, 40 to go
+
+
+def test_plot_titles_name_the_controller_and_its_gains():
+    from sipctl import plots, sweeps
+    from sipctl.controllers import controller
+    from sipctl.params import PhysicalParams
+
+    res = sweeps.robustness(controller("ida-pbc"), PhysicalParams(), spread=0.1, n=1, t_final=0.1)
+    title = plots.robustness_figure(res)._suptitle.get_text()
+    assert "IDA-PBC ($K_B$ = 10, $K_P$ = 25, $K_V$ = 1)" in title and "ida_pbc" not in title, title
+
+
+def test_simulate_animate_mp4_from_the_command_line_is_an_mp4(capsys, tmp_path):
+    from sipctl import plots
+
+    if not plots.ffmpeg_available():
+        pytest.skip("no ffmpeg on the PATH")
+    out = tmp_path / "a.mp4"  # point 12: refused by the output check of the merged main
+    code, _, err = run(capsys, "-q", "simulate", "--controller", "pd", "--t-final", "0.2", "--animate", out)
+    assert code == 0, err
+    assert out.read_bytes()[4:8] == b"ftyp"
