@@ -31,6 +31,7 @@ import json
 import math
 import os
 import re
+import shlex
 import shutil
 import subprocess
 import tempfile
@@ -619,8 +620,10 @@ def _publish(staging: Path, out: Path) -> None:
 # --- building and running the package --------------------------------------------------------
 
 def toolchain() -> tuple[str | None, str | None]:
-    """``(cc, make)`` found on the path, or ``None`` each (``CC`` as in :mod:`sipctl.generated`)."""
-    return generated.find_compiler(), shutil.which("make")
+    """``(cc, make)`` found on the path, or ``None`` each (``CC`` as in :mod:`sipctl.generated`;
+    ``cc`` as one command line, as ``make CC=...`` takes it)."""
+    cc = generated.find_compiler()  # a list of arguments
+    return (shlex.join(cc) if cc else None), shutil.which("make")
 
 
 def build(package: str | Path, *targets: str) -> Path:
