@@ -97,3 +97,16 @@ def test_the_trajectory_npz_carries_its_parameters(tmp_path):
     assert params["controller"] == "pd" and params["physical"]["k"] == 2.0
     assert params["gains"] == {"K_P": 3.0, "K_D": 0.01} and params["status"] == "ok"
     assert [k for k in z if k != "params"] == ["t", "theta0", "theta1", "dtheta0", "dtheta1", "tau"]
+
+
+def test_the_readme_files_example_runs(tmp_path, monkeypatch):
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = text[text.index("## Files sipctl writes"):]
+    section = section[:section.index("\n## ")]
+    (block,) = re.findall(r"```python\n(.*?)```", section, re.S)
+    monkeypatch.chdir(tmp_path)
+    sweeps.basin(controller("pd"), P, out="basin.npz", tol=10.0, **BASIN)  # every start settles
+    exec(compile(block, "README.md", "exec"), {})
