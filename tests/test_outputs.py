@@ -184,7 +184,7 @@ def test_a_full_disk_keeps_the_previous_sweep_file_and_leaves_no_temporary(tiny_
     with pytest.raises(OSError, match="No space left"):
         store.save(out, META, arrays(20_000, 1.0))  # 160 kB on a 64 kB disk
     assert sorted(p.name for p in tiny_disk.iterdir()) == ["b.npz"]
-    np.testing.assert_array_equal(store.load(out)[1]["final_error"], np.zeros(4))
+    np.testing.assert_array_equal(store.load(out)[1]["final_error"], np.zeros((2, 2)))  # the grid's shape
 
 
 def test_a_second_sweep_on_the_same_out_fails_at_once_with_one_line(tmp_path):
