@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 import warnings
 from collections.abc import Sequence
@@ -474,10 +475,10 @@ def table(rows: Sequence[Sequence[str]], header: Sequence[str]) -> str:
 def eigenvalues_text(pairs: Sequence[Sequence[float]]) -> str:
     """``[re, im]`` pairs as ``-300 +- 460i, -0.12`` (a conjugate pair once)."""
     out = []
-    for re, im in pairs:
-        if im < 0 and [re, -im] in [list(p) for p in pairs]:
+    for real, im in pairs:
+        if im < 0 and [real, -im] in [list(p) for p in pairs]:
             continue
-        out.append(f"{re:.4g} +- {abs(im):.4g}i" if im else f"{re:.4g}")
+        out.append(f"{real:.4g} +- {abs(im):.4g}i" if im else f"{real:.4g}")
     return ", ".join(out)
 
 
@@ -565,6 +566,12 @@ def _equilibria(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _math_text(formula: str) -> str:
+    """A formula as SymPy prints it (``3*g**2*l**2``) in the notation of the paper's text
+    (``3 g^2 l^2``): powers with ``^``, products by juxtaposition."""
+    return re.sub(r"(?<=[\w)])\*(?=[\w(])", " ", formula.replace("**", "^"))
+
+
 def _stability(args: argparse.Namespace) -> int:
     from sipctl import analysis, io, reproduce
     from sipctl.angles import parse_number
@@ -593,7 +600,7 @@ def _stability(args: argparse.Namespace) -> int:
             print(f"  K_P = {K_P:g}, K_V = {K_V:g}: {word[report['closed_loop_stable']]} "
                   f"(eigenvalues of (23): {word[report['closed_loop_stable_eigenvalues']]})")
             print(f"  eigenvalues of (23) at q = q_d = 0 [1/s]: {eigenvalues_text(report['eigenvalues'])}")
-        print(f"  {report['formula']}")
+        print(f"  {_math_text(report['formula'])}")
         if args.plot:
             print(f"wrote {args.plot}")
     return EXIT_OK

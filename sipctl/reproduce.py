@@ -128,7 +128,8 @@ def _report(rep: Reproduction, t_final: float, dt: float, integrator: str, rtol:
                if integrator == "radau" else "")
              + f", rtol = atol = {rtol:g}; model and controllers from the generated code only "
              f"(manifest hash `{generated.manifest()['content_hash'][:16]}`).",
-             "- **Parameters**: m = 1, l = 1, D = 0.1, g = 9.81, beta = 0.1 (MODEL.md); k and the "
+             "- **Parameters**: m = 1, l = 1, D = 0.1, g = 9.81, beta = 0.1 (README: the model and its "
+             "conventions); k and the "
              "gains per Table I; q_sv is the side equilibrium of eq. (2) at tau = 0 with theta0 < 0, "
              "solved numerically for each k.", "",
              "## Sec. IV-C: comparison (k = 1, start q_sv, Fig. 5)", "",

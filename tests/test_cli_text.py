@@ -124,3 +124,10 @@ def test_simulate_animate_mp4_from_the_command_line_is_an_mp4(capsys, tmp_path):
     code, _, err = run(capsys, "-q", "simulate", "--controller", "pd", "--t-final", "0.2", "--animate", out)
     assert code == 0, err
     assert out.read_bytes()[4:8] == b"ftyp"
+
+
+def test_the_stability_formula_reads_as_the_paper_writes_it():
+    from sipctl.cli import _math_text
+
+    assert _math_text("(3*g**2*l**2 - 92*g*k*l*m)/(24*K_B*(g*l*m - 10*k))") == \
+        "(3 g^2 l^2 - 92 g k l m)/(24 K_B (g l m - 10 k))"
