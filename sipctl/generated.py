@@ -38,6 +38,8 @@ from pathlib import Path
 
 import casadi as ca
 
+from sipctl.io import file_sha256
+
 C_FLAGS = ("-O2", "-shared", "-fPIC", "-pthread", "-Wno-int-conversion")
 LIBRARY = "libsipctl_generated.so"
 BUILD_RECORD = "build.json"
@@ -147,20 +149,12 @@ def build_key(compiler: list[str]) -> str:
     return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
 
 
-def _file_sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def _library_ok(folder: Path, key: str) -> bool:
     """Is ``folder`` holding the library built for ``key``, byte for byte as recorded?"""
     try:
         record = json.loads((folder / BUILD_RECORD).read_text())
         return (isinstance(record, dict) and record.get("key") == key
-                and record.get("library_sha256") == _file_sha256(folder / LIBRARY))
+                and record.get("library_sha256") == file_sha256(folder / LIBRARY))
     except (OSError, ValueError):
         return False
 
@@ -238,7 +232,7 @@ def _compile(compiler: list[str], folder: Path, key: str, source: Path, sources_
             last = (proc.stderr.strip().splitlines() or ["no output"])[-1][:300]
             raise CacheUnusable(f"the C compiler {shlex.join(compiler)} failed on {source.name} "
                                 f"(exit {proc.returncode}: {last})")
-        record = {"key": key, "library_sha256": _file_sha256(lib), "command": shlex.join(command),
+        record = {"key": key, "library_sha256": file_sha256(lib), "command": shlex.join(command),
                   "sources_sha256": sources_sha256, "casadi": ca.__version__}
         (build / BUILD_RECORD).write_text(json.dumps(record, indent=1) + "\n")
         # The library first, then its record: a reader that sees the new record before the

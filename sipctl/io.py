@@ -73,20 +73,27 @@ def target_of(path: str | Path) -> Path:
     return Path(os.path.realpath(path)) if path.is_symlink() else path
 
 
-def check_writable(path: str | Path, suffixes: tuple[str, ...] | None = None) -> Path:
-    """``path`` as a :class:`Path` if a regular file can be written there (before any work
-    is done); :class:`OutputError` with the reason otherwise."""
-    path = Path(path)
+def _target_mode(path: Path) -> tuple[Path, int | None]:
+    """``path``'s target (symlinks resolved) and its mode (``None`` if it does not exist);
+    :class:`OutputError` if it exists and is not a regular file, or cannot be examined."""
     target = target_of(path)
     try:
         mode = target.stat().st_mode
     except FileNotFoundError:
-        mode = None
+        return target, None
     except OSError as err:
         raise OutputError(f"cannot write {path}: {_reason(err)}") from None
-    if mode is not None and _kind(mode):
+    if _kind(mode):
         raise OutputError(f"cannot write {path}: it is {_kind(mode)}" +
                           ("" if stat.S_ISDIR(mode) else ", not a regular file"))
+    return target, mode
+
+
+def check_writable(path: str | Path, suffixes: tuple[str, ...] | None = None) -> Path:
+    """``path`` as a :class:`Path` if a regular file can be written there (before any work
+    is done); :class:`OutputError` with the reason otherwise."""
+    path = Path(path)
+    target, mode = _target_mode(path)
     if suffixes is not None and path.suffix.lower() not in suffixes:
         raise OutputError(f"cannot write {path}: the file name must end in {', '.join(suffixes[:-1])}"
                           f"{' or ' if len(suffixes) > 1 else ''}{suffixes[-1]}")
@@ -100,15 +107,7 @@ def check_writable(path: str | Path, suffixes: tuple[str, ...] | None = None) ->
 
 def _stage(path: Path, write: Callable[[Path], None]) -> tuple[Path, Path]:
     """Write a complete temporary file next to ``path``'s target; return ``(tmp, target)``."""
-    target = target_of(path)
-    try:
-        mode = target.stat().st_mode
-    except FileNotFoundError:
-        mode = None
-    except OSError as err:
-        raise OutputError(f"cannot write {path}: {_reason(err)}") from None
-    if mode is not None and _kind(mode):  # checked again: the path may have changed since
-        raise OutputError(f"cannot write {path}: it is {_kind(mode)}, not a regular file")
+    target, mode = _target_mode(path)  # checked again: the path may have changed since
     folder = target.parent if str(target.parent) else Path(".")
     tmp = folder / f".{target.name}.{secrets.token_hex(6)}.tmp{target.suffix}"
     try:
@@ -208,7 +207,8 @@ def trajectory_table(traj: Trajectory) -> np.ndarray:
     return np.column_stack([traj.t, traj.x, traj.tau]) if len(traj.t) else np.zeros((0, 6))
 
 
-def _sha256(path: Path) -> str:
+def file_sha256(path: Path) -> str:
+    """The SHA-256 of the file at ``path``, read in blocks."""
     digest = hashlib.sha256()
     with open(path, "rb") as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):
@@ -237,7 +237,7 @@ def write_trajectory(path: str | Path, traj: Trajectory, params: dict) -> tuple[
                 np.savez(fh, params=text, **cols)
     data_tmp, data_target = _stage(path, write)
     try:
-        sidecar = {**meta, "data_file": path.name, "data_sha256": _sha256(data_tmp)}
+        sidecar = {**meta, "data_file": path.name, "data_sha256": file_sha256(data_tmp)}
         side_text = json.dumps(sidecar, indent=2, allow_nan=False) + "\n"
         side_tmp, side_target = _stage(side, lambda tmp: tmp.write_text(side_text))
     except BaseException:
@@ -267,6 +267,6 @@ def pair_matches(path: str | Path) -> bool:
     file's SHA-256 is the one its parameters recorded)?"""
     try:
         side = json.loads(params_path(path).read_text())
-        return isinstance(side, dict) and side.get("data_sha256") == _sha256(Path(path))
+        return isinstance(side, dict) and side.get("data_sha256") == file_sha256(Path(path))
     except (OSError, ValueError):
         return False
