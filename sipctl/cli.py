@@ -25,7 +25,7 @@ PAIR_OPTIONS = {"--q0", "--dq0", "--qd", "--box", "--grid", "--th0-range", "--th
 MULTI_OPTIONS = {**dict.fromkeys(PAIR_OPTIONS, 2), "--K": 4}  # options that take several values
 VALUE_OPTIONS = {"--m", "--l", "--D", "--g", "--beta", "--k", "--tau", "--KB", "--KP", "--KV", "--pd-kp",
                  "--pd-kd", "--fl-kp", "--fl-kd", "--t-final", "--dt", "--rtol", "--atol", "--tol",
-                 "--settle-tol", "--hold", "--t-cap", "--tau-ff", "--control-rate"}
+                 "--settle-tol", "--hold", "--t-cap", "--tau-ff", "--control-rate", "--h"}
 
 
 class UsageError(Exception):
@@ -236,6 +236,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--atol", metavar="X", help=f"absolute tolerance (default {DEFAULTS['atol']:g})")
     g.add_argument("--integrator",
                    help="radau (default), radau-fixed, rk4, scipy-radau, scipy-bdf, scipy-lsoda")
+    g.add_argument("--h", metavar="S",
+                   help="step [s] of radau-fixed and rk4 (default 1e-4, at most --dt; radau-fixed fails a "
+                        "step whose Newton iteration misses rtol/atol); refused with the adaptive ones")
     g = s.add_argument_group("outputs")
     g.add_argument("--out", metavar="FILE", help="trajectory .csv or .npz (+ FILE.params.json)")
     g.add_argument("--plot", metavar="PNG", help="theta0, theta1, tau against time (Fig. 4a)")

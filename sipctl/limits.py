@@ -7,6 +7,10 @@ of runs. Before anything is allocated, the memory that needs is estimated from t
 limit, when it exceeds :func:`memory_limit`: half the machine's memory (or of the cgroup's
 limit, or of ``ulimit -v``), or ``SIPCTL_MAX_MEMORY`` (bytes, or with a suffix: ``4G``, ``512M``).
 
+A run's step attempts are limited too (:data:`MAX_STEP_ATTEMPTS`, every integrator): the
+adaptive ones give up when they reach it, and a fixed-step run that would need more steps is
+refused before it starts (:func:`check_fixed_steps`).
+
 The ranges of the inputs themselves (physical parameters, gains, states) are in
 :mod:`sipctl.params` and :func:`sipctl.simulation.simulate`.
 """
@@ -28,6 +32,7 @@ RUN_BYTES_PER_SAMPLE = 800
 # evaluations (states, parameters, mapped-call buffers), about 600 B per run and sample.
 SWEEP_BYTES_PER_RUN = 1000
 SWEEP_BYTES_PER_BATCH_SAMPLE = 600
+MAX_STEP_ATTEMPTS = 2_000_000  # step attempts of one run, every integrator (sipctl.simulation.MAX_ATTEMPTS)
 BATCH = 64  # runs per call of the generated batch driver (manifest "batch")
 _UNITS = {"": 1, "K": 2**10, "M": 2**20, "G": 2**30, "T": 2**40}
 
@@ -106,3 +111,23 @@ def check_sweep(runs: float, horizon: float, dt: float) -> None:
 def check_points(points: float, bytes_per_point: float, what: str) -> None:
     """``points`` evaluations held at once, ``bytes_per_point`` each."""
     check(points * bytes_per_point, f"{what} ({points:.4g} points)")
+
+
+def fixed_steps(horizon: float, dt: float, h: float) -> float:
+    """How many steps a fixed-step run to ``horizon`` takes with steps of at most ``h`` that
+    land on every output sample ``0, dt, 2 dt, ...`` (and on ``horizon``): as
+    :func:`sipctl.simulation.simulate` steps (a float: may be huge)."""
+    per = max(1.0, math.ceil(min(dt / h, 1e300) - 1e-9))
+    full = math.floor(min(horizon / dt, 1e300) + 1e-9)
+    rest = horizon - full * dt if full < 1e300 else 0.0
+    last = max(1.0, math.ceil(min(rest / h, 1e300) - 1e-9)) if rest > horizon * 1e-12 else 0.0
+    return full * per + last
+
+
+def check_fixed_steps(horizon: float, dt: float, h: float, limit: float = MAX_STEP_ATTEMPTS) -> None:
+    """Refuse (:class:`ParameterError`) a fixed-step run that needs more than ``limit`` steps."""
+    n = fixed_steps(horizon, dt, h)
+    if n > limit:
+        raise ParameterError(f"a fixed-step run of {horizon:g} s with steps of h = {h:g} s takes about "
+                             f"{n:.3g} steps, more than the limit of {limit:,.0f} step attempts of a run; "
+                             "use a larger --h or the adaptive integrator (--integrator radau)")

@@ -21,12 +21,11 @@ from sipctl import generated, radau
 from sipctl.controllers import Controller
 from sipctl.metrics import SETTLE_TOL
 from sipctl.simulation import (
-    DIVERGENCE_BOUND,
     MAX_ATTEMPTS,
     BufferedCall,
     dense_output,
-    first_diverged,
     output_grid,
+    step_divergence,
 )
 
 STATUS = ("pending", "ok", "diverged", "failed")  # codes 0..3 in the ``status`` arrays
@@ -189,26 +188,27 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
                 rec = R[:, j, :].T
                 acc = rec[:, 0] > 0.5
                 moved = int(np.count_nonzero(acc))
-                ends = np.abs(S[2:4, j, acc])
-                ends = ends[:, np.all(ends <= DIVERGENCE_BOUND, axis=0)]
-                if ends.size:
-                    res.max_abs_theta[i] = np.maximum(res.max_abs_theta[i], ends.max(axis=1))
                 res.steps[i] += moved
                 res.rejected[i] += int(np.count_nonzero(rec[:, 2] > 0)) - moved
                 t_new = S[0, j, -1]
                 pending = grid[emitted[i]:]
                 times = pending[pending <= t_new * (1 + 1e-12)]
+                x_before = np.vstack([s[lane, 2:6], S[2:6, j, :-1].T])
+                X = dense_output(x_before, rec, times) if len(times) else np.zeros((0, 4))
+                if len(times) and times[-1] >= t_final * (1 - 1e-12):
+                    X[-1] = S[2:6, j, -1]  # the last step ends exactly at t_final
+                # the terminal event of simulate(): a sample or any accepted step's end beyond the
+                # bound; the samples before it are kept
+                bad = step_divergence(x_before, rec, S[2:6, j, :].T, times, X)
+                if bad is not None:
+                    times, X = times[:bad.keep], X[:bad.keep]
+                    res.status[i] = 2
+                    acc = acc & (np.arange(len(acc)) < bad.attempt)
+                ends = np.abs(S[2:4, j, acc])
+                if ends.size:
+                    res.max_abs_theta[i] = np.maximum(res.max_abs_theta[i], ends.max(axis=1))
                 if len(times):
-                    x_before = np.vstack([s[lane, 2:6], S[2:6, j, :-1].T])
-                    X = dense_output(x_before, rec, times)
-                    if times[-1] >= t_final * (1 - 1e-12):
-                        X[-1] = S[2:6, j, -1]  # the last step ends exactly at t_final
-                    first = first_diverged(X)
-                    if first is not None:  # keep the samples before it, as simulate() does
-                        times, X = times[:first], X[:first]
-                        res.status[i] = 2
-                    if len(times):
-                        samples.append((j, times, X))
+                    samples.append((j, times, X))
                 res.attempts[i] += int(np.count_nonzero(rec[:, 2] > 0))
                 s[lane] = S[:, j, -1]
             taus = _torques(ctrl, samples, q_d, model[idx[sel]], gains)

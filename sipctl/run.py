@@ -10,9 +10,10 @@ gains by name in a mapping ``gains`` (``{"K_P": 30}``: IDA-PBC ``K_B K_P K_V`` o
 PD ``K_P K_D`` and FL ``phi_P phi_D`` of Sec. IV-B; missing ones keep their defaults) or as
 the CLI's flat keys ``KB KP KV``, ``pd_kp pd_kd``, ``fl_kp fl_kd``; ``controller``,
 ``scenario``, ``t_final`` (a number, or ``auto``: until settled and held, see
-:mod:`sipctl.metrics`), ``dt`` (output sampling), ``rtol``, ``atol``, ``integrator``,
-``settle_tol``, ``hold``, ``t_cap``. Numbers may be given as ``pi`` expressions
-(:mod:`sipctl.angles`).
+:mod:`sipctl.metrics`), ``dt`` (output sampling), ``rtol``, ``atol``, ``integrator``, ``h``
+(the step of the fixed-step integrators ``radau-fixed`` and ``rk4``, at most ``dt``; refused
+with the adaptive ones, which choose their own steps), ``settle_tol``, ``hold``, ``t_cap``.
+Numbers may be given as ``pi`` expressions (:mod:`sipctl.angles`).
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ from sipctl.controllers import (
 )
 from sipctl.params import ParameterError, PhysicalParams
 from sipctl.presets import Q_SV, default_ida_gains, get_scenario, q_sv
-from sipctl.simulation import INTEGRATORS, simulate
+from sipctl.simulation import FIXED_STEP, INTEGRATORS, simulate
 from sipctl.trajectory import Trajectory
 
 PHYSICAL = ("m", "l", "D", "g", "beta", "k")
@@ -51,7 +52,7 @@ GAIN_FLAGS = {"KB": ("ida-pbc", "K_B"), "KP": ("ida-pbc", "K_P"), "KV": ("ida-pb
               "K": ("state-feedback", "K")}  # K: the four K0..K3 at once
 NUMBERS = (*PHYSICAL, "dt", "rtol", "atol", "settle_tol", "hold", "t_cap")
 TEXTS = ("controller", "scenario", "integrator")
-RUN_KEYS = (*NUMBERS, *GAIN_FLAGS, "gains", "t_final", "control_rate", *PAIRS, *TEXTS)
+RUN_KEYS = (*NUMBERS, *GAIN_FLAGS, "gains", "t_final", "control_rate", "h", *PAIRS, *TEXTS)
 OUTPUT_KEYS = ("out", "plot", "shape", "animate")  # allowed in a TOML file, used by the CLI
 _SIM = inspect.signature(simulate).parameters  # the simulator's own defaults, not a copy
 DEFAULTS: dict = {"controller": "ida-pbc", "q0": (math.pi / 4, -math.pi / 4), "dq0": (0.0, 0.0),
@@ -81,6 +82,7 @@ class RunSpec:
     hold: float = DEFAULTS["hold"]
     t_cap: float = DEFAULTS["t_cap"]
     control_rate: float | None = None  # Hz: sampled control with zero-order hold; None: continuous
+    h: float | None = None  # s: the step of a fixed-step integrator (radau-fixed, rk4); None: adaptive
 
     def make_controller(self) -> Controller:
         return controller(self.controller, self.gains)
@@ -93,7 +95,8 @@ class RunSpec:
                 "t_final": self.t_final, "dt": self.dt, "rtol": self.rtol, "atol": self.atol,
                 "integrator": self.integrator, "settle_tol": self.settle_tol,
                 **({"hold": self.hold, "t_cap": self.t_cap} if self.t_final == "auto" else {}),
-                **({"control_rate": self.control_rate} if self.control_rate is not None else {})}
+                **({"control_rate": self.control_rate} if self.control_rate is not None else {}),
+                **({"h": self.h} if self.h is not None else {})}
 
 
 def normalise(settings: Mapping, source: str, allowed: tuple[str, ...] = RUN_KEYS) -> dict:
@@ -168,12 +171,31 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
     rate = None if rate is None else parse_number(rate, "control-rate")
     if rate is not None and rate <= 0:
         raise ParameterError(f"control-rate must be > 0 Hz, got {rate:g}")
+    h = _step(merged.get("h"), integrator, num["dt"])
     q0 = q_sv(params) if merged["q0"] == Q_SV else parse_pair(merged["q0"], "q0")
     return RunSpec(controller=name, params=params, gains=gains, q0=tuple(q0),
                    dq0=parse_pair(merged["dq0"], "dq0"), q_d=parse_pair(merged["qd"], "qd"),
                    t_final=t_final, dt=num["dt"], rtol=num["rtol"], atol=num["atol"],
                    integrator=integrator, scenario=scenario_name, settle_tol=num["settle_tol"],
-                   hold=num["hold"], t_cap=num["t_cap"], control_rate=rate)
+                   hold=num["hold"], t_cap=num["t_cap"], control_rate=rate, h=h)
+
+
+def _step(value, integrator: str, dt: float) -> float | None:
+    """The fixed step ``h`` of ``radau-fixed`` and ``rk4`` (default: the simulator's); refused
+    with the adaptive integrators, which choose their own steps (by ``rtol``, ``atol``), and
+    beyond ``dt`` (the steps land on every output sample, so they would be ``dt`` instead)."""
+    if integrator not in FIXED_STEP:
+        if value is not None:
+            raise ParameterError(f"h is the step of the fixed-step integrators ({', '.join(FIXED_STEP)}); "
+                                 f"{integrator} chooses its own steps (set rtol and atol instead)")
+        return None
+    h = _SIM["h"].default if value is None else parse_number(value, "h")
+    if not h > 0:
+        raise ParameterError(f"h must be > 0, got {h:g}")
+    if h > dt:
+        raise ParameterError(f"h ({h:g}) must not exceed dt ({dt:g}): the fixed steps land on every output "
+                             "sample")
+    return h
 
 
 def _gain_level(level: Mapping, controller: str, source: str | None) -> dict:
@@ -232,7 +254,8 @@ def execute(spec: RunSpec, progress: Callable[[float], None] | None = None) -> T
     traj = simulate(spec.make_controller(), spec.params, spec.q0, dq0=spec.dq0, q_d=spec.q_d,
                     t_final=spec.t_final, dt_out=spec.dt, integrator=spec.integrator,
                     rtol=spec.rtol, atol=spec.atol, progress=progress, settle_tol=spec.settle_tol,
-                    hold=spec.hold, t_cap=spec.t_cap, control_rate=spec.control_rate)
+                    hold=spec.hold, t_cap=spec.t_cap, control_rate=spec.control_rate,
+                    **({"h": spec.h} if spec.h is not None else {}))
     traj.settings = spec.to_dict()
     return traj
 

@@ -11,6 +11,13 @@ eq. (1) with ``tau`` from the controller's generated law, integrated by
 - ``rk4``: generated explicit RK4 at fixed ``--h`` (the naive method MODEL.md warns about);
 - ``scipy-radau``, ``scipy-bdf``, ``scipy-lsoda``: ``scipy.integrate.solve_ivp`` on the
   generated right-hand side and its generated Jacobian (references).
+
+Every path shares one divergence check, a terminal event: a state that is non-finite or beyond
+:data:`DIVERGENCE_BOUND` at an output sample or at the end of any accepted step ends the run
+as ``diverged`` at the time the bound is crossed (located inside the step on its dense output,
+or the step's end for the fixed-step integrators), with the samples before it kept. Every
+path has the same limit of :data:`MAX_ATTEMPTS` step attempts (a fixed-step run that needs
+more is refused before it starts).
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ import math
 import time
 from collections.abc import Callable
 from functools import cache
+from typing import NamedTuple
 
 import numpy as np
 
@@ -30,6 +38,7 @@ from sipctl.radau import N_STATE
 from sipctl.trajectory import Trajectory
 
 INTEGRATORS = ("radau", "radau-fixed", "rk4", "scipy-radau", "scipy-bdf", "scipy-lsoda")
+FIXED_STEP = ("radau-fixed", "rk4")  # the integrators that take steps of --h
 DIVERGENCE_BOUND = 1e6  # |state| beyond this is called divergence
 
 
@@ -71,10 +80,17 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
     there for ``hold`` seconds (:func:`sipctl.metrics.hold_index`), or until ``t_cap``; the
     run ends at that sample, nothing is integrated twice.
 
+    ``h`` is the step of the fixed-step integrators (``radau-fixed``, ``rk4``: steps of at
+    most ``h`` landing on every sample; a run that needs more than :data:`MAX_ATTEMPTS` steps
+    is refused) and the first trial step of the adaptive generated driver. For ``radau-fixed``,
+    ``rtol`` and ``atol`` are the tolerance its Newton iteration must reach in every step
+    (:func:`_fixed`).
+
     ``params`` is the plant; ``model`` (default: the same) is what the controller believes
-    the plant to be, for robustness studies. A run that diverges or whose integrator fails
-    stops there with ``status`` and ``message`` saying when and why; what was computed until
-    then is kept. ``settle_tol`` is the band of the settling figures (:mod:`sipctl.metrics`).
+    the plant to be, for robustness studies. A run that diverges (:func:`step_divergence`) or
+    whose integrator fails stops there with ``status`` and ``message`` saying when and why;
+    what was computed until then is kept. ``settle_tol`` is the band of the settling figures
+    (:mod:`sipctl.metrics`).
     The largest ``|theta0|``, ``|theta1|`` the run visited are in ``stats["max_abs_theta"]``;
     a run that leaves the quadrature's verified domain says so in ``warnings``.
     """
@@ -105,6 +121,8 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
             raise ParameterError(f"{name} must be within +-{DIVERGENCE_BOUND:g} (the divergence bound), "
                                  f"got [{v[0]:g}, {v[1]:g}]")
     limits.check_run(horizon, dt_out)
+    if integrator in FIXED_STEP:
+        limits.check_fixed_steps(horizon, dt_out, h, MAX_ATTEMPTS)
     grid = output_grid(horizon, dt_out)
     stop = None
     if auto:
@@ -186,6 +204,50 @@ def first_diverged(X: np.ndarray) -> int | None:
     return int(np.argmax(bad)) if bad.any() else None
 
 
+def divergence_message(t: float) -> str:
+    """What every integrator says of a run that diverged at ``t``."""
+    return f"diverged at t = {t:.6g} s: |state| > {DIVERGENCE_BOUND:g}"
+
+
+class Divergence(NamedTuple):
+    """Where a run of the generated driver diverged within one call (:func:`step_divergence`)."""
+
+    t: float  # when |state| crosses the bound
+    keep: int  # the call's samples before t
+    attempt: int  # the attempt whose step holds t
+
+
+def step_divergence(x_before: np.ndarray, records: np.ndarray, x_after: np.ndarray, times: np.ndarray,
+                    X: np.ndarray) -> Divergence | None:
+    """The divergence check of the generated Radau IIA driver, as a terminal event (what the
+    SciPy paths do, :func:`_scipy`): of one call's attempts (``x_before``, ``x_after`` (n, 4) the
+    state before and after each, ``records`` as for :func:`dense_output`) and its output
+    samples ``X`` at ``times``, the first accepted step whose end state, or the first sample,
+    is non-finite or beyond :data:`DIVERGENCE_BOUND`; the crossing is located inside that step
+    on its collocation polynomial (:func:`_crossing`). ``None`` when there is none."""
+    acc = records[:, 0] > 0.5
+    bad_end = acc & ~np.all(np.abs(x_after) <= DIVERGENCE_BOUND, axis=1)  # also catches NaN
+    first = first_diverged(X) if len(times) else None
+    if first is None and not bad_end.any():
+        return None
+    events = []
+    if bad_end.any():
+        k = int(np.argmax(bad_end))
+        events.append((float(records[k, 1] + records[k, 2]), k))
+    if first is not None:  # the accepted step that holds the sample (as dense_output finds it)
+        steps = np.flatnonzero(acc)
+        t_sample = float(times[first])
+        j = np.searchsorted(records[steps, 1] + records[steps, 2], t_sample - 1e-12 * max(1.0, abs(t_sample)))
+        events.append((t_sample, int(steps[min(j, len(steps) - 1)])))
+    t_bad, k = min(events)
+
+    def dense(t: float) -> np.ndarray:
+        return dense_output(x_before[k:k + 1], records[k:k + 1], np.array([t]))[0]
+
+    t_hit = _crossing(dense, float(records[k, 1]), t_bad)
+    return Divergence(t=t_hit, keep=int(np.searchsorted(times, t_hit, side="left")), attempt=k)
+
+
 def dense_weights(tau: np.ndarray) -> np.ndarray:
     """Weights ``l_i(tau)`` of the generated Radau IIA collocation polynomial (nodes ``c`` from
     the manifest): inside a step from ``x`` with stage increments ``Z_i``,
@@ -215,7 +277,7 @@ def dense_output(x_before: np.ndarray, records: np.ndarray, times: np.ndarray) -
     return x_before[acc][k] + np.einsum("gi,gin->gn", w, Z[k])
 
 
-MAX_ATTEMPTS = 2_000_000
+MAX_ATTEMPTS = limits.MAX_STEP_ATTEMPTS  # step attempts of one run, every integrator
 
 
 def _held(out: list, grid: np.ndarray, stop) -> int | None:
@@ -250,8 +312,11 @@ class _Driver:
 
     def segment(self, s: np.ndarray, t_end: float, times: np.ndarray, args):
         """Advance the driver state ``s`` to ``t_end`` (the last step lands on it), one C call
-        at a time; after each call yield ``(s, sample_times, samples)`` for the ``times`` (all in
-        ``(t, t_end]``) that the call passed, read off its steps' collocation polynomials.
+        at a time; after each call yield ``(s, sample_times, samples, diverged)`` for the
+        ``times`` (all in ``(t, t_end]``) that the call passed, read off its steps' collocation
+        polynomials. ``diverged`` is ``None``, or the time at which the run crossed the
+        divergence bound (:func:`step_divergence`: at a sample or at any accepted step's end),
+        and then the samples are those before it and the segment ends there.
         Raises :class:`IntegrationFailure` when the step size underflows or the attempts run
         out."""
         nx = N_STATE
@@ -265,10 +330,6 @@ class _Driver:
             acc = R[:, 0] > 0.5
             self.counts += [np.count_nonzero(R[:, 2] > 0), np.count_nonzero(acc),
                             *R[:, -3:].sum(axis=0).astype(np.int64)]
-            ends = np.abs(S[2:4, acc])
-            ends = ends[:, np.all(ends <= DIVERGENCE_BOUND, axis=0)]  # NaN and diverged states left out
-            if ends.size:
-                self.visited = np.maximum(self.visited, ends.max(axis=1))
             s = S[:, -1].copy()
             finished = s[0] >= t_end
             pending = times[done:]
@@ -276,8 +337,16 @@ class _Driver:
             X = dense_output(x_before, R, passed) if len(passed) else np.zeros((0, nx))
             if finished and len(passed) and passed[-1] >= t_end * (1 - 1e-12):
                 X[-1] = s[2:2 + nx]  # the last step ends exactly at t_end
+            bad = step_divergence(x_before, R, S[2:2 + nx].T, passed, X)
+            good = acc if bad is None else acc & (np.arange(len(acc)) < bad.attempt)
+            ends = np.abs(S[2:4, good])
+            if ends.size:
+                self.visited = np.maximum(self.visited, ends.max(axis=1))
+            if bad is not None:
+                yield s, passed[:bad.keep], X[:bad.keep], bad.t
+                return
             done += len(passed)
-            yield s, passed, X
+            yield s, passed, X, None
             if finished:
                 return
             if not s[1] > 1e-14 * max(1.0, s[0]):
@@ -288,14 +357,6 @@ class _Driver:
                                          f"{MAX_ATTEMPTS} step attempts")
 
 
-def _diverged(times: np.ndarray, X: np.ndarray) -> tuple[int, str] | None:
-    """The first diverged sample of a chunk and the message, or ``None``."""
-    first = first_diverged(X)
-    if first is None:
-        return None
-    return first, f"diverged at t = {times[first]:.6g} s: |state| > {DIVERGENCE_BOUND:g}"
-
-
 def _generated_loop(ctrl, integrator, x0, grid, args, rtol, atol, h0, progress, stop):
     """Call ``integrate_radau_<c>`` (hundreds of adaptive attempts per C call) until
     ``t_final`` (or until ``stop`` says the run has settled and held); the output grid comes
@@ -303,16 +364,14 @@ def _generated_loop(ctrl, integrator, x0, grid, args, rtol, atol, h0, progress, 
     drv = _Driver(ctrl.name, rtol, atol, x0)
     out = [x0.copy()]
     try:
-        for s, times, X in drv.segment(radau.initial_state(0.0, h0, x0), grid[-1], grid[1:], args):
+        for s, times, X, diverged in drv.segment(radau.initial_state(0.0, h0, x0), grid[-1], grid[1:], args):
             if len(times):
-                bad = _diverged(times, X)
-                if bad is not None:
-                    out.extend(X[:bad[0]])
-                    return out, "diverged", bad[1], drv.stats
                 out.extend(X)
                 held = _held(out, grid, stop)
                 if held is not None:
                     return out[:held + 1], "ok", "", drv.stats
+            if diverged is not None:
+                return out, "diverged", divergence_message(diverged), drv.stats
             if progress:
                 progress(s[0])
     except IntegrationFailure as err:
@@ -356,14 +415,12 @@ def _sampled_loop(ctrl, x0, grid, args, rtol, atol, h0, progress, stop, rate: fl
         n_in = int(np.searchsorted(grid, edges[k + 1] * (1 + 1e-12), side="right")) - j
         hold_args = (q_d, plant, np.array([0.0, 0.0, 0.0, 0.0, tau_k]), model)
         try:
-            for state, passed, X in drv.segment(s, edges[k + 1], grid[j:j + n_in], hold_args):
+            for state, _, X, diverged in drv.segment(s, edges[k + 1], grid[j:j + n_in], hold_args):
                 s = state  # noqa: B020 - the driver state moves on with each call
-                bad = _diverged(passed, X) if len(passed) else None
-                if bad is not None:
-                    out.extend(X[:bad[0]])
-                    status, message = "diverged", bad[1]
-                    break
                 out.extend(X)
+                if diverged is not None:
+                    status, message = "diverged", divergence_message(diverged)
+                    break
         except IntegrationFailure as err:
             status, message = "failed", str(err)
         if status != "ok":
@@ -381,30 +438,59 @@ def _sampled_loop(ctrl, x0, grid, args, rtol, atol, h0, progress, stop, rate: fl
     return out, np.array(taus), status, message, stats
 
 
+def _not_converged(t: float, h: float, update: float, tol: float) -> str:
+    return (f"integrator failed at t = {t:.6g} s: the Newton iteration of the fixed Radau IIA step did not "
+            f"converge at h = {h:g} s (last update {update:.3g} > atol + rtol |x| = {tol:.3g}); use a "
+            "smaller --h or the adaptive integrator (--integrator radau)")
+
+
 def _fixed(ctrl, integrator, x0, grid, args, rtol, atol, h, progress, stop):
+    """Fixed steps of at most ``h``, landing on every sample: the generated Radau IIA step
+    ``radau_<c>`` (``radau-fixed``: simplified Newton, a fixed number of iterations from an
+    explicit predictor, :func:`sipctl.radau.radau_steps`) or the explicit RK4 step ``rk4_<c>``.
+    Every step is checked. Its end state against :data:`DIVERGENCE_BOUND` (the terminal event
+    of the other integrators, at the step's end); and, for ``radau-fixed``, its last Newton
+    update (max norm of the stages' update) against ``atol + rtol max(|x|, |x_next|)``: a step
+    whose iteration has not converged there (the closed loop too stiff for ``h``) ends the run
+    as ``failed``, with the samples before it, instead of returning a wrong trajectory. The
+    number of steps was checked against :data:`MAX_ATTEMPTS` before the run
+    (:func:`sipctl.limits.check_fixed_steps`)."""
     name = f"radau_{ctrl.name}" if integrator == "radau-fixed" else f"rk4_{ctrl.name}"
+    newton = integrator == "radau-fixed"
     step = BufferedCall(generated.function(name))
     x = x0.copy()
+    size = float(np.max(np.abs(x)))
     out = [x.copy()]
     steps = 0
+
+    def stats() -> dict:
+        return {"steps": steps, "h": h}
+
     for i in range(1, len(grid)):
         interval = grid[i] - grid[i - 1]
         sub = max(1, int(math.ceil(interval / h - 1e-9)))  # steps of at most h, landing on grid[i]
-        for _ in range(sub):
-            x_new, _newton = step(x, interval / sub, *args)
-            x = x_new.copy()
-        steps += sub
-        if first_diverged(x[None, :]) is not None:
-            return out, "diverged", f"diverged at t = {grid[i]:.6g} s: |state| > {DIVERGENCE_BOUND:g}" \
-                f" (fixed step h <= {h:g})", {"steps": steps}
-        out.append(x)
+        h_i = interval / sub
+        for j in range(sub):
+            x_new, update = step(x, h_i, *args)
+            steps += 1
+            size_new = float(np.max(np.abs(x_new)))  # NaN when x_new has one
+            if newton:
+                tol, last = atol + rtol * max(size, size_new), float(update[0])
+                if not last <= tol:  # NaN too
+                    return out, "failed", _not_converged(grid[i - 1] + j * h_i, h_i, last, tol), stats()
+            if not size_new <= DIVERGENCE_BOUND:
+                t = grid[i - 1] + (j + 1) * h_i
+                return out, "diverged", f"{divergence_message(t)} (fixed steps of h = {h_i:g} s)", stats()
+            x[...] = x_new
+            size = size_new
+        out.append(x.copy())
         if i % 100 == 0 or i == len(grid) - 1:
             held = _held(out, grid, stop)
             if held is not None:
-                return out[:held + 1], "ok", "", {"steps": steps, "h": h}
+                return out[:held + 1], "ok", "", stats()
         if progress:
             progress(grid[i])
-    return out, "ok", "", {"steps": steps, "h": h}
+    return out, "ok", "", stats()
 
 
 SCIPY_METHODS = {"scipy-radau": "Radau", "scipy-bdf": "BDF", "scipy-lsoda": "LSODA"}
@@ -472,7 +558,7 @@ def _scipy(ctrl, integrator, x0, grid, args, rtol, atol, h, progress, stop):
             t_hit = _crossing(solver.dense_output(), solver.t_old, t_bad)
             keep = X[:first] if first is not None else X
             out.extend(keep[times[:len(keep)] < t_hit])
-            return out, "diverged", f"diverged at t = {t_hit:.6g} s: |state| > {DIVERGENCE_BOUND:g}", stats()
+            return out, "diverged", divergence_message(t_hit), stats()
         out.extend(X)
         if stop is not None and (len(out) - checked >= STOP_CHECK_SAMPLES or solver.status == "finished"):
             checked = len(out)

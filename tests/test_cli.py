@@ -151,7 +151,7 @@ def test_failed_simulation_says_when_and_why_and_keeps_what_was_computed(tmp_pat
     assert proc.returncode == 3
     out = json.loads(proc.stdout)
     assert out["status"] == "diverged" and "t = " in out["message"]
-    assert "diverged at t = 0.01 s" in proc.stderr and "Traceback" not in proc.stderr
+    assert "diverged at t = 0.0001 s" in proc.stderr and "Traceback" not in proc.stderr  # its first step
     assert read_trajectory(tmp_path / "d.csv").shape[0] >= 1
     assert json.loads((tmp_path / "d.params.json").read_text())["status"] == "diverged"
 

@@ -62,8 +62,8 @@ def test_lsoda_with_a_negative_gain_exits_3_diverged_not_0_ok(capsys):
                           "--json")
     assert code == 3, err
     res = json.loads(out)
-    assert res["status"] == "diverged" and 1.0 < res["t_end"] < 1.5, res["message"]
-    assert "diverged at t = 1.2" in err
+    assert res["status"] == "diverged" and 0.8 < res["t_end"] < 0.9, res["message"]
+    assert "diverged at t = 0.8662" in err  # where the default integrator says it (test_divergence)
     assert time.perf_counter() - start < 30  # was 97 s to an "ok" with |state| 1.9e6
 
 
