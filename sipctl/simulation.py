@@ -473,16 +473,19 @@ def _fixed(ctrl, integrator, x0, grid, args, rtol, atol, h, progress, stop):
         for j in range(sub):
             x_new, update = step(x, h_i, *args)
             steps += 1
-            size_new = float(np.max(np.abs(x_new)))  # NaN when x_new has one
             if newton:
+                size_new = float(np.max(np.abs(x_new)))  # NaN when x_new has one
                 tol, last = atol + rtol * max(size, size_new), float(update[0])
                 if not last <= tol:  # NaN too
                     return out, "failed", _not_converged(grid[i - 1] + j * h_i, h_i, last, tol), stats()
-            if not size_new <= DIVERGENCE_BOUND:
+                size, beyond = size_new, not size_new <= DIVERGENCE_BOUND
+            else:  # |x|_2 <= bound implies |x|_inf <= bound: the exact test only when it does not hold
+                beyond = not float(x_new @ x_new) <= DIVERGENCE_BOUND**2 \
+                    and not float(np.max(np.abs(x_new))) <= DIVERGENCE_BOUND
+            if beyond:
                 t = grid[i - 1] + (j + 1) * h_i
                 return out, "diverged", f"{divergence_message(t)} (fixed steps of h = {h_i:g} s)", stats()
             x[...] = x_new
-            size = size_new
         out.append(x.copy())
         if i % 100 == 0 or i == len(grid) - 1:
             held = _held(out, grid, stop)

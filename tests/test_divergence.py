@@ -47,7 +47,7 @@ def kept_before(tr, t: float, dt: float) -> None:
 
 @pytest.fixture(scope="module")
 def scipy_hit() -> float:
-    tr = simulation.simulate(UNSTABLE, P, Q0, t_final=1.0, integrator="scipy-radau")
+    tr = simulation.simulate(UNSTABLE, P, Q0, t_final=1.0, integrator="scipy-lsoda")  # the fastest of the 3
     assert tr.status == "diverged"
     return hit(tr.message)
 
