@@ -11,6 +11,7 @@ study in ``tests/test_quadrature.py`` (see the README).
 from __future__ import annotations
 
 from collections.abc import Mapping
+from functools import cache
 
 import casadi as ca
 import numpy as np
@@ -32,9 +33,18 @@ VERIFIED_MAX_ERROR = 5e-15
 ERROR_OUTSIDE = "7e-15 at 1.1x the box, 4e-10 at 1.25x, 2e-4 at 1.5x (moments, at the corner)"
 
 
+@cache
+def _leggauss(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """NumPy's rule on ``[-1, 1]``, computed once per ``n`` (an eigenvalue problem each time:
+    the lowering asks for the same rule thousands of times)."""
+    x, w = np.polynomial.legendre.leggauss(n)
+    x.flags.writeable = w.flags.writeable = False
+    return x, w
+
+
 def gauss_legendre(n: int, lo: float = 0.0, hi: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Nodes and weights of the ``n``-point Gauss-Legendre rule on ``[lo, hi]``."""
-    x, w = np.polynomial.legendre.leggauss(n)
+    x, w = _leggauss(n)
     return lo + (hi - lo) * (x + 1) / 2, (hi - lo) * w / 2
 
 
