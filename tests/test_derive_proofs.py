@@ -55,8 +55,12 @@ def test_wrong_gamma_leaves_a_residual():
 
 
 def test_wrong_desired_inertia_leaves_a_residual():
+    """A constant B_d (the usual choice for a fully actuated system) in place of (16)'s
+    K_B B: the kinetic and the whole matching PDE keep a residual. (K_B B + I, a near miss,
+    is caught too, but its residual takes ``cancel`` 40 s to reduce; ``reduce`` decides zero
+    exactly, so a cheaper wrong B_d tests the same check.)"""
     B, h = generic_inertia_matrix(), generic_height()
-    B_d = K_B * B + I2  # not (16)
+    B_d = K_B * I2  # not (16)
     V_d = idapbc.desired_potential(h)
     assert proofs.reduce(idapbc.kinetic_matching_residual(B, B_d))[0] != 0
     assert proofs.reduce(idapbc.matching_residual(B, h, B_d, V_d))[0] != 0
