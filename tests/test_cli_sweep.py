@@ -54,5 +54,6 @@ def test_sweep_robustness_reports_success_and_distributions():
     (["sweep", "basin", "--dask", "tcp://127.0.0.1:1", "--grid", "2", "2"], "Dask"),
     (["sweep", "nothing"], "invalid choice"),
 ])
-def test_sweep_bad_input_is_one_line(args, fragment):
+def test_sweep_bad_input_is_one_line(args, fragment, monkeypatch):
+    monkeypatch.setenv("SIPCTL_DASK_TIMEOUT", "1")  # the refused port: 2 s, not the default 20 s
     assert_one_line_error(sipctl(*args), fragment)
