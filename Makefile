@@ -39,8 +39,11 @@ $(TEST_STAMP): pyproject.toml constraints.txt | $(PY)
 derive: $(TEST_STAMP)
 	$(PY) -m derive
 
+# Two pytest-xdist workers (the machine's two cores); --dist loadgroup keeps the tests of one
+# xdist_group (an expensive shared fixture) on one worker. tests/conftest.py compiles the
+# generated C once before the workers start.
 test: $(TEST_STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2 --dist loadgroup
 
 demo: $(RUNTIME_STAMP)
 	$(VENV)/bin/sipctl reproduce --out results

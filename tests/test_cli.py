@@ -187,12 +187,16 @@ def test_stability_json():
 
 
 @pytest.mark.slow
-def test_analysis_plots_and_reproduce(tmp_path):
+def test_analysis_plots(tmp_path):
     proc = sipctl("equilibria", "--plot", tmp_path / "fig2.png")
     assert proc.returncode == 0, proc.stderr
     assert "Newton iterations" in proc.stderr and "\r" not in proc.stderr  # progress, plain in a log
     proc = sipctl("stability", "--plot", tmp_path / "fig3.png")
     assert proc.returncode == 0, proc.stderr
+
+
+@pytest.mark.slow
+def test_reproduce(tmp_path):  # apart from the plots above: two xdist workers run them at once
     proc = sipctl("reproduce", "--out", tmp_path / "res", "--t-final", "2", "--study", "none")
     assert proc.returncode == 0, proc.stderr
     assert "[9/9] fig5-fl" in proc.stderr and "done in" in proc.stderr  # progress

@@ -114,6 +114,7 @@ def _key_id(key) -> str:
     return f"{key[0]}.{key[1]}"
 
 
+@pytest.mark.xdist_group("mpmath-references")  # one worker builds references() and _moments() once
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("key", KEYS, ids=_key_id)
 def test_generated_code_matches_high_precision_derivation(key, backend):

@@ -26,6 +26,7 @@ from sipctl.params import ParameterError
 CC, MAKE = cexport.toolchain()
 MISSING = "C compiler (cc, gcc, clang)" if CC is None else "make"
 needs_c = pytest.mark.skipif(CC is None or MAKE is None, reason=f"no {MISSING} on the path")
+pytestmark = pytest.mark.xdist_group("export")  # one worker makes each export of `exports` once
 
 
 @pytest.fixture(scope="module")

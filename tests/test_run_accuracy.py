@@ -15,6 +15,8 @@ import pytest
 
 from sipctl.run import DEFAULTS, run
 
+pytestmark = pytest.mark.xdist_group("run-accuracy")  # one worker computes the reference once
+
 
 @pytest.fixture(scope="module")
 def reference():
