@@ -537,7 +537,7 @@ def _scenarios(args: argparse.Namespace) -> int:
 
 
 def _equilibria(args: argparse.Namespace) -> int:
-    from sipctl import api, equilibrium, io, reproduce
+    from sipctl import api, equilibrium, io
     from sipctl.angles import parse_number, parse_pair
     from sipctl.run import PHYSICAL, physical_params
 
@@ -553,6 +553,8 @@ def _equilibria(args: argparse.Namespace) -> int:
     box = parse_pair(args.box, "box") if args.box else equilibrium.DEFAULT_BOX
     starts = equilibrium.start_grid(box)
     if args.plot:
+        from sipctl import reproduce  # matplotlib: only for a figure (0.5-1 s of start-up)
+
         reproduce.figure2(params, args.plot, tau=tau, box=box,
                           progress=progress.ProgressBar("equilibria for Fig. 2", unit="Newton iterations"))
     if args.json:
@@ -576,7 +578,7 @@ def _math_text(formula: str) -> str:
 
 
 def _stability(args: argparse.Namespace) -> int:
-    from sipctl import analysis, io, reproduce
+    from sipctl import analysis, io
     from sipctl.angles import parse_number
     from sipctl.run import physical_params
 
@@ -587,6 +589,8 @@ def _stability(args: argparse.Namespace) -> int:
         io.check_writable(args.plot, io.IMAGE_SUFFIXES)
     report = analysis.stability_report(params, K_B, K_P, K_V)
     if args.plot:
+        from sipctl import reproduce  # matplotlib: only for a figure
+
         reproduce.figure3(params, K_B, args.plot, K_V=K_V)
     if args.json:
         _print_json(report)
@@ -634,7 +638,7 @@ SWEEP_SETTINGS = ("controller", "m", "l", "D", "g", "beta", "k", "KB", "KP", "KV
 def _sweep(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from sipctl import api, io, plots, store
+    from sipctl import api, io, store
     from sipctl.run import PHYSICAL
 
     for path, suffix in ((args.out, (".npz",)), (args.plot, io.IMAGE_SUFFIXES)):
@@ -650,7 +654,6 @@ def _sweep(args: argparse.Namespace) -> int:
                 "stable_linearisation": result.stable_linearisation,
                 "stable_boundary": result.stable_boundary, "kp_min": result.kp_min,
                 "k_min": np.array(result.k_min)})
-        figure = plots.gain_map_figure
     else:
         settings = {k: getattr(args, k) for k in SWEEP_SETTINGS if getattr(args, k, None) is not None}
         common = dict(t_final=args.t_final, settle_tol=args.settle_tol, atol=args.rtol, out=args.out,
@@ -659,11 +662,13 @@ def _sweep(args: argparse.Namespace) -> int:
         if args.sweep == "basin":
             result = api.sweep_basin(grid=args.grid, th0_range=args.th0_range, th1_range=args.th1_range,
                                      **common, **settings)
-            figure = plots.basin_figure
         else:
             result = api.sweep_robustness(spread=args.spread, n=args.n, seed=args.seed, **common, **settings)
-            figure = plots.robustness_figure
     if args.plot:
+        from sipctl import plots  # matplotlib: only for a figure
+
+        figure = {"gains": plots.gain_map_figure, "basin": plots.basin_figure,
+                  "robustness": plots.robustness_figure}[args.sweep]
         plots.save(figure(result), args.plot)
     summary = result.to_dict()
     if args.json:
