@@ -39,11 +39,12 @@ $(TEST_STAMP): pyproject.toml constraints.txt | $(PY)
 derive: $(TEST_STAMP)
 	$(PY) -m derive
 
-# Two pytest-xdist workers (the machine's two cores); --dist loadgroup keeps the tests of one
-# xdist_group (an expensive shared fixture) on one worker. tests/conftest.py compiles the
-# generated C once before the workers start.
+# pytest-xdist, one worker per core (TEST_WORKERS=0: one process); --dist loadgroup keeps the
+# tests of one xdist_group (an expensive shared fixture) on one worker. tests/conftest.py
+# compiles the generated C once, before the workers start.
+TEST_WORKERS ?= auto
 test: $(TEST_STAMP)
-	$(PY) -m pytest -q -n 2 --dist loadgroup
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup
 
 demo: $(RUNTIME_STAMP)
 	$(VENV)/bin/sipctl reproduce --out results
