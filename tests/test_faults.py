@@ -118,8 +118,10 @@ def test_a_ctrl_c_that_casadi_wrapped_keeps_the_finished_runs_and_says_how_to_re
 
 def test_sigint_during_a_basin_sweep_saves_and_says_how_to_resume(tmp_path):
     out = tmp_path / "basin.npz"
-    proc = subprocess.Popen([sys.executable, "-m", "sipctl", "sweep", "basin", "--grid", "16", "16",
-                             "--out", str(out)], stdout=subprocess.PIPE,  # 256 runs of 60 s: a while
+    # 1,600 runs of 60 s (about 25 s here): the first save (after 2 s) comes long before the end,
+    # so the signal lands mid-sweep (256 runs finished in 4 s on a quiet machine, before it)
+    proc = subprocess.Popen([sys.executable, "-m", "sipctl", "sweep", "basin", "--grid", "40", "40",
+                             "--out", str(out)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
     while not out.exists() and time.monotonic() < deadline and proc.poll() is None:
@@ -131,7 +133,7 @@ def test_sigint_during_a_basin_sweep_saves_and_says_how_to_resume(tmp_path):
     assert "Traceback" not in err and "SystemError" not in err and "internal error" not in err
     assert "runs are saved in" in err.strip().splitlines()[-1] and "--resume" in err
     meta, arrays = store.load(out)  # a whole file
-    assert meta["grid"] == [16, 16] and 1 <= np.count_nonzero(arrays["status"] > 0) < 256
+    assert meta["grid"] == [40, 40] and 1 <= np.count_nonzero(arrays["status"] > 0) < 1600
 
 
 # --- --resume checks the file --------------------------------------------------------------------
