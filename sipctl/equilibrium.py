@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 
@@ -46,11 +47,34 @@ class Equilibrium:
                 "hessian_eigenvalues": list(self.hessian_eigenvalues)}
 
 
+STATIC_CHUNK = 4096  # columns per call of the mapped sip_static (one map, reused)
+
+
+@cache
+def _static_call():
+    """``sip_static`` mapped over :data:`STATIC_CHUNK` columns, called zero-copy."""
+    from sipctl.simulation import BufferedCall
+
+    return BufferedCall(generated.function("sip_static").map(STATIC_CHUNK))
+
+
 def _static_batch(q: np.ndarray, tau: np.ndarray, pvec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Residual ``(2, n)`` and Jacobian ``(n, 2, 2)`` of eq. (2) at the columns of ``q``."""
-    n = q.shape[1]
-    res, jac = generated.function("sip_static").map(n)(q, tau.reshape(1, n), pvec)
-    return np.array(res), np.array(jac).reshape(2, n, 2).transpose(1, 0, 2)
+    """Residual ``(2, n)`` and Jacobian ``(n, 2, 2)`` of eq. (2) at the columns of ``q``
+    (``pvec`` (6, n), or (6, 1) for all), in chunks of :data:`STATIC_CHUNK` columns of one
+    mapped call (building a map per size cost more than the evaluations)."""
+    n, m = q.shape[1], STATIC_CHUNK
+    if n == 0:
+        return np.zeros((2, 0)), np.zeros((0, 2, 2))
+    pvec = np.broadcast_to(pvec, (pvec.shape[0], n))
+    call, res, jac = _static_call(), np.empty((2, n)), np.empty((n, 2, 2))
+    for a in range(0, n, m):
+        b = min(n, a + m)
+        pad = m - (b - a)  # the last chunk repeats its first column
+        cols = np.r_[np.arange(a, b), np.full(pad, a)]
+        r, J = call(q[:, cols].ravel(order="F"), tau[cols], pvec[:, cols].ravel(order="F"))
+        res[:, a:b] = r.reshape(m, 2).T[:, :b - a]
+        jac[a:b] = J.reshape(m, 2, 2).transpose(0, 2, 1)[:b - a]
+    return res, jac
 
 
 def newton(q: np.ndarray, tau: np.ndarray, pvec: np.ndarray, iterations: int = NEWTON_ITERATIONS,
@@ -111,11 +135,16 @@ def _classify(params: PhysicalParams, tau: float, q: np.ndarray) -> list[Equilib
 
 
 def _dedupe(points: np.ndarray, box: tuple[float, float]) -> np.ndarray:
+    """The distinct points (within ``1e-6`` relative) inside ``box``, sorted, in the order of
+    first occurrence before sorting. Thousands of Newton starts converge onto a few points:
+    those equal to 1e-7 are collapsed first (their first occurrence stands for them), and
+    the few that remain are compared pairwise."""
+    inside = (np.abs(points[0]) <= box[0] + 1e-9) & (np.abs(points[1]) <= box[1] + 1e-9)
+    points = points[:, inside]
+    points = np.where(np.abs(points) < 1e-12, 0.0, points)
+    _, first = np.unique(np.round(points, 7), axis=1, return_index=True)
     kept: list[np.ndarray] = []
-    for x in points.T:
-        if abs(x[0]) > box[0] + 1e-9 or abs(x[1]) > box[1] + 1e-9:
-            continue
-        x = np.where(np.abs(x) < 1e-12, 0.0, x)
+    for x in points[:, np.sort(first)].T:
         if not any(np.max(np.abs(x - y)) < 1e-6 * (1 + np.max(np.abs(y))) for y in kept):
             kept.append(x)
     kept.sort(key=lambda x: (x[0], x[1]))
