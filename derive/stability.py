@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import sympy as sp
 
@@ -103,6 +104,7 @@ class GainBoundary:
                 f"K_P > {sp.sstr(self.kp_min)}  (with beta > 0, K_B > 0, K_V >= 0)")
 
 
+@cache  # pure and exact: solved once per process (code generation and the proofs both ask)
 def gain_boundary() -> GainBoundary:
     """Solve ``S(K_P) > 0`` exactly.
 
