@@ -7,31 +7,22 @@ converged instead of returning a wrong trajectory; ``--h`` sets their step."""
 
 import json
 import math
-import warnings
 
 import numpy as np
 import pytest
 
 import sipctl
-from sipctl import cli, limits, run, simulation
+from sipctl import limits, run, simulation
 from sipctl.controllers import controller
 from sipctl.params import ParameterError, PhysicalParams
 from sipctl.pool import STATUS, rollout_pool
 from sipctl.simulation import DIVERGENCE_BOUND
+from tests.test_faults import main  # the CLI in-process, RuntimeWarnings as errors
 
 P = PhysicalParams()
 Q0 = (math.pi / 4, -math.pi / 4)
 UNSTABLE = controller("ida-pbc", (10.0, -1.0, 1.0))  # K_P < 0: |state| passes 1e6 at t = 0.866 s
 COARSE = 0.5  # output sampling far coarser than the steps: the blow-up happens between samples
-
-
-def main(capsys, *args) -> tuple[int, str, str]:
-    capsys.readouterr()
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", RuntimeWarning)
-        code = cli.main([str(a) for a in args])
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def hit(message: str) -> float:
