@@ -26,6 +26,8 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import signal
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -234,11 +236,16 @@ class Checkpoint:
         self.path, self.meta, self.arrays, self.every_s = path, meta, arrays, every_s
         self.last = time.perf_counter()
         self.saved = self.done() if path is not None and Path(path).is_file() else 0
+        self.interrupted = False  # set by the Ctrl-C handler of :func:`saving`
 
     def done(self) -> int:
         return int(np.count_nonzero(self.arrays["status"] > 0))
 
     def __call__(self, force: bool = False) -> None:
+        """Save if due (or ``force``); after a Ctrl-C (:func:`saving`), raise
+        ``KeyboardInterrupt`` here, in sipctl's own code, once the finished runs are in."""
+        if self.interrupted and not force:
+            raise KeyboardInterrupt
         if self.path is None:
             return
         if force or time.perf_counter() - self.last >= self.every_s:
@@ -271,9 +278,23 @@ def caused_by_interrupt(err: BaseException | None) -> bool:
 @contextlib.contextmanager
 def saving(checkpoint: Checkpoint) -> Iterator[None]:
     """Run a sweep's runs inside: whatever ends them (the end, an error, Ctrl-C), the finished
-    runs are saved; a Ctrl-C, however wrapped, leaves as :class:`Interrupted`."""
+    runs are saved; a Ctrl-C, however wrapped, leaves as :class:`Interrupted`.
+
+    While inside, Ctrl-C (SIGINT, when Python's default handler has it) only marks the
+    checkpoint; the next checkpoint (after the next finished runs) raises it. A
+    ``KeyboardInterrupt`` raised by the default handler while a CasADi call is on the stack can
+    be lost in its wrappers: a sweep then ran on to its end and exited 0."""
+    previous = None
+    if (threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
+        def interrupt(_signum, _frame) -> None:
+            checkpoint.interrupted = True
+
+        previous = signal.signal(signal.SIGINT, interrupt)
     try:
         yield
+        if checkpoint.interrupted:  # Ctrl-C after the last runs finished
+            raise KeyboardInterrupt
     except BaseException as err:
         interrupted = caused_by_interrupt(err)
         try:
@@ -284,4 +305,7 @@ def saving(checkpoint: Checkpoint) -> Iterator[None]:
         if interrupted:
             raise Interrupted(checkpoint.path, checkpoint.saved, len(checkpoint.arrays["status"])) from None
         raise
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
     checkpoint(force=True)

@@ -120,9 +120,12 @@ def test_sigint_during_a_basin_sweep_saves_and_says_how_to_resume(tmp_path):
     out = tmp_path / "basin.npz"
     # 1,600 runs of 60 s (about 25 s here): the first save (after 2 s) comes long before the end,
     # so the signal lands mid-sweep (256 runs finished in 4 s on a quiet machine, before it)
+    # SIGINT's default action in the child: a suite started in the background by a
+    # non-interactive shell (as CI may) has SIGINT ignored, and a child inherits that
     proc = subprocess.Popen([sys.executable, "-m", "sipctl", "sweep", "basin", "--grid", "40", "40",
                              "--out", str(out)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 60
     while not out.exists() and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.05)  # the first save: runs are being finished
@@ -240,3 +243,24 @@ def test_a_port_that_accepts_but_never_answers_times_out_in_one_line():
     assert proc.returncode == 2, proc.stderr
     one_line(proc.stderr, "did not answer within 2 s")
     assert time.monotonic() - start < 30
+
+
+def test_a_ctrl_c_that_a_wrapper_swallows_still_stops_the_sweep():
+    """Inside ``store.saving`` Ctrl-C marks the checkpoint, and the next checkpoint raises it:
+    a KeyboardInterrupt caught and cleared on its way (as CasADi's wrappers can) is not lost."""
+    import os
+
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)  # as in an interactive shell
+    try:
+        cp = store.Checkpoint(None, {}, {"status": np.zeros(4, dtype=np.int8)})
+        with pytest.raises(store.Interrupted):
+            with store.saving(cp):
+                try:
+                    os.kill(os.getpid(), signal.SIGINT)
+                    time.sleep(0.05)  # the handler runs here
+                except KeyboardInterrupt:
+                    pass  # what a wrapper that clears the error does
+                cp()  # the next runs finish
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    finally:
+        signal.signal(signal.SIGINT, before)
