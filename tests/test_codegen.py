@@ -75,6 +75,11 @@ def references() -> dict:
 
 
 def reference_value(key, x: np.ndarray, tau_value: float = 0.7, p_value=(0.4, -1.1)) -> np.ndarray:
+    return _reference_value(key, tuple(float(v) for v in x), tau_value, tuple(p_value)).copy()
+
+
+@cache  # both backends are checked against the same 30-digit values: computed once
+def _reference_value(key, x: tuple, tau_value: float, p_value: tuple) -> np.ndarray:
     f, atoms = references()[key]
     with mpmath.workdps(30):
         mom = _moments(float(x[0]), float(x[1]))
