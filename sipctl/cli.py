@@ -512,6 +512,9 @@ def _simulate(args: argparse.Namespace) -> int:
         start = (f"  gains {named_gains(spec.controller, given['gains'])}; q0 = "
                  f"[{number(given['q0'][0])}, {number(given['q0'][1])}] rad")
         print("\n".join([head, start, *rest]))
+        if traj.ok and not traj.reached and spec.t_final != "auto":
+            print("  hint: a longer --t-final, or --t-final auto (runs until it settles and holds, "
+                  f"at most {number(spec.t_cap)} s)")
         for path in written:
             print(f"  wrote {path}")
     if not traj.ok:

@@ -167,7 +167,8 @@ class Trajectory:
             reach = (f"reached q_d = {_pair(self.q_d)} within {self.settle_tol:g} rad "
                      f"at t = {self.settle_time:.3g} s")
         elif self.ok:
-            reach = f"did not settle within {self.settle_tol:g} rad of q_d = {_pair(self.q_d)}"
+            reach = (f"did not settle within {self.settle_tol:g} rad of q_d = {_pair(self.q_d)} "
+                     f"by t = {self.t_end:g} s")
         else:
             reach = self.message
         r = self.rmse

@@ -131,3 +131,11 @@ def test_the_stability_formula_reads_as_the_paper_writes_it():
 
     assert _math_text("(3*g**2*l**2 - 92*g*k*l*m)/(24*K_B*(g*l*m - 10*k))") == \
         "(3 g^2 l^2 - 92 g k l m)/(24 K_B (g l m - 10 k))"
+
+
+def test_a_run_that_has_not_settled_says_by_when_and_how_to_go_on(capsys):
+    code, out, _ = run(capsys, "simulate", "--scenario", "table1-2", "--t-final", "1")
+    assert code == 0 and "did not settle within 0.05 rad of q_d = [0, 0] by t = 1 s" in out
+    assert "hint: a longer --t-final, or --t-final auto" in out
+    code, out, _ = run(capsys, "simulate", "--scenario", "table1-3", "--t-final", "auto")
+    assert code == 0 and "reached q_d" in out and "hint" not in out
