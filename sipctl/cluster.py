@@ -8,6 +8,7 @@ each finished chunk reaches ``on_done`` as it completes. Needs ``pip install 'si
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import threading
@@ -70,10 +71,15 @@ def connect(address: str):
         raise ParameterError(f"the Dask scheduler at {address} did not answer within {2 * timeout:g} s "
                              "(is that port a Dask scheduler? SIPCTL_DASK_TIMEOUT sets the wait)")
     if "error" in box:
-        err = box["error"]
+        err = box.pop("error")
+        # The failed Client sits in the error's reference cycle: collect it here and now. Left
+        # to the garbage collector, its __del__ (close: distributed's loop-runner lock) can run
+        # inside a later Client's start, which holds that lock: a deadlock of the process.
+        reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         if isinstance(err, KeyboardInterrupt):
             raise err
-        reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        del err
+        gc.collect()
         raise ParameterError(f"cannot reach the Dask scheduler at {address}: {reason}")
     client = box["client"]
     try:

@@ -221,11 +221,14 @@ def test_a_good_file_resumes(capsys, tmp_path, finished):
 
 
 @pytest.mark.parametrize("address", ["foo://bar", "::::", "tcp://127.0.0.1:notaport", "tcp://[::1", " "])
-def test_a_malformed_dask_address_is_one_line_and_exit_2(capsys, address):
+def test_a_malformed_dask_address_is_one_line_and_exit_2(address):
+    # In a process of its own: a failed Dask Client left in this one can deadlock distributed's
+    # loop lock when it is collected (a later LocalCluster in the same worker then hung 600 s).
     pytest.importorskip("distributed")
-    code, _, err = main(capsys, *SMALL, "--dask", address)
-    assert code == 2, err
-    one_line(err, "scheduler")
+    proc = subprocess.run([sys.executable, "-m", "sipctl", *SMALL, "--dask", address], capture_output=True,
+                          text=True, timeout=90)
+    assert proc.returncode == 2, proc.stderr
+    one_line(proc.stderr, "scheduler")
 
 
 def test_a_port_that_accepts_but_never_answers_times_out_in_one_line():
