@@ -101,6 +101,33 @@ def _nanmedian(a: np.ndarray) -> float | None:
     return float(np.median(a)) if a.size else None
 
 
+def _recorder(todo: np.ndarray, arrays: dict[str, np.ndarray], q_d, checkpoint: store.Checkpoint,
+              progress: Callable[[int, int], None] | None,
+              fields: dict[str, Callable[[PoolResult], np.ndarray]],
+              ) -> Callable[[np.ndarray, PoolResult], None]:
+    """The ``on_done`` of a sweep's pool: the finished runs' ``final_error`` (``max |q(T) -
+    q_d|``), ``status`` and each of ``fields`` into ``arrays`` at their rows ``todo[local]``,
+    then a checkpoint and the progress (runs done, of all; called once here for those a
+    resumed file already holds)."""
+    total = len(arrays["status"])
+    count = [total - len(todo)]
+    if progress:
+        progress(count[0], total)
+
+    def on_done(local: np.ndarray, r: PoolResult) -> None:
+        g = todo[local]
+        arrays["final_error"][g] = np.max(np.abs(r.x_final[:, :2] - np.asarray(q_d)), axis=1)
+        for name, value in fields.items():
+            arrays[name][g] = value(r)
+        arrays["status"][g] = r.status
+        count[0] += len(local)
+        checkpoint()
+        if progress:
+            progress(count[0], total)
+
+    return on_done
+
+
 def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100, 100),
           th0_range: tuple[float, float] = (-2 * math.pi, 2 * math.pi),
           th1_range: tuple[float, float] = (-6 * math.pi, 6 * math.pi),
@@ -142,23 +169,9 @@ def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100
         todo = np.flatnonzero(arrays["status"] == 0)
         x0 = np.column_stack([Q0.ravel()[todo], Q1.ravel()[todo], np.zeros((len(todo), 2))])
         checkpoint = store.Checkpoint(path, meta, arrays)
-        total, done0 = n, n - len(todo)
-        count = [done0]
-        if progress:
-            progress(done0, total)
-
-        def on_done(local: np.ndarray, r: PoolResult) -> None:
-            g = todo[local]
-            err = np.max(np.abs(r.x_final[:, :2] - np.asarray(q_d)), axis=1)
-            arrays["final_error"][g] = err
-            arrays["reached"][g] = np.isfinite(r.settle_time)  # finite only for completed runs
-            arrays["time_to_reach"][g] = r.settle_time
-            arrays["peak_torque"][g] = r.peak_torque
-            arrays["status"][g] = r.status
-            count[0] += len(local)
-            checkpoint()
-            if progress:
-                progress(count[0], total)
+        on_done = _recorder(todo, arrays, q_d, checkpoint, progress, {
+            "reached": lambda r: np.isfinite(r.settle_time),  # finite only for completed runs
+            "time_to_reach": lambda r: r.settle_time, "peak_torque": lambda r: r.peak_torque})
 
         with store.saving(checkpoint):  # saved at the end, on error and on Ctrl-C
             if len(todo):
@@ -315,22 +328,9 @@ def robustness(ctrl: Controller, nominal: PhysicalParams, spread: float = 0.1, n
         checkpoint = store.Checkpoint(path, meta, arrays)
         todo = np.flatnonzero(arrays["status"] == 0)
         x0 = np.tile([*q0, 0.0, 0.0], (len(todo), 1))
-        count = [n - len(todo)]
-        if progress:
-            progress(count[0], n)
-
-        def on_done(local: np.ndarray, r: PoolResult) -> None:
-            g = todo[local]
-            err = np.max(np.abs(r.x_final[:, :2] - np.asarray(q_d)), axis=1)
-            arrays["final_error"][g] = err
-            arrays["success"][g] = np.isfinite(r.settle_time)
-            arrays["rmse"][g] = r.rmse
-            arrays["cost"][g] = r.control_cost
-            arrays["status"][g] = r.status
-            count[0] += len(local)
-            checkpoint()
-            if progress:
-                progress(count[0], n)
+        on_done = _recorder(todo, arrays, q_d, checkpoint, progress, {
+            "success": lambda r: np.isfinite(r.settle_time), "rmse": lambda r: r.rmse,
+            "cost": lambda r: r.control_cost})
 
         with store.saving(checkpoint):  # saved at the end, on error and on Ctrl-C
             if len(todo):
