@@ -243,10 +243,29 @@ def _compile(compiler: list[str], folder: Path, key: str, source: Path, sources_
         shutil.rmtree(build, ignore_errors=True)
 
 
-def _no_compiler() -> CacheUnusable:
-    cc = os.environ.get("CC", "").strip()
-    return CacheUnusable(f"the compiler of CC={cc!r} was not found" if cc else
-                         "no C compiler found (cc, gcc, clang; or set CC)")
+def _compiler() -> list[str]:
+    """:func:`find_compiler`'s command, or :class:`CacheUnusable` saying why there is none."""
+    found = find_compiler()
+    if found is None:
+        cc = os.environ.get("CC", "").strip()
+        raise CacheUnusable(f"the compiler of CC={cc!r} was not found" if cc else
+                            "no C compiler found (cc, gcc, clang; or set CC)")
+    return found
+
+
+def _backend_choice() -> str:
+    """``SIPCTL_BACKEND``: ``'c'``, ``'serialized'`` (also spelt ``serialised``) or ``''``."""
+    choice = os.environ.get("SIPCTL_BACKEND", "").lower()
+    return "serialized" if choice == "serialised" else choice
+
+
+def _external(name: str, library: Path) -> ca.Function:
+    """Function ``name`` of the compiled ``library``; :class:`CacheUnusable` in one line."""
+    try:
+        return ca.external(name, str(library))
+    except RuntimeError as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else "unknown error"
+        raise CacheUnusable(f"cannot load {name} from {library}: {first}") from None
 
 
 def _cached_build(folder: Path, key: str, compiler: list[str], write_source: Callable[[Path], Path],
@@ -280,9 +299,7 @@ def compiled_library(compiler: list[str] | None = None) -> Path:
     docstring): checked against its build record, rebuilt when it does not match.
     Raises :class:`CacheUnusable` when there is no compiler, it fails, or the cache folder
     cannot be used."""
-    compiler = compiler or find_compiler()
-    if compiler is None:
-        raise _no_compiler()
+    compiler = compiler or _compiler()
     key = build_key(compiler)
     return _cached_build(cache_dir() / key[:16], key, compiler,
                          lambda _tmp: generated_dir() / manifest()["c_library"], verified_sources())
@@ -301,8 +318,8 @@ def backend() -> str:
     backend). ``SIPCTL_BACKEND=c`` makes a missing compiler or an unusable cache an error;
     otherwise the serialised functions stand in, with one warning line."""
     verified_sources()
-    choice = os.environ.get("SIPCTL_BACKEND", "").lower()
-    if choice in ("serialized", "serialised"):
+    choice = _backend_choice()
+    if choice == "serialized":
         return "serialized"
     try:
         _library()
@@ -328,12 +345,10 @@ def load(name: str, which: str) -> ca.Function:
     if name not in manifest()["functions"]:
         raise KeyError(f"no generated function {name!r}")
     if which == "c":
-        path = _library()
         try:
-            return ca.external(name, str(path))
-        except RuntimeError as err:
-            first = str(err).strip().splitlines()[0] if str(err).strip() else "unknown error"
-            raise GeneratedCodeError(f"cannot load {name} from {path}: {first}") from None
+            return _external(name, _library())
+        except CacheUnusable as err:
+            raise GeneratedCodeError(str(err)) from None
     return _serialized()[name]
 
 
@@ -368,7 +383,7 @@ def runtime_library(name: str, functions: list[ca.Function]) -> dict[str, ca.Fun
     the compiler command, and checked against its build record at every load. Without a
     compiler, with an unusable cache, or with ``SIPCTL_BACKEND=serialized`` the functions
     are returned as they are (CasADi's virtual machine, slower), with one warning line."""
-    if os.environ.get("SIPCTL_BACKEND", "").lower() in ("serialized", "serialised"):
+    if _backend_choice() == "serialized":
         return {f.name(): f for f in functions}
     with tempfile.TemporaryDirectory() as tmp:
         gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
@@ -377,9 +392,7 @@ def runtime_library(name: str, functions: list[ca.Function]) -> dict[str, ca.Fun
         source = Path(gen.generate(tmp + os.sep))
         text = source.read_bytes()
     try:
-        compiler = find_compiler()
-        if compiler is None:
-            raise _no_compiler()
+        compiler = _compiler()
         sha = hashlib.sha256(text).hexdigest()
         key = hashlib.sha256(json.dumps({"source": sha, "command": [*compiler, *C_FLAGS, "-lm"]},
                                         sort_keys=True).encode()).hexdigest()
@@ -390,16 +403,9 @@ def runtime_library(name: str, functions: list[ca.Function]) -> dict[str, ca.Fun
             return path
 
         library = _cached_build(cache_dir() / f"{name}-{key[:16]}", key, compiler, write, sha)
-        out = {}
-        for f in functions:
-            try:
-                out[f.name()] = ca.external(f.name(), str(library))
-            except RuntimeError as err:
-                first = str(err).strip().splitlines()[0] if str(err).strip() else "unknown error"
-                raise CacheUnusable(f"cannot load {f.name()} from {library}: {first}") from None
-        return out
+        return {f.name(): _external(f.name(), library) for f in functions}
     except CacheUnusable as err:
-        if os.environ.get("SIPCTL_BACKEND", "").lower() == "c":
+        if _backend_choice() == "c":
             raise GeneratedCodeError(f"SIPCTL_BACKEND=c but {err}") from None
         print(f"sipctl: warning: {err}; running {name} on CasADi's virtual machine (slower)", file=sys.stderr)
         return {f.name(): f for f in functions}
