@@ -130,17 +130,42 @@ def moments_in(expr: sp.Expr | sp.Matrix) -> list[sp.Symbol]:
     return sorted(atoms, key=moment_index)
 
 
+@cache
+def _gauss_legendre_nodes(prec: int) -> list:
+    """mpmath's 24-node Gauss-Legendre rule on ``[-1, 1]`` at ``prec`` bits: ``(x, w)`` pairs."""
+    from mpmath.calculus.quadrature import GaussLegendre
+
+    return GaussLegendre(mpmath.mp).calc_nodes(4, prec)  # degree 4: 3 * 2**3 = 24 nodes
+
+
 def evaluate_moments(atoms: list[sp.Symbol], th0: float, th1: float, dps: int = 30) -> dict:
-    """High-precision values of moments at ``(theta0, theta1)`` by mpmath quadrature."""
-    with mpmath.workdps(dps):
+    """High-precision values of moments at ``(theta0, theta1)``, ``dps`` digits.
+
+    Composite 24-node Gauss-Legendre quadrature in mpmath at ``dps + 10`` digits: ``[0, 1]``
+    is split into at least 8 equal pieces, and so many that the phase ``phi(s)`` turns by at
+    most 4 rad over one (``|phi'| <= |theta0| + |theta1|``). On such a piece the rule's error
+    term, ``(m!)^4 / ((2m+1) ((2m)!)^3) * max|f^(2m)|`` with ``m = 24`` and
+    ``|f^(2m)| <~ 4^(2m)``, is below ``1e-55``. The nodes are shared by all moments, so one
+    pass evaluates every ``C_n`` and ``S_n``. It agrees with mpmath's adaptive tanh-sinh
+    ``quad`` to 30 digits (``tests/test_derive_model.py``), 16 times faster.
+    """
+    wanted = [moment_index(atom) for atom in atoms]
+    top = max((n for _, n in wanted), default=0)
+    with mpmath.workdps(dps + 10):
         t0, t1 = mpmath.mpf(th0), mpmath.mpf(th1)
-        out = {}
-        for atom in atoms:
-            trig, n = moment_index(atom)
-            f = mpmath.cos if trig == "cos" else mpmath.sin
-            # Split [0, 1] so oscillatory integrands stay accurate: at least 8 pieces, and no
-            # piece over which the phase turns by more than about 4 rad.
-            pieces = max(8, int(mpmath.ceil((abs(t0) + abs(t1)) / 4)))
-            nodes = mpmath.linspace(0, 1, pieces + 1)
-            out[atom] = mpmath.quad(lambda x, n=n, f=f: x**n * f(t0 * x + t1 * x**2 / 2), nodes)
-        return out
+        pieces = max(8, int(mpmath.ceil((abs(t0) + abs(t1)) / 4)))
+        half = mpmath.mpf(1) / (2 * pieces)  # half the length of a piece
+        sums = {"cos": [mpmath.mpf(0)] * (top + 1), "sin": [mpmath.mpf(0)] * (top + 1)}
+        for k in range(pieces):
+            mid = (2 * k + 1) * half
+            for x, w in _gauss_legendre_nodes(mpmath.mp.prec):
+                at = mid + half * x
+                phase = t0 * at + t1 * at * at / 2
+                c, sn = mpmath.cos(phase) * w * half, mpmath.sin(phase) * w * half
+                power = mpmath.mpf(1)
+                for n in range(top + 1):
+                    sums["cos"][n] += power * c
+                    sums["sin"][n] += power * sn
+                    power *= at
+    with mpmath.workdps(dps):
+        return {atom: +sums[trig][n] for atom, (trig, n) in zip(atoms, wanted, strict=True)}

@@ -1,28 +1,19 @@
 """The top-level Python API (issue 10): one call per study, the CLI's settings and defaults."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
 import sipctl
-from sipctl import generated
+from tests.test_cli import json_of
+from tests.test_cli import sipctl as run_cli
 
 SCENARIO_NAMES = [s["name"] for s in sipctl.scenarios()]
 
 
-@pytest.fixture(scope="module", autouse=True)
-def compiled():
-    generated.function("sip_static")  # compile once, before the subprocesses
-
-
 def cli_json(*args) -> dict:
-    proc = subprocess.run([sys.executable, "-m", "sipctl", *map(str, args), "--json"], capture_output=True,
-                          text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    return json.loads(proc.stdout)
+    return json_of(run_cli(*args, "--json"))  # sipctl.cli.main, as the script runs it
 
 
 @pytest.mark.parametrize("args, settings", [

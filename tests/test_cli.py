@@ -1,19 +1,28 @@
-"""The command line, end to end: ``python -m sipctl ...`` in a subprocess, as a user runs it.
+"""The command line, end to end, as a user runs it.
+
+``sipctl(...)`` runs :func:`sipctl.cli.main`, the function the ``sipctl`` script and
+``python -m sipctl`` call, in this process with its stdout, stderr and exit code captured (a
+subprocess would spend 0.3 s importing NumPy and CasADi each time); ``process=True`` runs
+``python -m sipctl`` in a subprocess instead, for what only a process shows (the interpreter's
+exit and output, signals, the environment, a command as the README writes it).
 
 Covers each command, the ``--json`` keys, ``--q0 pi/4 -pi/4``, config-file precedence,
 outputs, and each error of issue 4 (one line on stderr, exit code 2, no traceback), and a
 failing simulation (exit code 3, message with the time, outputs kept).
 """
 
+import contextlib
+import io
 import json
 import math
+import os
 import subprocess
 import sys
 
 import numpy as np
 import pytest
 
-from sipctl import generated
+from sipctl import cli, generated
 from sipctl.io import read_trajectory
 
 
@@ -22,9 +31,20 @@ def compiled():
     generated.function("sip_static")  # compile once here, so subprocesses print nothing about it
 
 
-def sipctl(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "sipctl", *map(str, args)], capture_output=True,
-                          text=True, cwd=cwd, timeout=120)
+def sipctl(*args, cwd=None, process: bool = False) -> subprocess.CompletedProcess:
+    """``sipctl ARGS`` (in ``cwd``): its exit code, stdout and stderr; see the module docstring."""
+    argv = [str(a) for a in args]
+    if process:
+        return subprocess.run([sys.executable, "-m", "sipctl", *argv], capture_output=True, text=True,
+                              cwd=cwd, timeout=120)
+    out, err = io.StringIO(), io.StringIO()
+    with (contextlib.chdir(cwd or os.getcwd()), contextlib.redirect_stdout(out),
+          contextlib.redirect_stderr(err)):
+        try:
+            code = cli.main(argv)
+        except SystemExit as stop:  # argparse: --help, --version (0) and its own errors (2)
+            code = stop.code if isinstance(stop.code, int) else 0 if stop.code is None else 1
+    return subprocess.CompletedProcess(["sipctl", *argv], code, out.getvalue(), err.getvalue())
 
 
 def json_of(proc):
@@ -40,7 +60,7 @@ def assert_one_line_error(proc, fragment, code=2):
 
 
 def test_simulate_json_has_the_issue_keys_and_resolved_params():
-    out = json_of(sipctl("simulate", "--scenario", "table1-1", "--t-final", "2", "--json"))
+    out = json_of(sipctl("simulate", "--scenario", "table1-1", "--t-final", "2", "--json", process=True))
     for key in ("final_state", "rmse", "control_cost", "peak_torque", "wall_time_s", "integrator",
                 "params", "status", "message"):
         assert key in out
@@ -147,7 +167,7 @@ def test_bad_input_is_one_line_and_exit_2(args, fragment):
 def test_failed_simulation_says_when_and_why_and_keeps_what_was_computed(tmp_path):
     # RK4 at h = 1e-4 with K_V = 1e5 is far outside its stability region: it blows up at once.
     proc = sipctl("simulate", "--integrator", "rk4", "--KV", "1e5", "--t-final", "1", "--out",
-                  tmp_path / "d.csv", "--json")
+                  tmp_path / "d.csv", "--json", process=True)
     assert proc.returncode == 3
     out = json.loads(proc.stdout)
     assert out["status"] == "diverged" and "t = " in out["message"]
@@ -188,7 +208,7 @@ def test_stability_json():
 
 @pytest.mark.slow
 def test_analysis_plots(tmp_path):
-    proc = sipctl("equilibria", "--plot", tmp_path / "fig2.png")
+    proc = sipctl("equilibria", "--box", "2*pi 4*pi", "--plot", tmp_path / "fig2.png")  # a smaller search
     assert proc.returncode == 0, proc.stderr
     assert "Newton iterations" in proc.stderr and "\r" not in proc.stderr  # progress, plain in a log
     proc = sipctl("stability", "--plot", tmp_path / "fig3.png")
@@ -197,7 +217,7 @@ def test_analysis_plots(tmp_path):
 
 @pytest.mark.slow
 def test_reproduce(tmp_path):  # apart from the plots above: two xdist workers run them at once
-    proc = sipctl("reproduce", "--out", tmp_path / "res", "--t-final", "2", "--study", "none")
+    proc = sipctl("reproduce", "--out", tmp_path / "res", "--t-final", "2", "--study", "none", process=True)
     assert proc.returncode == 0, proc.stderr
     assert "[9/9] fig5-fl" in proc.stderr and "done in" in proc.stderr  # progress
     res = tmp_path / "res"

@@ -56,4 +56,5 @@ def test_sweep_robustness_reports_success_and_distributions():
 ])
 def test_sweep_bad_input_is_one_line(args, fragment, monkeypatch):
     monkeypatch.setenv("SIPCTL_DASK_TIMEOUT", "1")  # the refused port: 2 s, not the default 20 s
-    assert_one_line_error(sipctl(*args), fragment)
+    # a Dask connection in a process of its own: a failed one leaves threads behind
+    assert_one_line_error(sipctl(*args, process="--dask" in args), fragment)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import mpmath
 import numpy as np
 import pytest
 import sympy as sp
@@ -75,3 +76,19 @@ def test_moments_match_mpmath_at_large_angles():
     f = numeric.lambdify_numpy(sp.Matrix(atoms), [q[0], q[1]], nodes=60)
     hp = kinematics.evaluate_moments(atoms, 4 * np.pi, -8 * np.pi)
     assert np.allclose(f(4 * np.pi, -8 * np.pi).ravel(), [float(hp[a]) for a in atoms], atol=1e-14)
+
+
+@pytest.mark.parametrize("th", [(1.1, 0.0), (-2.5, 7.0), (24 * np.pi, 48 * np.pi)])
+def test_moments_agree_with_mpmath_adaptive_quadrature_to_28_digits(th):
+    """The composite Gauss-Legendre moments against mpmath's own adaptive tanh-sinh ``quad``
+    (the same piece split), up to the verified domain's corner."""
+    atoms = [kinematics.moment("cos", 0), kinematics.moment("sin", 3), kinematics.moment("cos", 6)]
+    got = kinematics.evaluate_moments(atoms, *th, dps=30)
+    with mpmath.workdps(30):
+        t0, t1 = mpmath.mpf(th[0]), mpmath.mpf(th[1])
+        nodes = mpmath.linspace(0, 1, max(8, int(mpmath.ceil((abs(t0) + abs(t1)) / 4))) + 1)
+        for atom in atoms:
+            trig, n = kinematics.moment_index(atom)
+            f = mpmath.cos if trig == "cos" else mpmath.sin
+            ref = mpmath.quad(lambda x, n=n, f=f: x**n * f(t0 * x + t1 * x**2 / 2), nodes)
+            assert abs(got[atom] - ref) < mpmath.mpf(10) ** -28, (atom, got[atom], ref)

@@ -191,7 +191,7 @@ def test_a_second_sweep_on_the_same_out_fails_at_once_with_one_line(tmp_path):
     out = tmp_path / "basin.npz"
     with io.exclusive(out, what="running a sweep into"):  # as a sweep in another process holds it
         proc = sipctl("sweep", "basin", "--controller", "pd", "--grid", "2", "1", "--t-final", "0.1",
-                      "--out", out)
+                      "--out", out, process=True)
     assert_one_line_error(proc, "another sipctl process")
     assert not out.exists()
     proc = sipctl("sweep", "basin", "--controller", "pd", "--grid", "2", "1", "--t-final", "0.1",
