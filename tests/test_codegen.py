@@ -143,7 +143,9 @@ def test_generated_code_matches_high_precision_derivation(key, backend):
 def test_c_and_serialised_backends_agree(name):
     c_fn, s_fn = generated.load(name, "c"), generated.load(name, "serialized")
     rng = np.random.default_rng(3)
-    for _ in range(3):
+    # three random draws; one for a batch driver, whose columns are random draws already (and
+    # which the serialised VM evaluates slowly)
+    for _ in range(1 if name.startswith("integrate_batch") else 3):
         args = []
         for i in range(c_fn.n_in()):
             shape = c_fn.size_in(i)

@@ -1,5 +1,7 @@
 """The generated whole-trajectory drivers: every output time is hit, at any tolerance."""
 
+import functools
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -24,12 +26,19 @@ def test_every_output_time_is_sampled(tol, dt):
     assert tr.t[-1] == 2.0
 
 
+@functools.cache  # both tolerances are checked against one reference
+def _table1_test1_reference():
+    return simulate(controller("ida-pbc"), PhysicalParams(), (np.pi / 4, -np.pi / 4), t_final=3.0,
+                    integrator="scipy-radau", rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.xdist_group("table1-test1-reference")
 @pytest.mark.parametrize("tol", [1e-6, 1e-9])
 def test_dense_output_agrees_with_scipy_reference(tol):
     """Table I test 1 (IDA-PBC, k = 1, start [pi/4, -pi/4]), 3 s: every sample, not just the
     end, since the samples come from the steps' collocation polynomials."""
     args = (controller("ida-pbc"), PhysicalParams(), (np.pi / 4, -np.pi / 4))
-    ref = simulate(*args, t_final=3.0, integrator="scipy-radau", rtol=1e-12, atol=1e-12)
+    ref = _table1_test1_reference()
     tr = simulate(*args, t_final=3.0, rtol=tol, atol=tol)
     assert tr.ok and ref.ok
     assert np.max(np.abs(tr.x - ref.x)) < 100 * tol
@@ -56,7 +65,7 @@ def test_sampled_control_is_a_zero_order_hold_checked_against_scipy():
     from sipctl import generated
     from sipctl.simulation import BufferedCall
 
-    p, ctrl, rate, T = PhysicalParams(), controller("ida-pbc"), 1000.0, 0.2
+    p, ctrl, rate, T = PhysicalParams(), controller("ida-pbc"), 1000.0, 0.1  # the transient: 0.05 s
     q0 = (-6.18754099, 6.87201864)  # Table I test 2: the stiffest start transient
     tr = simulate(ctrl, p, q0, t_final=T, control_rate=rate, rtol=1e-10, atol=1e-10)
     law = BufferedCall(generated.function("ctrl_ida_pbc"))
@@ -73,7 +82,7 @@ def test_sampled_control_is_a_zero_order_hold_checked_against_scipy():
         x = sol.y[:, -1]
     np.testing.assert_allclose(tr.x[:-1], xs, rtol=0, atol=1e-8)
     np.testing.assert_allclose(tr.tau[:-1], taus, rtol=1e-9)  # the torque held at each sample
-    assert tr.stats["control_updates"] == 200 and tr.stats["control_rate_hz"] == rate
+    assert tr.stats["control_updates"] == 100 and tr.stats["control_rate_hz"] == rate
 
 
 def test_sampled_control_tends_to_the_continuous_law_as_the_rate_grows():
