@@ -41,6 +41,13 @@ import casadi as ca
 from sipctl.io import file_sha256
 
 C_FLAGS = ("-O2", "-shared", "-fPIC", "-pthread", "-Wno-int-conversion")
+# GCC only: link-time optimisation in parallel jobs, one per core. The generated C is one
+# translation unit of 3.5 MB; with -flto=auto GCC optimises and emits it in partitions on all
+# cores: 27.8 s instead of 48.8 s on 2 cores here, for a library of the same code (callgrind:
+# 69.5 M against 68.7 M instructions for three paper runs). A compiler that refuses it
+# compiles again without (the build record keeps the command that worked); the cache key
+# (:func:`build_key`) does not depend on it.
+PARALLEL_FLAGS = ("-flto=auto",)
 LIBRARY = "libsipctl_generated.so"
 BUILD_RECORD = "build.json"
 BUILD_PREFIX = ".build-"  # temporary build folders inside a cache entry
@@ -223,12 +230,17 @@ def _compile(compiler: list[str], folder: Path, key: str, source: Path, sources_
     build = Path(tempfile.mkdtemp(prefix=BUILD_PREFIX, dir=folder))
     try:
         lib = build / LIBRARY
-        command = [*compiler, *C_FLAGS, str(source), "-o", str(lib), "-lm"]
-        try:
-            proc = subprocess.run(command, capture_output=True, text=True, errors="replace")
-        except OSError as err:
-            raise CacheUnusable(f"cannot run the C compiler {shlex.join(compiler)}: {_reason(err)}") from None
-        if proc.returncode != 0 or not lib.is_file():
+        attempts = [PARALLEL_FLAGS, ()] if _is_gcc(compiler) else [()]
+        for extra in attempts:
+            command = [*compiler, *C_FLAGS, *extra, str(source), "-o", str(lib), "-lm"]
+            try:
+                proc = subprocess.run(command, capture_output=True, text=True, errors="replace")
+            except OSError as err:
+                raise CacheUnusable(f"cannot run the C compiler {shlex.join(compiler)}: "
+                                    f"{_reason(err)}") from None
+            if proc.returncode == 0 and lib.is_file():
+                break
+        else:
             last = (proc.stderr.strip().splitlines() or ["no output"])[-1][:300]
             raise CacheUnusable(f"the C compiler {shlex.join(compiler)} failed on {source.name} "
                                 f"(exit {proc.returncode}: {last})")
@@ -241,6 +253,15 @@ def _compile(compiler: list[str], folder: Path, key: str, source: Path, sources_
         os.replace(build / BUILD_RECORD, folder / BUILD_RECORD)
     finally:
         shutil.rmtree(build, ignore_errors=True)
+
+
+def _is_gcc(compiler: list[str]) -> bool:
+    """Does ``compiler`` name GCC (``gcc``, or ``cc`` that links to it, maybe after a wrapper
+    such as ``ccache``)? Told by the name, not by running it; a wrong guess costs one failed
+    attempt (see :data:`PARALLEL_FLAGS`)."""
+    names = [name for arg in compiler if not arg.startswith("-")
+             for name in (Path(arg).name, Path(os.path.realpath(arg)).name)]
+    return any("gcc" in name for name in names) and not any("clang" in name for name in names)
 
 
 def _compiler() -> list[str]:

@@ -200,6 +200,27 @@ def test_cc_may_be_a_command_line_and_keys_the_cache(tmp_path, tiny):
     assert len(libraries(cache)) == 2  # two commands, two cache entries
 
 
+@needs_cc
+def test_gcc_compiles_in_parallel_and_a_compiler_that_refuses_it_compiles_without(tmp_path, tiny):
+    """GCC gets -flto=auto (its partitions on every core); a GCC-named compiler that fails
+    with it is run again without it, and the library works either way."""
+    if not generated._is_gcc([GCC]):
+        pytest.skip(f"{GCC} is not GCC")
+    proc = probe(tmp_path / "lto", tiny, CC=GCC)
+    assert proc.returncode == 0 and proc.stdout.split() == ["c", EXPECTED], proc.stderr
+    [record] = (tmp_path / "lto").rglob(generated.BUILD_RECORD)
+    assert "-flto=auto" in json.loads(record.read_text())["command"]
+    refusing = tmp_path / "old-gcc"  # as an old GCC: "unrecognized option"
+    refusing.write_text(f'#!/bin/sh\nfor a; do [ "$a" = -flto=auto ] && {{ echo "error: -flto=auto" >&2; '
+                        f'exit 1; }}; done\nexec {GCC} "$@"\n')
+    refusing.chmod(0o755)
+    proc = probe(tmp_path / "plain", tiny, CC=str(refusing))
+    assert proc.returncode == 0 and proc.stdout.split() == ["c", EXPECTED], proc.stderr
+    assert "warning" not in proc.stderr  # the fallback is silent: nothing the user must do
+    [record] = (tmp_path / "plain").rglob(generated.BUILD_RECORD)
+    assert "-flto" not in json.loads(record.read_text())["command"]
+
+
 def test_the_cache_key_is_the_hash_of_source_command_and_flags(monkeypatch):
     key = generated.build_key(["/usr/bin/gcc"])
     assert key != generated.build_key(["/usr/bin/gcc", "-O0"])
