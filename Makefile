@@ -9,8 +9,9 @@ PYTHON ?= $(shell for p in python3.14 python3.13 python3.12 python3.11 python3; 
 VENV   := .venv
 PY     := $(VENV)/bin/python
 # -qq: pip says nothing but errors (the project's own lines stay readable; a failed install
-# still stops make with pip's error).
-PIP    := $(PY) -m pip install -qq -c constraints.txt
+# still stops make with pip's error). --no-compile: no byte-compiling of every installed
+# module (20 s of a 55 s set-up here); Python writes the .pyc of what it imports on first use.
+PIP    := $(PY) -m pip install -qq --no-compile -c constraints.txt
 RUNTIME_STAMP := $(VENV)/.installed-runtime
 TEST_STAMP    := $(VENV)/.installed-test
 
@@ -22,7 +23,6 @@ $(PY):
 	@test -n "$(PYTHON)" || { echo "sipctl: no Python >= 3.11 on the PATH; run make with PYTHON=/path/to/python3.11 or newer" >&2; exit 2; }
 	@echo "sipctl: creating $(VENV) with $(PYTHON) ($$($(PYTHON) -c 'import platform; print("Python", platform.python_version())'))"
 	@$(PYTHON) -m venv $(VENV)
-	@$(PY) -m pip install -qq --upgrade pip
 
 # What `make demo` and `make bench` need: sipctl and its runtime dependencies.
 $(RUNTIME_STAMP): pyproject.toml constraints.txt | $(PY)
