@@ -1,8 +1,8 @@
 """Numerical evaluation of derived expressions, independent of the generated code.
 
 Two evaluators of expressions written in backbone moments (:func:`kinematics.to_moments`):
-``high_precision`` (mpmath quadrature at 30 digits, the reference the generated code is
-checked against) and ``lambdify_numpy`` (NumPy, Gauss-Legendre with many nodes, for quick
+``high_precision`` (30-digit mpmath arithmetic and quadrature, the reference of the numeric
+claims) and ``lambdify_numpy`` (NumPy, Gauss-Legendre with many nodes, for quick
 physics checks such as energy conservation inside ``derive``'s own tests).
 """
 
@@ -18,17 +18,25 @@ from derive import kinematics
 from derive.symbols import theta0, theta1
 
 
-def high_precision(expr: sp.Expr | sp.Matrix, values: dict, dps: int = 30) -> sp.Matrix:
-    """Evaluate ``expr`` (may contain backbone integrals) at ``values`` with mpmath."""
+def high_precision(expr: sp.Expr | sp.Matrix, dps: int = 30) -> Callable[[dict], list]:
+    """``expr`` (may contain backbone integrals) as a function of a point ``{symbol: value}``
+    that returns its entries (row by row) as mpmath numbers: every operation in ``dps``-digit
+    arithmetic, the backbone moments by :func:`kinematics.evaluate_moments` at that precision.
+    The expression is turned into mpmath code once (``sympy.lambdify``), so many points cost
+    little more than one; each value is taken at ``dps`` significant decimal digits."""
     expr = kinematics.to_moments(expr)
     expr = expr if isinstance(expr, sp.MatrixBase) else sp.Matrix([expr])
     atoms = kinematics.moments_in(expr)
-    with mpmath.workdps(dps):
-        th = (mpmath.mpf(values[theta0]), mpmath.mpf(values[theta1]))
-        moment_values = kinematics.evaluate_moments(atoms, *th, dps=dps)
-        subs = {key: sp.Float(mpmath.nstr(v, dps), dps) for key, v in values.items()}
-        subs |= {a: sp.Float(mpmath.nstr(v, dps), dps) for a, v in moment_values.items()}
-        return expr.xreplace(subs).evalf(dps)
+    symbols = sorted(expr.free_symbols - set(atoms), key=str)
+    f = sp.lambdify([*symbols, *atoms], list(expr), modules="mpmath")
+
+    def evaluate(values: dict) -> list:
+        with mpmath.workdps(dps):
+            moments = kinematics.evaluate_moments(atoms, values[theta0], values[theta1], dps=dps)
+            args = [mpmath.mpf(mpmath.nstr(mpmath.mpf(values[s]), dps)) for s in symbols]
+            return list(f(*args, *[moments[a] for a in atoms]))
+
+    return evaluate
 
 
 def lambdify_numpy(expr: sp.Expr | sp.Matrix, args: Sequence[sp.Symbol],

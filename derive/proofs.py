@@ -94,9 +94,9 @@ def _numeric(name: str, equation: str, statement: str, residual: sp.Matrix) -> C
     residual = kinematics.to_moments(residual)
     worst = 0.0
     points = sample_points()
+    evaluate = numeric.high_precision(residual)
     for pt in points:
-        val = numeric.high_precision(residual, pt)
-        worst = max(worst, max(abs(float(v)) for v in val))
+        worst = max(worst, max(abs(float(v)) for v in evaluate(pt)))
     return Claim(name, equation, statement,
                  f"numeric: 30-digit mpmath quadrature at {len(points)} points", residual,
                  numeric_max=worst)

@@ -80,3 +80,31 @@ def test_wrong_closed_form_control_is_caught():
 def test_wrong_threshold_is_caught():
     thr = stability.open_loop_threshold()
     assert sp.simplify(thr - (13 - 2 * sp.sqrt(31)) / 60) != 0
+
+
+def test_a_wrong_numeric_claim_is_caught():
+    """The numeric path (30-digit evaluation at the sample points) fails a false claim: the
+    SIP's matching PDE (15) with gamma = 2/5 in V_d keeps a residual of order one."""
+    from derive import kinematics, lagrangian
+    from derive.symbols import p, q_d
+
+    B, h = lagrangian.inertia_matrix(), kinematics.tip_height()
+    B_d, V_d = idapbc.desired_inertia_matrix(B), idapbc.desired_potential(h, sp.Rational(2, 5))
+    residual = idapbc.matching_residual(B, h, B_d, V_d).xreplace(
+        {K_B: 5, K_P: 4, q_d[0]: 0, q_d[1]: 0, p[0]: 1, p[1]: -1})
+    claim = proofs._numeric("x", "", "", residual)
+    assert claim.numeric_max > 1e-3 and not claim.proved
+
+
+def test_the_30_digit_evaluator_agrees_with_a_closed_form():
+    """C_0 at theta1 = 0 is sin(theta0)/theta0; S_1 is (sin t - t cos t)/t^2."""
+    from derive import kinematics, numeric
+    from derive.symbols import theta0, theta1
+
+    C0, S1 = kinematics.moment("cos", 0), kinematics.moment("sin", 1)
+    t = theta0
+    evaluate = numeric.high_precision(sp.Matrix([C0 - sp.sin(t) / t, S1 - (sp.sin(t) - t * sp.cos(t)) / t**2,
+                                                 C0]))
+    for th in (1.1, -7.3, 40.0):
+        d0, d1, c0 = evaluate({theta0: th, theta1: 0.0})
+        assert abs(d0) < 1e-28 and abs(d1) < 1e-28 and abs(c0) > 1e-3
