@@ -9,9 +9,11 @@ PYTHON ?= $(shell for p in python3.14 python3.13 python3.12 python3.11 python3; 
 VENV   := .venv
 PY     := $(VENV)/bin/python
 # -qq: pip says nothing but errors (the project's own lines stay readable; a failed install
-# still stops make with pip's error). --no-compile: no byte-compiling of every installed
-# module (20 s of a 55 s set-up here); Python writes the .pyc of what it imports on first use.
-PIP    := $(PY) -m pip install -qq --no-compile -c constraints.txt
+# still stops make with pip's error). pip byte-compiles what it installs (20 s of the set-up
+# here): with PYTHONDONTWRITEBYTECODE set, as on CI machines, Python would otherwise compile
+# SymPy, NumPy and CasADi from source in every process of the test suite (225 s of CPU
+# instead of 145 s for `make test`, measured).
+PIP    := $(PY) -m pip install -qq -c constraints.txt
 RUNTIME_STAMP := $(VENV)/.installed-runtime
 TEST_STAMP    := $(VENV)/.installed-test
 
