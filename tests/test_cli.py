@@ -208,7 +208,7 @@ def test_stability_json():
 
 @pytest.mark.slow
 def test_analysis_plots(tmp_path):
-    proc = sipctl("equilibria", "--box", "2*pi 4*pi", "--plot", tmp_path / "fig2.png")  # a smaller search
+    proc = sipctl("equilibria", "--plot", tmp_path / "fig2.png")
     assert proc.returncode == 0, proc.stderr
     assert "Newton iterations" in proc.stderr and "\r" not in proc.stderr  # progress, plain in a log
     proc = sipctl("stability", "--plot", tmp_path / "fig3.png")
