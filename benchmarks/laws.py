@@ -117,7 +117,8 @@ def main(argv: list[str] | None = None) -> int:
     lines += [
         "",
         f"A new law's first use: building its CasADi functions {t_build:.2f} s, generating and compiling "
-        f"their C {t_compile:.1f} s (in a fresh cache; -O2), loading it from the cache afterwards "
+        f"their C {t_compile:.1f} s (in a fresh cache; -O2, with GCC -flto=auto), loading it from the "
+        "cache afterwards "
         f"{t_load:.2f} s.",
         "",
     ]
