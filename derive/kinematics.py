@@ -143,11 +143,14 @@ def evaluate_moments(atoms: list[sp.Symbol], th0: float, th1: float, dps: int = 
 
     Composite 24-node Gauss-Legendre quadrature in mpmath at ``dps + 10`` digits: ``[0, 1]``
     is split into at least 8 equal pieces, and so many that the phase ``phi(s)`` turns by at
-    most 4 rad over one (``|phi'| <= |theta0| + |theta1|``). On such a piece the rule's error
-    term, ``(m!)^4 / ((2m+1) ((2m)!)^3) * max|f^(2m)|`` with ``m = 24`` and
-    ``|f^(2m)| <~ 4^(2m)``, is below ``1e-55``. The nodes are shared by all moments, so one
-    pass evaluates every ``C_n`` and ``S_n``. It agrees with mpmath's adaptive tanh-sinh
-    ``quad`` to 30 digits (``tests/test_derive_model.py``), 16 times faster.
+    most 4 rad over one (``|phi'| <= |theta0| + |theta1|``). The integrand ``s^n e^{i phi}`` is
+    entire; on the Bernstein ellipse ``rho = 10`` around a piece ``|Im phi| <= 13``, so the
+    rule's error on it is below ``64/15 e^13 1.3^6 rho^-48 / (rho^2 - 1) < 1e-40``. The nodes
+    are shared by all moments, so one pass evaluates every ``C_n`` and ``S_n``. Measured:
+    within 3e-32 (the final rounding) of a 60-digit reference (mpmath ``quad`` on pieces of
+    1 rad) at 24 points from ``(0, 0)`` and ``(1e-300, 0)`` to ``(1e4, 0)`` and
+    ``(-3000, 5000)``; 16 times faster than mpmath's adaptive ``quad`` per moment.
+    ``tests/test_derive_model.py`` checks it against ``quad`` at 40 digits.
     """
     wanted = [moment_index(atom) for atom in atoms]
     top = max((n for _, n in wanted), default=0)

@@ -735,7 +735,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from sipctl.generated import GeneratedCodeError
     from sipctl.io import OutputError, StdoutError
     argv = list(sys.argv[1:] if argv is None else argv)
-    real_stdout, real_showwarning = sys.stdout, warnings.showwarning
+    real_stdout, real_showwarning, level = sys.stdout, warnings.showwarning, progress.verbosity()
     sys.stdout, warnings.showwarning = _Stdout(real_stdout), _one_line_warning
     try:
         args = build_parser().parse_args(join_values(argv))
@@ -769,5 +769,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"sipctl: internal error: {type(err).__name__}: {err} (SIPCTL_DEBUG=1 shows the traceback)",
               file=sys.stderr)
         return EXIT_INTERNAL
-    finally:
+    finally:  # a caller in the same process (the API, a test) gets its settings back
         sys.stdout, warnings.showwarning = real_stdout, real_showwarning
+        progress.set_verbosity(level)

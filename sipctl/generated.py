@@ -256,11 +256,11 @@ def _compile(compiler: list[str], folder: Path, key: str, source: Path, sources_
 
 
 def _is_gcc(compiler: list[str]) -> bool:
-    """Does ``compiler`` name GCC (``gcc``, or ``cc`` that links to it, maybe after a wrapper
-    such as ``ccache``)? Told by the name, not by running it; a wrong guess costs one failed
-    attempt (see :data:`PARALLEL_FLAGS`)."""
+    """Does ``compiler`` name GCC (``gcc``, or ``cc`` that links to it, maybe after a wrapper:
+    ``ccache cc``)? Told by the names, each looked up on the ``PATH`` and its links followed, not
+    by running it; a wrong guess costs one failed attempt (see :data:`PARALLEL_FLAGS`)."""
     names = [name for arg in compiler if not arg.startswith("-")
-             for name in (Path(arg).name, Path(os.path.realpath(arg)).name)]
+             for name in (Path(arg).name, Path(os.path.realpath(shutil.which(arg) or arg)).name)]
     return any("gcc" in name for name in names) and not any("clang" in name for name in names)
 
 

@@ -78,15 +78,16 @@ def test_moments_match_mpmath_at_large_angles():
     assert np.allclose(f(4 * np.pi, -8 * np.pi).ravel(), [float(hp[a]) for a in atoms], atol=1e-14)
 
 
-@pytest.mark.parametrize("th", [(1.1, 0.0), (-2.5, 7.0), (24 * np.pi, 48 * np.pi)])
+@pytest.mark.parametrize("th", [(1.1, 0.0), (-2.5, 7.0), (0.0, 1e-12), (24 * np.pi, 48 * np.pi)])
 def test_moments_agree_with_mpmath_adaptive_quadrature_to_28_digits(th):
-    """The composite Gauss-Legendre moments against mpmath's own adaptive tanh-sinh ``quad``
-    (the same piece split), up to the verified domain's corner."""
+    """The composite Gauss-Legendre moments against mpmath's own adaptive tanh-sinh ``quad`` at
+    40 digits on pieces of at most 2 rad of phase (half the code's), up to the verified
+    domain's corner."""
     atoms = [kinematics.moment("cos", 0), kinematics.moment("sin", 3), kinematics.moment("cos", 6)]
     got = kinematics.evaluate_moments(atoms, *th, dps=30)
-    with mpmath.workdps(30):
+    with mpmath.workdps(40):
         t0, t1 = mpmath.mpf(th[0]), mpmath.mpf(th[1])
-        nodes = mpmath.linspace(0, 1, max(8, int(mpmath.ceil((abs(t0) + abs(t1)) / 4))) + 1)
+        nodes = mpmath.linspace(0, 1, max(8, int(mpmath.ceil((abs(t0) + abs(t1)) / 2))) + 1)
         for atom in atoms:
             trig, n = kinematics.moment_index(atom)
             f = mpmath.cos if trig == "cos" else mpmath.sin

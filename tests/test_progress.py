@@ -67,7 +67,7 @@ def test_detail_lines_only_when_verbose():
 
 
 def test_version_prints_the_package_version_and_exits_0():
-    proc = sipctl("--version")
+    proc = sipctl("--version", process=True)  # nothing at all on stderr: a whole process shows it
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith(f"sipctl {__version__} (generated code ") and proc.stderr == ""
 
@@ -78,5 +78,17 @@ def test_quiet_and_verbose_are_accepted_before_and_after_the_command():
     proc = sipctl("simulate", "--t-final", "0.2", "-v")
     assert proc.returncode == 0, proc.stderr
     assert "sipctl simulate: settings {" in proc.stderr and "attempts" in proc.stderr
-    proc = sipctl("simulate", "--t-final", "0.2", "-q")
+    proc = sipctl("simulate", "--t-final", "0.2", "-q", process=True)  # a whole process says nothing
     assert proc.returncode == 0 and proc.stderr == ""
+
+
+def test_the_command_line_gives_its_caller_the_verbosity_back():
+    """``sipctl.cli.main`` in a process that goes on (the API, a notebook, the tests): its
+    ``-q``/``-v`` last only for that command."""
+    from sipctl import cli
+
+    progress.set_verbosity(progress.NORMAL)
+    assert cli.main(["-q", "scenarios", "--json"]) == 0
+    assert progress.verbosity() == progress.NORMAL
+    assert cli.main(["-v", "stability", "--KB", "0"]) == 2  # an error, too
+    assert progress.verbosity() == progress.NORMAL
