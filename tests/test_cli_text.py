@@ -12,14 +12,14 @@ import pytest
 
 from sipctl import cli, progress
 from sipctl.simulation import INTEGRATORS
+from tests.test_cli import sipctl
 
 LONG_FLOAT = re.compile(r"\d\.\d{7,}")  # 7.0200000000000005, -0.04611196855471261
 
 
-def run(capsys, *args) -> tuple[int, str, str]:
-    code = cli.main([str(a) for a in args])
-    out, err = capsys.readouterr()
-    return code, out, err
+def run(*args) -> tuple[int, str, str]:
+    proc = sipctl(*args)
+    return proc.returncode, proc.stdout, proc.stderr
 
 
 def leaves():
@@ -53,8 +53,8 @@ def test_help_names_the_choices_and_defaults_it_used_to_leave_out():
         assert "state-feedback" in helps[prog] and "K_B (> 0; default 10)" in helps[prog], prog
 
 
-def test_scenarios_are_a_table_with_cli_names_and_named_gains(capsys):
-    code, out, _ = run(capsys, "scenarios")
+def test_scenarios_are_a_table_with_cli_names_and_named_gains():
+    code, out, _ = run("scenarios")
     assert code == 0
     lines = out.splitlines()
     assert lines[0].split() == ["scenario", "controller", "k", "start", "q0", "[rad]", "gains", "paper"]
@@ -64,8 +64,8 @@ def test_scenarios_are_a_table_with_cli_names_and_named_gains(capsys):
     assert len(gains_at) == 1  # one column
 
 
-def test_sweep_summaries_are_aligned_rounded_and_named(capsys):
-    code, out, _ = run(capsys, "-q", "sweep", "robustness", "--controller", "ida-pbc", "--n", "2",
+def test_sweep_summaries_are_aligned_rounded_and_named():
+    code, out, _ = run("-q", "sweep", "robustness", "--controller", "ida-pbc", "--n", "2",
                        "--t-final", "0.2", "--spread", "0.1")
     assert code == 0
     assert "gains" in out and "K_B = 10, K_P = 25, K_V = 1" in out
@@ -76,20 +76,20 @@ def test_sweep_summaries_are_aligned_rounded_and_named(capsys):
     assert len({len(r) - len(r[2:].split("  ", 1)[1].lstrip()) for r in settings}) == 1  # values in a column
 
 
-def test_stability_with_a_gain_prints_the_eigenvalues_of_its_json(capsys):
-    code, out, _ = run(capsys, "stability", "--KP", "5")
+def test_stability_with_a_gain_prints_the_eigenvalues_of_its_json():
+    code, out, _ = run("stability", "--KP", "5")
     assert code == 0 and "unstable" in out
     line = next(line for line in out.splitlines() if "eigenvalues of (23) at" in line)
-    code, js, _ = run(capsys, "stability", "--KP", "5", "--json")
+    code, js, _ = run("stability", "--KP", "5", "--json")
     for re_, im in json.loads(js)["eigenvalues"]:
         assert im == 0 and f"{re_:.4g}" in line
-    code, out, _ = run(capsys, "stability", "--KP", "25")
+    code, out, _ = run("stability", "--KP", "25")
     line = next(line for line in out.splitlines() if "eigenvalues of (23) at" in line)
     assert re.search(r"-300 \+- 460\.\di", line), line  # a complex pair, once
 
 
-def test_simulate_names_its_gains_and_rounds(capsys):
-    code, out, _ = run(capsys, "simulate", "--scenario", "fig5-pd", "--t-final", "0.2")
+def test_simulate_names_its_gains_and_rounds():
+    code, out, _ = run("simulate", "--scenario", "fig5-pd", "--t-final", "0.2")
     assert code == 0
     assert "gains K_P = 3, K_D = 0.01" in out and not LONG_FLOAT.search(out), out
 
@@ -115,13 +115,13 @@ def test_plot_titles_name_the_controller_and_its_gains():
     assert "IDA-PBC ($K_B$ = 10, $K_P$ = 25, $K_V$ = 1)" in title and "ida_pbc" not in title, title
 
 
-def test_simulate_animate_mp4_from_the_command_line_is_an_mp4(capsys, tmp_path):
+def test_simulate_animate_mp4_from_the_command_line_is_an_mp4(tmp_path):
     from sipctl import plots
 
     if not plots.ffmpeg_available():
         pytest.skip("no ffmpeg on the PATH")
     out = tmp_path / "a.mp4"  # point 12: refused by the output check of the merged main
-    code, _, err = run(capsys, "-q", "simulate", "--controller", "pd", "--t-final", "0.2", "--animate", out)
+    code, _, err = run("-q", "simulate", "--controller", "pd", "--t-final", "0.2", "--animate", out)
     assert code == 0, err
     assert out.read_bytes()[4:8] == b"ftyp"
 
@@ -133,9 +133,9 @@ def test_the_stability_formula_reads_as_the_paper_writes_it():
         "(3 g^2 l^2 - 92 g k l m)/(24 K_B (g l m - 10 k))"
 
 
-def test_a_run_that_has_not_settled_says_by_when_and_how_to_go_on(capsys):
-    code, out, _ = run(capsys, "simulate", "--scenario", "table1-2", "--t-final", "1")
+def test_a_run_that_has_not_settled_says_by_when_and_how_to_go_on():
+    code, out, _ = run("simulate", "--scenario", "table1-2", "--t-final", "1")
     assert code == 0 and "did not settle within 0.05 rad of q_d = [0, 0] by t = 1 s" in out
     assert "hint: a longer --t-final, or --t-final auto" in out
-    code, out, _ = run(capsys, "simulate", "--scenario", "table1-3", "--t-final", "auto")
+    code, out, _ = run("simulate", "--scenario", "table1-3", "--t-final", "auto")
     assert code == 0 and "reached q_d" in out and "hint" not in out

@@ -21,19 +21,19 @@ from sipctl import cli, simulation, store, sweeps
 from sipctl.controllers import controller
 from sipctl.params import PhysicalParams
 from sipctl.simulation import DIVERGENCE_BOUND
+from tests.test_cli import sipctl
 
 P = PhysicalParams()
 Q0 = (math.pi / 4, -math.pi / 4)
 SCIPY = ("scipy-radau", "scipy-bdf", "scipy-lsoda")
 
 
-def main(capsys, *args) -> tuple[int, str, str]:
-    capsys.readouterr()
+def main(*args) -> tuple[int, str, str]:
+    """``sipctl ARGS`` in this process, with every RuntimeWarning an error."""
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
-        code = cli.main([str(a) for a in args])
-    out, err = capsys.readouterr()
-    return code, out, err
+        proc = sipctl(*args)
+    return proc.returncode, proc.stdout, proc.stderr
 
 
 def one_line(err: str, fragment: str) -> str:
@@ -56,9 +56,9 @@ def test_every_scipy_integrator_stops_where_the_state_crosses_the_divergence_bou
     assert max(hits) - min(hits) < 1e-5  # the same event, located inside the step
 
 
-def test_lsoda_with_a_negative_gain_exits_3_diverged_not_0_ok(capsys):
+def test_lsoda_with_a_negative_gain_exits_3_diverged_not_0_ok():
     start = time.perf_counter()
-    code, out, err = main(capsys, "simulate", "--integrator", "scipy-lsoda", "--KP", "-1", "--t-final", "6",
+    code, out, err = main("simulate", "--integrator", "scipy-lsoda", "--KP", "-1", "--t-final", "6",
                           "--json")
     assert code == 3, err
     res = json.loads(out)
@@ -90,7 +90,7 @@ BASIN = ["sweep", "basin", "--controller", "pd", "--grid", "4", "2", "--th0-rang
          "--th1-range", "-2", "2", "--t-final", "0.5"]
 
 
-def test_a_ctrl_c_that_casadi_wrapped_keeps_the_finished_runs_and_says_how_to_resume(capsys, tmp_path,
+def test_a_ctrl_c_that_casadi_wrapped_keeps_the_finished_runs_and_says_how_to_resume(tmp_path,
                                                                                       monkeypatch):
     out = tmp_path / "basin.npz"
     real = sweeps.run_pool
@@ -104,15 +104,15 @@ def test_a_ctrl_c_that_casadi_wrapped_keeps_the_finished_runs_and_says_how_to_re
                 from ki
 
     monkeypatch.setattr(sweeps, "run_pool", interrupted_pool)
-    code, _, err = main(capsys, *BASIN, "--out", out)
+    code, _, err = main(*BASIN, "--out", out)
     assert code == 130
     line = one_line(err.strip().splitlines()[-1], "--resume")
     assert "3 of 8 runs are saved in" in line and "SystemError" not in err
     assert np.count_nonzero(store.load(out)[1]["status"] > 0) == 3
     monkeypatch.setattr(sweeps, "run_pool", real)
-    code, resumed, err = main(capsys, *BASIN, "--out", out, "--resume", "--json")
+    code, resumed, err = main(*BASIN, "--out", out, "--resume", "--json")
     assert code == 0, err
-    code, fresh, err = main(capsys, *BASIN, "--json")
+    code, fresh, err = main(*BASIN, "--json")
     assert json.loads(resumed)["reached"] == json.loads(fresh)["reached"] and json.loads(resumed)["runs"] == 8
 
 
@@ -197,22 +197,22 @@ CORRUPTIONS = {
 
 
 @pytest.mark.parametrize("corrupt", CORRUPTIONS.values(), ids=CORRUPTIONS.keys())
-def test_resume_from_a_bad_file_is_one_line_and_exit_2(capsys, tmp_path, finished, corrupt):
+def test_resume_from_a_bad_file_is_one_line_and_exit_2(tmp_path, finished, corrupt):
     out = tmp_path / "b.npz"
     out.write_bytes(finished)
     corrupt(out)
     before = out.read_bytes()
-    code, _, err = main(capsys, *SMALL, "--out", out, "--resume")
+    code, _, err = main(*SMALL, "--out", out, "--resume")
     assert code == 2, err
     line = one_line(err, "sipctl: error: ")
     assert "cannot resume" in line or "is not a sweep file" in line
     assert out.read_bytes() == before  # left as it was
 
 
-def test_a_good_file_resumes(capsys, tmp_path, finished):
+def test_a_good_file_resumes(tmp_path, finished):
     out = tmp_path / "b.npz"
     out.write_bytes(finished)
-    code, res, err = main(capsys, *SMALL, "--out", out, "--resume", "--json")
+    code, res, err = main(*SMALL, "--out", out, "--resume", "--json")
     assert code == 0 and json.loads(res)["runs"] == 2, err
     assert zipfile.is_zipfile(out)
 

@@ -12,20 +12,18 @@ import warnings
 
 import pytest
 
-from sipctl import cli, equilibrium, limits
+from sipctl import equilibrium, limits
 from sipctl.angles import parse_integer
 from sipctl.params import Gains, ParameterError, PhysicalParams
-from tests.test_cli import assert_one_line_error
+from tests.test_cli import assert_one_line_error, sipctl
 
 
-def main(capsys, *args) -> tuple[int, str, str]:
+def main(*args) -> tuple[int, str, str]:
     """``sipctl ARGS`` in this process, with every warning an error (so none can slip out)."""
-    capsys.readouterr()
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        code = cli.main([str(a) for a in args])
-    out, err = capsys.readouterr()
-    return code, out, err
+        proc = sipctl(*args)
+    return proc.returncode, proc.stdout, proc.stderr
 
 
 def assert_refused(result, fragment: str) -> None:
@@ -55,12 +53,12 @@ def test_what_does_not_fit_in_memory_is_refused_with_the_estimate_and_the_limit(
     assert "more than the limit of" in proc.stderr
 
 
-def test_the_memory_limit_can_be_set(capsys, monkeypatch):
+def test_the_memory_limit_can_be_set(monkeypatch):
     monkeypatch.setenv("SIPCTL_MAX_MEMORY", "1M")  # 1001 samples fit, 2001 do not
-    assert main(capsys, "simulate", "--controller", "pd", "--t-final", "10", "--json")[0] == 0
-    assert_refused(main(capsys, "simulate", "--controller", "pd", "--t-final", "20"), "limit of 1 MB")
+    assert main("simulate", "--controller", "pd", "--t-final", "10", "--json")[0] == 0
+    assert_refused(main("simulate", "--controller", "pd", "--t-final", "20"), "limit of 1 MB")
     monkeypatch.setenv("SIPCTL_MAX_MEMORY", "lots")
-    assert_refused(main(capsys, "simulate", "--t-final", "1"), "SIPCTL_MAX_MEMORY must be a size")
+    assert_refused(main("simulate", "--t-final", "1"), "SIPCTL_MAX_MEMORY must be a size")
     assert limits.human(3 * 2**30) == "3 GB" and limits.samples(10, 0.01) == 1002
 
 
@@ -72,9 +70,9 @@ def test_the_memory_limit_can_be_set(capsys, monkeypatch):
     (["sweep", "robustness", "--seed", "-1"], "seed must be an integer >= 0"),
     (["sweep", "robustness", "--seed", "1.5"], "seed must be an integer"),
 ])
-def test_integers_only_where_integers_are_meant(capsys, args, fragment):
+def test_integers_only_where_integers_are_meant(args, fragment):
     horizon = [] if args[1] == "gains" else ["--t-final", "0.1"]  # short, were the run to start
-    assert_refused(main(capsys, *args, *horizon), fragment)
+    assert_refused(main(*args, *horizon), fragment)
 
 
 def test_parse_integer():
@@ -99,8 +97,8 @@ def test_parse_integer():
     (["sweep", "basin", "--th0-range", "-1e9", "1e9", "--grid", "2", "2", "--t-final", "0.1"],
      "th0_range must be two finite numbers"),
 ])
-def test_numbers_that_overflow_are_one_line_and_exit_2(capsys, args, fragment):
-    assert_refused(main(capsys, *args), fragment)
+def test_numbers_that_overflow_are_one_line_and_exit_2(args, fragment):
+    assert_refused(main(*args), fragment)
 
 
 def test_a_non_utf8_argument_from_the_shell_is_one_line_and_exit_2():
@@ -114,23 +112,23 @@ def test_a_non_utf8_argument_from_the_shell_is_one_line_and_exit_2():
     ("q0 = [" + "9" * 400 + ", 0]", "q0 is out of range"),
     ("m = " + "9" * 5000, "an integer with too many digits"),
 ])
-def test_config_numbers_too_long_for_a_float_are_one_line_and_exit_2(capsys, tmp_path, text, fragment):
+def test_config_numbers_too_long_for_a_float_are_one_line_and_exit_2(tmp_path, text, fragment):
     cfg = tmp_path / "run.toml"
     cfg.write_text(text + "\n")
-    assert_refused(main(capsys, "simulate", "--config", cfg), fragment)
+    assert_refused(main("simulate", "--config", cfg), fragment)
 
 
-def test_stability_without_gravity_is_answered_in_valid_json(capsys):
-    code, out, err = main(capsys, "stability", "--g", "0", "--json")
+def test_stability_without_gravity_is_answered_in_valid_json():
+    code, out, err = main("stability", "--g", "0", "--json")
     assert code == 0, err
     report = json.loads(out)
     assert report["k_over_lgm"] is None and report["open_loop_stable"] is True  # k > 0 holds it up
-    code, out, err = main(capsys, "stability", "--g", "0")
+    code, out, err = main("stability", "--g", "0")
     assert code == 0 and "undefined (l g m = 0)" in out and err == ""
 
 
-def test_equilibria_refuse_a_box_their_start_grid_cannot_cover(capsys):
-    assert_refused(main(capsys, "equilibria", "--box", "1e4", "1e4"), "choose a smaller --box")
+def test_equilibria_refuse_a_box_their_start_grid_cannot_cover():
+    assert_refused(main("equilibria", "--box", "1e4", "1e4"), "choose a smaller --box")
 
 
 def test_the_equilibrium_start_grid_scales_with_the_box():
@@ -141,8 +139,8 @@ def test_the_equilibrium_start_grid_scales_with_the_box():
         equilibrium.start_grid((1e4, 1e4))
 
 
-def test_equilibria_in_a_larger_box_say_how_they_searched(capsys, monkeypatch):
-    code, out, err = main(capsys, "equilibria", "--box", "20", "30", "--json")
+def test_equilibria_in_a_larger_box_say_how_they_searched(monkeypatch):
+    code, out, err = main("equilibria", "--box", "20", "30", "--json")
     assert code == 0 and err == ""  # inside the verified domain (24 pi x 48 pi): no warning
     res = json.loads(out)
     assert res["starts"] == list(equilibrium.start_grid((20, 30)))
@@ -150,7 +148,7 @@ def test_equilibria_in_a_larger_box_say_how_they_searched(capsys, monkeypatch):
     from sipctl import generated  # a box beyond the verified domain says so, in one line
 
     monkeypatch.setattr(generated, "verified_domain", lambda: {"theta0": 15.0, "theta1": 30.0})
-    code, out, err = main(capsys, "equilibria", "--box", "20", "30", "--json")
+    code, out, err = main("equilibria", "--box", "20", "30", "--json")
     assert code == 0 and "verified domain" in err and len(err.strip().splitlines()) == 1, err
 
 
