@@ -22,13 +22,8 @@ import sys
 import numpy as np
 import pytest
 
-from sipctl import cli, generated
+from sipctl import cli
 from sipctl.io import read_trajectory
-
-
-@pytest.fixture(scope="module", autouse=True)
-def compiled():
-    generated.function("sip_static")  # compile once here, so subprocesses print nothing about it
 
 
 def sipctl(*args, cwd=None, process: bool = False) -> subprocess.CompletedProcess:

@@ -26,10 +26,13 @@ def test_every_output_time_is_sampled(tol, dt):
     assert tr.t[-1] == 2.0
 
 
+def _table1_test1():
+    return controller("ida-pbc"), PhysicalParams(), (np.pi / 4, -np.pi / 4)
+
+
 @functools.cache  # both tolerances are checked against one reference
 def _table1_test1_reference():
-    return simulate(controller("ida-pbc"), PhysicalParams(), (np.pi / 4, -np.pi / 4), t_final=3.0,
-                    integrator="scipy-radau", rtol=1e-12, atol=1e-12)
+    return simulate(*_table1_test1(), t_final=3.0, integrator="scipy-radau", rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.xdist_group("table1-test1-reference")
@@ -37,9 +40,8 @@ def _table1_test1_reference():
 def test_dense_output_agrees_with_scipy_reference(tol):
     """Table I test 1 (IDA-PBC, k = 1, start [pi/4, -pi/4]), 3 s: every sample, not just the
     end, since the samples come from the steps' collocation polynomials."""
-    args = (controller("ida-pbc"), PhysicalParams(), (np.pi / 4, -np.pi / 4))
     ref = _table1_test1_reference()
-    tr = simulate(*args, t_final=3.0, rtol=tol, atol=tol)
+    tr = simulate(*_table1_test1(), t_final=3.0, rtol=tol, atol=tol)
     assert tr.ok and ref.ok
     assert np.max(np.abs(tr.x - ref.x)) < 100 * tol
     assert np.max(np.abs(tr.x[-1] - ref.x[-1])) < tol
