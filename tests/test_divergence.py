@@ -117,8 +117,8 @@ def test_radau_fixed_fails_where_its_newton_iteration_does_not_converge(table1_2
     assert good.ok and np.max(np.abs(good.x[:, :2] - ref.x[:, :2])) < 2e-5
 
 
-def test_radau_fixed_failure_is_exit_3_with_one_line(capsys):
-    code, out, err = main(capsys, "simulate", "--scenario", "table1-2", "--integrator", "radau-fixed",
+def test_radau_fixed_failure_is_exit_3_with_one_line():
+    code, out, err = main("simulate", "--scenario", "table1-2", "--integrator", "radau-fixed",
                           "--h", "1e-3", "--t-final", "0.05", "--json")
     assert code == 3, err
     assert json.loads(out)["status"] == "failed"
@@ -139,8 +139,8 @@ def test_the_step_estimate_is_the_steps_taken():
     assert tr.stats["steps"] == limits.fixed_steps(0.105, 0.01, 3e-3) == 10 * 4 + 2
 
 
-def test_a_fixed_step_run_too_long_for_the_limit_is_exit_2_with_the_estimate(capsys):
-    code, _, err = main(capsys, "simulate", "--integrator", "rk4", "--h", "1e-7", "--t-final", "1")
+def test_a_fixed_step_run_too_long_for_the_limit_is_exit_2_with_the_estimate():
+    code, _, err = main("simulate", "--integrator", "rk4", "--h", "1e-7", "--t-final", "1")
     assert code == 2
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "1e+07 steps" in lines[0] and "2,000,000" in lines[0], err
@@ -149,8 +149,8 @@ def test_a_fixed_step_run_too_long_for_the_limit_is_exit_2_with_the_estimate(cap
 # --- --h ----------------------------------------------------------------------------------------------
 
 
-def test_h_sets_the_fixed_step_from_the_cli_and_the_api(capsys):
-    code, out, _ = main(capsys, "simulate", "--controller", "pd", "--integrator", "rk4", "--h", "2e-3",
+def test_h_sets_the_fixed_step_from_the_cli_and_the_api():
+    code, out, _ = main("simulate", "--controller", "pd", "--integrator", "rk4", "--h", "2e-3",
                         "--t-final", "0.1", "--json")
     res = json.loads(out)
     assert code == 0 and res["stats"]["h"] == 2e-3 and res["stats"]["steps"] == 50
@@ -166,7 +166,7 @@ def test_h_sets_the_fixed_step_from_the_cli_and_the_api(capsys):
     (["--integrator", "rk4", "--h", "0.1"], "must not exceed dt"),
     (["--integrator", "rk4", "--h", "-1"], "h must be > 0"),
 ])
-def test_h_is_refused_where_it_cannot_mean_a_step(capsys, flags, fragment):
-    code, _, err = main(capsys, "simulate", "--t-final", "0.1", *flags)
+def test_h_is_refused_where_it_cannot_mean_a_step(flags, fragment):
+    code, _, err = main("simulate", "--t-final", "0.1", *flags)
     lines = err.strip().splitlines()
     assert code == 2 and len(lines) == 1 and fragment in lines[0], err
