@@ -14,6 +14,7 @@ from collections.abc import Mapping
 from functools import cache
 
 import casadi as ca
+import mpmath
 import numpy as np
 import sympy as sp
 
@@ -35,9 +36,17 @@ ERROR_OUTSIDE = "7e-15 at 1.1x the box, 4e-10 at 1.25x, 2e-4 at 1.5x (moments, a
 
 @cache
 def _leggauss(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """NumPy's rule on ``[-1, 1]``, computed once per ``n`` (an eigenvalue problem each time:
-    the lowering asks for the same rule thousands of times)."""
-    x, w = np.polynomial.legendre.leggauss(n)
+    """The ``n``-point rule on ``[-1, 1]``, nodes ascending, each node and weight the double
+    nearest its exact value: computed by mpmath at 40 digits and rounded once, so the generated
+    code has the same digits on every machine. (NumPy's ``leggauss`` solves an eigenvalue
+    problem through LAPACK, whose last digits depend on the CPU kernels OpenBLAS picks: an AVX-512
+    and an AVX2 machine generated C that differed in 109,000 lines.) Computed once per ``n``: the
+    lowering asks for the same rule thousands of times."""
+    with mpmath.workdps(40):
+        nodes, weights = mpmath.mp.gauss_quadrature(n, "legendre")
+        pairs = sorted(zip(nodes, weights, strict=True))
+        x = np.array([float(v) for v, _ in pairs])
+        w = np.array([float(v) for _, v in pairs])
     x.flags.writeable = w.flags.writeable = False
     return x, w
 

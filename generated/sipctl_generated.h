@@ -88,7 +88,7 @@ int sip_forward_dynamics_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casa
 #define sip_forward_dynamics_SZ_ARG 10
 #define sip_forward_dynamics_SZ_RES 9
 #define sip_forward_dynamics_SZ_IW 0
-#define sip_forward_dynamics_SZ_W 475
+#define sip_forward_dynamics_SZ_W 496
 int sip_hamiltonian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int sip_hamiltonian_checkout(void);
 void sip_hamiltonian_release(int mem);
@@ -142,7 +142,7 @@ int sip_static_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz
 #define sip_static_SZ_ARG 10
 #define sip_static_SZ_RES 6
 #define sip_static_SZ_IW 0
-#define sip_static_SZ_W 168
+#define sip_static_SZ_W 169
 int sip_tip(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int sip_tip_checkout(void);
 void sip_tip_release(int mem);
@@ -232,7 +232,7 @@ int closed_loop_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casad
 #define closed_loop_ida_pbc_SZ_ARG 13
 #define closed_loop_ida_pbc_SZ_RES 9
 #define closed_loop_ida_pbc_SZ_IW 0
-#define closed_loop_ida_pbc_SZ_W 483
+#define closed_loop_ida_pbc_SZ_W 499
 int xdot_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int xdot_ida_pbc_checkout(void);
 void xdot_ida_pbc_release(int mem);
@@ -268,7 +268,7 @@ int closed_loop_jacobian_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_r
 #define closed_loop_jacobian_ida_pbc_SZ_ARG 16
 #define closed_loop_jacobian_ida_pbc_SZ_RES 6
 #define closed_loop_jacobian_ida_pbc_SZ_IW 0
-#define closed_loop_jacobian_ida_pbc_SZ_W 481
+#define closed_loop_jacobian_ida_pbc_SZ_W 497
 int radau_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_ida_pbc_checkout(void);
 void radau_ida_pbc_release(int mem);
@@ -286,7 +286,7 @@ int radau_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int 
 #define radau_ida_pbc_SZ_ARG 22
 #define radau_ida_pbc_SZ_RES 8
 #define radau_ida_pbc_SZ_IW 0
-#define radau_ida_pbc_SZ_W 565
+#define radau_ida_pbc_SZ_W 581
 int radau_adaptive_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_ida_pbc_checkout(void);
 void radau_adaptive_ida_pbc_release(int mem);
@@ -304,7 +304,7 @@ int radau_adaptive_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, ca
 #define radau_adaptive_ida_pbc_SZ_ARG 22
 #define radau_adaptive_ida_pbc_SZ_RES 10
 #define radau_adaptive_ida_pbc_SZ_IW 0
-#define radau_adaptive_ida_pbc_SZ_W 569
+#define radau_adaptive_ida_pbc_SZ_W 585
 int rk4_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_ida_pbc_checkout(void);
 void rk4_ida_pbc_release(int mem);
@@ -340,7 +340,7 @@ int integrate_radau_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define integrate_radau_ida_pbc_SZ_ARG 101
 #define integrate_radau_ida_pbc_SZ_RES 24
 #define integrate_radau_ida_pbc_SZ_IW 0
-#define integrate_radau_ida_pbc_SZ_W 33830
+#define integrate_radau_ida_pbc_SZ_W 33846
 int integrate_batch_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_ida_pbc_checkout(void);
 void integrate_batch_ida_pbc_release(int mem);
@@ -358,7 +358,7 @@ int integrate_batch_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define integrate_batch_ida_pbc_SZ_ARG 230
 #define integrate_batch_ida_pbc_SZ_RES 56
 #define integrate_batch_ida_pbc_SZ_IW 2
-#define integrate_batch_ida_pbc_SZ_W 979740
+#define integrate_batch_ida_pbc_SZ_W 979772
 int ida_pbc_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ida_pbc_energy_checkout(void);
 void ida_pbc_energy_release(int mem);
@@ -412,7 +412,7 @@ int closed_loop_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int
 #define closed_loop_pd_SZ_ARG 13
 #define closed_loop_pd_SZ_RES 9
 #define closed_loop_pd_SZ_IW 0
-#define closed_loop_pd_SZ_W 488
+#define closed_loop_pd_SZ_W 504
 int xdot_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int xdot_pd_checkout(void);
 void xdot_pd_release(int mem);
@@ -448,7 +448,7 @@ int closed_loop_jacobian_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define closed_loop_jacobian_pd_SZ_ARG 16
 #define closed_loop_jacobian_pd_SZ_RES 6
 #define closed_loop_jacobian_pd_SZ_IW 0
-#define closed_loop_jacobian_pd_SZ_W 487
+#define closed_loop_jacobian_pd_SZ_W 505
 int radau_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_pd_checkout(void);
 void radau_pd_release(int mem);
@@ -466,7 +466,7 @@ int radau_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_i
 #define radau_pd_SZ_ARG 22
 #define radau_pd_SZ_RES 8
 #define radau_pd_SZ_IW 0
-#define radau_pd_SZ_W 570
+#define radau_pd_SZ_W 588
 int radau_adaptive_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_pd_checkout(void);
 void radau_adaptive_pd_release(int mem);
@@ -484,7 +484,7 @@ int radau_adaptive_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_
 #define radau_adaptive_pd_SZ_ARG 22
 #define radau_adaptive_pd_SZ_RES 10
 #define radau_adaptive_pd_SZ_IW 0
-#define radau_adaptive_pd_SZ_W 574
+#define radau_adaptive_pd_SZ_W 592
 int rk4_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_pd_checkout(void);
 void rk4_pd_release(int mem);
@@ -520,7 +520,7 @@ int integrate_radau_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi
 #define integrate_radau_pd_SZ_ARG 101
 #define integrate_radau_pd_SZ_RES 24
 #define integrate_radau_pd_SZ_IW 0
-#define integrate_radau_pd_SZ_W 33459
+#define integrate_radau_pd_SZ_W 33477
 int integrate_batch_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_pd_checkout(void);
 void integrate_batch_pd_release(int mem);
@@ -538,7 +538,7 @@ int integrate_batch_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi
 #define integrate_batch_pd_SZ_ARG 230
 #define integrate_batch_pd_SZ_RES 56
 #define integrate_batch_pd_SZ_IW 2
-#define integrate_batch_pd_SZ_W 978998
+#define integrate_batch_pd_SZ_W 979034
 int ctrl_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ctrl_fl_checkout(void);
 void ctrl_fl_release(int mem);
@@ -574,7 +574,7 @@ int closed_loop_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int
 #define closed_loop_fl_SZ_ARG 13
 #define closed_loop_fl_SZ_RES 9
 #define closed_loop_fl_SZ_IW 0
-#define closed_loop_fl_SZ_W 537
+#define closed_loop_fl_SZ_W 561
 int xdot_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int xdot_fl_checkout(void);
 void xdot_fl_release(int mem);
@@ -610,7 +610,7 @@ int closed_loop_jacobian_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define closed_loop_jacobian_fl_SZ_ARG 16
 #define closed_loop_jacobian_fl_SZ_RES 6
 #define closed_loop_jacobian_fl_SZ_IW 0
-#define closed_loop_jacobian_fl_SZ_W 550
+#define closed_loop_jacobian_fl_SZ_W 574
 int radau_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_fl_checkout(void);
 void radau_fl_release(int mem);
@@ -628,7 +628,7 @@ int radau_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_i
 #define radau_fl_SZ_ARG 22
 #define radau_fl_SZ_RES 8
 #define radau_fl_SZ_IW 0
-#define radau_fl_SZ_W 633
+#define radau_fl_SZ_W 657
 int radau_adaptive_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_fl_checkout(void);
 void radau_adaptive_fl_release(int mem);
@@ -646,7 +646,7 @@ int radau_adaptive_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_
 #define radau_adaptive_fl_SZ_ARG 22
 #define radau_adaptive_fl_SZ_RES 10
 #define radau_adaptive_fl_SZ_IW 0
-#define radau_adaptive_fl_SZ_W 637
+#define radau_adaptive_fl_SZ_W 661
 int rk4_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_fl_checkout(void);
 void rk4_fl_release(int mem);
@@ -682,7 +682,7 @@ int integrate_radau_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi
 #define integrate_radau_fl_SZ_ARG 101
 #define integrate_radau_fl_SZ_RES 24
 #define integrate_radau_fl_SZ_IW 0
-#define integrate_radau_fl_SZ_W 33522
+#define integrate_radau_fl_SZ_W 33546
 int integrate_batch_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_fl_checkout(void);
 void integrate_batch_fl_release(int mem);
@@ -700,7 +700,7 @@ int integrate_batch_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi
 #define integrate_batch_fl_SZ_ARG 230
 #define integrate_batch_fl_SZ_RES 56
 #define integrate_batch_fl_SZ_IW 2
-#define integrate_batch_fl_SZ_W 979124
+#define integrate_batch_fl_SZ_W 979172
 int ctrl_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ctrl_none_checkout(void);
 void ctrl_none_release(int mem);
@@ -736,7 +736,7 @@ int closed_loop_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_i
 #define closed_loop_none_SZ_ARG 13
 #define closed_loop_none_SZ_RES 9
 #define closed_loop_none_SZ_IW 0
-#define closed_loop_none_SZ_W 476
+#define closed_loop_none_SZ_W 493
 int xdot_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int xdot_none_checkout(void);
 void xdot_none_release(int mem);
@@ -772,7 +772,7 @@ int closed_loop_jacobian_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res,
 #define closed_loop_jacobian_none_SZ_ARG 16
 #define closed_loop_jacobian_none_SZ_RES 6
 #define closed_loop_jacobian_none_SZ_IW 0
-#define closed_loop_jacobian_none_SZ_W 474
+#define closed_loop_jacobian_none_SZ_W 491
 int radau_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_none_checkout(void);
 void radau_none_release(int mem);
@@ -790,7 +790,7 @@ int radau_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz
 #define radau_none_SZ_ARG 22
 #define radau_none_SZ_RES 8
 #define radau_none_SZ_IW 0
-#define radau_none_SZ_W 555
+#define radau_none_SZ_W 572
 int radau_adaptive_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_none_checkout(void);
 void radau_adaptive_none_release(int mem);
@@ -808,7 +808,7 @@ int radau_adaptive_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casad
 #define radau_adaptive_none_SZ_ARG 22
 #define radau_adaptive_none_SZ_RES 10
 #define radau_adaptive_none_SZ_IW 0
-#define radau_adaptive_none_SZ_W 559
+#define radau_adaptive_none_SZ_W 576
 int rk4_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_none_checkout(void);
 void rk4_none_release(int mem);
@@ -844,7 +844,7 @@ int integrate_radau_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casa
 #define integrate_radau_none_SZ_ARG 101
 #define integrate_radau_none_SZ_RES 24
 #define integrate_radau_none_SZ_IW 0
-#define integrate_radau_none_SZ_W 32698
+#define integrate_radau_none_SZ_W 32715
 int integrate_batch_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_none_checkout(void);
 void integrate_batch_none_release(int mem);
@@ -862,7 +862,7 @@ int integrate_batch_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casa
 #define integrate_batch_none_SZ_ARG 230
 #define integrate_batch_none_SZ_RES 56
 #define integrate_batch_none_SZ_IW 2
-#define integrate_batch_none_SZ_W 977476
+#define integrate_batch_none_SZ_W 977510
 int ctrl_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ctrl_state_feedback_checkout(void);
 void ctrl_state_feedback_release(int mem);
@@ -898,7 +898,7 @@ int closed_loop_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz_res
 #define closed_loop_state_feedback_SZ_ARG 13
 #define closed_loop_state_feedback_SZ_RES 9
 #define closed_loop_state_feedback_SZ_IW 0
-#define closed_loop_state_feedback_SZ_W 484
+#define closed_loop_state_feedback_SZ_W 504
 int xdot_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int xdot_state_feedback_checkout(void);
 void xdot_state_feedback_release(int mem);
@@ -934,7 +934,7 @@ int closed_loop_jacobian_state_feedback_work_bytes(casadi_int *sz_arg, casadi_in
 #define closed_loop_jacobian_state_feedback_SZ_ARG 16
 #define closed_loop_jacobian_state_feedback_SZ_RES 6
 #define closed_loop_jacobian_state_feedback_SZ_IW 0
-#define closed_loop_jacobian_state_feedback_SZ_W 482
+#define closed_loop_jacobian_state_feedback_SZ_W 501
 int radau_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_state_feedback_checkout(void);
 void radau_state_feedback_release(int mem);
@@ -952,7 +952,7 @@ int radau_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casa
 #define radau_state_feedback_SZ_ARG 22
 #define radau_state_feedback_SZ_RES 8
 #define radau_state_feedback_SZ_IW 0
-#define radau_state_feedback_SZ_W 568
+#define radau_state_feedback_SZ_W 587
 int radau_adaptive_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_state_feedback_checkout(void);
 void radau_adaptive_state_feedback_release(int mem);
@@ -970,7 +970,7 @@ int radau_adaptive_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz_
 #define radau_adaptive_state_feedback_SZ_ARG 22
 #define radau_adaptive_state_feedback_SZ_RES 10
 #define radau_adaptive_state_feedback_SZ_IW 0
-#define radau_adaptive_state_feedback_SZ_W 572
+#define radau_adaptive_state_feedback_SZ_W 591
 int rk4_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_state_feedback_checkout(void);
 void rk4_state_feedback_release(int mem);
@@ -1006,7 +1006,7 @@ int integrate_radau_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz
 #define integrate_radau_state_feedback_SZ_ARG 101
 #define integrate_radau_state_feedback_SZ_RES 24
 #define integrate_radau_state_feedback_SZ_IW 0
-#define integrate_radau_state_feedback_SZ_W 34581
+#define integrate_radau_state_feedback_SZ_W 34600
 int integrate_batch_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_state_feedback_checkout(void);
 void integrate_batch_state_feedback_release(int mem);
@@ -1024,7 +1024,7 @@ int integrate_batch_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz
 #define integrate_batch_state_feedback_SZ_ARG 230
 #define integrate_batch_state_feedback_SZ_RES 56
 #define integrate_batch_state_feedback_SZ_IW 2
-#define integrate_batch_state_feedback_SZ_W 981242
+#define integrate_batch_state_feedback_SZ_W 981280
 void sipctl_generated_casadi_version(int* major, int* minor, int* patch);
 int sipctl_generated_casadi_int_size(void);
 int sipctl_generated_casadi_real_size(void);

@@ -27,3 +27,32 @@ def test_manifest_records_the_verified_domain():
     assert generated.verified_domain() == box
     inner = generated.manifest()["quadrature"]["integrators_inner_rule"]
     assert (inner["theta0"], inner["theta1"], inner["nodes"]) == (*INNER_BOX, INNER_NODES)
+
+
+def test_gauss_legendre_rules_are_correctly_rounded_and_need_no_lapack(monkeypatch):
+    """The generated constants must be the same on every machine: NumPy's ``leggauss`` solves an
+    eigenvalue problem in LAPACK, whose last digits depend on the CPU (the checked-in C came out
+    different on an AVX2 machine than on the AVX-512 one that generated it). The rules are
+    mpmath's, each node and weight the double nearest its 40-digit value."""
+    import mpmath
+    import numpy as np
+
+    from derive import lowering
+
+    def no_lapack(*_args, **_kwargs):
+        raise AssertionError("the quadrature rule must not depend on LAPACK")
+
+    monkeypatch.setattr(np.linalg, "eigvalsh", no_lapack)
+    monkeypatch.setattr(np.linalg, "eigh", no_lapack)
+    lowering._leggauss.cache_clear()
+    try:
+        for n in (INNER_NODES, QUADRATURE_NODES):
+            x, w = lowering._leggauss(n)
+            assert np.all(np.diff(x) > 0) and np.array_equal(x, -x[::-1]) and np.array_equal(w, w[::-1])
+            with mpmath.workdps(40):
+                exact = sorted(zip(*mpmath.mp.gauss_quadrature(n, "legendre"), strict=True))
+                for (xe, we), xi, wi in zip(exact, x, w, strict=True):
+                    assert abs(mpmath.mpf(xi) - xe) <= mpmath.mpf(np.spacing(abs(xi))) / 2
+                    assert abs(mpmath.mpf(wi) - we) <= mpmath.mpf(np.spacing(wi)) / 2
+    finally:
+        lowering._leggauss.cache_clear()
