@@ -30,11 +30,13 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks import baseline
-from sipctl import generated, radau
-from sipctl.controllers import controller
+from sipctl.model import generated
+from sipctl.model.calls import BufferedCall
+from sipctl.model.controllers import controller
 from sipctl.params import PhysicalParams
-from sipctl.simulation import BufferedCall, simulate
-from sipctl.sweeps import basin
+from sipctl.simulation import radau
+from sipctl.simulation.runner import simulate
+from sipctl.sweeps.studies import basin
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = {"table1-2": ("ida-pbc", (10.0, 25.0, 1.0)), "fig5-pd": ("pd", (3.0, 0.01)),

@@ -54,7 +54,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     import sipctl
-    from sipctl import generated, laws
+    from sipctl import laws
+    from sipctl.model import generated
 
     scenario = "table1-2"
     ref = sipctl.simulate(scenario, integrator="scipy-radau", rtol=1e-12, atol=1e-12)

@@ -24,8 +24,9 @@ import casadi as ca
 import numpy as np
 
 from benchmarks import baseline
-from sipctl import generated, radau
-from sipctl.simulation import BufferedCall
+from sipctl.model import generated
+from sipctl.model.calls import BufferedCall
+from sipctl.simulation import radau
 
 P = [1.0, 1.0, 0.1, 9.81, 0.1, 1.0]
 
@@ -83,9 +84,9 @@ def main(argv: list[str]) -> int:
             t = time.perf_counter()
             run(fn)
             times.append(time.perf_counter() - t)
-    from sipctl.controllers import controller
+    from sipctl.model.controllers import controller
     from sipctl.params import PhysicalParams
-    from sipctl.simulation import simulate
+    from sipctl.simulation.runner import simulate
     ref = simulate(controller("ida-pbc"), PhysicalParams(), baseline.Q_LEFT, integrator="scipy-radau",
                    rtol=1e-12, atol=1e-12)
     tried, acc, newton, rhs, jac = counts.astype(int)

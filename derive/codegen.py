@@ -54,7 +54,7 @@ from derive.symbols import (
     tau,
     tau_ff,
 )
-from sipctl import radau
+from sipctl.simulation import radau
 
 C_NAME = "sipctl_generated"
 SHAPE_POINTS = 21  # backbone points for drawing, s = 0, 0.05, ..., 1

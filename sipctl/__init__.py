@@ -6,39 +6,32 @@ command as keywords and shares its defaults (:mod:`sipctl.api`):
 - :func:`simulate` -> :class:`Trajectory` (``sipctl simulate``), :func:`scenarios`;
 - :func:`equilibria` (``sipctl equilibria``), :func:`stability` (``sipctl stability``);
 - :func:`sweep_basin`, :func:`sweep_gains`, :func:`sweep_robustness` (``sipctl sweep ...``);
-- :class:`ParameterError`: what bad settings raise, with the CLI's message;
+- :class:`PhysicalParams`: the model's parameters;
+- :class:`ParameterError`: what bad settings raise (the errors are in :mod:`sipctl.errors`);
 - :class:`Law` (:mod:`sipctl.laws`): a control law of one's own as CasADi expressions,
   compiled at run time and run like the built-in ones (``simulate(controller=law)``); any
   Python callable ``tau(t, x)`` works too, on SciPy (the slow, general path).
 
 The runtime loads only the functions that ``make derive`` generated into ``generated/``
-(never SymPy). Deeper modules: :mod:`sipctl.simulation` (closed-loop runs),
-:mod:`sipctl.sweeps` (basins, gain maps, robustness), :mod:`sipctl.equilibrium`,
-:mod:`sipctl.analysis`, :mod:`sipctl.metrics` (settling, RMSE, cost), and the CLI
-:mod:`sipctl.cli`.
+(never SymPy). Behind the API, one subpackage per part of the work (README, Architecture):
+:mod:`sipctl.model` (the generated functions, the catalogue of models and controllers,
+equilibria, stability), :mod:`sipctl.simulation` (closed-loop runs and their integrators),
+:mod:`sipctl.sweeps`, :mod:`sipctl.plots`, :mod:`sipctl.paper` (the paper's experiments),
+:mod:`sipctl.export` (standalone C), :mod:`sipctl.control` (python-control) and the CLI
+:mod:`sipctl.cli`. Every name here and every subpackage is imported on first use.
 """
 
-from sipctl.api import (
-    equilibria,
-    scenarios,
-    simulate,
-    stability,
-    sweep_basin,
-    sweep_gains,
-    sweep_robustness,
-)
-from sipctl.params import ParameterError, PhysicalParams
-from sipctl.trajectory import Trajectory
+from sipctl._lazy import attach
 
 __version__ = "0.1.0"
 
-__all__ = ["Law", "ParameterError", "PhysicalParams", "Trajectory", "equilibria", "scenarios", "simulate",
-           "stability", "sweep_basin", "sweep_gains", "sweep_robustness", "__version__"]
-
-
-def __getattr__(name: str):
-    if name == "Law":  # CasADi and the generated functions load only when a law is written
-        from sipctl.laws import Law
-
-        return Law
-    raise AttributeError(f"module 'sipctl' has no attribute {name!r}")
+_API = {name: f"sipctl.api:{name}" for name in ("equilibria", "scenarios", "simulate", "stability",
+                                                 "sweep_basin", "sweep_gains", "sweep_robustness")}
+_SUBPACKAGES = {name: f"sipctl.{name}" for name in
+                ("api", "angles", "cli", "control", "errors", "export", "io", "laws", "limits", "metrics",
+                 "model", "paper", "params", "plots", "settings", "simulation", "sweeps")}
+__all__ = ["Law", "ParameterError", "PhysicalParams", "Trajectory", *sorted(_API), "__version__"]
+__getattr__, __dir__ = attach(__name__, {
+    **_API, **_SUBPACKAGES, "Law": "sipctl.laws:Law", "ParameterError": "sipctl.params:ParameterError",
+    "PhysicalParams": "sipctl.params:PhysicalParams", "Trajectory": "sipctl.simulation.trajectory:Trajectory",
+})

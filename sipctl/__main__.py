@@ -2,6 +2,6 @@
 
 import sys
 
-from sipctl.cli import main
+from sipctl.cli.commands import main
 
 sys.exit(main())

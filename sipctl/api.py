@@ -18,11 +18,11 @@ from typing import TYPE_CHECKING
 from sipctl.angles import parse_integer, parse_number, parse_pair
 from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
 from sipctl.params import ParameterError
-from sipctl.trajectory import Trajectory
+from sipctl.simulation.trajectory import Trajectory
 
 if TYPE_CHECKING:
-    from sipctl.equilibrium import Equilibrium
-    from sipctl.sweeps import BasinResult, GainMap, RobustnessResult
+    from sipctl.model.equilibrium import Equilibrium
+    from sipctl.sweeps.studies import BasinResult, GainMap, RobustnessResult
 
 
 def simulate(scenario: str | None = None, *, config: str | Path | None = None,
@@ -40,7 +40,7 @@ def simulate(scenario: str | None = None, *, config: str | Path | None = None,
     Returns the :class:`~sipctl.trajectory.Trajectory`: ``t``, ``q``, ``dq``, ``tau``, and
     ``reached``, ``settle_time``, ``rmse``, ``control_cost``, ``peak_torque``.
     """
-    from sipctl import run
+    from sipctl import settings as run
 
     if scenario is not None:
         settings = {**settings, "scenario": scenario}
@@ -52,7 +52,7 @@ def simulate(scenario: str | None = None, *, config: str | Path | None = None,
 def scenarios() -> list[dict]:
     """The paper's presets with their resolved parameters (``q_sv`` solved): what
     ``sipctl scenarios --json`` lists."""
-    from sipctl.presets import list_scenarios
+    from sipctl.paper.scenarios import list_scenarios
 
     return list_scenarios()
 
@@ -60,7 +60,7 @@ def scenarios() -> list[dict]:
 def _physical(settings: dict, command: str):
     """:class:`PhysicalParams` from the ``m l D g beta k`` of ``settings``; any other key is
     refused with ``command``'s name."""
-    from sipctl import run
+    from sipctl import settings as run
 
     unknown = sorted(set(settings) - set(run.PHYSICAL))
     if unknown:
@@ -73,7 +73,7 @@ def equilibria(*, tau: float | str = 0.0, box: tuple | str | None = None, **phys
     ``|theta1| <= box[1]`` (default 4 pi, 8 pi), with its stability: ``sipctl equilibria``.
     ``physical``: ``m l D g beta k``. The Newton start grid scales with the box (a box it
     cannot cover is refused); a box beyond the quadrature's verified domain gets a warning."""
-    from sipctl import equilibrium, generated
+    from sipctl.model import equilibrium, generated
 
     params = _physical(physical, "equilibria")
     box = equilibrium.DEFAULT_BOX if box is None else parse_pair(box, "box")
@@ -91,7 +91,7 @@ def stability(*, KB: float | str = 10.0, KP: float | str | None = None, KV: floa
     """Eq. (3)'s open-loop threshold and the exact closed-loop bound on ``K_P`` of IDA-PBC (21)
     at ``K_B`` (Sec. III-A, Fig. 3); with ``KP``, whether that gain stabilises, by the bound
     and by the eigenvalues of (23): ``sipctl stability``."""
-    from sipctl import analysis
+    from sipctl.model import stability as analysis
 
     params = _physical(physical, "stability")
     return analysis.stability_report(params, parse_number(KB, "KB"),
@@ -104,7 +104,7 @@ def sweep_gains(*, k_range=(0.5, 5.0), kp_range=(0.0, 40.0), grid=(60, 60), KB: 
     eigenvalues of (23), beside the exact boundary: ``sipctl sweep gains``."""
     import numpy as np
 
-    from sipctl import sweeps
+    from sipctl.sweeps import studies as sweeps
 
     params = _physical(physical, "sweep gains")
     nk, npp = _grid(grid)
@@ -122,8 +122,8 @@ def _grid(value, name: str = "grid") -> tuple[int, int]:
 
 
 def _sweep_spec(settings: dict, t_final, settle_tol, out, resume: bool, dask: str | None = None):
-    from sipctl import run
-    from sipctl.controllers import BUILT_IN
+    from sipctl import settings as run
+    from sipctl.model.controllers import BUILT_IN
 
     if resume and out is None:
         raise ParameterError("--resume continues the file of --out: give --out")
@@ -148,7 +148,7 @@ def sweep_basin(*, grid=(100, 100), th0_range=("-2*pi", "2*pi"), th1_range=("-6*
     th1_range``, each a success when it settles within ``settle_tol`` by ``t_final``:
     ``sipctl sweep basin``. ``settings``: the controller, its gains, the physical parameters,
     ``q_d``, ``dt``, ``rtol``, ``atol``, as for :func:`simulate`."""
-    from sipctl import sweeps
+    from sipctl.sweeps import studies as sweeps
 
     if "q0" in settings:
         raise ParameterError("sweep basin: the starts come from grid and the ranges, not q0")
@@ -170,7 +170,7 @@ def sweep_robustness(*, spread: float | str = 0.1, n: int | str = 200, seed: int
     settles within ``settle_tol`` by ``t_final``: ``sipctl sweep robustness``. ``q0``
     defaults to the nominal plant's left equilibrium (Fig. 5); other settings as for
     :func:`simulate`."""
-    from sipctl import sweeps
+    from sipctl.sweeps import studies as sweeps
 
     given_q0 = settings.get("q0") is not None
     spec, tol = _sweep_spec(settings, t_final, settle_tol, out, resume, dask)

@@ -19,11 +19,11 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from sipctl import generated
-from sipctl.controllers import controller as make_controller
+from sipctl.model import generated
+from sipctl.model.calls import BufferedCall
+from sipctl.model.controllers import controller as make_controller
 from sipctl.params import ParameterError, PhysicalParams
-from sipctl.simulation import BufferedCall
-from sipctl.trajectory import STATE_NAMES
+from sipctl.simulation.trajectory import STATE_NAMES
 
 try:
     import control as ct

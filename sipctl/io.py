@@ -31,10 +31,12 @@ import stat
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sipctl.trajectory import Trajectory
+if TYPE_CHECKING:
+    from sipctl.simulation.trajectory import Trajectory
 
 CSV_HEADER = "t,theta0,theta1,dtheta0,dtheta1,tau"
 TRAJECTORY_SUFFIXES = (".csv", ".npz")

@@ -33,8 +33,9 @@ from functools import cache
 
 import casadi as ca
 
-from sipctl import generated, radau
+from sipctl.model import generated
 from sipctl.params import ParameterError
+from sipctl.simulation import radau
 
 PHYSICAL = ("m", "l", "D", "g", "beta", "k")
 _NAME = re.compile(r"[a-z][a-z0-9_]{0,40}\Z")
@@ -104,7 +105,7 @@ class Law:
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not _NAME.match(self.name):
             raise ParameterError(f"a law's name must be lower case letters, digits and _, got {self.name!r}")
-        from sipctl.controllers import BUILT_IN
+        from sipctl.model.controllers import BUILT_IN
 
         if self.name in BUILT_IN or self.name == PYTHON:
             raise ParameterError(f"{self.name!r} names a built-in controller; give the law another name")
@@ -197,7 +198,7 @@ def compile_law(law: Law) -> Law:
             return known
         raise ParameterError(f"a different law named {law.name!r} is already in use; name this one otherwise")
     generated.register(_compiled(law))
-    from sipctl.controllers import register_controller
+    from sipctl.model.controllers import register_controller
 
     register_controller(law.name, law.gains, law.defaults, law.description or f"user law {law.name}")
     _REGISTRY[law.name] = law

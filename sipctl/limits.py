@@ -12,7 +12,7 @@ adaptive ones give up when they reach it, and a fixed-step run that would need m
 refused before it starts (:func:`check_fixed_steps`).
 
 The ranges of the inputs themselves (physical parameters, gains, states) are in
-:mod:`sipctl.params` and :func:`sipctl.simulation.simulate`.
+:mod:`sipctl.params` and :func:`sipctl.simulation.runner`.
 """
 
 from __future__ import annotations
@@ -116,7 +116,7 @@ def check_points(points: float, bytes_per_point: float, what: str) -> None:
 def fixed_steps(horizon: float, dt: float, h: float) -> float:
     """How many steps a fixed-step run to ``horizon`` takes with steps of at most ``h`` that
     land on every output sample ``0, dt, 2 dt, ...`` (and on ``horizon``): as
-    :func:`sipctl.simulation.simulate` steps (a float: may be huge)."""
+    :func:`sipctl.simulation.runner` steps (a float: may be huge)."""
     per = max(1.0, math.ceil(min(dt / h, 1e300) - 1e-9))
     full = math.floor(min(horizon / dt, 1e300) + 1e-9)
     rest = horizon - full * dt if full < 1e300 else 0.0

@@ -15,7 +15,7 @@ import pytest
 def pytest_sessionstart(session: pytest.Session) -> None:
     if hasattr(session.config, "workerinput"):  # an xdist worker: the controller has done it
         return
-    from sipctl import generated
+    from sipctl.model import generated
 
     try:
         generated.backend()

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from sipctl.analysis import linear_stability, stability_map, stability_report
+from sipctl.model.stability import linear_stability, stability_map, stability_report
 from sipctl.params import ParameterError, PhysicalParams
 
 

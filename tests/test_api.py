@@ -13,7 +13,7 @@ SCENARIO_NAMES = [s["name"] for s in sipctl.scenarios()]
 
 
 def cli_json(*args) -> dict:
-    return json_of(run_cli(*args, "--json"))  # sipctl.cli.main, as the script runs it
+    return json_of(run_cli(*args, "--json"))  # sipctl.cli.commands, as the script runs it
 
 
 @pytest.mark.parametrize("args, settings", [

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from benchmarks import baseline  # importable through pytest's pythonpath = ["."]
-from sipctl import generated
+from sipctl.model import generated
 
 PARAMS = np.array(list(baseline.PARAMS.values()))
 

@@ -19,13 +19,13 @@ from pathlib import Path
 import casadi as ca
 import pytest
 
-from sipctl import generated
+from sipctl.model import generated
 
 ROOT = Path(__file__).resolve().parents[1]
 GCC = shutil.which("gcc") or shutil.which("cc")
 needs_cc = pytest.mark.skipif(GCC is None, reason="no C compiler")
 # Prints the backend and 3 sin(0.5): the value proves the function ran.
-PROBE = ("from sipctl import generated\n"
+PROBE = ("from sipctl.model import generated\n"
          "f = generated.function('sip_tiny')\n"
          "print(generated.backend(), round(float(f([0.5, 1.0])[0]), 12))")
 EXPECTED = f"{round(3 * 0.479425538604203, 12)}"

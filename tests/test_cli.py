@@ -1,6 +1,6 @@
 """The command line, end to end, as a user runs it.
 
-``sipctl(...)`` runs :func:`sipctl.cli.main`, the function the ``sipctl`` script and
+``sipctl(...)`` runs :func:`sipctl.cli.commands`, the function the ``sipctl`` script and
 ``python -m sipctl`` call, in this process with its stdout, stderr and exit code captured (a
 subprocess would spend 0.3 s importing NumPy and CasADi each time); ``process=True`` runs
 ``python -m sipctl`` in a subprocess instead, for what only a process shows (the interpreter's
@@ -22,7 +22,7 @@ import sys
 import numpy as np
 import pytest
 
-from sipctl import cli
+from sipctl.cli import commands as cli
 from sipctl.io import read_trajectory
 
 

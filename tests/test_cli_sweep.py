@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from sipctl import store
+from sipctl.sweeps import store
 from tests.test_cli import assert_one_line_error, json_of, sipctl
 
 

@@ -10,8 +10,9 @@ import re
 
 import pytest
 
-from sipctl import cli, progress
-from sipctl.simulation import INTEGRATORS
+from sipctl.cli import commands as cli
+from sipctl.cli import progress
+from sipctl.simulation.runner import INTEGRATORS
 from tests.test_cli import sipctl
 
 LONG_FLOAT = re.compile(r"\d\.\d{7,}")  # 7.0200000000000005, -0.04611196855471261
@@ -106,9 +107,10 @@ def test_eta_after_a_resume_is_from_this_process_rate(monkeypatch):
 
 
 def test_plot_titles_name_the_controller_and_its_gains():
-    from sipctl import plots, sweeps
-    from sipctl.controllers import controller
+    from sipctl import plots
+    from sipctl.model.controllers import controller
     from sipctl.params import PhysicalParams
+    from sipctl.sweeps import studies as sweeps
 
     res = sweeps.robustness(controller("ida-pbc"), PhysicalParams(), spread=0.1, n=1, t_final=0.1)
     title = plots.robustness_figure(res)._suptitle.get_text()
@@ -127,7 +129,7 @@ def test_simulate_animate_mp4_from_the_command_line_is_an_mp4(tmp_path):
 
 
 def test_the_stability_formula_reads_as_the_paper_writes_it():
-    from sipctl.cli import _math_text
+    from sipctl.cli.commands import _math_text
 
     assert _math_text("(3*g**2*l**2 - 92*g*k*l*m)/(24*K_B*(g*l*m - 10*k))") == \
         "(3 g^2 l^2 - 92 g k l m)/(24 K_B (g l m - 10 k))"

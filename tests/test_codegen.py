@@ -17,7 +17,7 @@ import sympy as sp
 from derive import baselines, codegen, idapbc, kinematics, lagrangian
 from derive.hamiltonian import hamiltonian
 from derive.symbols import K_B, K_P, K_V, PHYSICAL, fl_kd, fl_kp, p, pd_kd, pd_kp, q, q_d, qd, tau
-from sipctl import generated
+from sipctl.model import generated
 
 ROOT = Path(__file__).resolve().parents[1]
 PI = np.pi
@@ -202,9 +202,9 @@ def test_inertia_is_symmetric_positive_definite_and_bdot_minus_2c_is_skew():
 
 
 def test_energy_is_conserved_along_the_generated_integrator():
-    from sipctl.controllers import controller
+    from sipctl.model.controllers import controller
     from sipctl.params import PhysicalParams
-    from sipctl.simulation import simulate
+    from sipctl.simulation.runner import simulate
 
     params = PhysicalParams(beta=0.0, k=1.0)
     tr = simulate(controller("none"), params, (0.8, -1.1), (0.0, 0.5), t_final=3.0, rtol=1e-11, atol=1e-11)
@@ -217,9 +217,9 @@ def test_energy_is_conserved_along_the_generated_integrator():
 
 def test_desired_energy_never_increases_under_ida_pbc():
     """Prop. 2: dH_d/dt <= 0 along the closed loop (Table I, test 1)."""
-    from sipctl.controllers import controller
+    from sipctl.model.controllers import controller
     from sipctl.params import PhysicalParams
-    from sipctl.simulation import simulate
+    from sipctl.simulation.runner import simulate
 
     params = PhysicalParams(k=1.0)
     ctrl = controller("ida-pbc", (10.0, 25.0, 1.0))
@@ -247,8 +247,8 @@ def test_checked_in_generated_code_is_up_to_date(tmp_path):
 
 def test_runtime_imports_without_sympy():
     code = ("import sys; sys.modules['sympy'] = None; sys.modules['derive'] = None\n"
-            "import sipctl.simulation, sipctl.generated\n"
-            "print(float(sipctl.generated.function('sip_gravity')([0.3, 0.1], [1,1,.1,9.81,.1,1])[0]))")
+            "import sipctl.simulation.runner, sipctl.model.generated\n"
+            "print(float(sipctl.model.generated.function('sip_gravity')([0.3, 0.1], [1,1,.1,9.81,.1,1])[0]))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stderr
 
@@ -257,7 +257,7 @@ def test_falls_back_to_serialised_functions_without_a_compiler(tmp_path):
     env = {k: v for k, v in os.environ.items() if k not in ("CC", "SIPCTL_BACKEND")}
     env["PATH"] = str(tmp_path)  # no cc, gcc or clang here
     env["SIPCTL_CACHE"] = str(tmp_path / "cache")
-    code = ("from sipctl import generated\n"
+    code = ("from sipctl.model import generated\n"
             "tip = generated.function('sip_tip')([0.4, -0.2], [1, 1, .1, 9.81, .1, 1])[0]\n"
             "print(generated.backend(), float(tip[1]))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env)
@@ -292,7 +292,7 @@ def test_state_feedback_law_is_tau_ff_minus_K_times_the_state_error(backend):
 def test_runtime_builder_reproduces_the_generated_driver():
     """sipctl.radau.build_drivers is the one definition: built at run time on the generated
     closed loop, its driver gives the generated driver's steps (issue 10, STYLE.md)."""
-    from sipctl import radau
+    from sipctl.simulation import radau
 
     xdot = generated.load("xdot_pd", "serialized")
     fns = radau.build_drivers(xdot, "user", generated.load("closed_loop_jacobian_pd", "serialized"))

@@ -9,13 +9,13 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from sipctl import comparison as C
-from sipctl.controllers import controller
+from sipctl.model.controllers import controller
+from sipctl.paper import comparison as C
+from sipctl.paper.reproduce import _study_sections
 from sipctl.params import PhysicalParams
-from sipctl.reproduce import _study_sections
-from sipctl.run import resolve
-from sipctl.simulation import simulate
-from sipctl.trajectory import Trajectory
+from sipctl.settings import resolve
+from sipctl.simulation.runner import simulate
+from sipctl.simulation.trajectory import Trajectory
 
 
 def hand_trajectory(t, q, tau):

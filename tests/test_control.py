@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import sipctl
-from sipctl.analysis import stability_report
-from sipctl.equilibrium import find_equilibria
+from sipctl.model.equilibrium import find_equilibria
+from sipctl.model.stability import stability_report
 from sipctl.params import PhysicalParams
 
 ct = pytest.importorskip("control")

@@ -12,11 +12,13 @@ import numpy as np
 import pytest
 
 import sipctl
-from sipctl import limits, run, simulation
-from sipctl.controllers import controller
+from sipctl import limits
+from sipctl import settings as run
+from sipctl.model.controllers import controller
 from sipctl.params import ParameterError, PhysicalParams
-from sipctl.pool import STATUS, rollout_pool
-from sipctl.simulation import DIVERGENCE_BOUND
+from sipctl.simulation import runner as simulation
+from sipctl.simulation.pool import STATUS, rollout_pool
+from sipctl.simulation.runner import DIVERGENCE_BOUND
 from tests.test_faults import main  # the CLI in-process, RuntimeWarnings as errors
 
 P = PhysicalParams()

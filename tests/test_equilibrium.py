@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from sipctl import generated
-from sipctl.equilibrium import find_equilibria, side_equilibrium, sweep_by_value
+from sipctl.model import generated
+from sipctl.model.equilibrium import find_equilibria, side_equilibrium, sweep_by_value
+from sipctl.paper.scenarios import SCENARIOS, get_scenario, list_scenarios
 from sipctl.params import ParameterError, PhysicalParams
-from sipctl.presets import SCENARIOS, get_scenario, list_scenarios
 
 K1 = PhysicalParams()  # MODEL.md's parameters, k = 1
 THRESHOLD = (13 + 2 * math.sqrt(31)) / 60  # eq. (3)

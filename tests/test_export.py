@@ -19,8 +19,10 @@ import numpy as np
 import pytest
 
 import sipctl
-from sipctl import cexport, cli, generated
+from sipctl.cli import commands as cli
+from sipctl.export import cexport
 from sipctl.io import OutputError
+from sipctl.model import generated
 from sipctl.params import ParameterError
 
 CC, MAKE = cexport.toolchain()

@@ -17,10 +17,13 @@ import zipfile
 import numpy as np
 import pytest
 
-from sipctl import cli, simulation, store, sweeps
-from sipctl.controllers import controller
+from sipctl.cli import commands as cli
+from sipctl.model.controllers import controller
 from sipctl.params import PhysicalParams
-from sipctl.simulation import DIVERGENCE_BOUND
+from sipctl.simulation import runner as simulation
+from sipctl.simulation.runner import DIVERGENCE_BOUND
+from sipctl.sweeps import store
+from sipctl.sweeps import studies as sweeps
 from tests.test_cli import sipctl
 
 P = PhysicalParams()

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from sipctl import io
-from sipctl.run import run
+from sipctl.settings import run
 
 
 @pytest.fixture(scope="module")

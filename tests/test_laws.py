@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import sipctl
-from sipctl import generated
 from sipctl.laws import Law, compile_law
+from sipctl.model import generated
 
 needs_cc = pytest.mark.skipif(generated.find_compiler() is None, reason="no C compiler")
 

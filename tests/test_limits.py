@@ -12,8 +12,9 @@ import warnings
 
 import pytest
 
-from sipctl import equilibrium, limits
+from sipctl import limits
 from sipctl.angles import parse_integer
+from sipctl.model import equilibrium
 from sipctl.params import Gains, ParameterError, PhysicalParams
 from tests.test_cli import assert_one_line_error, sipctl
 
@@ -145,7 +146,7 @@ def test_equilibria_in_a_larger_box_say_how_they_searched(monkeypatch):
     res = json.loads(out)
     assert res["starts"] == list(equilibrium.start_grid((20, 30)))
     assert [e["stable"] for e in res["equilibria"]] == [True, False, True]
-    from sipctl import generated  # a box beyond the verified domain says so, in one line
+    from sipctl.model import generated  # a box beyond the verified domain says so, in one line
 
     monkeypatch.setattr(generated, "verified_domain", lambda: {"theta0": 15.0, "theta1": 30.0})
     code, out, err = main("equilibria", "--box", "20", "30", "--json")

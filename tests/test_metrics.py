@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from sipctl import metrics
-from sipctl.controllers import controller
+from sipctl.model.controllers import controller
 from sipctl.params import PhysicalParams
-from sipctl.simulation import simulate
-from sipctl.trajectory import Trajectory
+from sipctl.simulation.runner import simulate
+from sipctl.simulation.trajectory import Trajectory
 
 T = np.arange(11) * 1.0  # 0, 1, ..., 10 s
 

@@ -16,8 +16,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sipctl import io, store
-from sipctl.run import run
+from sipctl import io
+from sipctl.settings import run
+from sipctl.sweeps import store
 from tests.test_cli import assert_one_line_error, sipctl
 
 

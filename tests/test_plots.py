@@ -7,12 +7,13 @@ import numpy as np
 import pytest
 from matplotlib.collections import PathCollection, QuadMesh
 
-from sipctl import plots, sweeps
+from sipctl import plots
 from sipctl.io import OutputError
+from sipctl.paper.reproduce import FIG3_K, FIG3_KP
+from sipctl.paper.scenarios import q_sv, table1_starts
 from sipctl.params import PhysicalParams
-from sipctl.presets import q_sv
-from sipctl.reproduce import FIG3_K, FIG3_KP
-from sipctl.run import run
+from sipctl.settings import run
+from sipctl.sweeps import studies as sweeps
 from tests.test_cli import assert_one_line_error, sipctl
 
 P = PhysicalParams()
@@ -91,7 +92,7 @@ def test_titles_write_starts_as_the_axes_do():
 
 
 def test_fig3_labels_and_legend_cover_no_data():
-    from sipctl import analysis
+    from sipctl.model import stability as analysis
 
     smap = analysis.stability_map(P, 10.0, FIG3_K, FIG3_KP)
     fig = drawn(plots.stability_figure(smap, [(1.0, 25.0, "Table I, k = 1"), (2.0, 1.0, "Table I, k = 2")]))
@@ -150,7 +151,7 @@ def basin_result(th0_range=(-2 * math.pi, 2 * math.pi), th1_range=(-6 * math.pi,
 
 
 def test_basin_plot_marks_unsettled_failed_and_paper_starts():
-    fig = drawn(plots.basin_figure(basin_result()))
+    fig = drawn(plots.basin_figure(basin_result(), starts=table1_starts(P)))  # what the CLI marks
     ax = fig.axes[0]
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert "not settled by 60 s (3)" in labels and "diverged or failed (2)" in labels
@@ -169,7 +170,7 @@ def test_basin_plot_marks_unsettled_failed_and_paper_starts():
 
 
 def test_basin_plot_marks_only_starts_inside_its_range():
-    fig = drawn(plots.basin_figure(basin_result((-1.0, 1.0), (-2.0, 2.0))))
+    fig = drawn(plots.basin_figure(basin_result((-1.0, 1.0), (-2.0, 2.0)), starts=table1_starts(P)))
     labels = [ln.get_label() for ln in fig.axes[0].get_lines()]
     assert [lb for lb in labels if lb.startswith("Table I start")] == [r"Table I start $[\pi/4, {-}\pi/4]$"]
 
@@ -205,7 +206,7 @@ def test_animation_mp4_is_an_mp4(tmp_path, table1_2):
 
 
 def test_mp4_without_ffmpeg_names_gif(tmp_path, monkeypatch, table1_2):
-    monkeypatch.setattr(plots, "ffmpeg_available", lambda: False)
+    monkeypatch.setattr(plots.animation, "ffmpeg_available", lambda: False)
     with pytest.raises(OutputError, match=r"needs ffmpeg.*\.gif"):
         plots.animate(table1_2, tmp_path / "a.mp4")
     assert not (tmp_path / "a.mp4").exists()

@@ -5,7 +5,8 @@ import io
 
 import pytest
 
-from sipctl import __version__, progress
+from sipctl import __version__
+from sipctl.cli import progress
 from tests.test_cli import sipctl
 
 
@@ -83,9 +84,9 @@ def test_quiet_and_verbose_are_accepted_before_and_after_the_command():
 
 
 def test_the_command_line_gives_its_caller_the_verbosity_back():
-    """``sipctl.cli.main`` in a process that goes on (the API, a notebook, the tests): its
+    """``sipctl.cli.commands`` in a process that goes on (the API, a notebook, the tests): its
     ``-q``/``-v`` last only for that command."""
-    from sipctl import cli
+    from sipctl.cli import commands as cli
 
     progress.set_verbosity(progress.NORMAL)
     assert cli.main(["-q", "scenarios", "--json"]) == 0

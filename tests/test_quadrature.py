@@ -3,7 +3,7 @@ high-precision (mpmath) quadrature, and the manifest records the domain they are
 
 from derive import quadrature_study
 from derive.lowering import INNER_BOX, INNER_NODES, QUADRATURE_NODES, VERIFIED_BOX, VERIFIED_MAX_ERROR
-from sipctl import generated
+from sipctl.model import generated
 
 
 def test_inner_order_reaches_round_off_and_fewer_nodes_do_not():

@@ -20,7 +20,7 @@ def test_the_readme_python_examples_run(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     # the Law example runs on CasADi's virtual machine here (its C compile, ~10 s, is timed by
     # benchmarks/laws.py; tests/test_laws.py holds the compile path)
-    from sipctl import generated
+    from sipctl.model import generated
 
     generated.backend()  # the built-in functions keep their backend (compiled C where there is a compiler)
     monkeypatch.setenv("SIPCTL_BACKEND", "serialized")

@@ -14,7 +14,7 @@ N m and closed-loop eigenvalues of several hundred 1/s (MODEL.md).
 import numpy as np
 import pytest
 
-from sipctl.run import DEFAULTS, run
+from sipctl.settings import DEFAULTS, run
 
 pytestmark = pytest.mark.xdist_group("run-accuracy")  # one worker computes the reference once
 

@@ -2,7 +2,8 @@
 
 import json
 
-from sipctl import generated, presets
+from sipctl.model import generated
+from sipctl.paper import scenarios as presets
 from sipctl.params import PhysicalParams
 
 

@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sipctl.controllers import controller
+from sipctl.model.controllers import controller
 from sipctl.params import ParameterError, PhysicalParams
-from sipctl.simulation import simulate
+from sipctl.simulation.runner import simulate
 
 
 @settings(max_examples=15, deadline=None)
@@ -64,8 +64,8 @@ def test_sampled_control_is_a_zero_order_hold_checked_against_scipy():
     dynamics) gives the same run."""
     from scipy.integrate import solve_ivp
 
-    from sipctl import generated
-    from sipctl.simulation import BufferedCall
+    from sipctl.model import generated
+    from sipctl.model.calls import BufferedCall
 
     p, ctrl, rate, T = PhysicalParams(), controller("ida-pbc"), 1000.0, 0.1  # the transient: 0.05 s
     q0 = (-6.18754099, 6.87201864)  # Table I test 2: the stiffest start transient

@@ -5,12 +5,13 @@ the nominal one at zero spread, and interrupted sweeps resume."""
 import numpy as np
 import pytest
 
-import sipctl.cluster
-from sipctl import store, sweeps
-from sipctl.controllers import controller
+import sipctl.sweeps.cluster
+from sipctl.model.controllers import controller
 from sipctl.params import ParameterError, PhysicalParams
-from sipctl.pool import rollout_pool
-from sipctl.simulation import simulate
+from sipctl.simulation.pool import rollout_pool
+from sipctl.simulation.runner import simulate
+from sipctl.sweeps import store
+from sipctl.sweeps import studies as sweeps
 
 P = PhysicalParams()
 Q_LEFT = (-6.18754099, 6.87201864)
@@ -120,7 +121,7 @@ def test_mismatched_plant_changes_the_run_and_matching_model_does_not():
 
 def test_basin_on_a_local_dask_cluster_equals_the_local_run(monkeypatch):
     distributed = pytest.importorskip("distributed")
-    monkeypatch.setattr(sipctl.cluster, "DASK_CHUNK", 5)  # 12 runs: three tasks
+    monkeypatch.setattr(sipctl.sweeps.cluster, "DASK_CHUNK", 5)  # 12 runs: three tasks
     kwargs = dict(grid=(4, 3), th0_range=(-1, 1), th1_range=(-2, 2), t_final=2.0)
     local = sweeps.basin(controller("pd"), P, **kwargs)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,

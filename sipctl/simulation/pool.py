@@ -4,7 +4,7 @@
 generated ``integrate_batch_<c>`` (64 runs per C call, each advanced by hundreds of
 error-controlled Radau IIA attempts on the generated code's threads) and keeps, per run, the
 figures of merit of :mod:`sipctl.metrics` on the same output grid as
-:func:`sipctl.simulation.simulate`: settling, RMSE, cost, peak torque.
+:func:`sipctl.simulation.runner`: settling, RMSE, cost, peak torque.
 """
 
 from __future__ import annotations
@@ -13,20 +13,15 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
-from functools import cache
 
 import numpy as np
 
-from sipctl import generated, radau
-from sipctl.controllers import Controller
 from sipctl.metrics import SETTLE_TOL
-from sipctl.simulation import (
-    MAX_ATTEMPTS,
-    BufferedCall,
-    dense_output,
-    output_grid,
-    step_divergence,
-)
+from sipctl.model import generated
+from sipctl.model.calls import BufferedCall, mapped
+from sipctl.model.controllers import Controller
+from sipctl.simulation import radau
+from sipctl.simulation.runner import MAX_ATTEMPTS, dense_output, output_grid, step_divergence
 
 STATUS = ("pending", "ok", "diverged", "failed")  # codes 0..3 in the ``status`` arrays
 
@@ -67,11 +62,6 @@ class PoolResult:
                              if f.name != "stats"}, stats=self.stats)
 
 
-@cache
-def _tau_call(name: str, n: int) -> BufferedCall:
-    return BufferedCall(generated.function(f"ctrl_{name}").map(n))
-
-
 def _torques(ctrl: Controller, samples: list, q_d: np.ndarray, model: np.ndarray,
              gains: np.ndarray) -> list[np.ndarray]:
     """The control law at every sampled state of one batch call, in one mapped call (padded
@@ -84,7 +74,7 @@ def _torques(ctrl: Controller, samples: list, q_d: np.ndarray, model: np.ndarray
     size = 1 << max(6, (n - 1).bit_length())
     pad = size - n
     X, P = np.vstack([X, np.repeat(X[:1], pad, axis=0)]), np.vstack([P, np.repeat(P[:1], pad, axis=0)])
-    tau = _tau_call(ctrl.name, size)(X.ravel(), np.tile(q_d, size), P.ravel(), np.tile(gains, size))[0]
+    tau = mapped(f"ctrl_{ctrl.name}", size)(X.ravel(), np.tile(q_d, size), P.ravel(), np.tile(gains, size))[0]
     return np.split(tau[:n].copy(), np.cumsum([len(t) for _, t, _ in samples])[:-1])
 
 
@@ -103,7 +93,7 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
     threads. The summaries (peak torque, settling within ``tol``, squared error, torque
     integral) are taken
     on the ``dt_out`` grid, read off each step's collocation polynomial
-    (:func:`sipctl.simulation.dense_output`), as :func:`sipctl.simulation.simulate` does.
+    (:func:`sipctl.simulation.dense_output`), as :func:`sipctl.simulation.runner` does.
     ``on_done(indices, result)`` is called whenever runs finish, with ``result`` holding the
     summaries of exactly those runs (:meth:`PoolResult.take`).
     """

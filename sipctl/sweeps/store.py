@@ -35,9 +35,9 @@ from pathlib import Path
 import numpy as np
 
 from sipctl import io
-from sipctl.controllers import GAIN_NAMES
+from sipctl.model.controllers import GAIN_NAMES
 from sipctl.params import ParameterError, PhysicalParams
-from sipctl.pool import STATUS
+from sipctl.simulation.pool import STATUS
 
 FORMAT_VERSION = 2
 CODES = {"status": STATUS}  # integer codes -> meaning, stored as "<name>_codes"

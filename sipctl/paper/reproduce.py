@@ -19,12 +19,15 @@ from pathlib import Path
 
 import numpy as np
 
-from sipctl import analysis, comparison, equilibrium, generated, io, plots
+from sipctl import io, plots
 from sipctl.metrics import PAPER_HORIZON_S
+from sipctl.model import equilibrium, generated
+from sipctl.model import stability as analysis
+from sipctl.paper import comparison
+from sipctl.paper.scenarios import SCENARIOS
 from sipctl.params import PhysicalParams
-from sipctl.presets import SCENARIOS
-from sipctl.run import DEFAULTS, RunSpec, execute, resolve, summary
-from sipctl.trajectory import Trajectory
+from sipctl.settings import DEFAULTS, RunSpec, execute, resolve, summary
+from sipctl.simulation.trajectory import Trajectory
 
 TABLE1 = [f"table1-{i}" for i in range(1, 7)]
 FIG5 = ["fig5-ida", "fig5-pd", "fig5-fl"]

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from sipctl import metrics
-from sipctl.controllers import Controller
+from sipctl.model.controllers import Controller
 from sipctl.params import PhysicalParams
 
 if TYPE_CHECKING:  # plotting pulls in matplotlib; only when asked

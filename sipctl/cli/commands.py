@@ -16,7 +16,7 @@ import sys
 import warnings
 from collections.abc import Sequence
 
-from sipctl import progress
+from sipctl.cli import progress
 from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
 from sipctl.params import ParameterError
 
@@ -57,7 +57,7 @@ def version_text() -> str:
 
     parts = []
     try:
-        from sipctl import generated
+        from sipctl.model import generated
 
         man = generated.manifest()
         parts.append(f"generated code {man['content_hash'][:12]}")
@@ -200,7 +200,7 @@ def _sweep_parser(sub) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``sipctl`` (imports the runtime for its defaults)."""
-    from sipctl.run import DEFAULTS
+    from sipctl.settings import DEFAULTS
 
     parser = _Parser(prog="sipctl", allow_abbrev=False,
                      description="Soft inverted pendulum: simulate the paper's IDA-PBC, PD and FL "
@@ -416,7 +416,7 @@ def number(v) -> str:
 
 def controller_label(name: str) -> str:
     """The CLI's name of a controller (``ida-pbc`` for the generated ``ida_pbc``)."""
-    from sipctl.controllers import CONTROLLERS
+    from sipctl.model.controllers import CONTROLLERS
 
     return {v: k for k, v in CONTROLLERS.items()}.get(name, name)
 
@@ -429,7 +429,7 @@ def named(values: dict) -> str:
 def named_gains(controller: str, gains) -> str:
     """A controller's gains by their names in the paper; ``gains`` a dict or a list in the
     generated order."""
-    from sipctl.controllers import GAIN_NAMES, generated_name
+    from sipctl.model.controllers import GAIN_NAMES, generated_name
 
     if isinstance(gains, dict):
         return named(gains)
@@ -486,13 +486,13 @@ def eigenvalues_text(pairs: Sequence[Sequence[float]]) -> str:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from sipctl import run
+    from sipctl import settings as run
 
     config = run.load_config(args.config) if args.config else {}
     outputs = {k: getattr(args, k) or config.get(k) for k in run.OUTPUT_KEYS}
     run.check_outputs(outputs)
     if outputs["animate"]:  # the format, before anything runs
-        from sipctl.plots import check_animation_path
+        from sipctl.plots.animation import check_animation_path
 
         check_animation_path(outputs["animate"])
     settings = {k: getattr(args, k, None) for k in run.RUN_KEYS}
@@ -525,7 +525,7 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _scenarios(args: argparse.Namespace) -> int:
-    from sipctl.presets import list_scenarios
+    from sipctl.paper.scenarios import list_scenarios
 
     items = list_scenarios()
     if args.json:
@@ -540,9 +540,10 @@ def _scenarios(args: argparse.Namespace) -> int:
 
 
 def _equilibria(args: argparse.Namespace) -> int:
-    from sipctl import api, equilibrium, io
+    from sipctl import api, io
     from sipctl.angles import parse_number, parse_pair
-    from sipctl.run import PHYSICAL, physical_params
+    from sipctl.model import equilibrium
+    from sipctl.settings import PHYSICAL, physical_params
 
     if args.plot:
         io.check_writable(args.plot, io.IMAGE_SUFFIXES)
@@ -556,7 +557,7 @@ def _equilibria(args: argparse.Namespace) -> int:
     box = parse_pair(args.box, "box") if args.box else equilibrium.DEFAULT_BOX
     starts = equilibrium.start_grid(box)
     if args.plot:
-        from sipctl import reproduce  # matplotlib: only for a figure (0.5-1 s of start-up)
+        from sipctl.paper import reproduce  # matplotlib: only for a figure (0.5-1 s of start-up)
 
         reproduce.figure2(params, args.plot, tau=tau, box=box,
                           progress=progress.ProgressBar("equilibria for Fig. 2", unit="Newton iterations"))
@@ -581,9 +582,10 @@ def _math_text(formula: str) -> str:
 
 
 def _stability(args: argparse.Namespace) -> int:
-    from sipctl import analysis, io
+    from sipctl import io
     from sipctl.angles import parse_number
-    from sipctl.run import physical_params
+    from sipctl.model import stability as analysis
+    from sipctl.settings import physical_params
 
     params = physical_params(vars(args))
     K_B, K_V = parse_number(args.KB, "KB"), parse_number(args.KV, "KV")
@@ -592,7 +594,7 @@ def _stability(args: argparse.Namespace) -> int:
         io.check_writable(args.plot, io.IMAGE_SUFFIXES)
     report = analysis.stability_report(params, K_B, K_P, K_V)
     if args.plot:
-        from sipctl import reproduce  # matplotlib: only for a figure
+        from sipctl.paper import reproduce  # matplotlib: only for a figure
 
         reproduce.figure3(params, K_B, args.plot, K_V=K_V)
     if args.json:
@@ -618,8 +620,8 @@ def _stability(args: argparse.Namespace) -> int:
 
 def _reproduce(args: argparse.Namespace) -> int:
     from sipctl.angles import parse_number
-    from sipctl.reproduce import reproduce
-    from sipctl.run import resolve
+    from sipctl.paper.reproduce import reproduce
+    from sipctl.settings import resolve
 
     t_final, dt, rtol = (parse_number(v, n) for v, n in ((args.t_final, "t-final"), (args.dt, "dt"),
                                                           (args.rtol, "rtol")))
@@ -641,8 +643,9 @@ SWEEP_SETTINGS = ("controller", "m", "l", "D", "g", "beta", "k", "KB", "KP", "KV
 def _sweep(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from sipctl import api, io, store
-    from sipctl.run import PHYSICAL
+    from sipctl import api, io
+    from sipctl.settings import PHYSICAL
+    from sipctl.sweeps import store
 
     for path, suffix in ((args.out, (".npz",)), (args.plot, io.IMAGE_SUFFIXES)):
         if path:
@@ -672,7 +675,13 @@ def _sweep(args: argparse.Namespace) -> int:
 
         figure = {"gains": plots.gain_map_figure, "basin": plots.basin_figure,
                   "robustness": plots.robustness_figure}[args.sweep]
-        plots.save(figure(result), args.plot)
+        marks = {}
+        if args.sweep == "basin":  # Table I's starts, where they fall in the grid
+            from sipctl.paper.scenarios import table1_starts
+            from sipctl.params import PhysicalParams
+
+            marks = {"starts": table1_starts(PhysicalParams(**result.meta["params"]))}
+        plots.save(figure(result, **marks), args.plot)
     summary = result.to_dict()
     if args.json:
         _print_json(summary)
@@ -690,7 +699,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from sipctl import cexport
+    from sipctl.export import cexport
 
     try:
         result = cexport.export(args.controller, args.out, force=args.force, precision=args.precision,
@@ -732,8 +741,8 @@ COMMANDS = {"sweep": _sweep, "simulate": _simulate, "scenarios": _scenarios, "eq
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``sipctl`` with ``argv`` (default ``sys.argv[1:]``); return the exit code."""
-    from sipctl.generated import GeneratedCodeError
     from sipctl.io import OutputError, StdoutError
+    from sipctl.model.generated import GeneratedCodeError
     argv = list(sys.argv[1:] if argv is None else argv)
     real_stdout, real_showwarning, level = sys.stdout, warnings.showwarning, progress.verbosity()
     sys.stdout, warnings.showwarning = _Stdout(real_stdout), _one_line_warning
@@ -759,7 +768,7 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)
         return EXIT_USAGE
     except Exception as err:  # never a traceback for the user, unless asked
-        from sipctl.store import caused_by_interrupt
+        from sipctl.sweeps.store import caused_by_interrupt
 
         if caused_by_interrupt(err):  # a Ctrl-C that CasADi wrapped into a SystemError
             _interrupted(err)

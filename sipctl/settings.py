@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from sipctl.angles import parse_number, parse_pair
-from sipctl.controllers import (
+from sipctl.model.controllers import (
     CONTROLLERS,
     GAIN_NAMES,
     PAPER_GAINS,
@@ -38,10 +38,10 @@ from sipctl.controllers import (
     gain_name,
     generated_name,
 )
+from sipctl.paper.scenarios import Q_SV, default_ida_gains, get_scenario, q_sv
 from sipctl.params import ParameterError, PhysicalParams
-from sipctl.presets import Q_SV, default_ida_gains, get_scenario, q_sv
-from sipctl.simulation import FIXED_STEP, INTEGRATORS, simulate
-from sipctl.trajectory import Trajectory
+from sipctl.simulation.runner import FIXED_STEP, INTEGRATORS, simulate
+from sipctl.simulation.trajectory import Trajectory
 
 PHYSICAL = ("m", "l", "D", "g", "beta", "k")
 PAIRS = ("q0", "dq0", "qd")

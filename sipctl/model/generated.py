@@ -70,7 +70,7 @@ def _reason(err: OSError) -> str:
 def generated_dir() -> Path:
     """The folder holding ``manifest.json`` (``SIPCTL_GENERATED`` overrides)."""
     env = os.environ.get("SIPCTL_GENERATED")
-    path = Path(env) if env else Path(__file__).resolve().parents[1] / "generated"
+    path = Path(env) if env else Path(__file__).resolve().parents[2] / "generated"
     if not (path / "manifest.json").is_file():
         raise GeneratedCodeError(f"no generated code in {path}: run `make derive`")
     return path

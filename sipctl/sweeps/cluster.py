@@ -16,9 +16,9 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from sipctl.controllers import Controller
+from sipctl.model.controllers import Controller
 from sipctl.params import ParameterError
-from sipctl.pool import PoolResult, rollout_pool
+from sipctl.simulation.pool import PoolResult, rollout_pool
 
 DASK_CHUNK = 512  # runs per Dask task
 DASK_CONNECT_TIMEOUT_S = 10.0  # a scheduler that has not answered by then is given up

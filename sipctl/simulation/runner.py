@@ -25,42 +25,23 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from functools import cache
 from typing import NamedTuple
 
 import numpy as np
 
-from sipctl import generated, limits, radau
-from sipctl.controllers import Controller
+from sipctl import limits
 from sipctl.metrics import AUTO_CAP_S, HOLD_S, SETTLE_TOL, hold_index, sample_error
+from sipctl.model import generated
+from sipctl.model.calls import BufferedCall, mapped
+from sipctl.model.controllers import Controller
 from sipctl.params import ParameterError, PhysicalParams
-from sipctl.radau import N_STATE
-from sipctl.trajectory import Trajectory
+from sipctl.simulation import radau
+from sipctl.simulation.radau import N_STATE
+from sipctl.simulation.trajectory import Trajectory
 
 INTEGRATORS = ("radau", "radau-fixed", "rk4", "scipy-radau", "scipy-bdf", "scipy-lsoda")
 FIXED_STEP = ("radau-fixed", "rk4")  # the integrators that take steps of --h
 DIVERGENCE_BOUND = 1e6  # |state| beyond this is called divergence
-
-
-class BufferedCall:
-    """Zero-copy evaluation of a CasADi function on preallocated NumPy arrays."""
-
-    def __init__(self, fn, n_out: int | None = None):
-        self.fn = fn
-        self.args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
-        n_out = fn.n_out() if n_out is None else n_out
-        self.res = [np.zeros(fn.nnz_out(i)) for i in range(n_out)]
-        self.buf, self.trigger = fn.buffer()
-        for i, a in enumerate(self.args):
-            self.buf.set_arg(i, memoryview(a))
-        for i, r in enumerate(self.res):
-            self.buf.set_res(i, memoryview(r))
-
-    def __call__(self, *values) -> list[np.ndarray]:
-        for a, v in zip(self.args, values, strict=True):
-            a[...] = v
-        self.trigger()
-        return self.res
 
 
 def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(0.0, 0.0),
@@ -164,7 +145,7 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
     elif python_law:
         tau = np.array([ctrl.torque(t, x) for t, x in zip(grid, states, strict=False)])
     else:
-        tau = _mapped_call(f"ctrl_{ctrl.name}", n)(
+        tau = mapped(f"ctrl_{ctrl.name}", n)(
             states.ravel(), np.tile(q_d, n), np.tile(model.vector(), n),  # the controller sees its model
             np.tile(ctrl.gains.vector(), n))[0].copy() if n else np.zeros(0)
     visited = np.maximum(stats.pop("max_abs_theta", np.zeros(2)), np.max(np.abs(states[:, :2]), axis=0)
@@ -198,12 +179,6 @@ def output_grid(t_final: float, dt_out: float) -> np.ndarray:
         grid = np.r_[grid, t_final]
     grid[-1] = min(grid[-1], t_final)
     return grid
-
-
-@cache
-def _mapped_call(name: str, n: int) -> BufferedCall:
-    """``name`` mapped over ``n`` columns, called zero-copy (column-major flat inputs)."""
-    return BufferedCall(generated.function(name).map(n))
 
 
 def first_diverged(X: np.ndarray) -> int | None:

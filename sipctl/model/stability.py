@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sipctl import generated
+from sipctl.model import generated
 from sipctl.params import ParameterError, PhysicalParams, check_gain
 
 EIG_TOL = 1e-9

@@ -16,11 +16,10 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import cache
 
 import numpy as np
 
-from sipctl import generated
+from sipctl.model.calls import mapped
 from sipctl.params import MAX_TORQUE, ParameterError, PhysicalParams
 
 DEFAULT_BOX = (4 * math.pi, 8 * math.pi)  # |theta0| <= 4 pi, |theta1| <= 8 pi
@@ -50,14 +49,6 @@ class Equilibrium:
 STATIC_CHUNK = 4096  # columns per call of the mapped sip_static (one map, reused)
 
 
-@cache
-def _static_call():
-    """``sip_static`` mapped over :data:`STATIC_CHUNK` columns, called zero-copy."""
-    from sipctl.simulation import BufferedCall
-
-    return BufferedCall(generated.function("sip_static").map(STATIC_CHUNK))
-
-
 def _static_batch(q: np.ndarray, tau: np.ndarray, pvec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Residual ``(2, n)`` and Jacobian ``(n, 2, 2)`` of eq. (2) at the columns of ``q``
     (``pvec`` (6, n), or (6, 1) for all), in chunks of :data:`STATIC_CHUNK` columns of one
@@ -66,7 +57,7 @@ def _static_batch(q: np.ndarray, tau: np.ndarray, pvec: np.ndarray) -> tuple[np.
     if n == 0:
         return np.zeros((2, 0)), np.zeros((0, 2, 2))
     pvec = np.broadcast_to(pvec, (pvec.shape[0], n))
-    call, res, jac = _static_call(), np.empty((2, n)), np.empty((n, 2, 2))
+    call, res, jac = mapped("sip_static", STATIC_CHUNK), np.empty((2, n)), np.empty((n, 2, 2))
     for a in range(0, n, m):
         b = min(n, a + m)
         pad = m - (b - a)  # the last chunk repeats its first column

@@ -33,10 +33,11 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from sipctl import generated, metrics
-from sipctl.run import RunSpec, execute, resolve
-from sipctl.simulation import BufferedCall
-from sipctl.trajectory import Trajectory
+from sipctl import metrics
+from sipctl.model import generated
+from sipctl.model.calls import BufferedCall
+from sipctl.settings import RunSpec, execute, resolve
+from sipctl.simulation.trajectory import Trajectory
 
 COMPARED = ("fig5-ida", "fig5-pd", "fig5-fl")
 LABELS = {"fig5-ida": "IDA-PBC", "fig5-pd": "PD", "fig5-fl": "FL"}

@@ -17,9 +17,9 @@ import os
 from dataclasses import dataclass, field
 from functools import cache
 
-from sipctl import generated
-from sipctl.controllers import GAIN_NAMES, PAPER_GAINS, generated_name
-from sipctl.equilibrium import side_equilibrium
+from sipctl.model import generated
+from sipctl.model.controllers import GAIN_NAMES, PAPER_GAINS, generated_name
+from sipctl.model.equilibrium import side_equilibrium
 from sipctl.params import ParameterError, PhysicalParams
 
 Q_SV = "q_sv"  # marker: start at the side equilibrium of eq. (2) for the scenario's k
@@ -98,13 +98,16 @@ def q_sv(params: PhysicalParams) -> tuple[float, float]:
     return theta
 
 
+# Table I's starts, each with its text (Sec. IV-A)
+TABLE1_STARTS = (((math.pi / 4, -math.pi / 4), "[pi/4, -pi/4]"), (Q_SV, "q_sv"),
+                 ((2 * math.pi, -6 * math.pi), "[2*pi, -6*pi]"))
+
+
 def _table1() -> list[Scenario]:
-    starts = [((math.pi / 4, -math.pi / 4), "[pi/4, -pi/4]"), (Q_SV, "q_sv"),
-              ((2 * math.pi, -6 * math.pi), "[2*pi, -6*pi]")]
     out = []
     for row, (k, gains, letters) in enumerate([(1.0, IDA_GAINS_K1, "adbecf"),
                                                (2.0, IDA_GAINS_K2, "gjhkil")]):
-        for i, (q0, text) in enumerate(starts):
+        for i, (q0, text) in enumerate(TABLE1_STARTS):
             test = 3 * row + i + 1
             fig = f"Fig. 4{letters[2 * i]},4{letters[2 * i + 1]}"
             out.append(Scenario(f"table1-{test}", f"Table I test {test}: IDA-PBC, k = {k:g}, start {text}",
@@ -124,6 +127,22 @@ def _fig5() -> list[Scenario]:
 
 
 SCENARIOS: dict[str, Scenario] = {s.name: s for s in [*_table1(), *_fig5()]}
+
+
+def table1_starts(params: PhysicalParams) -> list[tuple[tuple[float, float], str]]:
+    """Table I's three starts for ``params`` as ``(q0, text)``: ``[pi/4, -pi/4]``, ``q_sv`` of
+    ``params`` (left out when it has no side equilibrium) and ``[2*pi, -6*pi]``, e.g. to mark
+    them on a basin (:func:`sipctl.plots.sweeps.basin_figure`)."""
+    out = []
+    for q0, text in TABLE1_STARTS:
+        if q0 != Q_SV:
+            out.append((q0, text))
+            continue
+        try:
+            out.append((q_sv(params), text))
+        except ParameterError:  # no side equilibrium at this k
+            pass
+    return out
 
 
 def get_scenario(name: str) -> Scenario:

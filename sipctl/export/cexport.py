@@ -44,12 +44,12 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from sipctl import generated
-from sipctl.controllers import GAIN_NAMES, PAPER_GAINS
-from sipctl.controllers import controller as make_controller
 from sipctl.io import OutputError
+from sipctl.model import generated
+from sipctl.model.controllers import GAIN_NAMES, PAPER_GAINS
+from sipctl.model.controllers import controller as make_controller
 from sipctl.params import ParameterError, PhysicalParams
-from sipctl.trajectory import Trajectory
+from sipctl.simulation.trajectory import Trajectory
 
 TEMPLATES = Path(__file__).parent / "templates" / "cexport"
 PRECISIONS = ("double", "float")
@@ -164,7 +164,7 @@ def _law_gains(lw: Law, scenario_controller: str, scenario_gains: tuple, k: floa
     if lw.example_gains is not None:
         return lw.example_gains
     if lw.generated == "ida_pbc":
-        from sipctl.presets import default_ida_gains
+        from sipctl.paper.scenarios import default_ida_gains
 
         return default_ida_gains(k)
     return PAPER_GAINS[lw.generated]
@@ -188,7 +188,7 @@ def reference_vectors(lw: Law, runs: Sequence[str] = VECTOR_RUNS, t_final: float
     ``theta1`` set to exactly 0, and the target at rest; with each run's parameters and this
     law's gains (the run's own if it ran this law). ``tau`` and ``xdot`` are the generated
     functions' (serialised backend, double): the values the export must reproduce."""
-    from sipctl.presets import get_scenario
+    from sipctl.paper.scenarios import get_scenario
 
     rows: list[tuple] = []
     for name in runs:
@@ -561,7 +561,7 @@ def _program_files(lw: Law, real: str, with_model: bool) -> dict[str, str]:
 def closed_loop_defaults(lw: Law) -> dict[str, str]:
     """The closed-loop program's defaults: the start, parameters and gains of ``lw``'s preset,
     10 s (placeholders of ``closed_loop.c.in``)."""
-    from sipctl.presets import get_scenario
+    from sipctl.paper.scenarios import get_scenario
 
     sc = get_scenario(lw.closed_loop)
     params = PhysicalParams(k=sc.k)
@@ -921,7 +921,7 @@ def closed_loop(package: str | Path, *, t_final: float = 10.0, rate: float = 100
     if not man.get("with_model"):
         raise OutputError(f"{package}: exported without --with-model, so it has no closed-loop program")
     lw = law(man["controller"])
-    from sipctl.presets import get_scenario
+    from sipctl.paper.scenarios import get_scenario
 
     sc = get_scenario(lw.closed_loop)
     params = params if params is not None else PhysicalParams(k=sc.k)

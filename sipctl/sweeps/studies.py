@@ -28,15 +28,17 @@ from pathlib import Path
 
 import numpy as np
 
-from sipctl import analysis, limits, store
+from sipctl import limits
 from sipctl.angles import parse_integer
-from sipctl.cluster import run_pool
-from sipctl.controllers import Controller
-from sipctl.equilibrium import side_equilibrium
 from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
+from sipctl.model import stability as analysis
+from sipctl.model.controllers import Controller
+from sipctl.model.equilibrium import side_equilibrium
 from sipctl.params import MAX_GAIN, MAX_PARAMETER, ParameterError, PhysicalParams
-from sipctl.pool import STATUS, PoolResult
-from sipctl.simulation import DIVERGENCE_BOUND
+from sipctl.simulation.pool import STATUS, PoolResult
+from sipctl.simulation.runner import DIVERGENCE_BOUND
+from sipctl.sweeps import store
+from sipctl.sweeps.cluster import run_pool
 
 Progress = Callable[[int, int], None]
 SWEEP_T_FINAL = PAPER_HORIZON_S  # the paper's runs settle within 0.05 rad by 33 s (table1-2, fig5-ida)

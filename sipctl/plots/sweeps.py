@@ -1,0 +1,94 @@
+"""The sweeps as figures: the basin of attraction and the robustness study."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from matplotlib.colors import ListedColormap
+from matplotlib.figure import Figure
+from matplotlib.patches import Patch
+
+from sipctl.params import PhysicalParams
+from sipctl.plots.common import boundary_legend, cell_edges, controller_title, math_label, new_figure, pair
+
+
+def _gains_text(name: str, gains: Sequence[float]) -> str:
+    from sipctl.model.controllers import controller
+
+    c = controller(name, tuple(gains))
+    named = ", ".join(f"${n}$ = {v:g}" if "_" in n else f"{n} = {v:g}" for n, v in c.gains.to_dict().items())
+    return controller_title(c.name) + (f" ({named})" if named else "")
+
+MARKERS = ("o", "^", "s", "D", "v", "P")  # one per marked start, in order
+
+
+def start_label(q0: Sequence[float], text: str) -> str:
+    """The legend entry of a marked start: ``Table I start $[\\pi/4, {-}\\pi/4]$``, and for a
+    solved start such as ``q_sv`` its value too."""
+    label = f"Table I start {math_label(text)}"
+    return label + (f" $= [{q0[0]:.3f}, {q0[1]:.3f}]$" if not any(c in text for c in "[]") else "")
+
+
+def basin_figure(res, starts: Sequence[tuple[Sequence[float], str]] = ()) -> Figure:
+    """Basin of attraction (``sipctl sweep basin``), one cell per start at rest: coloured by
+    the settling time (:mod:`sipctl.metrics`) where the run settled at ``q_d``; grey where it
+    completed without settling by ``t_final``; black where it diverged or the integrator
+    failed; white where it has not run (an interrupted sweep). ``starts`` are marked where
+    they fall inside the grid: ``(q0, text)`` pairs, such as Table I's starts
+    (:func:`sipctl.paper.scenarios.table1_starts`)."""
+    fig = new_figure(7.8, 6.4)
+    ax = fig.add_subplot()
+    e0, e1 = cell_edges(res.th0), cell_edges(res.th1)
+    status = np.asarray(res.status)
+    settled = res.done & res.reached
+    t = np.where(settled, res.time_to_reach, np.nan)
+    kind = np.full(status.shape, np.nan)
+    kind[(status == 1) & ~res.reached] = 0  # completed, never settled
+    kind[status >= 2] = 1  # diverged or failed
+    ax.pcolormesh(e0, e1, kind.T, cmap=ListedColormap(["0.78", "black"]), vmin=0, vmax=1, shading="flat",
+                  rasterized=True)
+    im = ax.pcolormesh(e0, e1, t.T, cmap="viridis", shading="flat", rasterized=True)
+    meta = res.meta
+    fig.colorbar(im, ax=ax, label=rf"settling time [s] ($|q - q_d| \leq {meta['tol']:g}$ rad to the end)")
+    params = PhysicalParams(**meta["params"])
+    extra = []
+    for (q0, text), marker in zip(starts, MARKERS, strict=False):
+        if e0[0] <= q0[0] <= e0[-1] and e1[0] <= q0[1] <= e1[-1]:
+            ax.plot([q0[0]], [q0[1]], marker, ms=9, mfc="white", mec="black", mew=1.2, ls="none",
+                    label=start_label(q0, text))
+    n_not, n_bad, n_pending = int(np.sum(kind == 0)), int(np.sum(kind == 1)), int(np.sum(status == 0))
+    extra.append((Patch(fc="0.78", ec="0.5"), f"not settled by {meta['t_final']:g} s ({n_not})"))
+    extra.append((Patch(fc="black"), f"diverged or failed ({n_bad})"))
+    if n_pending:
+        extra.append((Patch(fc="white", ec="0.5"), f"not run yet ({n_pending})"))
+    ax.set_xlim(e0[0], e0[-1])
+    ax.set_ylim(e1[0], e1[-1])
+    ax.set_xlabel(r"start $\theta_0$ [rad]")
+    ax.set_ylabel(r"start $\theta_1$ [rad]")
+    boundary_legend(ax, extra)
+    done = int(res.done.sum())
+    frac = float(res.reached[res.done].mean()) if done else 0.0
+    who = _gains_text(meta["controller"], meta["gains"])
+    ax.set_title(f"Basin of attraction of $q_d$ = {pair(meta['q_d'])}: {who}, $k = {params.k:g}$\n"
+                 f"{100 * frac:.1f} % of {done} starts settle within {meta['tol']:g} rad "
+                 f"by {meta['t_final']:g} s", fontsize=9)
+    return fig
+
+def robustness_figure(res) -> Figure:
+    """``sipctl sweep robustness``: distributions of RMSE and cost over mismatched plants."""
+    fig = new_figure(10, 3.6)
+    axes = fig.subplots(1, 3)
+    d = res.status > 0
+    for ax, data, label in ((axes[0], res.rmse[d, 0], r"RMSE $\theta_0$ [rad]"),
+                            (axes[1], res.rmse[d, 1], r"RMSE $\theta_1$ [rad]"),
+                            (axes[2], res.cost[d], r"cost $|\int \tau\, dt|$ [N m s]")):
+        ax.hist(data[np.isfinite(data)], bins=20, color="tab:blue", alpha=0.8)
+        ax.set_xlabel(label)
+    axes[0].set_ylabel("plants")
+    meta = res.meta
+    rate = float(res.success[d].mean()) if d.any() else 0.0
+    fig.suptitle(f"Robustness, {_gains_text(meta['controller'], meta['gains'])}: m, D, k, beta within "
+                 f"+-{100 * meta['spread']:g}%, "
+                 f"{int(d.sum())} plants, success {100 * rate:.1f}%", fontsize=10)
+    return fig

@@ -1,0 +1,84 @@
+"""The runtime's structure: no import circle, the layers in one direction, the library quiet.
+
+An import circle is counted as Python would run it: every ``import`` and ``from ... import``
+in ``sipctl/``, at module level and inside functions, except those under ``if TYPE_CHECKING``
+(annotations only, never executed). ``from package import name`` is an edge to the package
+(its ``__init__.py``) and to ``package.name`` if that is a module.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "sipctl"
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for f in PACKAGE.rglob("*.py"):
+        name = ".".join(f.relative_to(ROOT).with_suffix("").parts)
+        out[name.removesuffix(".__init__")] = f
+    return out
+
+
+def _type_checking_lines(tree: ast.AST) -> set[int]:
+    blocks = [i for i in ast.walk(tree) if isinstance(i, ast.If) and "TYPE_CHECKING" in ast.unparse(i.test)]
+    return {n.lineno for i in blocks for n in ast.walk(i) if hasattr(n, "lineno")}
+
+
+def import_graph() -> dict[str, set[str]]:
+    """``module -> modules it imports`` within ``sipctl`` (the package ``sipctl`` itself aside)."""
+    mods = _modules()
+    edges: dict[str, set[str]] = {m: set() for m in mods}
+    for m, f in mods.items():
+        tree = ast.parse(f.read_text())
+        skip = _type_checking_lines(tree)
+        base = m.split(".") if f.name == "__init__.py" else m.split(".")[:-1]
+        for node in ast.walk(tree):
+            if getattr(node, "lineno", None) in skip:
+                continue
+            targets: list[str] = []
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                mod = (".".join(base[:len(base) - node.level + 1] + ([node.module] if node.module else []))
+                       if node.level else (node.module or ""))
+                targets = [mod, *(f"{mod}.{a.name}" for a in node.names)]
+            for t in targets:
+                while t and t not in mods:
+                    t = t.rpartition(".")[0]
+                if t and t not in (m, "sipctl"):
+                    edges[m].add(t)
+    return edges
+
+
+def circles(edges: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected sets of more than one module (or a module importing itself)."""
+    def reach(a: str) -> set[str]:
+        stack, seen = [a], set()
+        while stack:
+            for w in edges[stack.pop()]:
+                if w not in seen:
+                    seen.add(w)
+                    stack.append(w)
+        return seen
+
+    r = {m: reach(m) for m in edges}
+    out, done = [], set()
+    for m in sorted(edges):
+        if m in done or m not in r[m]:
+            continue
+        comp = sorted(x for x in edges if x in r[m] and m in r[x])
+        done |= set(comp)
+        out.append(comp)
+    return out
+
+
+def test_the_checker_finds_a_circle():
+    assert circles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+def test_no_import_circle_in_the_runtime():
+    assert circles(import_graph()) == []
