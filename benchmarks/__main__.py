@@ -32,11 +32,11 @@ import numpy as np
 from benchmarks import baseline
 from sipctl.model import generated
 from sipctl.model.calls import BufferedCall
-from sipctl.model.controllers import controller
+from sipctl.model.catalogue import controller
 from sipctl.params import PhysicalParams
 from sipctl.simulation import radau
 from sipctl.simulation.runner import simulate
-from sipctl.sweeps.studies import basin
+from sipctl.sweeps.basin_of_attraction import basin
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = {"table1-2": ("ida-pbc", (10.0, 25.0, 1.0)), "fig5-pd": ("pd", (3.0, 0.01)),
@@ -153,7 +153,7 @@ def single(name: str, repeats: int, log) -> dict:
 
 
 def basin_sweep(n: int, subset: int, log) -> dict:
-    """``sipctl.sweeps.basin``: ``n`` x ``n`` starts over its default range, IDA-PBC, 10 s each,
+    """``sipctl.sweeps.basin_of_attraction``: ``n`` x ``n`` starts over its default range, IDA-PBC, 10 s each,
     default tolerance; accuracy checked on ``subset`` random starts against single runs at
     1e-11; the baseline (``solve_ivp`` looped) measured on the subset and extrapolated."""
     ctrl, params = controller("ida-pbc"), PhysicalParams()
@@ -259,7 +259,7 @@ def write(results: dict, path: Path) -> None:
               "time."]
     b = results["basin"]
     lines += ["", f"## 2. Basin sweep: {b['grid']} x {b['grid']} starts, IDA-PBC, 10 s each", "",
-              "sipctl: `sipctl.sweeps.basin(..., grid=(n, n), t_final=10)` with its default tolerance "
+              "sipctl: `sipctl.sweeps.basin_of_attraction(..., grid=(n, n), t_final=10)` with its default tolerance "
               "(rtol = atol = 1e-6), generated `integrate_batch_ida_pbc` (64 runs x 250 attempts per C "
               "call, 2 "
               "threads; lanes refill as runs finish, padding costs nothing). Baseline: `solve_ivp` "

@@ -84,7 +84,7 @@ def main(argv: list[str]) -> int:
             t = time.perf_counter()
             run(fn)
             times.append(time.perf_counter() - t)
-    from sipctl.model.controllers import controller
+    from sipctl.model.catalogue import controller
     from sipctl.params import PhysicalParams
     from sipctl.simulation.runner import simulate
     ref = simulate(controller("ida-pbc"), PhysicalParams(), baseline.Q_LEFT, integrator="scipy-radau",

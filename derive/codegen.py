@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 import sympy as sp
 
-from derive import baselines, idapbc, kinematics, lagrangian, stability
+from derive import idapbc, kinematics, lagrangian, stability
+from derive.controllers import ControllerSpec, catalogue_entry, controller_specs
 from derive.hamiltonian import hamiltonian
 from derive.lowering import (
     ERROR_OUTSIDE,
@@ -34,59 +34,11 @@ from derive.lowering import (
     VERIFIED_MAX_ERROR,
     Lowering,
 )
-from derive.symbols import (
-    K_B,
-    K_P,
-    K_V,
-    PHYSICAL,
-    A,
-    H,
-    fl_kd,
-    fl_kp,
-    k,
-    p,
-    pd_kd,
-    pd_kp,
-    q,
-    q_d,
-    qd,
-    sf_K,
-    tau,
-    tau_ff,
-)
+from derive.symbols import INPUTS, PARAMETERS, PHYSICAL, STATE, A, H, k, p, q, q_d, qd, tau
 from sipctl.simulation import radau
 
 C_NAME = "sipctl_generated"
 SHAPE_POINTS = 21  # backbone points for drawing, s = 0, 0.05, ..., 1
-
-
-@dataclass(frozen=True)
-class ControllerSpec:
-    """A control law ``tau(x, q_d, params, gains)`` and the names of its gains."""
-
-    name: str
-    gains: tuple[sp.Symbol, ...]
-    gain_names: tuple[str, ...]
-    law: sp.Expr
-    equation: str
-
-
-def controller_specs() -> tuple[ControllerSpec, ...]:
-    """IDA-PBC (21), PD (Sec. IV-B-1), collocated FL (Sec. IV-B-2), no control, and linear
-    state feedback (issue 10)."""
-    G = lagrangian.gravity_vector()
-    return (
-        ControllerSpec("ida_pbc", (K_B, K_P, K_V), ("K_B", "K_P", "K_V"),
-                       idapbc.energy_shaping_control(), "(21)"),
-        ControllerSpec("pd", (pd_kp, pd_kd), ("kp", "kd"), baselines.pd_control(G),
-                       "Sec. IV-B-1"),
-        ControllerSpec("fl", (fl_kp, fl_kd), ("kp", "kd"),
-                       baselines.feedback_linearization_control(baselines.sip_collocated_form()),
-                       "Sec. IV-B-2"),
-        ControllerSpec("none", (), (), sp.Integer(0), "tau = 0"),
-        ControllerSpec("state_feedback", (*sf_K, tau_ff), ("K0", "K1", "K2", "K3", "tau_ff"),
-                       baselines.state_feedback_control(), "tau = tau_ff - K (x - x_d)"),
-    )
 
 
 class Builder:
@@ -107,7 +59,7 @@ class Builder:
 
     def with_gains(self, spec: ControllerSpec, nodes: int = QUADRATURE_NODES) -> tuple[ca.SX, Lowering]:
         gains = ca.SX.sym("gains", len(spec.gains))
-        env = self.env | {sym: gains[i] for i, sym in enumerate(spec.gains)}
+        env = self.env | {sym: gains[i] for i, sym in enumerate(spec.gain_symbols)}
         return gains, Lowering(env, nodes)
 
 
@@ -237,6 +189,37 @@ def all_functions() -> list[ca.Function]:
     return fns
 
 
+MODEL_NAME = "affine-tip"  # the paper's: affine curvature, the mass at the tip
+
+
+def model_entry(functions: dict) -> dict:
+    """What the manifest's catalogue says of the model (``models.<name>``): its configuration,
+    state and input names, its parameters in the order of every ``params`` input (unit, meaning,
+    the paper's value), ``A`` and ``H`` of
+    eqs. (1), (5), and its generated functions by role (``inertia`` -> ``sip_inertia``)."""
+    return {
+        "description": "the soft inverted pendulum with affine curvature kappa(s) = theta0 + theta1 s, "
+                       "its mass m at the tip over the diameter D (the paper's, docs/model.md)",
+        "configuration": [str(v) for v in q], "state": [str(v) for v in STATE],
+        "inputs": [{"name": str(sym), "unit": unit, "description": text} for sym, (unit, text) in INPUTS.items()],
+        "parameters": [{"name": str(sym), "unit": unit, "description": text, "default": value, "note": note}
+                       for sym, (unit, text, value, note) in PARAMETERS.items()],
+        "A": [float(v) for v in A], "H": [[float(v) for v in H.row(i)] for i in range(H.rows)],
+        "functions": {name.removeprefix("sip_"): name for name in functions
+                      if name.startswith("sip_") or name == "stability_boundary"},
+    }
+
+
+def _controller_roles(name: str, functions: dict) -> dict[str, str]:
+    """Controller ``name``'s generated functions by role (:data:`sipctl.simulation.radau.ROLES`;
+    ``ctrl`` -> ``ctrl_<name>``), and ``energy`` where there is one (``ida_pbc_energy``)."""
+    roles = radau.function_names(name)
+    missing = sorted(f for f in roles.values() if f not in functions)
+    if missing:
+        raise RuntimeError(f"controller {name}: no generated {', '.join(missing)}")
+    return roles | ({"energy": f"{name}_energy"} if f"{name}_energy" in functions else {})
+
+
 def _signature(f: ca.Function) -> dict:
     return {
         "inputs": [[f.name_in(i), f.size1_in(i), f.size2_in(i)] for i in range(f.n_in())],
@@ -275,10 +258,11 @@ def generate(out_dir: Path | str, log=print) -> dict:
             "integrators_inner_rule": {"nodes": INNER_NODES, "theta0": INNER_BOX[0], "theta1": INNER_BOX[1]},
             "verified_domain": {"theta0": VERIFIED_BOX[0], "theta1": VERIFIED_BOX[1],
                                 "max_abs_error": VERIFIED_MAX_ERROR, "error_outside": ERROR_OUTSIDE}},
-        "params": [s.name for s in PHYSICAL],
-        "state": ["theta0", "theta1", "dtheta0", "dtheta1"],
-        "controllers": {s.name: {"gains": list(s.gain_names), "equation": s.equation}
+        "model": MODEL_NAME,
+        "models": {MODEL_NAME: model_entry(functions)},
+        "controllers": {s.name: {**catalogue_entry(s), "functions": _controller_roles(s.name, functions)}
                         for s in specs},
+        "controller_order": [s.name for s in specs],  # the JSON is written with sorted keys
         "integrators": {"radau": {"method": "Radau IIA, 3 stages, order 5",
                                   "newton_iterations": radau.NEWTON_ITERATIONS,
                                   "step_control": "RADAU5 embedded error estimate",

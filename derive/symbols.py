@@ -21,17 +21,27 @@ ddtheta0, ddtheta1 = sp.symbols("ddtheta0 ddtheta1", real=True)
 p0, p1 = sp.symbols("p0 p1", real=True)
 q = sp.Matrix([theta0, theta1])
 qd = sp.Matrix([dtheta0, dtheta1])
+STATE = (theta0, theta1, dtheta0, dtheta1)  # x = [q, qd], the state of every generated function
 qdd = sp.Matrix([ddtheta0, ddtheta1])
 p = sp.Matrix([p0, p1])
 
 # Inputs: the tip torque tau of (1) and the port input u of (5) (the same scalar).
 tau = sp.Symbol("tau", real=True)
+INPUTS = {tau: ("N m", "torque at the tip")}
 u = sp.Symbol("u", real=True)
 
-# Physical parameters (../shared/MODEL.md): all positive except beta >= 0.
+# Physical parameters (docs/model.md): all positive except beta >= 0.
 m, l, D, g, k = sp.symbols("m l D g k", positive=True)
 beta = sp.Symbol("beta", nonnegative=True)
 PHYSICAL = (m, l, D, g, beta, k)
+# Each parameter's unit, meaning and the value of the paper's simulations (docs/model.md; k = 1
+# is Table I's tests 1-3, which also uses 2): what the manifest's catalogue says of them.
+PARAMETERS = {
+    m: ("kg", "tip mass", 1.0, ""), l: ("m", "length", 1.0, ""), D: ("m", "diameter", 0.1, ""),
+    g: ("m/s^2", "gravity", 9.81, ""), beta: ("N m s/rad", "damping, the beta H qdot of eq. (1)", 0.1, ""),
+    k: ("N m/rad", "stiffness, the k H q of eq. (1)", 1.0, "Table I also uses 2"),
+}
+assert tuple(PARAMETERS) == PHYSICAL, "PARAMETERS lists PHYSICAL in its order (the params vector)"
 
 # IDA-PBC gains, eqs. (10), (16), (17); target configuration q_d of eq. (8).
 K_B, K_P, K_V = sp.symbols("K_B K_P K_V", positive=True)

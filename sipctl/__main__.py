@@ -2,6 +2,6 @@
 
 import sys
 
-from sipctl.cli.commands import main
+from sipctl.cli.commands import entry
 
-sys.exit(main())
+sys.exit(entry())

@@ -11,7 +11,7 @@ import ast
 import math
 import operator
 
-from sipctl.params import ParameterError
+from sipctl.errors import ParameterError
 
 MAX_LENGTH = 200  # no sensible angle is longer; keeps pathological input cheap
 _BINARY = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv}

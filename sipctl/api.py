@@ -1,11 +1,12 @@
 """The Python API: one call per study, with the CLI's settings and the CLI's defaults.
 
 Each function takes the same settings as its ``sipctl`` command, as keywords (flags with
-``-`` written ``_``), and goes through the same resolver (:mod:`sipctl.run`), so
+``-`` written ``_``), and goes through the same resolver (:mod:`sipctl.settings`), so
 ``sipctl.simulate("table1-2", t_final=20)`` is the run of
 ``sipctl simulate --scenario table1-2 --t-final 20``. Bad settings raise
-:class:`sipctl.ParameterError` with the CLI's message. The deeper modules
-(:mod:`sipctl.simulation`, :mod:`sipctl.sweeps`, ...) stay available for finer control.
+:class:`sipctl.ParameterError` naming the Python setting (``t_final``; the CLI says
+``t-final``). The deeper modules (:mod:`sipctl.simulation`, :mod:`sipctl.sweeps`, ...) stay
+available for finer control.
 """
 
 from __future__ import annotations
@@ -16,13 +17,15 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from sipctl.angles import parse_integer, parse_number, parse_pair
+from sipctl.errors import DomainWarning, ParameterError
 from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
-from sipctl.params import ParameterError
-from sipctl.simulation.trajectory import Trajectory
 
 if TYPE_CHECKING:
     from sipctl.model.equilibrium import Equilibrium
-    from sipctl.sweeps.studies import BasinResult, GainMap, RobustnessResult
+    from sipctl.simulation.trajectory import Trajectory
+    from sipctl.sweeps.basin_of_attraction import BasinResult
+    from sipctl.sweeps.gain_map import GainMap
+    from sipctl.sweeps.plant_mismatch import RobustnessResult
 
 
 def simulate(scenario: str | None = None, *, config: str | Path | None = None,
@@ -31,14 +34,15 @@ def simulate(scenario: str | None = None, *, config: str | Path | None = None,
 
     ``scenario`` is a preset (``sipctl.scenarios()``: ``table1-1`` ... ``table1-6``,
     ``fig5-ida``, ``fig5-pd``, ``fig5-fl``); ``settings`` are the CLI's, as keywords:
-    ``controller="pd"``, ``k=2``, ``q0=(pi/4, -pi/4)``, ``q_d=(0, 0)``,
-    ``gains={"K_P": 30}`` (by name, missing ones from the defaults), ``t_final=20`` or
-    ``"auto"``, ``dt``, ``integrator``, ``rtol``, ``atol``, ``settle_tol``, ... (see
-    :mod:`sipctl.run`). ``config`` is a TOML file as for ``--config``; keywords win over it,
-    and it wins over the scenario. ``progress(t)`` is called as the run advances.
+    ``controller="pd"`` (or a :class:`sipctl.Law`, or a callable ``tau(t, x)``), ``k=2``,
+    ``q0=(pi/4, -pi/4)``, ``q_d=(0, 0)``, ``gains={"K_P": 30}`` (by name, missing ones from the
+    defaults), ``t_final=20`` or ``"auto"``, ``dt``, ``integrator``, ``rtol``, ``atol``,
+    ``settle_tol``, ... (see :mod:`sipctl.settings`). ``config`` is a TOML file as for
+    ``--config``; keywords win over it, and it wins over the scenario. ``progress(t)`` is called
+    as the run advances.
 
-    Returns the :class:`~sipctl.trajectory.Trajectory`: ``t``, ``q``, ``dq``, ``tau``, and
-    ``reached``, ``settle_time``, ``rmse``, ``control_cost``, ``peak_torque``.
+    Returns the :class:`~sipctl.simulation.trajectory.Trajectory`: ``t``, ``q``, ``dq``, ``tau``,
+    and ``reached``, ``settle_time``, ``rmse``, ``control_cost``, ``peak_torque``.
     """
     from sipctl import settings as run
 
@@ -64,7 +68,7 @@ def _physical(settings: dict, command: str):
 
     unknown = sorted(set(settings) - set(run.PHYSICAL))
     if unknown:
-        raise ParameterError(f"{command}: unknown setting {unknown[0]!r}")
+        raise ParameterError(f"{command}: unknown setting {unknown[0]!r}", unknown[0])
     return run.physical_params(settings)
 
 
@@ -72,7 +76,8 @@ def equilibria(*, tau: float | str = 0.0, box: tuple | str | None = None, **phys
     """Every equilibrium of eq. (2) at torque ``tau`` in the box ``|theta0| <= box[0]``,
     ``|theta1| <= box[1]`` (default 4 pi, 8 pi), with its stability: ``sipctl equilibria``.
     ``physical``: ``m l D g beta k``. The Newton start grid scales with the box (a box it
-    cannot cover is refused); a box beyond the quadrature's verified domain gets a warning."""
+    cannot cover is refused); a box beyond the quadrature's verified domain gets a
+    :class:`~sipctl.errors.DomainWarning`."""
     from sipctl.model import equilibrium, generated
 
     params = _physical(physical, "equilibria")
@@ -82,7 +87,7 @@ def equilibria(*, tau: float | str = 0.0, box: tuple | str | None = None, **phys
     if box[0] > domain["theta0"] + 1e-9 or box[1] > domain["theta1"] + 1e-9:
         warnings.warn(f"the box goes beyond the quadrature's verified domain (|th0| <= "
                       f"{domain['theta0']:.4g}, |th1| <= {domain['theta1']:.4g}); model error there up "
-                      f"to about {domain.get('error_outside', 'unknown')}", stacklevel=2)
+                      f"to about {domain.get('error_outside', 'unknown')}", DomainWarning, stacklevel=2)
     return equilibrium.find_equilibria(params, parse_number(tau, "tau"), box, starts)
 
 
@@ -91,11 +96,11 @@ def stability(*, KB: float | str = 10.0, KP: float | str | None = None, KV: floa
     """Eq. (3)'s open-loop threshold and the exact closed-loop bound on ``K_P`` of IDA-PBC (21)
     at ``K_B`` (Sec. III-A, Fig. 3); with ``KP``, whether that gain stabilises, by the bound
     and by the eigenvalues of (23): ``sipctl stability``."""
-    from sipctl.model import stability as analysis
+    from sipctl.model.stability import stability_report
 
     params = _physical(physical, "stability")
-    return analysis.stability_report(params, parse_number(KB, "KB"),
-                                     None if KP is None else parse_number(KP, "KP"), parse_number(KV, "KV"))
+    return stability_report(params, parse_number(KB, "KB"), None if KP is None else parse_number(KP, "KP"),
+                            parse_number(KV, "KV"))
 
 
 def sweep_gains(*, k_range=(0.5, 5.0), kp_range=(0.0, 40.0), grid=(60, 60), KB: float | str = 10.0,
@@ -104,39 +109,39 @@ def sweep_gains(*, k_range=(0.5, 5.0), kp_range=(0.0, 40.0), grid=(60, 60), KB: 
     eigenvalues of (23), beside the exact boundary: ``sipctl sweep gains``."""
     import numpy as np
 
-    from sipctl.sweeps import studies as sweeps
+    from sipctl.sweeps.gain_map import gains
 
     params = _physical(physical, "sweep gains")
     nk, npp = _grid(grid)
-    (k0, k1), (p0, p1) = parse_pair(k_range, "k-range"), parse_pair(kp_range, "kp-range")
-    return sweeps.gains(np.linspace(k0, k1, nk), np.linspace(p0, p1, npp), K_B=parse_number(KB, "KB"),
-                        K_V=parse_number(KV, "KV"), params=params)
+    (k0, k1), (p0, p1) = parse_pair(k_range, "k_range"), parse_pair(kp_range, "kp_range")
+    return gains(np.linspace(k0, k1, nk), np.linspace(p0, p1, npp), K_B=parse_number(KB, "KB"),
+                 K_V=parse_number(KV, "KV"), params=params)
 
 
 def _grid(value, name: str = "grid") -> tuple[int, int]:
     """Two whole numbers >= 1 (``(100, 100)`` or ``"100 100"``), never truncated."""
     parts = value.replace(",", " ").split() if isinstance(value, str) else list(value)
     if len(parts) != 2:
-        raise ParameterError(f"{name} must be two integers, got {value!r}")
+        raise ParameterError(f"{name} must be two integers, got {value!r}", name)
     return parse_integer(parts[0], name, minimum=1), parse_integer(parts[1], name, minimum=1)
 
 
 def _sweep_spec(settings: dict, t_final, settle_tol, out, resume: bool, dask: str | None = None):
     from sipctl import settings as run
-    from sipctl.model.controllers import BUILT_IN
+    from sipctl.laws import PythonLaw
 
     if resume and out is None:
-        raise ParameterError("--resume continues the file of --out: give --out")
+        raise ParameterError("resume continues the file of out: give out", "resume", "out")
     spec = run.resolve({**settings, "t_final": t_final})
-    if spec.law is not None:
+    if isinstance(spec.law, PythonLaw):
         raise ParameterError("sweeps run their batches in generated code: write the controller as a "
-                             "sipctl.laws.Law, not a Python callable")
-    if dask and spec.make_controller().name not in BUILT_IN:
-        raise ParameterError("--dask workers have only the built-in controllers, "
-                             f"not the law {spec.controller}")
+                             "sipctl.laws.Law, not a Python callable", "controller")
+    if dask and spec.law is not None:
+        raise ParameterError(f"dask workers have only the built-in controllers, not the law {spec.controller}",
+                             "dask")
     if spec.t_final == "auto":
-        raise ParameterError("sweeps need a number for t-final, not 'auto'")
-    return spec, parse_number(settle_tol, "settle-tol")
+        raise ParameterError("sweeps need a number for t_final, not 'auto'", "t_final")
+    return spec, parse_number(settle_tol, "settle_tol")
 
 
 def sweep_basin(*, grid=(100, 100), th0_range=("-2*pi", "2*pi"), th1_range=("-6*pi", "6*pi"),
@@ -148,16 +153,15 @@ def sweep_basin(*, grid=(100, 100), th0_range=("-2*pi", "2*pi"), th1_range=("-6*
     th1_range``, each a success when it settles within ``settle_tol`` by ``t_final``:
     ``sipctl sweep basin``. ``settings``: the controller, its gains, the physical parameters,
     ``q_d``, ``dt``, ``rtol``, ``atol``, as for :func:`simulate`."""
-    from sipctl.sweeps import studies as sweeps
+    from sipctl.sweeps.basin_of_attraction import basin
 
     if "q0" in settings:
-        raise ParameterError("sweep basin: the starts come from grid and the ranges, not q0")
+        raise ParameterError("sweep basin: the starts come from grid and the ranges, not q0", "q0")
     spec, tol = _sweep_spec(settings, t_final, settle_tol, out, resume, dask)
-    return sweeps.basin(spec.make_controller(), spec.params, grid=_grid(grid),
-                        th0_range=parse_pair(th0_range, "th0-range"),
-                        th1_range=parse_pair(th1_range, "th1-range"),
-                        q_d=spec.q_d, t_final=spec.t_final, tol=tol, rtol=spec.rtol, atol=spec.atol,
-                        dt_out=spec.dt, out=out, resume=resume, progress=progress, dask=dask)
+    return basin(spec.make_controller(), spec.params, grid=_grid(grid),
+                 th0_range=parse_pair(th0_range, "th0_range"), th1_range=parse_pair(th1_range, "th1_range"),
+                 q_d=spec.q_d, t_final=spec.t_final, tol=tol, rtol=spec.rtol, atol=spec.atol,
+                 dt_out=spec.dt, out=out, resume=resume, progress=progress, dask=dask)
 
 
 def sweep_robustness(*, spread: float | str = 0.1, n: int | str = 200, seed: int | str = 0,
@@ -170,13 +174,13 @@ def sweep_robustness(*, spread: float | str = 0.1, n: int | str = 200, seed: int
     settles within ``settle_tol`` by ``t_final``: ``sipctl sweep robustness``. ``q0``
     defaults to the nominal plant's left equilibrium (Fig. 5); other settings as for
     :func:`simulate`."""
-    from sipctl.sweeps import studies as sweeps
+    from sipctl.sweeps.plant_mismatch import robustness
 
     given_q0 = settings.get("q0") is not None
     spec, tol = _sweep_spec(settings, t_final, settle_tol, out, resume, dask)
     count = parse_integer(n, "n", minimum=1)
     rng_seed = parse_integer(seed, "seed", minimum=0, maximum=2**64 - 1)
-    return sweeps.robustness(spec.make_controller(), spec.params, spread=parse_number(spread, "spread"),
-                             n=count, seed=rng_seed, q0=spec.q0 if given_q0 else None, q_d=spec.q_d,
-                             t_final=spec.t_final, tol=tol, rtol=spec.rtol, atol=spec.atol, dt_out=spec.dt,
-                             out=out, resume=resume, progress=progress, dask=dask)
+    return robustness(spec.make_controller(), spec.params, spread=parse_number(spread, "spread"),
+                      n=count, seed=rng_seed, q0=spec.q0 if given_q0 else None, q_d=spec.q_d,
+                      t_final=spec.t_final, tol=tol, rtol=spec.rtol, atol=spec.atol, dt_out=spec.dt,
+                      out=out, resume=resume, progress=progress, dask=dask)

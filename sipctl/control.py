@@ -19,11 +19,11 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from sipctl.model import generated
+from sipctl.errors import ParameterError
 from sipctl.model.calls import BufferedCall
-from sipctl.model.controllers import controller as make_controller
-from sipctl.params import ParameterError, PhysicalParams
-from sipctl.simulation.trajectory import STATE_NAMES
+from sipctl.model.catalogue import controller as make_controller
+from sipctl.model.catalogue import model
+from sipctl.params import PhysicalParams
 
 try:
     import control as ct
@@ -37,21 +37,27 @@ def _params(params: PhysicalParams | None) -> PhysicalParams:
     return PhysicalParams() if params is None else params
 
 
+def _states() -> list[str]:
+    return list(model().state)
+
+
 def plant(params: PhysicalParams | None = None, name: str = "sip") -> ct.NonlinearIOSystem:
     """Eq. (1) as a nonlinear I/O system: input ``tau``, the four states, outputs the states
-    and the tip position (``sip_forward_dynamics``, ``sip_tip``)."""
+    and the tip position (the generated forward dynamics and tip, ``sip_forward_dynamics``,
+    ``sip_tip``)."""
     pv = _params(params).vector()
-    dyn = BufferedCall(generated.function("sip_forward_dynamics"))
-    tip = BufferedCall(generated.function("sip_tip"))
+    dyn = BufferedCall(model().function("forward_dynamics"))
+    tip = BufferedCall(model().function("tip"))
+    nq = model().n_q
 
     def update(_t, x, u, _p):
         return dyn(x, u[0], pv)[1].copy()
 
     def output(_t, x, _u, _p):
-        return np.r_[x, tip(x[:2], pv)[0]]
+        return np.r_[x, tip(x[:nq], pv)[0]]
 
-    return ct.nlsys(update, output, inputs=["tau"], states=list(STATE_NAMES),
-                    outputs=[*STATE_NAMES, *TIP], name=name)
+    return ct.nlsys(update, output, inputs=list(model().input_names), states=_states(),
+                    outputs=[*_states(), *TIP], name=name)
 
 
 def closed_loop(controller: str = "ida-pbc", gains: Sequence[float] | Mapping[str, float] | None = None,
@@ -59,21 +65,24 @@ def closed_loop(controller: str = "ida-pbc", gains: Sequence[float] | Mapping[st
     """Eq. (1) under a generated control law (``closed_loop_<c>``), as an I/O system with
     inputs ``q_d0, q_d1`` (the target, rad), the four states, and outputs the states, ``tau``
     and the tip position. ``gains`` in the generated order or by name (``{"K_P": 30}``);
-    default: the paper's."""
-    ctrl = make_controller(controller, dict(gains) if isinstance(gains, Mapping) else gains)
-    pv, gv = _params(params).vector(), ctrl.gains.vector()
-    loop = BufferedCall(generated.function(f"closed_loop_{ctrl.name}"))
-    tip = BufferedCall(generated.function("sip_tip"))
+    default: the paper's for the plant's stiffness, by the catalogue's rule as for
+    ``sipctl.simulate`` (Table I's ``k = 2`` row from ``k = 2`` on)."""
+    plant_params = _params(params)
+    ctrl = make_controller(controller, dict(gains) if isinstance(gains, Mapping) else gains, plant_params)
+    pv, gv = plant_params.vector(), ctrl.gains.vector()
+    loop = BufferedCall(ctrl.function("closed_loop"))
+    tip = BufferedCall(model().function("tip"))
+    nq = model().n_q
 
     def update(_t, x, u, _p):
         return loop(x, u, pv, gv)[0].copy()
 
     def output(_t, x, u, _p):
         xdot, tau, _ = loop(x, u, pv, gv)
-        return np.r_[x, tau, tip(x[:2], pv)[0]]
+        return np.r_[x, tau, tip(x[:nq], pv)[0]]
 
-    return ct.nlsys(update, output, inputs=["q_d0", "q_d1"], states=list(STATE_NAMES),
-                    outputs=[*STATE_NAMES, "tau", *TIP], name=name or f"sip_{ctrl.name}")
+    return ct.nlsys(update, output, inputs=[f"q_d{i}" for i in range(nq)], states=_states(),
+                    outputs=[*_states(), *model().input_names, *TIP], name=name or f"sip_{ctrl.name}")
 
 
 def linearize(params: PhysicalParams | None = None, q: Sequence[float] = (0.0, 0.0),
@@ -88,18 +97,20 @@ def linearize(params: PhysicalParams | None = None, q: Sequence[float] = (0.0, 0
     ``tau = 0`` its eigenvalues are stable exactly when eq. (3) holds.
     """
     pv = _params(params).vector()
+    nq, nx = model().n_q, model().n_x
     x = np.array([*q, *dq], dtype=float)
-    if x.shape != (4,) or not np.all(np.isfinite(x)) or not np.isfinite(tau):
-        raise ParameterError(f"linearize needs finite q, dq (pairs) and tau, got {q}, {dq}, {tau}")
-    dyn = generated.function("sip_forward_dynamics")
+    if x.shape != (nx,) or not np.all(np.isfinite(x)) or not np.isfinite(tau):
+        raise ParameterError(f"linearize needs finite q, dq ({nq} numbers each) and tau, got {q}, {dq}, {tau}",
+                             "q", "dq", "tau")
+    dyn = model().function("forward_dynamics")
     _, f0, jac = dyn(x, tau, pv)
     _, f1, _ = dyn(x, tau + 1.0, pv)
     A = np.array(jac)
     B = np.array(f1 - f0)
-    _, tip_jac = generated.function("sip_tip")(x[:2], pv)
-    C = np.vstack([np.eye(4), np.hstack([np.array(tip_jac), np.zeros((2, 2))])])
-    return ct.ss(A, B, C, np.zeros((6, 1)), inputs=["tau"], states=list(STATE_NAMES),
-                 outputs=[*STATE_NAMES, *TIP], name=name)
+    _, tip_jac = model().function("tip")(x[:nq], pv)
+    C = np.vstack([np.eye(nx), np.hstack([np.array(tip_jac), np.zeros((len(TIP), nx - nq))])])
+    return ct.ss(A, B, C, np.zeros((nx + len(TIP), 1)), inputs=list(model().input_names), states=_states(),
+                 outputs=[*_states(), *TIP], name=name)
 
 
 def lqr(params: PhysicalParams | None = None, Q=None, R=1.0) -> dict[str, list[float] | float]:
@@ -109,6 +120,7 @@ def lqr(params: PhysicalParams | None = None, Q=None, R=1.0) -> dict[str, list[f
     ``{"K": [K0, K1, K2, K3], "tau_ff": 0.0}`` (``tau = -K x`` about the upright), ready for
     ``sipctl.simulate(controller="state-feedback", gains=...)``, which runs it on the
     nonlinear plant in generated code."""
-    Q = np.diag([1.0, 1.0, 0.1, 0.1]) if Q is None else np.asarray(Q, dtype=float)
+    nq = model().n_q
+    Q = np.diag([1.0] * nq + [0.1] * nq) if Q is None else np.asarray(Q, dtype=float)
     K, _, _ = ct.lqr(linearize(params), Q, np.atleast_2d(np.asarray(R, dtype=float)))
     return {"K": [float(v) for v in np.ravel(K)], "tau_ff": 0.0}

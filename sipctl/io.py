@@ -35,22 +35,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from sipctl.errors import OutputError
+
 if TYPE_CHECKING:
     from sipctl.simulation.trajectory import Trajectory
 
-CSV_HEADER = "t,theta0,theta1,dtheta0,dtheta1,tau"
 TRAJECTORY_SUFFIXES = (".csv", ".npz")
 IMAGE_SUFFIXES = (".png", ".pdf", ".svg", ".eps", ".ps", ".jpg", ".jpeg", ".tif", ".tiff", ".webp")
 ANIMATION_SUFFIXES = (".gif", ".mp4")  # .mp4 needs ffmpeg (sipctl.plots.check_animation_path)
 LOCK_WAIT_S = 30.0  # how long a trajectory write waits for another writer of the same file
-
-
-class OutputError(OSError):
-    """An output path cannot be written."""
-
-
-class StdoutError(OutputError):
-    """Standard output cannot be written (``> /dev/full``, a full disk)."""
 
 
 def _reason(err: OSError) -> str:
@@ -205,8 +198,9 @@ def params_path(path: str | Path) -> Path:
 
 
 def trajectory_table(traj: Trajectory) -> np.ndarray:
-    """``(n, 6)``: ``t, theta0, theta1, dtheta0, dtheta1, tau``."""
-    return np.column_stack([traj.t, traj.x, traj.tau]) if len(traj.t) else np.zeros((0, 6))
+    """``(n, 2 + n_x)``: the columns :attr:`Trajectory.columns`, ``t, theta0, theta1, dtheta0,
+    dtheta1, tau``."""
+    return np.column_stack([traj.t, traj.x, traj.tau]) if len(traj.t) else np.zeros((0, len(traj.columns)))
 
 
 def file_sha256(path: Path) -> str:
@@ -228,10 +222,10 @@ def write_trajectory(path: str | Path, traj: Trajectory, params: dict) -> tuple[
     if path.suffix.lower() == ".csv":
         def write(tmp: Path) -> None:
             buf = _io.StringIO()
-            np.savetxt(buf, table, fmt="%.17g", delimiter=",", header=CSV_HEADER, comments="")
+            np.savetxt(buf, table, fmt="%.17g", delimiter=",", header=",".join(traj.columns), comments="")
             tmp.write_text(buf.getvalue())
     else:
-        cols = dict(zip(CSV_HEADER.split(","), table.T, strict=True))
+        cols = dict(zip(traj.columns, table.T, strict=True))
         text = np.array(json.dumps(meta, allow_nan=False))
 
         def write(tmp: Path) -> None:
@@ -256,12 +250,13 @@ def write_trajectory(path: str | Path, traj: Trajectory, params: dict) -> tuple[
 
 
 def read_trajectory(path: str | Path) -> np.ndarray:
-    """The ``(n, 6)`` table of a file written by :func:`write_trajectory`."""
+    """The table of a file written by :func:`write_trajectory`, its columns in the file's order
+    (the CSV header; the NPZ's arrays after ``params``: ``t, theta0, theta1, dtheta0, dtheta1, tau``)."""
     path = Path(path)
     if path.suffix.lower() == ".csv":
         return np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     with np.load(path) as data:
-        return np.column_stack([data[c] for c in CSV_HEADER.split(",")])
+        return np.column_stack([data[c] for c in data.files if c != "params"])
 
 
 def pair_matches(path: str | Path) -> bool:

@@ -5,10 +5,11 @@ configuration ``q``, the velocity ``dq``, the target ``q_d``, the gains (by name
 model (:class:`Model`: the generated ``B``, ``C``, ``G``, the Hamiltonian, the tip, and the
 parameters, all CasADi functions of ``generated/``). :func:`compile_law` closes the loop with
 the generated forward dynamics of eq. (1), builds every integrator function with the same
-builder as ``generated/`` (:func:`sipctl.radau.build_drivers`: the error-controlled Radau IIA
+builder as ``generated/`` (:func:`sipctl.simulation.radau.build_drivers`: the error-controlled Radau IIA
 driver, its batch version, the fixed steps), emits them as C, compiles them once into the
-compile cache (keyed by the hash of that C), and registers them; from then on the law is a
-controller like ``ida-pbc``: ``sipctl.simulate(controller=law)``, the sweeps, ``--control-rate``.
+compile cache (keyed by the hash of that C), and registers them in the catalogue
+(:mod:`sipctl.model.catalogue`); from then on the law is a controller like ``ida-pbc``:
+``sipctl.simulate(controller=law)``, the sweeps, ``control_rate``.
 Without a C compiler the same functions run on CasADi's virtual machine (slower).
 
 The runtime stays free of SymPy: the law is CasADi from the start.
@@ -33,11 +34,12 @@ from functools import cache
 
 import casadi as ca
 
+from sipctl.errors import ParameterError
 from sipctl.model import generated
-from sipctl.params import ParameterError
+from sipctl.model.catalogue import ControllerInfo, DefaultGains, GainInfo, catalogue, model
+from sipctl.params import Gains
 from sipctl.simulation import radau
 
-PHYSICAL = ("m", "l", "D", "g", "beta", "k")
 _NAME = re.compile(r"[a-z][a-z0-9_]{0,40}\Z")
 
 
@@ -49,52 +51,57 @@ class Model:
     - ``B(q)`` (eq. (1), ``sip_inertia``), ``C(q, dq)`` and ``Cqd(q, dq)`` (``sip_coriolis``),
       ``G(q)`` (``sip_gravity``), ``hamiltonian(q, p)`` and its gradients (eq. (4),
       ``sip_hamiltonian``), ``energy(q, dq)`` (``sip_energy``), ``tip(q)`` (``sip_tip``);
-    - ``A = [1, 1/2]^T`` (the input vector of eq. (5)) and ``H`` (the Hankel matrix of eq. (1)).
+    - ``A`` (the input vector of eq. (5), ``[1, 1/2]^T``) and ``H`` (the Hankel matrix of
+      eq. (1)), as the catalogue has them.
     """
 
-    A = ca.DM([1.0, 0.5])
-    H = ca.DM([[1.0, 0.5], [0.5, 1.0 / 3.0]])
-
     def __init__(self, params):
+        info = model()
         self.params = params
-        for i, name in enumerate(PHYSICAL):
+        self.A = ca.DM(list(info.A))
+        self.H = ca.DM([list(row) for row in info.H])
+        for i, name in enumerate(info.parameter_names):
             setattr(self, name, params[i])
 
     @staticmethod
-    def _f(name: str) -> ca.Function:
-        return generated.load(name, "serialized")  # CasADi graphs: they code-generate with the law
+    def _f(role: str) -> ca.Function:
+        # CasADi graphs: they code-generate with the law
+        return generated.load(model().function_name(role), "serialized")
 
     def B(self, q):
-        return self._f("sip_inertia")(q, self.params)
+        return self._f("inertia")(q, self.params)
 
     def C(self, q, dq):
-        return self._f("sip_coriolis")(ca.vertcat(q, dq), self.params)[0]
+        return self._f("coriolis")(ca.vertcat(q, dq), self.params)[0]
 
     def Cqd(self, q, dq):
-        return self._f("sip_coriolis")(ca.vertcat(q, dq), self.params)[1]
+        return self._f("coriolis")(ca.vertcat(q, dq), self.params)[1]
 
     def G(self, q):
-        return self._f("sip_gravity")(q, self.params)
+        return self._f("gravity")(q, self.params)
 
     def hamiltonian(self, q, p):
         """``(H, dH/dq, dH/dp)`` of eq. (4) at ``(q, p)``, ``p = B(q) dq``."""
-        return self._f("sip_hamiltonian")(q, p, self.params)
+        return self._f("hamiltonian")(q, p, self.params)
 
     def energy(self, q, dq):
-        return self._f("sip_energy")(ca.vertcat(q, dq), self.params)
+        return self._f("energy")(ca.vertcat(q, dq), self.params)
 
     def tip(self, q):
-        return self._f("sip_tip")(q, self.params)[0]
+        return self._f("tip")(q, self.params)[0]
+
+
+PYTHON = "python"  # the controller name of a Python callable
 
 
 @dataclass(frozen=True)
 class Law:
     """A control law ``tau = build(q, dq, q_d, gains, model)``: ``build`` returns a scalar
-    CasADi SX expression of its arguments (SX symbols: ``q``, ``dq``, ``q_d`` 2 x 1);
-    ``gains`` maps the names in ``gains`` to symbols; ``model`` is a
-    :class:`Model`. ``name`` (lower case, digits, ``_``) names its generated functions
-    (``ctrl_<name>``, ``integrate_radau_<name>``, ...) and the controller; ``defaults`` are
-    its gains when none are given."""
+    CasADi SX expression of its arguments (SX symbols: ``q``, ``dq``, ``q_d`` n_q x 1);
+    ``gains`` maps the names in ``gains`` to symbols; ``model`` is a :class:`Model`. ``name``
+    (lower case, digits, ``_``) names its generated functions (``ctrl_<name>``,
+    ``integrate_radau_<name>``, ...) and the controller; ``defaults`` are its gains when none
+    are given. Building and compiling wait until the law first runs (:func:`compile_law`)."""
 
     name: str
     gains: tuple[str, ...]
@@ -105,32 +112,43 @@ class Law:
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not _NAME.match(self.name):
             raise ParameterError(f"a law's name must be lower case letters, digits and _, got {self.name!r}")
-        from sipctl.model.controllers import BUILT_IN
-
-        if self.name in BUILT_IN or self.name == PYTHON:
+        known = catalogue().controllers.get(self.name)
+        if self.name == PYTHON or (known is not None and known.builtin) or any(
+                c.label == self.name for c in catalogue().controllers.values() if c.builtin):
             raise ParameterError(f"{self.name!r} names a built-in controller; give the law another name")
         object.__setattr__(self, "gains", tuple(self.gains))
         if len(set(self.gains)) != len(self.gains):
-            raise ParameterError(f"law {self.name}: gain names repeat: {self.gains}")
+            raise ParameterError(f"law {self.name}: gain names repeat: {self.gains}", "gains")
         if self.defaults is not None and len(self.defaults) != len(self.gains):
             raise ParameterError(f"law {self.name}: {len(self.defaults)} defaults for "
-                                 f"{len(self.gains)} gains")
+                                 f"{len(self.gains)} gains", "defaults")
 
     @property
     def label(self) -> str:
         return self.name
+
+    def info(self) -> ControllerInfo:
+        """What the catalogue says of the law once it is compiled (its names, gains, defaults,
+        functions): the resolver reads it before anything is compiled."""
+        values = None if self.defaults is None else tuple(float(v) for v in self.defaults)
+        defaults = () if values is None else (DefaultGains(float("-inf"), values, "the law's defaults"),)
+        return ControllerInfo(name=self.name, label=self.name, title=self.name,
+                              description=self.description or f"user law {self.name}", equation="",
+                              formula="", gains=tuple(GainInfo(g) for g in self.gains), defaults=defaults,
+                              functions=radau.function_names(self.name), builtin=False)
 
 
 def _quadrature_rules() -> tuple[list[tuple[int, ca.Function]], tuple[float, float]]:
     """The generated forward dynamics of eq. (1) per quadrature rule, ``(x, tau, params) ->
     (qdd, xdot, dxdot_dx)`` as SX functions, inner rule first, and the box of the inner rule
     (``manifest.json``: ``quadrature``), as ``derive/codegen.py`` switches between them."""
-    forward = generated.load("sip_forward_dynamics", "serialized")
+    name = model().function_name("forward_dynamics")
+    forward = generated.load(name, "serialized")
     quad = generated.manifest()["quadrature"]
     inner = quad["integrators_inner_rule"]
     nodes = (inner["nodes"], quad["nodes"])
-    return ([(n, forward.find_function(f"sip_forward_dynamics_{n}_nodes")) for n in nodes],
-            (inner["theta0"], inner["theta1"]))
+    box = tuple(inner[q] for q in model().configuration)
+    return [(n, forward.find_function(f"{name}_{n}_nodes")) for n in nodes], box
 
 
 def closed_loop_functions(law: Law) -> list[ca.Function]:
@@ -139,14 +157,18 @@ def closed_loop_functions(law: Law) -> list[ca.Function]:
     with its own CSE and AD), switched to the inner rule inside its box. ``ctrl_<name>``
     ``(x, q_d, params, gains) -> tau``; ``closed_loop_<name>`` ``-> (xdot, tau, dxdot_dx)``;
     ``xdot_<name>`` and ``closed_loop_jacobian_<name>`` with the plant's ``params`` and the
-    controller's ``model`` apart; and the integrators of :func:`sipctl.radau.build_drivers`."""
-    x, q_d = ca.SX.sym("x", 4), ca.SX.sym("q_d", 2)
-    params, model = ca.SX.sym("params", 6), ca.SX.sym("model", 6)
+    controller's ``model`` apart; and the integrators of
+    :func:`sipctl.simulation.radau.build_drivers`."""
+    info = model()
+    nq, n_p = info.n_q, len(info.parameters)
+    names_of = radau.function_names(law.name)
+    x, q_d = ca.SX.sym("x", info.n_x), ca.SX.sym("q_d", nq)
+    params, model_params = ca.SX.sym("params", n_p), ca.SX.sym("model", n_p)
     gains = ca.SX.sym("gains", len(law.gains))
 
-    def torque(model_params: ca.SX) -> ca.SX:
+    def torque(believed: ca.SX) -> ca.SX:
         named = {g: gains[i] for i, g in enumerate(law.gains)}
-        tau = law.build(x[:2], x[2:], q_d, named, Model(model_params))
+        tau = law.build(x[:nq], x[nq:], q_d, named, Model(believed))
         try:
             tau = ca.SX(tau)
         except (NotImplementedError, TypeError, RuntimeError):
@@ -156,25 +178,25 @@ def closed_loop_functions(law: Law) -> list[ca.Function]:
             raise ParameterError(f"law {law.name} must return one torque, got shape {tau.shape}")
         return tau
 
-    tau_model, tau_plant = torque(model), torque(params)
+    tau_model, tau_plant = torque(model_params), torque(params)
     loop_in, names = [x, q_d, params, gains], ["x", "q_d", "params", "gains"]
-    drive_in, drive_names = [x, q_d, params, gains, model], list(radau.XDOT_INPUTS)
+    drive_in, drive_names = [x, q_d, params, gains, model_params], list(radau.XDOT_INPUTS)
     rules, box = _quadrature_rules()
     built: dict[str, list[ca.Function]] = {"closed_loop": [], "xdot": [], "closed_loop_jacobian": []}
     for nodes, forward in rules:
         xdot_plant = forward(x, tau_plant, params)[1]
         built["closed_loop"].append(ca.Function(
-            f"closed_loop_{law.name}_{nodes}_nodes", loop_in,
+            f"{names_of['closed_loop']}_{nodes}_nodes", loop_in,
             [ca.cse(xdot_plant), tau_plant, ca.cse(ca.densify(ca.jacobian(xdot_plant, x)))],
             names, ["xdot", "tau", "dxdot_dx"]))
         xdot = forward(x, tau_model, params)[1]  # the controller sees its model
-        built["xdot"].append(ca.Function(f"xdot_{law.name}_{nodes}_nodes", drive_in, [ca.cse(xdot)],
+        built["xdot"].append(ca.Function(f"{names_of['xdot']}_{nodes}_nodes", drive_in, [ca.cse(xdot)],
                                          drive_names, ["xdot"]))
         built["closed_loop_jacobian"].append(ca.Function(
-            f"closed_loop_jacobian_{law.name}_{nodes}_nodes", drive_in,
-            [ca.cse(xdot), ca.cse(ca.densify(ca.jacobian(xdot[2:], x)))], drive_names, ["f", "jac"]))
-    loop, xdot_fn, jac_fn = (radau.switched(f"{label}_{law.name}", fns, box) for label, fns in built.items())
-    ctrl = ca.Function(f"ctrl_{law.name}", loop_in, [tau_plant], names, ["tau"])
+            f"{names_of['closed_loop_jacobian']}_{nodes}_nodes", drive_in,
+            [ca.cse(xdot), ca.cse(ca.densify(ca.jacobian(xdot[nq:], x)))], drive_names, ["f", "jac"]))
+    loop, xdot_fn, jac_fn = (radau.switched(names_of[role], fns, box) for role, fns in built.items())
+    ctrl = ca.Function(names_of["ctrl"], loop_in, [tau_plant], names, ["tau"])
     return [ctrl, loop, *radau.build_drivers(xdot_fn, law.name, jac_fn).values()]
 
 
@@ -191,23 +213,19 @@ def _compiled(law: Law) -> dict[str, ca.Function]:
 
 def compile_law(law: Law) -> Law:
     """Build, compile (once per content: the compile cache is keyed by the C's hash) and
-    register ``law``; returns it. A second law under a name in use is refused."""
+    register ``law`` in the catalogue; returns it. A second law under a name in use is refused."""
     known = _REGISTRY.get(law.name)
     if known is not None:
         if known == law:
             return known
         raise ParameterError(f"a different law named {law.name!r} is already in use; name this one otherwise")
     generated.register(_compiled(law))
-    from sipctl.model.controllers import register_controller
-
-    register_controller(law.name, law.gains, law.defaults, law.description or f"user law {law.name}")
+    catalogue().register(law.info())
     _REGISTRY[law.name] = law
     return law
 
 
 # --- the slow, general path: any Python callable -----------------------------------------------
-
-PYTHON = "python"  # the controller name of a Python callable
 
 
 @dataclass(frozen=True)
@@ -215,7 +233,7 @@ class PythonLaw:
     """A control law given as a Python callable ``tau = fn(t, x)`` (``x = [theta0, theta1,
     dtheta0, dtheta1]``, ``tau`` in N m): integrated on the generated plant of eq. (1) by
     SciPy's solvers (``scipy-radau``, ``scipy-bdf``, ``scipy-lsoda``), one Python call per
-    right-hand side: the slow, general path (:mod:`sipctl.simulation`, ``_scipy``)."""
+    right-hand side: the slow, general path (:mod:`sipctl.simulation.scipy_solvers`)."""
 
     fn: Callable
     name: str = PYTHON
@@ -224,10 +242,10 @@ class PythonLaw:
     def label(self) -> str:
         return PYTHON
 
-    @property
-    def gains(self):
-        from sipctl.params import Gains
+    title = PYTHON
 
+    @property
+    def gains(self) -> Gains:
         return Gains(PYTHON, (), ())
 
     def torque(self, t: float, x) -> float:

@@ -22,7 +22,7 @@ import os
 import re
 import resource
 
-from sipctl.params import ParameterError
+from sipctl.errors import ParameterError
 
 # Measured with /usr/bin/time on `sipctl simulate --t-final 1000 --dt 0.001` (1e6 samples):
 # about 360 B per sample for the run and 680 B with a CSV written, 435 B with NPZ and a plot.

@@ -1,18 +1,20 @@
 """One simulation run, resolved from defaults, a preset, a TOML file and explicit settings.
 
-Precedence, lowest first: the defaults (MODEL.md's parameters, the paper's gains), the
-scenario (``scenario`` from the settings or the file), the TOML file, the explicit settings
-(the command-line flags). Every value is validated here, once, before anything runs.
+Precedence, lowest first: the defaults (the model's parameters and the controllers' default
+gains, from the catalogue), the scenario (``scenario`` from the settings or the file), the
+TOML file, the explicit settings (the Python API's keywords, the command line's flags). Every
+value is validated here, once, before anything runs; errors name the Python settings.
 
 Settings use these keys (the CLI flags with ``-`` written ``_``; a TOML file may use either):
 physical ``m l D g beta k``; start and target ``q0 dq0 qd`` (pairs; ``q_d`` also works);
 gains by name in a mapping ``gains`` (``{"K_P": 30}``: IDA-PBC ``K_B K_P K_V`` of eq. (21),
 PD ``K_P K_D`` and FL ``phi_P phi_D`` of Sec. IV-B; missing ones keep their defaults) or as
-the CLI's flat keys ``KB KP KV``, ``pd_kp pd_kd``, ``fl_kp fl_kd``; ``controller``,
-``scenario``, ``t_final`` (a number, or ``auto``: until settled and held, see
+the flat keys of the catalogue's gain flags (``KB KP KV``, ``pd_kp pd_kd``, ``fl_kp fl_kd``,
+``K``, ``tau_ff``); ``controller`` (a name, a :class:`sipctl.laws.Law`, or a Python callable
+``tau(t, x)``), ``scenario``, ``t_final`` (a number, or ``auto``: until settled and held, see
 :mod:`sipctl.metrics`), ``dt`` (output sampling), ``rtol``, ``atol``, ``integrator``, ``h``
-(the step of the fixed-step integrators ``radau-fixed`` and ``rk4``, at most ``dt``; refused
-with the adaptive ones, which choose their own steps), ``settle_tol``, ``hold``, ``t_cap``.
+(the step of the fixed-step integrators, at most ``dt``; refused with the adaptive ones,
+which choose their own steps), ``settle_tol``, ``hold``, ``t_cap``, ``control_rate``.
 Numbers may be given as ``pi`` expressions (:mod:`sipctl.angles`).
 """
 
@@ -20,40 +22,29 @@ from __future__ import annotations
 
 import inspect
 import math
-import os
 import tomllib
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from functools import cache
 from pathlib import Path
 
 import numpy as np
 
+from sipctl import checks
 from sipctl.angles import parse_number, parse_pair
-from sipctl.model.controllers import (
-    CONTROLLERS,
-    GAIN_NAMES,
-    PAPER_GAINS,
-    Controller,
-    controller,
-    gain_name,
-    generated_name,
-)
-from sipctl.paper.scenarios import Q_SV, default_ida_gains, get_scenario, q_sv
-from sipctl.params import ParameterError, PhysicalParams
-from sipctl.simulation.runner import FIXED_STEP, INTEGRATORS, simulate
+from sipctl.errors import ParameterError
+from sipctl.model.catalogue import Controller, ControllerInfo, catalogue, controller, gain_values
+from sipctl.outputs import OUTPUT_KEYS
+from sipctl.paper.scenarios import Q_SV, get_scenario, q_sv
+from sipctl.params import Gains, PhysicalParams
+from sipctl.simulation.integrators import FIXED_STEP, PYTHON_LAWS, integrator
+from sipctl.simulation.runner import simulate
 from sipctl.simulation.trajectory import Trajectory
 
-PHYSICAL = ("m", "l", "D", "g", "beta", "k")
+PHYSICAL = tuple(f.name for f in fields(PhysicalParams))  # m l D g beta k: the model's parameters
 PAIRS = ("q0", "dq0", "qd")
-# The CLI's gain flags: flag key -> (controller, gain name).
-GAIN_FLAGS = {"KB": ("ida-pbc", "K_B"), "KP": ("ida-pbc", "K_P"), "KV": ("ida-pbc", "K_V"),
-              "pd_kp": ("pd", "K_P"), "pd_kd": ("pd", "K_D"),
-              "fl_kp": ("fl", "phi_P"), "fl_kd": ("fl", "phi_D"), "tau_ff": ("state-feedback", "tau_ff"),
-              "K": ("state-feedback", "K")}  # K: the four K0..K3 at once
 NUMBERS = (*PHYSICAL, "dt", "rtol", "atol", "settle_tol", "hold", "t_cap")
 TEXTS = ("controller", "scenario", "integrator")
-RUN_KEYS = (*NUMBERS, *GAIN_FLAGS, "gains", "t_final", "control_rate", "h", *PAIRS, *TEXTS)
-OUTPUT_KEYS = ("out", "plot", "shape", "animate")  # allowed in a TOML file, used by the CLI
 _SIM = inspect.signature(simulate).parameters  # the simulator's own defaults, not a copy
 DEFAULTS: dict = {"controller": "ida-pbc", "q0": (math.pi / 4, -math.pi / 4), "dq0": (0.0, 0.0),
                   "qd": (0.0, 0.0), "t_final": _SIM["t_final"].default, "dt": _SIM["dt_out"].default,
@@ -62,16 +53,35 @@ DEFAULTS: dict = {"controller": "ida-pbc", "q0": (math.pi / 4, -math.pi / 4), "d
                   "hold": _SIM["hold"].default, "t_cap": _SIM["t_cap"].default, **PhysicalParams().to_dict()}
 
 
+@cache
+def gain_flags() -> dict[str, tuple[str, str]]:
+    """The flat gain keys (the CLI's flags), from the catalogue: ``key -> (controller label,
+    gain or group name)``, e.g. ``"KB" -> ("ida-pbc", "K_B")``, ``"K" -> ("state-feedback", "K")``."""
+    out: dict[str, tuple[str, str]] = {}
+    for info in catalogue().controllers.values():
+        for g in info.gains:
+            if g.flag:
+                out[g.flag] = (info.label, g.name)
+        for group in info.groups:
+            out[group] = (info.label, group)
+    return out
+
+
+def run_keys() -> tuple[str, ...]:
+    """Every key a run's settings may have."""
+    return (*NUMBERS, *gain_flags(), "gains", "t_final", "control_rate", "h", *PAIRS, *TEXTS)
+
+
 @dataclass(frozen=True)
 class RunSpec:
     """Everything a run needs, resolved and validated."""
 
-    controller: str  # CLI name: ida-pbc, pd, fl, none
+    controller: str  # how the user names it: ida-pbc, pd, fl, none, a law's name, python
     params: PhysicalParams
-    gains: tuple[float, ...]
-    q0: tuple[float, float]
-    dq0: tuple[float, float]
-    q_d: tuple[float, float]
+    gains: Gains
+    q0: tuple[float, ...]
+    dq0: tuple[float, ...]
+    q_d: tuple[float, ...]
     t_final: float | str  # seconds, or "auto"
     dt: float
     rtol: float
@@ -83,15 +93,24 @@ class RunSpec:
     t_cap: float = DEFAULTS["t_cap"]
     control_rate: float | None = None  # Hz: sampled control with zero-order hold; None: continuous
     h: float | None = None  # s: the step of a fixed-step integrator (radau-fixed, rk4); None: adaptive
-    law: object | None = None  # a Python callable's controller (sipctl.laws.PythonLaw), else None
+    law: object | None = None  # a sipctl.laws.Law (compiled when the run starts) or PythonLaw, else None
 
     def make_controller(self) -> Controller:
-        return self.law if self.law is not None else controller(self.controller, self.gains)
+        """The controller with its gains; a :class:`sipctl.laws.Law` is built and compiled here
+        (once per content), when the run starts, not while its settings are resolved."""
+        from sipctl.laws import Law, compile_law
+
+        if isinstance(self.law, Law):
+            compile_law(self.law)
+            return controller(self.law.name, self.gains.values)
+        if self.law is not None:  # a Python callable
+            return self.law
+        return controller(self.controller, self.gains.values)
 
     def to_dict(self) -> dict:
         """The resolved parameters, as saved next to outputs and printed by ``--json``."""
         return {"scenario": self.scenario, "controller": self.controller,
-                "physical": self.params.to_dict(), "gains": self.make_controller().gains.to_dict(),
+                "physical": self.params.to_dict(), "gains": self.gains.to_dict(),
                 "q0": list(self.q0), "dq0": list(self.dq0), "q_d": list(self.q_d),
                 "t_final": self.t_final, "dt": self.dt, "rtol": self.rtol, "atol": self.atol,
                 "integrator": self.integrator, "settle_tol": self.settle_tol,
@@ -100,9 +119,10 @@ class RunSpec:
                 **({"h": self.h} if self.h is not None else {})}
 
 
-def normalise(settings: Mapping, source: str, allowed: tuple[str, ...] = RUN_KEYS) -> dict:
-    """``settings`` with ``-`` in keys read as ``_`` and ``q_d`` as ``qd``; unknown keys and
-    ``None`` values dropped/refused."""
+def normalise(settings: Mapping, source: str, allowed: tuple[str, ...] | None = None) -> dict:
+    """``settings`` with ``-`` in keys read as ``_`` and ``q_d`` as ``qd``; unknown keys
+    refused and ``None`` values dropped."""
+    allowed = run_keys() if allowed is None else allowed
     out = {}
     for key, value in settings.items():
         k = str(key).replace("-", "_")
@@ -121,78 +141,77 @@ def load_config(path: str | Path) -> dict:
     try:
         data = tomllib.loads(path.read_text())
     except FileNotFoundError:
-        raise ParameterError(f"config file {path} does not exist") from None
+        raise ParameterError(f"config file {path} does not exist", "config") from None
     except (OSError, UnicodeDecodeError) as err:
-        raise ParameterError(f"cannot read config file {path}: {err}") from None
+        raise ParameterError(f"cannot read config file {path}: {err}", "config") from None
     except tomllib.TOMLDecodeError as err:
-        raise ParameterError(f"config file {path} is not valid TOML: {err}") from None
+        raise ParameterError(f"config file {path} is not valid TOML: {err}", "config") from None
     except ValueError:  # Python reads integers of at most 4300 digits
-        raise ParameterError(f"config file {path} holds an integer with too many digits to read") from None
-    return normalise(data, f"config file {path}", (*RUN_KEYS, *OUTPUT_KEYS))
+        raise ParameterError(f"config file {path} holds an integer with too many digits to read",
+                             "config") from None
+    return normalise(data, f"config file {path}", (*run_keys(), *OUTPUT_KEYS))
 
 
 def _text(key: str, value) -> str:
     if not isinstance(value, str):
-        raise ParameterError(f"{key} must be a string, got {value!r}")
+        raise ParameterError(f"{key} must be a string, got {value!r}", key)
     return value
 
 
 def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> RunSpec:
     """The :class:`RunSpec` from explicit ``settings`` over ``config`` over the scenario over
     the defaults (see the module docstring)."""
-    flags = normalise(settings or {}, "settings")
-    python_law = None
-    if "controller" in flags and not isinstance(flags["controller"], str):
-        # A law of one's own: a Law (compiled and registered as a controller) or a callable.
-        from sipctl import laws
+    from sipctl import laws
 
-        own = flags["controller"]
+    flags = normalise(settings or {}, "settings")
+    own = flags.get("controller")
+    law = None  # a law of one's own: a Law (compiled when it runs) or a Python callable
+    if own is not None and not isinstance(own, str):
         if isinstance(own, laws.Law):
-            flags["controller"] = laws.compile_law(own).name
+            law, flags["controller"] = own, own.name
         elif callable(own):
-            python_law, flags["controller"] = laws.PythonLaw(own), laws.PYTHON
+            law, flags["controller"] = laws.PythonLaw(own), laws.PYTHON
             _check_python_law(flags)
-    file = {k: v for k, v in normalise(config or {}, "config", (*RUN_KEYS, *OUTPUT_KEYS)).items()
-            if k in RUN_KEYS}
+        else:
+            raise ParameterError(f"controller must be a name, a sipctl.laws.Law or a callable tau(t, x), "
+                                 f"got {own!r}", "controller")
+    file = {k: v for k, v in normalise(config or {}, "config", (*run_keys(), *OUTPUT_KEYS)).items()
+            if k in run_keys()}
     scenario_name = flags.get("scenario", file.get("scenario"))
     preset = get_scenario(_text("scenario", scenario_name)).settings() if scenario_name is not None else {}
     merged = {**DEFAULTS, **preset, **file, **flags}
 
-    name = _text("controller", merged["controller"])
-    name = {"ida_pbc": "ida-pbc"}.get(name, name)
-    if python_law is not None:
+    python_law = isinstance(law, laws.PythonLaw)
+    if python_law:
         merged["integrator"] = flags.get("integrator", PYTHON_LAW_INTEGRATOR)
-    elif name not in CONTROLLERS:
-        raise ParameterError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")
-    integrator = _text("integrator", merged["integrator"])
-    if integrator not in INTEGRATORS:
-        raise ParameterError(f"unknown integrator {integrator!r}; choose from {', '.join(INTEGRATORS)}")
-    num = {k: parse_number(merged[k], k.replace("_", "-")) for k in NUMBERS if k in merged}
+        info = None
+    elif isinstance(law, laws.Law):
+        info = law.info()
+    else:
+        info = catalogue().controller(_text("controller", merged["controller"]))
+    label = laws.PYTHON if info is None else info.label
+    method = integrator(_text("integrator", merged["integrator"]))
+    num = {k: parse_number(merged[k], k) for k in NUMBERS if k in merged}
     params = PhysicalParams(**{k: num[k] for k in PHYSICAL})
     t_final = merged["t_final"]
-    auto = isinstance(t_final, str) and t_final.strip().lower() == "auto"
-    t_final = "auto" if auto else parse_number(t_final, "t-final")
-    for key in ("dt", "rtol", "atol", "settle_tol", "hold", "t_cap"):
-        if num[key] <= 0:
-            raise ParameterError(f"{key.replace('_', '-')} must be > 0, got {num[key]:g}")
-    horizon = num["t_cap"] if auto else t_final
-    if not auto and t_final <= 0:
-        raise ParameterError(f"t-final must be > 0 or 'auto', got {t_final:g}")
-    if num["dt"] > horizon:
-        raise ParameterError(f"dt ({num['dt']:g}) must not exceed t-final ({horizon:g})")
-    gains = () if python_law is not None else _gains(name, params, [(preset, None), (file, "config"),
-                                                                       (flags, "settings")])
+    if not (isinstance(t_final, str) and t_final.strip().lower() == checks.AUTO):
+        t_final = parse_number(t_final, "t_final")
+    t_final = checks.horizon(t_final, num["t_cap"])
+    for key in ("rtol", "atol", "settle_tol", "hold", "t_cap"):
+        checks.positive(key, num[key])
+    auto = t_final == checks.AUTO
+    dt = checks.sampling(num["dt"], num["t_cap"] if auto else t_final, "t_cap" if auto else "t_final")
+    gains = Gains(laws.PYTHON, (), ()) if info is None else _gains(
+        info, params, [(preset, None), (file, "config"), (flags, "settings")])
     rate = merged.get("control_rate")
-    rate = None if rate is None else parse_number(rate, "control-rate")
-    if rate is not None and rate <= 0:
-        raise ParameterError(f"control-rate must be > 0 Hz, got {rate:g}")
-    h = _step(merged.get("h"), integrator, num["dt"])
+    rate = None if rate is None else checks.positive("control_rate", parse_number(rate, "control_rate"), "Hz")
+    h = _step(merged.get("h"), method.name, dt)
     q0 = q_sv(params) if merged["q0"] == Q_SV else parse_pair(merged["q0"], "q0")
-    return RunSpec(controller=name, params=params, gains=gains, q0=tuple(q0),
+    return RunSpec(controller=label, params=params, gains=gains, q0=tuple(q0),
                    dq0=parse_pair(merged["dq0"], "dq0"), q_d=parse_pair(merged["qd"], "qd"),
-                   t_final=t_final, dt=num["dt"], rtol=num["rtol"], atol=num["atol"],
-                   integrator=integrator, scenario=scenario_name, settle_tol=num["settle_tol"],
-                   hold=num["hold"], t_cap=num["t_cap"], control_rate=rate, h=h, law=python_law)
+                   t_final=t_final, dt=dt, rtol=num["rtol"], atol=num["atol"],
+                   integrator=method.name, scenario=scenario_name, settle_tol=num["settle_tol"],
+                   hold=num["hold"], t_cap=num["t_cap"], control_rate=rate, h=h, law=law)
 
 
 PYTHON_LAW_INTEGRATOR = "scipy-radau"  # a callable runs on SciPy (see benchmarks/results.md)
@@ -201,90 +220,85 @@ PYTHON_LAW_INTEGRATOR = "scipy-radau"  # a callable runs on SciPy (see benchmark
 def _check_python_law(flags: dict) -> None:
     """A Python callable ``tau(t, x)`` takes no gains (close over them), runs on SciPy's
     integrators, and is continuous (no ``control_rate``)."""
-    given = sorted(k for k in flags if k in GAIN_FLAGS or k == "gains")
+    given = sorted(k for k in flags if k in gain_flags() or k == "gains")
     if given:
         raise ParameterError(f"a controller given as a Python callable takes no gains ({given[0]}); "
-                             "let the callable hold them")
-    integrator = flags.get("integrator")
-    if integrator is not None and not str(integrator).startswith("scipy-"):
-        raise ParameterError(f"a controller given as a Python callable runs on scipy-radau, scipy-bdf or "
-                             f"scipy-lsoda, not {integrator}; for generated-code speed write it as a "
-                             "sipctl.laws.Law")
+                             "let the callable hold them", given[0])
+    name = flags.get("integrator")
+    if name is not None and name not in PYTHON_LAWS:
+        raise ParameterError(f"a controller given as a Python callable runs on {', '.join(PYTHON_LAWS[:-1])} or "
+                             f"{PYTHON_LAWS[-1]}, not {name}; for generated-code speed write it as a "
+                             "sipctl.laws.Law", "integrator")
     if flags.get("control_rate") is not None:
-        raise ParameterError("control_rate needs a generated law (sipctl.laws.Law), not a Python callable")
+        raise ParameterError("control_rate needs a generated law (sipctl.laws.Law), not a Python callable",
+                             "control_rate")
 
 
-def _step(value, integrator: str, dt: float) -> float | None:
-    """The fixed step ``h`` of ``radau-fixed`` and ``rk4`` (default: the simulator's); refused
+def _step(value, name: str, dt: float) -> float | None:
+    """The fixed step ``h`` of the fixed-step integrators (default: the simulator's); refused
     with the adaptive integrators, which choose their own steps (by ``rtol``, ``atol``), and
     beyond ``dt`` (the steps land on every output sample, so they would be ``dt`` instead)."""
-    if integrator not in FIXED_STEP:
+    if name not in FIXED_STEP:
         if value is not None:
             raise ParameterError(f"h is the step of the fixed-step integrators ({', '.join(FIXED_STEP)}); "
-                                 f"{integrator} chooses its own steps (set rtol and atol instead)")
+                                 f"{name} chooses its own steps (set rtol and atol instead)", "h")
         return None
-    h = _SIM["h"].default if value is None else parse_number(value, "h")
-    if not h > 0:
-        raise ParameterError(f"h must be > 0, got {h:g}")
+    h = checks.positive("h", _SIM["h"].default if value is None else parse_number(value, "h"))
     if h > dt:
         raise ParameterError(f"h ({h:g}) must not exceed dt ({dt:g}): the fixed steps land on every output "
-                             "sample")
+                             "sample", "h", "dt")
     return h
 
 
-def _gain_level(level: Mapping, controller: str, source: str | None) -> dict:
-    """The gains one precedence level gives ``controller``: canonical name -> (value, the key
-    the user wrote), from its flat flag keys and its ``gains`` mapping. A level that chose
+def _gain_level(level: Mapping, info: ControllerInfo, source: str | None) -> dict:
+    """The gains one precedence level gives controller ``info``: canonical name -> (value, the
+    key the user wrote), from its flat flag keys and its ``gains`` mapping. A level that chose
     another controller (a preset, a config file) gives none: its gains are that
     controller's. Otherwise a gain of another controller, or the same gain twice with two
     values, is refused (naming ``source``)."""
     out: dict = {}
     own = level.get("controller")
-    if own is not None and {"ida_pbc": "ida-pbc"}.get(own, own) != controller:
+    if isinstance(own, str) and own not in (info.label, info.name):
         return out  # a level that chose another controller: its gains are that controller's
-    for flag, (owner, gain) in GAIN_FLAGS.items():
+    for flag, (owner, gain) in gain_flags().items():
         if flag in level:
-            if owner == controller:
-                out[gain] = (level[flag], flag.replace("_", "-"))
+            if owner == info.label:
+                out[gain] = (level[flag], flag)
             elif source is not None:
-                raise ParameterError(f"{source}: {flag.replace('_', '-')} is a gain of {owner}, "
-                                     f"not of {controller}")
+                raise ParameterError(f"{source}: {flag} is a gain of {owner}, not of {info.label}", flag)
     given = level.get("gains")
     if given is None:
         return out
     if not isinstance(given, Mapping):
         raise ParameterError(f"{source or 'scenario'}: gains must be a mapping of names to numbers, "
-                             f"got {given!r}")
+                             f"got {given!r}", "gains")
     for key, value in given.items():
-        gain = gain_name(controller, key)
+        gain = info.canonical(key)
         if gain in out and out[gain][0] != value:
-            raise ParameterError(f"{source}: gain {gain} given twice ({out[gain][0]!r} and {value!r})")
+            raise ParameterError(f"{source}: gain {gain} given twice ({out[gain][0]!r} and {value!r})", "gains")
         out[gain] = (value, gain)
     return out
 
 
-def _gains(name: str, params: PhysicalParams, levels) -> tuple[float, ...]:
-    """The gains of controller ``name``: the defaults (the paper's; IDA-PBC per Table I by
-    ``k``) under the levels, lowest first."""
-    key = generated_name(name)
-    default = default_ida_gains(params.k) if name == "ida-pbc" else PAPER_GAINS[key]
-    values = {g: (v, g) for g, v in zip(GAIN_NAMES[key], default, strict=True)}
+def _gains(info: ControllerInfo, params: PhysicalParams, levels) -> Gains:
+    """The gains of controller ``info``: its defaults for the plant's stiffness (the catalogue's
+    rule: IDA-PBC per Table I by ``k``) under the levels, lowest first, each number parsed
+    (naming the key the user wrote) and checked (:meth:`ControllerInfo.check`)."""
+    given: dict = {}
     for level, source in levels:
-        values |= _gain_level(level, name, source)
-    if "K" in values:  # state feedback: the vector K stands for K0..K3
-        vector, label = values.pop("K")
-        parts = vector.replace(",", " ").split() if isinstance(vector, str) else list(np.ravel(vector))
-        if len(parts) != 4:
-            raise ParameterError(f"{label} must be 4 numbers (K0 K1 K2 K3), got {vector!r}")
-        values |= {f"K{i}": (v, label) for i, v in enumerate(parts)}
-    missing = [g for g in GAIN_NAMES[key] if isinstance(values[g][0], float) and math.isnan(values[g][0])]
-    if missing:  # a registered law without defaults
-        raise ParameterError(f"controller {name} has no default for {', '.join(missing)}: give "
-                             f"gains={{{', '.join(repr(g) + ': ...' for g in missing)}}}")
-    gains = tuple(parse_number(*values[g]) for g in GAIN_NAMES[key])
-    if name == "ida-pbc" and gains[0] <= 0:
-        raise ParameterError(f"KB (K_B) must be > 0, got {gains[0]:g}")
-    return gains
+        given |= _gain_level(level, info, source)
+    parsed = {}
+    for name, (value, key) in given.items():
+        if name in info.groups:
+            parts = value.replace(",", " ").split() if isinstance(value, str) else list(np.ravel(value))
+            members = info.groups[name]
+            if len(parts) != len(members):
+                raise ParameterError(f"{key} must be {len(members)} numbers ({' '.join(members)}), got {value!r}",
+                                     key)
+            parsed[name] = [parse_number(v, key) for v in parts]
+        else:
+            parsed[name] = parse_number(value, key)
+    return info.check(gain_values(info, parsed, params.k))
 
 
 def execute(spec: RunSpec, progress: Callable[[float], None] | None = None) -> Trajectory:
@@ -320,53 +334,3 @@ def physical_params(settings: Mapping | None = None) -> PhysicalParams:
     given = {k: v for k, v in (settings or {}).items() if k in PHYSICAL and v is not None}
     return PhysicalParams(**{k: parse_number(v, k) for k, v in {**DEFAULTS, **given}.items()
                              if k in PHYSICAL})
-
-
-def check_outputs(outputs: Mapping[str, object]) -> None:
-    """Refuse, before anything runs, outputs that cannot be written: a value that is not a
-    file name, a format the output cannot have (``out``: ``.csv`` or ``.npz``; ``plot`` and
-    ``shape``: an image, ``.png``, ``.pdf``, ``.svg``, ...; ``animate``: ``.gif``), a path
-    that is not a regular file or whose folder does not exist, and two outputs that name
-    one file (the trajectory's ``.params.json`` included)."""
-    from sipctl import io
-
-    suffixes = {"out": io.TRAJECTORY_SUFFIXES, "plot": io.IMAGE_SUFFIXES, "shape": io.IMAGE_SUFFIXES,
-                "animate": io.ANIMATION_SUFFIXES}
-    seen: dict[str, str] = {}
-    for key, path in outputs.items():
-        if path is None:
-            continue
-        if not isinstance(path, str | os.PathLike) or not str(path):
-            raise ParameterError(f"{key} must be a file name, got {path!r}")
-        files = [(key, io.check_writable(path, suffixes.get(key)))]
-        if key == "out":
-            files.append((f"{key}'s parameters", io.check_writable(io.params_path(path))))
-        for name, file in files:
-            real = os.path.realpath(file)
-            if real in seen:
-                raise ParameterError(f"{seen[real]} and {name} name the same file {file}")
-            seen[real] = name
-
-
-def write_outputs(traj: Trajectory, spec: RunSpec, out: str | None = None, plot: str | None = None,
-                  shape: str | None = None, animate: str | None = None) -> list[Path]:
-    """Write the requested files for one run (atomically): trajectory and parameters, the
-    Fig. 4a-style time plot, the Fig. 4d-style shape plot, the animation."""
-    from sipctl import io
-
-    check_outputs({"out": out, "plot": plot, "shape": shape, "animate": animate})
-    written: list[Path] = []
-    gains = ", ".join(f"{n} = {v:g}" for n, v in spec.make_controller().gains.to_dict().items())
-    title = f"{spec.scenario or spec.controller}" + (f" ({gains})" if gains else "") + \
-        f": k = {spec.params.k:g}, q0 = [{spec.q0[0]:.4g}, {spec.q0[1]:.4g}]"
-    if out:
-        written += io.write_trajectory(out, traj, spec.to_dict())
-    if plot or shape or animate:
-        from sipctl import plots  # matplotlib: only when a figure is asked for (start-up time)
-    if plot:
-        written.append(plots.save(plots.trajectory_figure(traj, "time", title), plot))
-    if shape:
-        written.append(plots.save(plots.trajectory_figure(traj, "shape", title), shape))
-    if animate:
-        written.append(plots.animate(traj, animate))
-    return written

@@ -6,8 +6,9 @@ import math
 import numpy as np
 import pytest
 
+from sipctl.errors import ParameterError
 from sipctl.model.stability import linear_stability, stability_map, stability_report
-from sipctl.params import ParameterError, PhysicalParams
+from sipctl.params import PhysicalParams
 
 
 def test_open_loop_threshold_is_eq_3():

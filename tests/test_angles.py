@@ -7,7 +7,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from sipctl.angles import parse_number, parse_pair
-from sipctl.params import ParameterError
+from sipctl.errors import ParameterError
 
 
 @pytest.mark.parametrize("text, value", [

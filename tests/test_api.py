@@ -51,10 +51,10 @@ def test_gains_by_name_accept_the_paper_spelling_and_the_flags():
     ({"gains": {"K_P": 3}, "KP": 4}, "given twice"),
     ({"scenario": "table9"}, "unknown scenario"),
     ({"q0": (1.0,)}, "q0"),
-    ({"t_final": "soon"}, "t-final"),
+    ({"t_final": "soon"}, "t_final"),  # the Python name (the CLI says t-final: test_cli)
     ({"gains": [1, 2, 3]}, "mapping"),
 ])
-def test_bad_settings_raise_parameter_error_with_the_cli_message(settings, fragment):
+def test_bad_settings_raise_parameter_error_naming_the_python_setting(settings, fragment):
     with pytest.raises(sipctl.ParameterError, match=fragment):
         sipctl.simulate(**settings)
 

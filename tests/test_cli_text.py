@@ -10,9 +10,9 @@ import re
 
 import pytest
 
-from sipctl.cli import commands as cli
 from sipctl.cli import progress
-from sipctl.simulation.runner import INTEGRATORS
+from sipctl.cli.parser import all_subparsers, build_parser
+from sipctl.simulation.integrators import INTEGRATORS
 from tests.test_cli import sipctl
 
 LONG_FLOAT = re.compile(r"\d\.\d{7,}")  # 7.0200000000000005, -0.04611196855471261
@@ -24,8 +24,8 @@ def run(*args) -> tuple[int, str, str]:
 
 
 def leaves():
-    parser = cli.build_parser()
-    return [(p.prog, p) for p in cli._all_subparsers(parser)]
+    parser = build_parser()
+    return [(p.prog, p) for p in all_subparsers(parser)]
 
 
 @pytest.mark.parametrize("prog, parser", leaves(), ids=[name for name, _ in leaves()])
@@ -107,10 +107,9 @@ def test_eta_after_a_resume_is_from_this_process_rate(monkeypatch):
 
 
 def test_plot_titles_name_the_controller_and_its_gains():
-    from sipctl import plots
-    from sipctl.model.controllers import controller
+    from sipctl import plots, sweeps
+    from sipctl.model.catalogue import controller
     from sipctl.params import PhysicalParams
-    from sipctl.sweeps import studies as sweeps
 
     res = sweeps.robustness(controller("ida-pbc"), PhysicalParams(), spread=0.1, n=1, t_final=0.1)
     title = plots.robustness_figure(res)._suptitle.get_text()
@@ -129,7 +128,7 @@ def test_simulate_animate_mp4_from_the_command_line_is_an_mp4(tmp_path):
 
 
 def test_the_stability_formula_reads_as_the_paper_writes_it():
-    from sipctl.cli.commands import _math_text
+    from sipctl.cli.text import math_text as _math_text
 
     assert _math_text("(3*g**2*l**2 - 92*g*k*l*m)/(24*K_B*(g*l*m - 10*k))") == \
         "(3 g^2 l^2 - 92 g k l m)/(24 K_B (g l m - 10 k))"

@@ -202,7 +202,7 @@ def test_inertia_is_symmetric_positive_definite_and_bdot_minus_2c_is_skew():
 
 
 def test_energy_is_conserved_along_the_generated_integrator():
-    from sipctl.model.controllers import controller
+    from sipctl.model.catalogue import controller
     from sipctl.params import PhysicalParams
     from sipctl.simulation.runner import simulate
 
@@ -217,7 +217,7 @@ def test_energy_is_conserved_along_the_generated_integrator():
 
 def test_desired_energy_never_increases_under_ida_pbc():
     """Prop. 2: dH_d/dt <= 0 along the closed loop (Table I, test 1)."""
-    from sipctl.model.controllers import controller
+    from sipctl.model.catalogue import controller
     from sipctl.params import PhysicalParams
     from sipctl.simulation.runner import simulate
 

@@ -9,9 +9,10 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from sipctl.model.controllers import controller
+from sipctl.model.catalogue import controller
 from sipctl.paper import comparison as C
-from sipctl.paper.reproduce import _study_sections
+from sipctl.paper import emulation as E
+from sipctl.paper.report import study_sections
 from sipctl.params import PhysicalParams
 from sipctl.settings import resolve
 from sipctl.simulation.runner import simulate
@@ -25,16 +26,16 @@ def hand_trajectory(t, q, tau):
                       params=PhysicalParams(), q_d=np.zeros(2), integrator="hand")
 
 
-def linear_loop(rate: float = -1.0, x0=(1.0, 1.0, 1.0, 1.0)) -> C.Loop:
+def linear_loop(rate: float = -1.0, x0=(1.0, 1.0, 1.0, 1.0)) -> E.Loop:
     """``x' = rate * x`` with ``tau = x_0``: a loop whose solution is known."""
     x = ca.MX.sym("x", 4)
-    return C.Loop("linear", ca.Function("lin", [x], [rate * x, x[0]]), np.array(x0), np.zeros(2))
+    return E.Loop("linear", ca.Function("lin", [x], [rate * x, x[0]]), np.array(x0), np.zeros(2))
 
 
-def clock_loop() -> C.Loop:
+def clock_loop() -> E.Loop:
     """``x0' = 1, x1' = 2 x0``: ``x1 = t^2``, which Dormand-Prince integrates with zero error."""
     x = ca.MX.sym("x", 4)
-    return C.Loop("clock", ca.Function("clk", [x], [ca.vertcat(1, 2 * x[0], 0, 0), x[1]]), np.zeros(4),
+    return E.Loop("clock", ca.Function("clk", [x], [ca.vertcat(1, 2 * x[0], 0, 0), x[1]]), np.zeros(4),
                   np.zeros(2))
 
 
@@ -100,7 +101,7 @@ def test_ordering_names_controllers_from_lowest():
 
 def test_ode45_first_step_follows_matlabs_rule_and_is_accurate():
     loop = linear_loop(-1.0)
-    r = C.ode45(loop, 10.0)
+    r = E.ode45(loop, 10.0)
     # h0 = 1 / (max |f0| / max(|y0|, AbsTol/RelTol) / (0.8 RelTol^(1/5))), below MaxStep = 1 s
     assert r.steps[1] == pytest.approx(0.8 * 1e-3 ** 0.2)
     assert r.t[-1] == 10.0 and r.status == "ok"
@@ -110,7 +111,7 @@ def test_ode45_first_step_follows_matlabs_rule_and_is_accurate():
 
 
 def test_ode45_returns_refine_4_points_per_step_and_respects_max_step():
-    r = C.ode45(clock_loop(), 5.0)  # zero error estimate: every step grows 5x until MaxStep = 0.5
+    r = E.ode45(clock_loop(), 5.0)  # zero error estimate: every step grows 5x until MaxStep = 0.5
     h = np.diff(r.steps)
     assert h.max() == pytest.approx(0.5) and np.all(h <= 0.5 + 1e-12) and r.steps[-1] == 5.0
     assert h[1] == pytest.approx(5 * h[0])
@@ -125,36 +126,36 @@ def test_ode45_returns_refine_4_points_per_step_and_respects_max_step():
 def test_ode45_with_a_time_vector_interpolates_the_same_steps():
     loop = linear_loop(-2.0)
     grid = np.linspace(0, 3, 31)
-    tv = C.ode45(loop, 3.0, t_eval=grid)
+    tv = E.ode45(loop, 3.0, t_eval=grid)
     assert tv.t == pytest.approx(grid)
     assert np.max(np.abs(tv.x[:, 0] - np.exp(-2 * grid))) < 2e-3
-    own = C.ode45(loop, 3.0, max_step=0.1)  # htspan differs, so compare accuracy, not steps
+    own = E.ode45(loop, 3.0, max_step=0.1)  # htspan differs, so compare accuracy, not steps
     assert np.max(np.abs(own.x[:, 0] - np.exp(-2 * own.t))) < 2e-3
 
 
 def test_ode45_log_holds_every_evaluation_and_stops_on_divergence():
-    r = C.ode45(linear_loop(-1.0), 1.0)
+    r = E.ode45(linear_loop(-1.0), 1.0)
     assert len(r.log) == r.n_fevals
-    boom = C.ode45(linear_loop(+40.0), 1.0)
+    boom = E.ode45(linear_loop(+40.0), 1.0)
     assert boom.status == "diverged" and "diverged" in boom.message
 
 
 def test_fixed_steps_are_exact_maps():
     loop = linear_loop(-1.0)
-    t, X, tau, status, _ = C.fixed_step(loop, C.euler_step(loop, 0.01), 1.0, 0.01, dt_out=0.1, chunk=7)
+    t, X, tau, status, _ = E.fixed_step(loop, E.euler_step(loop, 0.01), 1.0, 0.01, dt_out=0.1, chunk=7)
     assert status == "ok" and t == pytest.approx(np.arange(11) * 0.1)
     assert X[:, 0] == pytest.approx(0.99 ** np.arange(0, 101, 10))
-    t, X, _, status, message = C.fixed_step(linear_loop(-300.0), C.euler_step(linear_loop(-300.0), 0.01), 1.0,
+    t, X, _, status, message = E.fixed_step(linear_loop(-300.0), E.euler_step(linear_loop(-300.0), 0.01), 1.0,
                                             0.01)
     assert status == "diverged" and "diverged at" in message
     with pytest.raises(ValueError, match="multiple"):
-        C.fixed_step(loop, C.euler_step(loop, 0.003), 1.0, 0.003, dt_out=0.01)
+        E.fixed_step(loop, E.euler_step(loop, 0.003), 1.0, 0.003, dt_out=0.01)
 
 
 def test_generated_rk4_step_is_the_integrators_rk4():
     spec = resolve({"scenario": "fig5-fl"})
-    loop = C.scenario_loop("fig5-fl")
-    t, X, tau, status, _ = C.fixed_step(loop, C.generated_step("fig5-fl", "rk4", 1e-3), 0.5, 1e-3)
+    loop = E.scenario_loop("fig5-fl")
+    t, X, tau, status, _ = E.fixed_step(loop, E.generated_step("fig5-fl", "rk4", 1e-3), 0.5, 1e-3)
     ref = simulate(spec.make_controller(), spec.params, spec.q0, t_final=0.5, integrator="rk4", h=1e-3)
     assert X == pytest.approx(ref.x, abs=1e-12) and tau == pytest.approx(ref.tau, abs=1e-10)
 
@@ -168,9 +169,9 @@ def states():
 
 
 def test_rebuilt_laws_equal_the_generated_closed_loops(states):
-    pairs = ((C.pd_left_inverse_loop((0.8, 0.4)), "fig5-pd"), (C.fl_coordinate_loop("z0"), "fig5-fl"))
+    pairs = ((E.pd_left_inverse_loop((0.8, 0.4)), "fig5-pd"), (E.fl_coordinate_loop("z0"), "fig5-fl"))
     for rebuilt, ours in pairs:
-        ref = C.scenario_loop(ours)
+        ref = E.scenario_loop(ours)
         for x in states:
             a, b = rebuilt.f(x), ref.f(x)
             assert np.asarray(a[0]).ravel() == pytest.approx(np.asarray(b[0]).ravel(), rel=1e-9, abs=1e-9)
@@ -178,15 +179,15 @@ def test_rebuilt_laws_equal_the_generated_closed_loops(states):
 
 
 def test_other_readings_of_the_laws_change_the_torque(states):
-    pd_mp, pd_alt = C.pd_left_inverse_loop((0.8, 0.4)), C.pd_left_inverse_loop((1.0, 0.0))
-    fl_z0, fl_th = C.fl_coordinate_loop("z0"), C.fl_coordinate_loop("theta0")
+    pd_mp, pd_alt = E.pd_left_inverse_loop((0.8, 0.4)), E.pd_left_inverse_loop((1.0, 0.0))
+    fl_z0, fl_th = E.fl_coordinate_loop("z0"), E.fl_coordinate_loop("theta0")
     x = states[0]
     assert abs(float(pd_mp.f(x)[1]) - float(pd_alt.f(x)[1])) > 1e-3
     assert abs(float(fl_z0.f(x)[1]) - float(fl_th.f(x)[1])) > 1e-3
     with pytest.raises(ValueError, match="not a left inverse"):
-        C.pd_left_inverse_loop((1.0, 1.0))
+        E.pd_left_inverse_loop((1.0, 1.0))
     with pytest.raises(ValueError, match="unknown coordinate"):
-        C.fl_coordinate_loop("z2")
+        E.fl_coordinate_loop("z2")
 
 
 # --- verdicts and the whole study --------------------------------------------------------------
@@ -227,7 +228,7 @@ def test_study_runs_every_hypothesis_on_the_same_runs(short_study):
 
 
 def test_study_sections_render_the_tables(short_study):
-    text = "\n".join(_study_sections(short_study))
+    text = "\n".join(study_sections(short_study))
     for heading in ("What the evidence says", "Horizon study", "(a) the horizon", "(h) a plant"):
         assert heading in text
     assert "**paper** | **1.0989** | **2.1263** | **4.2764**" in text

@@ -14,11 +14,14 @@ import pytest
 import sipctl
 from sipctl import limits
 from sipctl import settings as run
-from sipctl.model.controllers import controller
-from sipctl.params import ParameterError, PhysicalParams
+from sipctl.errors import ParameterError
+from sipctl.model.catalogue import controller
+from sipctl.params import PhysicalParams
+from sipctl.simulation import divergence
 from sipctl.simulation import runner as simulation
+from sipctl.simulation.contract import output_grid
+from sipctl.simulation.divergence import DIVERGENCE_BOUND
 from sipctl.simulation.pool import STATUS, rollout_pool
-from sipctl.simulation.runner import DIVERGENCE_BOUND
 from tests.test_faults import main  # the CLI in-process, RuntimeWarnings as errors
 
 P = PhysicalParams()
@@ -35,7 +38,7 @@ def hit(message: str) -> float:
 def kept_before(tr, t: float, dt: float) -> None:
     """The samples before the divergence at ``t``, and only those, are kept."""
     assert np.all(np.abs(tr.x) <= DIVERGENCE_BOUND) and tr.t[-1] < t
-    assert len(tr.t) == len(tr.x) == np.count_nonzero(simulation.output_grid(1.0, dt) < t)
+    assert len(tr.t) == len(tr.x) == np.count_nonzero(output_grid(1.0, dt) < t)
 
 
 @pytest.fixture(scope="module")
@@ -109,8 +112,8 @@ def test_radau_fixed_fails_where_its_newton_iteration_does_not_converge(table1_2
     args = (spec.make_controller(), spec.params, spec.q0)
     tr = simulation.simulate(*args, t_final=0.05, integrator="radau-fixed", h=1e-3)
     assert tr.status == "failed", tr.message  # was "ok", tens of rad off after 10 s
-    assert "did not converge at h = 0.001 s" in tr.message and "smaller --h" in tr.message
-    assert "--integrator radau" in tr.message
+    assert "did not converge at h = 0.001 s" in tr.message and "smaller h" in tr.message
+    assert "integrator radau" in tr.message  # the Python setting, not the CLI flag
     t = float(tr.message.split("t = ")[1].split(" s")[0])
     assert 0 < t < 0.05 and tr.t[-1] <= t and len(tr.t) == len(tr.x)
     # where it converges, the check lets the run through, and the run is right
@@ -129,7 +132,7 @@ def test_radau_fixed_failure_is_exit_3_with_one_line():
 
 
 def test_fixed_step_runs_beyond_the_attempt_limit_are_refused_before_they_start(monkeypatch):
-    monkeypatch.setattr(simulation, "MAX_ATTEMPTS", 1000)
+    monkeypatch.setattr(divergence, "MAX_ATTEMPTS", 1000)
     with pytest.raises(ParameterError, match=r"takes about 2e\+03 steps, more than the limit of 1,000 step"):
         simulation.simulate(controller("pd"), P, Q0, t_final=2.0, integrator="rk4", h=1e-3)
     tr = simulation.simulate(controller("pd"), P, Q0, t_final=1.0, integrator="rk4", h=1e-3)  # at the limit

@@ -5,10 +5,11 @@ import math
 import numpy as np
 import pytest
 
+from sipctl.errors import ParameterError
 from sipctl.model import generated
 from sipctl.model.equilibrium import find_equilibria, side_equilibrium, sweep_by_value
-from sipctl.paper.scenarios import SCENARIOS, get_scenario, list_scenarios
-from sipctl.params import ParameterError, PhysicalParams
+from sipctl.paper.scenarios import get_scenario, list_scenarios, scenarios
+from sipctl.params import PhysicalParams
 
 K1 = PhysicalParams()  # MODEL.md's parameters, k = 1
 THRESHOLD = (13 + 2 * math.sqrt(31)) / 60  # eq. (3)
@@ -66,7 +67,7 @@ def test_q_sv_for_k1_is_the_left_equilibrium_of_model_md():
 
 
 def test_scenarios_follow_table_1_and_fig_5():
-    assert list(SCENARIOS) == [f"table1-{i}" for i in range(1, 7)] + ["fig5-ida", "fig5-pd", "fig5-fl"]
+    assert list(scenarios()) == [f"table1-{i}" for i in range(1, 7)] + ["fig5-ida", "fig5-pd", "fig5-fl"]
     for i in (1, 2, 3):
         s = get_scenario(f"table1-{i}").settings()
         assert s["k"] == 1.0 and s["gains"] == {"K_B": 10.0, "K_P": 25.0, "K_V": 1.0}

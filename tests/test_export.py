@@ -20,10 +20,9 @@ import pytest
 
 import sipctl
 from sipctl.cli import commands as cli
+from sipctl.errors import OutputError, ParameterError
 from sipctl.export import cexport
-from sipctl.io import OutputError
 from sipctl.model import generated
-from sipctl.params import ParameterError
 
 CC, MAKE = cexport.toolchain()
 MISSING = "C compiler (cc, gcc, clang)" if CC is None else "make"
@@ -271,7 +270,7 @@ def test_export_writes_an_empty_folder_and_documents_it(tmp_path):
 
 
 def test_every_law_has_one_entry_and_matching_gains():
-    for name, lw in cexport.LAWS.items():
+    for name, lw in cexport.laws().items():
         assert cexport.law(name) is lw and cexport.law(lw.generated) is lw
         f = generated.load(f"ctrl_{lw.generated}", "serialized")
         assert tuple(f.name_in()) == cexport.LAW_INPUTS and f.size1_in(3) == len(lw.gains)

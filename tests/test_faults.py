@@ -18,12 +18,12 @@ import numpy as np
 import pytest
 
 from sipctl.cli import commands as cli
-from sipctl.model.controllers import controller
+from sipctl.model.catalogue import controller
 from sipctl.params import PhysicalParams
+from sipctl.simulation import divergence
 from sipctl.simulation import runner as simulation
-from sipctl.simulation.runner import DIVERGENCE_BOUND
-from sipctl.sweeps import store
-from sipctl.sweeps import studies as sweeps
+from sipctl.simulation.divergence import DIVERGENCE_BOUND
+from sipctl.sweeps import basin_of_attraction, store
 from tests.test_cli import sipctl
 
 P = PhysicalParams()
@@ -72,7 +72,7 @@ def test_lsoda_with_a_negative_gain_exits_3_diverged_not_0_ok():
 
 @pytest.mark.parametrize("name", SCIPY)
 def test_scipy_integrators_keep_the_attempt_limit(monkeypatch, name):
-    monkeypatch.setattr(simulation, "MAX_ATTEMPTS", 20)
+    monkeypatch.setattr(divergence, "MAX_ATTEMPTS", 20)
     tr = simulation.simulate(controller("pd"), P, Q0, t_final=10.0, integrator=name)
     assert tr.status == "failed" and "more than 20 step attempts" in tr.message
     assert tr.stats["steps"] == 20 and len(tr.t) == len(tr.x) >= 1
@@ -96,7 +96,7 @@ BASIN = ["sweep", "basin", "--controller", "pd", "--grid", "4", "2", "--th0-rang
 def test_a_ctrl_c_that_casadi_wrapped_keeps_the_finished_runs_and_says_how_to_resume(tmp_path,
                                                                                       monkeypatch):
     out = tmp_path / "basin.npz"
-    real = sweeps.run_pool
+    real = basin_of_attraction.run_pool
 
     def interrupted_pool(ctrl, x0, q_d, params, on_done, **kwargs):
         real(ctrl, x0[:3], q_d, params, on_done, **kwargs)  # three runs finish, then Ctrl-C lands in CasADi
@@ -106,13 +106,13 @@ def test_a_ctrl_c_that_casadi_wrapped_keeps_the_finished_runs_and_says_how_to_re
             raise SystemError("<built-in method __array__ of DM> returned a result with an exception set") \
                 from ki
 
-    monkeypatch.setattr(sweeps, "run_pool", interrupted_pool)
+    monkeypatch.setattr(basin_of_attraction, "run_pool", interrupted_pool)
     code, _, err = main(*BASIN, "--out", out)
     assert code == 130
     line = one_line(err.strip().splitlines()[-1], "--resume")
     assert "3 of 8 runs are saved in" in line and "SystemError" not in err
     assert np.count_nonzero(store.load(out)[1]["status"] > 0) == 3
-    monkeypatch.setattr(sweeps, "run_pool", real)
+    monkeypatch.setattr(basin_of_attraction, "run_pool", real)
     code, resumed, err = main(*BASIN, "--out", out, "--resume", "--json")
     assert code == 0, err
     code, fresh, err = main(*BASIN, "--json")

@@ -8,13 +8,13 @@ import json
 import numpy as np
 import pytest
 
+from sipctl import sweeps
 from sipctl.cli import commands as cli
-from sipctl.model.controllers import controller
+from sipctl.model.catalogue import controller
 from sipctl.params import PhysicalParams
 from sipctl.simulation.pool import STATUS
 from sipctl.simulation.runner import simulate
 from sipctl.sweeps import store
-from sipctl.sweeps import studies as sweeps
 
 P = PhysicalParams()
 BASIN = dict(grid=(3, 2), th0_range=(-1.0, 0.5), th1_range=(-2.0, 1.0), t_final=0.5)

@@ -14,8 +14,9 @@ import pytest
 
 from sipctl import limits
 from sipctl.angles import parse_integer
+from sipctl.errors import ParameterError
 from sipctl.model import equilibrium
-from sipctl.params import Gains, ParameterError, PhysicalParams
+from sipctl.params import Gains, PhysicalParams
 from tests.test_cli import assert_one_line_error, sipctl
 
 
@@ -96,7 +97,7 @@ def test_parse_integer():
     (["simulate", "--KP", "\udcff"], "KP must be a number"),  # a non-UTF-8 byte, as Python decodes argv
     (["sweep", "gains", "--kp-range", "0", "1e308"], "K_P values must be finite"),
     (["sweep", "basin", "--th0-range", "-1e9", "1e9", "--grid", "2", "2", "--t-final", "0.1"],
-     "th0_range must be two finite numbers"),
+     "th0-range must be within"),  # the CLI names its flag (the library: th0_range)
 ])
 def test_numbers_that_overflow_are_one_line_and_exit_2(args, fragment):
     assert_refused(main(*args), fragment)

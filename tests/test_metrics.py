@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sipctl import metrics
-from sipctl.model.controllers import controller
+from sipctl.model.catalogue import controller
 from sipctl.params import PhysicalParams
 from sipctl.simulation.runner import simulate
 from sipctl.simulation.trajectory import Trajectory

@@ -7,13 +7,12 @@ import numpy as np
 import pytest
 from matplotlib.collections import PathCollection, QuadMesh
 
-from sipctl import plots
-from sipctl.io import OutputError
-from sipctl.paper.reproduce import FIG3_K, FIG3_KP
+from sipctl import plots, sweeps
+from sipctl.errors import OutputError
+from sipctl.paper.figures import FIG3_K, FIG3_KP
 from sipctl.paper.scenarios import q_sv, table1_starts
 from sipctl.params import PhysicalParams
 from sipctl.settings import run
-from sipctl.sweeps import studies as sweeps
 from tests.test_cli import assert_one_line_error, sipctl
 
 P = PhysicalParams()

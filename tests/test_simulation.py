@@ -7,8 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sipctl.model.controllers import controller
-from sipctl.params import ParameterError, PhysicalParams
+from sipctl.errors import ParameterError
+from sipctl.model.catalogue import controller
+from sipctl.params import PhysicalParams
 from sipctl.simulation.runner import simulate
 
 
@@ -99,5 +100,5 @@ def test_sampled_control_needs_the_generated_driver_and_a_positive_rate():
     args = (controller("pd"), PhysicalParams(), (0.1, 0.0))
     with pytest.raises(ParameterError, match="integrator radau"):
         simulate(*args, t_final=0.1, control_rate=100, integrator="scipy-radau")
-    with pytest.raises(ParameterError, match="control-rate"):
+    with pytest.raises(ParameterError, match="control_rate"):
         simulate(*args, t_final=0.1, control_rate=0.0)

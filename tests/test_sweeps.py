@@ -6,12 +6,13 @@ import numpy as np
 import pytest
 
 import sipctl.sweeps.cluster
-from sipctl.model.controllers import controller
-from sipctl.params import ParameterError, PhysicalParams
+from sipctl import sweeps
+from sipctl.errors import ParameterError
+from sipctl.model.catalogue import controller
+from sipctl.params import PhysicalParams
 from sipctl.simulation.pool import rollout_pool
 from sipctl.simulation.runner import simulate
 from sipctl.sweeps import store
-from sipctl.sweeps import studies as sweeps
 
 P = PhysicalParams()
 Q_LEFT = (-6.18754099, 6.87201864)

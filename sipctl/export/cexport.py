@@ -44,19 +44,18 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from sipctl.io import OutputError
+from sipctl.errors import ExportError, OutputError, ParameterError
 from sipctl.model import generated
-from sipctl.model.controllers import GAIN_NAMES, PAPER_GAINS
-from sipctl.model.controllers import controller as make_controller
-from sipctl.params import ParameterError, PhysicalParams
+from sipctl.model.catalogue import ControllerInfo, catalogue, model
+from sipctl.model.catalogue import controller as make_controller
+from sipctl.paper.scenarios import get_scenario, scenarios
+from sipctl.params import PhysicalParams
+from sipctl.simulation.divergence import DIVERGENCE_BOUND
 from sipctl.simulation.trajectory import Trajectory
 
 TEMPLATES = Path(__file__).parent / "templates" / "cexport"
 PRECISIONS = ("double", "float")
 MARKER = "export.json"  # what says that a folder holds an export (and which)
-PARAM_DOC = (("m", "kg", "tip mass"), ("l", "m", "length"), ("D", "m", "diameter"),
-             ("g", "m/s^2", "gravity"), ("beta", "N m s/rad", "damping, the beta H qd of eq. (1)"),
-             ("k", "N m/rad", "stiffness, the k H q of eq. (1)"))
 LAW_INPUTS = ("x", "q_d", "params", "gains")  # what every exported ctrl_<c> takes
 
 # The reference states: every run of the paper (Table I, Fig. 5), sampled at these times,
@@ -73,69 +72,78 @@ VECTOR_TIMES = (0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0)
 # Float: the loss against double measured on the vectors is 3e-5 (IDA-PBC) and 4e-6 (PD)
 # relative, about what rounding the inputs to float costs, and 2e-4 for FL (30 times that).
 TOLERANCE = {"double": (1e-11, 1e-11), "float": (1e-3, 1e-3)}
-CLOSED_LOOP_BOUND = 1e6  # |state| beyond this stops the C closed loop (sipctl.simulation's bound)
-
-
-class ExportError(RuntimeError):
-    """The exported package failed its own build or test (nothing was published)."""
+CLOSED_LOOP_BOUND = DIVERGENCE_BOUND  # |state| beyond this stops the C closed loop, as every integrator
 
 
 @dataclass(frozen=True)
-class Law:
-    """One exportable controller: the generated function, how its header documents it, and
-    which preset the closed-loop program starts from."""
+class ExportedLaw:
+    """A controller of the catalogue as the export writes it: every fact is the catalogue's
+    (:mod:`sipctl.model.catalogue`) but one of its own, the preset the closed-loop program
+    starts from (:func:`laws`)."""
 
-    name: str  # CLI name, e.g. "ida-pbc"
-    generated: str  # generated name: ctrl_<generated>
-    title: str
-    formula: str  # the law as the header states it
-    gains: Mapping[str, str]  # gain -> meaning and unit, in the generated order
+    info: ControllerInfo
     closed_loop: str  # preset whose start, parameters and gains the closed-loop program defaults to
-    quadrature: bool  # does the law contain backbone integrals (the verified domain applies)?
-    example_gains: tuple[float, ...] | None = None  # for a law without paper gains: vectors, closed loop
+
+    @property
+    def name(self) -> str:
+        """How a user names it (``ida-pbc``)."""
+        return self.info.label
+
+    @property
+    def generated(self) -> str:
+        """Its generated name: ``ctrl_<generated>``."""
+        return self.info.name
 
     @property
     def c(self) -> str:
         """The C identifier stem: ``sip_<c>_tau``."""
-        return self.generated
+        return self.info.name
+
+    @property
+    def title(self) -> str:
+        return self.info.description
+
+    @property
+    def formula(self) -> str:
+        return self.info.formula
+
+    @property
+    def gains(self) -> dict[str, str]:
+        """Gain -> meaning and unit, in the generated order."""
+        return {g.name: g.doc for g in self.info.gains}
+
+    @property
+    def quadrature(self) -> bool:
+        """Does the law contain backbone integrals (the verified domain applies)?"""
+        return self.info.quadrature
+
+    @property
+    def example_gains(self) -> tuple[float, ...] | None:
+        """For a law without paper gains: the gains of its vectors and closed loop."""
+        return self.info.example_gains
 
 
-LAWS: dict[str, Law] = {law.name: law for law in (
-    Law("ida-pbc", "ida_pbc", "IDA-PBC (eq. (21), Proposition 2)",
-        "tau = -K_B K_P A^T (q - q_d) + k/2 A^T q - K_V/K_B A^T qd,  A = [1, 1/2]^T",
-        {"K_B": "desired inertia B_d = K_B B, dimensionless, > 0",
-         "K_P": "potential shaping; K_B K_P in N m/rad",
-         "K_V": "damping injection; K_V / K_B in N m s/rad"},
-        "table1-2", quadrature=False),
-    Law("pd", "pd", "PD (Sec. IV-B-1)",
-        "tau = A^L (k H q + G(q)) + K_P A^T (q_d - q) - K_D A^T qd,  A^L = (A^T A)^-1 A^T",
-        {"K_P": "proportional gain, N m/rad", "K_D": "derivative gain, N m s/rad"},
-        "fig5-pd", quadrature=True),
-    Law("fl", "fl", "collocated partial feedback linearization (Sec. IV-B-2)",
-        "tau = (h_1 - B~_21/B~_22 h_2) + (B~_11 - B~_21^2/B~_22) v,  "
-        "v = -phi_P (z_0 - z_d0) - phi_D zd_0,  z = H q",
-        {"phi_P": "outer-loop stiffness, 1/s^2", "phi_D": "outer-loop damping, 1/s"},
-        "fig5-fl", quadrature=True),
-    Law("state-feedback", "state_feedback", "linear state feedback (e.g. an LQR design, sipctl.control.lqr)",
-        "tau = tau_ff - K (x - x_d),  x = [theta0, theta1, dtheta0, dtheta1],  x_d = [q_d, 0, 0]",
-        {"K0": "gain on theta0, N m/rad", "K1": "gain on theta1, N m/rad", "K2": "gain on dtheta0, N m s/rad",
-         "K3": "gain on dtheta1, N m s/rad", "tau_ff": "feed-forward torque, N m"},
-        "table1-1", quadrature=False,
-        # no paper gains: the LQR design of `sipctl.control.lqr` at k = 1 (rounded), and a
-        # feed-forward torque so that every input of the law is exercised
-        example_gains=(19.104, 8.0134, 6.0607, 2.2945, 0.1)),
-)}
-for _law in LAWS.values():  # the documented gains are the generated function's, in order
-    assert tuple(_law.gains) == GAIN_NAMES[_law.generated], _law.name
+@cache
+def laws() -> dict[str, ExportedLaw]:
+    """The exportable controllers: the built-in ones with gains (``none`` has nothing to export),
+    each with the preset its closed-loop program starts from: the last preset that runs it (for
+    the paper's controllers, their run of Fig. 5), else the first preset (Table I, test 1)."""
+    presets = list(scenarios().values())
+    out = {}
+    for info in catalogue().controllers.values():
+        if info.builtin and info.gains:
+            runs = [sc.name for sc in presets if sc.controller == info.label]
+            out[info.label] = ExportedLaw(info, runs[-1] if runs else presets[0].name)
+    return out
 
 
-def law(name: str) -> Law:
-    """The exportable controller ``name`` (``ida-pbc``, ``pd``, ``fl``); :class:`ParameterError`
-    naming the choices otherwise."""
-    key = {law.generated: law.name for law in LAWS.values()}.get(name, name)
-    if key not in LAWS:
-        raise ParameterError(f"cannot export controller {name!r}; choose from {', '.join(LAWS)}")
-    return LAWS[key]
+def law(name: str) -> ExportedLaw:
+    """The exportable controller ``name`` (``ida-pbc`` or ``ida_pbc``, ``pd``, ``fl``,
+    ``state-feedback``); :class:`ParameterError` naming the choices otherwise."""
+    found = laws().get(name) or next((lw for lw in laws().values() if lw.generated == name), None)
+    if found is None:
+        raise ParameterError(f"cannot export controller {name!r}; choose from {', '.join(laws())}", "controller")
+    return found
 
 
 # --- reference vectors ----------------------------------------------------------------------
@@ -156,18 +164,19 @@ class Vectors:
         return len(self.tau)
 
 
-def _law_gains(lw: Law, scenario_controller: str, scenario_gains: tuple, k: float) -> tuple:
-    """The run's own gains if it ran this law, else the paper's for this law and ``k`` (or the
-    law's example gains, where the paper has none)."""
+def _param_doc() -> list[tuple[str, str, str]]:
+    """``(name, unit, meaning)`` of each model parameter, in the order of ``params``."""
+    return [(p.name, p.unit, p.description) for p in model().parameters]
+
+
+def _law_gains(lw: ExportedLaw, scenario_controller: str, scenario_gains: tuple, k: float) -> tuple:
+    """The run's own gains if it ran this law, else the law's example gains (where the paper has
+    none), else its defaults at ``k`` (the paper's)."""
     if scenario_controller == lw.name:
         return tuple(scenario_gains)
     if lw.example_gains is not None:
         return lw.example_gains
-    if lw.generated == "ida_pbc":
-        from sipctl.paper.scenarios import default_ida_gains
-
-        return default_ida_gains(k)
-    return PAPER_GAINS[lw.generated]
+    return lw.info.default_gains(k)
 
 
 @cache
@@ -181,15 +190,13 @@ def _reference_run(name: str, t_final: float) -> Trajectory:
     return traj
 
 
-def reference_vectors(lw: Law, runs: Sequence[str] = VECTOR_RUNS, t_final: float = VECTOR_T_FINAL,
+def reference_vectors(lw: ExportedLaw, runs: Sequence[str] = VECTOR_RUNS, t_final: float = VECTOR_T_FINAL,
                       times: Sequence[float] = VECTOR_TIMES) -> Vectors:
     """Reference vectors for ``lw``: the states of ``sipctl.simulate(run, t_final=...)`` for
     each of the paper's runs at ``times``, and at each sign change of ``theta1`` with
     ``theta1`` set to exactly 0, and the target at rest; with each run's parameters and this
     law's gains (the run's own if it ran this law). ``tau`` and ``xdot`` are the generated
     functions' (serialised backend, double): the values the export must reproduce."""
-    from sipctl.paper.scenarios import get_scenario
-
     rows: list[tuple] = []
     for name in runs:
         sc = get_scenario(name)
@@ -277,10 +284,10 @@ def _c_array(values: np.ndarray) -> str:
 
 
 def _params_doc(indent: str) -> str:
-    return "\n".join(f"{indent}params[{i}] = {n:<5} {u:<10} {d}" for i, (n, u, d) in enumerate(PARAM_DOC))
+    return "\n".join(f"{indent}params[{i}] = {n:<5} {u:<10} {d}" for i, (n, u, d) in enumerate(_param_doc()))
 
 
-def _law_files(lw: Law, real: str, ctrl: ca.Function) -> dict[str, str]:
+def _law_files(lw: ExportedLaw, real: str, ctrl: ca.Function) -> dict[str, str]:
     """``sip_<c>.c`` and ``sip_<c>.h``: CasADi's code of the law and the plain wrapper."""
     c, stem = lw.c, f"sip_{lw.c}"
     fn = _renamed(ctrl, f"{stem}_ctrl")
@@ -288,7 +295,7 @@ def _law_files(lw: Law, real: str, ctrl: ca.Function) -> dict[str, str]:
     gains = list(lw.gains)
     xs = fn.sx_in()
     tau = fn.call(xs)[0]
-    reads = ", ".join(n for j, (n, _, _) in enumerate(PARAM_DOC) if ca.depends_on(tau, xs[2][j])) or "none"
+    reads = ", ".join(n for j, (n, _, _) in enumerate(_param_doc()) if ca.depends_on(tau, xs[2][j])) or "none"
     gain_args = "".join(f", {real} {g}" for g in gains)
     proto = (f"{real} {stem}_tau(const {real} q[2], const {real} qd[2], const {real} q_ref[2],\n"
              f"{' ' * (len(real) + len(stem) + 6)}const {real} params[6]{gain_args})")
@@ -393,7 +400,7 @@ def quadrature_rule() -> str:
     return f"{q.get('rule', 'Gauss-Legendre')} quadrature with {q.get('nodes', '?')} nodes"
 
 
-def _model_files(lw: Law) -> dict[str, str]:
+def _model_files(lw: ExportedLaw) -> dict[str, str]:
     """``sip_<c>_model.c``/``.h``: the forward dynamics of eq. (1), always double."""
     stem = f"sip_{lw.c}_model"
     fd = generated.load("sip_forward_dynamics", "serialized")
@@ -459,7 +466,7 @@ extern "C" {{
     return {f"{stem}.h": header, f"{stem}.c": body + wrapper}
 
 
-def _vector_files(lw: Law, v: Vectors, with_model: bool) -> dict[str, str]:
+def _vector_files(lw: ExportedLaw, v: Vectors, with_model: bool) -> dict[str, str]:
     n_g = v.gains.shape[1]
     model_doc = "; xdot: sip_forward_dynamics at tau." if with_model else "."
     gains = np.hstack([v.gains, np.zeros((len(v), 1))])  # one spare column: never zero-length
@@ -485,7 +492,7 @@ static const double vec_tau[VEC_N] = {_c_array(v.tau)};
         h += f"static const double vec_xdot[VEC_N][4] = {_c_array(v.xdot)};\n"
     h += f"static const char *const vec_source[VEC_N] = {{\n{src}\n}};\n"
     head = ["source", "theta0", "theta1", "dtheta0", "dtheta1", "theta0_d", "theta1_d",
-            *(n for n, _, _ in PARAM_DOC), *lw.gains, "tau"]
+            *(n for n, _, _ in _param_doc()), *lw.gains, "tau"]
     if with_model:
         head += ["xdot0", "xdot1", "xdot2", "xdot3"]
     lines = [",".join(head)]
@@ -507,7 +514,7 @@ def render(template: str, values: Mapping[str, object]) -> str:
     return _PLACEHOLDER.sub(lambda m: str(values[m.group(1)]), text)
 
 
-def _program_files(lw: Law, real: str, with_model: bool) -> dict[str, str]:
+def _program_files(lw: ExportedLaw, real: str, with_model: bool) -> dict[str, str]:
     c, stem = lw.c, f"sip_{lw.c}"
     n_g = len(lw.gains)
     tol_abs, tol_rel = TOLERANCE[real]
@@ -558,11 +565,9 @@ def _program_files(lw: Law, real: str, with_model: bool) -> dict[str, str]:
     return files
 
 
-def closed_loop_defaults(lw: Law) -> dict[str, str]:
+def closed_loop_defaults(lw: ExportedLaw) -> dict[str, str]:
     """The closed-loop program's defaults: the start, parameters and gains of ``lw``'s preset,
     10 s (placeholders of ``closed_loop.c.in``)."""
-    from sipctl.paper.scenarios import get_scenario
-
     sc = get_scenario(lw.closed_loop)
     params = PhysicalParams(k=sc.k)
     q0 = sc.start(params)
@@ -641,7 +646,7 @@ def build(package: str | Path, *targets: str) -> Path:
     return package
 
 
-def _self_test(staging: Path, lw: Law, v: Vectors, with_model: bool) -> dict:
+def _self_test(staging: Path, lw: ExportedLaw, v: Vectors, with_model: bool) -> dict:
     """Build the whole package (``make all``) in a scratch copy, run ``test_<c> --print`` and
     compare its results with ``v``."""
     with tempfile.TemporaryDirectory(prefix="sipctl-export-check-") as tmp:
@@ -670,7 +675,7 @@ class ExportResult:
     """What :func:`export` wrote and what its self-test measured."""
 
     out: Path
-    law: Law
+    law: ExportedLaw
     precision: str
     with_model: bool
     files: list[str]
@@ -740,7 +745,7 @@ def export(controller: str, out: str | Path, *, force: bool = False, precision: 
     return ExportResult(out, lw, precision, with_model, manifest["files"], len(v), tested, skipped, manifest)
 
 
-def _manifest(lw: Law, real: str, with_model: bool, v: Vectors, check: dict | None, skipped: str | None,
+def _manifest(lw: ExportedLaw, real: str, with_model: bool, v: Vectors, check: dict | None, skipped: str | None,
               cc: str | None, files: list[str]) -> dict:
     from sipctl import __version__
 
@@ -760,7 +765,7 @@ def _manifest(lw: Law, real: str, with_model: bool, v: Vectors, check: dict | No
         "controller": lw.name, "function": f"ctrl_{lw.generated}", "law": lw.title,
         "generated_content_hash": man["content_hash"], "precision": real, "with_model": with_model,
         "plain_interface": f"sip_{lw.c}_tau", "array_interface": f"sip_{lw.c}_ctrl",
-        "gains": list(lw.gains), "params": [n for n, _, _ in PARAM_DOC],
+        "gains": list(lw.gains), "params": [n for n, _, _ in _param_doc()],
         "vectors": len(v), "vector_runs": list(VECTOR_RUNS), "vector_t_final": VECTOR_T_FINAL,
         "vectors_outside_verified_domain": outside_domain(v.x),
         "tolerance": {"abs": tol_abs, "rel": tol_rel},
@@ -791,7 +796,7 @@ def _outside_note(v: Vectors) -> str:
             "but not the quadrature's accuracy.")
 
 
-def package_readme(lw: Law, real: str, with_model: bool, v: Vectors, man: dict) -> str:
+def package_readme(lw: ExportedLaw, real: str, with_model: bool, v: Vectors, man: dict) -> str:
     """The package's ``README.md``."""
     c, stem = lw.c, f"sip_{lw.c}"
     domain = man["verified_domain"]
@@ -821,7 +826,7 @@ def package_readme(lw: Law, real: str, with_model: bool, v: Vectors, man: dict) 
         "FORMULA": lw.formula, "GAINS": gains,
         "GAIN_ROWS": "\n".join(f"| `{g}` | {doc} |" for g, doc in lw.gains.items()),
         "PARAM_ROWS": "\n".join(f"| `params[{i}]` = `{n}` | {u} | {d} |"
-                                for i, (n, u, d) in enumerate(PARAM_DOC)),
+                                for i, (n, u, d) in enumerate(_param_doc())),
         "GAIN_VARS": ", ".join(f"{g} = {_fmt(x)}" for g, x in zip(lw.gains, v.gains[-2], strict=True)),
         "GAIN_ARGS": ", ".join(lw.gains),
         "N": len(v), "RUNS": ", ".join(VECTOR_RUNS), "T_FINAL": f"{VECTOR_T_FINAL:g}",
@@ -843,7 +848,7 @@ def package_readme(lw: Law, real: str, with_model: bool, v: Vectors, man: dict) 
     return render("README.md.in", values)
 
 
-def _model_readme(lw: Law, real: str) -> str:
+def _model_readme(lw: ExportedLaw, real: str) -> str:
     c = lw.c
     d = closed_loop_defaults(lw)
     return f"""
@@ -921,8 +926,6 @@ def closed_loop(package: str | Path, *, t_final: float = 10.0, rate: float = 100
     if not man.get("with_model"):
         raise OutputError(f"{package}: exported without --with-model, so it has no closed-loop program")
     lw = law(man["controller"])
-    from sipctl.paper.scenarios import get_scenario
-
     sc = get_scenario(lw.closed_loop)
     params = params if params is not None else PhysicalParams(k=sc.k)
     plant = plant if plant is not None else params

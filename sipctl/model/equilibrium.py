@@ -8,7 +8,9 @@ Hessian is positive definite (a strict minimum of ``V``; the damping ``beta H`` 
 asymptotically stable).
 
 All equilibria in a box are found by a vectorised, step-limited Newton iteration from a grid
-of starts (one batched call of the generated function per iteration), then deduplicated.
+of starts (one batched call of the generated function per iteration), then deduplicated. The
+box, the grid of starts and the Newton step (a 2 x 2 solve in closed form) are over the two
+configuration coordinates ``theta0, theta1`` of the paper's model.
 """
 
 from __future__ import annotations
@@ -19,8 +21,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sipctl.errors import ParameterError
 from sipctl.model.calls import mapped
-from sipctl.params import MAX_TORQUE, ParameterError, PhysicalParams
+from sipctl.model.catalogue import model
+from sipctl.params import MAX_TORQUE, PhysicalParams
 
 DEFAULT_BOX = (4 * math.pi, 8 * math.pi)  # |theta0| <= 4 pi, |theta1| <= 8 pi
 DEFAULT_STARTS = (41, 81)  # Newton starts over DEFAULT_BOX: one every pi/5 rad
@@ -53,18 +57,19 @@ def _static_batch(q: np.ndarray, tau: np.ndarray, pvec: np.ndarray) -> tuple[np.
     """Residual ``(2, n)`` and Jacobian ``(n, 2, 2)`` of eq. (2) at the columns of ``q``
     (``pvec`` (6, n), or (6, 1) for all), in chunks of :data:`STATIC_CHUNK` columns of one
     mapped call (building a map per size cost more than the evaluations)."""
-    n, m = q.shape[1], STATIC_CHUNK
+    (nq, n), m = q.shape, STATIC_CHUNK
     if n == 0:
-        return np.zeros((2, 0)), np.zeros((0, 2, 2))
+        return np.zeros((nq, 0)), np.zeros((0, nq, nq))
     pvec = np.broadcast_to(pvec, (pvec.shape[0], n))
-    call, res, jac = mapped("sip_static", STATIC_CHUNK), np.empty((2, n)), np.empty((n, 2, 2))
+    call = mapped(model().function_name("static"), STATIC_CHUNK)
+    res, jac = np.empty((nq, n)), np.empty((n, nq, nq))
     for a in range(0, n, m):
         b = min(n, a + m)
         pad = m - (b - a)  # the last chunk repeats its first column
         cols = np.r_[np.arange(a, b), np.full(pad, a)]
         r, J = call(q[:, cols].ravel(order="F"), tau[cols], pvec[:, cols].ravel(order="F"))
-        res[:, a:b] = r.reshape(m, 2).T[:, :b - a]
-        jac[a:b] = J.reshape(m, 2, 2).transpose(0, 2, 1)[:b - a]
+        res[:, a:b] = r.reshape(m, nq).T[:, :b - a]
+        jac[a:b] = J.reshape(m, nq, nq).transpose(0, 2, 1)[:b - a]
     return res, jac
 
 
@@ -101,7 +106,8 @@ def _newton(q, active, tau, pvec, iterations, progress):
     r, _ = _static_batch(q, tau, pvec)
     if progress:
         progress(iterations, iterations)
-    scale = 1.0 + np.abs(tau) + np.abs(pvec[5]) * np.max(np.abs(q), axis=0) + pvec[0] * pvec[3] * pvec[1]
+    p = dict(zip(model().parameter_names, pvec, strict=True))  # the residual's scale: torques of the model
+    scale = 1.0 + np.abs(tau) + np.abs(p["k"]) * np.max(np.abs(q), axis=0) + p["m"] * p["g"] * p["l"]
     return q, np.all(np.isfinite(r), axis=0) & (np.max(np.abs(r), axis=0) < RESIDUAL_TOL * scale)
 
 

@@ -29,7 +29,6 @@ import os
 import shlex
 import shutil
 import subprocess
-import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterator
@@ -38,7 +37,9 @@ from pathlib import Path
 
 import casadi as ca
 
+from sipctl.errors import CacheUnusable, GeneratedCodeError
 from sipctl.io import file_sha256
+from sipctl.log import logger
 
 C_FLAGS = ("-O2", "-shared", "-fPIC", "-pthread", "-Wno-int-conversion")
 # GCC only: link-time optimisation in parallel jobs, one per core. The generated C is one
@@ -52,15 +53,6 @@ LIBRARY = "libsipctl_generated.so"
 BUILD_RECORD = "build.json"
 BUILD_PREFIX = ".build-"  # temporary build folders inside a cache entry
 LOCK_WAIT_S = 900.0  # how long a process waits for another one's compile
-
-
-class GeneratedCodeError(RuntimeError):
-    """The generated code is missing, stale or cannot be built."""
-
-
-class CacheUnusable(GeneratedCodeError):
-    """The compiled library cannot be had (no compiler, compile failed, cache not writable):
-    the serialised functions can stand in."""
 
 
 def _reason(err: OSError) -> str:
@@ -180,8 +172,7 @@ def _locked(path: Path) -> Iterator[None]:
                 break
             except BlockingIOError:
                 if not told:
-                    print(f"sipctl: waiting for another process compiling into {path.parent} ...",
-                          file=sys.stderr)
+                    logger.info("waiting for another process compiling into %s ...", path.parent)
                     told = True
                 if time.monotonic() > deadline:
                     raise CacheUnusable(f"another process has held {path} for more than "
@@ -226,7 +217,7 @@ def _remove_stale_builds(folder: Path) -> None:
 def _compile(compiler: list[str], folder: Path, key: str, source: Path, sources_sha256: str) -> None:
     """Compile ``source`` into a fresh build folder, record the library's hash, move both
     into place."""
-    print(f"sipctl: compiling generated code once into {folder} ...", file=sys.stderr)
+    logger.info("compiling generated code once into %s ...", folder)
     build = Path(tempfile.mkdtemp(prefix=BUILD_PREFIX, dir=folder))
     try:
         lib = build / LIBRARY
@@ -303,8 +294,7 @@ def _cached_build(folder: Path, key: str, compiler: list[str], write_source: Cal
             if _library_ok(folder, key):  # another process built it while this one waited
                 return folder / LIBRARY
             if (folder / LIBRARY).exists():
-                print(f"sipctl: the library in {folder} does not match its build record; rebuilding",
-                      file=sys.stderr)
+                logger.info("the library in %s does not match its build record; rebuilding", folder)
             _remove_stale_builds(folder)
             with tempfile.TemporaryDirectory(prefix=BUILD_PREFIX, dir=folder) as tmp:
                 _compile(compiler, folder, key, write_source(Path(tmp)), sources_sha256)
@@ -347,7 +337,7 @@ def backend() -> str:
     except CacheUnusable as err:
         if choice == "c":
             raise GeneratedCodeError(f"SIPCTL_BACKEND=c but {err}") from None
-        print(f"sipctl: warning: {err}; using the serialised CasADi functions (slower)", file=sys.stderr)
+        logger.warning("%s; using the serialised CasADi functions (slower)", err)
         return "serialized"
     return "c"
 
@@ -428,7 +418,7 @@ def runtime_library(name: str, functions: list[ca.Function]) -> dict[str, ca.Fun
     except CacheUnusable as err:
         if _backend_choice() == "c":
             raise GeneratedCodeError(f"SIPCTL_BACKEND=c but {err}") from None
-        print(f"sipctl: warning: {err}; running {name} on CasADi's virtual machine (slower)", file=sys.stderr)
+        logger.warning("%s; running %s on CasADi's virtual machine (slower)", err, name)
         return {f.name(): f for f in functions}
 
 

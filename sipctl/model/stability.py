@@ -15,14 +15,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sipctl.errors import ParameterError
 from sipctl.model import generated
-from sipctl.params import ParameterError, PhysicalParams, check_gain
+from sipctl.model.catalogue import ControllerInfo, catalogue, model
+from sipctl.params import PhysicalParams, check_gain
 
 EIG_TOL = 1e-9
 
 
+def _ida_pbc() -> ControllerInfo:
+    """The controller whose closed loop (23) and boundary this module studies."""
+    return catalogue().controller("ida-pbc")
+
+
 def _boundary(params: PhysicalParams, gains: np.ndarray) -> tuple[float, float, float]:
-    thr, kp_min, k_min = generated.function("stability_boundary")(params.vector(), gains)
+    thr, kp_min, k_min = model().function("stability_boundary")(params.vector(), gains)
     return float(thr), float(kp_min), float(k_min)
 
 
@@ -39,7 +46,7 @@ def stability_report(params: PhysicalParams, K_B: float, K_P: float | None = Non
     K_B, K_V = check_gain("KB (K_B)", K_B), check_gain("KV (K_V)", K_V)
     K_P = None if K_P is None else check_gain("KP (K_P)", K_P)
     if not K_B > 0:
-        raise ParameterError(f"KB (K_B) must be > 0, got {K_B:g}")
+        raise ParameterError(f"KB (K_B) must be > 0, got {K_B:g}", "KB")
     kp = 0.0 if K_P is None else K_P
     thr, kp_min, k_min = _boundary(params, np.array([K_B, kp, K_V]))
     lgm = params.l * params.g * params.m  # 0 without gravity: then k/(l g m) is infinite
@@ -62,8 +69,9 @@ def stability_report(params: PhysicalParams, K_B: float, K_P: float | None = Non
 def linear_stability(params: PhysicalParams, gains: tuple[float, float, float]) -> tuple[bool, np.ndarray]:
     """Eigenvalues of the linearised IDA-PBC closed loop (23) at the vertical, and whether
     all have negative real part."""
-    _, _, jac = generated.function("closed_loop_ida_pbc")(np.zeros(4), np.zeros(2), params.vector(),
-                                                          np.asarray(gains, dtype=float))
+    info = model()
+    _, _, jac = _ida_pbc().function("closed_loop")(np.zeros(info.n_x), np.zeros(info.n_q), params.vector(),
+                                                   np.asarray(gains, dtype=float))
     jac = np.array(jac)
     if not np.all(np.isfinite(jac)):
         raise ParameterError("the linearisation (23) is not finite at these parameters and gains "
@@ -95,15 +103,15 @@ def stability_map(params: PhysicalParams, K_B: float, k_values: np.ndarray, kp_v
     exact boundary at ``k_curve`` (default: ``n_curve`` points over the ``k`` range); the
     data of Fig. 3."""
     if not K_B > 0:
-        raise ParameterError(f"KB (K_B) must be > 0, got {K_B:g}")
+        raise ParameterError(f"KB (K_B) must be > 0, got {K_B:g}", "KB")
     kk, pp = (a.ravel() for a in np.meshgrid(np.asarray(k_values, float), np.asarray(kp_values, float)))
-    n = kk.size
+    n, info = kk.size, model()
     pv = np.tile(params.vector()[:, None], (1, n))
-    pv[5] = kk
+    pv[info.parameter_names.index("k")] = kk
     gains = np.vstack([np.full(n, K_B), pp, np.full(n, K_V)])
-    closed_loop = generated.function("closed_loop_ida_pbc").map(n)
-    _, _, jac = closed_loop(np.zeros((4, n)), np.zeros((2, n)), pv, gains)
-    J = np.array(jac).reshape(4, n, 4).transpose(1, 0, 2)
+    closed_loop = _ida_pbc().function("closed_loop").map(n)
+    _, _, jac = closed_loop(np.zeros((info.n_x, n)), np.zeros((info.n_q, n)), pv, gains)
+    J = np.array(jac).reshape(info.n_x, n, info.n_x).transpose(1, 0, 2)
     if not np.all(np.isfinite(J)):
         raise ParameterError("the linearisation (23) is not finite on this grid "
                              "(the values overflow double precision)")
@@ -125,8 +133,8 @@ def kp_min_curve(params: PhysicalParams, K_B: float, K_V: float, k: np.ndarray) 
     k = np.asarray(k, dtype=float).ravel()
     n = k.size
     pc = np.tile(params.vector()[:, None], (1, n))
-    pc[5] = k
-    _, kp, k_min = (np.array(v).ravel() for v in generated.function("stability_boundary").map(n)(
+    pc[model().parameter_names.index("k")] = k
+    _, kp, k_min = (np.array(v).ravel() for v in model().function("stability_boundary").map(n)(
         pc, np.tile(np.array([[K_B], [0.0], [K_V]]), (1, n))))
     return np.where(k > k_min, kp, np.nan)
 

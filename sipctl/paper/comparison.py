@@ -3,23 +3,20 @@
 Sec. IV-C of the paper compares the three controllers of Fig. 5 by the RMSE of ``theta0`` and
 ``theta1`` against ``q_d = 0`` and by the cost "modulus of the integral of the input torque
 over time", ``|int tau dt|``, and prints nine numbers (:data:`PAPER`). It states neither the
-horizon, nor the sampling of the RMSE, nor the solver (MODEL.md). This module
+horizon, nor the sampling of the RMSE, nor the solver (docs/model.md). This module
 
 - computes the same figures from any run (:func:`figures`) and their dependence on the
   horizon (:func:`horizon_study`: prefixes of one run to 60 s, whose samples are those of a
   run to ``T`` up to the integration tolerance);
-- emulates MATLAB's ``ode45`` (:func:`ode45`: the Dormand-Prince 5(4) pair with MATLAB's
-  error norm, step-size rules, default ``MaxStep`` of a tenth of the span and ``Refine`` = 4
-  output points per step) on the generated closed-loop right-hand side ``closed_loop_<c>``,
-  and runs fixed steps (:func:`fixed_step`: explicit Euler, the generated RK4 and Radau IIA);
 - tests, on the same runs, the explanations of why the paper's numbers differ from ours
-  (:func:`study`): the horizon, the sampling, the solver, a fixed step, the reading of
-  "cost", the start, the reading of the baselines' laws, and the plant; each with a verdict
-  computed from its numbers (:func:`verdict`), and the conclusion (:func:`conclusion_markdown`).
+  (:func:`study`): the horizon, the sampling, the solver (MATLAB's ``ode45`` and fixed steps,
+  emulated by :mod:`sipctl.paper.emulation`), the reading of "cost", the start, the reading of
+  the baselines' laws, and the plant; each with a verdict computed from its numbers
+  (:func:`verdict`). The report's Markdown of all this is :mod:`sipctl.paper.report`.
 
 Nothing here changes the model or the laws: the alternative readings of the PD and FL laws
-(:func:`pd_left_inverse_loop`, :func:`fl_coordinate_loop`) are built from generated functions
-for the hypothesis tests only, and the project's own laws are the generated ``ctrl_<c>``.
+(:mod:`sipctl.paper.emulation`) are built from generated functions for the hypothesis tests
+only, and the project's own laws are the generated ``ctrl_<c>``.
 """
 
 from __future__ import annotations
@@ -30,17 +27,29 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
-import casadi as ca
 import numpy as np
 
 from sipctl import metrics
-from sipctl.model import generated
 from sipctl.model.calls import BufferedCall
-from sipctl.settings import RunSpec, execute, resolve
+from sipctl.model.catalogue import catalogue
+from sipctl.paper.emulation import (
+    FL_COORDINATES,
+    Loop,
+    Ode45Result,
+    euler_step,
+    fixed_step,
+    fl_coordinate_loop,
+    generated_step,
+    loop_torques,
+    ode45,
+    pd_left_inverse_loop,
+    scenario_loop,
+)
+from sipctl.paper.scenarios import get_scenario
+from sipctl.settings import execute, resolve
 from sipctl.simulation.trajectory import Trajectory
 
 COMPARED = ("fig5-ida", "fig5-pd", "fig5-fl")
-LABELS = {"fig5-ida": "IDA-PBC", "fig5-pd": "PD", "fig5-fl": "FL"}
 HORIZONS = (10.0, 20.0, 30.0, 40.0, 50.0, 60.0)  # s, the horizon study of issue 8
 STUDY_HORIZON_S = metrics.PAPER_HORIZON_S  # one run per controller to here; prefixes below
 ODE45_DEFAULTS = {"rtol": 1e-3, "atol": 1e-6, "refine": 4}  # MATLAB's odeset defaults
@@ -88,9 +97,14 @@ def trajectory_figures(traj: Trajectory, horizon: float | None = None) -> Figure
     return figures(traj.t, traj.x, traj.tau, traj.q_d, horizon)
 
 
+def label(name: str) -> str:
+    """How tables and figures name the run of preset ``name``: its controller's title (``IDA-PBC``)."""
+    return catalogue().controller(get_scenario(name).controller).title
+
+
 def ordering(values: Mapping[str, float]) -> str:
     """``"IDA-PBC < PD < FL"``: the controllers from the lowest value to the highest."""
-    return " < ".join(LABELS[n] for n in sorted(values, key=lambda n: values[n]))
+    return " < ".join(label(n) for n in sorted(values, key=lambda n: values[n]))
 
 
 # --- the horizon study ------------------------------------------------------------------------
@@ -164,359 +178,6 @@ def horizon_study(runs: Mapping[str, Trajectory], horizons: Sequence[float] = HO
     return HorizonStudy(tuple(float(T) for T in horizons), rows, closest, best, joint, t_max, prefixes)
 
 
-# --- closed loops on the generated functions ----------------------------------------------------
-
-@dataclass(frozen=True)
-class Loop:
-    """A closed loop ``x -> (xdot, tau)`` with plant, gains and target bound (a CasADi function
-    calling the generated ones), and its start state."""
-
-    label: str
-    f: ca.Function
-    x0: np.ndarray
-    q_d: np.ndarray
-
-
-def _bind(name: str, fn: Callable[[ca.MX], tuple[ca.MX, ca.MX]]) -> ca.Function:
-    x = ca.MX.sym("x", 4)
-    xdot, tau = fn(x)
-    return ca.Function(name, [x], [xdot, tau], ["x"], ["xdot", "tau"])
-
-
-def scenario_loop(scenario: str, **settings) -> Loop:
-    """The closed loop of a preset (``fig5-pd``, ...) on the generated ``closed_loop_<c>``, as
-    :mod:`sipctl.simulation` integrates it; ``settings`` override the preset (``q0``, ``beta``, ...)."""
-    spec = resolve({"scenario": scenario, **settings})
-    ctrl = spec.make_controller()
-    g = generated.function(f"closed_loop_{ctrl.name}")
-    q_d = np.array(spec.q_d, dtype=float)
-    args = (ca.DM(q_d), ca.DM(spec.params.vector()), ca.DM(ctrl.gains.vector()))
-
-    def fn(x):
-        out = g(x, *args)
-        return out[0], out[1]
-
-    return Loop(LABELS.get(scenario, scenario), _bind(f"loop_{ctrl.name}", fn),
-                np.array([*spec.q0, *spec.dq0], dtype=float), q_d)
-
-
-def _static(spec: RunSpec):
-    """``q -> k H q + G(q)`` (eq. (2) at ``tau = 0``) and the constants ``H``, ``A`` read off
-    the generated ``sip_static`` (``G + k H q - A tau``): no model written by hand."""
-    static = generated.function("sip_static")
-    p = spec.params.vector()
-    flat = dataclasses.replace(spec.params, g=0.0, k=1.0).vector()  # residual = H q - A tau
-    H = np.column_stack([np.asarray(static(e, 0.0, flat)[0]).ravel() for e in np.eye(2)])
-    A = -np.asarray(static(np.zeros(2), 1.0, flat)[0]).ravel()
-    return (lambda q: static(q, 0.0, ca.DM(p))[0]), H, A
-
-
-def pd_left_inverse_loop(left_inverse: Sequence[float], label: str = "") -> Loop:
-    """Fig. 5's PD run with another left inverse ``A^L`` of ``A`` in the compensation term of
-    Sec. IV-B-1, ``tau = A^L (k H q + G) + K_P A^T (q_d - q) - K_D A^T qd`` (the project's law
-    uses Moore-Penrose, ``(A^T A)^-1 A^T``): the generated ``ctrl_pd`` plus
-    ``(A^L - A^L_MP) (k H q + G)``. A hypothesis test, not the project's law."""
-    spec = resolve({"scenario": "fig5-pd"})
-    comp, _H, A = _static(spec)
-    mp = A / (A @ A)
-    AL = np.asarray(left_inverse, dtype=float)
-    if abs(AL @ A - 1.0) > 1e-12:
-        raise ValueError(f"{AL} is not a left inverse of A = {A}")
-    base = scenario_loop("fig5-pd")
-    dyn = generated.function("sip_forward_dynamics")
-    p = ca.DM(spec.params.vector())
-
-    def fn(x):
-        tau = base.f(x)[1] + ca.dot(ca.DM(AL - mp), comp(x[:2]))
-        return dyn(x, tau, p)[1], tau
-
-    return Loop(label or f"PD, A^L = [{AL[0]:g}, {AL[1]:g}]", _bind("loop_pd_left_inverse", fn),
-                base.x0, base.q_d)
-
-
-FL_COORDINATES = {"z0": "z0 = theta0 + theta1/2 (the paper's z_0; the project's law)",
-                  "z1": "z1 = theta0/2 + theta1/3", "theta0": "theta0"}
-
-
-def fl_coordinate_loop(coordinate: str) -> Loop:
-    """Fig. 5's FL run with the outer PD ``u = -phi_P c - phi_D c'`` of Sec. IV-B-2 acting on
-    another coordinate ``c`` (:data:`FL_COORDINATES`) than ``z0``: the generated ``ctrl_fl``
-    with zero gains (``h_1 - B~_21/B~_22 h_2``) plus ``(B~_11 - B~_21^2/B~_22) u``, ``B~ = H^-1 B
-    H^-1`` from the generated ``sip_inertia``. A hypothesis test, not the project's law."""
-    if coordinate not in FL_COORDINATES:
-        raise ValueError(f"unknown coordinate {coordinate!r}; choose from {', '.join(FL_COORDINATES)}")
-    spec = resolve({"scenario": "fig5-fl"})
-    _comp, H, _A = _static(spec)
-    Hi = ca.DM(np.linalg.inv(H))
-    ctrl = generated.function("ctrl_fl")
-    inertia = generated.function("sip_inertia")
-    dyn = generated.function("sip_forward_dynamics")
-    p, q_d = ca.DM(spec.params.vector()), ca.DM(np.array(spec.q_d, dtype=float))
-    kp, kd = spec.gains
-    row = {"z0": H[0], "z1": H[1], "theta0": np.array([1.0, 0.0])}[coordinate]
-    c_of = ca.DM(row).T
-
-    def fn(x):
-        Bt = Hi @ inertia(x[:2], p) @ Hi
-        gain = Bt[0, 0] - Bt[1, 0] ** 2 / Bt[1, 1]
-        u = -kp * (c_of @ (x[:2] - q_d)) - kd * (c_of @ x[2:])
-        tau = ctrl(x, q_d, p, ca.DM([0.0, 0.0])) + gain * u
-        return dyn(x, tau, p)[1], tau
-
-    base = scenario_loop("fig5-fl")
-    return Loop(f"FL, u on {coordinate}", _bind(f"loop_fl_{coordinate}", fn), base.x0, base.q_d)
-
-
-def loop_torques(loop: Loop, x: np.ndarray) -> np.ndarray:
-    """``tau`` of ``loop`` at each state row of ``x`` (one mapped call)."""
-    x = np.asarray(x, dtype=float).reshape(-1, 4)
-    if not len(x):
-        return np.zeros(0)
-    return np.asarray(loop.f.map(len(x))(x.T)[1]).ravel()
-
-
-# --- MATLAB's ode45 and explicit Euler ----------------------------------------------------------
-
-# Dormand-Prince 5(4) (Dormand & Prince 1980), as MATLAB's ode45 uses it (Shampine & Reichelt,
-# "The MATLAB ODE Suite", 1997): nodes, stages, the 5th-order weights it propagates, the
-# error weights (5th minus 4th order, FSAL stage 7), and the continuous extension of ntrp45.
-_DP_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0])
-_DP_A = [[], [1 / 5], [3 / 40, 9 / 40], [44 / 45, -56 / 15, 32 / 9],
-         [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729],
-         [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656]]
-_DP_B = np.array([35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84])
-_DP_E = np.array([71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40])
-_DP_BI = np.array([[1.0, -183 / 64, 37 / 12, -145 / 128], [0.0, 0.0, 0.0, 0.0],
-                   [0.0, 1500 / 371, -1000 / 159, 1000 / 371], [0.0, -125 / 32, 125 / 12, -375 / 64],
-                   [0.0, 9477 / 3392, -729 / 106, 25515 / 6784], [0.0, -11 / 7, 11 / 3, -55 / 28],
-                   [0.0, 3 / 2, -4.0, 5 / 2]])
-
-
-def _dopri_attempt(f: ca.Function) -> BufferedCall:
-    """One Dormand-Prince attempt as one CasADi call: from ``(x, f(x), h, h_new, threshold)``
-    the new state ``x + h_new sum b_i k_i`` (stages at ``h``; ``h_new`` is MATLAB's "purified"
-    step), the seven stage derivatives (rows of the flat output), MATLAB's weighted error
-    ``max_i |sum_j E_j k_j,i| / max(|x_i|, |x_new,i|, threshold)`` (to be multiplied by
-    ``|h|``), the torques at stages 2..7 (in order of evaluation) and ``max |x_new|``."""
-    x, k1 = ca.MX.sym("x", 4), ca.MX.sym("k1", 4)
-    h, h_new, thr = ca.MX.sym("h"), ca.MX.sym("h_new"), ca.MX.sym("thr")
-    K, taus = [k1], []
-    for i in range(1, 6):
-        xdot, tau = f(x + h * sum(a * K[j] for j, a in enumerate(_DP_A[i])))
-        K.append(xdot)
-        taus.append(tau)
-    x_new = x + h_new * sum(b * K[j] for j, b in enumerate(_DP_B) if b)
-    k7, tau7 = f(x_new)
-    K.append(k7)
-    taus.append(tau7)
-    err = sum(e * K[j] for j, e in enumerate(_DP_E) if e)
-    scale = ca.fmax(ca.fmax(ca.fabs(x), ca.fabs(x_new)), thr)
-    fn = ca.Function("dopri5_attempt", [x, k1, h, h_new, thr],
-                     [x_new, ca.horzcat(*K), ca.mmax(ca.fabs(err) / scale), ca.vertcat(*taus),
-                      ca.mmax(ca.fabs(x_new))])
-    return BufferedCall(fn)
-
-
-@dataclass
-class Ode45Result:
-    """What MATLAB's ``[t, y] = ode45(f, tspan, y0)`` returns, and its statistics.
-
-    ``t``, ``x``: the solver's own output points (``tspan = [0 T]``: ``refine`` points per step,
-    ``refine - 1`` interpolated and the step's end) or the requested times (``t_eval``);
-    ``steps``: the accepted step ends (``t[0]`` first); ``log``: ``(t, tau)`` at every
-    right-hand-side evaluation in order, rejected attempts included (what a torque logged
-    inside the ODE function would hold)."""
-
-    t: np.ndarray
-    x: np.ndarray
-    tau: np.ndarray
-    steps: np.ndarray
-    n_failed: int
-    n_fevals: int
-    log: np.ndarray
-    status: str = "ok"
-    message: str = ""
-    wall_time_s: float = 0.0
-
-    @property
-    def n_steps(self) -> int:
-        return len(self.steps) - 1
-
-
-def ode45(loop: Loop, t_final: float, rtol: float = ODE45_DEFAULTS["rtol"],
-          atol: float = ODE45_DEFAULTS["atol"], refine: int = ODE45_DEFAULTS["refine"],
-          max_step: float | None = None, t_eval: np.ndarray | None = None) -> Ode45Result:
-    """Integrate ``loop`` from ``loop.x0`` over ``[0, t_final]`` as MATLAB's ``ode45`` does with
-    default options (``NormControl`` off, no events):
-
-    - Dormand-Prince 5(4), FSAL, local extrapolation; error
-      ``err = |h| max_i |sum_j E_j k_j,i| / max(|y_i|, |y_new,i|, AbsTol/RelTol)``, a step is
-      accepted when ``err <= RelTol``;
-    - initial step ``min(MaxStep, htspan)``, cut to ``0.8 RelTol^(1/5) / max_i |f_i(y0)| /
-      max(|y0_i|, AbsTol/RelTol)``, with ``htspan`` the first interval of ``tspan``;
-    - after an accepted step ``h / max(0.2, 1.25 (err/RelTol)^(1/5))`` (no growth right after
-      a rejection); after a rejection ``h max(0.1, 0.8 (RelTol/err)^(1/5))`` the first time,
-      ``h/2`` after that; a step within 10 % of the end is stretched to it;
-    - ``MaxStep`` defaults to ``t_final / 10``;
-    - output: with ``t_eval`` ``None`` (``tspan = [0 T]``), the step ends and ``refine - 1``
-      points inside each step from the continuous extension (``Refine`` = 4); otherwise the
-      times ``t_eval`` (interpolated, ``Refine`` ignored).
-
-    A run that leaves ``|x| <= 1e6`` or whose step underflows stops with ``status``
-    ``"diverged"`` or ``"failed"``; what was computed is kept."""
-    start = time.perf_counter()
-    attempt = _dopri_attempt(loop.f)
-    hmax = 0.1 * t_final if max_step is None else float(max_step)
-    threshold, power = atol / rtol, 1.0 / 5.0
-    if t_eval is not None:
-        t_eval = np.asarray(t_eval, dtype=float)
-    htspan = float(t_eval[1] - t_eval[0]) if t_eval is not None else float(t_final)
-    t, y = 0.0, loop.x0.copy()
-    f1 = np.asarray(loop.f(y)[0], dtype=float).ravel()
-    absh = min(hmax, htspan)
-    rh = float(np.max(np.abs(f1) / np.maximum(np.abs(y), threshold))) / (0.8 * rtol ** power)
-    if absh * rh > 1:
-        absh = 1.0 / rh
-    absh = max(absh, 16 * np.spacing(t))
-    # per accepted step: start time, step, start state, stages; per attempt: start, h, torques
-    t0s, hs, ys, Ks, ends = [], [], [], [], []
-    att_t, att_h, att_tau = [], [], []
-    n_failed = 0
-    status, message = "ok", ""
-    done = False
-    while not done:
-        hmin = 16 * np.spacing(t)
-        absh = min(hmax, max(hmin, absh))
-        h = absh
-        if 1.1 * absh >= abs(t_final - t):
-            h = absh = t_final - t
-            done = True
-        no_failed = True
-        while True:
-            t_new = t_final if done else t + h
-            x_new, K, err_w, taus, size = attempt(y, f1, h, t_new - t, threshold)  # "purified" h
-            att_t.append(t)
-            att_h.append(h)
-            att_tau.append(taus.copy())
-            h = t_new - t
-            err = absh * float(err_w[0])
-            if err <= rtol:
-                break
-            n_failed += 1
-            if absh <= hmin:
-                status, message = "failed", f"step size underflow at t = {t:.6g} s (h = {absh:.3g})"
-                break
-            if no_failed:
-                no_failed = False
-                ratio = (rtol / err) ** power if np.isfinite(err) else 0.0
-                absh = max(hmin, absh * max(0.1, 0.8 * ratio))
-            else:
-                absh = max(hmin, 0.5 * absh)
-            h = absh
-            done = False
-        if status != "ok":
-            break
-        x_new = x_new.copy()
-        t0s.append(t)
-        hs.append(h)
-        ys.append(y)
-        Ks.append(K.copy())
-        ends.append(x_new)
-        if not float(size[0]) <= 1e6:  # also NaN
-            status, message = "diverged", f"diverged at t = {t_new:.6g} s: |state| > 1e6"
-            break
-        if done:
-            break
-        if no_failed:
-            temp = 1.25 * (err / rtol) ** power
-            absh = absh / temp if temp > 0.2 else 5.0 * absh
-        t, y, f1 = t_new, x_new, K[-4:].copy()
-    t_steps = np.r_[0.0, np.add(t0s, hs)] if t0s else np.zeros(1)
-    if t_steps.size > 1:
-        t_steps[-1] = t0s[-1] + hs[-1]
-    T0, Hs, Y0 = np.array(t0s), np.array(hs), np.array(ys).reshape(-1, 4)
-    KK = np.array(Ks).reshape(-1, 7, 4)  # stages k_1..k_7 of each accepted step
-    if t_eval is None:
-        s = np.arange(1, refine) / refine
-        t_in = (T0[:, None] + Hs[:, None] * s[None, :])
-        x_in = _ntrp45(Y0, KK, Hs, s)  # (steps, refine - 1, 4)
-        t_out = np.column_stack([t_in, t_steps[1:]]).ravel()
-        x_out = np.concatenate([x_in, np.array(ends).reshape(-1, 1, 4)], axis=1).reshape(-1, 4)
-    else:
-        wanted = t_eval[1:][t_eval[1:] <= t_steps[-1] * (1 + 1e-15)]
-        k = np.minimum(np.searchsorted(t_steps[1:], wanted), len(T0) - 1)
-        x_out = _ntrp45(Y0[k], KK[k], Hs[k], None, (wanted - T0[k]) / Hs[k])[:, 0]
-        exact = wanted == t_steps[1:][k]
-        x_out[exact] = np.array(ends).reshape(-1, 4)[k[exact]]
-        t_out = wanted
-    t_out = np.r_[0.0, t_out]
-    x_out = np.vstack([loop.x0, x_out])
-    taus = np.array(att_tau).reshape(-1, 6)
-    c = np.r_[_DP_C[1:], 1.0]
-    log = np.column_stack([(np.array(att_t)[:, None] + np.array(att_h)[:, None] * c).ravel(), taus.ravel()])
-    log = np.vstack([[0.0, float(loop_torques(loop, loop.x0)[0])], log])
-    return Ode45Result(t_out, x_out, loop_torques(loop, x_out), t_steps, n_failed, 1 + 6 * len(att_t), log,
-                       status, message, time.perf_counter() - start)
-
-
-def _ntrp45(y: np.ndarray, K: np.ndarray, h: np.ndarray, s: np.ndarray | None,
-            s_each: np.ndarray | None = None) -> np.ndarray:
-    """MATLAB's ``ntrp45``: ``y + h sum_j k_j (BI s^[1..4])_j`` for steps ``y`` (n, 4), stages
-    ``K`` (n, 7, 4), steps ``h`` (n,), at the fractions ``s`` (shared, (m,)) or ``s_each``
-    (one per step). Returns (n, m, 4)."""
-    S = (np.tile(s, (len(y), 1)) if s is not None else np.asarray(s_each)[:, None])  # (n, m)
-    P = np.stack([S, S ** 2, S ** 3, S ** 4], axis=-1)  # (n, m, 4)
-    W = np.einsum("jp,nmp->nmj", _DP_BI, P)  # weights of the 7 stages
-    return y[:, None, :] + h[:, None, None] * np.einsum("nmj,nji->nmi", W, K)
-
-
-def fixed_step(loop: Loop, step: ca.Function, t_final: float, h: float, dt_out: float = 0.01,
-               chunk: int = 10_000):
-    """Iterate the one-step map ``step`` (``x -> x_next`` at the fixed step ``h``) from
-    ``loop.x0`` to ``t_final``, many steps per CasADi call (``mapaccum``), sampled every
-    ``dt_out`` (a multiple of ``h``). Returns ``(t, x, tau, status, message)``; a run that
-    leaves ``|x| <= 1e6`` stops there with ``"diverged"``."""
-    per = int(round(dt_out / h))
-    if per < 1 or abs(per * h - dt_out) > 1e-9 * dt_out:
-        raise ValueError(f"dt_out ({dt_out:g}) must be a multiple of h ({h:g})")
-    n = int(round(t_final / h))
-    many = step.mapaccum(min(chunk, n))
-    states, x0, done = [loop.x0[None, :]], loop.x0.copy(), 0
-    status, message = "ok", ""
-    while done < n:
-        block = np.asarray(many(x0)).T[: n - done]  # states after each step of the chunk
-        bad = ~np.all(np.abs(block) <= 1e6, axis=1)  # also NaN
-        if bad.any():
-            first = int(np.argmax(bad))
-            states.append(block[:first])
-            status, message = "diverged", f"diverged at t = {(done + first + 1) * h:.6g} s: |state| > 1e6"
-            break
-        states.append(block)
-        done += len(block)
-        x0 = block[-1]
-    X = np.vstack(states)
-    keep = np.arange(0, len(X), per)
-    return keep * h, X[keep], loop_torques(loop, X[keep]), status, message
-
-
-def euler_step(loop: Loop, h: float) -> ca.Function:
-    """Explicit Euler ``x + h f(x)`` on ``loop``: what a quick script might use."""
-    x = ca.MX.sym("x", 4)
-    return ca.Function("euler_step", [x], [x + h * loop.f(x)[0]])
-
-
-def generated_step(scenario: str, kind: str, h: float) -> ca.Function:
-    """The generated fixed step ``rk4_<c>`` (``kind="rk4"``) or 3-stage Radau IIA ``radau_<c>``
-    (``"radau"``) at ``h`` for a preset, as ``--integrator rk4|radau-fixed`` uses them."""
-    spec = resolve({"scenario": scenario})
-    ctrl = spec.make_controller()
-    fn = generated.function(f"{kind}_{ctrl.name}")
-    x = ca.MX.sym("x", 4)
-    p = ca.DM(spec.params.vector())
-    return ca.Function(f"{kind}_step", [x], [fn(x, h, ca.DM(np.array(spec.q_d, dtype=float)), p,
-                                                 ca.DM(ctrl.gains.vector()), p)[0]])
-
-
 # --- the hypotheses --------------------------------------------------------------------------
 
 @dataclass
@@ -583,7 +244,7 @@ def verdict(h: Hypothesis, baseline: Variant) -> str:
                 text = f"{ours}within 5 % with {len(hits)} variant(s), best '{best.label}' ({_pct(dev)})"
             else:
                 text = f"{ours}none within 5 %, closest '{best.label}' ({_pct(dev)})"
-            parts.append(f"{LABELS[name]} {what}: {text}")
+            parts.append(f"{label(name)} {what}: {text}")
     return "; ".join(parts) + "."
 
 
@@ -864,135 +525,3 @@ def study(runs: Mapping[str, Trajectory], level: str = "standard",
     return Study(runs, hs, out, baseline, level, c.ode_own, time.perf_counter() - start, timings)
 
 
-# --- the report's sections ---------------------------------------------------------------------
-
-def _md(text: str) -> str:
-    """Text for a Markdown table cell (``|`` escaped)."""
-    return str(text).replace("|", "\\|")
-
-
-def _cell(fig: Figures | None, name: str, i: int) -> str:
-    if fig is None:
-        return "did not complete"
-    v, p = fig.values()[i], PAPER[name].values()[i]
-    return f"{v:.4g} ({'+' if v >= p else ''}{_pct((v - p) / p)})"
-
-
-def _table(first: str, names: Sequence[str], which: Sequence[int], rows: Sequence[tuple[str, list[str]]],
-           notes: bool = False) -> list[str]:
-    """A Markdown table: a column per (controller, figure), the paper's row first."""
-    extra = ["notes"] if notes else []
-    cols = [first, *(f"{LABELS[n]} {FIGURE_NAMES[i]}" for n in names for i in which), *extra]
-    paper = ["**paper**", *(f"**{PAPER[n].values()[i]:.4f}**" for n in names for i in which),
-             *([""] * len(extra))]
-    out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols), "| " + " | ".join(paper) + " |"]
-    return out + ["| " + " | ".join([_md(label), *cells]) + " |" for label, cells in rows]
-
-
-def horizon_markdown(hs: HorizonStudy, dt: float) -> list[str]:
-    """The horizon study as Markdown: the figures at each horizon beside the paper's, the
-    horizon among them closest to each, and the time at which ours comes closest."""
-    lines = [f"Prefixes of one run per controller to {hs.t_max:g} s (uniform samples every {dt:g} s; a "
-             "prefix equals a run to that horizon up to the integration tolerance). Each cell: ours "
-             "(deviation from the paper).", ""]
-    rows = [(f"{T:g}", [_cell(hs.rows[n][T], n, i) for n in COMPARED for i in range(3)]) for T in hs.horizons]
-    rows.append(("closest of these", [f"{hs.closest[n][i]:g} s" for n in COMPARED for i in range(3)]))
-    rows.append((f"T in (0, {hs.t_max:g}] where ours comes closest",
-                 [f"{hs.best[n][i][0]:.2f} s ({hs.best[n][i][1]:.4g})" for n in COMPARED for i in range(3)]))
-    return lines + _table("T [s]", COMPARED, (0, 1, 2), rows)
-
-
-def hypothesis_markdown(h: Hypothesis, baseline: Variant) -> list[str]:
-    """One hypothesis: the question, a table of its variants beside ours and the paper's, and the
-    verdict."""
-    names = [n for n in COMPARED if any(n in v.figures for v in h.variants)]
-    rows = []
-    for v in [baseline, *h.variants]:
-        cells = [_cell(v.figures.get(n), n, i) if n in v.figures else "" for n in names for i in h.which]
-        notes = "; ".join(f"{LABELS[n]}: {s}" for n, s in v.notes.items() if s)
-        rows.append((f"*{v.label}*" if v is baseline else v.label, [*cells, _md(notes)]))
-    table = _table("variant", names, h.which, rows, notes=True)
-    return [f"#### ({h.key}) {h.title}", "", h.question, "", *table, "", f"**Verdict:** {h.verdict}", ""]
-
-
-def _joint_best(s: Study, names: Sequence[str], which: Sequence[int]) -> tuple[Hypothesis, Variant, float]:
-    pairs = [(h, v) for h in s.hypotheses if set(which) <= set(h.which) for v in h.variants
-             if all(n in v.figures for n in names) and not (v.per_controller or v.check)]
-    h, v = min(pairs, key=lambda hv: max(worst(hv[1].figures[n], n, which) for n in names))
-    return h, v, max(worst(v.figures[n], n, which) for n in names)
-
-
-def conclusion_markdown(s: Study) -> list[str]:
-    """What the evidence supports, computed from the study's numbers: per controller the
-    closest explanation of the RMSE and of the cost, whether one horizon can give the paper's
-    figures, how well-conditioned the cost is, and the orderings."""
-    hs = s.horizon
-    base = s.baseline
-    lines = []
-    unexplained = []
-    for name in COMPARED:
-        h, v = s.best(name, (0, 1))
-        hc, vc = s.best(name, (2,))
-        r, c = worst(v.figures[name], name, (0, 1)), worst(vc.figures[name], name, (2,))
-        T_all, dev_all = hs.common([name], (0, 1, 2))
-        for what, dev in (("RMSE", r), ("cost", c)):
-            if dev > MATCH_TOL:
-                unexplained.append(f"{LABELS[name]}'s {what} (closest {_pct(dev)})")
-        ours_r, ours_c = worst(base.figures[name], name, (0, 1)), worst(base.figures[name], name, (2,))
-        lines.append(
-            f"- **{LABELS[name]}**: ours is off by up to {_pct(ours_r)} on the "
-            f"RMSE and {_pct(ours_c)} on the cost. Closest RMSE: ({h.key}) "
-            f"'{v.label}', off by up to {_pct(r)}; closest cost: ({hc.key}) '{vc.label}', off by {_pct(c)}. "
-            f"On our uniform samples the best single horizon for all three figures, T = {T_all:.2f} s, "
-            f"leaves them up to {_pct(dev_all)} off.")
-    pair = ("fig5-ida", "fig5-fl")
-    h, v, dev = _joint_best(s, pair, (0, 1))
-    T_c, dev_c = hs.common(pair)
-    own = max(worst(hs.joint[n][1], n, (0, 1)) for n in pair)
-    fl_T, fl_ts = hs.joint["fig5-fl"][0], s.runs["fig5-fl"].settle_time
-    late = (f", but FL's horizon would end before FL settles ({fl_ts:.1f} s)"
-            if fl_ts is not None and fl_T < fl_ts else "")
-    each = ", ".join(f"{LABELS[n]} {hs.joint[n][0]:.1f} s" for n in pair)
-    sampling = next((x for x in s.hypotheses if x.key == "b"), None)
-    moved = next((x for x in (sampling.variants if sampling else []) if x.label.endswith("(1 + 1e-12)")),
-                 None)
-    if moved is not None and moved.label.startswith(v.label + ","):
-        spread = max(abs(moved.figures[n].deviation(v.figures[n])[i]) for n in pair for i in (0, 1)
-                     if moved.figures.get(n) and v.figures.get(n))
-        late += (f"; a rounding-level change of the start moves these figures by up to {_pct(spread)}, "
-                 "the emulation's own uncertainty")
-    lines += ["", (f"- **Supported**: ({h.key}) '{v.label}' gives IDA-PBC's and FL's RMSE (all four numbers) "
-                   f"within {_pct(dev)} of the paper's, one setting for both. Uniform sampling at one "
-                   f"horizon for both comes no closer than {_pct(dev_c)} (T = {T_c:.1f} s); with a horizon "
-                   f"of its own for each ({each}) within {_pct(own)}{late}.")
-              if dev <= MATCH_TOL else
-              f"- No single setting gives IDA-PBC's and FL's RMSE together within 5 % (closest: ({h.key}) "
-              f"'{v.label}', {_pct(dev)})."]
-    lines.append("- **Not explained** by any variant tested (within 5 %): "
-                 + ("; ".join(unexplained) if unexplained else "nothing") + ".")
-    ratio = {n: float(np.trapezoid(np.abs(s.runs[n].tau), s.runs[n].t)) / max(s.runs[n].control_cost, 1e-300)
-             for n in COMPARED}
-    plant = next((h for h in s.hypotheses if h.key == "h"), None)
-    text = ("- **The cost is ill-conditioned**: |int tau dt| is a small difference of large torques "
-            "(int |tau| dt is " + ", ".join(f"{ratio[n]:.1f}x" for n in COMPARED) + " of it for "
-            + ", ".join(LABELS[n] for n in COMPARED) + ")")
-    if plant is not None:
-        move = {i: max(abs(v.figures[n].deviation(base.figures[n])[i]) for v in plant.variants
-                       for n in COMPARED if v.figures.get(n) is not None) for i in range(3)}
-        text += (f"; a 20 % change of beta or D moves the costs by up to {_pct(move[2])} but the RMSEs by at "
-                 f"most {_pct(max(move[0], move[1]))}")
-    lines += [text + ".", "", "Orderings (lowest first):", "",
-              "| | RMSE theta0 | RMSE theta1 | cost |", "|---|---|---|---|"]
-    rows = [("paper", PAPER), (base.label, base.figures)]
-    if dev <= MATCH_TOL:
-        rows.append((v.label, v.figures))
-    for label, figs in rows:
-        lines.append(f"| {_md(label)} | " + " | ".join(ordering({n: figs[n].values()[i] for n in COMPARED})
-                                                       for i in range(3)) + " |")
-    agree = [FIGURE_NAMES[i] for i in range(3) if ordering({n: base.figures[n].values()[i] for n in COMPARED})
-             == ordering({n: PAPER[n].values()[i] for n in COMPARED})]
-    differ = [f for f in FIGURE_NAMES if f not in agree]
-    lines += ["", "Ours agrees with the paper's ordering on "
-              + (", ".join(agree) if agree else "none of the three")
-              + (f" and not on {', '.join(differ)}" if differ else "") + "."]
-    return lines

@@ -17,21 +17,19 @@ import os
 from dataclasses import dataclass, field
 from functools import cache
 
+from sipctl.errors import ParameterError
 from sipctl.model import generated
-from sipctl.model.controllers import GAIN_NAMES, PAPER_GAINS, generated_name
+from sipctl.model.catalogue import catalogue
 from sipctl.model.equilibrium import side_equilibrium
-from sipctl.params import ParameterError, PhysicalParams
+from sipctl.params import PhysicalParams
 
 Q_SV = "q_sv"  # marker: start at the side equilibrium of eq. (2) for the scenario's k
-IDA_GAINS_K1 = (10.0, 25.0, 1.0)  # Table I, tests 1-3
-IDA_GAINS_K2 = (10.0, 1.0, 0.1)  # Table I, tests 4-6
 
 
-def default_ida_gains(k: float) -> tuple[float, float, float]:
-    """The Table I gains ``(K_B, K_P, K_V)`` for a stiffness ``k``: the ``k = 2`` row for
-    ``k >= 2`` (the boundary ``kp_min`` falls with ``k``, so they stay stabilising), the
-    ``k = 1`` row otherwise."""
-    return IDA_GAINS_K2 if k >= 2 else IDA_GAINS_K1
+def paper_gains(controller: str, k: float) -> tuple[float, ...]:
+    """The gains the paper runs ``controller`` with at stiffness ``k``: the catalogue's defaults
+    (Table I's rows for IDA-PBC, Sec. IV-B's gains for PD and FL)."""
+    return catalogue().controller(controller).default_gains(k)
 
 
 @dataclass(frozen=True)
@@ -57,7 +55,7 @@ class Scenario:
 
     def named_gains(self) -> dict[str, float]:
         """The preset's gains by name (``{"K_B": 10, "K_P": 25, "K_V": 1}``)."""
-        return dict(zip(GAIN_NAMES[generated_name(self.controller)], self.gains, strict=True))
+        return dict(zip(catalogue().controller(self.controller).gain_names, self.gains, strict=True))
 
     def settings(self) -> dict:
         """The run settings this preset fixes (keys as in :mod:`sipctl.run`)."""
@@ -98,6 +96,8 @@ def q_sv(params: PhysicalParams) -> tuple[float, float]:
     return theta
 
 
+TABLE1 = tuple(f"table1-{i}" for i in range(1, 7))  # the presets of Table I (Fig. 4), in order
+FIG5 = ("fig5-ida", "fig5-pd", "fig5-fl")  # the presets of Fig. 5 and Sec. IV-C
 # Table I's starts, each with its text (Sec. IV-A)
 TABLE1_STARTS = (((math.pi / 4, -math.pi / 4), "[pi/4, -pi/4]"), (Q_SV, "q_sv"),
                  ((2 * math.pi, -6 * math.pi), "[2*pi, -6*pi]"))
@@ -105,8 +105,8 @@ TABLE1_STARTS = (((math.pi / 4, -math.pi / 4), "[pi/4, -pi/4]"), (Q_SV, "q_sv"),
 
 def _table1() -> list[Scenario]:
     out = []
-    for row, (k, gains, letters) in enumerate([(1.0, IDA_GAINS_K1, "adbecf"),
-                                               (2.0, IDA_GAINS_K2, "gjhkil")]):
+    for row, (k, letters) in enumerate([(1.0, "adbecf"), (2.0, "gjhkil")]):
+        gains = paper_gains("ida-pbc", k)
         for i, (q0, text) in enumerate(TABLE1_STARTS):
             test = 3 * row + i + 1
             fig = f"Fig. 4{letters[2 * i]},4{letters[2 * i + 1]}"
@@ -118,15 +118,18 @@ def _table1() -> list[Scenario]:
 def _fig5() -> list[Scenario]:
     return [
         Scenario("fig5-ida", "Fig. 5 comparison: IDA-PBC (Table I gains), k = 1, start q_sv",
-                 "Sec. IV-C", "ida-pbc", 1.0, Q_SV, IDA_GAINS_K1, "q_sv"),
+                 "Sec. IV-C", "ida-pbc", 1.0, Q_SV, paper_gains("ida-pbc", 1.0), "q_sv"),
         Scenario("fig5-pd", "Fig. 5a,5b: PD (K_P = 3, K_D = 0.01), k = 1, start q_sv",
-                 "Fig. 5a,5b", "pd", 1.0, Q_SV, PAPER_GAINS["pd"], "q_sv"),
+                 "Fig. 5a,5b", "pd", 1.0, Q_SV, paper_gains("pd", 1.0), "q_sv"),
         Scenario("fig5-fl", "Fig. 5c,5d: collocated FL (phi_P = phi_D = 1), k = 1, start q_sv",
-                 "Fig. 5c,5d", "fl", 1.0, Q_SV, PAPER_GAINS["fl"], "q_sv"),
+                 "Fig. 5c,5d", "fl", 1.0, Q_SV, paper_gains("fl", 1.0), "q_sv"),
     ]
 
 
-SCENARIOS: dict[str, Scenario] = {s.name: s for s in [*_table1(), *_fig5()]}
+@cache
+def scenarios() -> dict[str, Scenario]:
+    """Every preset by name: Table I's six tests, then Fig. 5's three runs."""
+    return {s.name: s for s in [*_table1(), *_fig5()]}
 
 
 def table1_starts(params: PhysicalParams) -> list[tuple[tuple[float, float], str]]:
@@ -148,11 +151,11 @@ def table1_starts(params: PhysicalParams) -> list[tuple[tuple[float, float], str
 def get_scenario(name: str) -> Scenario:
     """The preset ``name``; :class:`ParameterError` naming the choices if there is none."""
     try:
-        return SCENARIOS[name]
+        return scenarios()[name]
     except KeyError:
-        raise ParameterError(f"unknown scenario {name!r}; choose from {', '.join(SCENARIOS)}") from None
+        raise ParameterError(f"unknown scenario {name!r}; choose from {', '.join(scenarios())}") from None
 
 
 def list_scenarios() -> list[dict]:
     """Every preset with its resolved parameters (``q_sv`` solved), for ``sipctl scenarios``."""
-    return [s.to_dict() for s in SCENARIOS.values()]
+    return [s.to_dict() for s in scenarios().values()]

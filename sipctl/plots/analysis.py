@@ -41,6 +41,7 @@ def _scatter_equilibria(axes: Sequence[Axes], data: list[tuple[float, list[Equil
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel(xlabel)
 
+
 def equilibria_figure(by_tau: list[tuple[float, list[Equilibrium]]], k: float,
                       by_k: list[tuple[float, list[Equilibrium]]], tau: float,
                       box: tuple[float, float]) -> Figure:
@@ -60,6 +61,7 @@ def equilibria_figure(by_tau: list[tuple[float, list[Equilibrium]]], k: float,
                  rf"(box $|\theta_0| \leq {box[0] / np.pi:g}\pi$, $|\theta_1| \leq {box[1] / np.pi:g}\pi$)",
                  fontsize=12)
     return fig
+
 
 def stability_figure(smap: StabilityMap, marks: Sequence[tuple[float, float, str]] = ()) -> Figure:
     """Fig. 3: sampled ``(k, K_P)`` points, stable (green circles) or unstable (red crosses)
@@ -92,6 +94,7 @@ def stability_figure(smap: StabilityMap, marks: Sequence[tuple[float, float, str
     ax.set_title(f"Fig. 3: closed-loop stability of the vertical with IDA-PBC (21), $K_B = {smap.K_B:g}$",
                  fontsize=11)
     return fig
+
 
 def gain_map_figure(gm) -> Figure:
     """``sipctl sweep gains``: the Fig. 3 map from the eigenvalues of (23), one cell per grid

@@ -8,7 +8,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sipctl.io import ANIMATION_SUFFIXES, OutputError, atomic_write, check_writable
+from sipctl.errors import OutputError
+from sipctl.io import ANIMATION_SUFFIXES, atomic_write, check_writable
 from sipctl.plots.common import END, START, controller_title, new_figure
 from sipctl.plots.runs import backbone_axes, backbones, motion_samples
 
@@ -22,6 +23,7 @@ def ffmpeg_available() -> bool:
 
     return bool(FFMpegWriter.isAvailable())
 
+
 def check_animation_path(path: str | Path) -> Path:
     """``path`` if an animation can be written there (before anything runs): ``.gif``
     (Pillow) or ``.mp4`` (ffmpeg, which must be installed); :class:`OutputError` otherwise."""
@@ -30,6 +32,7 @@ def check_animation_path(path: str | Path) -> Path:
         raise OutputError(f"cannot write {path}: MP4 needs ffmpeg, which is not on the PATH; "
                           "install ffmpeg or name the file .gif")
     return path
+
 
 def animate(traj: Trajectory, path: str | Path, fps: int = 20, max_frames: int = 200,
             max_hold: int = 4) -> Path:
@@ -110,6 +113,7 @@ def animate(traj: Trajectory, path: str | Path, fps: int = 20, max_frames: int =
 
     return atomic_write(path, write)
 
+
 def _frames_writer_class():
     from matplotlib.animation import FFMpegWriter
 
@@ -122,8 +126,10 @@ def _frames_writer_class():
 
     return FramesToFFMpeg
 
+
 def _FramesToFFMpeg(fps: int):  # noqa: N802 - a class made on first use (matplotlib.animation is heavy)
     return _frames_writer_class()(fps=fps)
+
 
 def _speed_text(speed: float) -> str:
     if speed < 0.95:

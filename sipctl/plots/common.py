@@ -31,11 +31,13 @@ def new_figure(width: float, height: float, layout: str | None = "constrained") 
     FigureCanvasAgg(fig)
     return fig
 
+
 def save(fig: Figure, path: str | Path) -> Path:
     """Write ``fig`` to ``path`` (format from the suffix), atomically."""
     path = check_writable(path)
     fmt = path.suffix.lstrip(".").lower() or "png"
     return atomic_write(path, lambda tmp: fig.savefig(tmp, format=fmt))
+
 
 def math_label(text: str) -> str:
     """A start or target as the axes write it: ``[pi/4, -pi/4]`` -> ``$[\\pi/4, -\\pi/4]$``,
@@ -44,6 +46,7 @@ def math_label(text: str) -> str:
         return r"$q_{sv}$"
     body = re.sub(r"\*?\bpi\b", r"\\pi", text).replace("-", "{-}")
     return f"${body}$"
+
 
 def limits(values: Sequence[np.ndarray], pad: float = 0.06) -> tuple[float, float]:
     """Axis limits around the finite ``values`` and zero."""
@@ -55,6 +58,7 @@ def limits(values: Sequence[np.ndarray], pad: float = 0.06) -> tuple[float, floa
     d = (hi - lo) * pad
     return lo - d, hi + d
 
+
 def cell_edges(v: np.ndarray) -> np.ndarray:
     """Edges of the cells centred on the grid values ``v`` (for images of grid data)."""
     v = np.asarray(v, dtype=float)
@@ -62,6 +66,7 @@ def cell_edges(v: np.ndarray) -> np.ndarray:
         return np.array([v[0] - 0.5, v[0] + 0.5])
     mid = (v[1:] + v[:-1]) / 2
     return np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]])
+
 
 def boundary_legend(ax: Axes, extra: Sequence[tuple[object, str]] = ()) -> None:
     """The legend of a gain plot, below the axes (never over the data)."""
@@ -71,6 +76,7 @@ def boundary_legend(ax: Axes, extra: Sequence[tuple[object, str]] = ()) -> None:
         labels.append(label)
     ax.legend(handles, labels, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncols=2,
               frameon=False)
+
 
 def pair(v: Sequence[float]) -> str:
     return f"[{float(v[0]):.3g}, {float(v[1]):.3g}]"

@@ -13,7 +13,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure, SubFigure
 from matplotlib.lines import Line2D
 
-from sipctl.model import generated
+from sipctl.model.catalogue import model
 from sipctl.params import PhysicalParams
 from sipctl.plots.common import BETWEEN, END, START, TAU, TAU_TEXT, THETA0, THETA1, limits, new_figure
 
@@ -28,8 +28,9 @@ def backbones(q: np.ndarray, params: PhysicalParams) -> np.ndarray:
     """Backbone points ``(n, 2, 21)`` (x, y in m) of the configurations ``q`` ``(n, 2)``."""
     q = np.atleast_2d(q)
     n = len(q)
-    xy = np.array(generated.function("sip_backbone").map(n)(q.T, params.vector()))
+    xy = np.array(model().function("backbone").map(n)(q.T, params.vector()))
     return xy.reshape(2, n, -1).transpose(1, 0, 2)
+
 
 def motion_samples(t: np.ndarray, q: np.ndarray, n: int, time_share: float = 0.3,
                    distinct: bool = True) -> np.ndarray:
@@ -52,12 +53,14 @@ def motion_samples(t: np.ndarray, q: np.ndarray, n: int, time_share: float = 0.3
     idx[0], idx[-1] = 0, m - 1
     return np.unique(idx) if distinct else idx
 
+
 def _settle_text(traj: Trajectory) -> str:
     if not traj.ok:
         return f"{traj.status} at t = {traj.t_end:.3g} s"
     if traj.reached:
         return rf"settled at $t = {traj.settle_time:.3g}$ s ($|q - q_d| \leq {traj.settle_tol:g}$ rad)"
     return rf"not settled ($|q - q_d| \leq {traj.settle_tol:g}$ rad) by $t = {traj.t_end:g}$ s"
+
 
 def time_plot(traj: Trajectory, where: Figure | SubFigure, title: str = "",
               legend: bool = True) -> list[Axes]:
@@ -125,8 +128,10 @@ def time_plot(traj: Trajectory, where: Figure | SubFigure, title: str = "",
         where.suptitle(title, fontsize=10)
     return list(axes.ravel())
 
+
 def _signal_handles() -> list[Line2D]:
     return [Line2D([], [], color=c, lw=1.6) for c in (THETA0, THETA1, TAU)]
+
 
 def backbone_axes(ax: Axes, length: float, y_low: float = 0.0) -> None:
     """Equal axes in metres around a backbone of ``length``, the ground drawn at ``y = 0``;
@@ -139,6 +144,7 @@ def backbone_axes(ax: Axes, length: float, y_low: float = 0.0) -> None:
     ax.set_xlabel("$x$ [m]")
     ax.set_ylabel("$y$ [m]")
     ax.grid(alpha=0.3)
+
 
 def shape_plot(traj: Trajectory, ax: Axes, title: str = "", n_between: int = 12, legend: bool = True) -> None:
     """The backbone at the start, the end and ``n_between`` times in between (Fig. 4d), the
@@ -158,11 +164,13 @@ def shape_plot(traj: Trajectory, ax: Axes, title: str = "", n_between: int = 12,
     if title:
         ax.set_title(title, fontsize=10)
 
+
 def _shape_handles(times: np.ndarray) -> tuple[list[Line2D], list[str]]:
     handles = [Line2D([], [], color=START, lw=2.2), Line2D([], [], color=BETWEEN, lw=1.0),
                Line2D([], [], color=END, lw=2.2)]
     between = f"in between, $t$ = {times[1]:.2g} ... {times[-2]:.3g} s" if len(times) > 2 else "in between"
     return handles, [f"start, $t$ = {times[0]:g} s", between, f"end, $t$ = {times[-1]:g} s"]
+
 
 def trajectory_figure(traj: Trajectory, kind: str, title: str = "") -> Figure:
     """One run: ``kind`` ``"time"`` (Fig. 4a style) or ``"shape"`` (Fig. 4d style)."""
@@ -173,6 +181,7 @@ def trajectory_figure(traj: Trajectory, kind: str, title: str = "") -> Figure:
     fig = new_figure(5.0, 4.2)
     shape_plot(traj, fig.add_subplot(), title)
     return fig
+
 
 def grid_figure(runs: Sequence[tuple[Trajectory, str, str]], rows: Sequence[Sequence[int]],
                 suptitle: str) -> Figure:

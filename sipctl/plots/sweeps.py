@@ -14,11 +14,12 @@ from sipctl.plots.common import boundary_legend, cell_edges, controller_title, m
 
 
 def _gains_text(name: str, gains: Sequence[float]) -> str:
-    from sipctl.model.controllers import controller
+    from sipctl.model.catalogue import controller
 
     c = controller(name, tuple(gains))
     named = ", ".join(f"${n}$ = {v:g}" if "_" in n else f"{n} = {v:g}" for n, v in c.gains.to_dict().items())
     return controller_title(c.name) + (f" ({named})" if named else "")
+
 
 MARKERS = ("o", "^", "s", "D", "v", "P")  # one per marked start, in order
 
@@ -74,6 +75,7 @@ def basin_figure(res, starts: Sequence[tuple[Sequence[float], str]] = ()) -> Fig
                  f"{100 * frac:.1f} % of {done} starts settle within {meta['tol']:g} rad "
                  f"by {meta['t_final']:g} s", fontsize=9)
     return fig
+
 
 def robustness_figure(res) -> Figure:
     """``sipctl sweep robustness``: distributions of RMSE and cost over mismatched plants."""

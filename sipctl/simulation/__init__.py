@@ -7,7 +7,7 @@ from sipctl._lazy import attach
 __getattr__, __dir__ = attach(__name__, {
     "simulate": "sipctl.simulation.runner:simulate",
     "Trajectory": "sipctl.simulation.trajectory:Trajectory",
-    "INTEGRATORS": "sipctl.simulation.runner:INTEGRATORS",
+    "INTEGRATORS": "sipctl.simulation.integrators:INTEGRATORS",
     "rollout_pool": "sipctl.simulation.pool:rollout_pool",
     "radau": "sipctl.simulation.radau", "pool": "sipctl.simulation.pool",
     "trajectory": "sipctl.simulation.trajectory",

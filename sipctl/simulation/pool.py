@@ -19,9 +19,13 @@ import numpy as np
 from sipctl.metrics import SETTLE_TOL
 from sipctl.model import generated
 from sipctl.model.calls import BufferedCall, mapped
-from sipctl.model.controllers import Controller
+from sipctl.model.catalogue import Controller
+from sipctl.model.catalogue import model as model_info
 from sipctl.simulation import radau
-from sipctl.simulation.runner import MAX_ATTEMPTS, dense_output, output_grid, step_divergence
+from sipctl.simulation.contract import output_grid
+from sipctl.simulation.divergence import MAX_ATTEMPTS
+from sipctl.simulation.generated_radau import X as XS
+from sipctl.simulation.generated_radau import dense_output, step_divergence
 
 STATUS = ("pending", "ok", "diverged", "failed")  # codes 0..3 in the ``status`` arrays
 
@@ -30,7 +34,7 @@ STATUS = ("pending", "ok", "diverged", "failed")  # codes 0..3 in the ``status``
 class PoolResult:
     """Per-run summaries of :func:`rollout_pool` (arrays of length ``n``)."""
 
-    x_final: np.ndarray  # (n, 4) state at t_final (or where the run stopped)
+    x_final: np.ndarray  # (n, n_x) state at t_final (or where the run stopped)
     t_end: np.ndarray  # time reached
     status: np.ndarray  # codes into STATUS
     peak_torque: np.ndarray  # max |tau| over the run, t = 0 included
@@ -74,7 +78,7 @@ def _torques(ctrl: Controller, samples: list, q_d: np.ndarray, model: np.ndarray
     size = 1 << max(6, (n - 1).bit_length())
     pad = size - n
     X, P = np.vstack([X, np.repeat(X[:1], pad, axis=0)]), np.vstack([P, np.repeat(P[:1], pad, axis=0)])
-    tau = mapped(f"ctrl_{ctrl.name}", size)(X.ravel(), np.tile(q_d, size), P.ravel(), np.tile(gains, size))[0]
+    tau = mapped(ctrl.info.functions["ctrl"], size)(X.ravel(), np.tile(q_d, size), P.ravel(), np.tile(gains, size))[0]
     return np.split(tau[:n].copy(), np.cumsum([len(t) for _, t, _ in samples])[:-1])
 
 
@@ -83,7 +87,7 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
                  dt_out: float = 0.01, model: np.ndarray | None = None,
                  on_done: Callable[[np.ndarray, PoolResult], None] | None = None,
                  lanes: int | None = None) -> PoolResult:
-    """Integrate ``n`` closed-loop runs of eq. (1) from ``x0`` (n, 4) to ``t_final``.
+    """Integrate ``n`` closed-loop runs of eq. (1) from ``x0`` (n, n_x) to ``t_final``.
 
     ``params`` is one plant parameter vector ``[m, l, D, g, beta, k]`` or one per run, (n, 6);
     ``model`` (default: ``params``) is what the controller believes, likewise.
@@ -93,15 +97,17 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
     threads. The summaries (peak torque, settling within ``tol``, squared error, torque
     integral) are taken
     on the ``dt_out`` grid, read off each step's collocation polynomial
-    (:func:`sipctl.simulation.dense_output`), as :func:`sipctl.simulation.runner` does.
+    (:func:`sipctl.simulation.generated_radau.dense_output`), as :func:`sipctl.simulation.runner.simulate`
+    does.
     ``on_done(indices, result)`` is called whenever runs finish, with ``result`` holding the
     summaries of exactly those runs (:meth:`PoolResult.take`).
     """
-    fn = generated.function(f"integrate_batch_{ctrl.name}")
+    fn = ctrl.function("integrate_batch")
     call = BufferedCall(fn)
     batch = fn.size2_in(0)
     attempts = fn.size2_out(0) // batch
     x0 = np.atleast_2d(np.asarray(x0, dtype=float))
+    nq = model_info().n_q
     n = len(x0)
     params = np.asarray(params, dtype=float)
     params = np.tile(params, (n, 1)) if params.ndim == 1 else params
@@ -114,32 +120,32 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
 
     res = PoolResult(x_final=x0.copy(), t_end=np.zeros(n), status=np.zeros(n, dtype=np.int8),
                      peak_torque=np.zeros(n), settle_time=np.full(n, np.nan),
-                     last_outside=np.full(n, -1, dtype=np.int64), max_abs_theta=np.abs(x0[:, :2]),
+                     last_outside=np.full(n, -1, dtype=np.int64), max_abs_theta=np.abs(x0[:, :nq]),
                      sq_error=np.zeros((n, 2)),
                      samples=np.ones(n, dtype=np.int64), torque_integral=np.zeros(n),
                      steps=np.zeros(n, dtype=np.int64), rejected=np.zeros(n, dtype=np.int64),
                      attempts=np.zeros(n, dtype=np.int64))
     if n == 0:
         return res
-    tau_start = generated.function(f"ctrl_{ctrl.name}").map(n)
+    tau_start = ctrl.function("ctrl").map(n)
     tau0 = np.array(tau_start(x0.T, np.tile(q_d[:, None], (1, n)), model.T,
                               np.tile(gains[:, None], (1, n)))).ravel()
     res.peak_torque[:] = np.abs(tau0)
-    err0 = np.abs(x0[:, :2] - q_d)
+    err0 = np.abs(x0[:, :nq] - q_d)
     res.last_outside[:] = np.where(~(np.max(err0, axis=1) <= tol), 0, -1)  # NaN counts as outside
     res.sq_error[:] = err0**2
     last_tau = tau0.copy()
 
     idx = np.full(lanes, -1)  # run index per lane (-1 = idle)
     n_s = fn.size1_in(0)
-    s = np.zeros((lanes, n_s))  # [t, h, x, integrator memory] per lane (sipctl.radau.STATE_LAYOUT)
+    s = np.zeros((lanes, n_s))  # [t, h, x, integrator memory] per lane (sipctl.simulation.radau.STATE_LAYOUT)
     queue = list(range(n))[::-1]
     fixed = [np.full((1, batch), t_final), np.tile([[rtol], [atol]], (1, batch)),
              np.tile(q_d[:, None], (1, batch)), None, np.tile(gains[:, None], (1, batch)), None]
     grid = output_grid(t_final, dt_out)  # the same samples as simulate()
     emitted = np.ones(n, dtype=np.int64)  # grid samples done per run (t = 0 included)
     threads = generated.manifest()["batch"]["threads"]
-    finished_state = radau.initial_state(t_final, 1.0, np.zeros(4))
+    finished_state = radau.initial_state(t_final, 1.0, np.zeros(x0.shape[1]))
     calls = computed = 0
     start = time.perf_counter()
 
@@ -183,18 +189,18 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
                 t_new = S[0, j, -1]
                 pending = grid[emitted[i]:]
                 times = pending[pending <= t_new * (1 + 1e-12)]
-                x_before = np.vstack([s[lane, 2:6], S[2:6, j, :-1].T])
-                X = dense_output(x_before, rec, times) if len(times) else np.zeros((0, 4))
+                x_before = np.vstack([s[lane, XS], S[XS, j, :-1].T])
+                X = dense_output(x_before, rec, times) if len(times) else np.zeros((0, x0.shape[1]))
                 if len(times) and times[-1] >= t_final * (1 - 1e-12):
-                    X[-1] = S[2:6, j, -1]  # the last step ends exactly at t_final
+                    X[-1] = S[XS, j, -1]  # the last step ends exactly at t_final
                 # the terminal event of simulate(): a sample or any accepted step's end beyond the
                 # bound; the samples before it are kept
-                bad = step_divergence(x_before, rec, S[2:6, j, :].T, times, X)
+                bad = step_divergence(x_before, rec, S[XS, j, :].T, times, X)
                 if bad is not None:
                     times, X = times[:bad.keep], X[:bad.keep]
                     res.status[i] = 2
                     acc = acc & (np.arange(len(acc)) < bad.attempt)
-                ends = np.abs(S[2:4, j, acc])
+                ends = np.abs(S[XS, j, :][:nq, acc])
                 if ends.size:
                     res.max_abs_theta[i] = np.maximum(res.max_abs_theta[i], ends.max(axis=1))
                 if len(times):
@@ -204,7 +210,7 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
             taus = _torques(ctrl, samples, q_d, model[idx[sel]], gains)
             for (j, times, X), tj in zip(samples, taus, strict=True):
                 i = idx[sel[j]]
-                e = np.abs(X[:, :2] - q_d)
+                e = np.abs(X[:, :nq] - q_d)
                 outside = ~(np.max(e, axis=1) <= tol)
                 if outside.any():
                     res.last_outside[i] = emitted[i] + np.flatnonzero(outside)[-1]

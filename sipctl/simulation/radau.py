@@ -33,6 +33,16 @@ ATTEMPTS = 250  # adaptive step attempts per `integrate_radau_<name>` call
 BATCH_SIZE = 64  # trajectories per `integrate_batch_<name>` call
 BATCH_THREADS = 2
 XDOT_INPUTS = ("x", "q_d", "params", "gains", "model")
+# The functions every controller ``c`` has, by role, each named ``<role>_<c>``: its law and closed
+# loop (derive/codegen.py; sipctl.laws for a law of one's own) and what build_drivers makes.
+ROLES = ("ctrl", "closed_loop", "xdot", "closed_loop_jacobian", "radau", "radau_adaptive", "rk4",
+         "integrate_radau", "integrate_batch")
+
+
+def function_names(name: str) -> dict[str, str]:
+    """``{role: "<role>_<name>"}`` for every role of :data:`ROLES`: the functions of controller
+    ``name``, as ``generated/`` names them and as a law of one's own is built."""
+    return {role: f"{role}_{name}" for role in ROLES}
 
 
 def _args_like(fn: ca.Function, sym=ca.SX.sym, first: int = 1) -> tuple[list[str], list]:
@@ -98,7 +108,6 @@ def rk4_step(f: ca.Function, name: str) -> ca.Function:
     x_next = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return ca.Function(name, [x, h, *args], [x_next, ca.MX(0)], ["x", "h", *arg_names],
                        ["x_next", "newton_update"])
-
 
 
 def _integrate(attempt: ca.Function, name: str) -> ca.Function:

@@ -16,13 +16,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from sipctl import metrics
-from sipctl.model.controllers import Controller
+from sipctl.model.catalogue import Controller, model
 from sipctl.params import PhysicalParams
 
 if TYPE_CHECKING:  # plotting pulls in matplotlib; only when asked
     from matplotlib.figure import Figure
-
-STATE_NAMES = ("theta0", "theta1", "dtheta0", "dtheta1")
 
 
 @dataclass(repr=False)
@@ -50,19 +48,27 @@ class Trajectory:
     settings: dict | None = None  # the resolved settings of the run (RunSpec.to_dict()), if any
     model: PhysicalParams | None = None  # what the controller believed, if not the plant
 
-    state_names = STATE_NAMES
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """The names of the columns of :attr:`x` (the model's state, from the catalogue)."""
+        return model().state
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """The columns of the run's table and files: ``t``, the state, the inputs (``tau``)."""
+        return ("t", *model().state, *model().input_names)
 
     # --- the samples, by name ---------------------------------------------------------------
 
     @property
     def q(self) -> np.ndarray:
         """Configurations ``[theta0, theta1]`` (n, 2) [rad]."""
-        return self.x[:, :2]
+        return self.x[:, :model().n_q]
 
     @property
     def dq(self) -> np.ndarray:
         """Velocities ``[dtheta0, dtheta1]`` (n, 2) [rad/s]."""
-        return self.x[:, 2:]
+        return self.x[:, model().n_q:]
 
     @property
     def ok(self) -> bool:

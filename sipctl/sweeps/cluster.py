@@ -16,8 +16,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from sipctl.model.controllers import Controller
-from sipctl.params import ParameterError
+from sipctl.errors import ParameterError
+from sipctl.model.catalogue import Controller
 from sipctl.simulation.pool import PoolResult, rollout_pool
 
 DASK_CHUNK = 512  # runs per Dask task

@@ -35,13 +35,21 @@ from pathlib import Path
 import numpy as np
 
 from sipctl import io
-from sipctl.model.controllers import GAIN_NAMES
-from sipctl.params import ParameterError, PhysicalParams
+from sipctl.errors import ParameterError
+from sipctl.model.catalogue import catalogue
 from sipctl.simulation.pool import STATUS
 
 FORMAT_VERSION = 2
 CODES = {"status": STATUS}  # integer codes -> meaning, stored as "<name>_codes"
-COLUMNS = {"plants": tuple(PhysicalParams().to_dict()), "rmse": ("theta0", "theta1")}
+
+
+def columns() -> dict[str, tuple[str, ...]]:
+    """The names of the columns of the arrays that have them: ``plants`` (the model's parameters),
+    ``rmse`` (its configuration), as the catalogue names them."""
+    model = catalogue().model
+    return {"plants": model.parameter_names, "rmse": model.configuration}
+
+
 AXES = {"basin": ("th0", "th1"), "gains": ("k", "K_P")}  # what indexes a sweep's shaped results
 DESCRIPTIVE = ("axes", "gain_names", "format_version")  # + "<name>_codes", "<name>_columns"
 
@@ -94,10 +102,11 @@ def describe(meta: dict, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]
     for name, codes in CODES.items():
         if name in arrays:
             out[f"{name}_codes"] = np.array(codes)
-    for name, columns in COLUMNS.items():
-        if name in arrays and np.ndim(arrays[name]) == 2 and np.shape(arrays[name])[1] == len(columns):
-            out[f"{name}_columns"] = np.array(columns)
-    names = GAIN_NAMES.get(str(meta.get("controller")))
+    for name, cols in columns().items():
+        if name in arrays and np.ndim(arrays[name]) == 2 and np.shape(arrays[name])[1] == len(cols):
+            out[f"{name}_columns"] = np.array(cols)
+    info = catalogue().controllers.get(str(meta.get("controller")))
+    names = None if info is None else info.gain_names
     if names is not None and isinstance(meta.get("gains"), list) and len(meta["gains"]) == len(names):
         out["gain_names"] = np.array(names) if names else np.zeros(0, dtype="<U1")
     return out

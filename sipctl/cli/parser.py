@@ -1,0 +1,399 @@
+"""The ``sipctl`` argument parser: its commands, options and help.
+
+The model's parameters, the controllers, their gain flags and defaults, and the integrators are
+not listed here: they are read from the catalogue (:mod:`sipctl.model.catalogue`, the
+manifest's) and from the registry of integrators (:mod:`sipctl.simulation.integrators`), so a
+new controller or integrator appears in every command's options and help by itself.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from functools import cache
+
+from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
+from sipctl.model.catalogue import ControllerInfo, catalogue
+from sipctl.simulation.integrators import DEFAULT, INTEGRATORS
+
+PAIR_OPTIONS = ("--q0", "--dq0", "--qd", "--box", "--grid", "--th0-range", "--th1-range", "--k-range",
+                "--kp-range")
+SCALAR_OPTIONS = ("--tau", "--t-final", "--dt", "--rtol", "--atol", "--tol", "--settle-tol", "--hold",
+                  "--t-cap", "--control-rate", "--h")  # besides the parameters and gains
+
+
+GAINS_GROUP = "gains (defaults: the paper's, by the plant's k; each applies to its controller only)"
+
+
+class UsageError(Exception):
+    """Bad command line."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, no usage block
+        raise UsageError(f"{message} (see `{self.prog} --help`)")
+
+
+class _Version(argparse.Action):
+    """``--version``: built only when asked (reads the generated manifest if there is one)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(version_text())
+        parser.exit()
+
+
+def version_text() -> str:
+    """``sipctl X.Y.Z (generated code <hash>, CasADi ..., Python ...)``."""
+    import platform
+
+    from sipctl import __version__
+
+    parts = []
+    try:
+        from sipctl.model import generated
+
+        man = generated.manifest()
+        parts.append(f"generated code {man['content_hash'][:12]}")
+        import casadi
+
+        parts.append(f"CasADi {casadi.__version__}")
+    except Exception:  # --version must answer even without generated code
+        pass
+    parts.append(f"Python {platform.python_version()}")
+    return f"sipctl {__version__} ({', '.join(parts)})"
+
+
+def _verbosity_args(p: argparse.ArgumentParser, top: bool) -> None:
+    """``-q``/``-v``, accepted before or after the command (``sipctl -q sweep ...`` or
+    ``sipctl sweep ... -q``); below the top level they only override when given."""
+    g = p.add_mutually_exclusive_group()
+    default = {} if top else {"default": argparse.SUPPRESS}
+    g.add_argument("-q", "--quiet", action="store_const", dest="verbosity", const=0, **default,
+                   help="print no progress or status lines on stderr (warnings and errors still)")
+    g.add_argument("-v", "--verbose", action="store_const", dest="verbosity", const=2, **default,
+                   help="print more on stderr: progress every 10%% in a log; for simulate, the resolved "
+                        "settings and the integrator's statistics")
+
+
+def option(key: str) -> str:
+    """The option of a setting: ``--t-final`` for ``t_final``, ``--KB`` for ``KB``."""
+    return "--" + key.replace("_", "-")
+
+
+@cache
+def value_options() -> dict[str, int]:
+    """The options whose values may start with ``-`` (``--q0 pi/4 -pi/4``, ``--KP -1``), and how
+    many values each takes."""
+    cat = catalogue()
+    out = {o: 2 for o in PAIR_OPTIONS} | {o: 1 for o in SCALAR_OPTIONS}
+    out |= {option(p.name): 1 for p in cat.model.parameters}
+    for info in cat.controllers.values():
+        out |= {option(g.flag): 1 for g in info.gains if g.flag}
+        out |= {option(group): len(members) for group, members in info.groups.items()}
+    return out
+
+
+def join_values(argv: Sequence[str]) -> list[str]:
+    """Let values start with ``-``: ``--q0 pi/4 -pi/4`` becomes ``--q0=pi/4 -pi/4`` (``--K``
+    takes four values) and ``--KP -1`` becomes ``--KP=-1``, so argparse does not read
+    ``-pi/4`` as an option."""
+    counts = value_options()
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        tok = argv[i]
+        if tok == "--":
+            out += argv[i:]
+            break
+        count = counts.get(tok)
+        if count is not None and count > 1:
+            vals = []
+            for nxt in argv[i + 1:i + 1 + count]:
+                if nxt.startswith("--"):
+                    break
+                vals.append(nxt)
+            if vals:  # too few values: the resolver says how many it needs
+                out.append(f"{tok}={' '.join(vals)}")
+                i += 1 + len(vals)
+                continue
+        elif count == 1 and i + 1 < len(argv) and argv[i + 1].startswith("-") \
+                and not argv[i + 1].startswith("--"):
+            out.append(f"{tok}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(tok)
+        i += 1
+    return out
+
+
+# --- help from the catalogue and the registry ----------------------------------------------------
+
+
+def _defaults_text(info: ControllerInfo, index: int) -> str:
+    """``default 25, or 1 if k >= 2`` for gain ``index`` of ``info`` (its defaults per ``k``)."""
+    rows = sorted(info.defaults, key=lambda d: d.k)
+    if not rows:
+        return "no default"
+    values = [row.values[index] for row in rows]
+    text = f"default {values[0]:g}"
+    for row, value, before in zip(rows[1:], values[1:], values, strict=False):
+        if value != before:
+            text += f", or {value:g} if k >= {row.k:g}"
+    return text + (" (Table I)" if len(set(values)) > 1 else "")
+
+
+def gain_help(info: ControllerInfo, index: int) -> str:
+    """``IDA-PBC K_B (> 0; default 10): desired inertia B_d = K_B B, dimensionless``."""
+    g = info.gains[index]
+    return (f"{info.title} {g.name} ({'> 0; ' if g.positive else ''}{_defaults_text(info, index)})"
+            + (f": {', '.join(p for p in (g.description, g.unit) if p)}" if g.description else ""))
+
+
+def controller_help() -> str:
+    """The controllers to choose from, each with its equation."""
+    cat = catalogue()
+    return ", ".join(f"{c.label} ({c.equation})" for c in cat.controllers.values() if c.builtin) + \
+        f"; default {cat.controller('ida-pbc').label}; or a sipctl.Law from Python"
+
+
+def integrator_help() -> str:
+    """The integrators to choose from, from the registry."""
+    return "; ".join(f"{name}{' (default)' if name == DEFAULT else ''}: {i.description}"
+                     for name, i in INTEGRATORS.items())
+
+
+def _physical(p: argparse.ArgumentParser, k_default: str | None = None) -> None:
+    params = catalogue().model.parameters
+    shown = " ".join(f"{q.name}={q.default:g}" for q in params)
+    g = p.add_argument_group(f"physical parameters (defaults: the paper's, {shown})")
+    for q in params:
+        note = f"; {q.note}" if q.note else ""
+        g.add_argument(option(q.name), metavar="X", default=k_default if q.name == "k" else None,
+                       help=f"{q.description} [{q.unit}] (default {q.default:g}{note})")
+
+
+def _gain_args(g) -> None:
+    """Every controller's gain flags, and its groups (``--K``), from the catalogue."""
+    for info in catalogue().controllers.values():
+        for i, gain in enumerate(info.gains):
+            if gain.flag:
+                g.add_argument(option(gain.flag), dest=gain.flag, metavar="X", help=gain_help(info, i))
+        for group, members in info.groups.items():
+            g.add_argument(option(group), dest=group, metavar=f"'{' '.join(members)}'",
+                           help=f"{info.label} gains {', '.join(members)} at once: {info.formula} "
+                                f"({info.description})")
+
+
+def _controller_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--controller", help=controller_help())
+    _physical(p)
+    g = p.add_argument_group(GAINS_GROUP)
+    _gain_args(g)
+
+
+def _sweep_parser(sub) -> None:
+    w = sub.add_parser("sweep", help="thousands of runs: basin of attraction, Fig. 3 gain map, robustness",
+                       allow_abbrev=False)
+    kinds = w.add_subparsers(dest="sweep", metavar="SWEEP", parser_class=_Parser)
+    kinds.required = True
+    b = kinds.add_parser("basin", allow_abbrev=False,
+                         help="which starts (at rest) reach q_d by t-final, how fast, with what torque")
+    _controller_args(b)
+    b.add_argument("--grid", metavar="'N0 N1'", default="100 100", help="starts per axis (default 100 100)")
+    b.add_argument("--th0-range", metavar="'A B'", default="-2*pi 2*pi", help="theta0 range (default +-2 pi)")
+    b.add_argument("--th1-range", metavar="'A B'", default="-6*pi 6*pi", help="theta1 range (default +-6 pi)")
+    r = kinds.add_parser("robustness", allow_abbrev=False,
+                         help="Monte-Carlo over mismatched plants; the controller keeps its nominal model")
+    _controller_args(r)
+    r.add_argument("--spread", metavar="X", default="0.1",
+                   help="relative spread of m, D, k, beta (default 0.1)")
+    r.add_argument("--n", metavar="N", default="200", help="plants (default 200)")
+    r.add_argument("--seed", metavar="N", default="0",
+                   help="seed of the random plants (default 0; the same seed gives the same plants)")
+    r.add_argument("--q0", metavar="'TH0 TH1'", help="start (default: the left equilibrium of Fig. 5)")
+    for p in (b, r):
+        p.add_argument("--settle-tol", "--tol", dest="settle_tol", metavar="RAD", default=str(SETTLE_TOL),
+                       help="a run succeeds when it settles within this band of q_d by t-final: "
+                            f"max |q - q_d| <= tol from some sample to the end (default {SETTLE_TOL:g})")
+        p.add_argument("--t-final", metavar="S", default=f"{PAPER_HORIZON_S:g}",
+                       help=f"horizon [s] (default {PAPER_HORIZON_S:g}: the paper's runs settle by 33 s)")
+        p.add_argument("--dt", metavar="S", default="0.01", help="output sampling [s] (default 0.01)")
+        p.add_argument("--rtol", metavar="X", default="1e-6", help="rtol = atol (default 1e-6)")
+        p.add_argument("--resume", action="store_true",
+                       help="continue the --out file of an interrupted sweep")
+        p.add_argument("--dask", metavar="ADDRESS",
+                       help="run on this Dask scheduler (pip install 'sipctl[dask]')")
+    g = kinds.add_parser("gains", allow_abbrev=False,
+                         help="Fig. 3: stability over k x K_P from the linearisation, "
+                              "with the exact boundary")
+    _physical(g)
+    g.add_argument("--k-range", metavar="'A B'", default="0.5 5", help="stiffness range (default 0.5 5)")
+    g.add_argument("--kp-range", metavar="'A B'", default="0 40", help="K_P range (default 0 40)")
+    g.add_argument("--grid", metavar="'NK NP'", default="60 60", help="points per axis (default 60 60)")
+    g.add_argument("--KB", metavar="X", default="10", help="K_B (default 10)")
+    g.add_argument("--KV", metavar="X", default="1", help="K_V (default 1)")
+    for p in (b, r, g):
+        p.add_argument("--out", metavar="NPZ",
+                       help="results and settings as NPZ (basin, robustness: saved as runs finish; the "
+                            "format: README, Files)")
+        p.add_argument("--plot", metavar="PNG", help="draw the result")
+        p.add_argument("--json", action="store_true", help="print one JSON summary to stdout")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``sipctl`` (reads the catalogue and the runtime's defaults)."""
+    from sipctl.settings import DEFAULTS
+
+    parser = _Parser(prog="sipctl", allow_abbrev=False,
+                     description="Soft inverted pendulum: simulate the paper's IDA-PBC, PD and FL "
+                                 "controllers, analyse equilibria and stability, reproduce its figures. "
+                                 "Numbers accept pi expressions (pi/4, -6*pi).")
+    parser.add_argument("--version", action=_Version,
+                        help="print the version of sipctl, of its generated code, CasADi and Python")
+    _verbosity_args(parser, top=True)
+    parser.set_defaults(verbosity=1)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    s = sub.add_parser("simulate", help="simulate one closed-loop run", allow_abbrev=False,
+                       description="Simulate eq. (1) in closed loop. Precedence: defaults < --scenario "
+                                   "< --config file < flags.")
+    s.add_argument("--scenario", help="preset: table1-1..table1-6, fig5-ida, fig5-pd, fig5-fl")
+    s.add_argument("--config", metavar="FILE.toml", help="TOML file with the same keys as the flags")
+    s.add_argument("--controller", help=controller_help())
+    _physical(s)
+    g = s.add_argument_group("start and target")
+    g.add_argument("--q0", metavar="'TH0 TH1'", help="start configuration [rad], e.g. --q0 pi/4 -pi/4")
+    g.add_argument("--dq0", metavar="'DTH0 DTH1'", help="start velocity [rad/s] (default 0 0)")
+    g.add_argument("--qd", metavar="'TH0 TH1'", help="target q_d [rad] (default 0 0)")
+    g = s.add_argument_group(GAINS_GROUP)
+    _gain_args(g)
+    g = s.add_argument_group("horizon and settling")
+    g.add_argument("--t-final", metavar="S|auto",
+                   help=f"horizon [s] (default {DEFAULTS['t_final']:g}); 'auto': until the run has settled "
+                        "and held (--hold), at most --t-cap")
+    g.add_argument("--settle-tol", metavar="RAD",
+                   help="settling band: the settling time is the first sample from which max |q - q_d| <= "
+                        f"this to the end (default {DEFAULTS['settle_tol']:g})")
+    g.add_argument("--hold", metavar="S",
+                   help=f"--t-final auto: stay settled this long (default {DEFAULTS['hold']:g})")
+    g.add_argument("--t-cap", metavar="S",
+                   help=f"--t-final auto: stop here at the latest (default {DEFAULTS['t_cap']:g})")
+    g.add_argument("--control-rate", metavar="HZ",
+                   help="a discrete controller: the law is evaluated this many times a second and its torque "
+                        "held in between (zero-order hold); default: continuous")
+    g = s.add_argument_group("integration")
+    g.add_argument("--dt", metavar="S", help=f"output sampling [s] (default {DEFAULTS['dt']:g})")
+    g.add_argument("--rtol", metavar="X", help=f"relative tolerance (default {DEFAULTS['rtol']:g})")
+    g.add_argument("--atol", metavar="X", help=f"absolute tolerance (default {DEFAULTS['atol']:g})")
+    g.add_argument("--integrator", help=integrator_help())
+    g.add_argument("--h", metavar="S",
+                   help="step [s] of the fixed-step integrators (default 1e-4, at most --dt; radau-fixed fails a "
+                        "step whose Newton iteration misses rtol/atol); refused with the adaptive ones")
+    g = s.add_argument_group("outputs")
+    g.add_argument("--out", metavar="FILE",
+                   help="trajectory .csv or .npz, and its settings beside it: traj.csv -> traj.params.json "
+                        "(the format: README, Files)")
+    g.add_argument("--plot", metavar="PNG", help="theta0, theta1, tau against time (Fig. 4a)")
+    g.add_argument("--shape", metavar="PNG", help="the backbone over time (Fig. 4d)")
+    g.add_argument("--animate", metavar="GIF|MP4",
+                   help="animated backbone, paced by motion (the start transient in slow motion): "
+                        ".gif, or .mp4 (needs ffmpeg)")
+    g.add_argument("--json", action="store_true", help="print one JSON object to stdout")
+
+    c = sub.add_parser("scenarios", help="list the paper's presets", allow_abbrev=False)
+    c.add_argument("--json", action="store_true",
+                   help="print one JSON object to stdout: every preset with its start (q_sv solved) and "
+                        "gains")
+
+    e = sub.add_parser("equilibria", help="equilibria of eq. (2) and their stability (Fig. 2)",
+                       allow_abbrev=False)
+    _physical(e)
+    e.add_argument("--tau", metavar="NM", default="0", help="torque [N m] (default 0)")
+    e.add_argument("--box", metavar="'TH0MAX TH1MAX'", help="search box (default 4*pi 8*pi)")
+    e.add_argument("--plot", metavar="PNG",
+                   help="draw Fig. 2: (a) over tau at this k, (b) over k at this tau")
+    e.add_argument("--json", action="store_true",
+                   help="print one JSON object to stdout: each equilibrium with its stability, the box, the "
+                        "start grid and the parameters")
+
+    t = sub.add_parser("stability", help="open-loop threshold (3) and the closed-loop K_P bound (Fig. 3)",
+                       allow_abbrev=False)
+    _physical(t)
+    t.add_argument("--KB", metavar="X", default="10", help="IDA-PBC K_B (default 10)")
+    t.add_argument("--KP", metavar="X", help="also check this K_P")
+    t.add_argument("--KV", metavar="X", default="1", help="IDA-PBC K_V (default 1)")
+    t.add_argument("--plot", metavar="PNG", help="draw Fig. 3 at this K_B")
+    t.add_argument("--json", action="store_true",
+                   help="print one JSON object to stdout: thresholds, the K_P bound and, with --KP, the "
+                        "eigenvalues of (23)")
+
+    r = sub.add_parser("reproduce", help="run Table I and Fig. 5, draw Figs. 2-5, write report.md with the "
+                                         "Sec. IV-C study", allow_abbrev=False,
+                       description="Run Table I and Fig. 5 to the horizon, draw Figs. 2-5, and write "
+                                   "report.md: whether and when each run settled, RMSE and cost beside the "
+                                   "paper's, and the Sec. IV-C study (horizon study and the tests of why the "
+                                   "paper's numbers differ, sipctl.paper.comparison).")
+    r.add_argument("--out", metavar="DIR", default="results", help="output folder (default results)")
+    r.add_argument("--t-final", metavar="S", default=f"{PAPER_HORIZON_S:g}",
+                   help=f"horizon [s] (default {PAPER_HORIZON_S:g}: every run of the paper settles by then)")
+    r.add_argument("--dt", metavar="S", default="0.01", help="sampling [s] (default 0.01)")
+    r.add_argument("--rtol", metavar="X", default=str(DEFAULTS["rtol"]),
+                   help=f"rtol = atol (default {DEFAULTS['rtol']:g})")
+    r.add_argument("--integrator", default=DEFAULT, help=f"as for simulate: {', '.join(INTEGRATORS)}")
+    r.add_argument("--study", choices=("standard", "full", "none"), default="standard",
+                   help="the Sec. IV-C study in the report (horizons 10-60 s, and the tests of why the "
+                        "paper's numbers differ; sipctl.paper.comparison): standard (default, about 10 s), full "
+                        "(adds SciPy's RK45, Radau IIA at h = 1e-3 and Euler at h = 1e-4; about 30 s more) "
+                        "or none")
+    _sweep_parser(sub)
+    x = sub.add_parser("export", help="a controller as a standalone C99 library (tested, timed, documented)",
+                       allow_abbrev=False,
+                       description="Write the control law of generated/ as a self-contained C99 "
+                                   "package into DIR: sip_<c>.c/.h (no heap, re-entrant, libm only), "
+                                   "reference vectors from the paper's runs, test_<c>.c, bench_<c>.c, a "
+                                   "Makefile and a README. The package is built and tested before it is "
+                                   "moved into place (when a C compiler and make are present).")
+    x.add_argument("--controller", required=True,
+                   help=", ".join(f"{c.label} ({c.equation})" for c in catalogue().controllers.values()
+                                  if c.builtin and c.gains))
+    x.add_argument("--out", required=True, metavar="DIR",
+                   help="the package folder (must not exist, or be empty)")
+    x.add_argument("--force", action="store_true", help="replace DIR if it holds a previous export")
+    x.add_argument("--precision", default="double", help="double (default) or float (for MCUs without a "
+                                                          "double FPU; the loss is measured and reported)")
+    x.add_argument("--with-model", action="store_true",
+                   help="also the forward dynamics (double) and closed_loop_<c>.c: the law at 1 kHz with "
+                        "zero-order hold on the plant, for hardware-in-the-loop tests")
+    x.add_argument("--json", action="store_true", help="print one JSON summary to stdout")
+    for command in all_subparsers(parser):
+        _verbosity_args(command, top=False)
+    return parser
+
+
+def all_subparsers(parser: argparse.ArgumentParser) -> list[argparse.ArgumentParser]:
+    """Every parser below ``parser`` that runs a command (the leaves: ``sweep basin``, ...)."""
+    out = []
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for child in dict.fromkeys(action.choices.values()):
+                below = all_subparsers(child)
+                out += below or [child]
+    return out
+
+
+def options_of(parser: argparse.ArgumentParser) -> dict[str, str]:
+    """Python setting -> its option in ``parser`` (``t_final`` -> ``--t-final``; the sweeps'
+    ``dt_out`` -> ``--dt``), for :func:`sipctl.cli.text.in_cli_terms`."""
+    out: dict[str, str] = {}
+    for action in parser._actions:
+        longs = [o for o in action.option_strings if o.startswith("--")]
+        if longs and action.dest not in out:
+            out[action.dest] = longs[0]
+    for alias, dest in (("dt_out", "dt"), ("tol", "settle_tol")):
+        if dest in out and alias not in out:
+            out[alias] = out[dest]
+    return out

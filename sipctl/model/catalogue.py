@@ -1,0 +1,353 @@
+"""One catalogue of what the generated code holds, read from ``generated/manifest.json``.
+
+``derive/`` says once what the model and each controller are (``derive/codegen.py``,
+``derive/controllers.py``); the manifest carries it; this module reads it, and every other
+part of the runtime asks here: the model's configuration, state, parameter and input names,
+``A`` and ``H`` of eqs. (1), (5), its functions by role; each controller's names, its gains by
+the paper's names (with meaning, unit, flag, constraints), the paper's gains as defaults per
+stiffness ``k``, its equation and formula, its functions by role. Laws written at run time
+(:class:`sipctl.laws.Law`) are registered here too, and are then controllers like the
+built-in ones.
+
+Defaults per ``k``: a controller's default gains are the row with the largest ``k`` not above
+the plant's stiffness, or the first row below all of them. For IDA-PBC that is Table I's
+``k = 1`` row (``K_B, K_P, K_V = 10, 25, 1``) below ``k = 2`` and its ``k = 2`` row
+(``10, 1, 0.1``) from there on (the boundary ``kp_min`` falls with ``k``, so they stay
+stabilising).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from functools import cache
+
+import casadi as ca
+import numpy as np
+
+from sipctl.errors import GeneratedCodeError, ParameterError
+from sipctl.model import generated
+from sipctl.params import Gains, PhysicalParams
+
+# --- the model --------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One physical parameter: its name, unit, meaning and the paper's value."""
+
+    name: str
+    unit: str
+    description: str
+    default: float
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class ModelInfo:
+    """The model of the generated code (manifest ``models.<name>``)."""
+
+    name: str
+    description: str
+    configuration: tuple[str, ...]  # q, e.g. theta0, theta1
+    state: tuple[str, ...]  # x = [q, qd]
+    inputs: tuple[Parameter, ...]  # name, unit, meaning (default unused)
+    parameters: tuple[Parameter, ...]  # in the order of every ``params`` input
+    A: tuple[float, ...]  # the input vector of eq. (5)
+    H: tuple[tuple[float, ...], ...]  # the Hankel matrix of eq. (1)
+    functions: Mapping[str, str]  # role -> generated function name
+
+    @property
+    def n_q(self) -> int:
+        return len(self.configuration)
+
+    @property
+    def n_x(self) -> int:
+        return len(self.state)
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.parameters)
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.inputs)
+
+    def function(self, role: str) -> ca.Function:
+        """The generated function of ``role`` (``"forward_dynamics"`` -> ``sip_forward_dynamics``)."""
+        return generated.function(self.function_name(role))
+
+    def function_name(self, role: str) -> str:
+        try:
+            return self.functions[role]
+        except KeyError:
+            raise KeyError(f"model {self.name} has no function {role!r}; it has {', '.join(self.functions)}") \
+                from None
+
+
+# --- the controllers ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class GainInfo:
+    """One gain of a controller: its name as the paper writes it, what it does, its unit, the
+    command line's flag key (``KB`` for ``--KB``; ``None``: only through ``gains``), other
+    spellings a ``gains`` mapping accepts, and whether it must be positive."""
+
+    name: str
+    description: str = ""
+    unit: str = ""
+    flag: str | None = None
+    aliases: tuple[str, ...] = ()
+    positive: bool = False
+
+    @property
+    def doc(self) -> str:
+        """``desired inertia B_d = K_B B, dimensionless, > 0``."""
+        return ", ".join(p for p in (self.description, self.unit, "> 0" if self.positive else "") if p)
+
+
+@dataclass(frozen=True)
+class DefaultGains:
+    """Default gains from stiffness ``k`` on, with where they come from."""
+
+    k: float
+    values: tuple[float, ...]
+    source: str = ""
+
+
+def _key(text: str) -> str:
+    return str(text).lower().replace("_", "")
+
+
+@dataclass(frozen=True)
+class ControllerInfo:
+    """A controller of the catalogue (module docstring): a built-in one of ``generated/`` or a
+    law registered at run time."""
+
+    name: str  # generated name (ctrl_<name>, ...)
+    label: str  # how a user names it (--controller ida-pbc)
+    title: str  # short, for figures and tables
+    description: str
+    equation: str
+    formula: str
+    gains: tuple[GainInfo, ...]
+    defaults: tuple[DefaultGains, ...]  # empty: the gains must be given
+    functions: Mapping[str, str]  # role -> function name
+    groups: Mapping[str, tuple[str, ...]] = field(default_factory=dict)  # one key for several gains
+    example_gains: tuple[float, ...] | None = None
+    quadrature: bool = True  # does the law evaluate backbone integrals?
+    builtin: bool = True
+
+    @property
+    def gain_names(self) -> tuple[str, ...]:
+        return tuple(g.name for g in self.gains)
+
+    def gain(self, name: str) -> GainInfo:
+        return next(g for g in self.gains if g.name == name)
+
+    def function(self, role: str) -> ca.Function:
+        """The controller's function of ``role`` (``"ctrl"``: the law, ``"closed_loop"``,
+        ``"integrate_radau"``, ...: :data:`sipctl.simulation.radau.ROLES`)."""
+        return generated.function(self.functions[role])
+
+    def default_gains(self, k: float | None = None) -> tuple[float, ...]:
+        """The default gains at stiffness ``k`` (module docstring; the first row if ``None``);
+        :class:`ParameterError` for a law registered without defaults."""
+        if not self.defaults:
+            missing = ", ".join(self.gain_names)
+            raise ParameterError(f"controller {self.label} has no default for {missing}: give "
+                                 f"gains={{{', '.join(repr(g) + ': ...' for g in self.gain_names)}}}", "gains")
+        rows = sorted(self.defaults, key=lambda d: d.k)
+        chosen = rows[0]
+        for row in rows:
+            if k is not None and row.k <= k:
+                chosen = row
+        return chosen.values
+
+    def canonical(self, key: str) -> str:
+        """The name of gain ``key``: ``K_P`` for ``KP``, ``kp`` or ``K_P`` (case and ``_``
+        ignored), a gain's alias (FL's ``kp`` for ``phi_P``) or a group (state feedback's ``K``
+        for ``K0..K3``); :class:`ParameterError` naming the gains otherwise."""
+        spellings = {_key(g.name): g.name for g in self.gains}
+        spellings |= {_key(a): g.name for g in self.gains for a in g.aliases}
+        spellings |= {_key(group): group for group in self.groups}
+        found = spellings.get(_key(key))
+        if found is None:
+            names = ", ".join(self.gain_names) or "none"
+            raise ParameterError(f"{self.label} has no gain {key!r}; its gains: {names}", "gains")
+        return found
+
+    def check(self, values: Sequence[float]) -> Gains:
+        """``values`` (in the order of :attr:`gain_names`) as validated :class:`Gains`: finite,
+        within :data:`sipctl.params.MAX_GAIN`, and positive where the law needs it."""
+        gains = Gains(self.name, tuple(values), self.gain_names)
+        for g, v in zip(self.gains, gains.values, strict=True):
+            if g.positive and not v > 0:
+                raise ParameterError(f"{g.name} must be > 0, got {v:g}", g.name)
+        return gains
+
+
+def _controller_info(name: str, entry: Mapping) -> ControllerInfo:
+    details = entry.get("gain_details", {})
+    gains = tuple(GainInfo(g, **{k: tuple(v) if k == "aliases" else v for k, v in details.get(g, {}).items()})
+                  for g in entry["gains"])
+    return ControllerInfo(
+        name=name, label=entry.get("label", name), title=entry.get("title", name),
+        description=entry.get("description", ""), equation=entry.get("equation", ""),
+        formula=entry.get("formula", ""), gains=gains,
+        defaults=tuple(DefaultGains(d["k"], tuple(float(v) for v in d["values"]), d.get("source", ""))
+                       for d in entry.get("defaults", [])),
+        functions=dict(entry.get("functions", {})),
+        groups={k: tuple(v) for k, v in entry.get("groups", {}).items()},
+        example_gains=None if entry.get("example_gains") is None else tuple(entry["example_gains"]),
+        quadrature=bool(entry.get("quadrature", True)))
+
+
+def _model_info(name: str, entry: Mapping) -> ModelInfo:
+    def params(items) -> tuple[Parameter, ...]:
+        return tuple(Parameter(p["name"], p.get("unit", ""), p.get("description", ""), float(p.get("default", 0.0)),
+                               p.get("note", "")) for p in items)
+
+    return ModelInfo(name=name, description=entry.get("description", ""),
+                     configuration=tuple(entry["configuration"]), state=tuple(entry["state"]),
+                     inputs=params(entry["inputs"]), parameters=params(entry["parameters"]),
+                     A=tuple(float(v) for v in entry["A"]), H=tuple(tuple(float(v) for v in r) for r in entry["H"]),
+                     functions=dict(entry["functions"]))
+
+
+class Catalogue:
+    """The model and the controllers: the built-in ones of the manifest, then those registered
+    at run time (:meth:`register`)."""
+
+    def __init__(self, manifest: Mapping) -> None:
+        try:
+            self.models = {n: _model_info(n, e) for n, e in manifest["models"].items()}
+            self.default_model = manifest["model"]
+            entries = manifest["controllers"]
+            order = manifest.get("controller_order", list(entries))
+            self._controllers = {n: _controller_info(n, entries[n]) for n in order}
+        except (KeyError, TypeError) as err:
+            raise GeneratedCodeError(f"the manifest has no catalogue of the model and its controllers "
+                                     f"({err}): run `make derive`") from None
+        typed = tuple((f.name, f.default) for f in fields(PhysicalParams))
+        listed = tuple((p.name, p.default) for p in self.model.parameters)
+        if typed != listed:
+            raise GeneratedCodeError(f"the generated model's parameters {listed} are not those of "
+                                     f"sipctl.PhysicalParams {typed}: run `make derive` with this sipctl")
+
+    @property
+    def model(self) -> ModelInfo:
+        """The model of the generated code."""
+        return self.models[self.default_model]
+
+    @property
+    def controllers(self) -> dict[str, ControllerInfo]:
+        """Every controller by generated name, built-in first."""
+        return dict(self._controllers)
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        """How users name the controllers (``ida-pbc``, ``pd``, ...), built-in first."""
+        return tuple(c.label for c in self._controllers.values())
+
+    def controller(self, name: str) -> ControllerInfo:
+        """The controller ``name`` (its label, ``ida-pbc``, or generated name, ``ida_pbc``);
+        :class:`ParameterError` naming the choices otherwise."""
+        found = self._controllers.get(name) or next(
+            (c for c in self._controllers.values() if c.label == name), None)
+        if found is None:
+            raise ParameterError(f"unknown controller {name!r}; choose from {', '.join(self.labels)}",
+                                 "controller")
+        return found
+
+    def register(self, info: ControllerInfo) -> None:
+        """Add a controller built at run time (its functions registered with
+        :func:`sipctl.model.generated.register`); a built-in name is refused."""
+        known = self._controllers.get(info.name)
+        if known is not None and known.builtin:
+            raise ParameterError(f"{info.name!r} is a built-in controller", "controller")
+        if any(c.label == info.label and c.name != info.name for c in self._controllers.values()):
+            raise ParameterError(f"{info.label!r} names another controller", "controller")
+        self._controllers[info.name] = info
+
+
+@cache
+def catalogue() -> Catalogue:
+    """The catalogue of ``generated/`` (read once per process)."""
+    return Catalogue(generated.manifest())
+
+
+def model() -> ModelInfo:
+    """The model of the generated code (:attr:`Catalogue.model`)."""
+    return catalogue().model
+
+
+# --- a controller with its gains ------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Controller:
+    """A controller of the catalogue with its gains: what a run needs of it."""
+
+    info: ControllerInfo
+    gains: Gains
+
+    @property
+    def name(self) -> str:
+        """Generated name (``ida_pbc``)."""
+        return self.info.name
+
+    @property
+    def label(self) -> str:
+        """How a user names it (``ida-pbc``)."""
+        return self.info.label
+
+    @property
+    def title(self) -> str:
+        return self.info.title
+
+    def function(self, role: str) -> ca.Function:
+        return self.info.function(role)
+
+
+def gain_values(info: ControllerInfo, given: Mapping[str, float], k: float | None = None) -> tuple[float, ...]:
+    """``info``'s gains: the defaults at stiffness ``k`` under ``given`` (by any spelling
+    :meth:`ControllerInfo.canonical` accepts; a group such as ``K`` sets its members)."""
+    values = dict(zip(info.gain_names, info.default_gains(k), strict=True)) if info.defaults else {}
+    for key, value in given.items():
+        name = info.canonical(key)
+        if name in info.groups:
+            members = info.groups[name]
+            parts = np.ravel(np.asarray(value, dtype=float))
+            if len(parts) != len(members):
+                raise ParameterError(f"{name} must be {len(members)} numbers ({' '.join(members)}), "
+                                     f"got {value!r}", name)
+            values |= dict(zip(members, parts.tolist(), strict=True))
+        else:
+            values[name] = value
+    missing = [g for g in info.gain_names if g not in values]
+    if missing:
+        info.default_gains()  # raises: no defaults, and not all gains given
+    return tuple(values[g] for g in info.gain_names)
+
+
+def controller(name: str | ControllerInfo, gains: Sequence[float] | Mapping[str, float] | None = None,
+               params: PhysicalParams | None = None) -> Controller:
+    """A controller of the catalogue with its gains: ``name`` by label (``ida-pbc``) or generated
+    name (``ida_pbc``); ``gains`` in order, or by name (``{"K_P": 30}``, the others from the
+    defaults), or ``None`` for the defaults; the defaults are those of ``params.k`` (the plant's
+    stiffness; Table I's ``k = 1`` row without ``params``). One rule for every caller: the
+    Python API, the CLI, :mod:`sipctl.control` and the sweeps."""
+    info = name if isinstance(name, ControllerInfo) else catalogue().controller(name)
+    k = None if params is None else params.k
+    if gains is None:
+        values = info.default_gains(k)
+    elif isinstance(gains, Mapping):
+        values = gain_values(info, gains, k)
+    else:
+        values = tuple(gains)
+        if len(values) != len(info.gain_names):
+            raise ParameterError(f"{info.label} takes {len(info.gain_names)} gains "
+                                 f"({', '.join(info.gain_names) or 'none'}), got {len(values)}", "gains")
+    return Controller(info, info.check(values))

@@ -1,0 +1,106 @@
+"""SciPy's stiff solvers (``Radau``, ``BDF``, ``LSODA``) on the generated closed loop: the
+references, and the path of a law given as a Python callable.
+
+The solver classes of ``scipy.integrate`` are stepped here, as ``solve_ivp`` drives them, so
+that they keep the generated integrators' rules (:mod:`sipctl.simulation.contract`): the samples
+are read off each step's dense output; divergence is a terminal event, on the samples and at
+every step's end, located inside the step on its dense output; at most
+:data:`~sipctl.simulation.divergence.MAX_ATTEMPTS` steps; and ``stop`` (``t_final="auto"``) is
+asked every :data:`STOP_CHECK_SAMPLES` samples.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from sipctl.model.calls import BufferedCall
+from sipctl.model.catalogue import model
+from sipctl.simulation import divergence
+from sipctl.simulation.contract import Integrator, Problem, Solution
+
+STOP_CHECK_SAMPLES = 100  # t_final="auto": how often (in new samples) the stop predicate is asked
+
+
+def closed_loop_rhs(problem: Problem) -> tuple[Callable, Callable | None]:
+    """The closed loop's right-hand side and Jacobian for SciPy: the generated
+    ``closed_loop_<c>``; for a Python callable ``tau(t, x)`` the generated plant (forward
+    dynamics) with that torque, and no Jacobian (SciPy's finite differences)."""
+    ctrl = problem.controller
+    if problem.python_law:
+        plant = BufferedCall(model().function("forward_dynamics"))
+
+        def rhs_python(t, x):
+            return plant(x, ctrl.torque(t, x), problem.plant)[1].copy()
+
+        return rhs_python, None
+    f = BufferedCall(ctrl.function("closed_loop"))
+    args = (problem.q_d, problem.plant, problem.gains)
+    n = len(problem.x0)
+
+    def rhs(_t, x):
+        return f(x, *args)[0].copy()
+
+    def jac(_t, x):
+        return f(x, *args)[2].reshape(n, n, order="F").copy()
+
+    return rhs, jac
+
+
+class Scipy(Integrator):
+    """``scipy.integrate.<method>`` on the generated right-hand side and its generated Jacobian."""
+
+    python_laws = True
+    separate_model = False  # the generated closed loop evaluates law and plant with one parameter set
+
+    def __init__(self, name: str, method: str, description: str):
+        self.name, self.method, self.description = name, method, description
+
+    def integrate(self, problem: Problem) -> Solution:
+        import scipy.integrate
+
+        rhs, jac = closed_loop_rhs(problem)
+        grid = problem.grid
+        solver = getattr(scipy.integrate, self.method)(rhs, grid[0], problem.x0, grid[-1], rtol=problem.rtol,
+                                                       atol=problem.atol, jac=jac)
+        out = [problem.x0.copy()]
+        steps, checked = 0, 1
+        n = len(problem.x0)
+
+        def stats() -> dict:
+            return {"steps": steps, "nfev": int(solver.nfev), "njev": int(solver.njev), "nlu": int(solver.nlu)}
+
+        while solver.status == "running":
+            message = solver.step()
+            steps += 1
+            if solver.status == "failed":
+                return Solution(out, "failed", f"integrator failed at t = {solver.t:.6g} s: {message}", stats())
+            pending = grid[len(out):]
+            times = pending[pending <= solver.t * (1 + 1e-12)]
+            X = np.zeros((0, n))
+            if len(times):
+                X = solver.dense_output()(times).T.reshape(-1, n)
+                if solver.status == "finished":
+                    X[-1] = solver.y  # the last step ends exactly at t_final
+            first = divergence.first_diverged(X)
+            if first is not None or divergence.beyond(solver.y):
+                # The terminal event: where in this step |state| first reaches the bound.
+                t_bad = times[first] if first is not None else solver.t
+                t_hit = divergence.crossing(solver.dense_output(), solver.t_old, t_bad)
+                keep = X[:first] if first is not None else X
+                out.extend(keep[times[:len(keep)] < t_hit])
+                return Solution(out, "diverged", divergence.message(t_hit), stats())
+            out.extend(X)
+            if problem.stop is not None and (len(out) - checked >= STOP_CHECK_SAMPLES
+                                             or solver.status == "finished"):
+                checked = len(out)
+                held = problem.held(out)
+                if held is not None:
+                    return Solution(out[:held + 1], stats=stats())
+            if steps >= divergence.MAX_ATTEMPTS and solver.status == "running":
+                return Solution(out, "failed", f"integrator failed at t = {solver.t:.6g} s: more than "
+                                f"{divergence.MAX_ATTEMPTS} step attempts", stats())
+            if problem.progress:
+                problem.progress(solver.t)
+        return Solution(out, stats=stats())

@@ -1,0 +1,65 @@
+"""What the sweeps share: their checks of settings and their recorder of finished runs.
+
+A run of a sweep is a *success* (it *reached* ``q_d``) when it settles within ``tol`` by
+``t_final``, as :mod:`sipctl.metrics` defines it for single runs. The default horizon,
+:data:`SWEEP_T_FINAL`, is long enough for every run of the paper to settle. Basin and
+robustness sweeps report progress through ``progress(done, total)``, save to an NPZ file as
+runs finish (:mod:`sipctl.sweeps.store`) and can ``resume`` from it; they run here or on a Dask
+cluster (:mod:`sipctl.sweeps.cluster`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from sipctl import checks
+from sipctl.metrics import PAPER_HORIZON_S
+from sipctl.model.catalogue import model
+from sipctl.simulation.divergence import DIVERGENCE_BOUND
+from sipctl.simulation.pool import PoolResult
+from sipctl.sweeps import store
+
+Progress = Callable[[int, int], None]
+SWEEP_T_FINAL = PAPER_HORIZON_S  # the paper's runs settle within 0.05 rad by 33 s (table1-2, fig5-ida)
+
+
+def check_run_settings(t_final: float, tol: float, dt_out: float) -> None:
+    """A sweep's horizon, settling band and sampling (the words of :mod:`sipctl.checks`)."""
+    checks.positive("t_final", t_final)
+    checks.positive("tol", tol)
+    checks.sampling(dt_out, t_final, name="dt_out")
+
+
+def check_configuration(name: str, values: Sequence[float]) -> np.ndarray:
+    """A start configuration (or a range of one coordinate): finite and within the divergence
+    bound, a run that starts beyond it having diverged before it starts."""
+    return checks.vector(name, values, model().n_q, DIVERGENCE_BOUND)
+
+
+def recorder(todo: np.ndarray, arrays: dict[str, np.ndarray], q_d, checkpoint: store.Checkpoint,
+              progress: Callable[[int, int], None] | None,
+              fields: dict[str, Callable[[PoolResult], np.ndarray]],
+              ) -> Callable[[np.ndarray, PoolResult], None]:
+    """The ``on_done`` of a sweep's pool: the finished runs' ``final_error`` (``max |q(T) -
+    q_d|``), ``status`` and each of ``fields`` into ``arrays`` at their rows ``todo[local]``,
+    then a checkpoint and the progress (runs done, of all; called once here for those a
+    resumed file already holds)."""
+    total = len(arrays["status"])
+    count = [total - len(todo)]
+    if progress:
+        progress(count[0], total)
+
+    def on_done(local: np.ndarray, r: PoolResult) -> None:
+        g = todo[local]
+        arrays["final_error"][g] = np.max(np.abs(r.x_final[:, :len(q_d)] - np.asarray(q_d)), axis=1)
+        for name, value in fields.items():
+            arrays[name][g] = value(r)
+        arrays["status"][g] = r.status
+        count[0] += len(local)
+        checkpoint()
+        if progress:
+            progress(count[0], total)
+
+    return on_done
