@@ -259,7 +259,7 @@ def write(results: dict, path: Path) -> None:
               "time."]
     b = results["basin"]
     lines += ["", f"## 2. Basin sweep: {b['grid']} x {b['grid']} starts, IDA-PBC, 10 s each", "",
-              "sipctl: `sipctl.sweeps.basin_of_attraction(..., grid=(n, n), t_final=10)` with its default tolerance "
+              "sipctl: `sipctl.sweeps.basin(..., grid=(n, n), t_final=10)` with its default tolerance "
               "(rtol = atol = 1e-6), generated `integrate_batch_ida_pbc` (64 runs x 250 attempts per C "
               "call, 2 "
               "threads; lanes refill as runs finish, padding costs nothing). Baseline: `solve_ivp` "

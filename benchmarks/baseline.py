@@ -1,6 +1,6 @@
 """The soft inverted pendulum as a careful user writes it without sipctl: NumPy + SciPy.
 
-The same model as the generated code (MODEL.md, eq. (1) of the paper):
+The same model as the generated code (docs/model.md, eq. (1) of the paper):
 
     B(q) qdd + C(q, qd) qd + G(q) + k H q + beta H qd = [1, 1/2]^T tau
 

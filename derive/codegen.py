@@ -201,7 +201,8 @@ def model_entry(functions: dict) -> dict:
         "description": "the soft inverted pendulum with affine curvature kappa(s) = theta0 + theta1 s, "
                        "its mass m at the tip over the diameter D (the paper's, docs/model.md)",
         "configuration": [str(v) for v in q], "state": [str(v) for v in STATE],
-        "inputs": [{"name": str(sym), "unit": unit, "description": text} for sym, (unit, text) in INPUTS.items()],
+        "inputs": [{"name": str(sym), "unit": unit, "description": text}
+                   for sym, (unit, text) in INPUTS.items()],
         "parameters": [{"name": str(sym), "unit": unit, "description": text, "default": value, "note": note}
                        for sym, (unit, text, value, note) in PARAMETERS.items()],
         "A": [float(v) for v in A], "H": [[float(v) for v in H.row(i)] for i in range(H.rows)],

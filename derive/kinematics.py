@@ -1,4 +1,4 @@
-"""Kinematics of the affine-curvature backbone (Sec. II-A; conventions of MODEL.md).
+"""Kinematics of the affine-curvature backbone (Sec. II-A; conventions of docs/model.md).
 
 Curvature ``kappa(s) = theta0 + theta1 s``; the angle from the vertical is its integral
 ``phi(s) = theta0 s + theta1 s^2 / 2``. With ``y`` up and positive ``phi`` bending towards
@@ -37,7 +37,7 @@ def backbone_point(at: sp.Expr) -> sp.Matrix:
 
 
 def section_point(at: sp.Expr, d: sp.Expr) -> sp.Matrix:
-    """Point ``(x_sd, y_sd)`` across the thickness, ``d in [-1/2, 1/2]`` (MODEL.md)."""
+    """Point ``(x_sd, y_sd)`` across the thickness, ``d in [-1/2, 1/2]`` (docs/model.md)."""
     phi = curvature_angle(at)
     return backbone_point(at) + d * D * sp.Matrix([sp.cos(phi), -sp.sin(phi)])
 

@@ -2,7 +2,7 @@
 
 ``B(q) qdd + C(q, qd) qd + G(q) + k H q + beta H qd = H [1, 0]^T tau``
 
-with the whole mass ``m`` at the tip, spread over the diameter (MODEL.md):
+with the whole mass ``m`` at the tip, spread over the diameter (docs/model.md):
 ``T = 1/2 qd^T B qd``, ``B = m (J^T J + D^2/12 a a^T)``, ``U = m g h(q)``.
 """
 

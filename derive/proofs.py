@@ -109,20 +109,20 @@ def claim_tip_jacobian_under_integral() -> Claim:
     """The tip Jacobian is the backbone integral of ``d phi/dq`` times the local direction."""
     expected = l * sp.Matrix([[kinematics.moment("cos", 1), kinematics.moment("cos", 2) / 2],
                               [-kinematics.moment("sin", 1), -kinematics.moment("sin", 2) / 2]])
-    return _symbolic("tip_jacobian_under_integral", "Sec. II-A, MODEL.md",
+    return _symbolic("tip_jacobian_under_integral", "Sec. II-A, docs/model.md",
                      "J = d(x_1, y_1)/dq = l [[C_1, C_2/2], [-S_1, -S_2/2]] (differentiation "
                      "under the integral sign, no Fresnel forms)",
                      kinematics.tip_jacobian() - expected)
 
 
 def claim_kinetic_energy_of_tip_mass() -> Claim:
-    """``T`` averaged over the tip section equals ``1/2 qd^T B qd`` with MODEL.md's ``B``."""
+    """``T`` averaged over the tip section equals ``1/2 qd^T B qd`` with docs/model.md's ``B``."""
     T = lagrangian.kinetic_energy_of_tip_section()
     B = lagrangian.inertia_matrix()
     res = reduce(T - (qd.T * B * qd)[0] / 2)
     c1 = sp.cos(kinematics.curvature_angle(1))
     res = res.applyfunc(lambda e: sp.expand(e.subs(sp.sin(kinematics.curvature_angle(1)) ** 2, 1 - c1**2)))
-    return Claim("kinetic_energy_of_tip_mass", "(1), MODEL.md",
+    return Claim("kinetic_energy_of_tip_mass", "(1), docs/model.md",
                  "T of the tip mass spread over d in [-1/2, 1/2] is 1/2 qd^T m (J^T J + D^2/12 a a^T) qd",
                  "symbolic: residual cancels to 0 (with sin^2 + cos^2 = 1)", res)
 
@@ -155,7 +155,7 @@ def claim_bdot_minus_2c_skew() -> Claim:
 
 
 def claim_inertia_determinant_sum_of_squares() -> Claim:
-    return _symbolic("inertia_determinant_sum_of_squares", "(1), MODEL.md",
+    return _symbolic("inertia_determinant_sum_of_squares", "(1), docs/model.md",
                      "det B = m^2 (det(J)^2 + D^2/12 norm(adj(J)^T a)^2) > 0",
                      sp.Matrix([lagrangian.inertia_matrix().det() - lagrangian.inertia_determinant()]))
 

@@ -45,37 +45,37 @@ def parse_number(value: str | float | int, name: str = "value") -> float:
     ``inf`` and results that overflow.
     """
     if isinstance(value, bool):
-        raise ParameterError(f"{name} must be a number, got {value!r}")
+        raise ParameterError(f"{name} must be a number, got {value!r}", name)
     if isinstance(value, int):
         try:
             result = float(value)
         except OverflowError:  # a TOML integer of hundreds of digits
             raise ParameterError(f"{name} is out of range (an integer of about "
-                                 f"{round(value.bit_length() * math.log10(2))} digits)") from None
+                                 f"{round(value.bit_length() * math.log10(2))} digits)", name) from None
     elif isinstance(value, float):
         result = value
     elif isinstance(value, str):
         text = value.strip()
         if not text:
-            raise ParameterError(f"{name} must be a number, got an empty string")
+            raise ParameterError(f"{name} must be a number, got an empty string", name)
         if len(text) > MAX_LENGTH:
-            raise ParameterError(f"{name}: expression longer than {MAX_LENGTH} characters")
+            raise ParameterError(f"{name}: expression longer than {MAX_LENGTH} characters", name)
         if not text.isascii():  # numbers and pi are ASCII; also keeps undecodable bytes out of ast
-            raise ParameterError(f"{name} must be a number or pi expression, got {value!r}")
+            raise ParameterError(f"{name} must be a number or pi expression, got {value!r}", name)
         try:
             tree = ast.parse(text, mode="eval")
         except SyntaxError:
-            raise ParameterError(f"{name} must be a number or pi expression, got {value!r}") from None
+            raise ParameterError(f"{name} must be a number or pi expression, got {value!r}", name) from None
         try:
             result = _evaluate(tree, text)
         except ParameterError as err:
-            raise ParameterError(f"{name}: {err}") from None
+            raise ParameterError(f"{name}: {err}", name) from None
         except (OverflowError, RecursionError):
-            raise ParameterError(f"{name}: {value!r} is out of range") from None
+            raise ParameterError(f"{name}: {value!r} is out of range", name) from None
     else:
-        raise ParameterError(f"{name} must be a number, got {value!r}")
+        raise ParameterError(f"{name} must be a number, got {value!r}", name)
     if not math.isfinite(result):
-        raise ParameterError(f"{name} must be finite, got {value!r}")
+        raise ParameterError(f"{name} must be finite, got {value!r}", name)
     return result
 
 
@@ -85,7 +85,7 @@ def parse_integer(value: str | float | int, name: str = "value", minimum: int | 
     :func:`parse_number` with an integral value); ``"2.7"`` is refused, as are values outside
     ``[minimum, maximum]``."""
     if isinstance(value, bool):
-        raise ParameterError(f"{name} must be an integer, got {value!r}")
+        raise ParameterError(f"{name} must be an integer, got {value!r}", name)
     if isinstance(value, int):
         result = value
     elif isinstance(value, str) and value.strip().lstrip("+-").isdigit() and len(value.strip()) <= MAX_LENGTH:
@@ -93,23 +93,24 @@ def parse_integer(value: str | float | int, name: str = "value", minimum: int | 
     else:
         number = parse_number(value, name)
         if number != math.floor(number):
-            raise ParameterError(f"{name} must be an integer, got {value!r}")
+            raise ParameterError(f"{name} must be an integer, got {value!r}", name)
         result = int(number)
     if minimum is not None and result < minimum:
-        raise ParameterError(f"{name} must be an integer >= {minimum}, got {value!r}")
+        raise ParameterError(f"{name} must be an integer >= {minimum}, got {value!r}", name)
     if maximum is not None and result > maximum:
-        raise ParameterError(f"{name} must be an integer <= {maximum}, got {value!r}")
+        raise ParameterError(f"{name} must be an integer <= {maximum}, got {value!r}", name)
     return result
 
 
 def parse_pair(value: str | list | tuple, name: str = "value") -> tuple[float, float]:
-    """Two numbers, from ``[a, b]`` or from text ``"a b"`` / ``"a,b"`` (each as in :func:`parse_number`)."""
+    """Two numbers, from ``[a, b]`` (a list, a tuple or a NumPy array) or from text ``"a b"`` /
+    ``"a,b"`` (each as in :func:`parse_number`)."""
     if isinstance(value, str):
         parts = value.replace(",", " ").split()
-    elif isinstance(value, list | tuple):
-        parts = list(value)
+    elif isinstance(value, list | tuple) or getattr(value, "ndim", None) == 1:
+        parts = [v.item() if hasattr(v, "item") else v for v in value]  # NumPy scalars as Python numbers
     else:
-        raise ParameterError(f"{name} must be two numbers, got {value!r}")
+        raise ParameterError(f"{name} must be two numbers, got {value!r}", name)
     if len(parts) != 2:
-        raise ParameterError(f"{name} must be two numbers (e.g. pi/4 -pi/4), got {value!r}")
+        raise ParameterError(f"{name} must be two numbers (e.g. pi/4 -pi/4), got {value!r}", name)
     return parse_number(parts[0], name), parse_number(parts[1], name)

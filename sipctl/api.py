@@ -137,7 +137,8 @@ def _sweep_spec(settings: dict, t_final, settle_tol, out, resume: bool, dask: st
         raise ParameterError("sweeps run their batches in generated code: write the controller as a "
                              "sipctl.laws.Law, not a Python callable", "controller")
     if dask and spec.law is not None:
-        raise ParameterError(f"dask workers have only the built-in controllers, not the law {spec.controller}",
+        raise ParameterError(f"dask workers have only the built-in controllers, not the law "
+                             f"{spec.controller}",
                              "dask")
     if spec.t_final == "auto":
         raise ParameterError("sweeps need a number for t_final, not 'auto'", "t_final")

@@ -54,7 +54,8 @@ def sampling(dt: float, t_end: float, horizon_name: str = "t_final", name: str =
     """The output sampling ``dt`` (called ``name``): ``> 0`` and not beyond the horizon ``t_end``."""
     dt = positive(name, dt)
     if dt > t_end:
-        raise ParameterError(f"{name} ({dt:g}) must not exceed {horizon_name} ({t_end:g})", name, horizon_name)
+        raise ParameterError(f"{name} ({dt:g}) must not exceed {horizon_name} ({t_end:g})", name,
+                             horizon_name)
     return dt
 
 

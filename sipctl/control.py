@@ -100,7 +100,8 @@ def linearize(params: PhysicalParams | None = None, q: Sequence[float] = (0.0, 0
     nq, nx = model().n_q, model().n_x
     x = np.array([*q, *dq], dtype=float)
     if x.shape != (nx,) or not np.all(np.isfinite(x)) or not np.isfinite(tau):
-        raise ParameterError(f"linearize needs finite q, dq ({nq} numbers each) and tau, got {q}, {dq}, {tau}",
+        raise ParameterError(f"linearize needs finite q, dq ({nq} numbers each) and tau, got {q}, {dq}, "
+                             f"{tau}",
                              "q", "dq", "tau")
     dyn = model().function("forward_dynamics")
     _, f0, jac = dyn(x, tau, pv)

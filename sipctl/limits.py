@@ -130,4 +130,5 @@ def check_fixed_steps(horizon: float, dt: float, h: float, limit: float = MAX_ST
     if n > limit:
         raise ParameterError(f"a fixed-step run of {horizon:g} s with steps of h = {h:g} s takes about "
                              f"{n:.3g} steps, more than the limit of {limit:,.0f} step attempts of a run; "
-                             "use a larger --h or the adaptive integrator (--integrator radau)")
+                             "use a larger h or the adaptive integrator (integrator radau)", "h",
+                             "integrator")

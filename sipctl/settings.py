@@ -206,7 +206,8 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
     rate = merged.get("control_rate")
     rate = None if rate is None else checks.positive("control_rate", parse_number(rate, "control_rate"), "Hz")
     h = _step(merged.get("h"), method.name, dt)
-    q0 = q_sv(params) if merged["q0"] == Q_SV else parse_pair(merged["q0"], "q0")
+    start = merged["q0"]
+    q0 = q_sv(params) if isinstance(start, str) and start == Q_SV else parse_pair(start, "q0")
     return RunSpec(controller=label, params=params, gains=gains, q0=tuple(q0),
                    dq0=parse_pair(merged["dq0"], "dq0"), q_d=parse_pair(merged["qd"], "qd"),
                    t_final=t_final, dt=dt, rtol=num["rtol"], atol=num["atol"],
@@ -226,7 +227,8 @@ def _check_python_law(flags: dict) -> None:
                              "let the callable hold them", given[0])
     name = flags.get("integrator")
     if name is not None and name not in PYTHON_LAWS:
-        raise ParameterError(f"a controller given as a Python callable runs on {', '.join(PYTHON_LAWS[:-1])} or "
+        raise ParameterError("a controller given as a Python callable runs on "
+                             f"{', '.join(PYTHON_LAWS[:-1])} or "
                              f"{PYTHON_LAWS[-1]}, not {name}; for generated-code speed write it as a "
                              "sipctl.laws.Law", "integrator")
     if flags.get("control_rate") is not None:
@@ -275,7 +277,8 @@ def _gain_level(level: Mapping, info: ControllerInfo, source: str | None) -> dic
     for key, value in given.items():
         gain = info.canonical(key)
         if gain in out and out[gain][0] != value:
-            raise ParameterError(f"{source}: gain {gain} given twice ({out[gain][0]!r} and {value!r})", "gains")
+            raise ParameterError(f"{source}: gain {gain} given twice ({out[gain][0]!r} and {value!r})",
+                                 "gains")
         out[gain] = (value, gain)
     return out
 
@@ -293,7 +296,8 @@ def _gains(info: ControllerInfo, params: PhysicalParams, levels) -> Gains:
             parts = value.replace(",", " ").split() if isinstance(value, str) else list(np.ravel(value))
             members = info.groups[name]
             if len(parts) != len(members):
-                raise ParameterError(f"{key} must be {len(members)} numbers ({' '.join(members)}), got {value!r}",
+                raise ParameterError(f"{key} must be {len(members)} numbers ({' '.join(members)}), "
+                                     f"got {value!r}",
                                      key)
             parsed[name] = [parse_number(v, key) for v in parts]
         else:

@@ -15,7 +15,7 @@ def test_open_loop_threshold_is_eq_3():
     rep = stability_report(PhysicalParams(), 10.0)
     assert rep["open_loop_threshold"] == pytest.approx((13 + 2 * math.sqrt(31)) / 60, rel=1e-12)
     assert rep["k_over_lgm"] == pytest.approx(1 / 9.81)
-    assert rep["open_loop_stable"] is False  # MODEL.md: neither k = 1 nor k = 2 is
+    assert rep["open_loop_stable"] is False  # docs/model.md: neither k = 1 nor k = 2 is
     assert stability_report(PhysicalParams(k=2.0), 10.0)["open_loop_stable"] is False
     assert stability_report(PhysicalParams(k=4.0), 10.0)["open_loop_stable"] is True
 

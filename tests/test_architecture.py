@@ -82,3 +82,53 @@ def test_the_checker_finds_a_circle():
 
 def test_no_import_circle_in_the_runtime():
     assert circles(import_graph()) == []
+
+
+def test_the_library_never_prints():
+    """Diagnostics go to the ``sipctl`` logger or to :mod:`warnings`; only the command line
+    (``sipctl/cli/``) writes to stdout or stderr itself."""
+    offenders = []
+    for m, f in _modules().items():
+        if m.startswith("sipctl.cli"):
+            continue
+        tree = ast.parse(f.read_text())
+        offenders += [f"{m}:{n.lineno}" for n in ast.walk(tree)
+                      if isinstance(n, ast.Call) and getattr(n.func, "id", None) == "print"]
+        offenders += [f"{m}:{n.lineno}" for n in ast.walk(tree)
+                      if isinstance(n, ast.Attribute) and n.attr in ("stdout", "stderr")
+                      and getattr(n.value, "id", None) == "sys" and not m.startswith("sipctl.log")]
+    assert offenders == []
+
+
+def test_importing_and_drawing_with_the_plots_leaves_the_matplotlib_backend_as_it_was():
+    """``import sipctl.plots`` used to call ``matplotlib.use("Agg")``, switching a notebook's
+    backend; the figures draw on their own Agg canvas and choose none."""
+    import subprocess
+    import sys
+
+    code = ("import matplotlib\nmatplotlib.use('svg')\n"
+            "import sipctl.plots, sipctl.plots.runs, sipctl.plots.analysis, sipctl.plots.sweeps\n"
+            "import sipctl.plots.animation, sipctl.paper.figures, sipctl.cli.commands\n"
+            "import sipctl\n"
+            "traj = sipctl.simulate('table1-1', t_final=0.5)\n"
+            "traj.plot().canvas.draw()\n"
+            "print(matplotlib.get_backend())\n")
+    env = {k: v for k, v in __import__("os").environ.items() if k != "MPLBACKEND"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "svg"
+
+
+def test_subpackages_are_reachable_without_their_own_import():
+    """``import sipctl; sipctl.control.plant()`` (SciPy's lazy submodules); ``import sipctl``
+    itself loads neither NumPy nor CasADi."""
+    import subprocess
+    import sys
+
+    code = ("import sys, sipctl\nlight = 'numpy' not in sys.modules and 'casadi' not in sys.modules\n"
+            "sys_ = sipctl.control.plant()\n"
+            "print(light, sys_.nstates, sipctl.simulation.INTEGRATORS['radau'].name,\n"
+            "      sipctl.sweeps.basin.__name__)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["True", "4", "radau", "basin"]

@@ -1,4 +1,4 @@
-"""Numeric checks of the derived model with MODEL.md's parameters (no generated code)."""
+"""Numeric checks of the derived model with docs/model.md's parameters (no generated code)."""
 
 from __future__ import annotations
 
@@ -68,7 +68,7 @@ def test_energy_is_conserved_without_damping_or_input():
 def test_inertia_matrix_conditioning_at_vertical():
     B0 = np.array(stability.at_origin(lagrangian.inertia_matrix()).subs(MODEL), dtype=float)
     cond = np.linalg.cond(B0)
-    assert 5e3 < cond < 5e4  # MODEL.md: about 1e4 with D = 0.1
+    assert 5e3 < cond < 5e4  # docs/model.md: about 1e4 with D = 0.1
 
 
 def test_moments_match_mpmath_at_large_angles():

@@ -168,7 +168,7 @@ def test_h_sets_the_fixed_step_from_the_cli_and_the_api():
 @pytest.mark.parametrize(("flags", "fragment"), [
     (["--h", "1e-3"], "h is the step of the fixed-step integrators"),  # the adaptive default
     (["--integrator", "scipy-lsoda", "--h", "1e-3"], "scipy-lsoda chooses its own steps"),
-    (["--integrator", "rk4", "--h", "0.1"], "must not exceed dt"),
+    (["--integrator", "rk4", "--h", "0.1"], "must not exceed --dt"),
     (["--integrator", "rk4", "--h", "-1"], "h must be > 0"),
 ])
 def test_h_is_refused_where_it_cannot_mean_a_step(flags, fragment):

@@ -11,7 +11,7 @@ from sipctl.model.equilibrium import find_equilibria, side_equilibrium, sweep_by
 from sipctl.paper.scenarios import get_scenario, list_scenarios, scenarios
 from sipctl.params import PhysicalParams
 
-K1 = PhysicalParams()  # MODEL.md's parameters, k = 1
+K1 = PhysicalParams()  # docs/model.md's parameters, k = 1
 THRESHOLD = (13 + 2 * math.sqrt(31)) / 60  # eq. (3)
 
 
@@ -20,7 +20,7 @@ def test_k1_has_the_vertical_and_two_symmetric_side_equilibria():
     thetas = np.array([e.theta for e in eqs])
     assert len(eqs) == 3
     np.testing.assert_allclose(thetas[1], [0.0, 0.0], atol=1e-12)
-    np.testing.assert_allclose(thetas[0], -thetas[2], atol=1e-9)  # the +- pair of MODEL.md
+    np.testing.assert_allclose(thetas[0], -thetas[2], atol=1e-9)  # the +- pair of docs/model.md
     np.testing.assert_allclose(thetas[2], [6.1875, -6.8720], atol=1e-3)
     assert [e.stable for e in eqs] == [True, False, True]
 

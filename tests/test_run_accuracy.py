@@ -8,7 +8,7 @@ run at 1e-12 (measured; 3 s instead of 10 s), so about 1e-11 from the truth for 
 run, far inside the 1e-6 checked. It is cross-checked against the generated adaptive Radau
 at rtol = atol = 1e-12, so a fault in either would show. Test 2 is the hardest of Table I:
 it starts at the far side equilibrium q_sv and passes through torques of several hundred
-N m and closed-loop eigenvalues of several hundred 1/s (MODEL.md).
+N m and closed-loop eigenvalues of several hundred 1/s (docs/model.md).
 """
 
 import numpy as np

@@ -13,7 +13,8 @@ def test_q_sv_is_remembered_on_disk_and_a_damaged_memo_is_recomputed(tmp_path, m
     params = PhysicalParams()
     memo = tmp_path / generated.manifest()["content_hash"][:16] / "side_equilibria.json"
     first = presets.q_sv.__wrapped__(params)
-    assert abs(first[0] + 6.18754) < 1e-4 and abs(first[1] - 6.87202) < 1e-4 and memo.is_file()  # MODEL.md
+    assert abs(first[0] + 6.18754) < 1e-4 and abs(first[1] - 6.87202) < 1e-4  # docs/model.md
+    assert memo.is_file()
     assert list(json.loads(memo.read_text()).values()) == [list(first)]
     memo.write_text(json.dumps({json.dumps(list(params.vector())): [1.0, 2.0]}))
     assert presets.q_sv.__wrapped__(params) == (1.0, 2.0)  # read back, not searched again

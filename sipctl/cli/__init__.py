@@ -2,4 +2,5 @@
 
 from sipctl._lazy import attach
 
-__getattr__, __dir__ = attach(__name__, {"main": "sipctl.cli.commands:main", "entry": "sipctl.cli.commands:entry"})
+__getattr__, __dir__ = attach(__name__, {"main": "sipctl.cli.commands:main",
+                                         "entry": "sipctl.cli.commands:entry"})

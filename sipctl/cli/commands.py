@@ -227,7 +227,8 @@ def _sweep(args: argparse.Namespace) -> int:
 
             figure = plots.basin_figure(result, starts=table1_starts(PhysicalParams(**result.meta["params"])))
         else:
-            figure = {"gains": plots.gain_map_figure, "robustness": plots.robustness_figure}[args.sweep](result)
+            draw = {"gains": plots.gain_map_figure, "robustness": plots.robustness_figure}[args.sweep]
+            figure = draw(result)
         plots.save(figure, args.plot)
     summary = result.to_dict()
     if args.json:

@@ -291,8 +291,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--atol", metavar="X", help=f"absolute tolerance (default {DEFAULTS['atol']:g})")
     g.add_argument("--integrator", help=integrator_help())
     g.add_argument("--h", metavar="S",
-                   help="step [s] of the fixed-step integrators (default 1e-4, at most --dt; radau-fixed fails a "
-                        "step whose Newton iteration misses rtol/atol); refused with the adaptive ones")
+                   help="step [s] of the fixed-step integrators (default 1e-4, at most --dt; radau-fixed "
+                        "fails a step whose Newton iteration misses rtol/atol); refused with the adaptive "
+                        "ones")
     g = s.add_argument_group("outputs")
     g.add_argument("--out", metavar="FILE",
                    help="trajectory .csv or .npz, and its settings beside it: traj.csv -> traj.params.json "
@@ -346,9 +347,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--integrator", default=DEFAULT, help=f"as for simulate: {', '.join(INTEGRATORS)}")
     r.add_argument("--study", choices=("standard", "full", "none"), default="standard",
                    help="the Sec. IV-C study in the report (horizons 10-60 s, and the tests of why the "
-                        "paper's numbers differ; sipctl.paper.comparison): standard (default, about 10 s), full "
-                        "(adds SciPy's RK45, Radau IIA at h = 1e-3 and Euler at h = 1e-4; about 30 s more) "
-                        "or none")
+                        "paper's numbers differ; sipctl.paper.comparison): standard (default, about 10 s), "
+                        "full (adds SciPy's RK45, Radau IIA at h = 1e-3 and Euler at h = 1e-4; about 30 s "
+                        "more) or none")
     _sweep_parser(sub)
     x = sub.add_parser("export", help="a controller as a standalone C99 library (tested, timed, documented)",
                        allow_abbrev=False,

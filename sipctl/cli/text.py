@@ -104,10 +104,11 @@ def math_text(formula: str) -> str:
 
 def in_cli_terms(message: str, parameters: Sequence[str], options: Mapping[str, str]) -> str:
     """A library error's ``message`` as the command line says it: each Python setting the error
-    names (``parameters``) spelt as the command's option (``t_final`` -> ``t-final``, as
-    ``--t-final`` is written), where ``options`` (Python name -> option string) has one."""
+    names (``parameters``) spelt as the command's option (``t_final`` -> ``--t-final``), where
+    ``options`` (Python name -> option string) has one."""
     for name in parameters:
         option = options.get(name)
         if option:
-            message = re.sub(rf"(?<![\w-]){re.escape(name)}(?![\w-])", option.lstrip("-"), message)
+            # the name as a word of the text, not inside a path, a package (sipctl[dask]) or a quote
+            message = re.sub(rf"(?<![\w\-\[./'\"]){re.escape(name)}(?![\w\-\]./'\"])", option, message)
     return message

@@ -142,7 +142,7 @@ def law(name: str) -> ExportedLaw:
     ``state-feedback``); :class:`ParameterError` naming the choices otherwise."""
     found = laws().get(name) or next((lw for lw in laws().values() if lw.generated == name), None)
     if found is None:
-        raise ParameterError(f"cannot export controller {name!r}; choose from {', '.join(laws())}", "controller")
+        raise ParameterError(f"cannot export controller {name!r}; choose from {', '.join(laws())}")
     return found
 
 
@@ -745,7 +745,8 @@ def export(controller: str, out: str | Path, *, force: bool = False, precision: 
     return ExportResult(out, lw, precision, with_model, manifest["files"], len(v), tested, skipped, manifest)
 
 
-def _manifest(lw: ExportedLaw, real: str, with_model: bool, v: Vectors, check: dict | None, skipped: str | None,
+def _manifest(lw: ExportedLaw, real: str, with_model: bool, v: Vectors, check: dict | None,
+              skipped: str | None,
               cc: str | None, files: list[str]) -> dict:
     from sipctl import __version__
 
@@ -886,7 +887,7 @@ def _read_marker(package: str | Path) -> dict:
 def _vector(value, n: int, what: str) -> list[float]:
     vals = [float(x) for x in np.ravel(value)]
     if len(vals) != n or not all(math.isfinite(x) for x in vals):
-        raise ParameterError(f"{what} must be {n} finite numbers, got {value!r}")
+        raise ParameterError(f"{what} must be {n} finite numbers, got {value!r}", what)
     return vals
 
 

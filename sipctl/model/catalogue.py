@@ -81,8 +81,8 @@ class ModelInfo:
         try:
             return self.functions[role]
         except KeyError:
-            raise KeyError(f"model {self.name} has no function {role!r}; it has {', '.join(self.functions)}") \
-                from None
+            raise KeyError(f"model {self.name} has no function {role!r}; it has "
+                           f"{', '.join(self.functions)}") from None
 
 
 # --- the controllers ----------------------------------------------------------------------------
@@ -157,7 +157,8 @@ class ControllerInfo:
         if not self.defaults:
             missing = ", ".join(self.gain_names)
             raise ParameterError(f"controller {self.label} has no default for {missing}: give "
-                                 f"gains={{{', '.join(repr(g) + ': ...' for g in self.gain_names)}}}", "gains")
+                                 f"gains={{{', '.join(repr(g) + ': ...' for g in self.gain_names)}}}",
+                                 "gains")
         rows = sorted(self.defaults, key=lambda d: d.k)
         chosen = rows[0]
         for row in rows:
@@ -206,13 +207,14 @@ def _controller_info(name: str, entry: Mapping) -> ControllerInfo:
 
 def _model_info(name: str, entry: Mapping) -> ModelInfo:
     def params(items) -> tuple[Parameter, ...]:
-        return tuple(Parameter(p["name"], p.get("unit", ""), p.get("description", ""), float(p.get("default", 0.0)),
-                               p.get("note", "")) for p in items)
+        return tuple(Parameter(p["name"], p.get("unit", ""), p.get("description", ""),
+                               float(p.get("default", 0.0)), p.get("note", "")) for p in items)
 
     return ModelInfo(name=name, description=entry.get("description", ""),
                      configuration=tuple(entry["configuration"]), state=tuple(entry["state"]),
                      inputs=params(entry["inputs"]), parameters=params(entry["parameters"]),
-                     A=tuple(float(v) for v in entry["A"]), H=tuple(tuple(float(v) for v in r) for r in entry["H"]),
+                     A=tuple(float(v) for v in entry["A"]),
+                     H=tuple(tuple(float(v) for v in row) for row in entry["H"]),
                      functions=dict(entry["functions"]))
 
 
@@ -257,8 +259,7 @@ class Catalogue:
         found = self._controllers.get(name) or next(
             (c for c in self._controllers.values() if c.label == name), None)
         if found is None:
-            raise ParameterError(f"unknown controller {name!r}; choose from {', '.join(self.labels)}",
-                                 "controller")
+            raise ParameterError(f"unknown controller {name!r}; choose from {', '.join(self.labels)}")
         return found
 
     def register(self, info: ControllerInfo) -> None:
@@ -311,7 +312,8 @@ class Controller:
         return self.info.function(role)
 
 
-def gain_values(info: ControllerInfo, given: Mapping[str, float], k: float | None = None) -> tuple[float, ...]:
+def gain_values(info: ControllerInfo, given: Mapping[str, float],
+                k: float | None = None) -> tuple[float, ...]:
     """``info``'s gains: the defaults at stiffness ``k`` under ``given`` (by any spelling
     :meth:`ControllerInfo.canonical` accepts; a group such as ``K`` sets its members)."""
     values = dict(zip(info.gain_names, info.default_gains(k), strict=True)) if info.defaults else {}

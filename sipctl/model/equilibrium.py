@@ -154,14 +154,14 @@ def start_grid(box: tuple[float, float]) -> tuple[int, int]:
     A box that needs more than :data:`MAX_STARTS` is refused (:class:`ParameterError`):
     a coarser grid would miss equilibria, and would not say so."""
     if not (len(box) == 2 and all(math.isfinite(b) and b > 0 for b in box)):
-        raise ParameterError(f"the box must be two positive numbers, got {box}")
+        raise ParameterError(f"the box must be two positive numbers, got {box}", "box")
     n = tuple(max(d, math.ceil(2 * b / START_SPACING - 1e-9) + 1) for b, d in zip(box, DEFAULT_STARTS,
                                                                                     strict=True))
     if n[0] * n[1] > MAX_STARTS:
         raise ParameterError(f"a search box of |th0| <= {box[0]:.4g}, |th1| <= {box[1]:.4g} needs "
                              f"{n[0] * n[1]:.3g} Newton starts at the spacing of pi/5 rad, more than "
-                             f"the limit of {MAX_STARTS}: choose a smaller --box "
-                             f"(the default is 4*pi 8*pi)")
+                             f"the limit of {MAX_STARTS}: choose a smaller box "
+                             f"(the default is 4*pi 8*pi)", "box")
     return n
 
 
@@ -173,7 +173,7 @@ def find_equilibria(params: PhysicalParams, tau: float = 0.0, box: tuple[float, 
     starts = start_grid(box) if starts is None else starts
     tau = float(tau)
     if not (math.isfinite(tau) and abs(tau) <= MAX_TORQUE):
-        raise ParameterError(f"tau must be at most {MAX_TORQUE:g} N m in magnitude, got {tau:g}")
+        raise ParameterError(f"tau must be at most {MAX_TORQUE:g} N m in magnitude, got {tau:g}", "tau")
     q0 = _grid(box, *starts)
     n = q0.shape[1]
     q, ok = newton(q0, np.full(n, tau), np.tile(params.vector()[:, None], (1, n)))
@@ -182,7 +182,7 @@ def find_equilibria(params: PhysicalParams, tau: float = 0.0, box: tuple[float, 
 
 def side_equilibrium(params: PhysicalParams) -> tuple[float, float]:
     """``q_sv`` of Table I: the side equilibrium of eq. (2) at ``tau = 0`` on the branch with
-    ``theta0 < 0`` (for ``k = 1`` about ``[-6.1875, 6.8720]``, MODEL.md), found numerically.
+    ``theta0 < 0`` (for ``k = 1`` about ``[-6.1875, 6.8720]``, docs/model.md), found numerically.
 
     Of the stable equilibria with ``theta0 < 0`` it is the one nearest the vertical.
     """

@@ -60,12 +60,16 @@ def _reason(err: OSError) -> str:
 
 
 def generated_dir() -> Path:
-    """The folder holding ``manifest.json`` (``SIPCTL_GENERATED`` overrides)."""
+    """The folder holding ``manifest.json``: ``SIPCTL_GENERATED`` if set, else the generated code
+    an installed sipctl carries (the package data ``sipctl/_generated``, from a wheel), else the
+    checkout's ``generated/`` (a source tree or an editable install)."""
     env = os.environ.get("SIPCTL_GENERATED")
-    path = Path(env) if env else Path(__file__).resolve().parents[2] / "generated"
-    if not (path / "manifest.json").is_file():
-        raise GeneratedCodeError(f"no generated code in {path}: run `make derive`")
-    return path
+    package = Path(__file__).resolve().parents[1]
+    candidates = [Path(env)] if env else [package / "_generated", package.parent / "generated"]
+    for path in candidates:
+        if (path / "manifest.json").is_file():
+            return path
+    raise GeneratedCodeError(f"no generated code in {candidates[-1]}: run `make derive`")
 
 
 @cache

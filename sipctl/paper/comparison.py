@@ -433,7 +433,7 @@ def _costs(c: _Context) -> Hypothesis:
 def _start(c: _Context) -> Hypothesis:
     variants = []
     for label, q0 in (("[-6.18, 6.87] (Fig. 5's caption)", (-6.18, 6.87)),
-                      ("[-6.1875, 6.8720] (MODEL.md)", (-6.1875, 6.8720))):
+                      ("[-6.1875, 6.8720] (docs/model.md)", (-6.1875, 6.8720))):
         figs = {}
         for n in COMPARED:
             tr = execute(resolve({"scenario": n, "t_final": c.T, "q0": q0}))

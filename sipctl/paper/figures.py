@@ -46,7 +46,8 @@ def table1_gains(K_B: float) -> list[tuple[float, float, str]]:
     """Table I's ``(k, K_P)`` at this ``K_B`` (the catalogue's IDA-PBC defaults), as Fig. 3 marks them."""
     info = catalogue().controller("ida-pbc")
     i_b, i_p = info.gain_names.index("K_B"), info.gain_names.index("K_P")
-    return [(row.k, row.values[i_p], f"Table I, k = {row.k:g}") for row in info.defaults if row.values[i_b] == K_B]
+    return [(row.k, row.values[i_p], f"Table I, k = {row.k:g}") for row in info.defaults
+            if row.values[i_b] == K_B]
 
 
 def figure3(params: PhysicalParams, K_B: float, path: str | Path, K_V: float = 1.0) -> Path:

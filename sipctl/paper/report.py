@@ -155,7 +155,8 @@ def conclusion_markdown(s: Study) -> list[str]:
     if dev <= MATCH_TOL:
         rows.append((v.label, v.figures))
     for row_label, figs in rows:
-        lines.append(f"| {_md(row_label)} | " + " | ".join(ordering({n: figs[n].values()[i] for n in COMPARED})
+        lines.append(f"| {_md(row_label)} | "
+                     + " | ".join(ordering({n: figs[n].values()[i] for n in COMPARED})
                                                        for i in range(3)) + " |")
     agree = [FIGURE_NAMES[i] for i in range(3) if ordering({n: base.figures[n].values()[i] for n in COMPARED})
              == ordering({n: PAPER[n].values()[i] for n in COMPARED})]

@@ -3,7 +3,7 @@ Sec. IV-C, and the analyses of Figs. 2 and 3, into one folder with a Markdown re
 
 Every run is integrated to :data:`sipctl.metrics.PAPER_HORIZON_S` (60 s) by default, long
 enough for each of the paper's runs to settle; the report leads with whether and when each run
-settled. The paper states neither its horizon, nor its sampling, nor its solver (MODEL.md):
+settled. The paper states neither its horizon, nor its sampling, nor its solver (docs/model.md):
 the report states ours, and :mod:`sipctl.comparison` adds Sec. IV-C's horizon study and the
 test of each explanation of the gap between our figures and the paper's.
 """

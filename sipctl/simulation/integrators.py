@@ -19,8 +19,10 @@ INTEGRATORS: dict[str, Integrator] = {i.name: i for i in (
     GeneratedRadau(),
     FixedStep("radau-fixed", "radau", newton=True,
               description="the generated Radau IIA step at a fixed step h (its Newton iteration checked)"),
-    FixedStep("rk4", "rk4", newton=False, description="classical explicit RK4 at a fixed step h (no error control)"),
-    Scipy("scipy-radau", "Radau", "SciPy's Radau on the generated right-hand side and Jacobian (a reference)"),
+    FixedStep("rk4", "rk4", newton=False,
+              description="classical explicit RK4 at a fixed step h (no error control)"),
+    Scipy("scipy-radau", "Radau",
+          "SciPy's Radau on the generated right-hand side and Jacobian (a reference)"),
     Scipy("scipy-bdf", "BDF", "SciPy's BDF on the generated right-hand side and Jacobian"),
     Scipy("scipy-lsoda", "LSODA", "SciPy's LSODA (switches between Adams and BDF)"),
 )}
@@ -34,5 +36,4 @@ def integrator(name: str) -> Integrator:
     try:
         return INTEGRATORS[name]
     except (KeyError, TypeError):
-        raise ParameterError(f"unknown integrator {name!r}; choose from {', '.join(INTEGRATORS)}",
-                             "integrator") from None
+        raise ParameterError(f"unknown integrator {name!r}; choose from {', '.join(INTEGRATORS)}") from None

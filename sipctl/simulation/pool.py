@@ -78,7 +78,8 @@ def _torques(ctrl: Controller, samples: list, q_d: np.ndarray, model: np.ndarray
     size = 1 << max(6, (n - 1).bit_length())
     pad = size - n
     X, P = np.vstack([X, np.repeat(X[:1], pad, axis=0)]), np.vstack([P, np.repeat(P[:1], pad, axis=0)])
-    tau = mapped(ctrl.info.functions["ctrl"], size)(X.ravel(), np.tile(q_d, size), P.ravel(), np.tile(gains, size))[0]
+    law = mapped(ctrl.info.functions["ctrl"], size)
+    tau = law(X.ravel(), np.tile(q_d, size), P.ravel(), np.tile(gains, size))[0]
     return np.split(tau[:n].copy(), np.cumsum([len(t) for _, t, _ in samples])[:-1])
 
 

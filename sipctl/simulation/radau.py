@@ -6,7 +6,7 @@ serialised functions; the runtime can call the same function on a closed loop of
 user's control law as a CasADi expression) and compile or serialise the result. This module
 needs CasADi and NumPy only (no SymPy, nothing from ``derive/``).
 
-The closed loop is stiff (MODEL.md: eigenvalues of several hundred 1/s next to 0.1 1/s):
+The closed loop is stiff (docs/model.md: eigenvalues of several hundred 1/s next to 0.1 1/s):
 the default step is the 3-stage Radau IIA collocation method (order 5, L-stable, stiffly
 accurate), solved by simplified Newton iterations with the exact Jacobian at the start of
 the step, a fixed number of times. The step also returns the size of the last Newton

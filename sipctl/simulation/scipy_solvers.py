@@ -69,13 +69,15 @@ class Scipy(Integrator):
         n = len(problem.x0)
 
         def stats() -> dict:
-            return {"steps": steps, "nfev": int(solver.nfev), "njev": int(solver.njev), "nlu": int(solver.nlu)}
+            return {"steps": steps, "nfev": int(solver.nfev), "njev": int(solver.njev),
+                    "nlu": int(solver.nlu)}
 
         while solver.status == "running":
             message = solver.step()
             steps += 1
             if solver.status == "failed":
-                return Solution(out, "failed", f"integrator failed at t = {solver.t:.6g} s: {message}", stats())
+                return Solution(out, "failed", f"integrator failed at t = {solver.t:.6g} s: {message}",
+                                stats())
             pending = grid[len(out):]
             times = pending[pending <= solver.t * (1 + 1e-12)]
             X = np.zeros((0, n))

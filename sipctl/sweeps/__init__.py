@@ -1,7 +1,7 @@
-"""Studies over thousands of closed-loop runs: the basin of attraction (:mod:`~sipctl.sweeps.basin_of_attraction`),
-the Fig. 3 gain map (:mod:`~sipctl.sweeps.gain_map`) and robustness to plant error
-(:mod:`~sipctl.sweeps.plant_mismatch`); their files (:mod:`~sipctl.sweeps.store`) and where they run
-(:mod:`~sipctl.sweeps.cluster`)."""
+"""Studies over thousands of closed-loop runs: the basin of attraction
+(:mod:`~sipctl.sweeps.basin_of_attraction`), the Fig. 3 gain map (:mod:`~sipctl.sweeps.gain_map`)
+and robustness to plant error (:mod:`~sipctl.sweeps.plant_mismatch`); their files
+(:mod:`~sipctl.sweeps.store`) and where they run (:mod:`~sipctl.sweeps.cluster`)."""
 
 from sipctl._lazy import attach
 

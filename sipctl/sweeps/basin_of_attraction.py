@@ -72,7 +72,7 @@ def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100
     with ``dask`` (a scheduler address) the runs go to that cluster in chunks (:func:`run_pool`).
     """
     if len(grid) != 2:
-        raise ParameterError(f"grid must be two positive integers, got {grid}")
+        raise ParameterError(f"grid must be two positive integers, got {grid}", "grid")
     n0, n1 = (parse_integer(v, "grid", minimum=1) for v in grid)
     check_run_settings(t_final, tol, dt_out)
     for name, r in (("th0_range", th0_range), ("th1_range", th1_range)):

@@ -54,8 +54,8 @@ def connect(address: str):
 
     timeout = connect_timeout()
     if not isinstance(address, str) or not address.strip():
-        raise ParameterError(f"--dask needs a scheduler address such as tcp://127.0.0.1:8786, "
-                             f"got {address!r}")
+        raise ParameterError(f"dask needs a scheduler address such as tcp://127.0.0.1:8786, "
+                             f"got {address!r}", "dask")
     box: dict = {}
 
     def attempt() -> None:
@@ -69,7 +69,7 @@ def connect(address: str):
     thread.join(2 * timeout)
     if thread.is_alive():
         raise ParameterError(f"the Dask scheduler at {address} did not answer within {2 * timeout:g} s "
-                             "(is that port a Dask scheduler? SIPCTL_DASK_TIMEOUT sets the wait)")
+                             "(is that port a Dask scheduler? SIPCTL_DASK_TIMEOUT sets the wait)", "dask")
     if "error" in box:
         err = box.pop("error")
         # The failed Client sits in the error's reference cycle: collect it here and now. Left
@@ -80,14 +80,14 @@ def connect(address: str):
             raise err
         del err
         gc.collect()
-        raise ParameterError(f"cannot reach the Dask scheduler at {address}: {reason}")
+        raise ParameterError(f"cannot reach the Dask scheduler at {address}: {reason}", "dask")
     client = box["client"]
     try:
         client.wait_for_workers(1, timeout=timeout)
     except Exception:  # noqa: BLE001 - distributed raises TimeoutError (or its own) here
         client.close()
         raise ParameterError(f"the Dask scheduler at {address} has no workers "
-                             f"(waited {timeout:g} s)") from None
+                             f"(waited {timeout:g} s)", "dask") from None
     return client
 
 
@@ -104,7 +104,7 @@ def run_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params: np.
     try:
         from distributed import as_completed
     except ImportError:
-        raise ParameterError("--dask needs the optional extra: pip install 'sipctl[dask]'") from None
+        raise ParameterError("dask needs the optional extra: pip install 'sipctl[dask]'", "dask") from None
     n = len(x0)
     chunk = chunk or DASK_CHUNK
     params = np.tile(params, (n, 1)) if np.ndim(params) == 1 else np.asarray(params)

@@ -55,7 +55,7 @@ class RobustnessResult:
 def perturbed_plants(nominal: PhysicalParams, spread: float, n: int, seed: int = 0) -> np.ndarray:
     """``n`` plant vectors with ``m, D, k, beta`` each scaled by ``1 + spread * U(-1, 1)``."""
     if not (0 <= spread < 1):
-        raise ParameterError(f"spread must be in [0, 1), got {spread}")
+        raise ParameterError(f"spread must be in [0, 1), got {spread}", "spread")
     rng = np.random.default_rng(seed)
     names = list(nominal.to_dict())
     plants = np.tile(nominal.vector(), (n, 1))

@@ -195,7 +195,7 @@ def resume_into(path: Path | None, resume: bool, meta: dict, arrays: dict[str, n
     old_meta, old, described = _read(path)
 
     def refuse(reason: str) -> ParameterError:
-        return ParameterError(f"cannot resume {path}: {reason}; delete it or run without --resume")
+        return ParameterError(f"cannot resume {path}: {reason}; delete it, or start afresh without resuming")
 
     if old_meta != meta:
         diff = sorted(str(k) for k in set(meta) | set(old_meta) if meta.get(k) != old_meta.get(k))
