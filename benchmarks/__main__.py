@@ -196,7 +196,7 @@ def startup(repeats: int) -> dict:
         return statistics.median(timed(once)[0] for _ in range(repeats))
     pieces = {"python -c pass": [py, "-c", "pass"], "import numpy": [py, "-c", "import numpy"],
               "import numpy, casadi": [py, "-c", "import numpy, casadi"],
-              "import sipctl.cli, sipctl.run": [py, "-c", "import sipctl.cli, sipctl.run"]}
+              "import sipctl.cli, sipctl.settings": [py, "-c", "import sipctl.cli, sipctl.settings"]}
     return {"command": "python -m sipctl simulate --scenario table1-2 --json", "median_s": median(cli),
             "pieces": {k: median(v) for k, v in pieces.items()}}
 

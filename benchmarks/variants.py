@@ -1,7 +1,7 @@
 """``python -m benchmarks.variants [NAME=VALUE ...]``: one Table I test 2 run (10 s, IDA-PBC,
 rtol = atol = 1e-6) on a variant of the generated driver, built at run time by
-:func:`sipctl.radau.radau5_attempt` from the generated closed loop (``xdot_ida_pbc`` and
-``closed_loop_jacobian_ida_pbc``, serialised) with module constants of :mod:`sipctl.radau`
+:func:`sipctl.simulation.radau.radau5_attempt` from the generated closed loop (``xdot_ida_pbc`` and
+``closed_loop_jacobian_ida_pbc``, serialised) with module constants of :mod:`sipctl.simulation.radau`
 overridden (``THET=0.1``, ``NEWTON_TOL=10``, ...), compiled alone with ``$CC $CFLAGS``
 (default ``-O2``). Prints the counts (attempts, accepted, Newton iterations, RHS, Jacobians),
 the end-state error against SciPy Radau at 1e-12 and the time in the driver.

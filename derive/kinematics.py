@@ -150,7 +150,7 @@ def evaluate_moments(atoms: list[sp.Symbol], th0: float, th1: float, dps: int = 
     within 3e-32 (the final rounding) of a 60-digit reference (mpmath ``quad`` on pieces of
     1 rad) at 24 points from ``(0, 0)`` and ``(1e-300, 0)`` to ``(1e4, 0)`` and
     ``(-3000, 5000)``; 16 times faster than mpmath's adaptive ``quad`` per moment.
-    ``tests/test_derive_model.py`` checks it against ``quad`` at 40 digits.
+    ``tests/derive/test_derive_model.py`` checks it against ``quad`` at 40 digits.
     """
     wanted = [moment_index(atom) for atom in atoms]
     top = max((n for _, n in wanted), default=0)

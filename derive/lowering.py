@@ -5,7 +5,7 @@ are first rewritten in backbone moments (:func:`kinematics.to_moments`), so the 
 evaluates ``cos(phi(s_i))`` and ``sin(phi(s_i))`` once per node and every moment
 ``C_n``/``S_n`` is a dot product with the weights; any other integral (the backbone shape
 at ``s < 1``) is lowered node by node. ``QUADRATURE_NODES`` comes from the convergence
-study in ``tests/test_quadrature.py`` (see the README).
+study in ``tests/derive/test_quadrature.py`` (see the README).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import sympy as sp
 from derive import kinematics
 from derive.symbols import theta0, theta1
 
-# Chosen from the convergence study (derive/quadrature_study.py, tests/test_quadrature.py):
+# Chosen from the convergence study (derive/quadrature_study.py, tests/derive/test_quadrature.py):
 # QUADRATURE_NODES reach round-off over the verified domain VERIFIED_BOX (the paper's runs and
 # the default basin sweeps stay inside it); INNER_NODES over INNER_BOX, where the integrators
 # switch to the cheaper rule (derive/codegen.py).
@@ -29,7 +29,7 @@ QUADRATURE_NODES = 72
 VERIFIED_BOX = (24 * np.pi, 48 * np.pi)
 INNER_NODES = 28
 INNER_BOX = (5 * np.pi, 10 * np.pi)
-# measured by the study (python -m derive.quadrature_study) and checked by tests/test_quadrature.py
+# measured by the study (python -m derive.quadrature_study) and checked by tests/derive/test_quadrature.py
 VERIFIED_MAX_ERROR = 5e-15
 ERROR_OUTSIDE = "7e-15 at 1.1x the box, 4e-10 at 1.25x, 2e-4 at 1.5x (moments, at the corner)"
 

@@ -29,9 +29,10 @@ _API = {name: f"sipctl.api:{name}" for name in ("equilibria", "scenarios", "simu
                                                  "sweep_basin", "sweep_gains", "sweep_robustness")}
 _SUBPACKAGES = {name: f"sipctl.{name}" for name in
                 ("api", "angles", "cli", "control", "errors", "export", "io", "laws", "limits", "metrics",
-                 "model", "paper", "params", "plots", "settings", "simulation", "sweeps")}
+                 "model", "outputs", "paper", "params", "plots", "presets", "settings", "simulation",
+                 "sweeps")}
 __all__ = ["Law", "ParameterError", "PhysicalParams", "Trajectory", *sorted(_API), "__version__"]
 __getattr__, __dir__ = attach(__name__, {
-    **_API, **_SUBPACKAGES, "Law": "sipctl.laws:Law", "ParameterError": "sipctl.params:ParameterError",
+    **_API, **_SUBPACKAGES, "Law": "sipctl.laws:Law", "ParameterError": "sipctl.errors:ParameterError",
     "PhysicalParams": "sipctl.params:PhysicalParams", "Trajectory": "sipctl.simulation.trajectory:Trajectory",
 })

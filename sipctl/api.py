@@ -56,7 +56,7 @@ def simulate(scenario: str | None = None, *, config: str | Path | None = None,
 def scenarios() -> list[dict]:
     """The paper's presets with their resolved parameters (``q_sv`` solved): what
     ``sipctl scenarios --json`` lists."""
-    from sipctl.paper.scenarios import list_scenarios
+    from sipctl.presets import list_scenarios
 
     return list_scenarios()
 

@@ -28,12 +28,11 @@ from sipctl.errors import ParameterError
 # about 360 B per sample for the run and 680 B with a CSV written, 435 B with NPZ and a plot.
 RUN_BYTES_PER_SAMPLE = 800
 # A basin sweep of 20,000 runs took 580 B per run (result arrays, the pool's summaries and
-# queue, the saved file); one batch call holds up to BATCH runs' samples with their torque
+# queue, the saved file); one batch call holds up to a batch of runs' samples with their torque
 # evaluations (states, parameters, mapped-call buffers), about 600 B per run and sample.
 SWEEP_BYTES_PER_RUN = 1000
 SWEEP_BYTES_PER_BATCH_SAMPLE = 600
-MAX_STEP_ATTEMPTS = 2_000_000  # step attempts of one run, every integrator (sipctl.simulation.MAX_ATTEMPTS)
-BATCH = 64  # runs per call of the generated batch driver (manifest "batch")
+MAX_STEP_ATTEMPTS = 2_000_000  # step attempts of one run, every integrator (divergence.MAX_ATTEMPTS)
 _UNITS = {"": 1, "K": 2**10, "M": 2**20, "G": 2**30, "T": 2**40}
 
 
@@ -101,10 +100,11 @@ def check_run(horizon: float, dt: float) -> None:
     check(n * RUN_BYTES_PER_SAMPLE, f"a run of {horizon:g} s sampled every {dt:g} s ({n:.3g} samples)")
 
 
-def check_sweep(runs: float, horizon: float, dt: float) -> None:
-    """A sweep of ``runs`` runs to ``horizon`` sampled every ``dt``."""
+def check_sweep(runs: float, horizon: float, dt: float, batch: int) -> None:
+    """A sweep of ``runs`` runs to ``horizon`` sampled every ``dt``, ``batch`` runs per call of the
+    generated batch driver (the manifest's ``batch.size``)."""
     n = samples(horizon, dt)
-    need = runs * SWEEP_BYTES_PER_RUN + min(runs, BATCH) * n * SWEEP_BYTES_PER_BATCH_SAMPLE + 8 * n
+    need = runs * SWEEP_BYTES_PER_RUN + min(runs, batch) * n * SWEEP_BYTES_PER_BATCH_SAMPLE + 8 * n
     check(need, f"a sweep of {runs:.4g} runs of {horizon:g} s sampled every {dt:g} s")
 
 

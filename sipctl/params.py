@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
+from sipctl import checks
 from sipctl.errors import ParameterError
 
 # Magnitudes beyond these overflow double precision somewhere in the model, the closed-loop
@@ -23,12 +24,7 @@ MAX_TORQUE = 1e6  # a constant torque, as `equilibria --tau` takes
 
 
 def _finite(name: str, value: float, bound: float = math.inf) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError, OverflowError):
-        raise ParameterError(f"{name} must be a number, got {value!r}", name) from None
-    if not math.isfinite(v):
-        raise ParameterError(f"{name} must be finite, got {value!r}", name)
+    v = checks.number(name, value)
     if abs(v) > bound:
         raise ParameterError(f"{name} must be at most {bound:g} in magnitude, got {v:g}", name)
     return v

@@ -35,8 +35,8 @@ from sipctl.angles import parse_number, parse_pair
 from sipctl.errors import ParameterError
 from sipctl.model.catalogue import Controller, ControllerInfo, catalogue, controller, gain_values
 from sipctl.outputs import OUTPUT_KEYS
-from sipctl.paper.scenarios import Q_SV, get_scenario, q_sv
 from sipctl.params import Gains, PhysicalParams
+from sipctl.presets import Q_SV, get_scenario, q_sv
 from sipctl.simulation.integrators import FIXED_STEP, PYTHON_LAWS, integrator
 from sipctl.simulation.runner import simulate
 from sipctl.simulation.trajectory import Trajectory

@@ -4,7 +4,7 @@ On a fresh cache the compile takes about a minute. Done here, in the process tha
 session (with pytest-xdist: the controller, before it starts its workers), it happens once, and
 no test's subprocess prints the compile message or waits on the cache's lock in its place.
 The tests of the cache itself use their own caches and a tiny generated folder
-(``tests/test_cache.py``).
+(``tests/model/test_cache.py``).
 """
 
 from __future__ import annotations

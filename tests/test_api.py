@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import sipctl
-from tests.test_cli import json_of
-from tests.test_cli import sipctl as run_cli
+from tests.helpers import json_of
+from tests.helpers import sipctl as run_cli
 
 SCENARIO_NAMES = [s["name"] for s in sipctl.scenarios()]
 

@@ -15,6 +15,7 @@ from sipctl.params import PhysicalParams
 from sipctl.simulation.pool import STATUS
 from sipctl.simulation.runner import simulate
 from sipctl.sweeps import store
+from tests.helpers import ROOT
 
 P = PhysicalParams()
 BASIN = dict(grid=(3, 2), th0_range=(-1.0, 0.5), th1_range=(-2.0, 1.0), t_final=0.5)
@@ -103,9 +104,8 @@ def test_the_trajectory_npz_carries_its_parameters(tmp_path):
 
 def test_the_readme_files_example_runs(tmp_path, monkeypatch):
     import re
-    from pathlib import Path
 
-    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    text = (ROOT / "README.md").read_text()
     section = text[text.index("## Files sipctl writes"):]
     section = section[:section.index("\n## ")]
     (block,) = re.findall(r"```python\n(.*?)```", section, re.S)

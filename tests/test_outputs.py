@@ -19,7 +19,7 @@ import pytest
 from sipctl import io
 from sipctl.settings import run
 from sipctl.sweeps import store
-from tests.test_cli import assert_one_line_error, sipctl
+from tests.helpers import assert_one_line_error, sipctl
 
 
 @pytest.fixture(scope="module")

@@ -2,9 +2,10 @@
 as a test)."""
 
 import re
-from pathlib import Path
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+from tests.helpers import ROOT
+
+README = ROOT / "README.md"
 
 
 def python_blocks() -> list[str]:

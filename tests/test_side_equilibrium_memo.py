@@ -2,8 +2,8 @@
 
 import json
 
+from sipctl import presets
 from sipctl.model import generated
-from sipctl.paper import scenarios as presets
 from sipctl.params import PhysicalParams
 
 

@@ -84,7 +84,7 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _scenarios(args: argparse.Namespace) -> int:
-    from sipctl.paper.scenarios import list_scenarios
+    from sipctl.presets import list_scenarios
 
     items = list_scenarios()
     if args.json:
@@ -222,8 +222,8 @@ def _sweep(args: argparse.Namespace) -> int:
         from sipctl import plots  # matplotlib: only for a figure
 
         if args.sweep == "basin":  # Table I's starts, where they fall in the grid
-            from sipctl.paper.scenarios import table1_starts
             from sipctl.params import PhysicalParams
+            from sipctl.presets import table1_starts
 
             figure = plots.basin_figure(result, starts=table1_starts(PhysicalParams(**result.meta["params"])))
         else:

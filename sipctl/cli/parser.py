@@ -187,6 +187,17 @@ def _gain_args(g) -> None:
                                 f"({info.description})")
 
 
+def _ida_pbc_gain_args(p: argparse.ArgumentParser, flags: Sequence[str]) -> None:
+    """IDA-PBC's gain ``flags`` for the analyses of Fig. 3, defaulting to the catalogue's first
+    row of defaults (Table I's ``k = 1`` row)."""
+    info = catalogue().controller("ida-pbc")
+    defaults = dict(zip(info.gain_names, info.default_gains(), strict=True))
+    for g in info.gains:
+        if g.flag in flags:
+            p.add_argument(option(g.flag), metavar="X", default=f"{defaults[g.name]:g}",
+                           help=f"IDA-PBC {g.name} (default {defaults[g.name]:g})")
+
+
 def _controller_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", help=controller_help())
     _physical(p)
@@ -233,8 +244,7 @@ def _sweep_parser(sub) -> None:
     g.add_argument("--k-range", metavar="'A B'", default="0.5 5", help="stiffness range (default 0.5 5)")
     g.add_argument("--kp-range", metavar="'A B'", default="0 40", help="K_P range (default 0 40)")
     g.add_argument("--grid", metavar="'NK NP'", default="60 60", help="points per axis (default 60 60)")
-    g.add_argument("--KB", metavar="X", default="10", help="K_B (default 10)")
-    g.add_argument("--KV", metavar="X", default="1", help="K_V (default 1)")
+    _ida_pbc_gain_args(g, ("KB", "KV"))
     for p in (b, r, g):
         p.add_argument("--out", metavar="NPZ",
                        help="results and settings as NPZ (basin, robustness: saved as runs finish; the "
@@ -324,9 +334,8 @@ def build_parser() -> argparse.ArgumentParser:
     t = sub.add_parser("stability", help="open-loop threshold (3) and the closed-loop K_P bound (Fig. 3)",
                        allow_abbrev=False)
     _physical(t)
-    t.add_argument("--KB", metavar="X", default="10", help="IDA-PBC K_B (default 10)")
+    _ida_pbc_gain_args(t, ("KB", "KV"))
     t.add_argument("--KP", metavar="X", help="also check this K_P")
-    t.add_argument("--KV", metavar="X", default="1", help="IDA-PBC K_V (default 1)")
     t.add_argument("--plot", metavar="PNG", help="draw Fig. 3 at this K_B")
     t.add_argument("--json", action="store_true",
                    help="print one JSON object to stdout: thresholds, the K_P bound and, with --KP, the "

@@ -1,7 +1,7 @@
 """``sipctl export``: one controller of ``generated/`` as a standalone C99 package.
 
 The package is written from the same CasADi functions as ``generated/`` (their serialised
-form, :func:`sipctl.generated.load`), lowered to C by :class:`casadi.CodeGenerator`, with no
+form, :func:`sipctl.model.generated.load`), lowered to C by :class:`casadi.CodeGenerator`, with no
 SymPy and nothing re-derived. What goes into ``DIR``:
 
 - ``sip_<c>.c``/``.h``: the control law ``ctrl_<c>`` (CasADi's array interface
@@ -48,8 +48,8 @@ from sipctl.errors import ExportError, OutputError, ParameterError
 from sipctl.model import generated
 from sipctl.model.catalogue import ControllerInfo, catalogue, model
 from sipctl.model.catalogue import controller as make_controller
-from sipctl.paper.scenarios import get_scenario, scenarios
 from sipctl.params import PhysicalParams
+from sipctl.presets import get_scenario, scenarios
 from sipctl.simulation.divergence import DIVERGENCE_BOUND
 from sipctl.simulation.trajectory import Trajectory
 
@@ -625,7 +625,7 @@ def _publish(staging: Path, out: Path) -> None:
 # --- building and running the package --------------------------------------------------------
 
 def toolchain() -> tuple[str | None, str | None]:
-    """``(cc, make)`` found on the path, or ``None`` each (``CC`` as in :mod:`sipctl.generated`;
+    """``(cc, make)`` found on the path, or ``None`` each (``CC`` as in :mod:`sipctl.model.generated`;
     ``cc`` as one command line, as ``make CC=...`` takes it)."""
     cc = generated.find_compiler()  # a list of arguments
     return (shlex.join(cc) if cc else None), shutil.which("make")
@@ -781,7 +781,7 @@ def _manifest(lw: ExportedLaw, real: str, with_model: bool, v: Vectors, check: d
 
 
 def outside_domain(x: np.ndarray) -> int:
-    """How many states ``x`` (n, 4) lie outside :func:`sipctl.generated.verified_domain`."""
+    """How many states ``x`` (n, 4) lie outside :func:`sipctl.model.generated.verified_domain`."""
     d = generated.verified_domain()
     return int(np.sum((np.abs(x[:, 0]) > d["theta0"]) | (np.abs(x[:, 1]) > d["theta1"])))
 
@@ -870,7 +870,7 @@ integrated by `--substeps` classical RK4 steps of `h = 1 / (rate substeps)` (def
 instant (`--every N`: every N-th, and the last), `tau` being `tau_k`. `--params` is the model
 the law uses, `--plant` the simulated plant (default: the same). A state beyond
 {CLOSED_LOOP_BOUND:g} or not finite stops the run with exit status 3 (rows so far kept); bad
-arguments exit 2. From Python: `sipctl.cexport.closed_loop(DIR, rate=..., ...)` builds it, runs
+arguments exit 2. From Python: `sipctl.export.closed_loop(DIR, rate=..., ...)` builds it, runs
 it and returns a `sipctl.Trajectory`.
 """
 
@@ -897,7 +897,7 @@ def closed_loop(package: str | Path, *, t_final: float = 10.0, rate: float = 100
                 plant: PhysicalParams | None = None,
                 gains: Mapping[str, float] | Sequence[float] | None = None, every: int = 1) -> Trajectory:
     """Build (``make`` in ``package``) and run the exported ``closed_loop_<c>`` of ``package``
-    (``--with-model``) and return its run as a :class:`~sipctl.trajectory.Trajectory`.
+    (``--with-model``) and return its run as a :class:`~sipctl.simulation.trajectory.Trajectory`.
 
     Semantics, exactly (the program's, see its source):
 

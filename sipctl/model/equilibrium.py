@@ -219,9 +219,7 @@ def sweep_by_value(params: PhysicalParams, variable: str, values: np.ndarray, ta
     taus = np.repeat(values, m) if variable == "tau" else np.full(m * len(values), float(tau))
     pvecs = []
     for v in values:
-        p = params.vector()
-        if variable == "k":
-            p[5] = v
+        p = (params if variable == "tau" else PhysicalParams(**{**params.to_dict(), "k": float(v)})).vector()
         pvecs.append(np.tile(p[:, None], (1, m)))
     q, ok = newton(q0, taus, np.hstack(pvecs), progress=progress)
     out = []

@@ -45,9 +45,8 @@ def stability_report(params: PhysicalParams, K_B: float, K_P: float | None = Non
     """
     K_B, K_V = check_gain("KB (K_B)", K_B), check_gain("KV (K_V)", K_V)
     K_P = None if K_P is None else check_gain("KP (K_P)", K_P)
-    if not K_B > 0:
-        raise ParameterError(f"KB (K_B) must be > 0, got {K_B:g}", "KB")
     kp = 0.0 if K_P is None else K_P
+    _ida_pbc().check((K_B, kp, K_V))  # the law's own constraints (K_B > 0)
     thr, kp_min, k_min = _boundary(params, np.array([K_B, kp, K_V]))
     lgm = params.l * params.g * params.m  # 0 without gravity: then k/(l g m) is infinite
     ratio = params.k / lgm if lgm > 0 else None
@@ -102,8 +101,7 @@ def stability_map(params: PhysicalParams, K_B: float, k_values: np.ndarray, kp_v
     points ordered ``K_P``-major, as ``np.meshgrid(k_values, kp_values)``) and evaluate the
     exact boundary at ``k_curve`` (default: ``n_curve`` points over the ``k`` range); the
     data of Fig. 3."""
-    if not K_B > 0:
-        raise ParameterError(f"KB (K_B) must be > 0, got {K_B:g}", "KB")
+    _ida_pbc().check((K_B, 0.0, K_V))  # the law's own constraints (K_B > 0)
     kk, pp = (a.ravel() for a in np.meshgrid(np.asarray(k_values, float), np.asarray(kp_values, float)))
     n, info = kk.size, model()
     pv = np.tile(params.vector()[:, None], (1, n))

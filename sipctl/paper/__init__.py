@@ -1,10 +1,10 @@
-"""The paper's experiments: its presets (:mod:`sipctl.paper.scenarios`), the reproduction of
-Table I and Figs. 2-5 (:mod:`sipctl.paper.reproduce`) and the Sec. IV-C study
-(:mod:`sipctl.paper.comparison`)."""
+"""The paper's experiments, reproduced and examined: Figs. 2 and 3 (:mod:`~sipctl.paper.figures`),
+Table I and Figs. 4-5 with the report (:mod:`~sipctl.paper.reproduce`, :mod:`~sipctl.paper.report`)
+and the Sec. IV-C study (:mod:`~sipctl.paper.comparison`, with the study-only emulations of
+:mod:`~sipctl.paper.emulation`). The presets they run are :mod:`sipctl.presets`."""
 
 from sipctl._lazy import attach
 
 __getattr__, __dir__ = attach(__name__, {
-    "scenarios": "sipctl.paper.scenarios", "reproduce": "sipctl.paper.reproduce",
-    "comparison": "sipctl.paper.comparison",
+    name: f"sipctl.paper.{name}" for name in ("figures", "reproduce", "report", "comparison", "emulation")
 })

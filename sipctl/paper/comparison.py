@@ -45,7 +45,7 @@ from sipctl.paper.emulation import (
     pd_left_inverse_loop,
     scenario_loop,
 )
-from sipctl.paper.scenarios import get_scenario
+from sipctl.presets import get_scenario
 from sipctl.settings import execute, resolve
 from sipctl.simulation.trajectory import Trajectory
 
@@ -93,7 +93,7 @@ def figures(t: np.ndarray, x: np.ndarray, tau: np.ndarray, q_d=(0.0, 0.0),
 
 
 def trajectory_figures(traj: Trajectory, horizon: float | None = None) -> Figures:
-    """:func:`figures` of a :class:`~sipctl.trajectory.Trajectory` (a prefix if ``horizon``)."""
+    """:func:`figures` of a :class:`~sipctl.simulation.trajectory.Trajectory` (a prefix if ``horizon``)."""
     return figures(traj.t, traj.x, traj.tau, traj.q_d, horizon)
 
 

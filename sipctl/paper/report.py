@@ -26,7 +26,7 @@ from sipctl.paper.comparison import (
     ordering,
     worst,
 )
-from sipctl.paper.scenarios import FIG5, TABLE1, scenarios
+from sipctl.presets import FIG5, TABLE1, scenarios
 from sipctl.settings import summary
 
 if TYPE_CHECKING:

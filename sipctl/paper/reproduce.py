@@ -4,7 +4,7 @@ Sec. IV-C, and the analyses of Figs. 2 and 3, into one folder with a Markdown re
 Every run is integrated to :data:`sipctl.metrics.PAPER_HORIZON_S` (60 s) by default, long
 enough for each of the paper's runs to settle; the report leads with whether and when each run
 settled. The paper states neither its horizon, nor its sampling, nor its solver (docs/model.md):
-the report states ours, and :mod:`sipctl.comparison` adds Sec. IV-C's horizon study and the
+the report states ours, and :mod:`sipctl.paper.comparison` adds Sec. IV-C's horizon study and the
 test of each explanation of the gap between our figures and the paper's.
 """
 
@@ -22,8 +22,8 @@ from sipctl.model.catalogue import catalogue
 from sipctl.paper import comparison
 from sipctl.paper.figures import K_RANGE, TAU_RANGE, figure2, figure3
 from sipctl.paper.report import report
-from sipctl.paper.scenarios import FIG5, TABLE1, scenarios
 from sipctl.params import PhysicalParams
+from sipctl.presets import FIG5, TABLE1, scenarios
 from sipctl.settings import DEFAULTS, RunSpec, execute, resolve
 from sipctl.simulation.trajectory import Trajectory
 
@@ -50,7 +50,7 @@ def reproduce(out_dir: str | Path, t_final: float = PAPER_HORIZON_S, dt: float =
               study: str = "standard",
               progress: Callable[[str], None] | None = None) -> Reproduction:
     """Run Table I and Fig. 5 to ``t_final``, draw Figs. 2-5, run the Sec. IV-C study
-    (:func:`sipctl.comparison.study` at ``study`` level, or ``"none"``) and write
+    (:func:`sipctl.paper.comparison.study` at ``study`` level, or ``"none"``) and write
     ``out_dir/report.md``. The study uses the Fig. 5 runs when they reach its horizon
     (60 s, the default solver and sampling), and runs of its own otherwise."""
     if study not in STUDY_LEVELS:

@@ -10,7 +10,7 @@ import numpy as np
 
 from sipctl.errors import OutputError
 from sipctl.io import ANIMATION_SUFFIXES, atomic_write, check_writable
-from sipctl.plots.common import END, START, controller_title, new_figure
+from sipctl.plots.common import END, START, new_figure
 from sipctl.plots.runs import backbone_axes, backbones, motion_samples
 
 if TYPE_CHECKING:
@@ -68,7 +68,7 @@ def animate(traj: Trajectory, path: str | Path, fps: int = 20, max_frames: int =
     ax = fig.add_axes((0.65 / 4.5, below / height, aw / 4.5, ah / height))
     backbone_axes(ax, length, y_low + 0.05 * length)
     ax.plot(xy[0, 0], xy[0, 1], color=START, lw=1.0, alpha=0.6)
-    ax.set_title(f"SIP backbone, {controller_title(traj.controller.name)}, $k = {traj.params.k:g}$",
+    ax.set_title(f"SIP backbone, {traj.controller.title}, $k = {traj.params.k:g}$",
                  fontsize=10)
     (line,) = ax.plot([], [], color=END, lw=2.5, animated=True)
     (tip,) = ax.plot([], [], "o", color="k", ms=3, animated=True)

@@ -80,8 +80,3 @@ def boundary_legend(ax: Axes, extra: Sequence[tuple[object, str]] = ()) -> None:
 
 def pair(v: Sequence[float]) -> str:
     return f"[{float(v[0]):.3g}, {float(v[1]):.3g}]"
-
-
-def controller_title(name: str) -> str:
-    return {"ida_pbc": "IDA-PBC", "pd": "PD", "fl": "FL", "none": "no control",
-            "state_feedback": "state feedback"}.get(name, name)

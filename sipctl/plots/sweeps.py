@@ -10,7 +10,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
 from sipctl.params import PhysicalParams
-from sipctl.plots.common import boundary_legend, cell_edges, controller_title, math_label, new_figure, pair
+from sipctl.plots.common import boundary_legend, cell_edges, math_label, new_figure, pair
 
 
 def _gains_text(name: str, gains: Sequence[float]) -> str:
@@ -18,7 +18,7 @@ def _gains_text(name: str, gains: Sequence[float]) -> str:
 
     c = controller(name, tuple(gains))
     named = ", ".join(f"${n}$ = {v:g}" if "_" in n else f"{n} = {v:g}" for n, v in c.gains.to_dict().items())
-    return controller_title(c.name) + (f" ({named})" if named else "")
+    return c.title + (f" ({named})" if named else "")
 
 
 MARKERS = ("o", "^", "s", "D", "v", "P")  # one per marked start, in order
@@ -37,7 +37,7 @@ def basin_figure(res, starts: Sequence[tuple[Sequence[float], str]] = ()) -> Fig
     completed without settling by ``t_final``; black where it diverged or the integrator
     failed; white where it has not run (an interrupted sweep). ``starts`` are marked where
     they fall inside the grid: ``(q0, text)`` pairs, such as Table I's starts
-    (:func:`sipctl.paper.scenarios.table1_starts`)."""
+    (:func:`sipctl.presets.table1_starts`)."""
     fig = new_figure(7.8, 6.4)
     ax = fig.add_subplot()
     e0, e1 = cell_edges(res.th0), cell_edges(res.th1)

@@ -160,11 +160,11 @@ def build_drivers(xdot: ca.Function, name: str,
       ``ATTEMPTS`` error-controlled attempts (:func:`radau5_attempt`) from
       ``s0 = initial_state(t, h, x)`` with ``tol = [rtol, atol]``: ``S`` (``STATE_SIZE`` x
       ``ATTEMPTS``) holds the state after each attempt, ``records`` each attempt's
-      :data:`RECORD` (dense output: ``sipctl.simulation.dense_output``);
+      :data:`RECORD` (dense output: ``sipctl.simulation.generated_radau.dense_output``);
     - ``integrate_batch_<name>``: ``integrate_radau_<name>`` mapped over ``BATCH_SIZE``
       columns on ``BATCH_THREADS`` threads.
 
-    ``sipctl.simulation`` and ``sipctl.pool`` drive exactly these signatures. To run a closed
+    ``sipctl.simulation`` and ``sipctl.simulation.pool`` drive exactly these signatures. To run a closed
     loop built at run time, pass the returned functions to ``casadi.CodeGenerator`` and load
     the compiled library with ``casadi.external`` (or call them as they are: CasADi's virtual
     machine, slower).

@@ -33,7 +33,7 @@ class Trajectory:
     """
 
     t: np.ndarray  # (n,) output times [s]
-    x: np.ndarray  # (n, 4): theta0, theta1 [rad], dtheta0, dtheta1 [rad/s]
+    x: np.ndarray  # (n, n_x): the state (state_names), theta0, theta1 [rad], dtheta0, dtheta1 [rad/s]
     tau: np.ndarray  # (n,) tip torque [N m]
     controller: Controller
     params: PhysicalParams  # the plant

@@ -20,7 +20,7 @@ from sipctl.params import PhysicalParams
 from sipctl.simulation.divergence import DIVERGENCE_BOUND
 from sipctl.sweeps import store
 from sipctl.sweeps.cluster import run_pool
-from sipctl.sweeps.common import SWEEP_T_FINAL, Progress, check_run_settings, recorder
+from sipctl.sweeps.common import SWEEP_T_FINAL, Progress, batch_size, check_run_settings, recorder
 
 
 @dataclass
@@ -77,7 +77,7 @@ def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100
     check_run_settings(t_final, tol, dt_out)
     for name, r in (("th0_range", th0_range), ("th1_range", th1_range)):
         checks.vector(name, r, 2, DIVERGENCE_BOUND)  # a range of starts, which must not have diverged
-    limits.check_sweep(float(n0) * n1, t_final, dt_out)
+    limits.check_sweep(float(n0) * n1, t_final, dt_out, batch_size())
     th0 = np.linspace(*th0_range, n0)
     th1 = np.linspace(*th1_range, n1)
     Q0, Q1 = np.meshgrid(th0, th1, indexing="ij")

@@ -1,6 +1,6 @@
 """Where the runs of a sweep execute: here, or in chunks on a Dask cluster.
 
-:func:`run_pool` hands the runs to :func:`sipctl.pool.rollout_pool` in this process, or, with
+:func:`run_pool` hands the runs to :func:`sipctl.simulation.pool.rollout_pool` in this process, or, with
 a scheduler address, splits them into chunks of :data:`DASK_CHUNK` runs, one Dask task each;
 each finished chunk reaches ``on_done`` as it completes. Needs ``pip install 'sipctl[dask]'``
 (and ``sipctl`` importable on the workers).

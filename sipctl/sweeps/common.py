@@ -16,6 +16,7 @@ import numpy as np
 
 from sipctl import checks
 from sipctl.metrics import PAPER_HORIZON_S
+from sipctl.model import generated
 from sipctl.model.catalogue import model
 from sipctl.simulation.divergence import DIVERGENCE_BOUND
 from sipctl.simulation.pool import PoolResult
@@ -23,6 +24,11 @@ from sipctl.sweeps import store
 
 Progress = Callable[[int, int], None]
 SWEEP_T_FINAL = PAPER_HORIZON_S  # the paper's runs settle within 0.05 rad by 33 s (table1-2, fig5-ida)
+
+
+def batch_size() -> int:
+    """Runs per call of the generated batch driver (the manifest's ``batch.size``)."""
+    return generated.manifest()["batch"]["size"]
 
 
 def check_run_settings(t_final: float, tol: float, dt_out: float) -> None:

@@ -58,7 +58,7 @@ def gains(k_values: Sequence[float], kp_values: Sequence[float], K_B: float = 10
     For each point, the eigenvalues of the generated Jacobian of ``closed_loop_ida_pbc`` at
     ``x = 0, q_d = 0`` (eq. (23)) and, next to them, the exact condition
     ``k > k_min and K_P > kp_min`` of the derivation (``stability_boundary``), both from
-    :func:`sipctl.analysis.stability_map`. ``params`` supplies ``m, l, D, g, beta`` (its ``k``
+    :func:`sipctl.model.stability.stability_map`. ``params`` supplies ``m, l, D, g, beta`` (its ``k``
     is replaced by the grid's).
     """
     params = params or PhysicalParams()

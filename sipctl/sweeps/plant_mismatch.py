@@ -19,7 +19,14 @@ from sipctl.model.equilibrium import side_equilibrium
 from sipctl.params import PhysicalParams
 from sipctl.sweeps import store
 from sipctl.sweeps.cluster import run_pool
-from sipctl.sweeps.common import SWEEP_T_FINAL, Progress, check_configuration, check_run_settings, recorder
+from sipctl.sweeps.common import (
+    SWEEP_T_FINAL,
+    Progress,
+    batch_size,
+    check_configuration,
+    check_run_settings,
+    recorder,
+)
 
 PERTURBED = ("m", "D", "k", "beta")
 
@@ -82,7 +89,7 @@ def robustness(ctrl: Controller, nominal: PhysicalParams, spread: float = 0.1, n
     n = parse_integer(n, "n", minimum=1)
     seed = parse_integer(seed, "seed", minimum=0, maximum=2**64 - 1)
     check_run_settings(t_final, tol, dt_out)
-    limits.check_sweep(n, t_final, dt_out)
+    limits.check_sweep(n, t_final, dt_out, batch_size())
     if q0 is None:
         q0 = side_equilibrium(nominal)
     check_configuration("q0", q0)

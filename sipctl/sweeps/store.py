@@ -189,7 +189,7 @@ def resume_into(path: Path | None, resume: bool, meta: dict, arrays: dict[str, n
     The file is checked first, and refused in one line (:class:`ParameterError`) unless it
     has the same settings (``meta``), exactly the entries of ``arrays`` with their shapes and
     dtypes, the same ``inputs`` (the grid of starts, the plants), ``status`` codes of
-    :data:`sipctl.pool.STATUS`, and results consistent with them."""
+    :data:`sipctl.simulation.pool.STATUS`, and results consistent with them."""
     if not (resume and path is not None and Path(path).is_file()):
         return
     old_meta, old, described = _read(path)

@@ -8,7 +8,6 @@ import math
 import resource
 import subprocess
 import sys
-import warnings
 
 import pytest
 
@@ -17,15 +16,8 @@ from sipctl.angles import parse_integer
 from sipctl.errors import ParameterError
 from sipctl.model import equilibrium
 from sipctl.params import Gains, PhysicalParams
-from tests.test_cli import assert_one_line_error, sipctl
-
-
-def main(*args) -> tuple[int, str, str]:
-    """``sipctl ARGS`` in this process, with every warning an error (so none can slip out)."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        proc = sipctl(*args)
-    return proc.returncode, proc.stdout, proc.stderr
+from tests.helpers import assert_one_line_error
+from tests.helpers import main_every_warning as main  # every warning an error
 
 
 def assert_refused(result, fragment: str) -> None:

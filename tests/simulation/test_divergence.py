@@ -22,7 +22,7 @@ from sipctl.simulation import runner as simulation
 from sipctl.simulation.contract import output_grid
 from sipctl.simulation.divergence import DIVERGENCE_BOUND
 from sipctl.simulation.pool import STATUS, rollout_pool
-from tests.test_faults import main  # the CLI in-process, RuntimeWarnings as errors
+from tests.helpers import main  # the CLI in-process, RuntimeWarnings as errors
 
 P = PhysicalParams()
 Q0 = (math.pi / 4, -math.pi / 4)

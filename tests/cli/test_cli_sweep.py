@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sipctl.sweeps import store
-from tests.test_cli import assert_one_line_error, json_of, sipctl
+from tests.helpers import assert_one_line_error, json_of, sipctl
 
 
 def test_sweep_basin_json_out_plot_and_resume(tmp_path):

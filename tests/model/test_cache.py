@@ -20,8 +20,8 @@ import casadi as ca
 import pytest
 
 from sipctl.model import generated
+from tests.helpers import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 GCC = shutil.which("gcc") or shutil.which("cc")
 needs_cc = pytest.mark.skipif(GCC is None, reason="no C compiler")
 # Prints the backend and 3 sin(0.5): the value proves the function ran.

@@ -10,10 +10,10 @@ from matplotlib.collections import PathCollection, QuadMesh
 from sipctl import plots, sweeps
 from sipctl.errors import OutputError
 from sipctl.paper.figures import FIG3_K, FIG3_KP
-from sipctl.paper.scenarios import q_sv, table1_starts
 from sipctl.params import PhysicalParams
+from sipctl.presets import q_sv, table1_starts
 from sipctl.settings import run
-from tests.test_cli import assert_one_line_error, sipctl
+from tests.helpers import assert_one_line_error, sipctl
 
 P = PhysicalParams()
 

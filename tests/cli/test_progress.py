@@ -7,7 +7,7 @@ import pytest
 
 from sipctl import __version__
 from sipctl.cli import progress
-from tests.test_cli import sipctl
+from tests.helpers import sipctl
 
 
 class Terminal(io.StringIO):

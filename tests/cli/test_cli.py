@@ -1,57 +1,21 @@
 """The command line, end to end, as a user runs it.
 
-``sipctl(...)`` runs :func:`sipctl.cli.commands`, the function the ``sipctl`` script and
-``python -m sipctl`` call, in this process with its stdout, stderr and exit code captured (a
-subprocess would spend 0.3 s importing NumPy and CasADi each time); ``process=True`` runs
-``python -m sipctl`` in a subprocess instead, for what only a process shows (the interpreter's
-exit and output, signals, the environment, a command as the README writes it).
+``sipctl(...)`` (:mod:`tests.helpers`) runs the CLI in this process, or with ``process=True``
+as ``python -m sipctl`` in a subprocess.
 
 Covers each command, the ``--json`` keys, ``--q0 pi/4 -pi/4``, config-file precedence,
 outputs, and each error of issue 4 (one line on stderr, exit code 2, no traceback), and a
 failing simulation (exit code 3, message with the time, outputs kept).
 """
 
-import contextlib
-import io
 import json
 import math
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
-from sipctl.cli import commands as cli
 from sipctl.io import read_trajectory
-
-
-def sipctl(*args, cwd=None, process: bool = False) -> subprocess.CompletedProcess:
-    """``sipctl ARGS`` (in ``cwd``): its exit code, stdout and stderr; see the module docstring."""
-    argv = [str(a) for a in args]
-    if process:
-        return subprocess.run([sys.executable, "-m", "sipctl", *argv], capture_output=True, text=True,
-                              cwd=cwd, timeout=120)
-    out, err = io.StringIO(), io.StringIO()
-    with (contextlib.chdir(cwd or os.getcwd()), contextlib.redirect_stdout(out),
-          contextlib.redirect_stderr(err)):
-        try:
-            code = cli.main(argv)
-        except SystemExit as stop:  # argparse: --help, --version (0) and its own errors (2)
-            code = stop.code if isinstance(stop.code, int) else 0 if stop.code is None else 1
-    return subprocess.CompletedProcess(["sipctl", *argv], code, out.getvalue(), err.getvalue())
-
-
-def json_of(proc):
-    assert proc.returncode == 0, proc.stderr
-    return json.loads(proc.stdout)  # exactly one JSON object, nothing else on stdout
-
-
-def assert_one_line_error(proc, fragment, code=2):
-    assert proc.returncode == code, (proc.returncode, proc.stdout, proc.stderr)
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1, proc.stderr
-    assert "Traceback" not in proc.stderr and fragment in lines[0], lines[0]
+from tests.helpers import assert_one_line_error, json_of, sipctl
 
 
 def test_simulate_json_has_the_issue_keys_and_resolved_params():

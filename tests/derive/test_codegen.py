@@ -7,7 +7,6 @@ import os
 import subprocess
 import sys
 from functools import cache
-from pathlib import Path
 
 import mpmath
 import numpy as np
@@ -18,8 +17,8 @@ from derive import baselines, codegen, idapbc, kinematics, lagrangian
 from derive.hamiltonian import hamiltonian
 from derive.symbols import K_B, K_P, K_V, PHYSICAL, fl_kd, fl_kp, p, pd_kd, pd_kp, q, q_d, qd, tau
 from sipctl.model import generated
+from tests.helpers import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 PI = np.pi
 SPECIAL = [(0.0, 0.0), (1.1, 0.0), (0.0, -2.3), (2 * PI, -6 * PI), (4 * PI, 8 * PI), (-4 * PI, -8 * PI)]
 V0, V1 = generated.verified_domain()["theta0"], generated.verified_domain()["theta1"]

@@ -4,7 +4,7 @@ Table I: ``k = 1`` with ``K_B, K_P, K_V = 10, 25, 1`` and ``k = 2`` with ``10, 1
 from ``[pi/4, -pi/4]``, from ``q_sv`` and from ``[2 pi, -6 pi]``; ``q_d = 0`` throughout (Sec.
 IV-A). ``q_sv`` is the side equilibrium of eq. (2) at ``tau = 0`` on the branch with
 ``theta0 < 0``, found numerically for the scenario's ``k``
-(:func:`sipctl.equilibrium.side_equilibrium`). Fig. 5: ``k = 1``, start at that equilibrium,
+(:func:`sipctl.model.equilibrium.side_equilibrium`). Fig. 5: ``k = 1``, start at that equilibrium,
 IDA-PBC with the Table I gains, PD (``K_P = 3, K_D = 0.01``) and FL (``phi_P = phi_D = 1``),
 Sec. IV-B.
 """
@@ -58,7 +58,7 @@ class Scenario:
         return dict(zip(catalogue().controller(self.controller).gain_names, self.gains, strict=True))
 
     def settings(self) -> dict:
-        """The run settings this preset fixes (keys as in :mod:`sipctl.run`)."""
+        """The run settings this preset fixes (keys as in :mod:`sipctl.settings`)."""
         return {"controller": self.controller, "k": self.k, "q0": self.q0, "qd": (0.0, 0.0),
                 "gains": self.named_gains()}
 
@@ -71,7 +71,7 @@ class Scenario:
 
 @cache
 def q_sv(params: PhysicalParams) -> tuple[float, float]:
-    """``q_sv`` for ``params``: :func:`sipctl.equilibrium.side_equilibrium`, remembered in this
+    """``q_sv`` for ``params``: :func:`sipctl.model.equilibrium.side_equilibrium`, remembered in this
     process and on disk next to the compiled library (``side_equilibria.json``, keyed by the
     generated code's hash and the parameters), since the multi-start search costs about half a
     second and every ``table1-2``-like run needs it."""

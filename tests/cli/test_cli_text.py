@@ -13,7 +13,7 @@ import pytest
 from sipctl.cli import progress
 from sipctl.cli.parser import all_subparsers, build_parser
 from sipctl.simulation.integrators import INTEGRATORS
-from tests.test_cli import sipctl
+from tests.helpers import sipctl
 
 LONG_FLOAT = re.compile(r"\d\.\d{7,}")  # 7.0200000000000005, -0.04611196855471261
 

@@ -8,8 +8,8 @@ import pytest
 from sipctl.errors import ParameterError
 from sipctl.model import generated
 from sipctl.model.equilibrium import find_equilibria, side_equilibrium, sweep_by_value
-from sipctl.paper.scenarios import get_scenario, list_scenarios, scenarios
 from sipctl.params import PhysicalParams
+from sipctl.presets import get_scenario, list_scenarios, scenarios
 
 K1 = PhysicalParams()  # docs/model.md's parameters, k = 1
 THRESHOLD = (13 + 2 * math.sqrt(31)) / 60  # eq. (3)

@@ -11,7 +11,6 @@ import socket
 import subprocess
 import sys
 import time
-import warnings
 import zipfile
 
 import numpy as np
@@ -24,19 +23,11 @@ from sipctl.simulation import divergence
 from sipctl.simulation import runner as simulation
 from sipctl.simulation.divergence import DIVERGENCE_BOUND
 from sipctl.sweeps import basin_of_attraction, store
-from tests.test_cli import sipctl
+from tests.helpers import main
 
 P = PhysicalParams()
 Q0 = (math.pi / 4, -math.pi / 4)
 SCIPY = ("scipy-radau", "scipy-bdf", "scipy-lsoda")
-
-
-def main(*args) -> tuple[int, str, str]:
-    """``sipctl ARGS`` in this process, with every RuntimeWarning an error."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", RuntimeWarning)
-        proc = sipctl(*args)
-    return proc.returncode, proc.stdout, proc.stderr
 
 
 def one_line(err: str, fragment: str) -> str:

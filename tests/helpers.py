@@ -1,0 +1,71 @@
+"""Helpers that more than one test module uses; tests import them from here, never from
+another test module.
+
+``sipctl(...)`` runs :func:`sipctl.cli.commands`, the function the ``sipctl`` script and
+``python -m sipctl`` call, in this process with its stdout, stderr and exit code captured (a
+subprocess would spend 0.3 s importing NumPy and CasADi each time); ``process=True`` runs
+``python -m sipctl`` in a subprocess instead, for what only a process shows (the interpreter's
+exit and output, signals, the environment, a command as the README writes it).
+
+``main(...)`` is ``sipctl(...)`` with warnings as errors (RuntimeWarnings, or with
+``errors=Warning`` every warning), as ``(exit code, stdout, stderr)``; ``main_every_warning``
+is the latter. ``ROOT`` is the checkout (where ``pyproject.toml``, ``README.md``,
+``generated/`` and ``sipctl/`` are).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+from sipctl.cli import commands as cli
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def sipctl(*args, cwd=None, process: bool = False) -> subprocess.CompletedProcess:
+    """``sipctl ARGS`` (in ``cwd``): its exit code, stdout and stderr; see the module docstring."""
+    argv = [str(a) for a in args]
+    if process:
+        return subprocess.run([sys.executable, "-m", "sipctl", *argv], capture_output=True, text=True,
+                              cwd=cwd, timeout=120)
+    out, err = io.StringIO(), io.StringIO()
+    with (contextlib.chdir(cwd or os.getcwd()), contextlib.redirect_stdout(out),
+          contextlib.redirect_stderr(err)):
+        try:
+            code = cli.main(argv)
+        except SystemExit as stop:  # argparse: --help, --version (0) and its own errors (2)
+            code = stop.code if isinstance(stop.code, int) else 0 if stop.code is None else 1
+    return subprocess.CompletedProcess(["sipctl", *argv], code, out.getvalue(), err.getvalue())
+
+
+def json_of(proc):
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)  # exactly one JSON object, nothing else on stdout
+
+
+def assert_one_line_error(proc, fragment, code=2):
+    assert proc.returncode == code, (proc.returncode, proc.stdout, proc.stderr)
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert "Traceback" not in proc.stderr and fragment in lines[0], lines[0]
+
+
+def main(*args, errors: type[Warning] = RuntimeWarning) -> tuple[int, str, str]:
+    """``sipctl ARGS`` in this process, with every warning of class ``errors`` (by default every
+    RuntimeWarning) an error."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", errors)
+        proc = sipctl(*args)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+def main_every_warning(*args) -> tuple[int, str, str]:
+    """``sipctl ARGS`` in this process, with every warning an error (so none can slip out)."""
+    return main(*args, errors=Warning)
