@@ -133,3 +133,33 @@ def test_subpackages_are_reachable_without_their_own_import():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["True", "4", "radau", "basin"]
+
+
+def test_every_dotted_reference_in_the_docs_and_docstrings_resolves():
+    """``sipctl.x.y`` in the README, docs/, the benchmarks' notes and the code's docstrings names
+    something that exists: a docstring that describes a path the code no longer has is a defect."""
+    import importlib
+    import re
+
+    def resolves(ref: str) -> bool:
+        parts = ref.split(".")
+        for i in range(len(parts), 0, -1):
+            try:
+                obj = importlib.import_module(".".join(parts[:i]))
+            except ImportError:
+                continue
+            try:
+                for p in parts[i:]:
+                    obj = getattr(obj, p)
+            except AttributeError:
+                return False
+            return True
+        return False
+
+    files = [ROOT / "README.md", *(ROOT / "docs").glob("*.md"), *(ROOT / "benchmarks").glob("*.md"),
+             *PACKAGE.rglob("*.py"), *(ROOT / "derive").glob("*.py")]
+    pattern = re.compile(r"\bsipctl(?:\.[A-Za-z_]\w*)+")
+    stale = sorted({f"{f.relative_to(ROOT)}: {m.group(0)}" for f in files
+                    for m in pattern.finditer(f.read_text())
+                    if not m.group(0).endswith((".py", ".md", ".json")) and not resolves(m.group(0))})
+    assert stale == []
