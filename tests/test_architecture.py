@@ -163,3 +163,16 @@ def test_every_dotted_reference_in_the_docs_and_docstrings_resolves():
                     for m in pattern.finditer(f.read_text())
                     if not m.group(0).endswith((".py", ".md", ".json")) and not resolves(m.group(0))})
     assert stale == []
+
+
+def test_every_file_the_docs_and_docstrings_name_exists():
+    """``sipctl/simulation/radau.py``, ``tests/derive/test_codegen.py``, ``docs/model.md``: the paths
+    the README, docs/ and the code's docstrings and messages name are there."""
+    import re
+
+    files = [ROOT / "README.md", *(ROOT / "docs").glob("*.md"), *(ROOT / "benchmarks").glob("*.md"),
+             *PACKAGE.rglob("*.py"), *(ROOT / "derive").glob("*.py"), *(ROOT / "tests").rglob("*.py")]
+    pattern = re.compile(r"(?<![\w/.-])((?:sipctl|derive|tests|docs|benchmarks)/[\w/]+\.(?:py|md))")
+    missing = sorted({f"{f.relative_to(ROOT)}: {m.group(1)}" for f in files
+                      for m in pattern.finditer(f.read_text()) if not (ROOT / m.group(1)).exists()})
+    assert missing == []

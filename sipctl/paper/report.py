@@ -211,7 +211,7 @@ def report(rep: Reproduction, t_final: float, dt: float, integrator: str, rtol: 
              "(trapezoidal rule on the same grid), as defined in Sec. IV-C.",
              f"- **Solver**: `{integrator}`"
              + (f" (generated {generated.manifest()['integrators']['radau']['method']}, L-stable, "
-               "adaptive step with error control, see `sipctl/simulation.py`)"
+               "adaptive step with error control, see `sipctl/simulation/generated_radau.py`)"
                if integrator == "radau" else "")
              + f", rtol = atol = {rtol:g}; model and controllers from the generated code only "
              f"(manifest hash `{generated.manifest()['content_hash'][:16]}`).",
@@ -295,7 +295,7 @@ def study_sections(st: Study) -> list[str]:
               "Each explanation is tested on the same three runs (k = 1, start q_sv, the paper's gains); "
               "the first row of each table is ours, every cell is our value and its deviation from the "
               f"paper's. A figure *matches* when within {100 * MATCH_TOL:g} % of the paper's. "
-              "Nothing here changes the model or the laws the project uses (`sipctl/comparison.py`; "
+              "Nothing here changes the model or the laws the project uses (`sipctl/paper/comparison.py`; "
               f"study level `{st.level}`, {st.wall_time_s:.1f} s: "
               + ", ".join(f"({k}) {v:.1f} s" for k, v in st.timings.items()) + ").", ""]
     for h in st.hypotheses:
