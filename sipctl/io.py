@@ -31,14 +31,11 @@ import stat
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
 from sipctl.errors import OutputError
-
-if TYPE_CHECKING:
-    from sipctl.simulation.trajectory import Trajectory
 
 TRAJECTORY_SUFFIXES = (".csv", ".npz")
 IMAGE_SUFFIXES = (".png", ".pdf", ".svg", ".eps", ".ps", ".jpg", ".jpeg", ".tif", ".tiff", ".webp")
@@ -197,7 +194,21 @@ def params_path(path: str | Path) -> Path:
     return path.with_name(f"{path.stem}.params.json")
 
 
-def trajectory_table(traj: Trajectory) -> np.ndarray:
+class Samples(Protocol):
+    """What a trajectory file is written from (a :class:`sipctl.simulation.trajectory.Trajectory`):
+    the sample times, the states and the torque, the names of those columns, and how the run ended."""
+
+    t: np.ndarray
+    x: np.ndarray
+    tau: np.ndarray
+    status: str
+    message: str
+
+    @property
+    def columns(self) -> tuple[str, ...]: ...
+
+
+def trajectory_table(traj: Samples) -> np.ndarray:
     """``(n, 2 + n_x)``: the columns :attr:`Trajectory.columns`, ``t, theta0, theta1, dtheta0,
     dtheta1, tau``."""
     return np.column_stack([traj.t, traj.x, traj.tau]) if len(traj.t) else np.zeros((0, len(traj.columns)))
@@ -212,7 +223,7 @@ def file_sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
-def write_trajectory(path: str | Path, traj: Trajectory, params: dict) -> tuple[Path, Path]:
+def write_trajectory(path: str | Path, traj: Samples, params: dict) -> tuple[Path, Path]:
     """Write ``traj`` to ``path`` (``.csv`` or ``.npz``) and ``params`` next to it as JSON,
     as a pair: either both files are new or neither is (module docstring)."""
     path = check_writable(path, TRAJECTORY_SUFFIXES)

@@ -13,12 +13,12 @@ from typing import TYPE_CHECKING
 
 from sipctl import io
 from sipctl.errors import ParameterError
+from sipctl.settings import OUTPUT_KEYS, RunSpec
 
 if TYPE_CHECKING:
-    from sipctl.settings import RunSpec
     from sipctl.simulation.trajectory import Trajectory
 
-OUTPUT_KEYS = ("out", "plot", "shape", "animate")  # what `sipctl simulate` (and its TOML file) may write
+__all__ = ["OUTPUT_KEYS", "check_outputs", "write_outputs"]
 
 
 def check_outputs(outputs: Mapping[str, object]) -> None:

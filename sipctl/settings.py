@@ -34,7 +34,6 @@ from sipctl import checks
 from sipctl.angles import parse_number, parse_pair
 from sipctl.errors import ParameterError
 from sipctl.model.catalogue import Controller, ControllerInfo, catalogue, controller, gain_values
-from sipctl.outputs import OUTPUT_KEYS
 from sipctl.params import Gains, PhysicalParams
 from sipctl.presets import Q_SV, get_scenario, q_sv
 from sipctl.simulation.integrators import FIXED_STEP, PYTHON_LAWS, integrator
@@ -45,6 +44,7 @@ PHYSICAL = tuple(f.name for f in fields(PhysicalParams))  # m l D g beta k: the 
 PAIRS = ("q0", "dq0", "qd")
 NUMBERS = (*PHYSICAL, "dt", "rtol", "atol", "settle_tol", "hold", "t_cap")
 TEXTS = ("controller", "scenario", "integrator")
+OUTPUT_KEYS = ("out", "plot", "shape", "animate")  # the files of `sipctl simulate`, also in its TOML file
 _SIM = inspect.signature(simulate).parameters  # the simulator's own defaults, not a copy
 DEFAULTS: dict = {"controller": "ida-pbc", "q0": (math.pi / 4, -math.pi / 4), "dq0": (0.0, 0.0),
                   "qd": (0.0, 0.0), "t_final": _SIM["t_final"].default, "dt": _SIM["dt_out"].default,

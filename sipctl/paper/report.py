@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import platform
 from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -30,7 +32,7 @@ from sipctl.presets import FIG5, TABLE1, scenarios
 from sipctl.settings import summary
 
 if TYPE_CHECKING:
-    from sipctl.paper.reproduce import Reproduction
+    from sipctl.settings import RunSpec
     from sipctl.simulation.trajectory import Trajectory
 
 
@@ -168,6 +170,21 @@ def conclusion_markdown(s: Study) -> list[str]:
 
 
 # --- the reproduction's report -------------------------------------------------------------------
+
+
+@dataclass
+class Reproduction:
+    """What :func:`reproduce` wrote and computed."""
+
+    out_dir: Path
+    runs: dict[str, tuple[RunSpec, Trajectory]] = field(default_factory=dict)
+    files: list[Path] = field(default_factory=list)
+    study: Study | None = None
+    wall_time_s: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return all(traj.ok for _, traj in self.runs.values())
 
 
 def _fmt(x: float | None, digits: int = 4) -> str:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 
 from sipctl import io, plots
@@ -21,28 +20,13 @@ from sipctl.metrics import PAPER_HORIZON_S
 from sipctl.model.catalogue import catalogue
 from sipctl.paper import comparison
 from sipctl.paper.figures import K_RANGE, TAU_RANGE, figure2, figure3
-from sipctl.paper.report import report
+from sipctl.paper.report import Reproduction, report
 from sipctl.params import PhysicalParams
 from sipctl.presets import FIG5, TABLE1, scenarios
-from sipctl.settings import DEFAULTS, RunSpec, execute, resolve
+from sipctl.settings import DEFAULTS, execute, resolve
 from sipctl.simulation.trajectory import Trajectory
 
 STUDY_LEVELS = ("none", *comparison.LEVELS)
-
-
-@dataclass
-class Reproduction:
-    """What :func:`reproduce` wrote and computed."""
-
-    out_dir: Path
-    runs: dict[str, tuple[RunSpec, Trajectory]] = field(default_factory=dict)
-    files: list[Path] = field(default_factory=list)
-    study: comparison.Study | None = None
-    wall_time_s: float = 0.0
-
-    @property
-    def ok(self) -> bool:
-        return all(traj.ok for _, traj in self.runs.values())
 
 
 def reproduce(out_dir: str | Path, t_final: float = PAPER_HORIZON_S, dt: float = DEFAULTS["dt"],
