@@ -58,6 +58,7 @@ class ControllerSpec:
     defaults: tuple[Defaults, ...]
     groups: dict[str, tuple[str, ...]] = field(default_factory=dict)  # one flag for several gains
     example_gains: tuple[float, ...] | None = None  # where the paper has none: gains that exercise the law
+    holds: str | None = None  # the gain that, the others 0, is the law's constant torque (the hold)
 
     @property
     def gain_symbols(self) -> tuple[sp.Symbol, ...]:
@@ -66,6 +67,13 @@ class ControllerSpec:
     @property
     def gain_names(self) -> tuple[str, ...]:
         return tuple(g.name for g in self.gains)
+
+    def hold_is_constant(self) -> bool:
+        """With every gain but :attr:`holds` zero, is the law ``tau = holds`` for every state?
+        (Then the runtime's zero-order hold of a sampled law runs this controller.)"""
+        held = next(g.symbol for g in self.gains if g.name == self.holds)
+        rest = {g.symbol: 0 for g in self.gains if g.name != self.holds}
+        return sp.simplify(self.law.subs(rest) - held) == 0
 
     def quadrature(self) -> bool:
         """Does the law contain backbone integrals (so the quadrature's verified domain applies)?"""
@@ -116,12 +124,15 @@ def controller_specs() -> tuple[ControllerSpec, ...]:
             groups={"K": ("K0", "K1", "K2", "K3")},
             # the LQR design of sipctl.control.lqr at k = 1 (rounded), and a feed-forward torque,
             # so that every input of the law is exercised (the export's vectors)
-            example_gains=(19.104, 8.0134, 6.0607, 2.2945, 0.1)),
+            example_gains=(19.104, 8.0134, 6.0607, 2.2945, 0.1), holds="tau_ff"),
     )
 
 
 def catalogue_entry(spec: ControllerSpec) -> dict:
-    """What the manifest says of ``spec`` (``controllers.<name>``; :mod:`sipctl.model.catalogue`)."""
+    """What the manifest says of ``spec`` (``controllers.<name>``; :mod:`sipctl.model.catalogue`);
+    a ``holds`` that is not the law's constant torque is refused."""
+    if spec.holds is not None and not spec.hold_is_constant():
+        raise ValueError(f"{spec.name}: with its other gains 0 the law is not tau = {spec.holds}")
     return {
         "label": spec.label, "title": spec.title, "description": spec.description,
         "equation": spec.equation, "formula": spec.formula, "gains": list(spec.gain_names),
@@ -131,4 +142,5 @@ def catalogue_entry(spec: ControllerSpec) -> dict:
         "groups": {name: list(members) for name, members in spec.groups.items()},
         "example_gains": None if spec.example_gains is None else list(spec.example_gains),
         "quadrature": spec.quadrature(),
+        "holds": spec.holds,
     }

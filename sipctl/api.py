@@ -91,20 +91,20 @@ def equilibria(*, tau: float | str = 0.0, box: tuple | str | None = None, **phys
     return equilibrium.find_equilibria(params, parse_number(tau, "tau"), box, starts)
 
 
-def stability(*, KB: float | str = 10.0, KP: float | str | None = None, KV: float | str = 1.0,
+def stability(*, KB: float | str | None = None, KP: float | str | None = None, KV: float | str | None = None,
               **physical) -> dict:
     """Eq. (3)'s open-loop threshold and the exact closed-loop bound on ``K_P`` of IDA-PBC (21)
     at ``K_B`` (Sec. III-A, Fig. 3); with ``KP``, whether that gain stabilises, by the bound
-    and by the eigenvalues of (23): ``sipctl stability``."""
+    and by the eigenvalues of (23): ``sipctl stability``. ``KB``, ``KV`` default to Table I's
+    ``k = 1`` row (the catalogue's first IDA-PBC defaults)."""
     from sipctl.model.stability import stability_report
 
     params = _physical(physical, "stability")
-    return stability_report(params, parse_number(KB, "KB"), None if KP is None else parse_number(KP, "KP"),
-                            parse_number(KV, "KV"))
+    return stability_report(params, _optional(KB, "KB"), _optional(KP, "KP"), _optional(KV, "KV"))
 
 
-def sweep_gains(*, k_range=(0.5, 5.0), kp_range=(0.0, 40.0), grid=(60, 60), KB: float | str = 10.0,
-                KV: float | str = 1.0, **physical) -> GainMap:
+def sweep_gains(*, k_range=(0.5, 5.0), kp_range=(0.0, 40.0), grid=(60, 60), KB: float | str | None = None,
+                KV: float | str | None = None, **physical) -> GainMap:
     """Fig. 3 as a map: stability of the upright closed loop over ``k x K_P`` from the
     eigenvalues of (23), beside the exact boundary: ``sipctl sweep gains``."""
     import numpy as np
@@ -114,8 +114,12 @@ def sweep_gains(*, k_range=(0.5, 5.0), kp_range=(0.0, 40.0), grid=(60, 60), KB: 
     params = _physical(physical, "sweep gains")
     nk, npp = _grid(grid)
     (k0, k1), (p0, p1) = parse_pair(k_range, "k_range"), parse_pair(kp_range, "kp_range")
-    return gains(np.linspace(k0, k1, nk), np.linspace(p0, p1, npp), K_B=parse_number(KB, "KB"),
-                 K_V=parse_number(KV, "KV"), params=params)
+    return gains(np.linspace(k0, k1, nk), np.linspace(p0, p1, npp), K_B=_optional(KB, "KB"),
+                 K_V=_optional(KV, "KV"), params=params)
+
+
+def _optional(value, name: str) -> float | None:
+    return None if value is None else parse_number(value, name)
 
 
 def _grid(value, name: str = "grid") -> tuple[int, int]:

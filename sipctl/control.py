@@ -21,8 +21,8 @@ import numpy as np
 
 from sipctl.errors import ParameterError
 from sipctl.model.calls import BufferedCall
+from sipctl.model.catalogue import catalogue, model
 from sipctl.model.catalogue import controller as make_controller
-from sipctl.model.catalogue import model
 from sipctl.params import PhysicalParams
 
 try:
@@ -124,4 +124,6 @@ def lqr(params: PhysicalParams | None = None, Q=None, R=1.0) -> dict[str, list[f
     nq = model().n_q
     Q = np.diag([1.0] * nq + [0.1] * nq) if Q is None else np.asarray(Q, dtype=float)
     K, _, _ = ct.lqr(linearize(params), Q, np.atleast_2d(np.asarray(R, dtype=float)))
-    return {"K": [float(v) for v in np.ravel(K)], "tau_ff": 0.0}
+    info = catalogue().controller("state-feedback")
+    (group, members), = info.groups.items()  # K: K0..K3, the row of state gains
+    return {group: [float(v) for v in np.ravel(K)], **{g: 0.0 for g in info.gain_names if g not in members}}

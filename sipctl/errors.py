@@ -11,19 +11,44 @@ the ``sipctl`` logger (:mod:`logging`), never to ``print``.
 
 from __future__ import annotations
 
+import re
+from collections.abc import Callable
+
+_MARK = "\x1f"  # around a setting's name in a message: setting("h") -> "\x1fh\x1f"
+_MARKED = re.compile(f"{_MARK}([^{_MARK}]+){_MARK}")
+
+
+def setting(name: str) -> str:
+    """``name`` marked as a setting in a :class:`ParameterError`'s message: printed as ``name``
+    by Python (``str(err)``), as the command's option (``--h``) by the command line. Marking says
+    which words are the setting: ``f"use a larger {setting('h')} or the adaptive integrator
+    ({setting('integrator')} radau)"``."""
+    return f"{_MARK}{name}{_MARK}"
+
 
 class ParameterError(ValueError):
     """A setting is missing, of the wrong kind or out of range: the one error of bad input.
 
     ``parameters`` are the Python names of the settings the message names, in the message's
-    words (``ParameterError("t_final must be > 0, got -1", "t_final")``)."""
+    words (``ParameterError("t_final must be > 0, got -1", "t_final")``); names marked with
+    :func:`setting` are among them, and only those words are spelt as options by
+    :meth:`render`."""
 
     def __init__(self, message: str, *parameters: str) -> None:
-        super().__init__(message)
-        self.parameters: tuple[str, ...] = tuple(parameters)
+        marked = tuple(dict.fromkeys(_MARKED.findall(message)))
+        super().__init__(_MARKED.sub(r"\1", message))
+        self.template: str | None = message if marked else None
+        self.parameters: tuple[str, ...] = tuple(dict.fromkeys((*parameters, *marked)))
+
+    def render(self, spell: Callable[[str], str]) -> str | None:
+        """The message with each marked setting spelt by ``spell`` (the command line's option
+        of a Python name); ``None`` if the message marks none."""
+        if self.template is None:
+            return None
+        return _MARKED.sub(lambda m: spell(m.group(1)), self.template)
 
     def __reduce__(self):  # pickled as it was made (a Dask worker's error reaches the client whole)
-        return (type(self), (str(self), *self.parameters))
+        return (type(self), (self.template or str(self), *self.parameters))
 
 
 class GeneratedCodeError(RuntimeError):
@@ -53,10 +78,6 @@ class ExportError(RuntimeError):
 
 class SipctlWarning(UserWarning):
     """The base of sipctl's warnings."""
-
-
-class FallbackWarning(SipctlWarning):
-    """Compiled code could not be had; CasADi's virtual machine runs the same functions (slower)."""
 
 
 class DomainWarning(SipctlWarning):

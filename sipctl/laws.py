@@ -28,6 +28,7 @@ Example, IDA-PBC's law (21) written by hand::
 from __future__ import annotations
 
 import re
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
@@ -119,13 +120,22 @@ class Law:
         object.__setattr__(self, "gains", tuple(self.gains))
         if len(set(self.gains)) != len(self.gains):
             raise ParameterError(f"law {self.name}: gain names repeat: {self.gains}", "gains")
-        if self.defaults is not None and len(self.defaults) != len(self.gains):
-            raise ParameterError(f"law {self.name}: {len(self.defaults)} defaults for "
-                                 f"{len(self.gains)} gains", "defaults")
+        if self.defaults is not None:
+            object.__setattr__(self, "defaults", tuple(self.defaults))  # hashable, as the law is
+            if len(self.defaults) != len(self.gains):
+                raise ParameterError(f"law {self.name}: {len(self.defaults)} defaults for "
+                                     f"{len(self.gains)} gains", "defaults")
 
     @property
     def label(self) -> str:
         return self.name
+
+    def validate(self) -> Law:
+        """What can be said of the law before it is compiled, said now: ``build`` gives one SX
+        torque (built once, symbolically: under a second), and no other law of this process has
+        its name. The resolver calls it; compiling waits for the run (:func:`compile_law`)."""
+        _validated(self)
+        return self
 
     def info(self) -> ControllerInfo:
         """What the catalogue says of the law once it is compiled (its names, gains, defaults,
@@ -136,6 +146,30 @@ class Law:
                               description=self.description or f"user law {self.name}", equation="",
                               formula="", gains=tuple(GainInfo(g) for g in self.gains), defaults=defaults,
                               functions=radau.function_names(self.name), builtin=False)
+
+
+def _torque(law: Law, x: ca.SX, q_d: ca.SX, gains: ca.SX, believed: ca.SX) -> ca.SX:
+    """``law``'s torque as one SX expression of the state ``x``, the target, its ``gains`` and
+    the parameters it ``believed``; :class:`ParameterError` for anything else."""
+    nq = model().n_q
+    named = {g: gains[i] for i, g in enumerate(law.gains)}
+    tau = law.build(x[:nq], x[nq:], q_d, named, Model(believed))
+    try:
+        tau = ca.SX(tau)
+    except (NotImplementedError, TypeError, RuntimeError):
+        raise ParameterError(f"law {law.name} must return a CasADi SX expression (or a number), "
+                             f"got {type(tau).__name__}") from None
+    if tau.numel() != 1:
+        raise ParameterError(f"law {law.name} must return one torque, got shape {tau.shape}")
+    return tau
+
+
+@cache
+def _validated(law: Law) -> None:
+    _claimed(law)
+    info = model()
+    _torque(law, ca.SX.sym("x", info.n_x), ca.SX.sym("q_d", info.n_q), ca.SX.sym("gains", len(law.gains)),
+            ca.SX.sym("params", len(info.parameters)))
 
 
 def _quadrature_rules() -> tuple[list[tuple[int, ca.Function]], tuple[float, float]]:
@@ -166,19 +200,7 @@ def closed_loop_functions(law: Law) -> list[ca.Function]:
     params, model_params = ca.SX.sym("params", n_p), ca.SX.sym("model", n_p)
     gains = ca.SX.sym("gains", len(law.gains))
 
-    def torque(believed: ca.SX) -> ca.SX:
-        named = {g: gains[i] for i, g in enumerate(law.gains)}
-        tau = law.build(x[:nq], x[nq:], q_d, named, Model(believed))
-        try:
-            tau = ca.SX(tau)
-        except (NotImplementedError, TypeError, RuntimeError):
-            raise ParameterError(f"law {law.name} must return a CasADi SX expression (or a number), "
-                                 f"got {type(tau).__name__}") from None
-        if tau.numel() != 1:
-            raise ParameterError(f"law {law.name} must return one torque, got shape {tau.shape}")
-        return tau
-
-    tau_model, tau_plant = torque(model_params), torque(params)
+    tau_model, tau_plant = (_torque(law, x, q_d, gains, p) for p in (model_params, params))
     loop_in, names = [x, q_d, params, gains], ["x", "q_d", "params", "gains"]
     drive_in, drive_names = [x, q_d, params, gains, model_params], list(radau.XDOT_INPUTS)
     rules, box = _quadrature_rules()
@@ -203,6 +225,7 @@ def closed_loop_functions(law: Law) -> list[ca.Function]:
 # --- registry: compiled laws are controllers ------------------------------------------------
 
 _REGISTRY: dict[str, Law] = {}
+_LOCK = threading.RLock()  # one compile and registration at a time: threads may run laws at once
 
 
 @cache
@@ -211,17 +234,25 @@ def _compiled(law: Law) -> dict[str, ca.Function]:
     return generated.runtime_library(f"law_{law.name}", fns)
 
 
+def _claimed(law: Law) -> None:
+    """Refuse ``law`` if a different law of this process has its name."""
+    known = _REGISTRY.get(law.name)
+    if known is not None and known != law:
+        raise ParameterError(f"a different law named {law.name!r} is already in use; name this one "
+                             "otherwise", "controller")
+
+
 def compile_law(law: Law) -> Law:
     """Build, compile (once per content: the compile cache is keyed by the C's hash) and
-    register ``law`` in the catalogue; returns it. A second law under a name in use is refused."""
-    known = _REGISTRY.get(law.name)
-    if known is not None:
-        if known == law:
-            return known
-        raise ParameterError(f"a different law named {law.name!r} is already in use; name this one otherwise")
-    generated.register(_compiled(law))
-    catalogue().register(law.info())
-    _REGISTRY[law.name] = law
+    register ``law`` in the catalogue; returns it. A second law under a name in use is refused.
+    Safe from several threads: one compiles, the others wait for it."""
+    with _LOCK:
+        _claimed(law)
+        if _REGISTRY.get(law.name) == law:
+            return law
+        generated.register(_compiled(law))
+        catalogue().register(law.info())
+        _REGISTRY[law.name] = law
     return law
 
 

@@ -12,7 +12,7 @@ adaptive ones give up when they reach it, and a fixed-step run that would need m
 refused before it starts (:func:`check_fixed_steps`).
 
 The ranges of the inputs themselves (physical parameters, gains, states) are in
-:mod:`sipctl.params` and :func:`sipctl.simulation.runner`.
+:mod:`sipctl.params` and :mod:`sipctl.simulation.runner`.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import os
 import re
 import resource
 
-from sipctl.errors import ParameterError
+from sipctl.errors import ParameterError, setting
 
 # Measured with /usr/bin/time on `sipctl simulate --t-final 1000 --dt 0.001` (1e6 samples):
 # about 360 B per sample for the run and 680 B with a CSV written, 435 B with NPZ and a plot.
@@ -116,7 +116,7 @@ def check_points(points: float, bytes_per_point: float, what: str) -> None:
 def fixed_steps(horizon: float, dt: float, h: float) -> float:
     """How many steps a fixed-step run to ``horizon`` takes with steps of at most ``h`` that
     land on every output sample ``0, dt, 2 dt, ...`` (and on ``horizon``): as
-    :func:`sipctl.simulation.runner` steps (a float: may be huge)."""
+    :mod:`sipctl.simulation.runner` steps (a float: may be huge)."""
     per = max(1.0, math.ceil(min(dt / h, 1e300) - 1e-9))
     full = math.floor(min(horizon / dt, 1e300) + 1e-9)
     rest = horizon - full * dt if full < 1e300 else 0.0
@@ -128,7 +128,7 @@ def check_fixed_steps(horizon: float, dt: float, h: float, limit: float = MAX_ST
     """Refuse (:class:`ParameterError`) a fixed-step run that needs more than ``limit`` steps."""
     n = fixed_steps(horizon, dt, h)
     if n > limit:
-        raise ParameterError(f"a fixed-step run of {horizon:g} s with steps of h = {h:g} s takes about "
-                             f"{n:.3g} steps, more than the limit of {limit:,.0f} step attempts of a run; "
-                             "use a larger h or the adaptive integrator (integrator radau)", "h",
-                             "integrator")
+        raise ParameterError(f"a fixed-step run of {horizon:g} s with steps of {setting('h')} = {h:g} s "
+                             f"takes about {n:.3g} steps, more than the limit of {limit:,.0f} step attempts "
+                             f"of a run; use a larger {setting('h')} or the adaptive integrator "
+                             f"({setting('integrator')} radau)")

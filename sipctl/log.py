@@ -45,7 +45,8 @@ class _Lines(logging.Formatter):
 
 DEFAULT_HANDLER = _Stderr()
 DEFAULT_HANDLER.setFormatter(_Lines())
-if not logger.handlers:
+if not logger.handlers:  # an application that configured "sipctl" before importing it keeps that
     logger.addHandler(DEFAULT_HANDLER)
-    logger.setLevel(logging.INFO)
     logger.propagate = False
+if logger.level == logging.NOTSET:
+    logger.setLevel(logging.INFO)

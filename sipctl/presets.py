@@ -32,6 +32,11 @@ def paper_gains(controller: str, k: float) -> tuple[float, ...]:
     return catalogue().controller(controller).default_gains(k)
 
 
+def fig3_K_B() -> float:
+    """The ``K_B`` of the paper's Fig. 3: Table I's (the catalogue's first IDA-PBC defaults)."""
+    return catalogue().controller("ida-pbc").default_gain("K_B")
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One preset: controller, stiffness, start (angles or :data:`Q_SV`) and gains."""

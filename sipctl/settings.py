@@ -34,7 +34,7 @@ from sipctl import checks
 from sipctl.angles import parse_number, parse_pair
 from sipctl.errors import ParameterError
 from sipctl.model.catalogue import Controller, ControllerInfo, catalogue, controller, gain_values
-from sipctl.params import Gains, PhysicalParams
+from sipctl.params import Gains, PhysicalParams, check_gain
 from sipctl.presets import Q_SV, get_scenario, q_sv
 from sipctl.simulation.integrators import FIXED_STEP, PYTHON_LAWS, integrator
 from sipctl.simulation.runner import simulate
@@ -168,7 +168,7 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
     law = None  # a law of one's own: a Law (compiled when it runs) or a Python callable
     if own is not None and not isinstance(own, str):
         if isinstance(own, laws.Law):
-            law, flags["controller"] = own, own.name
+            law, flags["controller"] = own.validate(), own.name
         elif callable(own):
             law, flags["controller"] = laws.PythonLaw(own), laws.PYTHON
             _check_python_law(flags)
@@ -215,7 +215,7 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
                    hold=num["hold"], t_cap=num["t_cap"], control_rate=rate, h=h, law=law)
 
 
-PYTHON_LAW_INTEGRATOR = "scipy-radau"  # a callable runs on SciPy (see benchmarks/results.md)
+PYTHON_LAW_INTEGRATOR = PYTHON_LAWS[0]  # a callable runs on the registry's first that can: SciPy's Radau
 
 
 def _check_python_law(flags: dict) -> None:
@@ -299,9 +299,9 @@ def _gains(info: ControllerInfo, params: PhysicalParams, levels) -> Gains:
                 raise ParameterError(f"{key} must be {len(members)} numbers ({' '.join(members)}), "
                                      f"got {value!r}",
                                      key)
-            parsed[name] = [parse_number(v, key) for v in parts]
-        else:
-            parsed[name] = parse_number(value, key)
+            parsed[name] = [check_gain(key, parse_number(v, key)) for v in parts]
+        else:  # checked here, under the key the user wrote (KP, not K_P, which PD has too)
+            parsed[name] = check_gain(key, parse_number(value, key))
     return info.check(gain_values(info, parsed, params.k))
 
 

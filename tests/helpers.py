@@ -1,7 +1,7 @@
 """Helpers that more than one test module uses; tests import them from here, never from
 another test module.
 
-``sipctl(...)`` runs :func:`sipctl.cli.commands`, the function the ``sipctl`` script and
+``sipctl(...)`` runs :func:`sipctl.cli.commands.main`, the function the ``sipctl`` script and
 ``python -m sipctl`` call, in this process with its stdout, stderr and exit code captured (a
 subprocess would spend 0.3 s importing NumPy and CasADi each time); ``process=True`` runs
 ``python -m sipctl`` in a subprocess instead, for what only a process shows (the interpreter's

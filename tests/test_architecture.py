@@ -176,3 +176,26 @@ def test_every_file_the_docs_and_docstrings_name_exists():
     missing = sorted({f"{f.relative_to(ROOT)}: {m.group(1)}" for f in files
                       for m in pattern.finditer(f.read_text()) if not (ROOT / m.group(1)).exists()})
     assert missing == []
+
+
+def test_an_application_that_configured_the_logger_first_keeps_its_configuration():
+    """Importing sipctl after ``logging.getLogger("sipctl").setLevel(WARNING)`` keeps WARNING
+    (the library's INFO default only fills a level nobody set), and a handler set up first is
+    the only one."""
+    import subprocess
+    import sys
+
+    code = ("import logging\nlog = logging.getLogger('sipctl')\nlog.setLevel(logging.WARNING)\n"
+            "import sipctl.log\nassert log.level == logging.WARNING, log.level\n"
+            "assert log.handlers == [sipctl.log.DEFAULT_HANDLER]\n")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    code = ("import logging\nlog = logging.getLogger('sipctl')\nh = logging.NullHandler()\n"
+            "log.addHandler(h)\nimport sipctl.log\nassert log.handlers == [h], log.handlers\n")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    default = subprocess.run([sys.executable, "-c", "import logging, sipctl.log\n"
+                              "log = logging.getLogger('sipctl')\n"
+                              "assert log.level == logging.INFO and len(log.handlers) == 1"],
+                             cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert default.returncode == 0, default.stderr

@@ -164,3 +164,62 @@ def test_the_runtime_imports_no_sympy_when_a_law_is_compiled(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
+
+
+def test_a_bad_law_is_refused_when_resolved_before_anything_compiles(monkeypatch):
+    """The resolver builds the law's torque once, symbolically: a law that gives two torques, or
+    whose name another law holds, is refused by ``resolve``, and nothing is compiled for it."""
+    from sipctl import laws, settings
+
+    def never(law):
+        raise AssertionError(f"{law.name} was compiled")
+
+    monkeypatch.setattr(laws, "_compiled", never)
+    two = Law("two_torques_early", (), lambda q, dq, q_d, g, model: ca.vertcat(q[0], q[1]))
+    with pytest.raises(sipctl.ParameterError, match="one torque"):
+        settings.resolve({"controller": two})
+    monkeypatch.setitem(laws._REGISTRY, "taken_early", Law("taken_early", (), lambda *a: 0.0))
+    with pytest.raises(sipctl.ParameterError, match="already in use"):
+        settings.resolve({"controller": Law("taken_early", ("K",), lambda *a: 1.0, defaults=[1])})
+    spec = settings.resolve({"controller": Law("fine_early", ("K",), lambda q, *a: q[0], defaults=[2])})
+    assert spec.gains.values == (2.0,)  # defaults given as a list: the law stays hashable
+
+
+def test_laws_compiled_from_several_threads_at_once_are_compiled_once(monkeypatch):
+    """compile_law from four threads: one builds, the others wait; the catalogue is replaced,
+    never changed under a reader (a snapshot taken before stays as it was)."""
+    import threading
+
+    from sipctl import laws
+    from sipctl.model.catalogue import catalogue
+
+    monkeypatch.setenv("SIPCTL_BACKEND", "serialized")
+    built = []
+    real = laws._compiled
+
+    def counting(law):
+        built.append(law.name)
+        return real(law)
+
+    monkeypatch.setattr(laws, "_compiled", counting)
+    # the registrations of this test end with it: the catalogue, the registry, the functions
+    monkeypatch.setattr(catalogue(), "_controllers", catalogue()._controllers)
+    monkeypatch.setattr(laws, "_REGISTRY", dict(laws._REGISTRY))
+    monkeypatch.setattr(generated, "_RUNTIME", dict(generated._RUNTIME))
+    law = Law("threaded_zero", (), lambda q, dq, q_d, g, m: 0 * q[0])
+    before = catalogue().controllers
+    errors = []
+
+    def compile_it():
+        try:
+            compile_law(law)
+        except Exception as err:  # noqa: BLE001 - the test reports any
+            errors.append(err)
+
+    threads = [threading.Thread(target=compile_it) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors and built == ["threaded_zero"]
+    assert "threaded_zero" in catalogue().controllers and "threaded_zero" not in before

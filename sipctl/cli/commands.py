@@ -359,7 +359,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             _silence_stdout()
         text = str(err)
         if isinstance(err, ParameterError) and parser is not None:
-            text = in_cli_terms(text, err.parameters, _options(parser, argv))
+            options = _options(parser, argv)
+            marked = err.render(lambda name: options.get(name, name))
+            text = marked if marked is not None else in_cli_terms(text, err.parameters, options)
         print(f"sipctl: error: {text}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt as err:
@@ -391,9 +393,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def entry() -> int:
     """The ``sipctl`` program (its console script and ``python -m sipctl``): :func:`main` in a
-    process of its own, whose matplotlib, if it ever draws, uses the Agg backend (the CLI writes
-    files, never opens windows); a library caller's backend is never touched."""
-    os.environ.setdefault("MPLBACKEND", "Agg")
+    process of its own. No matplotlib backend is chosen: every figure draws on its own Agg canvas
+    and is written to a file (:mod:`sipctl.plots.common`), so none is needed."""
     return main()
 
 

@@ -152,11 +152,16 @@ def gain_help(info: ControllerInfo, index: int) -> str:
             + (f": {', '.join(p for p in (g.description, g.unit) if p)}" if g.description else ""))
 
 
+def _equation(text: str) -> str:
+    """``eq. (21)`` for an equation number, a section as it is (``Sec. IV-B-1``)."""
+    return f"eq. {text}" if text.startswith("(") else text
+
+
 def controller_help() -> str:
     """The controllers to choose from, each with its equation."""
     cat = catalogue()
-    return ", ".join(f"{c.label} ({c.equation})" for c in cat.controllers.values() if c.builtin) + \
-        f"; default {cat.controller('ida-pbc').label}; or a sipctl.Law from Python"
+    choices = ", ".join(f"{c.label} ({_equation(c.equation)})" for c in cat.controllers.values() if c.builtin)
+    return f"{choices}; default {cat.controller('ida-pbc').label}; or a sipctl.Law from Python"
 
 
 def integrator_help() -> str:

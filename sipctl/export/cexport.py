@@ -49,7 +49,7 @@ from sipctl.model import generated
 from sipctl.model.catalogue import ControllerInfo, catalogue, model
 from sipctl.model.catalogue import controller as make_controller
 from sipctl.params import PhysicalParams
-from sipctl.presets import get_scenario, scenarios
+from sipctl.presets import Q_SV, get_scenario, scenarios
 from sipctl.simulation.divergence import DIVERGENCE_BOUND
 from sipctl.simulation.trajectory import Trajectory
 
@@ -126,14 +126,15 @@ class ExportedLaw:
 @cache
 def laws() -> dict[str, ExportedLaw]:
     """The exportable controllers: the built-in ones with gains (``none`` has nothing to export),
-    each with the preset its closed-loop program starts from: the last preset that runs it (for
-    the paper's controllers, their run of Fig. 5), else the first preset (Table I, test 1)."""
+    each with the preset its closed-loop program starts from: the first preset that runs it from
+    the side equilibrium ``q_sv`` (IDA-PBC: Table I, test 2; PD and FL: their runs of Fig. 5),
+    else the first preset (Table I, test 1)."""
     presets = list(scenarios().values())
     out = {}
     for info in catalogue().controllers.values():
         if info.builtin and info.gains:
-            runs = [sc.name for sc in presets if sc.controller == info.label]
-            out[info.label] = ExportedLaw(info, runs[-1] if runs else presets[0].name)
+            runs = [sc.name for sc in presets if sc.controller == info.label and sc.q0 == Q_SV]
+            out[info.label] = ExportedLaw(info, runs[0] if runs else presets[0].name)
     return out
 
 

@@ -6,7 +6,7 @@ interface); :func:`mapped` is one function mapped over ``n`` columns, built once
 
 from __future__ import annotations
 
-from functools import cache
+import threading
 
 import numpy as np
 
@@ -34,8 +34,15 @@ class BufferedCall:
         return self.res
 
 
-@cache
+_PER_THREAD = threading.local()  # a BufferedCall's arrays are its own: one per thread
+
+
 def mapped(name: str, n: int) -> BufferedCall:
     """Function ``name`` (:func:`sipctl.model.generated.function`) mapped over ``n`` columns,
-    called zero-copy (column-major flat inputs); built once per ``(name, n)``."""
-    return BufferedCall(generated.function(name).map(n))
+    called zero-copy (column-major flat inputs); built once per ``(name, n)`` and thread (the
+    buffers are the call's, so two threads never share one)."""
+    calls = _PER_THREAD.__dict__.setdefault("calls", {})
+    call = calls.get((name, n))
+    if call is None:
+        call = calls[name, n] = BufferedCall(generated.function(name).map(n))
+    return call

@@ -18,6 +18,7 @@ stabilising).
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from functools import cache
@@ -138,6 +139,7 @@ class ControllerInfo:
     example_gains: tuple[float, ...] | None = None
     quadrature: bool = True  # does the law evaluate backbone integrals?
     builtin: bool = True
+    holds: str | None = None  # the gain that, the others 0, is the law's constant torque
 
     @property
     def gain_names(self) -> tuple[str, ...]:
@@ -165,6 +167,10 @@ class ControllerInfo:
             if k is not None and row.k <= k:
                 chosen = row
         return chosen.values
+
+    def default_gain(self, name: str, k: float | None = None) -> float:
+        """The default of gain ``name`` at stiffness ``k`` (:meth:`default_gains`)."""
+        return self.default_gains(k)[self.gain_names.index(name)]
 
     def canonical(self, key: str) -> str:
         """The name of gain ``key``: ``K_P`` for ``KP``, ``kp`` or ``K_P`` (case and ``_``
@@ -202,7 +208,7 @@ def _controller_info(name: str, entry: Mapping) -> ControllerInfo:
         functions=dict(entry.get("functions", {})),
         groups={k: tuple(v) for k, v in entry.get("groups", {}).items()},
         example_gains=None if entry.get("example_gains") is None else tuple(entry["example_gains"]),
-        quadrature=bool(entry.get("quadrature", True)))
+        quadrature=bool(entry.get("quadrature", True)), holds=entry.get("holds"))
 
 
 def _model_info(name: str, entry: Mapping) -> ModelInfo:
@@ -229,6 +235,7 @@ class Catalogue:
             entries = manifest["controllers"]
             order = manifest.get("controller_order", list(entries))
             self._controllers = {n: _controller_info(n, entries[n]) for n in order}
+            self._lock = threading.Lock()
         except (KeyError, TypeError) as err:
             raise GeneratedCodeError(f"the manifest has no catalogue of the model and its controllers "
                                      f"({err}): run `make derive`") from None
@@ -262,15 +269,28 @@ class Catalogue:
             raise ParameterError(f"unknown controller {name!r}; choose from {', '.join(self.labels)}")
         return found
 
+    def hold(self) -> tuple[ControllerInfo, str]:
+        """The controller that holds a constant torque, and the gain that sets it (the
+        manifest's ``holds``, checked by ``derive/``: state feedback with ``K = 0``,
+        ``tau = tau_ff``): what the zero-order hold of a sampled law runs between samples."""
+        found = next((c for c in self._controllers.values() if c.builtin and c.holds), None)
+        if found is None:
+            raise GeneratedCodeError("no generated controller holds a constant torque (the "
+                                     "manifest's 'holds'): run `make derive`")
+        return found, found.holds  # type: ignore[return-value]
+
     def register(self, info: ControllerInfo) -> None:
         """Add a controller built at run time (its functions registered with
-        :func:`sipctl.model.generated.register`); a built-in name is refused."""
-        known = self._controllers.get(info.name)
-        if known is not None and known.builtin:
-            raise ParameterError(f"{info.name!r} is a built-in controller", "controller")
-        if any(c.label == info.label and c.name != info.name for c in self._controllers.values()):
-            raise ParameterError(f"{info.label!r} names another controller", "controller")
-        self._controllers[info.name] = info
+        :func:`sipctl.model.generated.register`); a built-in name is refused. Copy on write:
+        a reader in another thread sees the catalogue before or after, never half of it."""
+        with self._lock:
+            current = self._controllers
+            known = current.get(info.name)
+            if known is not None and known.builtin:
+                raise ParameterError(f"{info.name!r} is a built-in controller", "controller")
+            if any(c.label == info.label and c.name != info.name for c in current.values()):
+                raise ParameterError(f"{info.label!r} names another controller", "controller")
+            self._controllers = {**current, info.name: info}
 
 
 @cache

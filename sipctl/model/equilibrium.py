@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sipctl.errors import ParameterError
+from sipctl.errors import ParameterError, setting
 from sipctl.model.calls import mapped
 from sipctl.model.catalogue import model
 from sipctl.params import MAX_TORQUE, PhysicalParams
@@ -160,8 +160,8 @@ def start_grid(box: tuple[float, float]) -> tuple[int, int]:
     if n[0] * n[1] > MAX_STARTS:
         raise ParameterError(f"a search box of |th0| <= {box[0]:.4g}, |th1| <= {box[1]:.4g} needs "
                              f"{n[0] * n[1]:.3g} Newton starts at the spacing of pi/5 rad, more than "
-                             f"the limit of {MAX_STARTS}: choose a smaller box "
-                             f"(the default is 4*pi 8*pi)", "box")
+                             f"the limit of {MAX_STARTS}: choose a smaller {setting('box')} "
+                             f"(the default is 4*pi 8*pi)")
     return n
 
 

@@ -69,7 +69,8 @@ def generated_dir() -> Path:
     for path in candidates:
         if (path / "manifest.json").is_file():
             return path
-    raise GeneratedCodeError(f"no generated code in {candidates[-1]}: run `make derive`")
+    raise GeneratedCodeError(f"no generated code (manifest.json) in {' or '.join(map(str, candidates))}: "
+                             "run `make derive`")
 
 
 @cache

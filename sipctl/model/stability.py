@@ -28,21 +28,28 @@ def _ida_pbc() -> ControllerInfo:
     return catalogue().controller("ida-pbc")
 
 
+def ida_pbc_gain(value: float | None, gain: str) -> float:
+    """``value``, or IDA-PBC's first-row default of ``gain`` (Table I, ``k = 1``)."""
+    return _ida_pbc().default_gain(gain) if value is None else value
+
+
 def _boundary(params: PhysicalParams, gains: np.ndarray) -> tuple[float, float, float]:
     thr, kp_min, k_min = model().function("stability_boundary")(params.vector(), gains)
     return float(thr), float(kp_min), float(k_min)
 
 
-def stability_report(params: PhysicalParams, K_B: float, K_P: float | None = None,
-                     K_V: float = 1.0) -> dict:
+def stability_report(params: PhysicalParams, K_B: float | None = None, K_P: float | None = None,
+                     K_V: float | None = None) -> dict:
     """The open-loop threshold of eq. (3) and the exact closed-loop bound on ``K_P``.
 
     Keys: ``open_loop_threshold`` (the bound on ``k/(l g m)`` of eq. (3)), ``k_over_lgm``,
     ``open_loop_stable`` (``k > threshold l g m``; ``k_over_lgm`` is ``None`` when
     ``l g m = 0``), ``kp_min`` (``None`` when ``k <= k_min``: then no ``K_P``
     stabilises), ``k_min``, ``formula`` and ``open_loop_formula`` (text), and, if ``K_P`` is
-    given, ``closed_loop_stable`` from the formula and from the eigenvalues of (23).
+    given, ``closed_loop_stable`` from the formula and from the eigenvalues of (23). ``K_B`` and
+    ``K_V`` default to the catalogue's first row of IDA-PBC defaults (Table I, ``k = 1``).
     """
+    K_B, K_V = ida_pbc_gain(K_B, "K_B"), ida_pbc_gain(K_V, "K_V")
     K_B, K_V = check_gain("KB (K_B)", K_B), check_gain("KV (K_V)", K_V)
     K_P = None if K_P is None else check_gain("KP (K_P)", K_P)
     kp = 0.0 if K_P is None else K_P
@@ -95,12 +102,14 @@ class StabilityMap:
     k_open_loop: float  # above this k the open loop is already stable, eq. (3)
 
 
-def stability_map(params: PhysicalParams, K_B: float, k_values: np.ndarray, kp_values: np.ndarray,
-                  K_V: float = 1.0, n_curve: int = 400, k_curve: np.ndarray | None = None) -> StabilityMap:
+def stability_map(params: PhysicalParams, K_B: float | None, k_values: np.ndarray, kp_values: np.ndarray,
+                  K_V: float | None = None, n_curve: int = 400,
+                  k_curve: np.ndarray | None = None) -> StabilityMap:
     """Sample the linearisation (23) on the grid ``k_values x kp_values`` (one batched call;
     points ordered ``K_P``-major, as ``np.meshgrid(k_values, kp_values)``) and evaluate the
     exact boundary at ``k_curve`` (default: ``n_curve`` points over the ``k`` range); the
-    data of Fig. 3."""
+    data of Fig. 3. ``K_B``, ``K_V``: ``None`` for the catalogue's first row of defaults."""
+    K_B, K_V = ida_pbc_gain(K_B, "K_B"), ida_pbc_gain(K_V, "K_V")
     _ida_pbc().check((K_B, 0.0, K_V))  # the law's own constraints (K_B > 0)
     kk, pp = (a.ravel() for a in np.meshgrid(np.asarray(k_values, float), np.asarray(kp_values, float)))
     n, info = kk.size, model()

@@ -15,6 +15,7 @@ from sipctl.model.catalogue import catalogue
 from sipctl.params import PhysicalParams
 from sipctl.plots.analysis import equilibria_figure, stability_figure
 from sipctl.plots.common import save
+from sipctl.presets import fig3_K_B
 
 TAU_RANGE = (-12.0, 12.0, 97)  # Fig. 2a sweep, N m
 K_RANGE = (0.2, 5.0, 73)  # Fig. 2b sweep, N m
@@ -50,7 +51,9 @@ def table1_gains(K_B: float) -> list[tuple[float, float, str]]:
             if row.values[i_b] == K_B]
 
 
-def figure3(params: PhysicalParams, K_B: float, path: str | Path, K_V: float = 1.0) -> Path:
-    """Fig. 3 at ``K_B``, with Table I's gains marked where they have this ``K_B``."""
+def figure3(params: PhysicalParams, K_B: float | None, path: str | Path, K_V: float | None = None) -> Path:
+    """Fig. 3 at ``K_B`` (``None``: :func:`fig3_K_B`), with Table I's gains marked where they
+    have this ``K_B``."""
+    K_B = fig3_K_B() if K_B is None else K_B
     smap = analysis.stability_map(params, K_B, FIG3_K, FIG3_KP, K_V=K_V)
     return save(stability_figure(smap, table1_gains(K_B)), path)

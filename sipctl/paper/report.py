@@ -28,7 +28,7 @@ from sipctl.paper.comparison import (
     ordering,
     worst,
 )
-from sipctl.presets import FIG5, TABLE1, scenarios
+from sipctl.presets import FIG5, TABLE1, fig3_K_B, scenarios
 from sipctl.settings import summary
 
 if TYPE_CHECKING:
@@ -285,7 +285,8 @@ def report(rep: Reproduction, t_final: float, dt: float, integrator: str, rtol: 
               "Fig. 2: equilibria of eq. (2) over the torque at k = 1 (a) and over the stiffness at "
               "tau = 0 (b); stable = the potential's Hessian is positive definite.", "",
               "![Fig. 2](fig2.png)", "",
-              "Fig. 3: closed-loop stability of the vertical with IDA-PBC at K_B = 10; points from the "
+              f"Fig. 3: closed-loop stability of the vertical with IDA-PBC at K_B = {fig3_K_B():g}; "
+              "points from the "
               "eigenvalues of the linearisation (23), curve the exact boundary from the derivation: "
               f"`{generated.manifest()['stability']['closed_loop']}`.", "",
               "![Fig. 3](fig3.png)", "",

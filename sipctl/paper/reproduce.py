@@ -22,7 +22,7 @@ from sipctl.paper import comparison
 from sipctl.paper.figures import K_RANGE, TAU_RANGE, figure2, figure3
 from sipctl.paper.report import Reproduction, report
 from sipctl.params import PhysicalParams
-from sipctl.presets import FIG5, TABLE1, scenarios
+from sipctl.presets import FIG5, TABLE1, fig3_K_B, scenarios
 from sipctl.settings import DEFAULTS, execute, resolve
 from sipctl.simulation.trajectory import Trajectory
 
@@ -85,8 +85,8 @@ def reproduce(out_dir: str | Path, t_final: float = PAPER_HORIZON_S, dt: float =
     params = PhysicalParams()
     say(f"Fig. 2: equilibria of eq. (2) over {TAU_RANGE[2]} torques and {K_RANGE[2]} stiffnesses")
     rep.files.append(figure2(params, out / "fig2.png"))
-    say("Fig. 3: closed-loop stability map at K_B = 10")
-    rep.files.append(figure3(params, 10.0, out / "fig3.png"))
+    say(f"Fig. 3: closed-loop stability map at K_B = {fig3_K_B():g}")
+    rep.files.append(figure3(params, None, out / "fig3.png"))
     if study != "none":
         say(f"Sec. IV-C study ({study}): horizons {', '.join(f'{T:g}' for T in comparison.HORIZONS)} s "
             "and the hypotheses (a)-(h)")

@@ -37,6 +37,11 @@ def message(t: float, detail: str = "") -> str:
     return f"diverged at t = {t:.6g} s: |state| > {DIVERGENCE_BOUND:g}" + (f" ({detail})" if detail else "")
 
 
+def torque_message(t: float, tau: float) -> str:
+    """What every integrator says of a sampled law that gave a non-finite torque at ``t``."""
+    return f"diverged at t = {t:.6g} s: the law gave tau = {tau}"
+
+
 def crossing(dense: Callable[[float], np.ndarray], t0: float, t1: float) -> float:
     """The time in ``[t0, t1]`` where the dense output ``dense`` of one step reaches
     :data:`DIVERGENCE_BOUND` (within at ``t0``, beyond or non-finite at ``t1``): what a

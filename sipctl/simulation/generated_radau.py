@@ -169,14 +169,12 @@ class Driver:
                                          f"{divergence.MAX_ATTEMPTS} step attempts")
 
 
-HOLD_CONTROLLER = "state_feedback"  # with K = 0 it holds tau_ff: the zero-order hold
-
-
 def _hold_gains(tau: float) -> np.ndarray:
-    """The gains of :data:`HOLD_CONTROLLER` that hold the torque ``tau``: ``K = 0``, ``tau_ff = tau``."""
-    info = catalogue().controller(HOLD_CONTROLLER)
+    """The gains of the catalogue's hold controller (:meth:`~sipctl.model.catalogue.Catalogue.hold`)
+    that hold the torque ``tau``: the others 0."""
+    info, held = catalogue().hold()
     gains = np.zeros(len(info.gain_names))
-    gains[info.gain_names.index("tau_ff")] = tau
+    gains[info.gain_names.index(held)] = tau
     return gains
 
 
@@ -212,7 +210,8 @@ class GeneratedRadau(Integrator):
         """Sampled control with zero-order hold: at ``t_k = k / rate`` the controller's generated
         law ``ctrl_<c>`` reads the state ``x(t_k)`` (through its model parameters) and its torque
         ``tau_k`` is held on ``[t_k, t_k+1)``, while the plant is integrated by the generated
-        Radau IIA driver of :data:`HOLD_CONTROLLER` with ``K = 0`` and ``tau_ff = tau_k``, each
+        Radau IIA driver of the catalogue's hold controller (state feedback, ``K = 0``,
+        ``tau_ff = tau_k``: :meth:`~sipctl.model.catalogue.Catalogue.hold`), each
         period's last step landing on ``t_k+1``. The torque applied at each sample is returned
         too (at a period boundary the new one; at the last sample the one the law gives there)."""
         q_d, plant, gains, model = problem.args
@@ -222,7 +221,7 @@ class GeneratedRadau(Integrator):
         def control(x) -> float:
             return float(law(x, q_d, model, gains)[0][0])
 
-        drv = Driver(catalogue().controller(HOLD_CONTROLLER), problem.rtol, problem.atol, problem.x0)
+        drv = Driver(catalogue().hold()[0], problem.rtol, problem.atol, problem.x0)
         T = grid[-1]
         edges = np.arange(int(math.floor(T * rate + 1e-9)) + 1) / rate
         edges = np.r_[edges, T] if edges[-1] < T * (1 - 1e-12) else edges
@@ -234,7 +233,7 @@ class GeneratedRadau(Integrator):
         for k in range(len(edges) - 1):
             tau_k = control(s[X])
             if not math.isfinite(tau_k):
-                status, message = "diverged", f"diverged at t = {edges[k]:.6g} s: the law gave tau = {tau_k}"
+                status, message = "diverged", divergence.torque_message(edges[k], tau_k)
                 break
             held_tau.append(tau_k)
             s = radau.restart(s)  # the right-hand side jumps with the new torque

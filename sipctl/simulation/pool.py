@@ -4,7 +4,7 @@
 generated ``integrate_batch_<c>`` (64 runs per C call, each advanced by hundreds of
 error-controlled Radau IIA attempts on the generated code's threads) and keeps, per run, the
 figures of merit of :mod:`sipctl.metrics` on the same output grid as
-:func:`sipctl.simulation.runner`: settling, RMSE, cost, peak torque.
+:mod:`sipctl.simulation.runner`: settling, RMSE, cost, peak torque.
 """
 
 from __future__ import annotations
@@ -122,7 +122,7 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
     res = PoolResult(x_final=x0.copy(), t_end=np.zeros(n), status=np.zeros(n, dtype=np.int8),
                      peak_torque=np.zeros(n), settle_time=np.full(n, np.nan),
                      last_outside=np.full(n, -1, dtype=np.int64), max_abs_theta=np.abs(x0[:, :nq]),
-                     sq_error=np.zeros((n, 2)),
+                     sq_error=np.zeros((n, nq)),
                      samples=np.ones(n, dtype=np.int64), torque_integral=np.zeros(n),
                      steps=np.zeros(n, dtype=np.int64), rejected=np.zeros(n, dtype=np.int64),
                      attempts=np.zeros(n, dtype=np.int64))

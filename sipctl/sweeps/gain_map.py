@@ -51,15 +51,16 @@ class GainMap:
                 "disagreements_off_boundary": int(len(self.disagreements())), "k_min": self.k_min}
 
 
-def gains(k_values: Sequence[float], kp_values: Sequence[float], K_B: float = 10.0, K_V: float = 1.0,
-          params: PhysicalParams | None = None, progress: Progress | None = None) -> GainMap:
+def gains(k_values: Sequence[float], kp_values: Sequence[float], K_B: float | None = None,
+          K_V: float | None = None, params: PhysicalParams | None = None,
+          progress: Progress | None = None) -> GainMap:
     """Fig. 3: closed-loop stability of the upright equilibrium over a ``k x K_P`` grid.
 
     For each point, the eigenvalues of the generated Jacobian of ``closed_loop_ida_pbc`` at
     ``x = 0, q_d = 0`` (eq. (23)) and, next to them, the exact condition
     ``k > k_min and K_P > kp_min`` of the derivation (``stability_boundary``), both from
     :func:`sipctl.model.stability.stability_map`. ``params`` supplies ``m, l, D, g, beta`` (its ``k``
-    is replaced by the grid's).
+    is replaced by the grid's); ``K_B``, ``K_V`` default to Table I's ``k = 1`` row (the catalogue).
     """
     params = params or PhysicalParams()
     k_values = np.asarray(k_values, dtype=float)
@@ -71,6 +72,7 @@ def gains(k_values: Sequence[float], kp_values: Sequence[float], K_B: float = 10
         if not np.all(np.isfinite(values) & (np.abs(values) <= bound)):
             raise ParameterError(f"the {name} values must be finite and at most {bound:g} in magnitude")
     limits.check_points(float(nk) * npp, GAIN_MAP_BYTES_PER_POINT, "a gain map")
+    K_B, K_V = analysis.ida_pbc_gain(K_B, "K_B"), analysis.ida_pbc_gain(K_V, "K_V")
     smap = analysis.stability_map(params, K_B, k_values, kp_values, K_V, k_curve=k_values)
     max_re = smap.max_real_eig.reshape(npp, nk).T  # meshgrid order is K_P-major
     kp_min = smap.kp_curve  # NaN where k <= k_min: no K_P stabilises

@@ -14,7 +14,7 @@ from sipctl import limits
 from sipctl.angles import parse_integer
 from sipctl.errors import ParameterError
 from sipctl.metrics import SETTLE_TOL
-from sipctl.model.catalogue import Controller
+from sipctl.model.catalogue import Controller, model
 from sipctl.model.equilibrium import side_equilibrium
 from sipctl.params import PhysicalParams
 from sipctl.sweeps import store
@@ -55,7 +55,7 @@ class RobustnessResult:
 
         return {**self.meta, "runs": int(d.sum()),
                 "success_rate": float(self.success[d].mean()) if d.any() else 0.0,
-                "rmse_theta0": q(self.rmse[d, 0]), "rmse_theta1": q(self.rmse[d, 1]),
+                **{f"rmse_{name}": q(self.rmse[d, i]) for i, name in enumerate(model().configuration)},
                 "cost": q(self.cost[d])}
 
 
@@ -106,7 +106,7 @@ def robustness(ctrl: Controller, nominal: PhysicalParams, spread: float = 0.1, n
         store.resume_into(path, resume, meta, arrays, inputs=("plants",))
         checkpoint = store.Checkpoint(path, meta, arrays)
         todo = np.flatnonzero(arrays["status"] == 0)
-        x0 = np.tile([*q0, 0.0, 0.0], (len(todo), 1))
+        x0 = np.tile(np.r_[q0, np.zeros(len(q0))], (len(todo), 1))  # from rest
         on_done = recorder(todo, arrays, q_d, checkpoint, progress, {
             "success": lambda r: np.isfinite(r.settle_time), "rmse": lambda r: r.rmse,
             "cost": lambda r: r.control_cost})

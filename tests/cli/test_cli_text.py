@@ -140,3 +140,37 @@ def test_a_run_that_has_not_settled_says_by_when_and_how_to_go_on():
     assert "hint: a longer --t-final, or --t-final auto" in out
     code, out, _ = run("simulate", "--scenario", "table1-3", "--t-final", "auto")
     assert code == 0 and "reached q_d" in out and "hint" not in out
+
+
+def test_settings_marked_in_a_message_are_the_only_words_spelt_as_options():
+    """A library error marks the words that are settings (sipctl.errors.setting): Python prints
+    the names, the command line its options, and no other word is touched (the fixed-step
+    limit used to read "the adaptive --integrator (--integrator radau)")."""
+    import pickle
+
+    import sipctl as lib
+    from sipctl.errors import ParameterError, setting
+
+    with pytest.raises(ParameterError) as caught:
+        lib.simulate(integrator="rk4", h=1e-9)
+    text = str(caught.value)
+    assert "use a larger h or the adaptive integrator (integrator radau)" in text
+    assert "\x1f" not in text and caught.value.parameters == ("h", "integrator")
+    again = pickle.loads(pickle.dumps(caught.value))  # as a Dask worker's error arrives
+    assert str(again) == text and again.render(str.upper) == caught.value.render(str.upper)
+    done = sipctl("simulate", "--integrator", "rk4", "--h", "1e-9")
+    assert done.returncode == 2
+    assert "use a larger --h or the adaptive integrator (--integrator radau)" in done.stderr
+    assert "steps of --h = 1e-09 s" in done.stderr
+    err = ParameterError(f"{setting('box')} box: choose a smaller {setting('box')}")
+    assert str(err) == "box box: choose a smaller box" and err.render(lambda n: "--" + n) == \
+        "--box box: choose a smaller --box"
+
+
+def test_a_gain_is_named_by_the_option_that_set_it():
+    """A gain out of range is named by the option the user wrote: --KP, or --pd-kp for PD's
+    K_P (the paper's name K_P is both); a law's own constraint by the paper's name (K_B > 0)."""
+    for args, option in ((("--KB", "0"), "K_B must be > 0"), (("--KP", "1e300"), "--KP must be at most"),
+                         (("--controller", "pd", "--pd-kp", "1e300"), "--pd-kp must be at most")):
+        done = sipctl("simulate", *args)
+        assert done.returncode == 2 and option in done.stderr, done.stderr

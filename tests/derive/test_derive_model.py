@@ -93,3 +93,18 @@ def test_moments_agree_with_mpmath_adaptive_quadrature_to_28_digits(th):
             f = mpmath.cos if trig == "cos" else mpmath.sin
             ref = mpmath.quad(lambda x, n=n, f=f: x**n * f(t0 * x + t1 * x**2 / 2), nodes)
             assert abs(got[atom] - ref) < mpmath.mpf(10) ** -28, (atom, got[atom], ref)
+
+
+def test_the_hold_is_checked_symbolically():
+    """derive/ writes ``holds`` only where, with the other gains 0, the law is that gain for
+    every state (state feedback: tau = tau_ff); a wrong claim stops the derivation."""
+    import dataclasses
+
+    from derive import controllers
+
+    specs = {s.name: s for s in controllers.controller_specs()}
+    assert controllers.catalogue_entry(specs["state_feedback"])["holds"] == "tau_ff"
+    with pytest.raises(ValueError, match="not tau = K0"):
+        controllers.catalogue_entry(dataclasses.replace(specs["state_feedback"], holds="K0"))
+    with pytest.raises(ValueError, match="not tau = K_P"):
+        controllers.catalogue_entry(dataclasses.replace(specs["ida_pbc"], holds="K_P"))

@@ -307,3 +307,13 @@ def test_the_exported_c_closed_loop_matches_sampled_control_in_the_toolkit(expor
         errors.append(np.abs(c.x - toolkit.x).max())
         assert np.abs(c.tau - toolkit.tau).max() < 1e-9
     assert errors[1] < 1e-9 < errors[0] < 1e-6  # RK4: 4^4 = 256 times smaller with 4x the substeps
+
+
+def test_each_exported_closed_loop_starts_from_its_paper_run():
+    """The closed-loop program of each law starts where the paper runs it from ``q_sv``:
+    IDA-PBC Table I test 2, PD and FL their runs of Fig. 5; state feedback (no paper run)
+    Table I test 1."""
+    from sipctl.export import cexport
+
+    assert {n: lw.closed_loop for n, lw in cexport.laws().items()} == {
+        "ida-pbc": "table1-2", "pd": "fig5-pd", "fl": "fig5-fl", "state-feedback": "table1-1"}

@@ -80,3 +80,37 @@ def test_a_gain_that_must_be_positive_is_refused_by_the_catalogue():
     with pytest.raises(ParameterError, match="K_B must be > 0") as err:
         controller("ida-pbc", {"K_B": 0.0})
     assert err.value.parameters == ("K_B",)
+
+
+def test_mapped_calls_are_per_thread():
+    """A BufferedCall's arrays are its own: two threads never share one (they would overwrite
+    each other's inputs between setting and triggering)."""
+    import threading
+
+    from sipctl.model.calls import mapped
+    from sipctl.model.catalogue import model
+
+    name = model().function_name("static")
+    here = mapped(name, 4)
+    assert mapped(name, 4) is here
+    other = []
+    t = threading.Thread(target=lambda: other.append(mapped(name, 4)))
+    t.start()
+    t.join()
+    assert other[0] is not here and other[0].args[0] is not here.args[0]
+
+
+def test_the_hold_controller_is_the_manifests_and_holds_its_torque():
+    """The zero-order hold of a sampled law runs the controller the manifest says holds a
+    constant torque (state feedback, tau = tau_ff with K = 0), whatever the state."""
+    import numpy as np
+
+    from sipctl.model.catalogue import catalogue
+
+    info, gain = catalogue().hold()
+    assert (info.name, gain) == ("state_feedback", "tau_ff")
+    gains = np.zeros(len(info.gain_names))
+    gains[info.gain_names.index(gain)] = 3.5
+    for x in ([0.3, -1.2, 2.0, -0.5], [1.0, 1.0, 0.0, 0.0]):
+        tau = float(info.function("ctrl")(x, [0.1, 0.2], sipctl.PhysicalParams().vector(), gains))
+        assert tau == 3.5
