@@ -78,49 +78,21 @@ CLOSED_LOOP_BOUND = DIVERGENCE_BOUND  # |state| beyond this stops the C closed l
 @dataclass(frozen=True)
 class ExportedLaw:
     """A controller of the catalogue as the export writes it: every fact is the catalogue's
-    (:mod:`sipctl.model.catalogue`) but one of its own, the preset the closed-loop program
-    starts from (:func:`laws`)."""
+    (:mod:`sipctl.model.catalogue`, read by :func:`laws`) but one of its own, the preset the
+    closed-loop program starts from."""
 
-    info: ControllerInfo
+    info: ControllerInfo  # the catalogue's entry: names, gains, defaults, formula, quadrature
     closed_loop: str  # preset whose start, parameters and gains the closed-loop program defaults to
 
-    @property
-    def name(self) -> str:
-        """How a user names it (``ida-pbc``)."""
-        return self.info.label
-
-    @property
-    def generated(self) -> str:
-        """Its generated name: ``ctrl_<generated>``."""
-        return self.info.name
-
-    @property
-    def c(self) -> str:
-        """The C identifier stem: ``sip_<c>_tau``."""
-        return self.info.name
-
-    @property
-    def title(self) -> str:
-        return self.info.description
-
-    @property
-    def formula(self) -> str:
-        return self.info.formula
+    name = property(lambda self: self.info.label, doc="How a user names it (``ida-pbc``).")
+    generated = property(lambda self: self.info.name, doc="Its generated name: ``ctrl_<generated>``.")
+    c = generated  # the C identifier stem: ``sip_<c>_tau``
+    title = property(lambda self: self.info.description, doc="The law as the header names it.")
 
     @property
     def gains(self) -> dict[str, str]:
         """Gain -> meaning and unit, in the generated order."""
         return {g.name: g.doc for g in self.info.gains}
-
-    @property
-    def quadrature(self) -> bool:
-        """Does the law contain backbone integrals (the verified domain applies)?"""
-        return self.info.quadrature
-
-    @property
-    def example_gains(self) -> tuple[float, ...] | None:
-        """For a law without paper gains: the gains of its vectors and closed loop."""
-        return self.info.example_gains
 
 
 @cache
@@ -175,8 +147,8 @@ def _law_gains(lw: ExportedLaw, scenario_controller: str, scenario_gains: tuple,
     none), else its defaults at ``k`` (the paper's)."""
     if scenario_controller == lw.name:
         return tuple(scenario_gains)
-    if lw.example_gains is not None:
-        return lw.example_gains
+    if lw.info.example_gains is not None:
+        return lw.info.example_gains
     return lw.info.default_gains(k)
 
 
@@ -305,7 +277,7 @@ def _law_files(lw: ExportedLaw, real: str, ctrl: ca.Function) -> dict[str, str]:
     quad = (f"It evaluates the backbone integrals by {quadrature_rule()}, verified to "
             f"{domain['max_abs_error']:g} on |theta0| <= {domain['theta0']:.6g}, "
             f"|theta1| <= {domain['theta1']:.6g} rad (outside: {domain['error_outside']})."
-            if lw.quadrature else
+            if lw.info.quadrature else
             "It contains no backbone integral (eq. (21) is affine in q and qd): no domain limit.")
     man = generated.manifest()
     header = f"""/* {stem}.h: the {lw.title} control law of the soft inverted pendulum as a
@@ -317,7 +289,7 @@ from ctrl_{lw.generated} of sipctl's generated/
  * Re-entrant: no heap allocation, no mutable global state; needs only libm. Stack: about
  * {fn.sz_w()} {real} locals per call.
  *
- *   {lw.formula}
+ *   {lw.info.formula}
  *
  * {_wrap(quad, ' * ')}
  *
@@ -774,7 +746,7 @@ def _manifest(lw: ExportedLaw, real: str, with_model: bool, v: Vectors, check: d
         "check": checked, "check_skipped": skipped,
         "float_vs_double": ({k: checked[k] for k in ("max_abs_error", "max_rel_error", "worst_vector")}
                             if real == "float" and checked else None),
-        "quadrature": quadrature_rule() if lw.quadrature else None,
+        "quadrature": quadrature_rule() if lw.info.quadrature else None,
         "verified_domain": generated.verified_domain(),
         "closed_loop": {"program": f"closed_loop_{lw.c}", "scenario": lw.closed_loop} if with_model else None,
         "files": files,
@@ -819,13 +791,13 @@ def package_readme(lw: ExportedLaw, real: str, with_model: bool, v: Vectors, man
             f"{domain['max_abs_error']:g} (moments) on |theta0| <= {domain['theta0']:.6g} rad, "
             f"|theta1| <= {domain['theta1']:.6g} rad; outside that box the error grows "
             f"({domain['error_outside']}). Keep the robot inside it, or check there."
-            if lw.quadrature else
+            if lw.info.quadrature else
             "This law contains no backbone integral (eq. (21) is affine in q and qd), so it has no "
             f"domain limit; the plant model of `--with-model` does ({man['verified_domain']['theta0']:.6g}, "
             f"{man['verified_domain']['theta1']:.6g} rad, see `{stem}_model.h`).")
     values = {
         "TITLE": lw.title, "C": c, "STEM": stem, "REAL": real, "COMMAND": man["command"],
-        "FORMULA": lw.formula, "GAINS": gains,
+        "FORMULA": lw.info.formula, "GAINS": gains,
         "GAIN_ROWS": "\n".join(f"| `{g}` | {doc} |" for g, doc in lw.gains.items()),
         "PARAM_ROWS": "\n".join(f"| `params[{i}]` = `{n}` | {u} | {d} |"
                                 for i, (n, u, d) in enumerate(_param_doc())),
