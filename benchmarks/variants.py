@@ -28,7 +28,7 @@ from sipctl.model import generated
 from sipctl.model.calls import BufferedCall
 from sipctl.simulation import radau
 
-P = [1.0, 1.0, 0.1, 9.81, 0.1, 1.0]
+P = [1.0, 1.0, 0.1, 9.81, 0.1, 1.0, float("inf")]  # m l D g beta k, no actuator limit
 
 
 def build(overrides: dict[str, str], folder: Path) -> ca.Function:

@@ -9,8 +9,11 @@ CasADi functions and writes into ``out_dir``:
 - ``manifest.json``: the functions, their inputs and outputs, the versions, the quadrature
   order, the integrator settings and a content hash.
 
-Every function takes the physical parameters ``params = [m, l, D, g, beta, k]`` and the
-gains as inputs, so one library serves every configuration.
+Every function takes the parameters ``params = [m, l, D, g, beta, k, tau_max]`` (the physical
+ones and the actuator's limit: :data:`derive.symbols.PARAMS`) and the gains as inputs, so one
+library serves every configuration. The plant applies ``clip(tau, -tau_max, tau_max)``
+(:meth:`Builder.applied`) wherever a torque drives it: the forward dynamics and every closed
+loop; the control laws ``ctrl_<c>`` give the commanded torque.
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ from derive.lowering import (
     VERIFIED_MAX_ERROR,
     Lowering,
 )
-from derive.symbols import INPUTS, PARAMETERS, PHYSICAL, STATE, A, H, k, p, q, q_d, qd, tau
+from derive.symbols import ACTUATOR, INPUTS, PARAMETERS, PARAMS, STATE, A, H, k, p, q, q_d, qd, tau
 from sipctl.simulation import radau
 
 C_NAME = "sipctl_generated"
@@ -47,15 +50,22 @@ class Builder:
     def __init__(self) -> None:
         self.x = ca.SX.sym("x", 4)  # [theta0, theta1, dtheta0, dtheta1]
         self.q_d = ca.SX.sym("q_d", 2)
-        self.params = ca.SX.sym("params", len(PHYSICAL))
+        self.params = ca.SX.sym("params", len(PARAMS))
         self.tau = ca.SX.sym("tau")
         self.p = ca.SX.sym("p", 2)
         env = {q[0]: self.x[0], q[1]: self.x[1], qd[0]: self.x[2], qd[1]: self.x[3],
                q_d[0]: self.q_d[0], q_d[1]: self.q_d[1], tau: self.tau,
                p[0]: self.p[0], p[1]: self.p[1]}
-        env |= {sym: self.params[i] for i, sym in enumerate(PHYSICAL)}
+        env |= {sym: self.params[i] for i, sym in enumerate(PARAMS)}
         self.env = env
         self.lower = Lowering(env)
+
+    def applied(self, u: ca.SX) -> ca.SX:
+        """The torque the actuator applies for the commanded ``u``: ``clip(u, -tau_max,
+        tau_max)`` with the plant's ``tau_max`` (``params``), written so that ``tau_max = inf``
+        (no limit) is exactly ``u`` and a NaN command stays NaN (a diverged law is seen)."""
+        T = self.params[PARAMS.index(next(iter(ACTUATOR)))]
+        return ca.if_else(u > T, T, ca.if_else(u < -T, -T, u))
 
     def with_gains(self, spec: ControllerSpec, nodes: int = QUADRATURE_NODES) -> tuple[ca.SX, Lowering]:
         gains = ca.SX.sym("gains", len(spec.gains))
@@ -80,7 +90,7 @@ def model_functions(b: Builder) -> list[ca.Function]:
     num, det = lagrangian.forward_dynamics()
     dynamics, statics = [], []
     for rule in (Lowering(b.env, INNER_NODES), L):
-        qdd = rule(num) / rule(det)
+        qdd = ca.substitute(rule(num) / rule(det), b.tau, b.applied(b.tau))  # the actuator's torque
         xdot = ca.vertcat(b.x[2:], qdd)
         dynamics.append({"qdd": qdd, "xdot": xdot, "dxdot_dx": ca.densify(ca.jacobian(xdot, b.x))})
         static = rule(lagrangian.gravity_vector()) + rule(k * H * q) - rule(A * tau)
@@ -103,6 +113,7 @@ def model_functions(b: Builder) -> list[ca.Function]:
         _fn("sip_tip", {"q": q_sx, "params": b.params},
             {"tip": kin, "jacobian": ca.densify(ca.jacobian(kin, q_sx))}),
         _fn("sip_backbone", {"q": q_sx, "params": b.params}, {"xy": shape}),
+        _fn("sip_actuator", {"tau": b.tau, "params": b.params}, {"tau_applied": b.applied(b.tau)}),
     ]
 
 
@@ -119,14 +130,14 @@ def controller_functions(b: Builder, spec: ControllerSpec) -> list[ca.Function]:
     name = spec.name
     laws, loops = [], []
     for rule in (Lowering(L.env, INNER_NODES), L):  # the law and the closed loop, per rule
-        u = rule(spec.law)
-        xdot = ca.vertcat(b.x[2:], ca.substitute(rule(num) / rule(det), b.tau, u))
+        u = rule(spec.law)  # commanded
+        xdot = ca.vertcat(b.x[2:], ca.substitute(rule(num) / rule(det), b.tau, b.applied(u)))
         laws.append({"tau": u})
-        loops.append({"xdot": xdot, "tau": u, "dxdot_dx": ca.densify(ca.jacobian(xdot, b.x))})
+        loops.append({"xdot": xdot, "tau": b.applied(u), "dxdot_dx": ca.densify(ca.jacobian(xdot, b.x))})
     out = [_switched(f"ctrl_{name}", ins, laws), _switched(f"closed_loop_{name}", ins, loops)]
     # The integrators take the controller's model parameters separately from the plant's:
     # equal for nominal runs, different for robustness studies.
-    model = ca.SX.sym("model", len(PHYSICAL))
+    model = ca.SX.sym("model", len(PARAMS))
     f, fj = _integrated_closed_loop(b, spec, model)
     out += list(radau.build_drivers(f, name, fj).values())  # one definition, shared with sipctl
     if name == "ida_pbc":
@@ -162,7 +173,7 @@ def _integrated_closed_loop(b: Builder, spec: ControllerSpec,
     for nodes in (INNER_NODES, QUADRATURE_NODES):
         gains, L = b.with_gains(spec, nodes)
         u_model = ca.substitute(L(spec.law), b.params, model)  # the controller sees its model
-        xdot = ca.vertcat(b.x[2:], ca.substitute(L(num) / L(det), b.tau, u_model))
+        xdot = ca.vertcat(b.x[2:], ca.substitute(L(num) / L(det), b.tau, b.applied(u_model)))
         ins = [b.x, b.q_d, b.params, gains, model]
         rules.append(ca.Function(f"xdot_{spec.name}_{nodes}_nodes", ins, [ca.cse(xdot)], names, ["xdot"]))
         jac = ca.densify(ca.jacobian(xdot[2:], b.x))
@@ -204,7 +215,7 @@ def model_entry(functions: dict) -> dict:
         "inputs": [{"name": str(sym), "unit": unit, "description": text}
                    for sym, (unit, text) in INPUTS.items()],
         "parameters": [{"name": str(sym), "unit": unit, "description": text, "default": value, "note": note}
-                       for sym, (unit, text, value, note) in PARAMETERS.items()],
+                       for sym, (unit, text, value, note) in (PARAMETERS | ACTUATOR).items()],
         "A": [float(v) for v in A], "H": [[float(v) for v in H.row(i)] for i in range(H.rows)],
         "functions": {name.removeprefix("sip_"): name for name in functions
                       if name.startswith("sip_") or name == "stability_boundary"},

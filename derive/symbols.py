@@ -41,7 +41,16 @@ PARAMETERS = {
     g: ("m/s^2", "gravity", 9.81, ""), beta: ("N m s/rad", "damping, the beta H qdot of eq. (1)", 0.1, ""),
     k: ("N m/rad", "stiffness, the k H q of eq. (1)", 1.0, "Table I also uses 2"),
 }
-assert tuple(PARAMETERS) == PHYSICAL, "PARAMETERS lists PHYSICAL in its order (the params vector)"
+assert tuple(PARAMETERS) == PHYSICAL, "PARAMETERS lists PHYSICAL in its order"
+
+# The actuator (issue 19): the torque applied at the tip is the commanded one clipped to
+# [-tau_max, tau_max]; no limit (the paper's ideal actuator) is tau_max = inf in the params
+# vector, where the clip is exactly the identity. Not a symbol of the derivation (eqs. (1)-(23)
+# take the applied torque): the generated code applies it (derive/codegen.py).
+tau_max = sp.Symbol("tau_max", positive=True)
+ACTUATOR = {tau_max: ("N m", "actuator limit: the applied torque is clip(tau, -tau_max, tau_max)", None,
+                      "no limit, the paper's ideal actuator")}
+PARAMS = (*PHYSICAL, *ACTUATOR)  # the params vector of every generated function, in order
 
 # IDA-PBC gains, eqs. (10), (16), (17); target configuration q_d of eq. (8).
 K_B, K_P, K_V = sp.symbols("K_B K_P K_V", positive=True)

@@ -88,7 +88,7 @@ int sip_forward_dynamics_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casa
 #define sip_forward_dynamics_SZ_ARG 10
 #define sip_forward_dynamics_SZ_RES 9
 #define sip_forward_dynamics_SZ_IW 0
-#define sip_forward_dynamics_SZ_W 496
+#define sip_forward_dynamics_SZ_W 502
 int sip_hamiltonian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int sip_hamiltonian_checkout(void);
 void sip_hamiltonian_release(int mem);
@@ -142,7 +142,7 @@ int sip_static_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz
 #define sip_static_SZ_ARG 10
 #define sip_static_SZ_RES 6
 #define sip_static_SZ_IW 0
-#define sip_static_SZ_W 169
+#define sip_static_SZ_W 170
 int sip_tip(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int sip_tip_checkout(void);
 void sip_tip_release(int mem);
@@ -179,6 +179,24 @@ int sip_backbone_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *
 #define sip_backbone_SZ_RES 1
 #define sip_backbone_SZ_IW 0
 #define sip_backbone_SZ_W 0
+int sip_actuator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int sip_actuator_checkout(void);
+void sip_actuator_release(int mem);
+void sip_actuator_incref(void);
+void sip_actuator_decref(void);
+casadi_int sip_actuator_n_in(void);
+casadi_int sip_actuator_n_out(void);
+casadi_real sip_actuator_default_in(casadi_int i);
+const char* sip_actuator_name_in(casadi_int i);
+const char* sip_actuator_name_out(casadi_int i);
+const casadi_int* sip_actuator_sparsity_in(casadi_int i);
+const casadi_int* sip_actuator_sparsity_out(casadi_int i);
+int sip_actuator_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int sip_actuator_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define sip_actuator_SZ_ARG 2
+#define sip_actuator_SZ_RES 1
+#define sip_actuator_SZ_IW 0
+#define sip_actuator_SZ_W 0
 int stability_boundary(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int stability_boundary_checkout(void);
 void stability_boundary_release(int mem);
@@ -214,7 +232,7 @@ int ctrl_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *
 #define ctrl_ida_pbc_SZ_ARG 13
 #define ctrl_ida_pbc_SZ_RES 3
 #define ctrl_ida_pbc_SZ_IW 0
-#define ctrl_ida_pbc_SZ_W 22
+#define ctrl_ida_pbc_SZ_W 23
 int closed_loop_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int closed_loop_ida_pbc_checkout(void);
 void closed_loop_ida_pbc_release(int mem);
@@ -232,7 +250,7 @@ int closed_loop_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casad
 #define closed_loop_ida_pbc_SZ_ARG 13
 #define closed_loop_ida_pbc_SZ_RES 9
 #define closed_loop_ida_pbc_SZ_IW 0
-#define closed_loop_ida_pbc_SZ_W 499
+#define closed_loop_ida_pbc_SZ_W 506
 int xdot_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int xdot_ida_pbc_checkout(void);
 void xdot_ida_pbc_release(int mem);
@@ -250,7 +268,7 @@ int xdot_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *
 #define xdot_ida_pbc_SZ_ARG 16
 #define xdot_ida_pbc_SZ_RES 3
 #define xdot_ida_pbc_SZ_IW 0
-#define xdot_ida_pbc_SZ_W 267
+#define xdot_ida_pbc_SZ_W 269
 int closed_loop_jacobian_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int closed_loop_jacobian_ida_pbc_checkout(void);
 void closed_loop_jacobian_ida_pbc_release(int mem);
@@ -268,7 +286,7 @@ int closed_loop_jacobian_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_r
 #define closed_loop_jacobian_ida_pbc_SZ_ARG 16
 #define closed_loop_jacobian_ida_pbc_SZ_RES 6
 #define closed_loop_jacobian_ida_pbc_SZ_IW 0
-#define closed_loop_jacobian_ida_pbc_SZ_W 497
+#define closed_loop_jacobian_ida_pbc_SZ_W 504
 int radau_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_ida_pbc_checkout(void);
 void radau_ida_pbc_release(int mem);
@@ -286,7 +304,7 @@ int radau_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int 
 #define radau_ida_pbc_SZ_ARG 22
 #define radau_ida_pbc_SZ_RES 8
 #define radau_ida_pbc_SZ_IW 0
-#define radau_ida_pbc_SZ_W 581
+#define radau_ida_pbc_SZ_W 590
 int radau_adaptive_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_ida_pbc_checkout(void);
 void radau_adaptive_ida_pbc_release(int mem);
@@ -304,7 +322,7 @@ int radau_adaptive_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, ca
 #define radau_adaptive_ida_pbc_SZ_ARG 22
 #define radau_adaptive_ida_pbc_SZ_RES 10
 #define radau_adaptive_ida_pbc_SZ_IW 0
-#define radau_adaptive_ida_pbc_SZ_W 585
+#define radau_adaptive_ida_pbc_SZ_W 594
 int rk4_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_ida_pbc_checkout(void);
 void rk4_ida_pbc_release(int mem);
@@ -322,7 +340,7 @@ int rk4_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *s
 #define rk4_ida_pbc_SZ_ARG 22
 #define rk4_ida_pbc_SZ_RES 5
 #define rk4_ida_pbc_SZ_IW 0
-#define rk4_ida_pbc_SZ_W 303
+#define rk4_ida_pbc_SZ_W 307
 int integrate_radau_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_radau_ida_pbc_checkout(void);
 void integrate_radau_ida_pbc_release(int mem);
@@ -340,7 +358,7 @@ int integrate_radau_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define integrate_radau_ida_pbc_SZ_ARG 101
 #define integrate_radau_ida_pbc_SZ_RES 24
 #define integrate_radau_ida_pbc_SZ_IW 0
-#define integrate_radau_ida_pbc_SZ_W 33846
+#define integrate_radau_ida_pbc_SZ_W 34602
 int integrate_batch_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_ida_pbc_checkout(void);
 void integrate_batch_ida_pbc_release(int mem);
@@ -358,7 +376,7 @@ int integrate_batch_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define integrate_batch_ida_pbc_SZ_ARG 230
 #define integrate_batch_ida_pbc_SZ_RES 56
 #define integrate_batch_ida_pbc_SZ_IW 2
-#define integrate_batch_ida_pbc_SZ_W 979772
+#define integrate_batch_ida_pbc_SZ_W 981284
 int ida_pbc_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ida_pbc_energy_checkout(void);
 void ida_pbc_energy_release(int mem);
@@ -394,7 +412,7 @@ int ctrl_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw
 #define ctrl_pd_SZ_ARG 13
 #define ctrl_pd_SZ_RES 3
 #define ctrl_pd_SZ_IW 0
-#define ctrl_pd_SZ_W 92
+#define ctrl_pd_SZ_W 93
 int closed_loop_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int closed_loop_pd_checkout(void);
 void closed_loop_pd_release(int mem);
@@ -412,7 +430,7 @@ int closed_loop_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int
 #define closed_loop_pd_SZ_ARG 13
 #define closed_loop_pd_SZ_RES 9
 #define closed_loop_pd_SZ_IW 0
-#define closed_loop_pd_SZ_W 504
+#define closed_loop_pd_SZ_W 513
 int xdot_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int xdot_pd_checkout(void);
 void xdot_pd_release(int mem);
@@ -430,7 +448,7 @@ int xdot_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw
 #define xdot_pd_SZ_ARG 16
 #define xdot_pd_SZ_RES 3
 #define xdot_pd_SZ_IW 0
-#define xdot_pd_SZ_W 266
+#define xdot_pd_SZ_W 268
 int closed_loop_jacobian_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int closed_loop_jacobian_pd_checkout(void);
 void closed_loop_jacobian_pd_release(int mem);
@@ -448,7 +466,7 @@ int closed_loop_jacobian_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define closed_loop_jacobian_pd_SZ_ARG 16
 #define closed_loop_jacobian_pd_SZ_RES 6
 #define closed_loop_jacobian_pd_SZ_IW 0
-#define closed_loop_jacobian_pd_SZ_W 505
+#define closed_loop_jacobian_pd_SZ_W 513
 int radau_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_pd_checkout(void);
 void radau_pd_release(int mem);
@@ -466,7 +484,7 @@ int radau_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_i
 #define radau_pd_SZ_ARG 22
 #define radau_pd_SZ_RES 8
 #define radau_pd_SZ_IW 0
-#define radau_pd_SZ_W 588
+#define radau_pd_SZ_W 598
 int radau_adaptive_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_pd_checkout(void);
 void radau_adaptive_pd_release(int mem);
@@ -484,7 +502,7 @@ int radau_adaptive_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_
 #define radau_adaptive_pd_SZ_ARG 22
 #define radau_adaptive_pd_SZ_RES 10
 #define radau_adaptive_pd_SZ_IW 0
-#define radau_adaptive_pd_SZ_W 592
+#define radau_adaptive_pd_SZ_W 602
 int rk4_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_pd_checkout(void);
 void rk4_pd_release(int mem);
@@ -502,7 +520,7 @@ int rk4_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw,
 #define rk4_pd_SZ_ARG 22
 #define rk4_pd_SZ_RES 5
 #define rk4_pd_SZ_IW 0
-#define rk4_pd_SZ_W 301
+#define rk4_pd_SZ_W 305
 int integrate_radau_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_radau_pd_checkout(void);
 void integrate_radau_pd_release(int mem);
@@ -520,7 +538,7 @@ int integrate_radau_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi
 #define integrate_radau_pd_SZ_ARG 101
 #define integrate_radau_pd_SZ_RES 24
 #define integrate_radau_pd_SZ_IW 0
-#define integrate_radau_pd_SZ_W 33477
+#define integrate_radau_pd_SZ_W 34234
 int integrate_batch_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_pd_checkout(void);
 void integrate_batch_pd_release(int mem);
@@ -538,7 +556,7 @@ int integrate_batch_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi
 #define integrate_batch_pd_SZ_ARG 230
 #define integrate_batch_pd_SZ_RES 56
 #define integrate_batch_pd_SZ_IW 2
-#define integrate_batch_pd_SZ_W 979034
+#define integrate_batch_pd_SZ_W 980548
 int ctrl_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ctrl_fl_checkout(void);
 void ctrl_fl_release(int mem);
@@ -556,7 +574,7 @@ int ctrl_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw
 #define ctrl_fl_SZ_ARG 13
 #define ctrl_fl_SZ_RES 3
 #define ctrl_fl_SZ_IW 0
-#define ctrl_fl_SZ_W 328
+#define ctrl_fl_SZ_W 329
 int closed_loop_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int closed_loop_fl_checkout(void);
 void closed_loop_fl_release(int mem);
@@ -574,7 +592,7 @@ int closed_loop_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int
 #define closed_loop_fl_SZ_ARG 13
 #define closed_loop_fl_SZ_RES 9
 #define closed_loop_fl_SZ_IW 0
-#define closed_loop_fl_SZ_W 561
+#define closed_loop_fl_SZ_W 564
 int xdot_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int xdot_fl_checkout(void);
 void xdot_fl_release(int mem);
@@ -592,7 +610,7 @@ int xdot_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw
 #define xdot_fl_SZ_ARG 16
 #define xdot_fl_SZ_RES 3
 #define xdot_fl_SZ_IW 0
-#define xdot_fl_SZ_W 342
+#define xdot_fl_SZ_W 345
 int closed_loop_jacobian_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int closed_loop_jacobian_fl_checkout(void);
 void closed_loop_jacobian_fl_release(int mem);
@@ -610,7 +628,7 @@ int closed_loop_jacobian_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define closed_loop_jacobian_fl_SZ_ARG 16
 #define closed_loop_jacobian_fl_SZ_RES 6
 #define closed_loop_jacobian_fl_SZ_IW 0
-#define closed_loop_jacobian_fl_SZ_W 574
+#define closed_loop_jacobian_fl_SZ_W 578
 int radau_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_fl_checkout(void);
 void radau_fl_release(int mem);
@@ -628,7 +646,7 @@ int radau_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_i
 #define radau_fl_SZ_ARG 22
 #define radau_fl_SZ_RES 8
 #define radau_fl_SZ_IW 0
-#define radau_fl_SZ_W 657
+#define radau_fl_SZ_W 663
 int radau_adaptive_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_fl_checkout(void);
 void radau_adaptive_fl_release(int mem);
@@ -646,7 +664,7 @@ int radau_adaptive_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_
 #define radau_adaptive_fl_SZ_ARG 22
 #define radau_adaptive_fl_SZ_RES 10
 #define radau_adaptive_fl_SZ_IW 0
-#define radau_adaptive_fl_SZ_W 661
+#define radau_adaptive_fl_SZ_W 667
 int rk4_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_fl_checkout(void);
 void rk4_fl_release(int mem);
@@ -664,7 +682,7 @@ int rk4_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw,
 #define rk4_fl_SZ_ARG 22
 #define rk4_fl_SZ_RES 5
 #define rk4_fl_SZ_IW 0
-#define rk4_fl_SZ_W 377
+#define rk4_fl_SZ_W 382
 int integrate_radau_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_radau_fl_checkout(void);
 void integrate_radau_fl_release(int mem);
@@ -682,7 +700,7 @@ int integrate_radau_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi
 #define integrate_radau_fl_SZ_ARG 101
 #define integrate_radau_fl_SZ_RES 24
 #define integrate_radau_fl_SZ_IW 0
-#define integrate_radau_fl_SZ_W 33546
+#define integrate_radau_fl_SZ_W 34299
 int integrate_batch_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_fl_checkout(void);
 void integrate_batch_fl_release(int mem);
@@ -700,7 +718,7 @@ int integrate_batch_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi
 #define integrate_batch_fl_SZ_ARG 230
 #define integrate_batch_fl_SZ_RES 56
 #define integrate_batch_fl_SZ_IW 2
-#define integrate_batch_fl_SZ_W 979172
+#define integrate_batch_fl_SZ_W 980678
 int ctrl_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ctrl_none_checkout(void);
 void ctrl_none_release(int mem);
@@ -718,7 +736,7 @@ int ctrl_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_
 #define ctrl_none_SZ_ARG 13
 #define ctrl_none_SZ_RES 3
 #define ctrl_none_SZ_IW 0
-#define ctrl_none_SZ_W 13
+#define ctrl_none_SZ_W 14
 int closed_loop_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int closed_loop_none_checkout(void);
 void closed_loop_none_release(int mem);
@@ -736,7 +754,7 @@ int closed_loop_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_i
 #define closed_loop_none_SZ_ARG 13
 #define closed_loop_none_SZ_RES 9
 #define closed_loop_none_SZ_IW 0
-#define closed_loop_none_SZ_W 493
+#define closed_loop_none_SZ_W 501
 int xdot_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int xdot_none_checkout(void);
 void xdot_none_release(int mem);
@@ -754,7 +772,7 @@ int xdot_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_
 #define xdot_none_SZ_ARG 16
 #define xdot_none_SZ_RES 3
 #define xdot_none_SZ_IW 0
-#define xdot_none_SZ_W 264
+#define xdot_none_SZ_W 265
 int closed_loop_jacobian_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int closed_loop_jacobian_none_checkout(void);
 void closed_loop_jacobian_none_release(int mem);
@@ -772,7 +790,7 @@ int closed_loop_jacobian_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res,
 #define closed_loop_jacobian_none_SZ_ARG 16
 #define closed_loop_jacobian_none_SZ_RES 6
 #define closed_loop_jacobian_none_SZ_IW 0
-#define closed_loop_jacobian_none_SZ_W 491
+#define closed_loop_jacobian_none_SZ_W 498
 int radau_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_none_checkout(void);
 void radau_none_release(int mem);
@@ -790,7 +808,7 @@ int radau_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz
 #define radau_none_SZ_ARG 22
 #define radau_none_SZ_RES 8
 #define radau_none_SZ_IW 0
-#define radau_none_SZ_W 572
+#define radau_none_SZ_W 581
 int radau_adaptive_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_none_checkout(void);
 void radau_adaptive_none_release(int mem);
@@ -808,7 +826,7 @@ int radau_adaptive_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casad
 #define radau_adaptive_none_SZ_ARG 22
 #define radau_adaptive_none_SZ_RES 10
 #define radau_adaptive_none_SZ_IW 0
-#define radau_adaptive_none_SZ_W 576
+#define radau_adaptive_none_SZ_W 585
 int rk4_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_none_checkout(void);
 void rk4_none_release(int mem);
@@ -826,7 +844,7 @@ int rk4_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_i
 #define rk4_none_SZ_ARG 22
 #define rk4_none_SZ_RES 5
 #define rk4_none_SZ_IW 0
-#define rk4_none_SZ_W 297
+#define rk4_none_SZ_W 300
 int integrate_radau_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_radau_none_checkout(void);
 void integrate_radau_none_release(int mem);
@@ -844,7 +862,7 @@ int integrate_radau_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casa
 #define integrate_radau_none_SZ_ARG 101
 #define integrate_radau_none_SZ_RES 24
 #define integrate_radau_none_SZ_IW 0
-#define integrate_radau_none_SZ_W 32715
+#define integrate_radau_none_SZ_W 33471
 int integrate_batch_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_none_checkout(void);
 void integrate_batch_none_release(int mem);
@@ -862,7 +880,7 @@ int integrate_batch_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casa
 #define integrate_batch_none_SZ_ARG 230
 #define integrate_batch_none_SZ_RES 56
 #define integrate_batch_none_SZ_IW 2
-#define integrate_batch_none_SZ_W 977510
+#define integrate_batch_none_SZ_W 979022
 int ctrl_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ctrl_state_feedback_checkout(void);
 void ctrl_state_feedback_release(int mem);
@@ -880,7 +898,7 @@ int ctrl_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casad
 #define ctrl_state_feedback_SZ_ARG 13
 #define ctrl_state_feedback_SZ_RES 3
 #define ctrl_state_feedback_SZ_IW 0
-#define ctrl_state_feedback_SZ_W 21
+#define ctrl_state_feedback_SZ_W 22
 int closed_loop_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int closed_loop_state_feedback_checkout(void);
 void closed_loop_state_feedback_release(int mem);
@@ -898,7 +916,7 @@ int closed_loop_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz_res
 #define closed_loop_state_feedback_SZ_ARG 13
 #define closed_loop_state_feedback_SZ_RES 9
 #define closed_loop_state_feedback_SZ_IW 0
-#define closed_loop_state_feedback_SZ_W 504
+#define closed_loop_state_feedback_SZ_W 512
 int xdot_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int xdot_state_feedback_checkout(void);
 void xdot_state_feedback_release(int mem);
@@ -916,7 +934,7 @@ int xdot_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casad
 #define xdot_state_feedback_SZ_ARG 16
 #define xdot_state_feedback_SZ_RES 3
 #define xdot_state_feedback_SZ_IW 0
-#define xdot_state_feedback_SZ_W 268
+#define xdot_state_feedback_SZ_W 270
 int closed_loop_jacobian_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int closed_loop_jacobian_state_feedback_checkout(void);
 void closed_loop_jacobian_state_feedback_release(int mem);
@@ -934,7 +952,7 @@ int closed_loop_jacobian_state_feedback_work_bytes(casadi_int *sz_arg, casadi_in
 #define closed_loop_jacobian_state_feedback_SZ_ARG 16
 #define closed_loop_jacobian_state_feedback_SZ_RES 6
 #define closed_loop_jacobian_state_feedback_SZ_IW 0
-#define closed_loop_jacobian_state_feedback_SZ_W 501
+#define closed_loop_jacobian_state_feedback_SZ_W 509
 int radau_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_state_feedback_checkout(void);
 void radau_state_feedback_release(int mem);
@@ -952,7 +970,7 @@ int radau_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casa
 #define radau_state_feedback_SZ_ARG 22
 #define radau_state_feedback_SZ_RES 8
 #define radau_state_feedback_SZ_IW 0
-#define radau_state_feedback_SZ_W 587
+#define radau_state_feedback_SZ_W 597
 int radau_adaptive_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int radau_adaptive_state_feedback_checkout(void);
 void radau_adaptive_state_feedback_release(int mem);
@@ -970,7 +988,7 @@ int radau_adaptive_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz_
 #define radau_adaptive_state_feedback_SZ_ARG 22
 #define radau_adaptive_state_feedback_SZ_RES 10
 #define radau_adaptive_state_feedback_SZ_IW 0
-#define radau_adaptive_state_feedback_SZ_W 591
+#define radau_adaptive_state_feedback_SZ_W 601
 int rk4_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rk4_state_feedback_checkout(void);
 void rk4_state_feedback_release(int mem);
@@ -988,7 +1006,7 @@ int rk4_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi
 #define rk4_state_feedback_SZ_ARG 22
 #define rk4_state_feedback_SZ_RES 5
 #define rk4_state_feedback_SZ_IW 0
-#define rk4_state_feedback_SZ_W 306
+#define rk4_state_feedback_SZ_W 310
 int integrate_radau_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_radau_state_feedback_checkout(void);
 void integrate_radau_state_feedback_release(int mem);
@@ -1006,7 +1024,7 @@ int integrate_radau_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz
 #define integrate_radau_state_feedback_SZ_ARG 101
 #define integrate_radau_state_feedback_SZ_RES 24
 #define integrate_radau_state_feedback_SZ_IW 0
-#define integrate_radau_state_feedback_SZ_W 34600
+#define integrate_radau_state_feedback_SZ_W 35357
 int integrate_batch_state_feedback(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int integrate_batch_state_feedback_checkout(void);
 void integrate_batch_state_feedback_release(int mem);
@@ -1024,7 +1042,7 @@ int integrate_batch_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz
 #define integrate_batch_state_feedback_SZ_ARG 230
 #define integrate_batch_state_feedback_SZ_RES 56
 #define integrate_batch_state_feedback_SZ_IW 2
-#define integrate_batch_state_feedback_SZ_W 981280
+#define integrate_batch_state_feedback_SZ_W 982794
 void sipctl_generated_casadi_version(int* major, int* minor, int* patch);
 int sipctl_generated_casadi_int_size(void);
 int sipctl_generated_casadi_real_size(void);

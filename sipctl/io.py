@@ -196,22 +196,21 @@ def params_path(path: str | Path) -> Path:
 
 class Samples(Protocol):
     """What a trajectory file is written from (a :class:`sipctl.simulation.trajectory.Trajectory`):
-    the sample times, the states and the torque, the names of those columns, and how the run ended."""
+    its table, the names of the table's columns, and how the run ended."""
 
-    t: np.ndarray
-    x: np.ndarray
-    tau: np.ndarray
     status: str
     message: str
 
     @property
     def columns(self) -> tuple[str, ...]: ...
 
+    def table(self) -> np.ndarray: ...
+
 
 def trajectory_table(traj: Samples) -> np.ndarray:
-    """``(n, 2 + n_x)``: the columns :attr:`Trajectory.columns`, ``t, theta0, theta1, dtheta0,
-    dtheta1, tau``."""
-    return np.column_stack([traj.t, traj.x, traj.tau]) if len(traj.t) else np.zeros((0, len(traj.columns)))
+    """``(n, len(columns))``: the columns :attr:`Trajectory.columns`, ``t, theta0, theta1,
+    dtheta0, dtheta1, tau`` (and ``tau_law`` for a limited actuator)."""
+    return traj.table()
 
 
 def file_sha256(path: Path) -> str:
@@ -262,7 +261,8 @@ def write_trajectory(path: str | Path, traj: Samples, params: dict) -> tuple[Pat
 
 def read_trajectory(path: str | Path) -> np.ndarray:
     """The table of a file written by :func:`write_trajectory`, its columns in the file's order
-    (the CSV header; the NPZ's arrays after ``params``: ``t, theta0, theta1, dtheta0, dtheta1, tau``)."""
+    (the CSV header; the NPZ's arrays after ``params``: ``t, theta0, theta1, dtheta0, dtheta1, tau``
+    and, for a limited actuator, ``tau_law``)."""
     path = Path(path)
     if path.suffix.lower() == ".csv":
         return np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)

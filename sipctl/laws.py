@@ -189,7 +189,8 @@ def closed_loop_functions(law: Law) -> list[ca.Function]:
     """Every function a controller has in ``generated/``, for ``law``, built as
     ``derive/codegen.py`` builds the built-in ones: SX expressions per quadrature rule (each
     with its own CSE and AD), switched to the inner rule inside its box. ``ctrl_<name>``
-    ``(x, q_d, params, gains) -> tau``; ``closed_loop_<name>`` ``-> (xdot, tau, dxdot_dx)``;
+    ``(x, q_d, params, gains) -> tau`` (commanded); ``closed_loop_<name>`` ``-> (xdot, tau,
+    dxdot_dx)`` (``tau`` applied: the generated forward dynamics clip it to ``tau_max``);
     ``xdot_<name>`` and ``closed_loop_jacobian_<name>`` with the plant's ``params`` and the
     controller's ``model`` apart; and the integrators of
     :func:`sipctl.simulation.radau.build_drivers`."""
@@ -203,13 +204,15 @@ def closed_loop_functions(law: Law) -> list[ca.Function]:
     tau_model, tau_plant = (_torque(law, x, q_d, gains, p) for p in (model_params, params))
     loop_in, names = [x, q_d, params, gains], ["x", "q_d", "params", "gains"]
     drive_in, drive_names = [x, q_d, params, gains, model_params], list(radau.XDOT_INPUTS)
+    actuator = generated.load(info.function_name("actuator"), "serialized")
+    tau_applied = actuator(tau_plant, params)  # clip(tau, -tau_max, tau_max), as the plant applies it
     rules, box = _quadrature_rules()
     built: dict[str, list[ca.Function]] = {"closed_loop": [], "xdot": [], "closed_loop_jacobian": []}
     for nodes, forward in rules:
         xdot_plant = forward(x, tau_plant, params)[1]
         built["closed_loop"].append(ca.Function(
             f"{names_of['closed_loop']}_{nodes}_nodes", loop_in,
-            [ca.cse(xdot_plant), tau_plant, ca.cse(ca.densify(ca.jacobian(xdot_plant, x)))],
+            [ca.cse(xdot_plant), tau_applied, ca.cse(ca.densify(ca.jacobian(xdot_plant, x)))],
             names, ["xdot", "tau", "dxdot_dx"]))
         xdot = forward(x, tau_model, params)[1]  # the controller sees its model
         built["xdot"].append(ca.Function(f"{names_of['xdot']}_{nodes}_nodes", drive_in, [ca.cse(xdot)],

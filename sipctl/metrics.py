@@ -67,6 +67,14 @@ def peak_torque(tau: np.ndarray) -> float:
     return float(np.max(np.abs(tau))) if len(tau) else 0.0
 
 
+def time_saturated(t: np.ndarray, saturated: np.ndarray) -> float:
+    """Time the actuator spent saturated [s], on the output grid: the intervals
+    ``[t_i, t_i+1)`` whose first sample ``i`` is saturated (a left-point rule: its error is
+    at most one sample interval per switch between saturated and not)."""
+    t, saturated = np.asarray(t, dtype=float), np.asarray(saturated, dtype=bool)
+    return float(np.sum(np.diff(t)[saturated[:-1]])) if len(t) > 1 else 0.0
+
+
 def hold_index(t: np.ndarray, error: np.ndarray, tol: float = SETTLE_TOL, hold: float = HOLD_S) -> int | None:
     """The first sample ``j`` at which the run has been within ``tol`` for at least ``hold``
     seconds without a break (``t[j] - t[i] >= hold`` with every sample ``i..j`` inside), or

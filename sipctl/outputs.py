@@ -53,7 +53,8 @@ def write_outputs(traj: Trajectory, spec: RunSpec, out: str | None = None, plot:
     written: list[Path] = []
     gains = ", ".join(f"{n} = {v:g}" for n, v in spec.gains.to_dict().items())
     title = f"{spec.scenario or spec.controller}" + (f" ({gains})" if gains else "") + \
-        f": k = {spec.params.k:g}, q0 = [{spec.q0[0]:.4g}, {spec.q0[1]:.4g}]"
+        f": k = {spec.params.k:g}, q0 = [{spec.q0[0]:.4g}, {spec.q0[1]:.4g}]" + \
+        (f", |tau| <= {spec.params.tau_max:g} N m" if spec.params.tau_max is not None else "")
     if out:
         written += io.write_trajectory(out, traj, spec.to_dict())
     if plot or shape or animate:

@@ -18,7 +18,7 @@ from sipctl.errors import ParameterError
 # Magnitudes beyond these overflow double precision somewhere in the model, the closed-loop
 # Jacobian or the stability formula (products such as (m g l)^2 K_B K_P); nothing physical
 # needs them.
-MAX_PARAMETER = 1e6  # |m|, |l|, |D|, |g|, |beta|, |k|
+MAX_PARAMETER = 1e6  # |m|, |l|, |D|, |g|, |beta|, |k|, tau_max
 MAX_GAIN = 1e9  # every controller gain
 MAX_TORQUE = 1e6  # a constant torque, as `equilibria --tau` takes
 
@@ -39,7 +39,9 @@ def check_gain(name: str, value: float) -> float:
 class PhysicalParams:
     """SIP parameters (docs/model.md): tip mass ``m``, length ``l``, diameter ``D``, gravity
     ``g``, damping ``beta`` (the ``beta H qd`` of eq. (1)) and stiffness ``k`` (the ``k H q``);
-    the defaults are the paper's values."""
+    the defaults are the paper's values. And the actuator's limit ``tau_max`` (N m): the plant
+    applies ``clip(tau, -tau_max, tau_max)`` of the commanded torque; ``None`` (or ``inf``), the
+    default, is the paper's ideal actuator."""
 
     m: float = 1.0
     l: float = 1.0  # noqa: E741 - the paper's symbol
@@ -47,10 +49,25 @@ class PhysicalParams:
     g: float = 9.81
     beta: float = 0.1
     k: float = 1.0
+    tau_max: float | None = None
 
     def __post_init__(self) -> None:
+        limit = self.tau_max
+        if limit is not None:
+            try:
+                limit = float(limit)
+            except (TypeError, ValueError):
+                raise ParameterError(f"tau_max must be a number (N m) or None for no limit, got "
+                                     f"{self.tau_max!r}", "tau_max") from None
+            limit = None if limit == math.inf else limit  # inf: no limit, as the params vector has it
+        if limit is not None:
+            limit = _finite("tau_max", limit, MAX_PARAMETER)
+            if limit <= 0:
+                raise ParameterError(f"tau_max must be > 0 N m, got {limit:g}", "tau_max")
+        object.__setattr__(self, "tau_max", limit)
         for f in fields(self):
-            object.__setattr__(self, f.name, _finite(f.name, getattr(self, f.name), MAX_PARAMETER))
+            if f.name != "tau_max":
+                object.__setattr__(self, f.name, _finite(f.name, getattr(self, f.name), MAX_PARAMETER))
         for name in ("m", "l", "D"):
             if getattr(self, name) <= 0:
                 raise ParameterError(f"{name} must be > 0, got {getattr(self, name)}", name)
@@ -60,8 +77,15 @@ class PhysicalParams:
             raise ParameterError(f"g must be >= 0, got {self.g}", "g")
 
     def vector(self) -> np.ndarray:
-        """``[m, l, D, g, beta, k]``, the ``params`` input of every generated function."""
-        return np.array([getattr(self, f.name) for f in fields(self)])
+        """``[m, l, D, g, beta, k, tau_max]``, the ``params`` input of every generated function
+        (no limit: ``tau_max = inf``, where the generated clip is exactly the identity)."""
+        values = [getattr(self, f.name) for f in fields(self)]
+        return np.array([math.inf if v is None else v for v in values], dtype=float)
+
+    @classmethod
+    def from_vector(cls, vector) -> PhysicalParams:
+        """The parameters of a ``params`` vector (:meth:`vector`'s inverse)."""
+        return cls(**dict(zip((f.name for f in fields(cls)), (float(v) for v in vector), strict=True)))
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -40,7 +40,7 @@ from sipctl.simulation.integrators import FIXED_STEP, PYTHON_LAWS, integrator
 from sipctl.simulation.runner import simulate
 from sipctl.simulation.trajectory import Trajectory
 
-PHYSICAL = tuple(f.name for f in fields(PhysicalParams))  # m l D g beta k: the model's parameters
+PHYSICAL = tuple(f.name for f in fields(PhysicalParams))  # m l D g beta k tau_max: the model's parameters
 PAIRS = ("q0", "dq0", "qd")
 NUMBERS = (*PHYSICAL, "dt", "rtol", "atol", "settle_tol", "hold", "t_cap")
 TEXTS = ("controller", "scenario", "integrator")
@@ -191,7 +191,7 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
         info = catalogue().controller(_text("controller", merged["controller"]))
     label = laws.PYTHON if info is None else info.label
     method = integrator(_text("integrator", merged["integrator"]))
-    num = {k: parse_number(merged[k], k) for k in NUMBERS if k in merged}
+    num = {k: _number(merged[k], k) for k in NUMBERS if k in merged}
     params = PhysicalParams(**{k: num[k] for k in PHYSICAL})
     t_final = merged["t_final"]
     if not (isinstance(t_final, str) and t_final.strip().lower() == checks.AUTO):
@@ -332,9 +332,17 @@ def run(settings: Mapping | None = None, config: Mapping | None = None,
     return spec, execute(spec, progress)
 
 
+def _number(value, name: str) -> float | None:
+    """``value`` parsed (:func:`sipctl.angles.parse_number`); ``None`` stays ``None`` where the
+    default is ``None`` (``tau_max``: no limit), and so does ``"none"``."""
+    if DEFAULTS.get(name, 0.0) is None and (value is None or str(value).strip().lower() in ("none", "inf")):
+        return None
+    return parse_number(value, name)
+
+
 def physical_params(settings: Mapping | None = None) -> PhysicalParams:
     """:class:`PhysicalParams` from ``settings`` (``m l D g beta k``; others ignored) over the
     defaults, numbers parsed as in :func:`resolve`."""
     given = {k: v for k, v in (settings or {}).items() if k in PHYSICAL and v is not None}
-    return PhysicalParams(**{k: parse_number(v, k) for k, v in {**DEFAULTS, **given}.items()
+    return PhysicalParams(**{k: _number(v, k) for k, v in {**DEFAULTS, **given}.items()
                              if k in PHYSICAL})

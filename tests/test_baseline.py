@@ -7,7 +7,7 @@ import pytest
 from benchmarks import baseline  # importable through pytest's pythonpath = ["."]
 from sipctl.model import generated
 
-PARAMS = np.array(list(baseline.PARAMS.values()))
+PARAMS = np.array([*baseline.PARAMS.values(), np.inf])  # the paper's plant, no actuator limit
 
 
 @pytest.mark.parametrize(("name", "law", "gains"), [

@@ -59,9 +59,10 @@ def test_a_robustness_file_names_the_columns_of_plants_and_rmse(tmp_path):
     out = tmp_path / "rob.npz"
     sweeps.robustness(controller("pd"), P, spread=0.2, n=2, t_final=0.3, out=out)
     z = entries(out)
-    assert list(z["plants_columns"]) == ["m", "l", "D", "g", "beta", "k"] == list(P.to_dict())
+    assert list(z["plants_columns"]) == ["m", "l", "D", "g", "beta", "k", "tau_max"] == list(P.to_dict())
     assert list(z["rmse_columns"]) == ["theta0", "theta1"]
-    assert z["plants"].shape == (2, 6) and tuple(z["status_codes"]) == STATUS
+    assert z["plants"].shape == (2, 7) and tuple(z["status_codes"]) == STATUS
+    assert np.all(z["plants"][:, -1] == np.inf)  # no actuator limit
     np.testing.assert_array_equal(z["plants"][:, list(z["plants_columns"]).index("l")], 1.0)  # not perturbed
 
 

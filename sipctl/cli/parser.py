@@ -172,12 +172,16 @@ def integrator_help() -> str:
 
 def _physical(p: argparse.ArgumentParser, k_default: str | None = None) -> None:
     params = catalogue().model.parameters
-    shown = " ".join(f"{q.name}={q.default:g}" for q in params)
-    g = p.add_argument_group(f"physical parameters (defaults: the paper's, {shown})")
+    shown = " ".join(f"{q.name}={_value(q.default)}" for q in params)
+    g = p.add_argument_group(f"plant parameters (defaults: the paper's, {shown})")
     for q in params:
         note = f"; {q.note}" if q.note else ""
         g.add_argument(option(q.name), metavar="X", default=k_default if q.name == "k" else None,
-                       help=f"{q.description} [{q.unit}] (default {q.default:g}{note})")
+                       help=f"{q.description} [{q.unit}] (default {_value(q.default)}{note})")
+
+
+def _value(v: float | None) -> str:
+    return "none" if v is None else f"{v:g}"
 
 
 def _gain_args(g) -> None:

@@ -64,6 +64,7 @@ LAW_INPUTS = ("x", "q_d", "params", "gains")  # what every exported ctrl_<c> tak
 VECTOR_RUNS = ("table1-1", "table1-2", "table1-3", "table1-4", "table1-5", "table1-6", "fig5-pd",
                "fig5-fl")
 VECTOR_T_FINAL = 10.0
+VECTOR_TAU_MAX = 1.0  # N m: the actuator limit of one vector per run (its start): the clip is tested
 VECTOR_TIMES = (0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0)
 
 # The C test's tolerance, |tau - tau_ref| <= abs + rel |tau_ref|, for any compiler and libm.
@@ -127,7 +128,7 @@ class Vectors:
 
     x: np.ndarray  # (n, 4) theta0, theta1 [rad], dtheta0, dtheta1 [rad/s]
     q_d: np.ndarray  # (n, 2) [rad]
-    params: np.ndarray  # (n, 6) [m, l, D, g, beta, k]
+    params: np.ndarray  # (n, n_p) [m, l, D, g, beta, k, tau_max]
     gains: np.ndarray  # (n, n_gains)
     tau: np.ndarray  # (n,) ctrl_<c> of generated/ [N m]
     xdot: np.ndarray  # (n, 4) sip_forward_dynamics of generated/ at tau
@@ -167,7 +168,8 @@ def reference_vectors(lw: ExportedLaw, runs: Sequence[str] = VECTOR_RUNS, t_fina
                       times: Sequence[float] = VECTOR_TIMES) -> Vectors:
     """Reference vectors for ``lw``: the states of ``sipctl.simulate(run, t_final=...)`` for
     each of the paper's runs at ``times``, and at each sign change of ``theta1`` with
-    ``theta1`` set to exactly 0, and the target at rest; with each run's parameters and this
+    ``theta1`` set to exactly 0, each run's start under an actuator limited to
+    :data:`VECTOR_TAU_MAX` (the plant's clip), and the target at rest; with each run's parameters and this
     law's gains (the run's own if it ran this law). ``tau`` and ``xdot`` are the generated
     functions' (serialised backend, double): the values the export must reproduce."""
     rows: list[tuple] = []
@@ -179,6 +181,8 @@ def reference_vectors(lw: ExportedLaw, runs: Sequence[str] = VECTOR_RUNS, t_fina
         picks = sorted({int(np.argmin(np.abs(traj.t - t))) for t in times if t <= traj.t[-1] + 1e-12})
         for i in picks:
             rows.append((traj.x[i], q_d, params, gains, f"{name} t={traj.t[i]:g} s"))
+        limited = PhysicalParams(**{**traj.params.to_dict(), "tau_max": VECTOR_TAU_MAX}).vector()
+        rows.append((traj.x[0], q_d, limited, gains, f"{name} t=0 s, tau_max = {VECTOR_TAU_MAX:g} N m"))
         th1 = traj.x[:, 1]
         for i in np.flatnonzero(np.sign(th1[:-1]) * np.sign(th1[1:]) < 0):
             j = i if abs(th1[i]) <= abs(th1[i + 1]) else i + 1
@@ -248,12 +252,31 @@ def _fmt(v: float) -> str:
     return repr(float(v)) if math.isfinite(v) else "NAN"
 
 
+def _c_number(v: float) -> str:
+    """A C double literal, 17 significant digits (round-trips every double); ``INFINITY`` (no
+    actuator limit) and ``NAN`` from ``<math.h>``."""
+    v = float(v)
+    if math.isnan(v):
+        return "NAN"
+    if math.isinf(v):
+        return "INFINITY" if v > 0 else "-INFINITY"
+    return f"{v:.17g}"
+
+
 def _c_array(values: np.ndarray) -> str:
-    """A C initializer, 17 significant digits (round-trips every double)."""
+    """A C initializer of :func:`_c_number` literals."""
     values = np.asarray(values, dtype=float)
     if values.ndim == 1:
-        return "{" + ", ".join(f"{v:.17g}" for v in values) + "}"
+        return "{" + ", ".join(_c_number(v) for v in values) + "}"
     return "{\n" + ",\n".join("  " + _c_array(r) for r in values) + "\n}"
+
+
+def _dims() -> dict[str, str]:
+    """The template placeholders of the model's parameter vector: its length and names, and the
+    paper's values as a C initializer (no actuator limit: ``INFINITY``)."""
+    names = [n for n, _, _ in _param_doc()]
+    return {"NP": str(len(names)), "PARAM_NAMES": " ".join(names), "PARAM_LIST": ", ".join(names),
+            "PARAM_EXAMPLE": ", ".join(_c_number(v) for v in PhysicalParams().vector())}
 
 
 def _params_doc(indent: str) -> str:
@@ -271,7 +294,7 @@ def _law_files(lw: ExportedLaw, real: str, ctrl: ca.Function) -> dict[str, str]:
     reads = ", ".join(n for j, (n, _, _) in enumerate(_param_doc()) if ca.depends_on(tau, xs[2][j])) or "none"
     gain_args = "".join(f", {real} {g}" for g in gains)
     proto = (f"{real} {stem}_tau(const {real} q[2], const {real} qd[2], const {real} q_ref[2],\n"
-             f"{' ' * (len(real) + len(stem) + 6)}const {real} params[6]{gain_args})")
+             f"{' ' * (len(real) + len(stem) + 6)}const {real} params[{_dims()['NP']}]{gain_args})")
     gain_doc = "\n".join(f" *   {g:<6} {doc}" for g, doc in lw.gains.items())
     domain = generated.verified_domain()
     quad = (f"It evaluates the backbone integrals by {quadrature_rule()}, verified to "
@@ -297,7 +320,7 @@ from ctrl_{lw.generated} of sipctl's generated/
  *   q      = [theta0, theta1]            rad
  *   qd     = [dtheta0, dtheta1]          rad/s (the time derivative of q)
  *   q_ref  = [theta0_d, theta1_d]        rad, the target configuration (the paper's q_d)
- *   params = [m, l, D, g, beta, k]       the model the law uses (this law reads {reads}):
+ *   params = [{_dims()['PARAM_LIST']}]  the model the law uses (this law reads {reads}):
 {_params_doc(' *     ')}
  *   gains, in this order:
 {gain_doc}
@@ -379,22 +402,28 @@ def _model_files(lw: ExportedLaw) -> dict[str, str]:
     fd = generated.load("sip_forward_dynamics", "serialized")
     full = _renamed(fd, f"sip_{lw.c}_forward_dynamics")
     rhs = _renamed(fd, f"sip_{lw.c}_rhs", outputs=["xdot"])
-    body, decls = _casadi_c([full, rhs], stem, "double")
+    actuator = _renamed(generated.load("sip_actuator", "serialized"), f"sip_{lw.c}_actuator")
+    body, decls = _casadi_c([full, rhs, actuator], stem, "double")
     domain = generated.verified_domain()
-    proto = (f"void sip_{lw.c}_xdot(const double x[4], double tau, const double params[6], "
+    n_p = _dims()["NP"]
+    proto = (f"void sip_{lw.c}_xdot(const double x[4], double tau, const double params[{n_p}], "
              f"double xdot[4])")
+    applied_proto = f"double sip_{lw.c}_applied(double tau, const double params[{n_p}])"
     header = f"""/* {stem}.h: the soft inverted pendulum, eq. (1), for hardware-in-the-loop tests of
  * sip_{lw.c} (always double precision: it stands for the plant, not for the controller).
  *
  * Written by `sipctl export --with-model` from sip_forward_dynamics of sipctl's generated/.
  * Re-entrant: no heap allocation, no mutable global state; needs only libm.
- *   B(q) qdd + C(q, qd) qd + G(q) + k H q + beta H qd = A tau,   x = [q, qd]
+ *   B(q) qdd + C(q, qd) qd + G(q) + k H q + beta H qd = A clip(tau, -tau_max, tau_max),   x = [q, qd]
+ * (the actuator applies the commanded tau clipped to its limit params[{int(n_p) - 1}] = tau_max;
+ * INFINITY: no limit, where the clip is exactly the identity).
  * The backbone integrals are evaluated by {quadrature_rule()}, verified to
  * {domain['max_abs_error']:g} on |theta0| <= {domain['theta0']:.6g}, |theta1| <= \
 {domain['theta1']:.6g} rad (outside: {domain['error_outside']}).
  *
- * Inputs: x = [theta0, theta1, dtheta0, dtheta1] (rad, rad/s), tau (N m), params as in
- * sip_{lw.c}.h ([m, l, D, g, beta, k]). Output: xdot = [dtheta0, dtheta1, ddtheta0, ddtheta1].
+ * Inputs: x = [theta0, theta1, dtheta0, dtheta1] (rad, rad/s), tau (N m, commanded), params
+ * as in sip_{lw.c}.h ([{_dims()['PARAM_LIST']}]). Output: xdot = [dtheta0, dtheta1, ddtheta0,
+ * ddtheta1].
  */
 #ifndef SIP_{lw.c.upper()}_MODEL_H
 #define SIP_{lw.c.upper()}_MODEL_H
@@ -406,10 +435,14 @@ extern "C" {{
 /* xdot = f(x, tau) (only xdot is computed: {rhs.n_instructions()} operations). */
 {proto};
 
+/* The torque the actuator applies for the commanded tau: clip(tau, -tau_max, tau_max). */
+{applied_proto};
+
 /* CasADi's array interfaces:
  *   sip_{lw.c}_forward_dynamics: arg = {{x, &tau, params}}, res = {{qdd[2], xdot[4], dxdot_dx[16]
  *   (column-major)}}, the whole of sip_forward_dynamics ({full.n_instructions()} operations);
- *   sip_{lw.c}_rhs: arg = {{x, &tau, params}}, res = {{xdot}}, what sip_{lw.c}_xdot calls. */
+ *   sip_{lw.c}_rhs: arg = {{x, &tau, params}}, res = {{xdot}}, what sip_{lw.c}_xdot calls;
+ *   sip_{lw.c}_actuator: arg = {{&tau, params}}, res = {{&tau_applied}}. */
 {chr(10).join(decls)}
 
 #ifdef __cplusplus
@@ -435,6 +468,19 @@ extern "C" {{
   res[0] = xdot;
   {s}(arg, res, iw, w, 0);
 }}
+
+{applied_proto}
+{{
+  const double *arg[sip_{lw.c}_actuator_SZ_ARG];
+  double *res[sip_{lw.c}_actuator_SZ_RES], out;
+  long long int iw[sip_{lw.c}_actuator_SZ_IW + 1];
+  double w[sip_{lw.c}_actuator_SZ_W + 1];
+  arg[0] = &tau;
+  arg[1] = params;
+  res[0] = &out;
+  sip_{lw.c}_actuator(arg, res, iw, w, 0);
+  return out;
+}}
 """
     return {f"{stem}.h": header, f"{stem}.c": body + wrapper}
 
@@ -451,13 +497,15 @@ def _vector_files(lw: ExportedLaw, v: Vectors, with_model: bool) -> dict[str, st
  * of {lw.name} (the run's own if it ran {lw.name}, else the paper's).
  * tau: ctrl_{lw.generated} of generated/ (double){model_doc}
  */
+#include <math.h> /* INFINITY: no actuator limit */
+
 #define VEC_N {len(v)}
 #define VEC_N_GAINS {n_g}
 #define VEC_WITH_MODEL {int(with_model)}
 
 static const double vec_x[VEC_N][4] = {_c_array(v.x)};
 static const double vec_q_ref[VEC_N][2] = {_c_array(v.q_d)};
-static const double vec_params[VEC_N][6] = {_c_array(v.params)};
+static const double vec_params[VEC_N][{_dims()['NP']}] = {_c_array(v.params)};
 static const double vec_gains[VEC_N][VEC_N_GAINS + 1] = {_c_array(gains)};
 static const double vec_tau[VEC_N] = {_c_array(v.tau)};
 """
@@ -497,14 +545,14 @@ def _program_files(lw: ExportedLaw, real: str, with_model: bool) -> dict[str, st
                "float: single-precision round-off of the inputs and of every operation; the loss "
                "measured at export is in README.md")
     base = {"C": c, "GEN": lw.generated, "REAL": real, "TAU_FN": f"{stem}_tau", "CTRL_FN": f"{stem}_ctrl",
-            "N_GAINS": n_g, "LABEL": lw.title}
+            "N_GAINS": n_g, "LABEL": lw.title, **_dims()}
     loads = ["  load(x, vec_x[i], 4);", "  load(q_ref, vec_q_ref[i], 2);",
-             "  load(params, vec_params[i], 6);", f"  load(gains, vec_gains[i], {n_g});"]
+             f"  load(params, vec_params[i], {_dims()['NP']});", f"  load(gains, vec_gains[i], {n_g});"]
     gain_args = "".join(f", gains[{i}]" for i in range(n_g))
     files = {
         f"test_{c}.c": render("test.c.in", {
             **base, "TOL_DOC": tol_doc, "TOL_ABS": f"{tol_abs:g}", "TOL_REL": f"{tol_rel:g}",
-            "LAW_LOCALS": f"  real x[4], q_ref[2], params[6], gains[{n_g} + 1];",
+            "LAW_LOCALS": f"  real x[4], q_ref[2], params[{_dims()['NP']}], gains[{n_g} + 1];",
             "LAW_LOADS": "\n".join(loads), "PLAIN_ARGS": f"&x[0], &x[2], q_ref, params{gain_args}",
             "ARRAY_ARGS": "\n".join(f"  arg[{i}] = {a};" for i, a in
                                     enumerate(("x", "q_ref", "params", "gains")))}),
@@ -550,7 +598,7 @@ def closed_loop_defaults(lw: ExportedLaw) -> dict[str, str]:
            f"10 RK4 substeps")
     return {"SCENARIO": sc.name, "SCENARIO_DOC": doc, "T_FINAL": "10.0",
             "Q0": ", ".join(f"{v:.17g}" for v in q0), "DQ0": "0.0, 0.0",
-            "PARAMS": ", ".join(f"{v:.17g}" for v in params.vector()),
+            "PARAMS": ", ".join(_c_number(v) for v in params.vector()),
             "GAINS": ", ".join(f"{v:.17g}" for v in gains) or "0"}
 
 
@@ -796,7 +844,7 @@ def package_readme(lw: ExportedLaw, real: str, with_model: bool, v: Vectors, man
             f"domain limit; the plant model of `--with-model` does ({man['verified_domain']['theta0']:.6g}, "
             f"{man['verified_domain']['theta1']:.6g} rad, see `{stem}_model.h`).")
     values = {
-        "TITLE": lw.title, "C": c, "STEM": stem, "REAL": real, "COMMAND": man["command"],
+        **_dims(), "TITLE": lw.title, "C": c, "STEM": stem, "REAL": real, "COMMAND": man["command"],
         "FORMULA": lw.info.formula, "GAINS": gains,
         "GAIN_ROWS": "\n".join(f"| `{g}` | {doc} |" for g, doc in lw.gains.items()),
         "PARAM_ROWS": "\n".join(f"| `params[{i}]` = `{n}` | {u} | {d} |"

@@ -35,12 +35,13 @@ from sipctl.params import Gains, PhysicalParams
 
 @dataclass(frozen=True)
 class Parameter:
-    """One physical parameter: its name, unit, meaning and the paper's value."""
+    """One parameter: its name, unit, meaning and the paper's value (``None``: none, as the
+    actuator's limit ``tau_max``)."""
 
     name: str
     unit: str
     description: str
-    default: float
+    default: float | None
     note: str = ""
 
 
@@ -214,7 +215,8 @@ def _controller_info(name: str, entry: Mapping) -> ControllerInfo:
 def _model_info(name: str, entry: Mapping) -> ModelInfo:
     def params(items) -> tuple[Parameter, ...]:
         return tuple(Parameter(p["name"], p.get("unit", ""), p.get("description", ""),
-                               float(p.get("default", 0.0)), p.get("note", "")) for p in items)
+                               None if p.get("default") is None else float(p["default"]), p.get("note", ""))
+                     for p in items)
 
     return ModelInfo(name=name, description=entry.get("description", ""),
                      configuration=tuple(entry["configuration"]), state=tuple(entry["state"]),

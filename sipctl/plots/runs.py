@@ -72,7 +72,7 @@ def time_plot(traj: Trajectory, where: Figure | SubFigure, title: str = "",
     near 27 rad within 0.05 s for Table I test 2) and the whole run, scaled to what follows
     the transient (the transient's extremes run off that panel; its window is shaded). The
     settling time (:attr:`Trajectory.settle_time`) is marked on the whole-run panels, with
-    the ``settle_tol`` band around ``q_d``.
+    the ``settle_tol`` band around ``q_d``; a limited actuator's ``+-tau_max``, dashed.
     """
     t, q, tau = traj.t, traj.q, traj.tau
     zoom = len(t) > 2 and traj.t_end >= TRANSIENT_MIN_HORIZON
@@ -91,6 +91,9 @@ def time_plot(traj: Trajectory, where: Figure | SubFigure, title: str = "",
         ax_q.plot(t[sel], q[sel, 0], color=THETA0, lw=1.4, **dots)
         ax_q.plot(t[sel], q[sel, 1], color=THETA1, lw=1.4, **dots)
         ax_tau.plot(t[sel], tau[sel], color=TAU, lw=1.3, **dots)
+        if traj.params.tau_max is not None:  # the actuator's limit, which tau (applied) never passes
+            for sign in (1, -1):
+                ax_tau.axhline(sign * traj.params.tau_max, color=TAU_TEXT, ls="--", lw=0.8)
         for ax in (ax_q, ax_tau):
             ax.axhline(0.0, color="0.6", lw=0.6)
             ax.grid(alpha=0.3)
@@ -122,8 +125,11 @@ def time_plot(traj: Trajectory, where: Figure | SubFigure, title: str = "",
     axes[0, 0].set_ylabel(r"$\theta_0$, $\theta_1$ [rad]")
     axes[1, 0].set_ylabel(r"$\tau$ [N m]", color=TAU_TEXT)
     if legend:
-        axes[0, 0].legend(_signal_handles(), [r"$\theta_0$", r"$\theta_1$", r"$\tau$"], fontsize=7,
-                          loc="best", framealpha=0.85)
+        handles, labels = _signal_handles(), [r"$\theta_0$", r"$\theta_1$", r"$\tau$ (applied)"]
+        if traj.params.tau_max is not None:
+            handles.append(Line2D([], [], color=TAU_TEXT, ls="--", lw=0.8))
+            labels.append(rf"$\pm\tau_{{max}} = \pm{traj.params.tau_max:g}$ N m")
+        axes[0, 0].legend(handles, labels, fontsize=7, loc="best", framealpha=0.85)
     if title:
         where.suptitle(title, fontsize=10)
     return list(axes.ravel())

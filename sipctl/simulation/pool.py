@@ -90,7 +90,7 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
                  lanes: int | None = None) -> PoolResult:
     """Integrate ``n`` closed-loop runs of eq. (1) from ``x0`` (n, n_x) to ``t_final``.
 
-    ``params`` is one plant parameter vector ``[m, l, D, g, beta, k]`` or one per run, (n, 6);
+    ``params`` is one plant parameter vector ``[m, l, D, g, beta, k, tau_max]`` or one per run;
     ``model`` (default: ``params``) is what the controller believes, likewise.
     The runs stream through a pool of ``lanes`` slots (a multiple of the generated batch
     size, 64); each call of ``integrate_batch_<c>`` advances every slot by a few hundred
@@ -129,8 +129,10 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
     if n == 0:
         return res
     tau_start = ctrl.function("ctrl").map(n)
+    limit = params[:, model_info().parameter_names.index("tau_max")]  # per plant; inf: no limit
     tau0 = np.array(tau_start(x0.T, np.tile(q_d[:, None], (1, n)), model.T,
                               np.tile(gains[:, None], (1, n)))).ravel()
+    tau0 = np.clip(tau0, -limit, limit)  # the torques are the applied ones, as in simulate
     res.peak_torque[:] = np.abs(tau0)
     err0 = np.abs(x0[:, :nq] - q_d)
     res.last_outside[:] = np.where(~(np.max(err0, axis=1) <= tol), 0, -1)  # NaN counts as outside
@@ -211,6 +213,7 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
             taus = _torques(ctrl, samples, q_d, model[idx[sel]], gains)
             for (j, times, X), tj in zip(samples, taus, strict=True):
                 i = idx[sel[j]]
+                tj = np.clip(tj, -limit[i], limit[i])
                 e = np.abs(X[:, :nq] - q_d)
                 outside = ~(np.max(e, axis=1) <= tol)
                 if outside.any():

@@ -146,8 +146,9 @@ def build_drivers(xdot: ca.Function, name: str,
 
     ``xdot`` is the closed loop ``(x, q_d, params, gains, model) -> xdot`` (an SX or MX
     function with inputs of these names; ``x = [theta0, theta1, dtheta0, dtheta1]``, ``q_d`` 2
-    entries, ``params`` and ``model`` 6 (plant and controller's model, ``[m, l, D, g, beta,
-    k]``), ``gains`` any number), in mechanical second-order form: ``xdot[:2] == x[2:]``.
+    entries, ``params`` and ``model`` the model's parameters (plant and controller's model,
+    ``[m, l, D, g, beta, k, tau_max]``), ``gains`` any number), in mechanical second-order
+    form: ``xdot[:2] == x[2:]``.
     Returns, keyed by function name:
 
     - ``xdot_<name>``: ``xdot`` itself, and ``closed_loop_jacobian_<name>``:

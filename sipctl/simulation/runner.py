@@ -117,13 +117,17 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
         tau = mapped(ctrl.info.functions["ctrl"], n)(
             states.ravel(), np.tile(q_d, n), np.tile(model.vector(), n),  # the controller sees its model
             np.tile(ctrl.gains.vector(), n))[0].copy() if n else np.zeros(0)
+    tau_law = None
+    if params.tau_max is not None:  # the actuator applied the clipped command (generated/ clips too)
+        tau_law, tau = tau, np.clip(tau, -params.tau_max, params.tau_max)
     visited = np.maximum(stats.pop("max_abs_theta", np.zeros(nq)), np.max(np.abs(states[:, :nq]), axis=0)
                          if n else np.zeros(nq))
     stats["max_abs_theta"] = [float(v) for v in visited]
     return Trajectory(t=grid[:len(states)], x=states, tau=tau, controller=ctrl, params=params,
                       q_d=q_d, integrator=integrator, status=status, message=message,
                       wall_time_s=time.perf_counter() - start, stats=stats, settle_tol=settle_tol,
-                      warnings=domain_warnings(visited), model=None if model == params else model)
+                      warnings=domain_warnings(visited), model=None if model == params else model,
+                      tau_law=tau_law)
 
 
 def domain_warnings(max_abs_q) -> list[str]:

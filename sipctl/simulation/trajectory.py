@@ -34,7 +34,7 @@ class Trajectory:
 
     t: np.ndarray  # (n,) output times [s]
     x: np.ndarray  # (n, n_x): the state (state_names), theta0, theta1 [rad], dtheta0, dtheta1 [rad/s]
-    tau: np.ndarray  # (n,) tip torque [N m]
+    tau: np.ndarray  # (n,) tip torque the actuator applied [N m]
     controller: Controller
     params: PhysicalParams  # the plant
     q_d: np.ndarray  # (2,) target configuration [rad]
@@ -47,6 +47,7 @@ class Trajectory:
     warnings: list[str] = field(default_factory=list)
     settings: dict | None = None  # the resolved settings of the run (RunSpec.to_dict()), if any
     model: PhysicalParams | None = None  # what the controller believed, if not the plant
+    tau_law: np.ndarray | None = None  # (n,) the torque the law commanded, if the actuator limits it
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -55,8 +56,15 @@ class Trajectory:
 
     @property
     def columns(self) -> tuple[str, ...]:
-        """The columns of the run's table and files: ``t``, the state, the inputs (``tau``)."""
-        return ("t", *model().state, *model().input_names)
+        """The columns of the run's table and files: ``t``, the state, the inputs (``tau``, as
+        applied), and for a limited actuator (``params.tau_max``) the commanded ``tau_law``."""
+        limited = ("tau_law",) if self.params.tau_max is not None else ()
+        return ("t", *model().state, *model().input_names, *limited)
+
+    def table(self) -> np.ndarray:
+        """The samples as one array, a column each of :attr:`columns`."""
+        parts = [self.t, self.x, self.tau] + ([self.commanded] if self.params.tau_max is not None else [])
+        return np.column_stack(parts) if len(self.t) else np.zeros((0, len(self.columns)))
 
     # --- the samples, by name ---------------------------------------------------------------
 
@@ -121,6 +129,24 @@ class Trajectory:
         return metrics.peak_torque(self.tau)
 
     @property
+    def commanded(self) -> np.ndarray:
+        """The torque the law commanded at each sample (:attr:`tau` where the actuator has no
+        limit) [N m]."""
+        return self.tau if self.tau_law is None else self.tau_law
+
+    @property
+    def saturated(self) -> np.ndarray:
+        """Per sample: was the command beyond the actuator's limit (``|tau_law| > tau_max``)?"""
+        limit = self.params.tau_max
+        return np.zeros(len(self.t), bool) if limit is None else np.abs(self.commanded) > limit
+
+    @property
+    def time_saturated(self) -> float:
+        """Time spent saturated [s], on the output grid: each interval ``[t_i, t_i+1)`` whose
+        first sample is saturated counts whole (:func:`sipctl.metrics.time_saturated`)."""
+        return metrics.time_saturated(self.t, self.saturated)
+
+    @property
     def t_end(self) -> float:
         """Time of the last sample [s] (``t_final`` for a completed run)."""
         return float(self.t[-1]) if len(self.t) else 0.0
@@ -149,6 +175,9 @@ class Trajectory:
                 "final_state": [_finite(v) for v in self.x[-1]] if has else None,
                 "t_end": self.t_end, "rmse": [_finite(v) for v in self.rmse],
                 "control_cost": _finite(self.control_cost), "peak_torque": _finite(self.peak_torque),
+                "tau_max": self.params.tau_max,
+                "peak_commanded_torque": _finite(metrics.peak_torque(self.commanded)),
+                "time_saturated_s": self.time_saturated,
                 "wall_time_s": self.wall_time_s, "integrator": self.integrator, "samples": len(self.t),
                 "stats": self.stats, "warnings": list(self.warnings), "params": self.parameters()}
 
@@ -180,7 +209,12 @@ class Trajectory:
         r = self.rmse
         figures = (f"final error {self.final_error:.3g} rad, rmse [{r[0]:.4g}, {r[1]:.4g}] rad, "
                    f"cost {self.control_cost:.4g} N m s, peak |tau| {self.peak_torque:.4g} N m")
-        return "\n  ".join([head, reach, figures])
+        lines = [head, reach, figures]
+        if self.params.tau_max is not None:
+            lines.append(f"actuator limited to |tau| <= {self.params.tau_max:.4g} N m: saturated "
+                         f"{self.time_saturated:.3g} s of {self.t_end:g} s, commanded up to "
+                         f"{metrics.peak_torque(self.commanded):.4g} N m")
+        return "\n  ".join(lines)
 
 
 def _finite(v: float) -> float | None:

@@ -27,7 +27,7 @@ def test_simulate_json_has_the_issue_keys_and_resolved_params():
     p = out["params"]
     assert p["scenario"] == "table1-1" and p["controller"] == "ida-pbc" and p["t_final"] == 2.0
     assert p["gains"] == {"K_B": 10.0, "K_P": 25.0, "K_V": 1.0} and p["q_d"] == [0.0, 0.0]
-    assert p["physical"] == {"m": 1.0, "l": 1.0, "D": 0.1, "g": 9.81, "beta": 0.1, "k": 1.0}
+    assert p["physical"] == {"m": 1.0, "l": 1.0, "D": 0.1, "g": 9.81, "beta": 0.1, "k": 1.0, "tau_max": None}
     assert p["q0"] == pytest.approx([math.pi / 4, -math.pi / 4])
 
 

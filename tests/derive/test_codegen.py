@@ -39,7 +39,7 @@ def _moments(th0: float, th1: float) -> dict:
     return kinematics.evaluate_moments(atoms, th0, th1, dps=20)
 
 
-PARAMS = np.array([1.3, 0.9, 0.12, 9.81, 0.2, 1.7])
+PARAMS = np.array([1.3, 0.9, 0.12, 9.81, 0.2, 1.7, np.inf])  # no actuator limit
 Q_D = np.array([0.3, -0.2])
 GAINS = {"ida_pbc": np.array([10.0, 25.0, 1.0]), "pd": np.array([3.0, 0.01]),
          "fl": np.array([1.0, 1.0])}
@@ -82,7 +82,8 @@ def _reference_value(key, x: tuple, tau_value: float, p_value: tuple) -> np.ndar
     f, atoms = references()[key]
     with mpmath.workdps(30):
         mom = _moments(float(x[0]), float(x[1]))
-        vals = [*x, *PARAMS, *Q_D, tau_value, *p_value, *GAINS["ida_pbc"], *GAINS["pd"], *GAINS["fl"]]
+        vals = [*x, *PARAMS[:len(PHYSICAL)], *Q_D, tau_value, *p_value, *GAINS["ida_pbc"], *GAINS["pd"],
+                *GAINS["fl"]]
         res = f(*[mpmath.mpf(float(v)) for v in vals], *[mom[a] for a in atoms])
         return np.array(res.tolist() if hasattr(res, "tolist") else [[res]], dtype=float).ravel()
 
@@ -247,7 +248,8 @@ def test_checked_in_generated_code_is_up_to_date(tmp_path):
 def test_runtime_imports_without_sympy():
     code = ("import sys; sys.modules['sympy'] = None; sys.modules['derive'] = None\n"
             "import sipctl.simulation.runner, sipctl.model.generated\n"
-            "print(float(sipctl.model.generated.function('sip_gravity')([0.3, 0.1], [1,1,.1,9.81,.1,1])[0]))")
+            "p = [1, 1, .1, 9.81, .1, 1, float('inf')]\n"
+            "print(float(sipctl.model.generated.function('sip_gravity')([0.3, 0.1], p)[0]))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stderr
 
@@ -257,14 +259,14 @@ def test_falls_back_to_serialised_functions_without_a_compiler(tmp_path):
     env["PATH"] = str(tmp_path)  # no cc, gcc or clang here
     env["SIPCTL_CACHE"] = str(tmp_path / "cache")
     code = ("from sipctl.model import generated\n"
-            "tip = generated.function('sip_tip')([0.4, -0.2], [1, 1, .1, 9.81, .1, 1])[0]\n"
+            "tip = generated.function('sip_tip')([0.4, -0.2], [1, 1, .1, 9.81, .1, 1, float('inf')])[0]\n"
             "print(generated.backend(), float(tip[1]))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env)
     assert out.returncode == 0, out.stderr
     backend, value = out.stdout.split()
     assert backend == "serialized"
     assert out.stderr.count("warning") == 1 and "no C compiler" in out.stderr
-    ref = generated.function("sip_tip")([0.4, -0.2], [1, 1, .1, 9.81, .1, 1])[0][1]
+    ref = generated.function("sip_tip")([0.4, -0.2], [1, 1, .1, 9.81, .1, 1, float('inf')])[0][1]
     assert abs(float(value) - float(ref)) < 1e-14
     assert not (tmp_path / "cache").exists()  # nothing was compiled
 

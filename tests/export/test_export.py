@@ -23,6 +23,7 @@ from sipctl.cli import commands as cli
 from sipctl.errors import OutputError, ParameterError
 from sipctl.export import cexport
 from sipctl.model import generated
+from sipctl.model.catalogue import model
 
 CC, MAKE = cexport.toolchain()
 MISSING = "C compiler (cc, gcc, clang)" if CC is None else "make"
@@ -78,7 +79,7 @@ def test_exported_law_equals_the_generated_law(exports, controller):
     for row, (_, tau, tau_array, _) in zip(read_vectors(package, lw.c), results[:, :4], strict=True):
         x = [float(row[k]) for k in ("theta0", "theta1", "dtheta0", "dtheta1")]
         q_d = [float(row["theta0_d"]), float(row["theta1_d"])]
-        params = [float(row[k]) for k in ("m", "l", "D", "g", "beta", "k")]
+        params = [float(row[k]) for k in model().parameter_names]  # tau_max too
         expected = float(ctrl(x, q_d, params, [float(row[g]) for g in gains]))
         assert abs(tau - expected) <= 1e-12 * max(1.0, abs(expected)), (row["source"], tau, expected)
         assert abs(tau_array - expected) <= 1e-12 * max(1.0, abs(expected)), row["source"]
@@ -91,7 +92,7 @@ def test_exported_plant_equals_the_generated_forward_dynamics(exports):
     fd = generated.function("sip_forward_dynamics")
     for row, xdot in zip(read_vectors(package, "pd"), results[:, 4:8], strict=True):
         x = [float(row[k]) for k in ("theta0", "theta1", "dtheta0", "dtheta1")]
-        params = [float(row[k]) for k in ("m", "l", "D", "g", "beta", "k")]
+        params = [float(row[k]) for k in model().parameter_names]  # tau_max too
         expected = np.asarray(fd(x, float(row["tau"]), params)[1]).ravel()
         assert np.all(np.abs(xdot - expected) <= 1e-12 * np.maximum(1.0, np.abs(expected))), row["source"]
 
@@ -261,7 +262,7 @@ def test_export_writes_an_empty_folder_and_documents_it(tmp_path):
     assert result.vectors == man["vectors"] > 100
     header = (out / "sip_ida_pbc.h").read_text()
     assert ("double sip_ida_pbc_tau(const double q[2], const double qd[2], const double q_ref[2],\n"
-            "                       const double params[6], double K_B, double K_P, double K_V);") in header
+            "                       const double params[7], double K_B, double K_P, double K_V);") in header
     assert "this law reads k" in header  # eq. (21) uses only the stiffness
     readme = (out / "README.md").read_text()
     for fragment in ("make test", "1 kHz", "vectors_ida_pbc.h", "no backbone integral"):
@@ -307,6 +308,26 @@ def test_the_exported_c_closed_loop_matches_sampled_control_in_the_toolkit(expor
         errors.append(np.abs(c.x - toolkit.x).max())
         assert np.abs(c.tau - toolkit.tau).max() < 1e-9
     assert errors[1] < 1e-9 < errors[0] < 1e-6  # RK4: 4^4 = 256 times smaller with 4x the substeps
+
+
+@needs_c
+def test_the_exported_c_clips_the_torque_as_the_toolkit_does(exports):
+    """An actuator limit (the plant's tau_max, issue 19) in the exported C plant and closed loop
+    is the toolkit's: Fig. 5's PD at 1 kHz with 1 N m, saturated most of the run, agrees with
+    ``sipctl.simulate(..., control_rate=1000, tau_max=1)`` as the unlimited loop does; the C's
+    ``tau`` is the applied torque."""
+    package = exports("pd", with_model=True)
+    toolkit = sipctl.simulate("fig5-pd", t_final=2, control_rate=1000, tau_max=1, rtol=1e-10, atol=1e-10)
+    assert toolkit.time_saturated > 1.0 and np.max(np.abs(toolkit.tau)) == 1.0
+    limited = sipctl.PhysicalParams(tau_max=1)
+    c = cexport.closed_loop(package, t_final=2, rate=1000, every=10, substeps=40, params=limited)
+    np.testing.assert_allclose(c.t, toolkit.t, rtol=0, atol=1e-12)
+    assert np.abs(c.x - toolkit.x).max() < 1e-9
+    assert np.abs(c.tau - toolkit.tau).max() < 1e-7
+    held = toolkit.saturated
+    assert held.sum() > 100 and np.array_equal(c.tau[held], toolkit.tau[held])  # exactly +-1 N m
+    free = sipctl.simulate("fig5-pd", t_final=2, control_rate=1000, rtol=1e-10, atol=1e-10)
+    assert np.abs(free.x - toolkit.x).max() > 1e-2  # the limit changes the run
 
 
 def test_each_exported_closed_loop_starts_from_its_paper_run():

@@ -54,7 +54,9 @@ def test_the_manifest_names_the_gains_as_the_paper_does():
 def test_physical_params_are_the_models_parameters_in_order_and_value():
     info = model()
     assert tuple(f.name for f in fields(PhysicalParams)) == info.parameter_names
-    assert PhysicalParams().vector().tolist() == [p.default for p in info.parameters]
+    # tau_max: none (no actuator limit), inf in the params vector
+    assert PhysicalParams().vector().tolist() == [math.inf if p.default is None else p.default
+                                                  for p in info.parameters]
     assert info.state == ("theta0", "theta1", "dtheta0", "dtheta1") and info.n_q == 2
     np.testing.assert_allclose(info.A, [1.0, 0.5])
     np.testing.assert_allclose(info.H, [[1.0, 0.5], [0.5, 1 / 3]])
