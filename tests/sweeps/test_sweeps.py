@@ -125,9 +125,14 @@ def test_basin_on_a_local_dask_cluster_equals_the_local_run(monkeypatch):
     monkeypatch.setattr(sipctl.sweeps.cluster, "DASK_CHUNK", 5)  # 12 runs: three tasks
     kwargs = dict(grid=(4, 3), th0_range=(-1, 1), th1_range=(-2, 2), t_final=2.0)
     local = sweeps.basin(controller("pd"), P, **kwargs)
+    limited = PhysicalParams(tau_max=0.5)  # the workers run the plant's actuator limit too
+    local_limited = sweeps.basin(controller("pd"), limited, **kwargs)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:
         remote = sweeps.basin(controller("pd"), P, dask=cluster.scheduler_address, **kwargs)
+        remote_limited = sweeps.basin(controller("pd"), limited, dask=cluster.scheduler_address, **kwargs)
+    assert np.max(remote_limited.peak_torque) == 0.5 < np.max(remote.peak_torque)
+    np.testing.assert_allclose(remote_limited.final_error, local_limited.final_error, rtol=0, atol=1e-12)
     assert np.all(remote.status == 1)
     np.testing.assert_array_equal(remote.reached, local.reached)
     np.testing.assert_allclose(remote.final_error, local.final_error, rtol=0, atol=1e-12)
