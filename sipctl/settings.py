@@ -14,7 +14,10 @@ the flat keys of the catalogue's gain flags (``KB KP KV``, ``pd_kp pd_kd``, ``fl
 ``tau(t, x)``), ``scenario``, ``t_final`` (a number, or ``auto``: until settled and held, see
 :mod:`sipctl.metrics`), ``dt`` (output sampling), ``rtol``, ``atol``, ``integrator``, ``h``
 (the step of the fixed-step integrators, at most ``dt``; refused with the adaptive ones,
-which choose their own steps), ``settle_tol``, ``hold``, ``t_cap``, ``control_rate``.
+which choose their own steps), ``settle_tol``, ``hold``, ``t_cap``, ``control_rate``; with it,
+the sensor (:mod:`sipctl.simulation.sensors`): ``noise_std`` (2 or 4 numbers), ``seed``,
+``quantize``, ``delay``, ``velocity_filter`` (``measured`` or ``difference``),
+``velocity_cutoff``; the actuator's limit is the plant parameter ``tau_max``.
 Numbers may be given as ``pi`` expressions (:mod:`sipctl.angles`).
 """
 
@@ -31,19 +34,21 @@ from pathlib import Path
 import numpy as np
 
 from sipctl import checks
-from sipctl.angles import parse_number, parse_pair
+from sipctl.angles import parse_integer, parse_number, parse_pair
 from sipctl.errors import ParameterError
 from sipctl.model.catalogue import Controller, ControllerInfo, catalogue, controller, gain_values
 from sipctl.params import Gains, PhysicalParams, check_gain
 from sipctl.presets import Q_SV, get_scenario, q_sv
 from sipctl.simulation.integrators import FIXED_STEP, PYTHON_LAWS, integrator
 from sipctl.simulation.runner import simulate
+from sipctl.simulation.sensors import Sensor
 from sipctl.simulation.trajectory import Trajectory
 
 PHYSICAL = tuple(f.name for f in fields(PhysicalParams))  # m l D g beta k tau_max: the model's parameters
 PAIRS = ("q0", "dq0", "qd")
 NUMBERS = (*PHYSICAL, "dt", "rtol", "atol", "settle_tol", "hold", "t_cap")
 TEXTS = ("controller", "scenario", "integrator")
+SENSOR_KEYS = ("noise_std", "seed", "quantize", "delay", "velocity_filter", "velocity_cutoff")
 OUTPUT_KEYS = ("out", "plot", "shape", "animate")  # the files of `sipctl simulate`, also in its TOML file
 _SIM = inspect.signature(simulate).parameters  # the simulator's own defaults, not a copy
 DEFAULTS: dict = {"controller": "ida-pbc", "q0": (math.pi / 4, -math.pi / 4), "dq0": (0.0, 0.0),
@@ -69,7 +74,7 @@ def gain_flags() -> dict[str, tuple[str, str]]:
 
 def run_keys() -> tuple[str, ...]:
     """Every key a run's settings may have."""
-    return (*NUMBERS, *gain_flags(), "gains", "t_final", "control_rate", "h", *PAIRS, *TEXTS)
+    return (*NUMBERS, *gain_flags(), "gains", "t_final", "control_rate", "h", *PAIRS, *TEXTS, *SENSOR_KEYS)
 
 
 @dataclass(frozen=True)
@@ -94,6 +99,7 @@ class RunSpec:
     control_rate: float | None = None  # Hz: sampled control with zero-order hold; None: continuous
     h: float | None = None  # s: the step of a fixed-step integrator (radau-fixed, rk4); None: adaptive
     law: object | None = None  # a sipctl.laws.Law (compiled when the run starts) or PythonLaw, else None
+    sensor: Sensor | None = None  # what the sampled law sees; None: the true state (no sensor settings)
 
     def make_controller(self) -> Controller:
         """The controller with its gains; a :class:`sipctl.laws.Law` is built and compiled here
@@ -116,6 +122,7 @@ class RunSpec:
                 "integrator": self.integrator, "settle_tol": self.settle_tol,
                 **({"hold": self.hold, "t_cap": self.t_cap} if self.t_final == "auto" else {}),
                 **({"control_rate": self.control_rate} if self.control_rate is not None else {}),
+                **({"sensor": self.sensor.to_dict()} if self.sensor is not None else {}),
                 **({"h": self.h} if self.h is not None else {})}
 
 
@@ -206,13 +213,37 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
     rate = merged.get("control_rate")
     rate = None if rate is None else checks.positive("control_rate", parse_number(rate, "control_rate"), "Hz")
     h = _step(merged.get("h"), method.name, dt)
+    sensor = _sensor(merged, rate, python_law)
     start = merged["q0"]
     q0 = q_sv(params) if isinstance(start, str) and start == Q_SV else parse_pair(start, "q0")
     return RunSpec(controller=label, params=params, gains=gains, q0=tuple(q0),
                    dq0=parse_pair(merged["dq0"], "dq0"), q_d=parse_pair(merged["qd"], "qd"),
                    t_final=t_final, dt=dt, rtol=num["rtol"], atol=num["atol"],
                    integrator=method.name, scenario=scenario_name, settle_tol=num["settle_tol"],
-                   hold=num["hold"], t_cap=num["t_cap"], control_rate=rate, h=h, law=law)
+                   hold=num["hold"], t_cap=num["t_cap"], control_rate=rate, h=h, law=law, sensor=sensor)
+
+
+def _sensor(merged: Mapping, rate: float | None, python_law: bool) -> Sensor | None:
+    """The run's :class:`~sipctl.simulation.sensors.Sensor` from its settings, or ``None`` when
+    none is given; a sensor other than the ideal one needs ``control_rate``."""
+    given = {k: merged[k] for k in SENSOR_KEYS if merged.get(k) is not None}
+    if not given:
+        return None
+    std = given.get("noise_std", ())
+    std = std.replace(",", " ").split() if isinstance(std, str) else \
+        [v.item() if isinstance(v, np.generic) else v for v in np.ravel(np.asarray(std, dtype=object))]
+    cutoff = given.get("velocity_cutoff")
+    quantize = given.get("quantize")
+    sensor = Sensor(noise_std=tuple(parse_number(v, "noise_std") for v in std),
+                    seed=parse_integer(given.get("seed", 0), "seed", minimum=0, maximum=2**64 - 1),
+                    quantize=None if quantize is None else parse_number(quantize, "quantize"),
+                    delay=parse_number(given.get("delay", 0.0), "delay"),
+                    velocity=_text("velocity_filter", given.get("velocity_filter", "measured")),
+                    cutoff=None if cutoff is None else parse_number(cutoff, "velocity_cutoff"))
+    if not sensor.ideal and (rate is None or python_law):
+        raise ParameterError(f"a sensor is sampled: {', '.join(given)} need"
+                             f"{'s' if len(given) == 1 else ''} control_rate", "control_rate", *given)
+    return sensor
 
 
 PYTHON_LAW_INTEGRATOR = PYTHON_LAWS[0]  # a callable runs on the registry's first that can: SciPy's Radau
@@ -310,7 +341,7 @@ def execute(spec: RunSpec, progress: Callable[[float], None] | None = None) -> T
     traj = simulate(spec.make_controller(), spec.params, spec.q0, dq0=spec.dq0, q_d=spec.q_d,
                     t_final=spec.t_final, dt_out=spec.dt, integrator=spec.integrator,
                     rtol=spec.rtol, atol=spec.atol, progress=progress, settle_tol=spec.settle_tol,
-                    hold=spec.hold, t_cap=spec.t_cap, control_rate=spec.control_rate,
+                    hold=spec.hold, t_cap=spec.t_cap, control_rate=spec.control_rate, sensor=spec.sensor,
                     **({"h": spec.h} if spec.h is not None else {}))
     traj.settings = spec.to_dict()
     return traj

@@ -15,11 +15,14 @@ from functools import cache
 from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
 from sipctl.model.catalogue import ControllerInfo, catalogue
 from sipctl.simulation.integrators import DEFAULT, INTEGRATORS
+from sipctl.simulation.sensors import VELOCITY
 
 PAIR_OPTIONS = ("--q0", "--dq0", "--qd", "--box", "--grid", "--th0-range", "--th1-range", "--k-range",
                 "--kp-range")
 SCALAR_OPTIONS = ("--tau", "--t-final", "--dt", "--rtol", "--atol", "--tol", "--settle-tol", "--hold",
-                  "--t-cap", "--control-rate", "--h")  # besides the parameters and gains
+                  "--t-cap", "--control-rate", "--h", "--quantize", "--delay",
+                  "--velocity-cutoff")  # besides the parameters and gains
+SENSOR_NOISE_VALUES = 4  # --noise-std takes 2 or 4
 
 
 GAINS_GROUP = "gains (defaults: the paper's, by the plant's k; each applies to its controller only)"
@@ -88,7 +91,7 @@ def value_options() -> dict[str, int]:
     """The options whose values may start with ``-`` (``--q0 pi/4 -pi/4``, ``--KP -1``), and how
     many values each takes."""
     cat = catalogue()
-    out = {o: 2 for o in PAIR_OPTIONS} | {o: 1 for o in SCALAR_OPTIONS}
+    out = {o: 2 for o in PAIR_OPTIONS} | {o: 1 for o in SCALAR_OPTIONS} | {"--noise-std": SENSOR_NOISE_VALUES}
     out |= {option(p.name): 1 for p in cat.model.parameters}
     for info in cat.controllers.values():
         out |= {option(g.flag): 1 for g in info.gains if g.flag}
@@ -304,6 +307,22 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--control-rate", metavar="HZ",
                    help="a discrete controller: the law is evaluated this many times a second and its torque "
                         "held in between (zero-order hold); default: continuous")
+    g = s.add_argument_group(
+        "sensor (with --control-rate: what the sampled law sees; default: the true state)")
+    g.add_argument("--noise-std", metavar="'S0 S1 [S2 S3]'",
+                   help="Gaussian measurement noise, standard deviations on theta0 theta1 [rad] (and on "
+                        "dtheta0 dtheta1 [rad/s] if four values), drawn per sample from --seed")
+    g.add_argument("--seed", metavar="N", help="seed of the noise (default 0): a seed gives the same run bit "
+                                               "for bit")
+    g.add_argument("--quantize", metavar="RAD", help="angles read as multiples of this (Q round(q / Q))")
+    g.add_argument("--delay", metavar="S",
+                   help="the law at t_k uses the state measured at t_k - S (any S >= 0, not only whole "
+                        "periods; before t = 0 the initial state); default 0")
+    g.add_argument("--velocity-filter", choices=VELOCITY, metavar="|".join(VELOCITY),
+                   help="the law's rates: measured (default: the sensor's own, as without a sensor model) or "
+                        "difference (backward difference of the measured angles)")
+    g.add_argument("--velocity-cutoff", metavar="HZ",
+                   help="with --velocity-filter difference: a first-order low-pass of this cut-off")
     g = s.add_argument_group("integration")
     g.add_argument("--dt", metavar="S", help=f"output sampling [s] (default {DEFAULTS['dt']:g})")
     g.add_argument("--rtol", metavar="X", help=f"relative tolerance (default {DEFAULTS['rtol']:g})")

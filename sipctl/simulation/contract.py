@@ -40,7 +40,8 @@ class Problem:
     ``plant`` is the plant's parameter vector, ``model`` what the controller believes (the
     same for a nominal run), ``gains`` the controller's. ``h`` is the step of the fixed-step
     integrators and the first trial step of the adaptive ones. ``control_rate`` (Hz) makes the
-    controller discrete (zero-order hold); ``None``: continuous. ``stop(t, X)`` returns the
+    controller discrete (zero-order hold); ``None``: continuous; ``sensor`` is what the sampled
+    law sees (:mod:`sipctl.simulation.sensors`; ``None``: the true state). ``stop(t, X)`` returns the
     index of the sample at which the run may end (``t_final="auto"``), or ``None``;
     ``progress(t)`` is told how far the run has come."""
 
@@ -55,6 +56,7 @@ class Problem:
     atol: float = 1e-6
     h: float = 1e-4
     control_rate: float | None = None
+    sensor: object | None = None  # a sipctl.simulation.sensors.Sensor (with control_rate); None: ideal
     stop: Callable[[np.ndarray, np.ndarray], int | None] | None = None
     progress: Callable[[float], None] | None = None
 

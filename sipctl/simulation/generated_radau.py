@@ -208,12 +208,14 @@ class GeneratedRadau(Integrator):
 
     def _sampled(self, problem: Problem) -> Solution:
         """Sampled control with zero-order hold: at ``t_k = k / rate`` the controller's generated
-        law ``ctrl_<c>`` reads the state ``x(t_k)`` (through its model parameters) and its torque
-        ``tau_k`` is held on ``[t_k, t_k+1)``, while the plant is integrated by the generated
-        Radau IIA driver of the catalogue's hold controller (state feedback, ``K = 0``,
-        ``tau_ff = tau_k``: :meth:`~sipctl.model.catalogue.Catalogue.hold`), each
-        period's last step landing on ``t_k+1``. The torque applied at each sample is returned
-        too (at a period boundary the new one; at the last sample the one the law gives there)."""
+        law ``ctrl_<c>`` reads the state ``x(t_k)`` (through its model parameters), or what the
+        run's sensor makes of ``x(t_k - delay)`` (:mod:`sipctl.simulation.sensors`; the delayed
+        states read off the driver's collocation polynomials like the output samples), and its
+        torque ``tau_k`` is held on ``[t_k, t_k+1)``, while the plant is integrated by the
+        generated Radau IIA driver of the catalogue's hold controller (state feedback, ``K = 0``,
+        ``tau_ff = tau_k``: :meth:`~sipctl.model.catalogue.Catalogue.hold`), each period's last
+        step landing on ``t_k+1``. The torque commanded at each sample is returned too (at a
+        period boundary the new one; at the last sample the one the law gives there)."""
         q_d, plant, gains, model = problem.args
         law = BufferedCall(problem.controller.function("ctrl"))
         rate, grid = problem.control_rate, problem.grid
@@ -226,28 +228,50 @@ class GeneratedRadau(Integrator):
         edges = np.arange(int(math.floor(T * rate + 1e-9)) + 1) / rate
         edges = np.r_[edges, T] if edges[-1] < T * (1 - 1e-12) else edges
         edges[-1] = T
+        sensor = problem.sensor if problem.sensor is not None and not problem.sensor.ideal else None
+        reader = None if sensor is None else sensor.reader(rate, problem.x0)
+        delay = 0.0 if sensor is None else sensor.delay
+        # the true state each control instant k is measured at: x(t_k - delay), x0 before t = 0
+        when = edges - delay
+        late = (delay > 0) & (when > 0) & (when < edges)
+        seen: dict[int, np.ndarray] = {k: problem.x0.copy() for k in np.flatnonzero((delay > 0) & ~late)}
+        period_of = np.searchsorted(edges, when, side="left") - 1  # edges[p] < when <= edges[p + 1]
+
+        def measured(k: int, x_now: np.ndarray) -> np.ndarray:
+            x = seen.pop(k, None) if delay > 0 else x_now
+            x = x_now if x is None else x
+            return x if reader is None else reader.read(x)
+
         out, held_tau = [problem.x0.copy()], []
         status, message = "ok", ""
         s = radau.initial_state(0.0, problem.h, problem.x0)
         j = 1  # the next grid sample
         for k in range(len(edges) - 1):
-            tau_k = control(s[X])
+            tau_k = control(measured(k, s[X]))
             if not math.isfinite(tau_k):
                 status, message = "diverged", divergence.torque_message(edges[k], tau_k)
                 break
             held_tau.append(tau_k)
             s = radau.restart(s)  # the right-hand side jumps with the new torque
             n_in = int(np.searchsorted(grid, edges[k + 1] * (1 + 1e-12), side="right")) - j
+            wanted = np.flatnonzero(late & (period_of == k))  # instants measured in this period
+            times = np.r_[grid[j:j + n_in], when[wanted]]
+            order = np.argsort(times, kind="stable")
+            got: list[np.ndarray] = []
             hold_args = (q_d, plant, _hold_gains(tau_k), model)
             try:
-                for state, _, samples, diverged in drv.segment(s, edges[k + 1], grid[j:j + n_in], hold_args):
+                for state, _, samples, diverged in drv.segment(s, edges[k + 1], times[order], hold_args):
                     s = state  # noqa: B020 - the driver state moves on with each call
-                    out.extend(samples)
+                    got.extend(samples)
                     if diverged is not None:
                         status, message = "diverged", divergence.message(diverged)
                         break
             except IntegrationFailure as err:
                 status, message = "failed", str(err)
+            for rank, x in zip(order, got, strict=False):  # got: the first of ``times[order]``
+                if rank >= n_in:
+                    seen[int(wanted[rank - n_in])] = x
+            out.extend(x for rank, x in sorted(zip(order, got, strict=False)) if rank < n_in)
             if status != "ok":
                 break
             j += n_in
@@ -258,6 +282,13 @@ class GeneratedRadau(Integrator):
             if problem.progress:
                 problem.progress(edges[k + 1])
         period = np.searchsorted(edges, grid[:len(out)] * (1 + 1e-12), side="right") - 1
-        taus = [held_tau[p] if p < len(held_tau) else control(out[i]) for i, p in enumerate(period)]
+        last = None  # the law at the last sample, once: a sensor reads each instant once
+        taus = []
+        for i, p in enumerate(period):
+            if p < len(held_tau):
+                taus.append(held_tau[p])
+            else:
+                last = control(measured(int(p), out[i])) if last is None else last
+                taus.append(last)
         stats = {**drv.stats, "control_rate_hz": rate, "control_updates": len(held_tau)}
         return Solution(out, status, message, stats, tau=np.array(taus))

@@ -27,6 +27,7 @@ from sipctl.simulation import divergence
 from sipctl.simulation.contract import Problem, output_grid
 from sipctl.simulation.divergence import DIVERGENCE_BOUND
 from sipctl.simulation.integrators import integrator as get_integrator
+from sipctl.simulation.sensors import Sensor
 from sipctl.simulation.trajectory import Trajectory
 
 
@@ -36,13 +37,15 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
              progress: Callable[[float], None] | None = None,
              model: PhysicalParams | None = None, settle_tol: float = SETTLE_TOL,
              hold: float = HOLD_S, t_cap: float = AUTO_CAP_S,
-             control_rate: float | None = None) -> Trajectory:
+             control_rate: float | None = None, sensor: Sensor | None = None) -> Trajectory:
     """Simulate the closed loop from ``(q0, dq0)`` to ``t_final``, sampled every ``dt_out``.
 
     ``integrator`` is a name of :data:`sipctl.simulation.integrators.INTEGRATORS`.
     ``control_rate`` (Hz) makes the controller discrete: its law is evaluated every
     ``1 / control_rate`` seconds and the torque held in between (zero-order hold, as a
-    controller on a real-time computer would act); default: continuous.
+    controller on a real-time computer would act); default: continuous. ``sensor`` (with
+    ``control_rate``) is what the sampled law sees: noise, quantisation, delay, estimated rates
+    (:class:`sipctl.simulation.sensors.Sensor`); default: the true state.
 
     ``t_final="auto"`` integrates until the run has settled within ``settle_tol`` and stayed
     there for ``hold`` seconds (:func:`sipctl.metrics.hold_index`), or until ``t_cap``; the
@@ -73,6 +76,9 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
         if not method.control_rate:
             raise ParameterError("control_rate runs on the generated adaptive Radau IIA driver "
                                  f"(integrator radau), not {integrator}", "control_rate", "integrator")
+    if sensor is not None and not sensor.ideal and control_rate is None:
+        raise ParameterError("a sensor is sampled: noise_std, quantize, delay and velocity_filter need "
+                             "control_rate", "control_rate")
     nq = generated_model().n_q
     x0 = np.r_[checks.vector("q0", q0, nq, DIVERGENCE_BOUND), checks.vector("dq0", dq0, nq, DIVERGENCE_BOUND)]
     q_d = checks.vector("q_d", q_d, nq, DIVERGENCE_BOUND)
@@ -96,7 +102,7 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
                              "model", "integrator")
     grid = output_grid(horizon, dt_out)
     problem = Problem(ctrl, x0, grid, q_d, params.vector(), model.vector(), ctrl.gains.vector(), rtol, atol,
-                      h, control_rate, stop, progress)
+                      h, control_rate, sensor, stop, progress)
     start = time.perf_counter()
     sol = method.integrate(problem)
     states = np.asarray(sol.states).reshape(-1, len(x0))
