@@ -174,6 +174,9 @@ def find_equilibria(params: PhysicalParams, tau: float = 0.0, box: tuple[float, 
     tau = float(tau)
     if not (math.isfinite(tau) and abs(tau) <= MAX_TORQUE):
         raise ParameterError(f"tau must be at most {MAX_TORQUE:g} N m in magnitude, got {tau:g}", "tau")
+    if params.tau_max is not None and abs(tau) > params.tau_max:
+        raise ParameterError(f"tau = {tau:g} N m is beyond the actuator's limit tau_max = "
+                             f"{params.tau_max:g} N m: it cannot be applied", "tau", "tau_max")
     q0 = _grid(box, *starts)
     n = q0.shape[1]
     q, ok = newton(q0, np.full(n, tau), np.tile(params.vector()[:, None], (1, n)))

@@ -137,3 +137,9 @@ def test_the_limit_is_in_help_json_and_the_files(tmp_path):
                        tmp_path / "free.csv"))
     assert free["tau_max"] is None and free["time_saturated_s"] == 0.0
     assert (tmp_path / "free.csv").read_text().splitlines()[0] == "t,theta0,theta1,dtheta0,dtheta1,tau"
+
+
+def test_an_equilibrium_under_a_torque_the_actuator_cannot_apply_is_refused():
+    assert_one_line_error(cli("equilibria", "--tau", "30", "--tau-max", "20"),
+                          "--tau = 30 N m is beyond the actuator's limit --tau-max = 20 N m")
+    assert len(sipctl.equilibria(tau=10, tau_max=20)) == len(sipctl.equilibria(tau=10))
