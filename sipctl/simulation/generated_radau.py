@@ -233,8 +233,9 @@ class GeneratedRadau(Integrator):
         delay = 0.0 if sensor is None else sensor.delay
         # the true state each control instant k is measured at: x(t_k - delay), x0 before t = 0
         when = edges - delay
-        late = (delay > 0) & (when > 0) & (when < edges)
-        seen: dict[int, np.ndarray] = {k: problem.x0.copy() for k in np.flatnonzero((delay > 0) & ~late)}
+        late = (delay > 0) & (when > 0) & (when < edges)  # else: x0 (before t = 0), or now (a delay
+        seen: dict[int, np.ndarray] = {k: problem.x0.copy()  # below the times' resolution)
+                                       for k in np.flatnonzero((delay > 0) & (when <= 0))}
         period_of = np.searchsorted(edges, when, side="left") - 1  # edges[p] < when <= edges[p + 1]
 
         def measured(k: int, x_now: np.ndarray) -> np.ndarray:

@@ -104,6 +104,8 @@ def test_an_ideal_sensor_is_todays_sampled_run_exactly():
     np.testing.assert_array_equal(zero.x, base.x)
     np.testing.assert_array_equal(zero.tau, base.tau)
     assert zero.settings["sensor"]["noise_std"] == [0.0, 0.0] and "sensor" not in base.settings
+    tiny = sipctl.simulate("table1-2", t_final=2, control_rate=1000, delay=1e-300)  # below t's resolution
+    np.testing.assert_array_equal(tiny.x, base.x)
     a, b, c = (sipctl.simulate("table1-1", t_final=2, control_rate=500, noise_std=(0.01, 0.01), seed=s)
                for s in (1, 1, 2))
     np.testing.assert_array_equal(a.x, b.x)
