@@ -92,11 +92,17 @@ def linearize(params: PhysicalParams | None = None, q: Sequence[float] = (0.0, 0
     :func:`plant` (``C`` holds the generated tip Jacobian).
 
     ``B`` is exact: ``xdot`` is affine in ``tau`` (the input enters eq. (1) as ``A tau``), so
-    ``xdot(x, tau + 1) - xdot(x, tau)`` is the derivative itself, not an approximation. At an
+    ``xdot(x, tau + 1) - xdot(x, tau)`` is the derivative itself, not an approximation; it is
+    taken without the actuator's limit (``tau_max``), whose clip has slope 1 inside it: a
+    ``tau`` beyond the limit is refused, since no torque there can be linearised about. At an
     equilibrium (``sipctl.equilibria``) this is Lyapunov's indirect method; at ``q = 0``,
     ``tau = 0`` its eigenvalues are stable exactly when eq. (3) holds.
     """
-    pv = _params(params).vector()
+    params = _params(params)
+    if params.tau_max is not None and not abs(tau) < params.tau_max:
+        raise ParameterError(f"linearize: tau = {tau:g} N m is not inside the actuator's limit "
+                             f"tau_max = {params.tau_max:g} N m", "tau", "tau_max")
+    pv = PhysicalParams(**{**params.to_dict(), "tau_max": None}).vector()  # the clip's inside
     nq, nx = model().n_q, model().n_x
     x = np.array([*q, *dq], dtype=float)
     if x.shape != (nx,) or not np.all(np.isfinite(x)) or not np.isfinite(tau):

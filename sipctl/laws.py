@@ -134,6 +134,7 @@ class Law:
         """What can be said of the law before it is compiled, said now: ``build`` gives one SX
         torque (built once, symbolically: under a second), and no other law of this process has
         its name. The resolver calls it; compiling waits for the run (:func:`compile_law`)."""
+        _claimed(self)  # every time: another law may have taken the name since
         _validated(self)
         return self
 
@@ -166,7 +167,6 @@ def _torque(law: Law, x: ca.SX, q_d: ca.SX, gains: ca.SX, believed: ca.SX) -> ca
 
 @cache
 def _validated(law: Law) -> None:
-    _claimed(law)
     info = model()
     _torque(law, ca.SX.sym("x", info.n_x), ca.SX.sym("q_d", info.n_q), ca.SX.sym("gains", len(law.gains)),
             ca.SX.sym("params", len(info.parameters)))

@@ -92,6 +92,40 @@ def test_a_file_written_before_format_version_2_still_resumes(basin_file, tmp_pa
     assert entries(old)["status"].shape == (3, 2)  # and it is written in the new format
 
 
+def test_files_written_before_the_actuator_limit_resume(basin_file, tmp_path):
+    """A basin file whose meta has no tau_max and a robustness file with six plant columns (as
+    sipctl wrote them before issue 19) are runs without a limit: they resume."""
+    out, res = basin_file
+    z = entries(out)
+    meta = json.loads(str(z["meta"]))
+    del meta["params"]["tau_max"]
+    z["meta"] = np.array(json.dumps(meta, sort_keys=True))
+    z["status"] = z["status"].copy()
+    z["status"][1:] = 0  # pending: these run again
+    old = tmp_path / "old_basin.npz"
+    with open(old, "wb") as fh:
+        np.savez(fh, **z)
+    resumed = sweeps.basin(controller("pd"), P, out=old, resume=True, **BASIN)
+    np.testing.assert_array_equal(resumed.status, res.status)
+    np.testing.assert_allclose(resumed.final_error, res.final_error)
+
+    rob = tmp_path / "rob.npz"
+    kwargs = dict(spread=0.2, n=3, t_final=0.3)
+    full = sweeps.robustness(controller("pd"), P, out=rob, **kwargs)
+    z = entries(rob)
+    meta = json.loads(str(z["meta"]))
+    del meta["nominal"]["tau_max"]
+    z["meta"] = np.array(json.dumps(meta, sort_keys=True))
+    z["plants"], z["plants_columns"] = z["plants"][:, :6], z["plants_columns"][:6]
+    z["status"] = z["status"].copy()
+    z["status"][2] = 0
+    with open(rob, "wb") as fh:
+        np.savez(fh, **z)
+    again = sweeps.robustness(controller("pd"), P, out=rob, resume=True, **kwargs)
+    np.testing.assert_array_equal(again.success, full.success)
+    assert entries(rob)["plants"].shape == (3, 7)
+
+
 def test_the_trajectory_npz_carries_its_parameters(tmp_path):
     out = tmp_path / "t.npz"
     assert cli.main(["-q", "simulate", "--controller", "pd", "--k", "2", "--t-final", "0.2", "--out",

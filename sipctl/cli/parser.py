@@ -23,6 +23,7 @@ SCALAR_OPTIONS = ("--tau", "--t-final", "--dt", "--rtol", "--atol", "--tol", "--
                   "--t-cap", "--control-rate", "--h", "--quantize", "--delay",
                   "--velocity-cutoff")  # besides the parameters and gains
 SENSOR_NOISE_VALUES = 4  # --noise-std takes 2 or 4
+SHORT_OPTIONS = ("-q", "-v", "-h")  # after a value that may be 2 or 4 numbers: an option
 
 
 GAINS_GROUP = "gains (defaults: the paper's, by the plant's k; each applies to its controller only)"
@@ -115,7 +116,7 @@ def join_values(argv: Sequence[str]) -> list[str]:
         if count is not None and count > 1:
             vals = []
             for nxt in argv[i + 1:i + 1 + count]:
-                if nxt.startswith("--"):
+                if nxt.startswith("--") or nxt in SHORT_OPTIONS:  # the next option, not a value
                     break
                 vals.append(nxt)
             if vals:  # too few values: the resolver says how many it needs
@@ -396,8 +397,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "Makefile and a README. The package is built and tested before it is "
                                    "moved into place (when a C compiler and make are present).")
     x.add_argument("--controller", required=True,
-                   help=", ".join(f"{c.label} ({c.equation})" for c in catalogue().controllers.values()
-                                  if c.builtin and c.gains))
+                   help=", ".join(f"{c.label} ({_equation(c.equation)})"
+                                  for c in catalogue().controllers.values() if c.builtin and c.gains))
     x.add_argument("--out", required=True, metavar="DIR",
                    help="the package folder (must not exist, or be empty)")
     x.add_argument("--force", action="store_true", help="replace DIR if it holds a previous export")

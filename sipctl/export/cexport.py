@@ -275,7 +275,8 @@ def _dims() -> dict[str, str]:
     """The template placeholders of the model's parameter vector: its length and names, and the
     paper's values as a C initializer (no actuator limit: ``INFINITY``)."""
     names = [n for n, _, _ in _param_doc()]
-    return {"NP": str(len(names)), "PARAM_NAMES": " ".join(names), "PARAM_LIST": ", ".join(names),
+    return {"NP": str(len(names)), "TAU_MAX_INDEX": str(names.index("tau_max")),
+            "PARAM_NAMES": " ".join(names), "PARAM_LIST": ", ".join(names),
             "PARAM_EXAMPLE": ", ".join(_c_number(v) for v in PhysicalParams().vector())}
 
 

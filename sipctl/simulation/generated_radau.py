@@ -239,18 +239,24 @@ class GeneratedRadau(Integrator):
         period_of = np.searchsorted(edges, when, side="left") - 1  # edges[p] < when <= edges[p + 1]
 
         def measured(k: int, x_now: np.ndarray) -> np.ndarray:
+            """What the law is given at edge ``k`` (each edge read once, in order)."""
             x = seen.pop(k, None) if delay > 0 else x_now
             x = x_now if x is None else x
-            return x if reader is None else reader.read(x)
+            if reader is None:
+                return x
+            dt = edges[k] - edges[k - 1] if k else 0.0
+            return reader.read(x, dt if abs(dt * rate - 1) > 1e-9 and k else None)  # short: the end
 
         out, held_tau = [problem.x0.copy()], []
         status, message = "ok", ""
         s = radau.initial_state(0.0, problem.h, problem.x0)
         j = 1  # the next grid sample
+        last = None  # the law at the instant the run ended on, read once (a sensor reads each once)
         for k in range(len(edges) - 1):
             tau_k = control(measured(k, s[X]))
             if not math.isfinite(tau_k):
                 status, message = "diverged", divergence.torque_message(edges[k], tau_k)
+                last = tau_k  # reported at that instant's sample
                 break
             held_tau.append(tau_k)
             s = radau.restart(s)  # the right-hand side jumps with the new torque
@@ -283,7 +289,6 @@ class GeneratedRadau(Integrator):
             if problem.progress:
                 problem.progress(edges[k + 1])
         period = np.searchsorted(edges, grid[:len(out)] * (1 + 1e-12), side="right") - 1
-        last = None  # the law at the last sample, once: a sensor reads each instant once
         taus = []
         for i, p in enumerate(period):
             if p < len(held_tau):

@@ -31,8 +31,10 @@ import numpy as np
 
 from sipctl import checks
 from sipctl.errors import ParameterError
+from sipctl.params import MAX_PARAMETER
 
 VELOCITY = ("measured", "difference")  # how the law's rates are had
+MIN_QUANTUM = 1e-12  # rad: below this q / Q overflows or the quantisation is below round-off
 
 
 @dataclass(frozen=True)
@@ -47,18 +49,31 @@ class Sensor:
     cutoff: float | None = None  # Hz: low-pass of the differenced rates
 
     def __post_init__(self) -> None:
-        std = tuple(float(v) for v in np.ravel(np.asarray(self.noise_std, dtype=float)))
+        try:
+            std = tuple(float(v) for v in np.ravel(np.asarray(self.noise_std, dtype=float)))
+        except (TypeError, ValueError):
+            raise ParameterError(f"noise_std must be 2 or 4 numbers, got {self.noise_std!r}",
+                                 "noise_std") from None
         if std and len(std) not in (2, 4):
             raise ParameterError(f"noise_std takes 2 values (angles, rad) or 4 (and rates, rad/s), "
                                  f"got {len(std)}", "noise_std")
-        if not all(math.isfinite(v) and v >= 0 for v in std):
-            raise ParameterError(f"noise_std must be finite and >= 0, got {list(std)}", "noise_std")
+        if not all(math.isfinite(v) and 0 <= v <= MAX_PARAMETER for v in std):
+            raise ParameterError(f"noise_std must be finite and >= 0 (at most {MAX_PARAMETER:g}), got "
+                                 f"{list(std)}", "noise_std")
         object.__setattr__(self, "noise_std", std)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) \
+                or not 0 <= int(self.seed) < 2**64:
+            raise ParameterError(f"seed must be an integer >= 0, got {self.seed!r}", "seed")
+        object.__setattr__(self, "seed", int(self.seed))
         if self.quantize is not None:
-            object.__setattr__(self, "quantize", checks.positive("quantize", self.quantize, "rad"))
+            quantize = checks.positive("quantize", self.quantize, "rad")
+            if not MIN_QUANTUM <= quantize <= MAX_PARAMETER:
+                raise ParameterError(f"quantize must be within [{MIN_QUANTUM:g}, {MAX_PARAMETER:g}] rad, got "
+                                     f"{quantize:g}", "quantize")
+            object.__setattr__(self, "quantize", quantize)
         delay = checks.number("delay", self.delay)
-        if delay < 0:
-            raise ParameterError(f"delay must be >= 0 s, got {delay:g}", "delay")
+        if not 0 <= delay <= MAX_PARAMETER:
+            raise ParameterError(f"delay must be >= 0 s (at most {MAX_PARAMETER:g}), got {delay:g}", "delay")
         object.__setattr__(self, "delay", delay)
         if self.velocity not in VELOCITY:
             raise ParameterError(f"velocity_filter must be one of {', '.join(VELOCITY)}, got "
@@ -103,17 +118,23 @@ class Reader:
         self.v = x0[self.nq:].copy()  # the filtered rates before k = 0
         self.alpha = None if sensor.cutoff is None else 1.0 - math.exp(-2 * math.pi * sensor.cutoff / rate)
 
-    def read(self, x: np.ndarray) -> np.ndarray:
-        """The state the law is given for the true state ``x`` of the next control instant."""
+    def read(self, x: np.ndarray, dt: float | None = None) -> np.ndarray:
+        """The state the law is given for the true state ``x`` of the next control instant,
+        ``dt`` after the one before (default the period; shorter at a run's end that is not a
+        whole number of periods: the difference and the low-pass take the time that passed)."""
         s, nq = self.sensor, self.nq
         noisy = x + self.std * self.rng.standard_normal(len(x))
         q, dq = noisy[:nq], noisy[nq:]
         if s.quantize is not None:
             q = s.quantize * np.round(q / s.quantize)
         if s.velocity == "difference":
-            dq = self.v if self.q_before is None else (q - self.q_before) * self.rate
-            if self.alpha is not None and self.q_before is not None:
-                dq = self.v + self.alpha * (dq - self.v)
+            if self.q_before is None:
+                dq = self.v
+            else:
+                dq = (q - self.q_before) * self.rate if dt is None else (q - self.q_before) / dt
+                if s.cutoff is not None:
+                    alpha = self.alpha if dt is None else 1.0 - math.exp(-2 * math.pi * s.cutoff * dt)
+                    dq = self.v + alpha * (dq - self.v)
             self.v = dq
         self.q_before = q
         return np.r_[q, dq]

@@ -35,7 +35,7 @@ PERTURBED = ("m", "D", "k", "beta")
 class RobustnessResult:
     """Monte-Carlo over mismatched plants (arrays of length ``n``)."""
 
-    plants: np.ndarray  # (n, 6) plant parameter vectors [m, l, D, g, beta, k]
+    plants: np.ndarray  # (n, n_p) plant parameter vectors [m, l, D, g, beta, k, tau_max]
     success: np.ndarray  # the run settled within tol by t_final (sipctl.metrics)
     rmse: np.ndarray  # (n, n_q) RMSE of theta0, theta1 on the output grid (Sec. IV-C)
     cost: np.ndarray  # |int tau dt| (Sec. IV-C)

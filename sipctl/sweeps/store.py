@@ -146,6 +146,20 @@ def holding(path: Path | None) -> Iterator[None]:
         yield
 
 
+def _without_actuator_limit(meta: dict, entries: dict[str, np.ndarray]) -> None:
+    """A file written before the actuator limit (issue 19) read as what it is, a run without
+    one: ``tau_max`` none in the parameters of its ``meta``, ``inf`` in its ``plants``."""
+    for key in ("params", "nominal"):  # basin and gain map; robustness
+        params = meta.get(key)
+        if isinstance(params, dict) and "tau_max" not in params:
+            params["tau_max"] = None
+    plants, names = entries.get("plants"), entries.get("plants_columns")
+    if plants is not None and np.ndim(plants) == 2 and plants.shape[1] == len(columns()["plants"]) - 1:
+        entries["plants"] = np.hstack([plants, np.full((len(plants), 1), np.inf)])
+        if names is not None and len(names) == plants.shape[1]:
+            entries["plants_columns"] = np.r_[names, ["tau_max"]]
+
+
 def _read(path: str | Path) -> tuple[dict, dict[str, np.ndarray], dict[str, np.ndarray]]:
     """``(meta, results, descriptive entries)`` of a sweep file; :class:`ParameterError` for a
     file that is not one."""
@@ -167,6 +181,7 @@ def _read(path: str | Path) -> tuple[dict, dict[str, np.ndarray], dict[str, np.n
         raise ParameterError(f"{path} is not a sweep file written by sipctl ({reason})") from None
     if not isinstance(meta, dict):
         raise ParameterError(f"{path} is not a sweep file written by sipctl (its 'meta' is not an object)")
+    _without_actuator_limit(meta, entries)
     described = {k: v for k, v in entries.items() if _is_descriptive(k)}
     return meta, {k: v for k, v in entries.items() if k not in described}, described
 

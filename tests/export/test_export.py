@@ -330,6 +330,21 @@ def test_the_exported_c_clips_the_torque_as_the_toolkit_does(exports):
     assert np.abs(free.x - toolkit.x).max() > 1e-2  # the limit changes the run
 
 
+@needs_c
+def test_the_exported_closed_loop_refuses_an_actuator_limit_that_is_not_positive(exports):
+    """A tau_max <= 0 would flip the torque's sign in the clip: refused, exit 2; inf is no limit."""
+    package = exports("pd", with_model=True)
+    prog = cexport.build(package, "closed_loop_pd") / "closed_loop_pd"
+    for limit in ("-1", "0"):
+        done = subprocess.run([str(prog), "--plant", "1", "1", "0.1", "9.81", "0.1", "1", limit],
+                              capture_output=True, text=True)
+        assert done.returncode == 2 and "tau_max (--params, --plant) must be > 0" in done.stderr
+    paper = ["1", "1", "0.1", "9.81", "0.1", "1", "inf"]
+    done = subprocess.run([str(prog), "--t-final", "0.01", "--params", *paper], capture_output=True,
+                          text=True)
+    assert done.returncode == 0, done.stderr
+
+
 def test_each_exported_closed_loop_starts_from_its_paper_run():
     """The closed-loop program of each law starts where the paper runs it from ``q_sv``:
     IDA-PBC Table I test 2, PD and FL their runs of Fig. 5; state feedback (no paper run)

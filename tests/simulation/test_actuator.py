@@ -79,6 +79,7 @@ def test_sampled_control_a_law_of_ones_own_and_a_python_callable_see_it_too(monk
     free = sipctl.simulate("table1-2", t_final=3, control_rate=1000)
     assert np.max(np.abs(sampled.tau)) == 5.0 and np.max(np.abs(free.tau)) > 100
     assert sampled.time_saturated > 0.1
+    assert np.max(np.abs(sampled.x - free.x)) > 1.0  # the plant clipped the held torque, not only the output
 
     monkeypatch.setenv("SIPCTL_BACKEND", "serialized")  # no C compile of the law in the suite
 
@@ -143,3 +144,14 @@ def test_an_equilibrium_under_a_torque_the_actuator_cannot_apply_is_refused():
     assert_one_line_error(cli("equilibria", "--tau", "30", "--tau-max", "20"),
                           "--tau = 30 N m is beyond the actuator's limit --tau-max = 20 N m")
     assert len(sipctl.equilibria(tau=10, tau_max=20)) == len(sipctl.equilibria(tau=10))
+
+
+def test_the_linearisation_is_inside_the_actuators_limit():
+    """sipctl.control.linearize takes B inside the limit (the clip's slope is 1 there): the same
+    B, and the same LQR gains, with a limit; a torque at or beyond the limit is refused."""
+    ctl = pytest.importorskip("sipctl.control")
+    limited = sipctl.PhysicalParams(tau_max=0.5)
+    np.testing.assert_array_equal(ctl.linearize(limited).B, ctl.linearize().B)
+    assert ctl.lqr(limited) == ctl.lqr()
+    with pytest.raises(sipctl.ParameterError, match="inside the actuator's limit"):
+        ctl.linearize(limited, tau=0.5)

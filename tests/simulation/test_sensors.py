@@ -128,7 +128,7 @@ def test_a_limited_actuator_and_a_late_sensor_together():
     (("--delay", "0.01", "--quantize", "0.1"), "--quantize, --delay need --control-rate"),
     (("--control-rate", "500", "--noise-std", "-1", "0"), "--noise-std must be finite and >= 0"),
     (("--control-rate", "500", "--noise-std", "0.1"), "--noise-std takes 2 values"),
-    (("--control-rate", "500", "--delay", "-0.1"), "--delay must be >= 0 s, got -0.1"),
+    (("--control-rate", "500", "--delay", "-0.1"), "--delay must be >= 0 s"),
     (("--control-rate", "500", "--quantize", "0"), "--quantize must be > 0 rad"),
     (("--control-rate", "500", "--velocity-filter", "kalman"), "invalid choice: 'kalman'"),
     (("--control-rate", "500", "--velocity-cutoff", "10"), "it needs --velocity-filter difference"),
@@ -150,3 +150,64 @@ def test_the_sensor_is_in_help_json_and_params(tmp_path):
     assert out["params"]["sensor"] == {"noise_std": [0.001, 0.001], "seed": 0, "quantize": None,
                                        "delay": 0.003, "velocity_filter": "measured", "velocity_cutoff": None}
     assert '"delay": 0.003' in sipctl.io.params_path(tmp_path / "r.csv").read_text()
+
+
+def test_the_torque_at_the_instant_a_law_fails_is_the_failed_one(monkeypatch):
+    """A law that gives NaN ends the run there; the sample at that instant reports that NaN
+    (the sensor is not read a second time for the instant: it once fell back to the undelayed
+    state and a new noise draw)."""
+    import casadi as ca
+
+    from sipctl.laws import Law
+
+    monkeypatch.setenv("SIPCTL_BACKEND", "serialized")
+    def nan_window(q, dq, q_d, g, m):  # NaN while 1 < theta0 < 1.05: the delayed state is inside,
+        return ca.if_else(ca.logic_and(q[0] > 1, q[0] < 1.05), np.nan, 0 * q[0])  # the present beyond
+
+    run = sipctl.simulate(controller=Law("nan_window", (), nan_window), q0=(0.5, 0), t_final=3, dt=0.001,
+                          control_rate=1000, delay=0.02)
+    assert run.status == "diverged" and "the law gave tau = nan" in run.message
+    assert run.x[-1, 0] > 1.05  # the undelayed state is outside the window
+    assert run.t[-1] == pytest.approx(0.374) and math.isnan(run.tau[-1]) and np.all(np.isfinite(run.tau[:-1]))
+
+
+def test_the_last_sample_of_a_run_that_is_not_whole_periods_differences_over_the_time_that_passed():
+    """T = 0.2013 s at 500 Hz: the last instant is 1.3 ms after the one before, and the
+    differenced rates the law is given there are (q(T) - q(0.2)) / 1.3 ms."""
+    T = 0.2013
+    run = simulate(controller("pd"), PhysicalParams(), Q0, t_final=T, dt_out=1e-4, control_rate=500,
+                   sensor=Sensor(velocity="difference"))
+    i = int(np.argmin(np.abs(run.t - 0.2)))
+    assert run.t[-1] == T and run.t[i] == pytest.approx(0.2)
+    q, q_before = run.x[-1, :2], run.x[i, :2]
+    law = BufferedCall(generated.function("ctrl_pd"))
+    given = np.r_[q, (q - q_before) / (T - 0.2)]
+    expected = float(law(given, [0, 0], PhysicalParams().vector(), [3.0, 0.01])[0][0])
+    assert run.tau[-1] == pytest.approx(expected, rel=1e-9, abs=1e-12)
+
+
+def test_output_samples_between_the_delayed_measurements_are_the_reference():
+    """Output samples every 0.7 ms, measurements 1.7 periods late at 500 Hz: the two kinds of
+    request interleave within each period; at the common times the run is the reference."""
+    sensor, rate, T = SENSORS["noise on angles and rates, a delay of 1.7 periods"], 500.0, 0.2
+    run = simulate(controller("pd"), PhysicalParams(), Q0, t_final=T, dt_out=7e-4, control_rate=rate,
+                   rtol=1e-10, atol=1e-10, sensor=sensor)
+    xs, _ = reference(sensor, rate, T)
+    common = np.arange(0, T, 0.014)  # multiples of both 0.7 ms and 2 ms
+    at = [int(np.argmin(np.abs(run.t - t))) for t in common]
+    np.testing.assert_allclose(run.x[at], xs[[int(round(t * rate)) for t in common]], rtol=0, atol=1e-8)
+
+
+def test_sensor_values_are_checked_in_python_too():
+    for kwargs, says in (({"seed": -1}, "seed"), ({"seed": 1.5}, "seed"),
+                         ({"noise_std": "0.1 x"}, "noise_std"), ({"noise_std": (1e308, 0)}, "noise_std"),
+                         ({"quantize": 1e-320}, "quantize"),
+                         ({"delay": math.inf}, "delay")):
+        with pytest.raises(sipctl.ParameterError, match=says):
+            Sensor(**kwargs)
+
+
+def test_a_short_option_after_the_noise_is_an_option():
+    done = cli("simulate", "--scenario", "fig5-pd", "--t-final", "0.1", "--control-rate", "500",
+               "--noise-std", "0.01", "0.01", "-q", "--json")
+    assert json_of(done)["params"]["sensor"]["noise_std"] == [0.01, 0.01]
