@@ -63,7 +63,8 @@ class Builder:
     def applied(self, u: ca.SX) -> ca.SX:
         """The torque the actuator applies for the commanded ``u``: ``clip(u, -tau_max,
         tau_max)`` with the plant's ``tau_max`` (``params``), written so that ``tau_max = inf``
-        (no limit) is exactly ``u`` and a NaN command stays NaN (a diverged law is seen)."""
+        (no limit) gives ``u``'s value exactly (``-0.0`` reads ``+0.0``) and a NaN command stays
+        NaN (a diverged law is seen)."""
         T = self.params[PARAMS.index(next(iter(ACTUATOR)))]
         return ca.if_else(u > T, T, ca.if_else(u < -T, -T, u))
 
