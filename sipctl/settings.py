@@ -41,7 +41,7 @@ from sipctl.params import Gains, PhysicalParams, check_gain
 from sipctl.presets import Q_SV, get_scenario, q_sv
 from sipctl.simulation.integrators import FIXED_STEP, PYTHON_LAWS, integrator
 from sipctl.simulation.runner import simulate
-from sipctl.simulation.sensors import Sensor
+from sipctl.simulation.sensors import Sensor, check_sampled
 from sipctl.simulation.trajectory import Trajectory
 
 PHYSICAL = tuple(f.name for f in fields(PhysicalParams))  # m l D g beta k tau_max: the model's parameters
@@ -213,7 +213,7 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
     rate = merged.get("control_rate")
     rate = None if rate is None else checks.positive("control_rate", parse_number(rate, "control_rate"), "Hz")
     h = _step(merged.get("h"), method.name, dt)
-    sensor = _sensor(merged, rate, python_law)
+    sensor = _sensor(merged, rate)
     start = merged["q0"]
     q0 = q_sv(params) if isinstance(start, str) and start == Q_SV else parse_pair(start, "q0")
     return RunSpec(controller=label, params=params, gains=gains, q0=tuple(q0),
@@ -223,7 +223,7 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
                    hold=num["hold"], t_cap=num["t_cap"], control_rate=rate, h=h, law=law, sensor=sensor)
 
 
-def _sensor(merged: Mapping, rate: float | None, python_law: bool) -> Sensor | None:
+def _sensor(merged: Mapping, rate: float | None) -> Sensor | None:
     """The run's :class:`~sipctl.simulation.sensors.Sensor` from its settings, or ``None`` when
     none is given; a sensor other than the ideal one needs ``control_rate``."""
     given = {k: merged[k] for k in SENSOR_KEYS if merged.get(k) is not None}
@@ -240,9 +240,7 @@ def _sensor(merged: Mapping, rate: float | None, python_law: bool) -> Sensor | N
                     delay=parse_number(given.get("delay", 0.0), "delay"),
                     velocity=_text("velocity_filter", given.get("velocity_filter", "measured")),
                     cutoff=None if cutoff is None else parse_number(cutoff, "velocity_cutoff"))
-    if not sensor.ideal and (rate is None or python_law):
-        raise ParameterError(f"a sensor is sampled: {', '.join(given)} need"
-                             f"{'s' if len(given) == 1 else ''} control_rate", "control_rate", *given)
+    check_sampled(sensor, rate, tuple(given))  # a Python callable has no control_rate: refused before
     return sensor
 
 

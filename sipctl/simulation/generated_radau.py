@@ -169,15 +169,6 @@ class Driver:
                                          f"{divergence.MAX_ATTEMPTS} step attempts")
 
 
-def _hold_gains(tau: float) -> np.ndarray:
-    """The gains of the catalogue's hold controller (:meth:`~sipctl.model.catalogue.Catalogue.hold`)
-    that hold the torque ``tau``: the others 0."""
-    info, held = catalogue().hold()
-    gains = np.zeros(len(info.gain_names))
-    gains[info.gain_names.index(held)] = tau
-    return gains
-
-
 class GeneratedRadau(Integrator):
     name = "radau"
     description = ("the generated Radau IIA driver (3 stages, order 5, L-stable; RADAU5's step control; "
@@ -223,7 +214,9 @@ class GeneratedRadau(Integrator):
         def control(x) -> float:
             return float(law(x, q_d, model, gains)[0][0])
 
-        drv = Driver(catalogue().hold()[0], problem.rtol, problem.atol, problem.x0)
+        hold, held = catalogue().hold()  # its gains hold the torque: ``held`` = tau_k, the others 0
+        drv = Driver(hold, problem.rtol, problem.atol, problem.x0)
+        hold_gains, held_at = np.zeros(len(hold.gain_names)), hold.gain_names.index(held)
         T = grid[-1]
         edges = np.arange(int(math.floor(T * rate + 1e-9)) + 1) / rate
         edges = np.r_[edges, T] if edges[-1] < T * (1 - 1e-12) else edges
@@ -244,8 +237,9 @@ class GeneratedRadau(Integrator):
             x = x_now if x is None else x
             if reader is None:
                 return x
-            dt = edges[k] - edges[k - 1] if k else 0.0
-            return reader.read(x, dt if abs(dt * rate - 1) > 1e-9 and k else None)  # short: the end
+            dt = edges[k] - edges[k - 1] if k else None
+            short = dt is not None and abs(dt * rate - 1) > 1e-9  # the last instant of a run's end
+            return reader.read(x, dt if short else None)
 
         out, held_tau = [problem.x0.copy()], []
         status, message = "ok", ""
@@ -265,7 +259,8 @@ class GeneratedRadau(Integrator):
             times = np.r_[grid[j:j + n_in], when[wanted]]
             order = np.argsort(times, kind="stable")
             got: list[np.ndarray] = []
-            hold_args = (q_d, plant, _hold_gains(tau_k), model)
+            hold_gains[held_at] = tau_k
+            hold_args = (q_d, plant, hold_gains, model)
             try:
                 for state, _, samples, diverged in drv.segment(s, edges[k + 1], times[order], hold_args):
                     s = state  # noqa: B020 - the driver state moves on with each call

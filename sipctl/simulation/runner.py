@@ -27,7 +27,7 @@ from sipctl.simulation import divergence
 from sipctl.simulation.contract import Problem, output_grid
 from sipctl.simulation.divergence import DIVERGENCE_BOUND
 from sipctl.simulation.integrators import integrator as get_integrator
-from sipctl.simulation.sensors import Sensor
+from sipctl.simulation.sensors import Sensor, check_sampled
 from sipctl.simulation.trajectory import Trajectory
 
 
@@ -76,9 +76,7 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
         if not method.control_rate:
             raise ParameterError("control_rate runs on the generated adaptive Radau IIA driver "
                                  f"(integrator radau), not {integrator}", "control_rate", "integrator")
-    if sensor is not None and not sensor.ideal and control_rate is None:
-        raise ParameterError("a sensor is sampled: noise_std, quantize, delay and velocity_filter need "
-                             "control_rate", "control_rate")
+    check_sampled(sensor, control_rate)
     nq = generated_model().n_q
     x0 = np.r_[checks.vector("q0", q0, nq, DIVERGENCE_BOUND), checks.vector("dq0", dq0, nq, DIVERGENCE_BOUND)]
     q_d = checks.vector("q_d", q_d, nq, DIVERGENCE_BOUND)

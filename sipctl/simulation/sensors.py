@@ -103,6 +103,15 @@ class Sensor:
         return Reader(self, rate, np.asarray(x0, dtype=float))
 
 
+def check_sampled(sensor: Sensor | None, control_rate: float | None,
+                  given: tuple[str, ...] = ("noise_std", "quantize", "delay", "velocity_filter")) -> None:
+    """Refuse a sensor other than the ideal one without ``control_rate`` (a sensor is sampled);
+    ``given``: the settings that asked for it."""
+    if sensor is not None and not sensor.ideal and control_rate is None:
+        raise ParameterError(f"a sensor is sampled: {', '.join(given)} need{'s' if len(given) == 1 else ''} "
+                             "control_rate", "control_rate", *given)
+
+
 class Reader:
     """One run's sensor: :meth:`read` turns the true (delayed) state of each control instant,
     in order ``k = 0, 1, ...``, into what the law is given (module docstring, steps 2-4)."""
