@@ -45,6 +45,13 @@ def sipctl(*args, cwd=None, process: bool = False) -> subprocess.CompletedProces
     return subprocess.CompletedProcess(["sipctl", *argv], code, out.getvalue(), err.getvalue())
 
 
+def python(code: str, env: dict | None = None, timeout: float | None = None) -> subprocess.CompletedProcess:
+    """``python -c CODE`` in a fresh interpreter in the checkout, its output captured: for what
+    only a new process shows (what an import loads, the logger's and matplotlib's set-up)."""
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env,
+                          timeout=timeout)
+
+
 def json_of(proc):
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout)  # exactly one JSON object, nothing else on stdout

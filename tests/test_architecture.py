@@ -11,7 +11,7 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-from tests.helpers import ROOT
+from tests.helpers import ROOT, python
 
 PACKAGE = ROOT / "sipctl"
 
@@ -104,9 +104,6 @@ def test_the_library_never_prints():
 def test_importing_and_drawing_with_the_plots_leaves_the_matplotlib_backend_as_it_was():
     """``import sipctl.plots`` used to call ``matplotlib.use("Agg")``, switching a notebook's
     backend; the figures draw on their own Agg canvas and choose none."""
-    import subprocess
-    import sys
-
     code = ("import matplotlib\nmatplotlib.use('svg')\n"
             "import sipctl.plots, sipctl.plots.runs, sipctl.plots.analysis, sipctl.plots.sweeps\n"
             "import sipctl.plots.animation, sipctl.paper.figures, sipctl.cli.commands\n"
@@ -115,7 +112,7 @@ def test_importing_and_drawing_with_the_plots_leaves_the_matplotlib_backend_as_i
             "traj.plot().canvas.draw()\n"
             "print(matplotlib.get_backend())\n")
     env = {k: v for k, v in __import__("os").environ.items() if k != "MPLBACKEND"}
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=ROOT)
+    out = python(code, env=env)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "svg"
 
@@ -123,14 +120,11 @@ def test_importing_and_drawing_with_the_plots_leaves_the_matplotlib_backend_as_i
 def test_subpackages_are_reachable_without_their_own_import():
     """``import sipctl; sipctl.control.plant()`` (SciPy's lazy submodules); ``import sipctl``
     itself loads neither NumPy nor CasADi."""
-    import subprocess
-    import sys
-
     code = ("import sys, sipctl\nlight = 'numpy' not in sys.modules and 'casadi' not in sys.modules\n"
             "sys_ = sipctl.control.plant()\n"
             "print(light, sys_.nstates, sipctl.simulation.INTEGRATORS['radau'].name,\n"
             "      sipctl.sweeps.basin.__name__)\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    out = python(code)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["True", "4", "radau", "basin"]
 
@@ -182,20 +176,15 @@ def test_an_application_that_configured_the_logger_first_keeps_its_configuration
     """Importing sipctl after ``logging.getLogger("sipctl").setLevel(WARNING)`` keeps WARNING
     (the library's INFO default only fills a level nobody set), and a handler set up first is
     the only one."""
-    import subprocess
-    import sys
-
     code = ("import logging\nlog = logging.getLogger('sipctl')\nlog.setLevel(logging.WARNING)\n"
             "import sipctl.log\nassert log.level == logging.WARNING, log.level\n"
             "assert log.handlers == [sipctl.log.DEFAULT_HANDLER]\n")
-    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    done = python(code, timeout=60)
     assert done.returncode == 0, done.stderr
     code = ("import logging\nlog = logging.getLogger('sipctl')\nh = logging.NullHandler()\n"
             "log.addHandler(h)\nimport sipctl.log\nassert log.handlers == [h], log.handlers\n")
-    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    done = python(code, timeout=60)
     assert done.returncode == 0, done.stderr
-    default = subprocess.run([sys.executable, "-c", "import logging, sipctl.log\n"
-                              "log = logging.getLogger('sipctl')\n"
-                              "assert log.level == logging.INFO and len(log.handlers) == 1"],
-                             cwd=ROOT, capture_output=True, text=True, timeout=60)
+    default = python("import logging, sipctl.log\nlog = logging.getLogger('sipctl')\n"
+                     "assert log.level == logging.INFO and len(log.handlers) == 1", timeout=60)
     assert default.returncode == 0, default.stderr

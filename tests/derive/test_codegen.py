@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import difflib
 import os
-import subprocess
-import sys
 from functools import cache
 
 import mpmath
@@ -17,7 +15,7 @@ from derive import baselines, codegen, idapbc, kinematics, lagrangian
 from derive.hamiltonian import hamiltonian
 from derive.symbols import K_B, K_P, K_V, PHYSICAL, fl_kd, fl_kp, p, pd_kd, pd_kp, q, q_d, qd, tau
 from sipctl.model import generated
-from tests.helpers import ROOT
+from tests.helpers import ROOT, python
 
 PI = np.pi
 SPECIAL = [(0.0, 0.0), (1.1, 0.0), (0.0, -2.3), (2 * PI, -6 * PI), (4 * PI, 8 * PI), (-4 * PI, -8 * PI)]
@@ -250,7 +248,7 @@ def test_runtime_imports_without_sympy():
             "import sipctl.simulation.runner, sipctl.model.generated\n"
             "p = [1, 1, .1, 9.81, .1, 1, float('inf')]\n"
             "print(float(sipctl.model.generated.function('sip_gravity')([0.3, 0.1], p)[0]))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    out = python(code)
     assert out.returncode == 0, out.stderr
 
 
@@ -261,7 +259,7 @@ def test_falls_back_to_serialised_functions_without_a_compiler(tmp_path):
     code = ("from sipctl.model import generated\n"
             "tip = generated.function('sip_tip')([0.4, -0.2], [1, 1, .1, 9.81, .1, 1, float('inf')])[0]\n"
             "print(generated.backend(), float(tip[1]))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env)
+    out = python(code, env=env)
     assert out.returncode == 0, out.stderr
     backend, value = out.stdout.split()
     assert backend == "serialized"
