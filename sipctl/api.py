@@ -26,6 +26,7 @@ if TYPE_CHECKING:
     from sipctl.sweeps.basin_of_attraction import BasinResult
     from sipctl.sweeps.gain_map import GainMap
     from sipctl.sweeps.plant_mismatch import RobustnessResult
+    from sipctl.sweeps.torque_budget import BudgetResult
 
 
 def simulate(scenario: str | None = None, *, config: str | Path | None = None,
@@ -189,3 +190,42 @@ def sweep_robustness(*, spread: float | str = 0.1, n: int | str = 200, seed: int
                       n=count, seed=rng_seed, q0=spec.q0 if given_q0 else None, q_d=spec.q_d,
                       t_final=spec.t_final, tol=tol, rtol=spec.rtol, atol=spec.atol, dt_out=spec.dt,
                       out=out, resume=resume, progress=progress, dask=dask)
+
+
+def _study_settings(settings: dict, command: str) -> tuple:
+    """``(params, q_d, dt, rtol, atol)`` of a study over several controllers: the physical
+    parameters, ``q_d``, ``dt``, ``rtol``, ``atol``; anything else (a gain, a controller)
+    refused with ``command``'s name."""
+    from sipctl import settings as run
+
+    unknown = sorted(set(settings) - {*run.PHYSICAL, "q_d", "qd", "dt", "rtol", "atol"})
+    if unknown:
+        raise ParameterError(f"{command}: unknown setting {unknown[0]!r} (each controller runs with its "
+                             "paper gains; for others give sipctl.model.catalogue.controller(name, gains))",
+                             unknown[0])
+    spec = run.resolve(settings)
+    return spec.params, spec.q_d, spec.dt, spec.rtol, spec.atol
+
+
+def sweep_budget(*, controllers=("ida-pbc", "pd", "fl", "lqr"), tau_max=(1, 2, 3, 4, 5, 10, 20, 50),
+                 grid=(11, 11), th0_range=("-2*pi", "2*pi"), th1_range=("-6*pi", "6*pi"),
+                 t_final: float | str = PAPER_HORIZON_S, settle_tol: float | str = SETTLE_TOL,
+                 out: str | Path | None = None, resume: bool = False,
+                 progress: Callable[[int, int], None] | None = None, dask: str | None = None,
+                 **settings) -> BudgetResult:
+    """How much torque each controller needs: the basin of attraction of ``q_d`` on a ``grid``
+    of starts at rest, per controller and actuator limit in ``tau_max`` [N m] (``inf``: none):
+    ``sipctl sweep budget``. ``controllers``: names (``ida-pbc``, ``pd``, ``fl``, ``lqr``),
+    :class:`sipctl.Law` objects, or controllers with gains of one's own
+    (``sipctl.model.catalogue.controller("pd", {"K_P": 5})``). ``settings``: the physical
+    parameters, ``q_d``, ``dt``, ``rtol``, ``atol``."""
+    from sipctl.sweeps.torque_budget import budget
+
+    if resume and out is None:
+        raise ParameterError("resume continues the file of out: give out", "resume", "out")
+    params, q_d, dt, rtol, atol = _study_settings(settings, "sweep budget")
+    return budget(controllers, params, tau_max=tau_max, grid=_grid(grid),
+                  th0_range=parse_pair(th0_range, "th0_range"), th1_range=parse_pair(th1_range, "th1_range"),
+                  q_d=q_d, t_final=parse_number(t_final, "t_final"),
+                  tol=parse_number(settle_tol, "settle_tol"), rtol=rtol, atol=atol, dt_out=dt, out=out,
+                  resume=resume, progress=progress, dask=dask)

@@ -19,10 +19,10 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from sipctl.errors import ParameterError
+from sipctl.model import linear
 from sipctl.model.calls import BufferedCall
-from sipctl.model.catalogue import catalogue, model
 from sipctl.model.catalogue import controller as make_controller
+from sipctl.model.catalogue import model
 from sipctl.params import PhysicalParams
 
 try:
@@ -91,29 +91,16 @@ def linearize(params: PhysicalParams | None = None, q: Sequence[float] = (0.0, 0
     ``A = d xdot / d x`` (generated ``dxdot_dx``), ``B = d xdot / d tau``, outputs as
     :func:`plant` (``C`` holds the generated tip Jacobian).
 
-    ``B`` is exact: ``xdot`` is affine in ``tau`` (the input enters eq. (1) as ``A tau``), so
-    ``xdot(x, tau + 1) - xdot(x, tau)`` is the derivative itself, not an approximation; it is
-    taken without the actuator's limit (``tau_max``), whose clip has slope 1 inside it: a
-    ``tau`` beyond the limit is refused, since no torque there can be linearised about. At an
+    ``A, B`` are :func:`sipctl.model.linear.jacobians` (exact; inside the actuator's limit, a
+    ``tau`` beyond it refused). At an
     equilibrium (``sipctl.equilibria``) this is Lyapunov's indirect method; at ``q = 0``,
     ``tau = 0`` its eigenvalues are stable exactly when eq. (3) holds.
     """
     params = _params(params)
-    if params.tau_max is not None and not abs(tau) < params.tau_max:
-        raise ParameterError(f"linearize: tau = {tau:g} N m is not inside the actuator's limit "
-                             f"tau_max = {params.tau_max:g} N m", "tau", "tau_max")
-    pv = PhysicalParams(**{**params.to_dict(), "tau_max": None}).vector()  # the clip's inside
+    A, B = linear.jacobians(params, q, tau, dq)
     nq, nx = model().n_q, model().n_x
     x = np.array([*q, *dq], dtype=float)
-    if x.shape != (nx,) or not np.all(np.isfinite(x)) or not np.isfinite(tau):
-        raise ParameterError(f"linearize needs finite q, dq ({nq} numbers each) and tau, got {q}, {dq}, "
-                             f"{tau}",
-                             "q", "dq", "tau")
-    dyn = model().function("forward_dynamics")
-    _, f0, jac = dyn(x, tau, pv)
-    _, f1, _ = dyn(x, tau + 1.0, pv)
-    A = np.array(jac)
-    B = np.array(f1 - f0)
+    pv = params.vector()
     _, tip_jac = model().function("tip")(x[:nq], pv)
     C = np.vstack([np.eye(nx), np.hstack([np.array(tip_jac), np.zeros((len(TIP), nx - nq))])])
     return ct.ss(A, B, C, np.zeros((nx + len(TIP), 1)), inputs=list(model().input_names), states=_states(),
@@ -121,15 +108,11 @@ def linearize(params: PhysicalParams | None = None, q: Sequence[float] = (0.0, 0
 
 
 def lqr(params: PhysicalParams | None = None, Q=None, R=1.0) -> dict[str, list[float] | float]:
-    """An LQR design for the upright configuration: ``control.lqr`` on :func:`linearize` at
-    ``q = 0, tau = 0`` with state weight ``Q`` (4 x 4, default ``diag(1, 1, 0.1, 0.1)``) and
-    input weight ``R``. Returns the gains of the generated ``state-feedback`` controller,
-    ``{"K": [K0, K1, K2, K3], "tau_ff": 0.0}`` (``tau = -K x`` about the upright), ready for
-    ``sipctl.simulate(controller="state-feedback", gains=...)``, which runs it on the
-    nonlinear plant in generated code."""
-    nq = model().n_q
-    Q = np.diag([1.0] * nq + [0.1] * nq) if Q is None else np.asarray(Q, dtype=float)
-    K, _, _ = ct.lqr(linearize(params), Q, np.atleast_2d(np.asarray(R, dtype=float)))
-    info = catalogue().controller("state-feedback")
-    (group, members), = info.groups.items()  # K: K0..K3, the row of state gains
-    return {group: [float(v) for v in np.ravel(K)], **{g: 0.0 for g in info.gain_names if g not in members}}
+    """An LQR design for the upright configuration (:func:`sipctl.model.linear.lqr`: SciPy's
+    Riccati solver on :func:`linearize` at ``q = 0, tau = 0``, the gain ``control.lqr`` gives;
+    ``tests/test_control.py`` compares the two) with state weight ``Q`` (4 x 4, default
+    ``diag(1, 1, 0.1, 0.1)``) and input weight ``R``. Returns the gains of the generated
+    ``state-feedback`` controller, ``{"K": [K0, K1, K2, K3], "tau_ff": 0.0}`` (``tau = -K x``
+    about the upright), ready for ``sipctl.simulate(controller="state-feedback", gains=...)``,
+    which runs it on the nonlinear plant in generated code."""
+    return linear.lqr(params, Q, R)

@@ -77,3 +77,19 @@ def test_state_feedback_with_zero_gain_holds_its_feed_forward_torque():
     np.testing.assert_array_equal(flags.x, traj.x)
     with pytest.raises(sipctl.ParameterError, match="4 numbers"):
         sipctl.simulate(controller="state-feedback", gains={"K": [1, 2]})
+
+
+def test_the_lqr_gain_is_python_controls_on_the_same_linearisation():
+    """sipctl.model.linear.lqr (SciPy's Riccati solver, no python-control) against control.lqr."""
+    import control as ct
+
+    from sipctl.model import linear
+
+    for p, Q, R in ((PhysicalParams(k=1), None, 1.0), (PhysicalParams(k=2), np.diag([5, 1, 1, 0.5]), 0.3)):
+        lin = sc.linearize(p)
+        K, _, _ = ct.lqr(lin.A, lin.B, np.diag([1, 1, 0.1, 0.1]) if Q is None else Q, [[R]])
+        np.testing.assert_allclose(linear.lqr(p, Q, R)["K"], np.ravel(K), rtol=1e-9)
+    with pytest.raises(sipctl.ParameterError, match="R must be one positive"):
+        linear.lqr(R=0.0)
+    with pytest.raises(sipctl.ParameterError, match="symmetric"):
+        linear.lqr(Q=np.ones((4, 3)))

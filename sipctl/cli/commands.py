@@ -25,6 +25,7 @@ from sipctl.cli import progress
 from sipctl.cli.parser import UsageError, build_parser, join_values, options_of
 from sipctl.cli.text import (
     aligned,
+    by_controller_tables,
     eigenvalues_text,
     in_cli_terms,
     math_text,
@@ -194,6 +195,20 @@ def _sweep_settings(args: argparse.Namespace) -> dict:
     return {k: getattr(args, k) for k in keys if getattr(args, k, None) is not None}
 
 
+BY_CONTROLLER = {"budget": {"success_rate": "starts that settle at q_d",
+                            "median_time_to_reach_s": "their median settling time [s]"}}
+
+
+def _study_settings(args: argparse.Namespace) -> dict:
+    """The run settings of a study over several controllers: the parameters (but the one it
+    varies), ``dt``, ``rtol``, ``qd``."""
+    from sipctl.settings import PHYSICAL
+
+    keys = (*PHYSICAL, "dt", "rtol", "qd")
+    return {k: getattr(args, k) for k in keys if getattr(args, k, None) is not None
+            and not isinstance(getattr(args, k), list)}
+
+
 def _sweep(args: argparse.Namespace) -> int:
     from sipctl import api, io
     from sipctl.settings import PHYSICAL
@@ -215,6 +230,10 @@ def _sweep(args: argparse.Namespace) -> int:
         if args.sweep == "basin":
             result = api.sweep_basin(grid=args.grid, th0_range=args.th0_range, th1_range=args.th1_range,
                                      **common, **_sweep_settings(args))
+        elif args.sweep == "budget":
+            result = api.sweep_budget(controllers=args.controllers, tau_max=args.tau_max, grid=args.grid,
+                                      th0_range=args.th0_range, th1_range=args.th1_range, **common,
+                                      **_study_settings(args))
         else:
             result = api.sweep_robustness(spread=args.spread, n=args.n, seed=args.seed, **common,
                                           **_sweep_settings(args))
@@ -227,7 +246,8 @@ def _sweep(args: argparse.Namespace) -> int:
 
             figure = plots.basin_figure(result, starts=table1_starts(PhysicalParams(**result.meta["params"])))
         else:
-            draw = {"gains": plots.gain_map_figure, "robustness": plots.robustness_figure}[args.sweep]
+            draw = {"gains": plots.gain_map_figure, "robustness": plots.robustness_figure,
+                    "budget": plots.budget_figure}[args.sweep]
             figure = draw(result)
         plots.save(figure, args.plot)
     summary = result.to_dict()
@@ -239,7 +259,10 @@ def _sweep(args: argparse.Namespace) -> int:
         print(aligned([(k, summary_value(k, v, summary)) for k, v in summary.items() if k in settings]))
         print("results:")
         print(aligned([(k, summary_value(k, v, summary)) for k, v in summary.items()
-                       if k not in settings and k != "sweep"]))
+                       if k not in settings and k not in ("sweep", "by_controller")]))
+        if "by_controller" in summary:
+            print(by_controller_tables(summary["by_controller"], BY_CONTROLLER[args.sweep],
+                                       "tau_max [N m]" if args.sweep == "budget" else "delay [s]"))
         for path in (args.out, args.plot):
             if path:
                 print(f"wrote {path}")

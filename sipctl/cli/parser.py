@@ -174,8 +174,9 @@ def integrator_help() -> str:
                      for name, i in INTEGRATORS.items())
 
 
-def _physical(p: argparse.ArgumentParser, k_default: str | None = None) -> None:
-    params = catalogue().model.parameters
+def _physical(p: argparse.ArgumentParser, k_default: str | None = None,
+              without: tuple[str, ...] = ()) -> None:
+    params = [q for q in catalogue().model.parameters if q.name not in without]
     shown = " ".join(f"{q.name}={_value(q.default)}" for q in params)
     g = p.add_argument_group(f"plant parameters (defaults: the paper's, {shown})")
     for q in params:
@@ -227,8 +228,20 @@ def _sweep_parser(sub) -> None:
                          help="which starts (at rest) reach q_d by t-final, how fast, with what torque")
     _controller_args(b)
     b.add_argument("--grid", metavar="'N0 N1'", default="100 100", help="starts per axis (default 100 100)")
-    b.add_argument("--th0-range", metavar="'A B'", default="-2*pi 2*pi", help="theta0 range (default +-2 pi)")
-    b.add_argument("--th1-range", metavar="'A B'", default="-6*pi 6*pi", help="theta1 range (default +-6 pi)")
+    u = kinds.add_parser("budget", allow_abbrev=False,
+                         help="how much torque each controller needs: the basin under actuator limits",
+                         description="For each controller and each actuator limit tau_max, the starts at "
+                                     "rest on a grid that settle at q_d by t-final (the law's torque clipped "
+                                     "to tau_max, as every closed loop of sipctl clips it): success rate and "
+                                     "basin area against tau_max, one curve per controller (--plot).")
+    u.add_argument("--controllers", nargs="+", metavar="NAME", default=["ida-pbc", "pd", "fl", "lqr"],
+                   help="the controllers, each with its paper gains for k: ida-pbc pd fl state-feedback ... "
+                        "and lqr (state feedback with sipctl.control.lqr's gains, Q = diag(1, 1, 0.1, 0.1), "
+                        "R = 1) (default ida-pbc pd fl lqr)")
+    u.add_argument("--tau-max", nargs="+", metavar="N_M", default=["1", "2", "3", "4", "5", "10", "20", "50"],
+                   help="the actuator limits [N m], increasing; inf: no limit (default 1 2 3 4 5 10 20 50)")
+    _physical(u, without=("tau_max",))
+    u.add_argument("--grid", metavar="'N0 N1'", default="11 11", help="starts per axis (default 11 11)")
     r = kinds.add_parser("robustness", allow_abbrev=False,
                          help="Monte-Carlo over mismatched plants; the controller keeps its nominal model")
     _controller_args(r)
@@ -238,7 +251,13 @@ def _sweep_parser(sub) -> None:
     r.add_argument("--seed", metavar="N", default="0",
                    help="seed of the random plants (default 0; the same seed gives the same plants)")
     r.add_argument("--q0", metavar="'TH0 TH1'", help="start (default: the left equilibrium of Fig. 5)")
-    for p in (b, r):
+    u.add_argument("--qd", metavar="'TH0 TH1'", help="the target q_d (default 0 0)")
+    for p in (b, u):
+        p.add_argument("--th0-range", metavar="'A B'", default="-2*pi 2*pi",
+                       help="theta0 range (default +-2 pi)")
+        p.add_argument("--th1-range", metavar="'A B'", default="-6*pi 6*pi",
+                       help="theta1 range (default +-6 pi)")
+    for p in (b, r, u):
         p.add_argument("--settle-tol", "--tol", dest="settle_tol", metavar="RAD", default=str(SETTLE_TOL),
                        help="a run succeeds when it settles within this band of q_d by t-final: "
                             f"max |q - q_d| <= tol from some sample to the end (default {SETTLE_TOL:g})")
@@ -258,7 +277,7 @@ def _sweep_parser(sub) -> None:
     g.add_argument("--kp-range", metavar="'A B'", default="0 40", help="K_P range (default 0 40)")
     g.add_argument("--grid", metavar="'NK NP'", default="60 60", help="points per axis (default 60 60)")
     _ida_pbc_gain_args(g, ("KB", "KV"))
-    for p in (b, r, g):
+    for p in (b, r, g, u):
         p.add_argument("--out", metavar="NPZ",
                        help="results and settings as NPZ (basin, robustness: saved as runs finish; the "
                             "format: README, Files)")

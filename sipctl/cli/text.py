@@ -86,6 +86,26 @@ def table(rows: Sequence[Sequence[str]], header: Sequence[str]) -> str:
                      for r in [header, *rows])
 
 
+def by_controller_tables(per: Mapping[str, Mapping[str, Mapping]], fields: Mapping[str, str],
+                         column: str) -> str:
+    """A study's results per controller (rows) and per value of what it varies (columns, named
+    ``column``), one table per entry of ``fields`` (``{key: title}``); rates in percent."""
+    out = []
+    for key, title in fields.items():
+        cols = list(next(iter(per.values())))
+        rows = []
+        for name, row in per.items():
+            cells = []
+            for c in cols:
+                v = row[c].get(key)
+                rate = key.endswith("_rate")
+                cells.append("-" if v is None else (f"{100 * v:.1f} %" if rate else number(v)))
+            rows.append([name, *cells])
+        out.append(f"  {title}:\n" + "\n".join("    " + line for line in
+                                                table(rows, [f"{column} =", *cols]).splitlines()))
+    return "\n".join(out)
+
+
 def eigenvalues_text(pairs: Sequence[Sequence[float]]) -> str:
     """``[re, im]`` pairs as ``-300 +- 460i, -0.12`` (a conjugate pair once)."""
     out = []

@@ -94,3 +94,47 @@ def robustness_figure(res) -> Figure:
                  f"+-{100 * meta['spread']:g}%, "
                  f"{int(d.sum())} plants, success {100 * rate:.1f}%", fontsize=10)
     return fig
+
+
+def _limit_axis(ax, tau_max: np.ndarray) -> np.ndarray:
+    """x positions of the limits on a log axis, ``inf`` (no limit) drawn at twice the largest
+    finite one and labelled so."""
+    finite = tau_max[np.isfinite(tau_max)]
+    top = 2 * finite.max() if finite.size else 1.0
+    x = np.where(np.isfinite(tau_max), tau_max, top)
+    ax.set_xscale("log")
+    ax.set_xticks(x, [f"{v:g}" if np.isfinite(v) else "none" for v in tau_max])
+    ax.minorticks_off()
+    ax.set_xlabel(r"actuator limit $\tau_{max}$ [N m]")
+    return x
+
+
+def budget_figure(res) -> Figure:
+    """``sipctl sweep budget``: per controller, one curve of the share of starts (at rest, on
+    the grid) that settle at ``q_d`` against the actuator limit ``tau_max`` (left; right axis:
+    the basin's area), and the median settling time of those that do (right)."""
+    fig = new_figure(11, 4.4)
+    ax, at = fig.subplots(1, 2)
+    meta = res.meta
+    rate, med = res.success_rate(), res.median_time_to_reach()
+    x = _limit_axis(ax, res.tau_max)
+    _limit_axis(at, res.tau_max)
+    for i, (name, marker) in enumerate(zip(res.controllers, MARKERS * 3, strict=False)):
+        ax.plot(x, 100 * rate[i], marker=marker, label=str(name))
+        at.plot(x, med[i], marker=marker, label=str(name))
+    ax.set_ylim(-3, 103)
+    ax.set_ylabel("starts that settle at $q_d$ [%]")
+    area = ax.secondary_yaxis("right", functions=(lambda p: p / 100 * res.box_area(),
+                                                  lambda a: 100 * a / res.box_area()))
+    area.set_ylabel(r"basin area [rad$^2$]")
+    at.set_ylabel(f"median settling time of those [s] (horizon {meta['t_final']:g} s)")
+    for a in (ax, at):
+        a.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    (a0, b0), (a1, b1) = meta["th0_range"], meta["th1_range"]
+    n0, n1 = meta["grid"]
+    k = PhysicalParams(**meta["params"]).k
+    fig.suptitle(f"Torque budget: {n0} x {n1} starts at rest, $\\theta_0 \\in [{a0:.3g}, {b0:.3g}]$, "
+                 f"$\\theta_1 \\in [{a1:.3g}, {b1:.3g}]$ rad, $k = {k:g}$; settled: within "
+                 f"{meta['tol']:g} rad of $q_d$ = {pair(meta['q_d'])} by {meta['t_final']:g} s", fontsize=9)
+    return fig

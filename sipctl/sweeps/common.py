@@ -15,9 +15,11 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from sipctl import checks
+from sipctl.errors import ParameterError
 from sipctl.metrics import PAPER_HORIZON_S
 from sipctl.model import generated
-from sipctl.model.catalogue import model
+from sipctl.model.catalogue import Controller, catalogue, model
+from sipctl.params import PhysicalParams
 from sipctl.simulation.divergence import DIVERGENCE_BOUND
 from sipctl.simulation.pool import PoolResult
 from sipctl.sweeps import store
@@ -69,3 +71,48 @@ def recorder(todo: np.ndarray, arrays: dict[str, np.ndarray], q_d, checkpoint: s
             progress(count[0], total)
 
     return on_done
+
+
+def study_controllers(entries, params: PhysicalParams,
+                      dask: str | None = None) -> list[tuple[str, Controller]]:
+    """The controllers of a study under limits, each with the name its results go by: a name
+    of the catalogue (its paper gains for ``params.k``), ``lqr`` (the generated state feedback
+    with the gains of :func:`sipctl.model.linear.lqr` on ``params``), a
+    :class:`sipctl.laws.Law` (compiled here; not on a Dask cluster, whose workers have only
+    the built-in controllers) or a :class:`Controller` as it is. Names must not repeat."""
+    from sipctl.laws import Law, compile_law
+    from sipctl.model import linear
+    from sipctl.model.catalogue import controller
+
+    if isinstance(entries, (str, Law, Controller)):
+        entries = [entries]
+    entries = list(entries)
+    if not entries:
+        raise ParameterError("give at least one controller", "controllers")
+    model_params = PhysicalParams(**{**params.to_dict(), "tau_max": None})
+    out: list[tuple[str, Controller]] = []
+    for e in entries:
+        if isinstance(e, Controller):
+            item = (e.label, e)
+        elif isinstance(e, Law):
+            if dask:
+                raise ParameterError(f"dask workers have only the built-in controllers, not the law {e.name}",
+                                     "dask")
+            compile_law(e.validate())
+            item = (e.name, controller(e.name, None, model_params))
+        elif isinstance(e, str) and e.strip().lower() == linear.LQR:
+            item = (linear.LQR, linear.lqr_controller(model_params))
+        elif isinstance(e, str):
+            known = catalogue().controllers
+            if not any(e.strip() in (c.name, c.label) for c in known.values()):
+                raise ParameterError(f"unknown controller {e!r}; choose from "
+                                     f"{', '.join([*catalogue().labels, linear.LQR])}", "controllers")
+            c = controller(e.strip(), None, model_params)
+            item = (c.label, c)
+        else:
+            raise ParameterError(f"a controller is a name, 'lqr', a sipctl.laws.Law or a Controller, "
+                                 f"got {e!r}", "controllers")
+        if item[0] in [label for label, _ in out]:
+            raise ParameterError(f"controller {item[0]} is given twice", "controllers")
+        out.append(item)
+    return out

@@ -50,7 +50,9 @@ def columns() -> dict[str, tuple[str, ...]]:
     return {"plants": model.parameter_names, "rmse": model.configuration}
 
 
-AXES = {"basin": ("th0", "th1"), "gains": ("k", "K_P")}  # what indexes a sweep's shaped results
+AXES = {"basin": ("th0", "th1"), "gains": ("k", "K_P"),  # what indexes a sweep's shaped results
+        "budget": ("controllers", "tau_max", "th0", "th1")}
+SHAPED = ("basin", "budget")  # sweeps whose per-run results are stored in the shape of their axes
 DESCRIPTIVE = ("axes", "gain_names", "format_version")  # + "<name>_codes", "<name>_columns"
 
 
@@ -59,11 +61,15 @@ def _is_descriptive(key: str) -> bool:
 
 
 def _grid(meta: dict) -> tuple[int, ...] | None:
-    """The shape a basin's per-run results are stored in (``None``: stored as they are)."""
+    """The shape a sweep's per-run results are stored in (``None``: stored as they are): a
+    basin's grid; a torque budget's ``(controllers, tau_max, N0, N1)``."""
     grid = meta.get("grid")
-    if meta.get("sweep") != "basin" or not isinstance(grid, list) or not all(
+    if meta.get("sweep") not in SHAPED or not isinstance(grid, list) or not all(
             isinstance(v, int) and v > 0 for v in grid):
         return None
+    if meta["sweep"] == "budget":
+        lead = [len(meta.get("controllers", [])), len(meta.get("tau_max", []))]
+        return tuple(lead + grid) if all(lead) else None
     return tuple(grid)
 
 
@@ -73,7 +79,7 @@ def to_file(meta: dict, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     grid = _grid(meta)
     if grid is None:
         return dict(arrays)
-    n, axes = math.prod(grid), AXES["basin"]
+    n, axes = math.prod(grid), AXES[meta["sweep"]]
     out = {}
     for k, a in arrays.items():
         a = np.asarray(a)
@@ -88,7 +94,7 @@ def from_file(meta: dict, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray
     grid = _grid(meta)
     if grid is None:
         return dict(arrays)
-    n, axes = math.prod(grid), AXES["basin"]
+    n, axes = math.prod(grid), AXES[meta["sweep"]]
     return {k: a.reshape((n,) + a.shape[len(grid):]) if k not in axes and a.shape[:len(grid)] == grid else a
             for k, a in arrays.items()}
 

@@ -13,6 +13,7 @@ from sipctl.params import PhysicalParams
 from sipctl.simulation.pool import rollout_pool
 from sipctl.simulation.runner import simulate
 from sipctl.sweeps import store
+from sipctl.sweeps.torque_budget import budget
 
 P = PhysicalParams()
 Q_LEFT = (-6.18754099, 6.87201864)
@@ -131,6 +132,11 @@ def test_basin_on_a_local_dask_cluster_equals_the_local_run(monkeypatch):
                                   dashboard_address=None) as cluster:
         remote = sweeps.basin(controller("pd"), P, dask=cluster.scheduler_address, **kwargs)
         remote_limited = sweeps.basin(controller("pd"), limited, dask=cluster.scheduler_address, **kwargs)
+        remote_budget = budget(["pd", "lqr"], P, tau_max=[0.5, 5.0], dask=cluster.scheduler_address,
+                               **kwargs)
+    local_budget = budget(["pd", "lqr"], P, tau_max=[0.5, 5.0], **kwargs)
+    np.testing.assert_allclose(remote_budget.final_error, local_budget.final_error, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(remote_budget.final_error[0, 0], local_limited.final_error, rtol=0, atol=1e-12)
     assert np.max(remote_limited.peak_torque) == 0.5 < np.max(remote.peak_torque)
     np.testing.assert_allclose(remote_limited.final_error, local_limited.final_error, rtol=0, atol=1e-12)
     assert np.all(remote.status == 1)
