@@ -6,7 +6,7 @@ command as keywords and shares its defaults (:mod:`sipctl.api`):
 - :func:`simulate` -> :class:`Trajectory` (``sipctl simulate``), :func:`scenarios`;
 - :func:`equilibria` (``sipctl equilibria``), :func:`stability` (``sipctl stability``);
 - :func:`sweep_basin`, :func:`sweep_gains`, :func:`sweep_robustness`, and under limits
-  :func:`sweep_budget` (``sipctl sweep ...``);
+  :func:`sweep_budget`, :func:`sweep_delay`, :func:`sweep_noise` (``sipctl sweep ...``);
 - :class:`PhysicalParams`: the model's parameters;
 - :class:`ParameterError`: what bad settings raise (the errors are in :mod:`sipctl.errors`);
 - :class:`Law` (:mod:`sipctl.laws`): a control law of one's own as CasADi expressions,
@@ -27,8 +27,8 @@ from sipctl._lazy import attach
 __version__ = "0.1.0"
 
 _API = {name: f"sipctl.api:{name}" for name in ("equilibria", "scenarios", "simulate", "stability",
-                                                 "sweep_basin", "sweep_budget", "sweep_gains",
-                                                 "sweep_robustness")}
+                                                 "sweep_basin", "sweep_budget", "sweep_delay",
+                                                 "sweep_gains", "sweep_noise", "sweep_robustness")}
 _SUBPACKAGES = {name: f"sipctl.{name}" for name in
                 ("api", "angles", "cli", "control", "errors", "export", "io", "laws", "limits", "metrics",
                  "model", "outputs", "paper", "params", "plots", "presets", "settings", "simulation",

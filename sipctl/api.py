@@ -26,6 +26,7 @@ if TYPE_CHECKING:
     from sipctl.sweeps.basin_of_attraction import BasinResult
     from sipctl.sweeps.gain_map import GainMap
     from sipctl.sweeps.plant_mismatch import RobustnessResult
+    from sipctl.sweeps.sampled import DelayMarginResult, NoiseResult
     from sipctl.sweeps.torque_budget import BudgetResult
 
 
@@ -192,12 +193,13 @@ def sweep_robustness(*, spread: float | str = 0.1, n: int | str = 200, seed: int
                       out=out, resume=resume, progress=progress, dask=dask)
 
 
-def _study_settings(settings: dict, command: str) -> tuple:
+def _study_settings(settings: dict, command: str, extra: tuple[str, ...] = ()) -> tuple:
     """``(params, q_d, dt, rtol, atol)`` of a study over several controllers: the physical
-    parameters, ``q_d``, ``dt``, ``rtol``, ``atol``; anything else (a gain, a controller)
-    refused with ``command``'s name."""
+    parameters, ``q_d``, ``dt``, ``rtol``, ``atol`` (and the keys ``extra``, read by the
+    caller); anything else (a gain, a controller) refused with ``command``'s name."""
     from sipctl import settings as run
 
+    settings = {k: v for k, v in settings.items() if k not in extra}
     unknown = sorted(set(settings) - {*run.PHYSICAL, "q_d", "qd", "dt", "rtol", "atol"})
     if unknown:
         raise ParameterError(f"{command}: unknown setting {unknown[0]!r} (each controller runs with its "
@@ -229,3 +231,80 @@ def sweep_budget(*, controllers=("ida-pbc", "pd", "fl", "lqr"), tau_max=(1, 2, 3
                   q_d=q_d, t_final=parse_number(t_final, "t_final"),
                   tol=parse_number(settle_tol, "settle_tol"), rtol=rtol, atol=atol, dt_out=dt, out=out,
                   resume=resume, progress=progress, dask=dask)
+
+
+def _study_sensor(settings: dict, rate, allowed: tuple[str, ...]):
+    """The :class:`~sipctl.simulation.sensors.Sensor` of a sampled study from its sensor
+    settings (``allowed`` of them), the ideal one when none are given."""
+    from sipctl import settings as run
+    from sipctl.simulation.sensors import Sensor
+
+    given = {k: settings[k] for k in allowed if settings.get(k) is not None}
+    return run._sensor(given, rate) or Sensor()
+
+
+SENSOR = ("noise_std", "seed", "quantize", "delay", "velocity_filter", "velocity_cutoff")
+
+
+def sweep_delay(*, controllers=("ida-pbc", "pd", "fl", "lqr"), q0=None, control_rate: float | str = 200.0,
+                d_max: float | str = 0.05, resolution: float | str = 5e-4,
+                t_final: float | str = PAPER_HORIZON_S, settle_tol: float | str = SETTLE_TOL,
+                out: str | Path | None = None, resume: bool = False,
+                progress: Callable[[int, int], None] | None = None, workers: int | str = 1,
+                dask: str | None = None, **settings) -> DelayMarginResult:
+    """The delay margin of each controller from each start ``q0`` (one pair, or a list of them;
+    default: Table I's three starts): the largest sensor delay at which the run, its law at
+    ``control_rate`` Hz, still settles, by bisection on ``[0, d_max]`` to ``resolution``:
+    ``sipctl sweep delay``. ``settings``: the physical parameters (``tau_max`` included),
+    ``q_d``, ``dt``, ``rtol``, ``atol``, and the sensor's other settings (``noise_std``,
+    ``seed``, ``quantize``, ``velocity_filter``, ``velocity_cutoff``)."""
+    from sipctl.sweeps.sampled import delay_margin
+
+    if resume and out is None:
+        raise ParameterError("resume continues the file of out: give out", "resume", "out")
+    if "delay" in settings:
+        raise ParameterError("sweep delay: the delay is what it varies (up to d_max)", "delay", "d_max")
+    sensor_keys = tuple(k for k in SENSOR if k != "delay")
+    params, q_d, dt, rtol, atol = _study_settings(settings, "sweep delay", sensor_keys)
+    rate = parse_number(control_rate, "control_rate")
+    starts = None
+    if q0 is not None:
+        def is_pair(p) -> bool:  # "a b" or (a, b): one start, not a number of one
+            return (isinstance(p, str) and len(p.replace(",", " ").split()) > 1) or (
+                not isinstance(p, str) and hasattr(p, "__len__"))
+
+        pairs = list(q0) if not isinstance(q0, str) and all(is_pair(p) for p in q0) and len(q0) else [q0]
+        starts = [(q, f"[{q[0]:.4g}, {q[1]:.4g}]") for q in (parse_pair(p, "q0") for p in pairs)]
+    return delay_margin(controllers, params, starts=starts, control_rate=rate,
+                        sensor=_study_sensor(settings, rate, sensor_keys),
+                        d_max=parse_number(d_max, "d_max"), resolution=parse_number(resolution, "resolution"),
+                        q_d=q_d, t_final=parse_number(t_final, "t_final"),
+                        tol=parse_number(settle_tol, "settle_tol"), rtol=rtol, atol=atol, dt_out=dt,
+                        out=out, resume=resume, progress=progress,
+                        workers=parse_integer(workers, "workers", minimum=1), dask=dask)
+
+
+def sweep_noise(*, controllers=("ida-pbc", "pd", "fl", "lqr"), q0=None, n: int | str = 20,
+                control_rate: float | str = 200.0, t_final: float | str = PAPER_HORIZON_S,
+                settle_tol: float | str = SETTLE_TOL, out: str | Path | None = None, resume: bool = False,
+                progress: Callable[[int, int], None] | None = None, workers: int | str = 1,
+                dask: str | None = None, **settings) -> NoiseResult:
+    """Success rate and final error of each controller over ``n`` noise draws from ``q0``
+    (default: the left equilibrium, Fig. 5), the law at ``control_rate`` Hz behind a sensor
+    with noise ``noise_std`` (default 0.01 rad on the angles) seeded ``seed``, ``seed + 1``,
+    ...: ``sipctl sweep noise``. ``settings``: the physical parameters, ``q_d``, ``dt``,
+    ``rtol``, ``atol``, and the sensor's (``noise_std``, ``seed``, ``quantize``, ``delay``,
+    ``velocity_filter``, ``velocity_cutoff``)."""
+    from sipctl.sweeps.sampled import noise
+
+    if resume and out is None:
+        raise ParameterError("resume continues the file of out: give out", "resume", "out")
+    params, q_d, dt, rtol, atol = _study_settings(settings, "sweep noise", SENSOR)
+    rate = parse_number(control_rate, "control_rate")
+    given = {"noise_std": (0.01, 0.01), **{k: v for k, v in settings.items() if v is not None}}
+    sensor = _study_sensor(given, rate, SENSOR)
+    return noise(controllers, params, q0=None if q0 is None else parse_pair(q0, "q0"), sensor=sensor,
+                 n=parse_integer(n, "n", minimum=1), seed=sensor.seed, control_rate=rate, q_d=q_d,
+                 t_final=parse_number(t_final, "t_final"), tol=parse_number(settle_tol, "settle_tol"),
+                 rtol=rtol, atol=atol, dt_out=dt, out=out, resume=resume, progress=progress,
+                 workers=parse_integer(workers, "workers", minimum=1), dask=dask)

@@ -196,7 +196,18 @@ def _sweep_settings(args: argparse.Namespace) -> dict:
 
 
 BY_CONTROLLER = {"budget": {"success_rate": "starts that settle at q_d",
-                            "median_time_to_reach_s": "their median settling time [s]"}}
+                            "median_time_to_reach_s": "their median settling time [s]"},
+                 "delay": {"margin_ms": "delay margin [ms] (largest delay tried that settled; - : none)",
+                           "failing_ms": "smallest delay tried above it that did not [ms] (- : none)"}}
+NOISE_FIELDS = {"success_rate": "settled", "final_error_median": "final error median [rad]",
+                "final_error_p95": "p95 [rad]", "median_time_to_reach_s": "median settling time [s]"}
+COLUMNS = {"budget": "tau_max [N m]", "delay": "start"}
+
+
+def default_workers() -> int:
+    from sipctl.sweeps.sampled import default_workers as cores
+
+    return cores()
 
 
 def _study_settings(args: argparse.Namespace) -> dict:
@@ -230,6 +241,17 @@ def _sweep(args: argparse.Namespace) -> int:
         if args.sweep == "basin":
             result = api.sweep_basin(grid=args.grid, th0_range=args.th0_range, th1_range=args.th1_range,
                                      **common, **_sweep_settings(args))
+        elif args.sweep in ("delay", "noise"):
+            from sipctl.settings import SENSOR_KEYS
+
+            sensor = {k: getattr(args, k) for k in SENSOR_KEYS if getattr(args, k, None) is not None}
+            workers = args.workers if args.workers is not None else default_workers()
+            sampled = dict(controllers=args.controllers, q0=args.q0, control_rate=args.control_rate,
+                           workers=workers, **common, **_study_settings(args), **sensor)
+            if args.sweep == "delay":
+                result = api.sweep_delay(d_max=args.d_max, resolution=args.resolution, **sampled)
+            else:
+                result = api.sweep_noise(n=args.n, **sampled)
         elif args.sweep == "budget":
             result = api.sweep_budget(controllers=args.controllers, tau_max=args.tau_max, grid=args.grid,
                                       th0_range=args.th0_range, th1_range=args.th1_range, **common,
@@ -247,7 +269,8 @@ def _sweep(args: argparse.Namespace) -> int:
             figure = plots.basin_figure(result, starts=table1_starts(PhysicalParams(**result.meta["params"])))
         else:
             draw = {"gains": plots.gain_map_figure, "robustness": plots.robustness_figure,
-                    "budget": plots.budget_figure}[args.sweep]
+                    "budget": plots.budget_figure, "delay": plots.delay_figure,
+                    "noise": plots.noise_figure}[args.sweep]
             figure = draw(result)
         plots.save(figure, args.plot)
     summary = result.to_dict()
@@ -261,8 +284,15 @@ def _sweep(args: argparse.Namespace) -> int:
         print(aligned([(k, summary_value(k, v, summary)) for k, v in summary.items()
                        if k not in settings and k not in ("sweep", "by_controller")]))
         if "by_controller" in summary:
-            print(by_controller_tables(summary["by_controller"], BY_CONTROLLER[args.sweep],
-                                       "tau_max [N m]" if args.sweep == "budget" else "delay [s]"))
+            per = summary["by_controller"]
+            if args.sweep == "noise":  # one row per controller
+                rows = [[c, *("-" if row[k] is None else (f"{100 * row[k]:.1f} %" if k.endswith("_rate")
+                                                        else number(row[k])) for k in NOISE_FIELDS)]
+                        for c, row in per.items()]
+                text = table(rows, ["", *NOISE_FIELDS.values()])
+                print("\n".join("  " + line for line in text.splitlines()))
+            else:
+                print(by_controller_tables(per, BY_CONTROLLER[args.sweep], COLUMNS[args.sweep]))
         for path in (args.out, args.plot):
             if path:
                 print(f"wrote {path}")

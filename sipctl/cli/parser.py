@@ -219,6 +219,37 @@ def _controller_args(p: argparse.ArgumentParser) -> None:
     _gain_args(g)
 
 
+def _sensor_args(p: argparse.ArgumentParser, without: tuple[str, ...] = (), title: str | None = None,
+                 defaults: dict[str, str] | None = None) -> None:
+    """The sensor's flags (:class:`sipctl.simulation.sensors.Sensor`), but those ``without``."""
+    defaults = defaults or {}
+    g = p.add_argument_group(title or "sensor (with --control-rate: what the sampled law sees; default: "
+                                      "the true state)")
+    flags = {
+        "noise_std": dict(metavar="'S0 S1 [S2 S3]'",
+                          help="Gaussian measurement noise, standard deviations on theta0 theta1 [rad] (and "
+                               "on dtheta0 dtheta1 [rad/s] if four values), drawn per sample from --seed"),
+        "seed": dict(metavar="N",
+                     help="seed of the noise (default 0): a seed gives the same run bit for bit"),
+        "quantize": dict(metavar="RAD", help="angles read as multiples of this (Q round(q / Q))"),
+        "delay": dict(metavar="S", help="the law at t_k uses the state measured at t_k - S (any S >= 0, not "
+                                        "only whole periods; before t = 0 the initial state); default 0"),
+        "velocity_filter": dict(choices=VELOCITY, metavar="|".join(VELOCITY),
+                                help="the law's rates: measured (default: the sensor's own, as without a "
+                                     "sensor model) or difference (backward difference of the measured "
+                                     "angles)"),
+        "velocity_cutoff": dict(metavar="HZ",
+                                help="with --velocity-filter difference: a first-order low-pass of this "
+                                     "cut-off"),
+    }
+    for key, kwargs in flags.items():
+        if key in without:
+            continue
+        if key in defaults:
+            kwargs = {**kwargs, "default": defaults[key], "help": f"{kwargs['help']} (here: {defaults[key]})"}
+        g.add_argument(option(key), **kwargs)
+
+
 def _sweep_parser(sub) -> None:
     w = sub.add_parser("sweep", help="thousands of runs: basin of attraction, Fig. 3 gain map, robustness",
                        allow_abbrev=False)
@@ -242,6 +273,39 @@ def _sweep_parser(sub) -> None:
                    help="the actuator limits [N m], increasing; inf: no limit (default 1 2 3 4 5 10 20 50)")
     _physical(u, without=("tau_max",))
     u.add_argument("--grid", metavar="'N0 N1'", default="11 11", help="starts per axis (default 11 11)")
+    y = kinds.add_parser("delay", allow_abbrev=False,
+                         help="the delay margin of each controller: the largest sensor delay at which it "
+                              "still settles (bisection)",
+                         description="For each controller and start (at rest), the largest delay D of the "
+                                     "sensor at which the sampled run (--control-rate) still settles at q_d "
+                                     "by t-final, by bisection on [0, --d-max] to --resolution: the margin "
+                                     "is the largest delay tried that settled, the smallest tried above it "
+                                     "did not. Bisection assumes one boundary; --out keeps all tried.")
+    z = kinds.add_parser("noise", allow_abbrev=False,
+                         help="success rate and final error of each controller over N seeded noise draws",
+                         description="For each controller, --n sampled runs (--control-rate) from --q0 "
+                                     "behind a noisy sensor, seeded --seed, --seed + 1, ...: the share that "
+                                     "settle at q_d by t-final, and the final error max |q(T) - q_d|.")
+    for p in (y, z):
+        p.add_argument("--controllers", nargs="+", metavar="NAME", default=["ida-pbc", "pd", "fl", "lqr"],
+                       help="the controllers, each with its paper gains for k, and lqr (default ida-pbc pd "
+                            "fl lqr)")
+        p.add_argument("--control-rate", metavar="HZ", default="200",
+                       help="the law is evaluated this many times a second, its torque held (default 200)")
+        _physical(p)
+        p.add_argument("--qd", metavar="'TH0 TH1'", help="the target q_d (default 0 0)")
+        p.add_argument("--workers", metavar="N",
+                       help="processes running the runs (default: every core this process may use)")
+    y.add_argument("--q0", metavar="'TH0 TH1'", action="append",
+                   help="a start at rest (repeat for more; default: Table I's three starts for k)")
+    y.add_argument("--d-max", metavar="S", default="0.05", help="largest delay tried [s] (default 0.05)")
+    y.add_argument("--resolution", metavar="S", default="0.0005",
+                   help="the bisection stops when the bracket is this narrow [s] (default 0.0005)")
+    _sensor_args(y, without=("delay",), title="the sensor besides its delay (default: ideal)")
+    z.add_argument("--q0", metavar="'TH0 TH1'",
+                   help="the start at rest (default: the left equilibrium, Fig. 5)")
+    z.add_argument("--n", metavar="N", default="20", help="noise draws per controller (default 20)")
+    _sensor_args(z, title="the sensor", defaults={"noise_std": "0.01 0.01"})
     r = kinds.add_parser("robustness", allow_abbrev=False,
                          help="Monte-Carlo over mismatched plants; the controller keeps its nominal model")
     _controller_args(r)
@@ -257,7 +321,7 @@ def _sweep_parser(sub) -> None:
                        help="theta0 range (default +-2 pi)")
         p.add_argument("--th1-range", metavar="'A B'", default="-6*pi 6*pi",
                        help="theta1 range (default +-6 pi)")
-    for p in (b, r, u):
+    for p in (b, r, u, y, z):
         p.add_argument("--settle-tol", "--tol", dest="settle_tol", metavar="RAD", default=str(SETTLE_TOL),
                        help="a run succeeds when it settles within this band of q_d by t-final: "
                             f"max |q - q_d| <= tol from some sample to the end (default {SETTLE_TOL:g})")
@@ -277,7 +341,7 @@ def _sweep_parser(sub) -> None:
     g.add_argument("--kp-range", metavar="'A B'", default="0 40", help="K_P range (default 0 40)")
     g.add_argument("--grid", metavar="'NK NP'", default="60 60", help="points per axis (default 60 60)")
     _ida_pbc_gain_args(g, ("KB", "KV"))
-    for p in (b, r, g, u):
+    for p in (b, r, g, u, y, z):
         p.add_argument("--out", metavar="NPZ",
                        help="results and settings as NPZ (basin, robustness: saved as runs finish; the "
                             "format: README, Files)")
@@ -327,22 +391,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--control-rate", metavar="HZ",
                    help="a discrete controller: the law is evaluated this many times a second and its torque "
                         "held in between (zero-order hold); default: continuous")
-    g = s.add_argument_group(
-        "sensor (with --control-rate: what the sampled law sees; default: the true state)")
-    g.add_argument("--noise-std", metavar="'S0 S1 [S2 S3]'",
-                   help="Gaussian measurement noise, standard deviations on theta0 theta1 [rad] (and on "
-                        "dtheta0 dtheta1 [rad/s] if four values), drawn per sample from --seed")
-    g.add_argument("--seed", metavar="N", help="seed of the noise (default 0): a seed gives the same run bit "
-                                               "for bit")
-    g.add_argument("--quantize", metavar="RAD", help="angles read as multiples of this (Q round(q / Q))")
-    g.add_argument("--delay", metavar="S",
-                   help="the law at t_k uses the state measured at t_k - S (any S >= 0, not only whole "
-                        "periods; before t = 0 the initial state); default 0")
-    g.add_argument("--velocity-filter", choices=VELOCITY, metavar="|".join(VELOCITY),
-                   help="the law's rates: measured (default: the sensor's own, as without a sensor model) or "
-                        "difference (backward difference of the measured angles)")
-    g.add_argument("--velocity-cutoff", metavar="HZ",
-                   help="with --velocity-filter difference: a first-order low-pass of this cut-off")
+    _sensor_args(s)
     g = s.add_argument_group("integration")
     g.add_argument("--dt", metavar="S", help=f"output sampling [s] (default {DEFAULTS['dt']:g})")
     g.add_argument("--rtol", metavar="X", help=f"relative tolerance (default {DEFAULTS['rtol']:g})")

@@ -48,7 +48,8 @@ def named_gains(controller: str, gains) -> str:
 
 
 UNITS = {"th0_range": "rad", "th1_range": "rad", "q0": "rad", "q_d": "rad", "t_final": "s", "dt_out": "s",
-         "tol": "rad", "median_time_to_reach_s": "s", "max_peak_torque": "N m"}
+         "tol": "rad", "median_time_to_reach_s": "s", "max_peak_torque": "N m", "d_max": "s",
+         "resolution": "s", "control_rate": "Hz", "delay": "s", "box_area_rad2": "rad^2"}
 
 
 def summary_value(key: str, value, summary: dict) -> str:
@@ -64,7 +65,7 @@ def _summary_text(key: str, value, summary: dict) -> str:
         return named_gains(summary.get("controller", ""), value)
     if key == "grid" and isinstance(value, list):
         return " x ".join(map(str, value))
-    if (key.endswith("_fraction") or key.endswith("_rate")) and isinstance(value, float):
+    if (key.endswith("_fraction") or key == "success_rate") and isinstance(value, float):
         return f"{100 * value:.1f} %"
     if isinstance(value, dict):
         return named(value)

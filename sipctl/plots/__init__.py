@@ -15,7 +15,7 @@ _NAMES = {
     "runs": ("TRANSIENT_S", "backbones", "motion_samples", "time_plot", "shape_plot", "trajectory_figure",
              "grid_figure"),
     "analysis": ("equilibria_figure", "stability_figure", "gain_map_figure"),
-    "sweeps": ("basin_figure", "robustness_figure", "budget_figure"),
+    "sweeps": ("basin_figure", "robustness_figure", "budget_figure", "delay_figure", "noise_figure"),
     "animation": ("animate", "check_animation_path", "ffmpeg_available"),
 }
 __getattr__, __dir__ = attach(__name__, {

@@ -138,3 +138,69 @@ def budget_figure(res) -> Figure:
                  f"$\\theta_1 \\in [{a1:.3g}, {b1:.3g}]$ rad, $k = {k:g}$; settled: within "
                  f"{meta['tol']:g} rad of $q_d$ = {pair(meta['q_d'])} by {meta['t_final']:g} s", fontsize=9)
     return fig
+
+
+def delay_figure(res) -> Figure:
+    """``sipctl sweep delay``: the delay margin of each controller (bars) from each start
+    (groups); a bar with an arrow reaches ``d_max`` (the margin is at least that), a cross marks
+    a controller that does not settle even without delay; the whiskers run up to the smallest
+    delay tried above the margin that did not settle."""
+    meta = res.meta
+    fig = new_figure(max(6.5, 1.6 + 1.9 * len(res.starts)), 4.4)
+    ax = fig.add_subplot()
+    n_c = len(res.controllers)
+    width = 0.8 / n_c
+    colors = [f"C{i}" for i in range(n_c)]
+    for i, name in enumerate(res.controllers):
+        x = np.arange(len(res.starts)) + (i - (n_c - 1) / 2) * width
+        m = 1e3 * res.margin[i]
+        hi = 1e3 * np.where(np.isfinite(res.failing[i]), res.failing[i], res.margin[i])
+        ax.bar(x, np.nan_to_num(m), width * 0.9, color=colors[i], label=str(name))
+        ok = np.isfinite(m)
+        ax.errorbar(x[ok], m[ok], yerr=[np.zeros(ok.sum()), (hi - m)[ok]], fmt="none", ecolor="black",
+                    capsize=3, lw=0.8)
+        ax.plot(x[~ok], np.zeros((~ok).sum()), "x", color=colors[i], ms=9, mew=2)
+        top = ok & ~np.isfinite(res.failing[i])
+        ax.plot(x[top], m[top], "^", color="black", ms=6)
+    ax.set_xticks(np.arange(len(res.starts)), [math_label(t) for t in meta["start_labels"]])
+    ax.set_xlabel("start (at rest)")
+    ax.set_ylabel("delay margin [ms]")
+    ax.set_ylim(0, 1.12e3 * meta["d_max"])
+    ax.grid(True, axis="y", alpha=0.3)
+    ax.legend(fontsize=8, ncols=min(4, n_c), loc="upper left")
+    sensor = meta["sensor"]
+    extra = ", ".join(f"{k} = {v}" for k, v in sensor.items() if v not in (None, [], "measured"))
+    fig.suptitle(f"Delay margin at {meta['control_rate']:g} Hz (bisection to "
+                 f"{1e3 * meta['resolution']:g} ms, "
+                 f"up to {1e3 * meta['d_max']:g} ms; ^: at least that, x: not even at 0)\n"
+                 + (f"sensor: {extra}; " if extra else "") + f"settled: within {meta['tol']:g} rad "
+                 f"by {meta['t_final']:g} s", fontsize=9)
+    return fig
+
+
+def noise_figure(res) -> Figure:
+    """``sipctl sweep noise``: per controller, the final error ``max |q(T) - q_d|`` of every
+    noise draw (dots; log scale) with the settling band, and the share of draws that settled."""
+    meta = res.meta
+    fig = new_figure(7.5, 4.4)
+    ax = fig.add_subplot()
+    rng = np.random.default_rng(0)  # only the horizontal jitter of the dots
+    for i in range(len(res.controllers)):
+        d = res.status[i] > 0
+        e = res.final_error[i, d]
+        x = i + rng.uniform(-0.15, 0.15, e.size)
+        ax.plot(x, e, "o", ms=4, alpha=0.7, color=f"C{i}")
+        rate = float(res.reached[i, d].mean()) if d.any() else 0.0
+        ax.annotate(f"{100 * rate:.0f} % settled", (i, 1.0), xycoords=("data", "axes fraction"),
+                    xytext=(0, -12), textcoords="offset points", ha="center", fontsize=8)
+    ax.axhline(meta["tol"], color="black", ls="--", lw=0.8, label=f"settling band {meta['tol']:g} rad")
+    ax.set_yscale("log")
+    ax.set_xticks(np.arange(len(res.controllers)), [str(c) for c in res.controllers])
+    ax.set_ylabel(r"final error $\max |q(T) - q_d|$ [rad]")
+    ax.grid(True, axis="y", alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    std = meta["sensor"]["noise_std"]
+    fig.suptitle(f"{meta['n']} noise draws (seeds {meta['seed']}..{meta['seed'] + meta['n'] - 1}), noise std "
+                 f"{std} at {meta['control_rate']:g} Hz, delay {1e3 * meta['delay']:g} ms, from "
+                 f"{pair(meta['q0'])}, {meta['t_final']:g} s", fontsize=9)
+    return fig

@@ -51,8 +51,9 @@ def columns() -> dict[str, tuple[str, ...]]:
 
 
 AXES = {"basin": ("th0", "th1"), "gains": ("k", "K_P"),  # what indexes a sweep's shaped results
-        "budget": ("controllers", "tau_max", "th0", "th1")}
-SHAPED = ("basin", "budget")  # sweeps whose per-run results are stored in the shape of their axes
+        "budget": ("controllers", "tau_max", "th0", "th1"), "delay": ("controllers", "starts"),
+        "noise": ("controllers", "seeds")}
+SHAPED = ("basin", "budget", "delay", "noise")  # per-run results stored in the shape of their axes
 DESCRIPTIVE = ("axes", "gain_names", "format_version")  # + "<name>_codes", "<name>_columns"
 
 
@@ -62,15 +63,21 @@ def _is_descriptive(key: str) -> bool:
 
 def _grid(meta: dict) -> tuple[int, ...] | None:
     """The shape a sweep's per-run results are stored in (``None``: stored as they are): a
-    basin's grid; a torque budget's ``(controllers, tau_max, N0, N1)``."""
-    grid = meta.get("grid")
-    if meta.get("sweep") not in SHAPED or not isinstance(grid, list) or not all(
-            isinstance(v, int) and v > 0 for v in grid):
+    basin's grid; a torque budget's ``(controllers, tau_max, N0, N1)``; a delay study's
+    ``(controllers, starts)``; a noise study's ``(controllers, draws)``."""
+    kind = meta.get("sweep")
+    if kind not in SHAPED:
         return None
-    if meta["sweep"] == "budget":
-        lead = [len(meta.get("controllers", [])), len(meta.get("tau_max", []))]
-        return tuple(lead + grid) if all(lead) else None
-    return tuple(grid)
+    if kind in ("delay", "noise"):
+        count = len(meta.get("starts", [])) if kind == "delay" else meta.get("n")
+        shape = [len(meta.get("controllers", [])), count]
+    else:
+        grid = meta.get("grid")
+        if not isinstance(grid, list):
+            return None
+        lead = [len(meta.get("controllers", [])), len(meta.get("tau_max", []))] if kind == "budget" else []
+        shape = lead + grid
+    return tuple(shape) if all(isinstance(v, int) and v > 0 for v in shape) else None
 
 
 def to_file(meta: dict, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -109,7 +116,7 @@ def describe(meta: dict, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]
         if name in arrays:
             out[f"{name}_codes"] = np.array(codes)
     for name, cols in columns().items():
-        if name in arrays and np.ndim(arrays[name]) == 2 and np.shape(arrays[name])[1] == len(cols):
+        if name in arrays and np.ndim(arrays[name]) >= 2 and np.shape(arrays[name])[-1] == len(cols):
             out[f"{name}_columns"] = np.array(cols)
     info = catalogue().controllers.get(str(meta.get("controller")))
     names = None if info is None else info.gain_names
