@@ -20,6 +20,7 @@ import os
 import sys
 import warnings
 from collections.abc import Sequence
+from pathlib import Path
 
 from sipctl.cli import progress
 from sipctl.cli.parser import UsageError, build_parser, join_values, options_of
@@ -186,6 +187,28 @@ def _reproduce(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _assess(args: argparse.Namespace) -> int:
+    from sipctl.angles import parse_integer, parse_number
+    from sipctl.paper.assessment import assess, check_conditions
+
+    realistic = check_conditions(args.tau_max, args.control_rate, args.noise_std, args.seed, args.quantize,
+                                 args.delay)
+    k = parse_number(args.k, "k")
+    parts = args.budget_grid.replace(",", " ").split()
+    grid = tuple(parse_integer(v, "budget_grid", minimum=1) for v in parts)
+    if len(grid) != 2:
+        raise ParameterError(f"--budget-grid takes two integers, got {args.budget_grid!r}", "budget_grid")
+    workers = default_workers() if args.workers is None else parse_integer(args.workers, "workers", minimum=1)
+    res = assess(args.out, k=k, realistic=realistic, t_final=parse_number(args.t_final, "t_final"),
+                 studies=not args.no_studies, budget_grid=grid, workers=workers,
+                 progress=lambda text: progress.status(f"sipctl assess: {text}"))
+    if args.json:
+        _print_json(res.to_dict())
+    else:
+        print(Path(args.out) / "report.md")
+    return EXIT_OK
+
+
 def _sweep_settings(args: argparse.Namespace) -> dict:
     """The run settings a sweep command was given: the controller, the parameters, the gain
     flags (the catalogue's), ``dt``, ``rtol``, ``q0``, ``qd``."""
@@ -237,7 +260,8 @@ def _sweep(args: argparse.Namespace) -> int:
     else:
         common = dict(t_final=args.t_final, settle_tol=args.settle_tol, atol=args.rtol, out=args.out,
                       resume=args.resume, dask=args.dask,
-                      progress=progress.ProgressBar(f"sweep {args.sweep}"))
+                      progress=progress.ProgressBar(f"sweep {args.sweep}",
+                                                     unit="bisections" if args.sweep == "delay" else "runs"))
         if args.sweep == "basin":
             result = api.sweep_basin(grid=args.grid, th0_range=args.th0_range, th1_range=args.th1_range,
                                      **common, **_sweep_settings(args))
@@ -338,7 +362,7 @@ def _interrupted(err: BaseException) -> None:
 
 
 COMMANDS = {"sweep": _sweep, "simulate": _simulate, "scenarios": _scenarios, "equilibria": _equilibria,
-            "stability": _stability, "reproduce": _reproduce, "export": _export}
+            "stability": _stability, "reproduce": _reproduce, "export": _export, "assess": _assess}
 
 
 class _Stdout:

@@ -412,6 +412,37 @@ def build_parser() -> argparse.ArgumentParser:
                         ".gif, or .mp4 (needs ffmpeg)")
     g.add_argument("--json", action="store_true", help="print one JSON object to stdout")
 
+    a = sub.add_parser("assess", allow_abbrev=False,
+                       help="IDA-PBC, PD, FL and LQR side by side under ideal and realistic conditions, with "
+                            "the torque-budget and delay-margin figures, into report.md",
+                       description=("Run the paper's three controllers (its gains for k) and an LQR "
+                                    "design from Table I's three starts, under the paper's ideal "
+                                    "conditions and under a realistic set (default: a 20 N m actuator, the "
+                                    "law at 200 Hz, a sensor 5 ms late with 0.01 rad of noise on the "
+                                    "angles): settles, settling time, RMSE, abs(int tau dt), int tau^2 dt, "
+                                    "peak torque, time saturated, and the sipctl simulate command of each "
+                                    "run; then the torque budget (sweep budget) and the delay margin "
+                                    "(sweep delay) as figures."))
+    a.add_argument("--out", metavar="DIR", default="assessment",
+                   help="folder for report.md, assess.json, budget.png, delay.png (default assessment)")
+    a.add_argument("--k", metavar="X", default="1", help="stiffness [N m/rad] (default 1: Table I tests 1-3)")
+    g = a.add_argument_group("the realistic set")
+    g.add_argument("--tau-max", metavar="N_M", default="20", help="actuator limit [N m] (default 20)")
+    g.add_argument("--control-rate", metavar="HZ", default="200", help="the law's rate [Hz] (default 200)")
+    g.add_argument("--delay", metavar="S", default="0.005", help="sensor delay [s] (default 0.005)")
+    g.add_argument("--noise-std", metavar="'S0 S1'", default="0.01 0.01",
+                   help="noise on theta0 theta1 [rad] (default 0.01 0.01)")
+    g.add_argument("--seed", metavar="N", default="0", help="seed of the noise (default 0)")
+    g.add_argument("--quantize", metavar="RAD", help="angles quantised to this (default: not)")
+    a.add_argument("--t-final", metavar="S", default=f"{PAPER_HORIZON_S:g}",
+                   help=f"horizon of every run [s] (default {PAPER_HORIZON_S:g})")
+    a.add_argument("--budget-grid", metavar="'N0 N1'", default="7 7",
+                   help="starts per axis of the torque budget (default 7 7)")
+    a.add_argument("--no-studies", action="store_true",
+                   help="the table only: no torque budget, no delay margin (a minute instead of several)")
+    a.add_argument("--workers", metavar="N", help="processes (default: every core this process may use)")
+    a.add_argument("--json", action="store_true", help="print the assessment as one JSON object")
+
     c = sub.add_parser("scenarios", help="list the paper's presets", allow_abbrev=False)
     c.add_argument("--json", action="store_true",
                    help="print one JSON object to stdout: every preset with its start (q_sv solved) and "
