@@ -247,7 +247,7 @@ SENSOR = ("noise_std", "seed", "quantize", "delay", "velocity_filter", "velocity
 
 
 def sweep_delay(*, controllers=("ida-pbc", "pd", "fl", "lqr"), q0=None, control_rate: float | str = 200.0,
-                d_max: float | str = 0.05, resolution: float | str = 5e-4,
+                d_max: float | str = 0.2, resolution: float | str = 1e-3,
                 t_final: float | str = PAPER_HORIZON_S, settle_tol: float | str = SETTLE_TOL,
                 out: str | Path | None = None, resume: bool = False,
                 progress: Callable[[int, int], None] | None = None, workers: int | str = 1,

@@ -298,9 +298,9 @@ def _sweep_parser(sub) -> None:
                        help="processes running the runs (default: every core this process may use)")
     y.add_argument("--q0", metavar="'TH0 TH1'", action="append",
                    help="a start at rest (repeat for more; default: Table I's three starts for k)")
-    y.add_argument("--d-max", metavar="S", default="0.05", help="largest delay tried [s] (default 0.05)")
-    y.add_argument("--resolution", metavar="S", default="0.0005",
-                   help="the bisection stops when the bracket is this narrow [s] (default 0.0005)")
+    y.add_argument("--d-max", metavar="S", default="0.2", help="largest delay tried [s] (default 0.2)")
+    y.add_argument("--resolution", metavar="S", default="0.001",
+                   help="the bisection stops when the bracket is this narrow [s] (default 0.001)")
     _sensor_args(y, without=("delay",), title="the sensor besides its delay (default: ideal)")
     z.add_argument("--q0", metavar="'TH0 TH1'",
                    help="the start at rest (default: the left equilibrium, Fig. 5)")

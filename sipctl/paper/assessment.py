@@ -11,7 +11,8 @@ and FL) and ``lqr`` (:func:`sipctl.model.linear.lqr`, ``Q = diag(1, 1, 0.1, 0.1)
 Per run: settles or not, settling time, RMSE, ``|int tau dt|`` (Sec. IV-C), ``int tau^2 dt``,
 peak torque, time saturated, and the ``sipctl simulate`` command that gives that run. With
 ``studies``, the torque budget (:mod:`sipctl.sweeps.torque_budget`) and the delay margin
-(:mod:`sipctl.sweeps.sampled`) under the realistic rate and sensor are drawn as figures.
+(:mod:`sipctl.sweeps.sampled`) at the realistic rate and actuator, without noise, are drawn as
+figures.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ from sipctl.params import PhysicalParams
 from sipctl.presets import table1_starts
 
 CONTROLLERS = ("ida-pbc", "pd", "fl", "lqr")
-DELAY_MAX, DELAY_RESOLUTION = 0.1, 1e-3  # s: the delay margin's bracket and bisection tolerance
+DELAY_MAX, DELAY_RESOLUTION = 0.2, 1e-3  # s: the delay margin's bracket and bisection tolerance
 
 
 @dataclass(frozen=True)
@@ -224,7 +225,7 @@ def _studies(res: Assessment, out: Path | None, params: PhysicalParams, realisti
              controllers: list[str], grid: tuple[int, int], delays: tuple[float, float], t_final: float,
              workers: int, say: Callable[[str], None]) -> None:
     """The torque budget (ideal sensor, continuous) and the delay margin (the realistic rate,
-    actuator and sensor but its delay), as figures."""
+    actuator and quantisation, no noise: the delay's effect alone), as figures."""
     from sipctl import plots
     from sipctl.simulation.sensors import Sensor
     from sipctl.sweeps.sampled import delay_margin
@@ -234,7 +235,7 @@ def _studies(res: Assessment, out: Path | None, params: PhysicalParams, realisti
     b = budget(controllers, params, grid=grid, t_final=t_final,
                out=None if out is None else out / "budget.npz")
     rate = realistic.control_rate or 200.0
-    sensor = Sensor(noise_std=realistic.noise_std, seed=realistic.seed, quantize=realistic.quantize)
+    sensor = Sensor(quantize=realistic.quantize)  # no noise: the margin of the delay alone
     limited = PhysicalParams(**{**params.to_dict(), "tau_max": realistic.tau_max})
     say(f"delay margin at {rate:g} Hz: {len(controllers)} controllers x {len(table1_starts(params))} starts")
     d = delay_margin(controllers, limited, control_rate=rate, sensor=sensor, t_final=t_final, d_max=delays[0],
@@ -280,11 +281,10 @@ def report(res: Assessment) -> str:
             lines += ["", "![torque budget](budget.png)"]
         lines += ["", "## Delay margin", "",
                   f"The largest sensor delay at which each run still settles, at {d['control_rate']:g} Hz "
-                  f"with the realistic actuator and sensor otherwise, bisection to "
+                  f"with the realistic actuator (and quantisation), without noise, bisection to "
                   f"{1e3 * d['resolution']:g} ms on [0, {1e3 * d['d_max']:g}] ms (`sipctl sweep delay "
                   f"--k {res.k:g} --control-rate {d['control_rate']:g} --d-max {d['d_max']:g} "
-                  f"--resolution {d['resolution']:g}` with the same "
-                  "`--tau-max`, `--noise-std`, `--seed`, `--quantize`); "
+                  f"--resolution {d['resolution']:g}` with the same `--tau-max`, `--quantize`); "
                   "'-': does not settle even without delay; a margin of d_max: at least that.", ""]
         per = d["by_controller"]
         cols = list(next(iter(per.values())))

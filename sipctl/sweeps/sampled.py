@@ -50,8 +50,8 @@ from sipctl.sweeps.common import (
 )
 
 DEFAULT_RATE = 200.0  # Hz: the "realistic" controller of the assessment
-DEFAULT_D_MAX = 0.05  # s
-DEFAULT_RESOLUTION = 5e-4  # s
+DEFAULT_D_MAX = 0.2  # s
+DEFAULT_RESOLUTION = 1e-3  # s
 
 
 def _run(ctrl: Controller, params: PhysicalParams, q0, sensor: Sensor, options: dict):

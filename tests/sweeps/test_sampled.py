@@ -99,3 +99,30 @@ def test_sweep_delay_and_noise_on_the_command_line(tmp_path):
     for kind in ("delay", "noise"):
         text = cli("sweep", kind, "--help").stdout
         assert "--control-rate" in text and "--workers" in text and "lqr" in text
+
+
+def test_a_delay_study_resumes_its_file(tmp_path):
+    out = tmp_path / "delay.npz"
+    kwargs = dict(starts=[(START, "a"), ((0.5, -0.5), "b")], d_max=0.01, resolution=0.005, out=out, **QUICK)
+    full = sampled.delay_margin(["pd"], P, **kwargs)
+    meta, arrays = store.load(out)
+    assert arrays["margin"].shape == (1, 2)
+    assert arrays["tried"].shape == (1, 2, sampled.max_tries(0.01, 0.005))
+    arrays["status"][0, 1] = 0
+    store.save(out, meta, arrays)
+    seen = []
+    again = sampled.delay_margin(["pd"], P, resume=True, progress=lambda d, t: seen.append((d, t)), **kwargs)
+    assert seen == [(1, 2), (2, 2)]
+    np.testing.assert_array_equal(again.margin, full.margin)
+    np.testing.assert_array_equal(again.tried, full.tried)
+
+
+def test_the_sampled_studies_on_a_local_dask_cluster():
+    distributed = pytest.importorskip("distributed")
+    kwargs = dict(starts=[(START, "a")], d_max=0.01, resolution=0.005, **QUICK)
+    here = sampled.delay_margin(["pd", "lqr"], P, **kwargs)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        there = sampled.delay_margin(["pd", "lqr"], P, dask=cluster.scheduler_address, **kwargs)
+    np.testing.assert_array_equal(there.tried, here.tried)
+    np.testing.assert_array_equal(there.final_error, here.final_error)
