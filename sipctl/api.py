@@ -273,8 +273,22 @@ def sweep_delay(*, controllers=("ida-pbc", "pd", "fl", "lqr"), q0=None, control_
             return (isinstance(p, str) and len(p.replace(",", " ").split()) > 1) or (
                 not isinstance(p, str) and hasattr(p, "__len__"))
 
-        pairs = list(q0) if not isinstance(q0, str) and all(is_pair(p) for p in q0) and len(q0) else [q0]
-        starts = [(q, f"[{q[0]:.4g}, {q[1]:.4g}]") for q in (parse_pair(p, "q0") for p in pairs)]
+        def is_start(p) -> bool:
+            return is_pair(p) or (isinstance(p, str) and p.strip().lower() == "q_sv")
+
+        pairs = list(q0) if not isinstance(q0, str) and all(is_start(p) for p in q0) and len(q0) else [q0]
+        from sipctl.model.equilibrium import side_equilibrium
+        from sipctl.presets import Q_SV
+
+        starts = []
+        for p in pairs:
+            if isinstance(p, str) and p.strip().lower() == Q_SV:
+                starts.append((tuple(side_equilibrium(params)), Q_SV))
+            else:
+                q = parse_pair(p, "q0")
+                starts.append((q, f"[{q[0]:.6g}, {q[1]:.6g}]"))
+        if len({t for _, t in starts}) < len(starts):  # labels that round alike: the numbers in full
+            starts = [(q, t if t == Q_SV else f"[{q[0]!r}, {q[1]!r}]") for q, t in starts]
     return delay_margin(controllers, params, starts=starts, control_rate=rate,
                         sensor=_study_sensor(settings, rate, sensor_keys),
                         d_max=parse_number(d_max, "d_max"), resolution=parse_number(resolution, "resolution"),

@@ -59,6 +59,8 @@ def summary_value(key: str, value, summary: dict) -> str:
 
 
 def _summary_text(key: str, value, summary: dict) -> str:
+    if key == "all_starts_reached_from_tau_max" and isinstance(value, dict):  # None: no limit swept
+        return named({c: "never" if v is None else v for c, v in value.items()})
     if key == "controller":
         return controller_label(value)
     if key == "gains":

@@ -69,7 +69,7 @@ class Conditions:
         """The same as ``sipctl simulate`` flags."""
         out = []
         for key, value in self.settings().items():
-            text = " ".join(f"{v:g}" for v in value) if isinstance(value, tuple) else f"{value:g}"
+            text = " ".join(_exact(v) for v in value) if isinstance(value, tuple) else _exact(value)
             out += [f"--{key.replace('_', '-')}", text]
         return out
 
@@ -91,6 +91,11 @@ class Conditions:
 IDEAL = Conditions("ideal")
 REALISTIC = Conditions("realistic", tau_max=20.0, control_rate=200.0, noise_std=(0.01, 0.01), seed=0,
                        delay=0.005)
+
+
+def _exact(v: float | int) -> str:
+    """A number as a command line gives it back exactly: integers as integers, others by repr."""
+    return str(int(v)) if isinstance(v, (int, np.integer)) or float(v).is_integer() else repr(float(v))
 
 
 def _settings(controller: str, k: float) -> tuple[dict, list[str]]:
@@ -190,8 +195,8 @@ def assess(out_dir: str | Path | None = None, k: float = 1.0, realistic: Conditi
                 q0_arg = text.strip("[]").replace(",", "")  # pi/4 -pi/4, q_sv: as Table I writes them
                 settings = {**base, "k": k, "q0": "q_sv" if text == "q_sv" else q0, "t_final": t_final,
                             **cond.settings()}
-                command = ["sipctl", "simulate", *flags, "--k", f"{k:g}", "--q0", q0_arg, "--t-final",
-                           f"{t_final:g}", *cond.flags()]
+                command = ["sipctl", "simulate", *flags, "--k", _exact(k), "--q0", q0_arg, "--t-final",
+                           _exact(t_final), *cond.flags()]
                 rows.append({"condition": cond.name, "controller": c, "start": text,
                              "command": " ".join(_quoted(a) for a in command)})
                 jobs.append((run_one, (settings,)))
@@ -283,8 +288,9 @@ def report(res: Assessment) -> str:
                   f"The largest sensor delay at which each run still settles, at {d['control_rate']:g} Hz "
                   f"with the realistic actuator (and quantisation), without noise, bisection to "
                   f"{1e3 * d['resolution']:g} ms on [0, {1e3 * d['d_max']:g}] ms (`sipctl sweep delay "
-                  f"--k {res.k:g} --control-rate {d['control_rate']:g} --d-max {d['d_max']:g} "
-                  f"--resolution {d['resolution']:g}` with the same `--tau-max`, `--quantize`); "
+                  f"--k {_exact(res.k)} --control-rate {_exact(d['control_rate'])} --d-max "
+                  f"{_exact(d['d_max'])} --resolution {_exact(d['resolution'])} --t-final "
+                  f"{_exact(res.t_final)}` with the same `--tau-max`, `--quantize`); "
                   "'-': does not settle even without delay; a margin of d_max: at least that.", ""]
         per = d["by_controller"]
         cols = list(next(iter(per.values())))

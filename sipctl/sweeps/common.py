@@ -100,7 +100,7 @@ def study_controllers(entries, params: PhysicalParams,
                                      "dask")
             compile_law(e.validate())
             item = (e.name, controller(e.name, None, model_params))
-        elif isinstance(e, str) and e.strip().lower() == linear.LQR:
+        elif isinstance(e, str) and e.strip() == linear.LQR:
             item = (linear.LQR, linear.lqr_controller(model_params))
         elif isinstance(e, str):
             known = catalogue().controllers

@@ -66,7 +66,7 @@ def _summary(traj) -> dict:
     return {"settled": bool(traj.reached), "time_to_reach": np.nan if traj.settle_time is None else
             float(traj.settle_time), "final_error": float(np.max(np.abs(traj.x[-1, :len(q_d)] - q_d))),
             "rmse": np.asarray(traj.rmse, dtype=float), "peak_torque": float(traj.peak_torque),
-            "ok": traj.status in ("ok", "diverged")}
+            "status": {"ok": 1, "diverged": 2}.get(traj.status, 3)}
 
 
 def bisect_delay(ctrl: Controller, params: PhysicalParams, q0, sensor: Sensor, d_max: float,
@@ -91,7 +91,7 @@ def bisect_delay(ctrl: Controller, params: PhysicalParams, q0, sensor: Sensor, d
         return {"margin": d_max, "failing": math.inf, "tried": tried, "settled": settled,
                 "final_error": errors[d_max]}
     lo, hi = 0.0, d_max
-    while hi - lo > resolution:
+    for _ in range(max_tries(d_max, resolution) - 2):  # halvings until the bracket is <= resolution
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if settles(mid) else (lo, mid)
     return {"margin": lo, "failing": hi, "tried": tried, "settled": settled, "final_error": errors[lo]}
@@ -162,8 +162,9 @@ def _options(q_d, t_final, tol, rtol, atol, dt_out, rate) -> dict:
             "rate": float(rate)}
 
 
-def _sensor_meta(sensor: Sensor) -> dict:
-    return {k: v for k, v in sensor.to_dict().items() if k not in ("delay", "seed")}
+def _sensor_meta(sensor: Sensor, varied: str) -> dict:
+    """The sensor's settings in a study's ``meta``, but the one the study varies."""
+    return {k: v for k, v in sensor.to_dict().items() if k != varied}
 
 
 @dataclass
@@ -228,13 +229,15 @@ def delay_margin(controllers: Sequence = ("ida-pbc", "pd", "fl", "lqr"), params:
         raise ParameterError("give at least one start", "starts")
     q0s = np.array([check_configuration("q0", q) for q, _ in starts])
     labels = [str(text) for _, text in starts]
+    if len({tuple(q) for q in q0s.tolist()}) < len(q0s) or len(set(labels)) < len(labels):
+        raise ParameterError(f"starts repeat: {labels}", "starts", "q0")
     ctrls = study_controllers(controllers, params, dask)
     workers = _local_only(ctrls, parse_integer(workers, "workers", minimum=1), dask)
     n_c, n_s, m = len(ctrls), len(q0s), max_tries(d_max, resolution)
     meta = {"sweep": "delay", "controllers": [c for c, _ in ctrls],
             "gains": {c: list(ctrl.gains.values) for c, ctrl in ctrls}, "params": params.to_dict(),
             "starts": q0s.tolist(), "start_labels": labels, "control_rate": options["rate"],
-            "sensor": _sensor_meta(sensor), "d_max": d_max, "resolution": resolution, **{
+            "sensor": _sensor_meta(sensor, "delay"), "d_max": d_max, "resolution": resolution, **{
                 k: options[k] for k in ("q_d", "t_final", "tol", "rtol", "atol", "dt_out")}}
     meta["q_d"] = list(meta["q_d"])
     arrays = {"controllers": np.array(meta["controllers"]), "starts": q0s,
@@ -284,7 +287,7 @@ class NoiseResult:
     final_error: np.ndarray  # max |q(T) - q_d|
     rmse: np.ndarray  # (C, N, n_q) RMSE of theta0, theta1 on the output grid (Sec. IV-C)
     peak_torque: np.ndarray  # max |tau| applied
-    status: np.ndarray  # 0 pending, 1 done, 3 the integrator failed
+    status: np.ndarray  # codes of sipctl.simulation.pool.STATUS: 0 pending, 1 ok, 2 diverged, 3 failed
     meta: dict
 
     def to_dict(self) -> dict:
@@ -297,7 +300,7 @@ class NoiseResult:
         per = {}
         for i, c in enumerate(self.controllers):
             d = self.status[i] > 0
-            per[str(c)] = {"runs": int(d.sum()),
+            per[str(c)] = {"runs": int(d.sum()), "diverged": int((self.status[i] == 2).sum()),
                            "success_rate": float(self.reached[i, d].mean()) if d.any() else None,
                            "final_error_median": q(self.final_error[i, d], 0.5),
                            "final_error_p95": q(self.final_error[i, d], 0.95),
@@ -333,7 +336,8 @@ def noise(controllers: Sequence = ("ida-pbc", "pd", "fl", "lqr"), params: Physic
     seeds = np.arange(seed, seed + n, dtype=np.uint64)
     meta = {"sweep": "noise", "controllers": [c for c, _ in ctrls],
             "gains": {c: list(ctrl.gains.values) for c, ctrl in ctrls}, "params": params.to_dict(),
-            "q0": [float(v) for v in q0], "control_rate": options["rate"], "sensor": _sensor_meta(sensor),
+            "q0": [float(v) for v in q0], "control_rate": options["rate"],
+            "sensor": _sensor_meta(sensor, "seed"),
             "delay": sensor.delay, "n": n, "seed": seed,
             **{k: options[k] for k in ("q_d", "t_final", "tol", "rtol", "atol", "dt_out")}}
     meta["q_d"] = list(meta["q_d"])
@@ -356,7 +360,7 @@ def noise(controllers: Sequence = ("ida-pbc", "pd", "fl", "lqr"), params: Physic
             arrays["reached"][g] = r["settled"]
             for k in ("time_to_reach", "final_error", "rmse", "peak_torque"):
                 arrays[k][g] = r[k]
-            arrays["status"][g] = 1 if r["ok"] else 3
+            arrays["status"][g] = r["status"]  # codes of sipctl.simulation.pool.STATUS
             done[0] += 1
             checkpoint()
             if progress:

@@ -120,7 +120,12 @@ def _budget_text(v: float) -> str:
 def parse_budgets(values: Sequence[float | str] | str) -> np.ndarray:
     """The limits of a budget sweep [N m]: positive numbers, ``inf`` (or ``none``) for no limit,
     increasing, without repeats."""
-    parts = values.replace(",", " ").split() if isinstance(values, str) else list(values)
+    if isinstance(values, str):
+        parts = values.replace(",", " ").split()
+    elif values is None or isinstance(values, (int, float, np.number)):
+        parts = [values]  # one limit
+    else:
+        parts = list(values)
     if not parts:
         raise ParameterError("tau_max values: give at least one limit [N m]", "tau_max")
     out = []

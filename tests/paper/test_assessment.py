@@ -71,3 +71,16 @@ def test_the_default_realistic_set_is_the_one_stated():
 def test_assess_refuses_bad_settings_in_one_line(tmp_path, args, words):
     assert_one_line_error(cli("assess", "--out", tmp_path / "a", *args), words)
     assert not (tmp_path / "a").exists()  # nothing written before the settings are checked
+
+
+def test_the_commands_carry_every_number_exactly():
+    """A row's command gave 6 digits (--k 1.23457, --seed 1.23457e+07): another run."""
+    cond = Conditions("realistic", tau_max=20.123456789, control_rate=200.0, noise_std=(0.0123456789, 0.01),
+                      seed=12345678, delay=0.0051234567)
+    flags = cond.flags()
+    assert flags == ["--tau-max", "20.123456789", "--control-rate", "200", "--noise-std", "0.0123456789 0.01",
+                     "--seed", "12345678", "--delay", "0.0051234567"]
+    from sipctl.paper.assessment import _exact
+
+    assert _exact(1.2345678) == "1.2345678" and _exact(2.0) == "2"
+    assert _exact(0.1 + 0.2) == "0.30000000000000004"

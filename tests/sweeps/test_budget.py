@@ -100,3 +100,13 @@ def test_sweep_budget_on_the_command_line(tmp_path):
         assert_one_line_error(sipctl("sweep", "budget", *args), words)
     text = sipctl("sweep", "budget", "--help").stdout
     assert "--tau-max" in text and "lqr" in text and "--controllers" in text
+
+
+def test_one_limit_may_be_given_as_a_number_and_never_reads_never():
+    from sipctl.sweeps.torque_budget import parse_budgets
+
+    assert parse_budgets(20).tolist() == [20.0] and parse_budgets(math.inf).tolist() == [math.inf]
+    r = sipctl("sweep", "budget", "--controllers", "pd", "--tau-max", "0.01", "inf", "--grid", "1 1",
+               "--th0-range", "1 1", "--th1-range", "-1 -1", "--t-final", "0.5", "--settle-tol", "0.01")
+    assert r.returncode == 0, r.stderr
+    assert "all_starts_reached_from_tau_max  pd = never" in r.stdout

@@ -126,3 +126,49 @@ def test_the_sampled_studies_on_a_local_dask_cluster():
         there = sampled.delay_margin(["pd", "lqr"], P, dask=cluster.scheduler_address, **kwargs)
     np.testing.assert_array_equal(there.tried, here.tried)
     np.testing.assert_array_equal(there.final_error, here.final_error)
+
+
+@pytest.mark.parametrize("d_max, resolution", [(0.09, 0.0225), (0.05, 0.0125), (0.2, 1e-3), (0.1, 0.03),
+                                               (0.3, 0.1)])
+@pytest.mark.parametrize("boundary", [0.001, 0.0371, 0.0899, 0.15])
+def test_bisection_brackets_a_known_boundary_within_its_runs(monkeypatch, d_max, resolution, boundary):
+    """The bisection alone, on a fake run that settles below ``boundary``: the bracket, and never
+    more runs than the file has room for (a float bracket a hair wider than the resolution
+    once made it try one more: a crash when storing it)."""
+    monkeypatch.setattr(sampled, "_run", lambda ctrl, params, q0, sensor, options: sensor.delay)
+    monkeypatch.setattr(sampled, "_summary", lambda d: {"settled": d < boundary, "final_error": d})
+    r = sampled.bisect_delay(None, P, START, Sensor(), d_max, resolution, {})
+    assert len(r["tried"]) <= sampled.max_tries(d_max, resolution)
+    if boundary > d_max:
+        assert r["margin"] == d_max and r["failing"] == np.inf
+    else:
+        assert r["margin"] < boundary <= r["failing"]
+        assert r["failing"] - r["margin"] <= resolution * (1 + 1e-12)
+
+
+def test_a_delay_study_with_another_noise_seed_does_not_resume(tmp_path):
+    out = tmp_path / "delay.npz"
+    kwargs = dict(starts=[(START, "a")], d_max=0.01, resolution=0.005, out=out, **QUICK)
+    sampled.delay_margin(["pd"], P, sensor=Sensor(noise_std=(0.05, 0.05), seed=1), **kwargs)
+    with pytest.raises(ParameterError, match="different settings.*sensor"):
+        sampled.delay_margin(["pd"], P, sensor=Sensor(noise_std=(0.05, 0.05), seed=2), resume=True, **kwargs)
+
+
+def test_starts_that_repeat_are_refused_and_labels_stay_apart():
+    with pytest.raises(ParameterError, match="starts repeat"):
+        sampled.delay_margin(["pd"], P, starts=[(START, "a"), (START, "b")], **QUICK)
+    with pytest.raises(ParameterError, match="starts repeat"):
+        sipctl.sweep_delay(controllers=["pd"], q0=["0.1 0", "0.1 0"])
+    summary = sipctl.sweep_delay(controllers=["pd"], q0=["0.123451 0", "0.123452 0", "q_sv"], t_final=0.1,
+                                 d_max=0.01, resolution=0.005).to_dict()
+    assert list(summary["by_controller"]["pd"]) == ["[0.123451, 0]", "[0.123452, 0]", "q_sv"]
+
+
+def test_a_diverged_noisy_run_is_stored_as_diverged():
+    class Run:
+        q_d, reached, settle_time, rmse, peak_torque = np.zeros(2), False, None, np.ones(2), 1.0
+        x = np.ones((3, 4))
+
+    for status, code in (("ok", 1), ("diverged", 2), ("failed", 3)):
+        Run.status = status
+        assert sampled._summary(Run())["status"] == code == sipctl.sweeps.STATUS.index(status)
