@@ -236,8 +236,18 @@ def _studies(res: Assessment, out: Path | None, params: PhysicalParams, realisti
     from sipctl.sweeps.sampled import delay_margin
     from sipctl.sweeps.torque_budget import budget
 
+    def every_quarter(what: str) -> Callable[[int, int], None]:
+        said = [-1]
+
+        def tell(done: int, total: int) -> None:
+            quarter = 4 * done // max(total, 1)
+            if quarter > said[0]:
+                said[0] = quarter
+                say(f"{what}: {done}/{total}")
+        return tell
+
     say(f"torque budget: {grid[0]} x {grid[1]} starts per controller and limit")
-    b = budget(controllers, params, grid=grid, t_final=t_final,
+    b = budget(controllers, params, grid=grid, t_final=t_final, progress=every_quarter("torque budget, runs"),
                out=None if out is None else out / "budget.npz")
     rate = realistic.control_rate or 200.0
     sensor = Sensor(quantize=realistic.quantize)  # no noise: the margin of the delay alone
@@ -245,7 +255,7 @@ def _studies(res: Assessment, out: Path | None, params: PhysicalParams, realisti
     say(f"delay margin at {rate:g} Hz: {len(controllers)} controllers x {len(table1_starts(params))} starts")
     d = delay_margin(controllers, limited, control_rate=rate, sensor=sensor, t_final=t_final, d_max=delays[0],
                      resolution=delays[1], out=None if out is None else out / "delay.npz",
-                     workers=workers)
+                     workers=workers, progress=every_quarter("delay margin, bisections"))
     res.studies = {"budget": {k: v for k, v in b.to_dict().items() if k in (
         "tau_max", "grid", "th0_range", "th1_range", "by_controller", "all_starts_reached_from_tau_max")},
                    "delay": {k: v for k, v in d.to_dict().items() if k in (
@@ -294,8 +304,13 @@ def report(res: Assessment) -> str:
                   "'-': does not settle even without delay; a margin of d_max: at least that.", ""]
         per = d["by_controller"]
         cols = list(next(iter(per.values())))
-        trs = [[c, *("-" if row[x]["margin_ms"] is None else f"{row[x]['margin_ms']:g}" for x in cols)]
-               for c, row in per.items()]
+        def margin(cell: dict) -> str:
+            if cell["margin_ms"] is None:
+                return "-"
+            fails = cell["failing_ms"]
+            return f"{cell['margin_ms']:.1f}" + ("" if fails is None else f" (fails at {fails:.1f})")
+
+        trs = [[c, *(margin(row[x]) for x in cols)] for c, row in per.items()]
         lines += _markdown(["margin [ms] from", *cols], trs)
         if "delay" in res.figures:
             lines += ["", "![delay margin](delay.png)"]
