@@ -93,3 +93,20 @@ def test_the_lqr_gain_is_python_controls_on_the_same_linearisation():
         linear.lqr(R=0.0)
     with pytest.raises(sipctl.ParameterError, match="symmetric"):
         linear.lqr(Q=np.ones((4, 3)))
+
+
+def test_lqr_sampled_at_200_hz_is_unstable_and_at_1_khz_stable():
+    """The README's reason for LQR failing at 200 Hz: the zero-order-hold discretisation of the
+    linearised loop has spectral radius 3.71 at 200 Hz, 2.17 at 500 Hz, 0.997 at 1 kHz."""
+    from scipy.signal import cont2discrete
+
+    from sipctl.model import linear
+
+    A, B = linear.jacobians(PhysicalParams())
+    K = np.array(linear.lqr()["K"])[None, :]
+    radius = {}
+    for rate in (200, 500, 1000):
+        Ad, Bd, *_ = cont2discrete((A, B, np.eye(4), np.zeros((4, 1))), 1 / rate, "zoh")
+        radius[rate] = np.max(np.abs(np.linalg.eigvals(Ad - Bd @ K)))
+    assert radius[200] == pytest.approx(3.71, abs=0.01) and radius[500] == pytest.approx(2.17, abs=0.01)
+    assert 0.99 < radius[1000] < 1
