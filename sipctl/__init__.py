@@ -5,6 +5,7 @@ command as keywords and shares its defaults (:mod:`sipctl.api`):
 
 - :func:`simulate` -> :class:`Trajectory` (``sipctl simulate``), :func:`scenarios`;
 - :func:`equilibria` (``sipctl equilibria``), :func:`stability` (``sipctl stability``);
+- :func:`optimal` (``sipctl optimal``): the open-loop optimal swing-up, the yardstick;
 - :func:`sweep_basin`, :func:`sweep_gains`, :func:`sweep_robustness`, and under limits
   :func:`sweep_budget`, :func:`sweep_delay`, :func:`sweep_noise` (``sipctl sweep ...``);
 - :class:`PhysicalParams`: the model's parameters;
@@ -26,12 +27,12 @@ from sipctl._lazy import attach
 
 __version__ = "0.1.0"
 
-_API = {name: f"sipctl.api:{name}" for name in ("equilibria", "scenarios", "simulate", "stability",
-                                                 "sweep_basin", "sweep_budget", "sweep_delay",
+_API = {name: f"sipctl.api:{name}" for name in ("equilibria", "optimal", "scenarios", "simulate",
+                                                 "stability", "sweep_basin", "sweep_budget", "sweep_delay",
                                                  "sweep_gains", "sweep_noise", "sweep_robustness")}
 _SUBPACKAGES = {name: f"sipctl.{name}" for name in
                 ("api", "angles", "cli", "control", "errors", "export", "io", "laws", "limits", "metrics",
-                 "model", "outputs", "paper", "params", "plots", "presets", "settings", "simulation",
+                 "model", "ocp", "outputs", "paper", "params", "plots", "presets", "settings", "simulation",
                  "sweeps")}
 __all__ = ["Law", "ParameterError", "PhysicalParams", "Trajectory", *sorted(_API), "__version__"]
 __getattr__, __dir__ = attach(__name__, {

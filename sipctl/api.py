@@ -322,3 +322,28 @@ def sweep_noise(*, controllers=("ida-pbc", "pd", "fl", "lqr"), q0=None, n: int |
                  t_final=parse_number(t_final, "t_final"), tol=parse_number(settle_tol, "settle_tol"),
                  rtol=rtol, atol=atol, dt_out=dt, out=out, resume=resume, progress=progress,
                  workers=parse_integer(workers, "workers", minimum=1), dask=dask)
+
+
+def optimal(scenario: str | None = None, *, t_final: float | str = 10.0, intervals: int | str = 100,
+            objective: str = "effort", warm: str = "line", q_max=None, refine: bool = True,
+            shooting: bool = True, progress: Callable[[str], None] | None = None, **settings):
+    """The open-loop optimal swing-up from the start of ``scenario`` (or ``q0``, ``dq0``) to
+    ``q_d`` at rest in ``t_final`` seconds, with ``|tau| <= tau_max``: ``sipctl optimal``
+    (:func:`sipctl.ocp.collocation.optimal`). ``settings``: the physical parameters,
+    ``q0``, ``dq0``, ``q_d``."""
+    from sipctl import settings as run
+    from sipctl.ocp.collocation import optimal as solve
+
+    allowed = {*run.PHYSICAL, "q0", "dq0", "q_d", "qd"}
+    unknown = sorted(set(settings) - allowed)
+    if unknown:
+        raise ParameterError(f"optimal: unknown setting {unknown[0]!r}", unknown[0])
+    given = {k: v for k, v in settings.items() if v is not None}
+    if scenario is not None:
+        given["scenario"] = scenario
+    spec = run.resolve(given)
+    return solve(spec.params, q0=spec.q0, dq0=spec.dq0, q_d=spec.q_d,
+                 t_final=parse_number(t_final, "t_final"),
+                 intervals=parse_integer(intervals, "intervals", minimum=2), objective=objective, warm=warm,
+                 q_max=None if q_max is None else parse_pair(q_max, "q_max"), refine=refine,
+                 shooting=shooting, progress=progress)

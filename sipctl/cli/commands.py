@@ -187,6 +187,51 @@ def _reproduce(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _optimal(args: argparse.Namespace) -> int:
+    from sipctl import api, io
+    from sipctl.settings import PHYSICAL
+
+    for path, suffix in ((args.out, io.TRAJECTORY_SUFFIXES), (args.plot, io.IMAGE_SUFFIXES)):
+        if path:
+            io.check_writable(path, suffix)
+    physical = {k: getattr(args, k) for k in PHYSICAL if getattr(args, k) is not None}
+    res = api.optimal(args.scenario, t_final=args.t_final, intervals=args.intervals,
+                      objective=args.objective, warm=args.warm, q_max=args.q_max,
+                      refine=not args.no_refine, shooting=not args.no_shooting,
+                      q0=args.q0, dq0=args.dq0, qd=args.qd,
+                      progress=lambda text: progress.status(f"sipctl optimal: {text}"), **physical)
+    written = []
+    if args.out:
+        written += io.write_trajectory(args.out, res, {"optimal": {k: v for k, v in res.to_dict().items()
+                                                                   if k != "settings"}, **res.settings})
+    if args.plot:
+        from sipctl import plots
+        from sipctl.ocp.collocation import compare_runs
+
+        written.append(plots.save(plots.optimal_figure(res, compare_runs(res)), args.plot))
+    summary = res.to_dict()
+    if args.json:
+        _print_json(summary)
+    else:
+        v = res.verify
+        print(f"optimal swing-up ({res.settings['objective']}): {res.status} after {res.iterations} "
+              f"iterations, {res.wall_time_s:.1f} s")
+        print(f"  int tau^2 dt = {res.effort:.6g} N^2 m^2 s, peak |tau| {summary['peak_torque']:.4g} N m, "
+              f"T = {res.t[-1]:g} s, {res.settings['intervals']} held torques")
+        print(f"  verified open loop: end {v['end_error']:.2g} from q_d at rest ("
+              + ("within" if v["reaches"] else "NOT within") + f" {v['tolerance']:g})")
+        if res.mesh:
+            m = res.mesh
+            print(f"  mesh check: objective {m['objective'][0]:.6g} on {m['intervals'][0]} intervals, "
+                  f"{m['objective'][1]:.6g} on {m['intervals'][1]} ({100 * m['relative_change']:.2f} %)")
+        for path in written:
+            print(f"  wrote {path}")
+    if not res.success or not res.verify["reaches"]:
+        print(f"sipctl: {res.message}", file=sys.stderr)
+        return EXIT_SIMULATION
+    return EXIT_OK
+
+
 def _assess(args: argparse.Namespace) -> int:
     from sipctl.angles import parse_integer, parse_number
     from sipctl.paper.assessment import assess, check_conditions
@@ -362,7 +407,8 @@ def _interrupted(err: BaseException) -> None:
 
 
 COMMANDS = {"sweep": _sweep, "simulate": _simulate, "scenarios": _scenarios, "equilibria": _equilibria,
-            "stability": _stability, "reproduce": _reproduce, "export": _export, "assess": _assess}
+            "stability": _stability, "reproduce": _reproduce, "export": _export, "assess": _assess,
+            "optimal": _optimal}
 
 
 class _Stdout:

@@ -18,7 +18,7 @@ from sipctl.simulation.integrators import DEFAULT, INTEGRATORS
 from sipctl.simulation.sensors import VELOCITY
 
 PAIR_OPTIONS = ("--q0", "--dq0", "--qd", "--box", "--grid", "--th0-range", "--th1-range", "--k-range",
-                "--kp-range")
+                "--kp-range", "--q-max", "--budget-grid")
 SCALAR_OPTIONS = ("--tau", "--t-final", "--dt", "--rtol", "--atol", "--tol", "--settle-tol", "--hold",
                   "--t-cap", "--control-rate", "--h", "--quantize", "--delay",
                   "--velocity-cutoff")  # besides the parameters and gains
@@ -442,6 +442,41 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the table only: no torque budget, no delay margin (a minute instead of several)")
     a.add_argument("--workers", metavar="N", help="processes (default: every core this process may use)")
     a.add_argument("--json", action="store_true", help="print the assessment as one JSON object")
+
+    o = sub.add_parser("optimal", allow_abbrev=False,
+                       help="the open-loop optimal swing-up (minimum int tau^2 dt), the yardstick of the "
+                            "controllers",
+                       description=("The torque that brings the SIP from its start to q_d at rest in exactly "
+                                    "--t-final seconds with the least int tau^2 dt (or int |tau| dt, or in "
+                                    "the least time for --tau-max), held constant on each of --intervals "
+                                    "intervals: Radau IIA collocation on the generated dynamics (IPOPT), "
+                                    "polished by multiple shooting (CVODES), then verified: the held torques "
+                                    "applied open loop on the generated adaptive integrator must end within "
+                                    "1e-3 of q_d at rest; and the mesh check: the cost on twice the "
+                                    "intervals."))
+    o.add_argument("--scenario", help="the start of a preset (sipctl scenarios), e.g. table1-2")
+    o.add_argument("--q0", metavar="'TH0 TH1'", help="start configuration [rad] (or q_sv; default 0 0)")
+    o.add_argument("--dq0", metavar="'W0 W1'", help="start rates [rad/s] (default 0 0)")
+    o.add_argument("--qd", metavar="'TH0 TH1'", help="target [rad] (default 0 0)")
+    o.add_argument("--t-final", metavar="S", default="10", help="the horizon T [s] (default 10)")
+    _physical(o)
+    o.add_argument("--intervals", metavar="N", default="50", help="intervals of held torque (default 50)")
+    o.add_argument("--objective", choices=("effort", "l1", "time"), default="effort",
+                   help="effort: int tau^2 dt (default); l1: int |tau| dt; time: the least T (needs "
+                        "--tau-max)")
+    o.add_argument("--warm", choices=("line", "ida-pbc", "pd", "fl", "lqr"), default="line",
+                   help="initial guess: a straight line at rest (default) or a controller's run")
+    o.add_argument("--q-max", metavar="'A B'",
+                   help="bounds on |theta0|, |theta1| [rad] (default: the quadrature's inner box, 5 pi, "
+                        "10 pi)")
+    o.add_argument("--no-refine", action="store_true", help="skip the mesh check on 2 N intervals")
+    o.add_argument("--no-shooting", action="store_true",
+                   help="collocation only (faster; its held torques may not verify open loop)")
+    o.add_argument("--out", metavar="FILE", help="t, theta0, theta1, dtheta0, dtheta1, tau as .csv or .npz "
+                                                  "(tau held on [t_k, t_k+1)), and FILE's .params.json")
+    o.add_argument("--plot", metavar="PNG",
+                   help="the optimum beside IDA-PBC, PD, FL and LQR from the same start")
+    o.add_argument("--json", action="store_true", help="print one JSON object")
 
     c = sub.add_parser("scenarios", help="list the paper's presets", allow_abbrev=False)
     c.add_argument("--json", action="store_true",

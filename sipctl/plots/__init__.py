@@ -16,6 +16,7 @@ _NAMES = {
              "grid_figure"),
     "analysis": ("equilibria_figure", "stability_figure", "gain_map_figure"),
     "sweeps": ("basin_figure", "robustness_figure", "budget_figure", "delay_figure", "noise_figure"),
+    "optimal": ("optimal_figure",),
     "animation": ("animate", "check_animation_path", "ffmpeg_available"),
 }
 __getattr__, __dir__ = attach(__name__, {

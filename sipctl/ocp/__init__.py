@@ -1,0 +1,11 @@
+"""Optimal control problems on the generated model (issue 20): the open-loop optimal swing-up by direct
+collocation (:mod:`~sipctl.ocp.collocation`), the yardstick the controllers are measured
+against."""
+
+from sipctl._lazy import attach
+
+__getattr__, __dir__ = attach(__name__, {
+    "optimal": "sipctl.ocp.collocation:optimal",
+    "OptimalResult": "sipctl.ocp.collocation:OptimalResult",
+    "collocation": "sipctl.ocp.collocation",
+})

@@ -1,0 +1,334 @@
+"""The open-loop optimal swing-up of eq. (1) by direct collocation (issue 20).
+
+From ``x0 = (q0, dq0)`` to ``q_d`` at rest in a fixed time ``T``: ``N`` intervals of length
+``h = T / N``, the torque constant on each (zero-order hold, as a sampled controller applies
+it: ``control_interpolation = "zoh"``), the state collocated by the 3-stage Radau IIA method
+(order 5, L-stable: the plant's fast mode, about ``-474`` 1/s, needs no small ``h``) on the
+generated forward dynamics (``sip_forward_dynamics_28_nodes``: the inner quadrature rule of the
+generated integrators, so the state is kept inside that rule's box, ``|theta0| <= 5 pi``,
+``|theta1| <= 10 pi``). The NLP goes to IPOPT (shipped with CasADi), with the exact Hessian of
+CasADi's AD. Objectives: ``effort`` ``int tau^2 dt`` (exactly ``h sum tau_k^2`` under the
+hold), ``l1`` ``int |tau| dt`` (by slack variables), or ``time`` (the shortest ``T`` for the
+actuator's limit, which it needs).
+
+Every optimum is *verified*: its held torques are applied open loop to the plant, one interval
+at a time, by the generated adaptive Radau IIA integrator (``rtol = atol = 1e-10``), and the
+distance of the end state from ``(q_d, 0)`` is reported (``verify.end_error``); the *mesh check*
+solves again on ``2 N`` intervals (warm-started from the first) and reports the change of the
+objective (``mesh``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from sipctl import checks
+from sipctl.errors import ParameterError
+from sipctl.model.catalogue import catalogue, controller, model
+from sipctl.params import PhysicalParams
+from sipctl.simulation.divergence import DIVERGENCE_BOUND
+
+SQ6 = math.sqrt(6.0)
+RADAU_C = np.array([(4 - SQ6) / 10, (4 + SQ6) / 10, 1.0])  # the nodes of Radau IIA, 3 stages
+RADAU_A = np.array([[(88 - 7 * SQ6) / 360, (296 - 169 * SQ6) / 1800, (-2 + 3 * SQ6) / 225],
+                    [(296 + 169 * SQ6) / 1800, (88 + 7 * SQ6) / 360, (-2 - 3 * SQ6) / 225],
+                    [(16 - SQ6) / 36, (16 + SQ6) / 36, 1 / 9]])
+OBJECTIVES = ("effort", "l1", "time")
+WARM_STARTS = ("line", "ida-pbc", "pd", "fl", "lqr")
+SHOOTING_TOL = 1e-10  # CVODES's rtol = atol on each interval of the multiple shooting
+VERIFY_TOL = 1e-3  # max |x(T) - x_d| of the re-simulated optimum that counts as reaching q_d
+CONTROL_INTERPOLATION = "zoh"
+
+
+@dataclass
+class OptimalResult:
+    """An optimum: the grid, the states at its nodes, the held torques, and how it was had."""
+
+    t: np.ndarray  # (N + 1,) the interval ends [s]
+    x: np.ndarray  # (N + 1, n_x) the state there
+    u: np.ndarray  # (N,) the torque held on [t_k, t_k+1) [N m]
+    objective: float  # the value minimised (int tau^2 dt [N^2 m^2 s], int |tau| dt [N m s], or T [s])
+    effort: float  # int tau^2 dt of the optimum, whatever was minimised
+    status: str  # IPOPT's return status
+    success: bool
+    iterations: int
+    kkt: dict  # IPOPT's last primal and dual infeasibility
+    wall_time_s: float
+    settings: dict
+    verify: dict = field(default_factory=dict)
+    mesh: dict = field(default_factory=dict)
+    stages: dict = field(default_factory=dict)
+    message: str = ""
+    dense_t: np.ndarray | None = None  # the verification's re-simulated run, 10 samples per interval
+    dense_x: np.ndarray | None = None
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        return ("t", *model().state, *model().input_names)
+
+    def table(self) -> np.ndarray:
+        """simulate's columns at the interval ends: the torque of ``[t_k, t_k+1)`` at ``t_k``, the
+        last one repeated at ``T`` (``control_interpolation = "zoh"``)."""
+        return np.column_stack([self.t, self.x, np.r_[self.u, self.u[-1:]]])
+
+    def to_dict(self) -> dict:
+        return {"status": self.status, "success": self.success, "objective": self.objective,
+                "objective_kind": self.settings["objective"], "effort": self.effort,
+                "control_interpolation": CONTROL_INTERPOLATION, "iterations": self.iterations,
+                "kkt": self.kkt, "solve_time_s": self.wall_time_s, "t_final": float(self.t[-1]),
+                "peak_torque": float(np.max(np.abs(self.u))), "verify": self.verify, "mesh": self.mesh,
+                "stages": self.stages,
+                "settings": self.settings, "message": self.message}
+
+
+def _dynamics() -> tuple[ca.Function, tuple[float, float]]:
+    """The generated forward dynamics, inner quadrature rule, and its box."""
+    from sipctl.laws import _quadrature_rules
+
+    rules, box = _quadrature_rules()
+    return rules[0][1], box
+
+
+def _warm(kind: str, params: PhysicalParams, x0: np.ndarray, q_d,
+          t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Initial states at the nodes and torques: a straight line at rest, or a controller's run."""
+    n = len(t) - 1
+    xT = np.r_[q_d, np.zeros(len(q_d))]
+    if kind == "line":
+        s = (t / t[-1])[:, None]
+        return (1 - s) * x0 + s * xT, np.zeros(n)
+    from sipctl.model import linear
+    from sipctl.simulation.runner import simulate
+
+    ctrl = linear.lqr_controller(params) if kind == "lqr" else controller(kind, None, params)
+    h = t[1] - t[0]
+    tr = simulate(ctrl, params, x0[:len(q_d)], x0[len(q_d):], q_d=q_d, t_final=float(t[-1]), dt_out=h)
+    X = np.array([np.interp(t, tr.t, tr.x[:, i]) for i in range(tr.x.shape[1])]).T
+    return X, np.interp(t[:-1], tr.t, tr.tau)
+
+
+def _solve(params: PhysicalParams, x0: np.ndarray, xT: np.ndarray, T: float, n: int, tau_max: float,
+           objective: str, guess: tuple[np.ndarray, np.ndarray], bounds: np.ndarray,
+           max_iter: int, tol: float, transcription: str = "collocation") -> dict:
+    """One NLP on ``n`` intervals of held torque (module docstring): ``collocation`` (Radau
+    IIA, exact Hessian) or ``shooting`` (CVODES, limited-memory Hessian)."""
+    fwd, _ = _dynamics()
+    nx = len(x0)
+    pv = PhysicalParams(**{**params.to_dict(), "tau_max": None}).vector()  # the bound is the NLP's
+    opti = ca.Opti()
+    X, U = opti.variable(nx, n + 1), opti.variable(1, n)
+    if objective == "time":
+        T_var = opti.variable()
+        opti.subject_to(opti.bounded(1e-3, T_var, 10 * T))
+        opti.set_initial(T_var, T)
+        duration = T_var
+    else:
+        duration = T
+    h = duration / n
+    x, p = ca.SX.sym("x", nx), ca.SX.sym("p", 2)  # p = [tau, T]: the dynamics in time t / T
+    scaled = p[1] * fwd(x, p[0], pv)[1]
+    P = ca.vertcat(U, ca.repmat(duration, 1, n))
+    Xg, Ug = guess
+    if transcription == "collocation":
+        XC = opti.variable(nx, 3 * n)
+        f = ca.Function("f", [x, p], [scaled]).map(3 * n, "serial")
+        F = f(XC, ca.repmat(P, 3, 1).reshape((2, 3 * n)))
+        blocks = ca.DM(np.kron(np.eye(n), RADAU_A.T))
+        spread = ca.DM(np.kron(np.eye(n), np.ones((1, 3))))
+        opti.subject_to(ca.vec(XC - X[:, :n] @ spread - F @ blocks / n) == 0)
+        opti.subject_to(ca.vec(X[:, 1:] - XC[:, 2::3]) == 0)
+        tg = np.linspace(0, 1, n + 1)
+        tc = ((np.arange(n)[:, None] + RADAU_C[None, :]) / n).ravel()
+        opti.set_initial(XC, np.array([np.interp(tc, tg, Xg[:, i]) for i in range(nx)]))
+        for i, b in enumerate(bounds):
+            if math.isfinite(b):
+                opti.subject_to(opti.bounded(-b, XC[i, :], b))
+        options = {"expand": True}
+    else:
+        step = ca.integrator("step", "cvodes", {"x": x, "p": p, "ode": scaled}, 0.0, 1.0 / n,
+                             {"abstol": SHOOTING_TOL, "reltol": SHOOTING_TOL})
+        ends = step.map(n, "thread", 2)(x0=X[:, :n], p=P)["xf"]
+        opti.subject_to(ca.vec(X[:, 1:] - ends) == 0)
+        options = {"ipopt.hessian_approximation": "limited-memory"}
+    opti.subject_to(X[:, 0] == x0)
+    opti.subject_to(X[:, n] == xT)
+    if math.isfinite(tau_max):
+        opti.subject_to(opti.bounded(-tau_max, U, tau_max))
+    for i, b in enumerate(bounds):
+        if math.isfinite(b):
+            opti.subject_to(opti.bounded(-b, X[i, :], b))
+    effort = h * ca.sumsqr(U)
+    if objective == "effort":
+        opti.minimize(effort)
+    elif objective == "l1":
+        S = opti.variable(1, n)
+        opti.subject_to(S >= U)
+        opti.subject_to(S >= -U)
+        opti.minimize(h * ca.sum2(S))
+        opti.set_initial(S, np.abs(Ug)[None, :])
+    else:
+        opti.minimize(T_var)
+    opti.set_initial(X, Xg.T)
+    opti.set_initial(U, Ug[None, :])
+    opti.solver("ipopt", {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
+                          "ipopt.max_iter": max_iter, "ipopt.tol": tol, **options})
+    start = time.perf_counter()
+    try:
+        sol = opti.solve()
+        value = sol.value
+    except RuntimeError:  # not converged: the last iterate, with its status
+        value = opti.debug.value
+    wall = time.perf_counter() - start
+    stats = opti.stats()
+    its = stats.get("iterations", {})
+    T_opt = float(value(T_var)) if objective == "time" else T
+    u_opt = np.atleast_1d(np.array(value(U), dtype=float).ravel())
+    return {"X": np.array(value(X), dtype=float).T.reshape(n + 1, nx), "U": u_opt, "T": T_opt,
+            "objective": float(value(opti.f)), "effort": float(T_opt / n * np.sum(u_opt**2)),
+            "status": str(stats.get("return_status", "unknown")),
+            "success": bool(stats.get("success", False)), "iterations": int(stats.get("iter_count", -1)),
+            "kkt": {"inf_pr": float(its["inf_pr"][-1]) if its.get("inf_pr") else None,
+                    "inf_du": float(its["inf_du"][-1]) if its.get("inf_du") else None},
+            "wall": wall, "transcription": transcription}
+
+
+def replay(params: PhysicalParams, x0: np.ndarray, t: np.ndarray, u: np.ndarray, q_d,
+           rtol: float = 1e-10, atol: float = 1e-10, per_interval: int = 10) -> tuple[np.ndarray, ...]:
+    """The plant under the held torques ``u``, one interval at a time on the generated adaptive
+    Radau IIA driver (the hold controller of sampled control: state feedback with ``K = 0``,
+    ``tau = tau_ff``): ``(states at t, dense times, dense states)``, ``per_interval`` samples
+    per interval (NaN from an interval whose run did not complete)."""
+    from sipctl.simulation.runner import simulate
+
+    info, gain = catalogue().hold()
+    nq = len(q_d)
+    x0 = np.asarray(x0, dtype=float)
+    nodes, times, states = [x0], [np.array([t[0]])], [x0[None]]
+    for k, tau in enumerate(u):
+        x, h = nodes[-1], float(t[k + 1] - t[k])
+        hold = controller(info, {gain: float(tau)})
+        tr = simulate(hold, params, x[:nq], x[nq:], q_d=q_d, t_final=h, dt_out=h / per_interval,
+                      rtol=rtol, atol=atol)
+        if tr.status != "ok":
+            nodes.append(np.full(len(x), np.nan))
+            break
+        nodes.append(tr.x[-1])
+        times.append(t[k] + tr.t[1:])
+        states.append(tr.x[1:])
+    return np.array(nodes), np.concatenate(times), np.vstack(states)
+
+
+def optimal(params: PhysicalParams | None = None, q0: Sequence[float] = (0.0, 0.0),
+            dq0: Sequence[float] = (0.0, 0.0), q_d: Sequence[float] = (0.0, 0.0), t_final: float = 10.0,
+            intervals: int = 100, objective: str = "effort", warm: str = "line",
+            q_max: Sequence[float] | None = None, max_iter: int = 3000, tol: float = 1e-8,
+            refine: bool = True, shooting: bool = True,
+            progress: Callable[[str], None] | None = None) -> OptimalResult:
+    """The optimal swing-up (module docstring) on the plant ``params`` (its ``tau_max`` bounds
+    the torque), from ``(q0, dq0)`` to ``(q_d, 0)`` at ``t_final`` on ``intervals`` intervals,
+    minimising ``objective`` from the ``warm`` start (``line``, or a controller's run:
+    ``ida-pbc``, ``pd``, ``fl``, ``lqr``); ``q_max`` bounds ``|theta0|, |theta1|`` (default and
+    at most: the inner quadrature rule's box)."""
+    from sipctl.angles import parse_integer
+
+    say = progress or (lambda _text: None)
+    params = PhysicalParams() if params is None else params
+    nq = model().n_q
+    q0, dq0 = checks.vector("q0", q0, nq, DIVERGENCE_BOUND), checks.vector("dq0", dq0, nq, DIVERGENCE_BOUND)
+    q_d = checks.vector("q_d", q_d, nq, DIVERGENCE_BOUND)
+    T = checks.positive("t_final", t_final, "s")
+    n = parse_integer(intervals, "intervals", minimum=2, maximum=100_000)
+    if objective not in OBJECTIVES:
+        raise ParameterError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}",
+                             "objective")
+    if warm not in WARM_STARTS:
+        raise ParameterError(f"warm must be one of {', '.join(WARM_STARTS)}, got {warm!r}", "warm")
+    tau_max = math.inf if params.tau_max is None else params.tau_max
+    if objective == "time" and not math.isfinite(tau_max):
+        raise ParameterError("the minimum time needs the actuator's limit: give tau_max", "tau_max",
+                             "objective")
+    _, box = _dynamics()
+    qb = np.array(box if q_max is None else checks.vector("q_max", q_max, nq, DIVERGENCE_BOUND),
+                  dtype=float)
+    if np.any(qb <= 0) or np.any(qb > np.array(box)):
+        raise ParameterError(f"q_max must be positive and within the inner quadrature rule's box "
+                             f"{[round(b, 4) for b in box]} rad, got {qb.tolist()}", "q_max")
+    x0, xT = np.r_[q0, dq0], np.r_[q_d, np.zeros(nq)]
+    nx = len(x0)
+    for name, x in (("q0", q0), ("q_d", q_d)):
+        if np.any(np.abs(x) > qb):
+            raise ParameterError(f"{name} = {x.tolist()} is outside |q| <= {qb.tolist()} (q_max, or the "
+                                 "inner quadrature rule's box)", name, "q_max")
+    bounds = np.r_[qb, np.full(nq, math.inf)]
+    settings = {"params": params.to_dict(), "q0": q0.tolist(), "dq0": dq0.tolist(), "q_d": q_d.tolist(),
+                "t_final": T, "intervals": n, "objective": objective, "warm": warm, "q_max": qb.tolist(),
+                "collocation": "Radau IIA, 3 stages (order 5)", "solver": "ipopt", "tol": tol,
+                "max_iter": max_iter}
+    t = np.linspace(0.0, T, n + 1)
+    say(f"warm start: {warm}")
+    guess = _warm(warm, params, x0, q_d, t)
+    say(f"collocation (Radau IIA) on {n} intervals")
+    rc = _solve(params, x0, xT, T, n, tau_max, objective, guess, bounds, max_iter, tol)
+    r = rc
+    if shooting:
+        say(f"multiple shooting (CVODES, tolerance {SHOOTING_TOL:g}) from the collocation's optimum")
+        start = (rc["X"], rc["U"]) if rc["success"] else guess
+        rs = _solve(params, x0, xT, rc["T"] if rc["success"] else T, n, tau_max,
+                    "effort" if objective == "time" and rc["success"] else objective, start, bounds,
+                    max_iter, tol, transcription="shooting")
+        if rs["success"] or not rc["success"]:
+            r = {**rs, "wall": rc["wall"] + rs["wall"], "iterations": rc["iterations"] + rs["iterations"]}
+            if objective == "time" and rc["success"]:  # the time is the collocation's; the torques polished
+                r["objective"] = rc["objective"]
+    t = np.linspace(0.0, r["T"], n + 1)
+    settings["transcription"] = r["transcription"]
+    res = OptimalResult(t=t, x=r["X"], u=r["U"], objective=r["objective"], effort=r["effort"],
+                        status=r["status"], success=r["success"], iterations=r["iterations"], kkt=r["kkt"],
+                        wall_time_s=r["wall"], settings=settings)
+    res.stages = {"collocation": {k: rc[k] for k in ("status", "objective", "iterations", "wall")},
+                  **({"shooting": {k: rs[k] for k in ("status", "objective", "iterations", "wall")}}
+                     if shooting else {})}
+    say("verifying: the held torques on the generated adaptive integrator")
+    Xr, res.dense_t, res.dense_x = replay(params, x0, t, res.u, q_d)
+    err = float(np.max(np.abs(Xr[-1] - xT))) if np.all(np.isfinite(Xr[-1])) else math.inf
+    res.verify = {"method": "held torques, open loop, generated adaptive Radau IIA, rtol = atol = 1e-10",
+                  "end_error": err, "tolerance": VERIFY_TOL, "reaches": err <= VERIFY_TOL,
+                  "max_node_error": float(np.nanmax(np.abs(Xr - res.x[:len(Xr)])))}
+    if refine and rc["success"]:
+        say(f"mesh check: collocation on {2 * n} intervals")
+        t2 = np.linspace(0.0, rc["T"], 2 * n + 1)
+        X2 = np.array([np.interp(t2, t, rc["X"][:, i]) for i in range(nx)]).T
+        r2 = _solve(params, x0, xT, rc["T"], 2 * n, tau_max, objective, (X2, np.repeat(rc["U"], 2)), bounds,
+                    max_iter, tol)
+        change = abs(r2["objective"] - rc["objective"]) / max(abs(rc["objective"]), 1e-300)
+        res.mesh = {"transcription": "collocation", "intervals": [n, 2 * n],
+                    "objective": [rc["objective"], r2["objective"]], "relative_change": change,
+                    "status_2n": r2["status"]}
+    if not res.success:
+        res.message = f"IPOPT did not converge ({res.status}): the result is its last iterate"
+    elif not res.verify["reaches"]:
+        res.message = (f"the held torques re-simulated end {err:.3g} from q_d (more than {VERIFY_TOL:g}): "
+                       "refine the mesh (more intervals)")
+    return res
+
+
+def compare_runs(res: OptimalResult, controllers: Sequence[str] = ("ida-pbc", "pd", "fl", "lqr")) -> dict:
+    """The controllers' runs from the optimum's start over its horizon, on the same plant (its
+    actuator limit too): what :func:`sipctl.plots.optimal.optimal_figure` draws beside it."""
+    from sipctl.model import linear
+    from sipctl.simulation.runner import simulate
+
+    s = res.settings
+    params = PhysicalParams(**s["params"])
+    out = {}
+    for name in controllers:
+        ctrl = linear.lqr_controller(params) if name == linear.LQR else controller(name, None, params)
+        out[name] = simulate(ctrl, params, s["q0"], s["dq0"], q_d=s["q_d"], t_final=float(res.t[-1]),
+                             dt_out=min(0.01, float(res.t[-1]) / 100))
+    return out

@@ -1,0 +1,72 @@
+"""``sipctl optimal`` (issue 20): the optimal swing-up, checked against an independently written
+plant, against the controllers, and on a finer mesh."""
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import sipctl
+from sipctl.model import generated, linear
+from sipctl.model.catalogue import model
+from sipctl.params import PhysicalParams
+from sipctl.simulation.runner import simulate
+from tests.helpers import assert_one_line_error, json_of
+from tests.helpers import sipctl as cli
+
+P = PhysicalParams()
+START = (np.pi / 4, -np.pi / 4)
+
+
+@pytest.fixture(scope="module")
+def swing():
+    return sipctl.optimal(q0=START, t_final=3.0, intervals=20)
+
+
+def test_the_held_torques_reach_q_d_on_an_independent_plant(swing):
+    """SciPy's LSODA on the generated right-hand side (the 72-node rule, the C library), the
+    torque held on each interval: the end is within the stated tolerance of q_d at rest."""
+    assert swing.success and swing.verify["reaches"] and swing.verify["end_error"] < 1e-5
+    fwd = generated.load(model().function_name("forward_dynamics"), "c")
+    pv = P.vector()
+    x = np.r_[START, 0.0, 0.0]
+    for k, tau in enumerate(swing.u):
+        sol = solve_ivp(lambda _t, y, tau=tau: np.array(fwd(y, tau, pv)[1]).ravel(),
+                        (swing.t[k], swing.t[k + 1]), x, method="LSODA", rtol=1e-12, atol=1e-12)
+        x = sol.y[:, -1]
+    assert np.max(np.abs(x)) < swing.verify["tolerance"]
+
+
+def test_the_optimum_spends_less_than_every_controller_that_reaches(swing):
+    """The effort of the optimum against each controller's int tau^2 dt over the same 3 s from
+    the same start, where it settles within 0.05 rad by then (here LQR: 1.64 against 1.25)."""
+    reached = 0
+    others = [sipctl.model.catalogue.controller(c) for c in ("ida-pbc", "pd", "fl")]
+    for ctrl in (linear.lqr_controller(P), *others):
+        tr = simulate(ctrl, P, START, t_final=3.0, dt_out=0.001)
+        if tr.reached:
+            reached += 1
+            assert swing.effort < np.trapezoid(tr.tau**2, tr.t)
+    assert reached >= 1
+    assert swing.mesh["relative_change"] < 0.02  # 20 -> 40 intervals: 1.2 % here
+
+
+def test_a_torque_limit_bounds_the_optimum():
+    res = sipctl.optimal(q0=START, t_final=3.0, intervals=12, tau_max=1.5, refine=False)
+    assert res.success and res.verify["reaches"]
+    assert np.max(np.abs(res.u)) <= 1.5 + 1e-7 and np.max(np.abs(res.u)) > 1.4  # it is active
+
+
+def test_optimal_on_the_command_line(tmp_path):
+    out = tmp_path / "opt.csv"
+    r = json_of(cli("optimal", "--q0", "pi/4", "-pi/4", "--t-final", "2", "--intervals", "8", "--no-refine",
+                    "--out", out, "--json"))
+    assert r["status"] == "Solve_Succeeded" and r["control_interpolation"] == "zoh"
+    assert r["objective"] == pytest.approx(r["effort"]) and r["verify"]["reaches"]
+    table = sipctl.io.read_trajectory(out)
+    assert table.shape == (9, 6)
+    head = out.read_text().splitlines()[0]
+    assert head == "t,theta0,theta1,dtheta0,dtheta1,tau"
+    for args, words in ((["--intervals", "1"], "--intervals"), (["--t-final", "-1"], "--t-final"),
+                        (["--objective", "time"], "--tau-max"), (["--q0", "20", "0"], "--q0"),
+                        (["--q-max", "100", "1"], "--q-max")):
+        assert_one_line_error(cli("optimal", *args), words)
