@@ -11,9 +11,17 @@ CasADi's AD. Objectives: ``effort`` ``int tau^2 dt`` (exactly ``h sum tau_k^2`` 
 hold), ``l1`` ``int |tau| dt`` (by slack variables), or ``time`` (the shortest ``T`` for the
 actuator's limit, which it needs).
 
+Collocation alone is not exact to the plant: its degree-3 polynomials miss the fast mode's
+transient at each torque step, and the open-loop plant's unstable pole (``+2.85`` 1/s at the
+upright) amplifies any such error by about ``exp(2.85 T)``, so the collocation's optimum is
+polished by direct multiple shooting on the same intervals, each integrated by CVODES (BDF,
+``rtol = atol = 1e-10``) with its sensitivities, IPOPT with a limited-memory Hessian.
+
 Every optimum is *verified*: its held torques are applied open loop to the plant, one interval
 at a time, by the generated adaptive Radau IIA integrator (``rtol = atol = 1e-10``), and the
-distance of the end state from ``(q_d, 0)`` is reported (``verify.end_error``); the *mesh check*
+distance of the end state from ``(q_d, 0)`` is reported (``verify.end_error``), with each
+interval re-simulated from its own node (``verify.max_interval_defect``: the transcription's
+error, which the instability does not amplify); the *mesh check*
 solves again on ``2 N`` intervals (warm-started from the first) and reports the change of the
 objective (``mesh``).
 """
@@ -297,9 +305,13 @@ def optimal(params: PhysicalParams | None = None, q0: Sequence[float] = (0.0, 0.
     say("verifying: the held torques on the generated adaptive integrator")
     Xr, res.dense_t, res.dense_x = replay(params, x0, t, res.u, q_d)
     err = float(np.max(np.abs(Xr[-1] - xT))) if np.all(np.isfinite(Xr[-1])) else math.inf
+    defect = max(float(np.max(np.abs(replay(params, res.x[k], t[k:k + 2], res.u[k:k + 1], q_d,
+                                                     per_interval=1)[0][-1] - res.x[k + 1])))
+                 for k in range(n))
     res.verify = {"method": "held torques, open loop, generated adaptive Radau IIA, rtol = atol = 1e-10",
                   "end_error": err, "tolerance": VERIFY_TOL, "reaches": err <= VERIFY_TOL,
-                  "max_node_error": float(np.nanmax(np.abs(Xr - res.x[:len(Xr)])))}
+                  "max_node_error": float(np.nanmax(np.abs(Xr - res.x[:len(Xr)]))),
+                  "max_interval_defect": defect}
     if refine and rc["success"]:
         say(f"mesh check: collocation on {2 * n} intervals")
         t2 = np.linspace(0.0, rc["T"], 2 * n + 1)
@@ -312,9 +324,14 @@ def optimal(params: PhysicalParams | None = None, q0: Sequence[float] = (0.0, 0.
                     "status_2n": r2["status"]}
     if not res.success:
         res.message = f"IPOPT did not converge ({res.status}): the result is its last iterate"
+    elif not res.verify["reaches"] and defect < VERIFY_TOL * 1e-3:
+        res.message = (f"the held torques re-simulated open loop end {err:.3g} from q_d although each "
+                       f"interval matches the plant to {defect:.2g}: the open-loop plant is unstable "
+                       "(+2.85 1/s at the upright), so over this horizon no open-loop replay can end near "
+                       "q_d; the optimum is consistent, its open-loop torques are not usable alone")
     elif not res.verify["reaches"]:
-        res.message = (f"the held torques re-simulated end {err:.3g} from q_d (more than {VERIFY_TOL:g}): "
-                       "refine the mesh (more intervals)")
+        res.message = (f"the held torques re-simulated end {err:.3g} from q_d (more than {VERIFY_TOL:g}), "
+                       f"intervals off by up to {defect:.2g}: more intervals, or the shooting stage")
     return res
 
 
