@@ -152,6 +152,33 @@ def _local_only(ctrls: list[tuple[str, Controller]], workers: int, dask: str | N
     return workers
 
 
+def _run_study(out: str | Path | None, resume: bool, meta: dict, arrays: dict[str, np.ndarray],
+               inputs: tuple[str, ...], record: Callable[[int, dict], None], progress: Progress | None,
+               workers: int, dask: str | None, job: Callable[[int], tuple[Callable, tuple]]) -> None:
+    """A study's jobs into its file: resume what ``out`` holds, run the job of every pending row
+    (``job(row)``), ``record(row, result)`` each as it arrives, checkpoint and report progress;
+    whatever ends the study, the finished rows are saved (:mod:`sipctl.sweeps.store`)."""
+    total = len(arrays["status"])
+    path = Path(out) if out is not None else None
+    with store.holding(path):
+        store.resume_into(path, resume, meta, arrays, inputs=inputs)
+        todo = np.flatnonzero(arrays["status"] == 0)
+        checkpoint = store.Checkpoint(path, meta, arrays)
+        done = [total - len(todo)]
+        if progress:
+            progress(done[0], total)
+
+        def on_result(local: int, r: dict) -> None:
+            record(todo[local], r)
+            done[0] += 1
+            checkpoint()
+            if progress:
+                progress(done[0], total)
+
+        with store.saving(checkpoint):
+            execute([job(g) for g in todo], on_result, workers, dask)
+
+
 def _options(q_d, t_final, tol, rtol, atol, dt_out, rate) -> dict:
     check_run_settings(t_final, tol, dt_out)
     for name, v in (("rtol", rtol), ("atol", atol)):
@@ -244,30 +271,15 @@ def delay_margin(controllers: Sequence = ("ida-pbc", "pd", "fl", "lqr"), params:
               "margin": np.full(n_c * n_s, np.nan), "failing": np.full(n_c * n_s, np.nan),
               "tried": np.full((n_c * n_s, m), np.nan), "settled": np.zeros((n_c * n_s, m), dtype=bool),
               "final_error": np.full(n_c * n_s, np.nan), "status": np.zeros(n_c * n_s, dtype=np.int8)}
-    path = Path(out) if out is not None else None
-    with store.holding(path):
-        store.resume_into(path, resume, meta, arrays, inputs=("controllers", "starts"))
-        todo = np.flatnonzero(arrays["status"] == 0)
-        checkpoint = store.Checkpoint(path, meta, arrays)
-        done = [n_c * n_s - len(todo)]
-        if progress:
-            progress(done[0], n_c * n_s)
+    def record(g: int, r: dict) -> None:
+        arrays["margin"][g], arrays["failing"][g] = r["margin"], r["failing"]
+        arrays["tried"][g, :len(r["tried"])] = r["tried"]
+        arrays["settled"][g, :len(r["settled"])] = r["settled"]
+        arrays["final_error"][g], arrays["status"][g] = r["final_error"], 1
 
-        def on_result(local: int, r: dict) -> None:
-            g = todo[local]
-            arrays["margin"][g], arrays["failing"][g] = r["margin"], r["failing"]
-            arrays["tried"][g, :len(r["tried"])] = r["tried"]
-            arrays["settled"][g, :len(r["settled"])] = r["settled"]
-            arrays["final_error"][g], arrays["status"][g] = r["final_error"], 1
-            done[0] += 1
-            checkpoint()
-            if progress:
-                progress(done[0], n_c * n_s)
-
-        jobs = [(bisect_delay, (ctrls[g // n_s][1], params, q0s[g % n_s], sensor, d_max, resolution, options))
-                for g in todo]
-        with store.saving(checkpoint):
-            execute(jobs, on_result, workers, dask)
+    _run_study(out, resume, meta, arrays, ("controllers", "starts"), record, progress, workers, dask,
+               lambda g: (bisect_delay, (ctrls[g // n_s][1], params, q0s[g % n_s], sensor, d_max, resolution,
+                                         options)))
     shape = (n_c, n_s)
     return DelayMarginResult(controllers=arrays["controllers"], starts=q0s, meta=meta,
                              tried=arrays["tried"].reshape(n_c, n_s, m),
@@ -346,30 +358,15 @@ def noise(controllers: Sequence = ("ida-pbc", "pd", "fl", "lqr"), params: Physic
               "reached": np.zeros(n_c * n, dtype=bool), "time_to_reach": np.full(n_c * n, np.nan),
               "final_error": np.full(n_c * n, np.nan), "rmse": np.full((n_c * n, nq), np.nan),
               "peak_torque": np.full(n_c * n, np.nan), "status": np.zeros(n_c * n, dtype=np.int8)}
-    path = Path(out) if out is not None else None
-    with store.holding(path):
-        store.resume_into(path, resume, meta, arrays, inputs=("controllers", "seeds"))
-        todo = np.flatnonzero(arrays["status"] == 0)
-        checkpoint = store.Checkpoint(path, meta, arrays)
-        done = [n_c * n - len(todo)]
-        if progress:
-            progress(done[0], n_c * n)
+    def record(g: int, r: dict) -> None:
+        arrays["reached"][g] = r["settled"]
+        for k in ("time_to_reach", "final_error", "rmse", "peak_torque"):
+            arrays[k][g] = r[k]
+        arrays["status"][g] = r["status"]  # codes of sipctl.simulation.pool.STATUS
 
-        def on_result(local: int, r: dict) -> None:
-            g = todo[local]
-            arrays["reached"][g] = r["settled"]
-            for k in ("time_to_reach", "final_error", "rmse", "peak_torque"):
-                arrays[k][g] = r[k]
-            arrays["status"][g] = r["status"]  # codes of sipctl.simulation.pool.STATUS
-            done[0] += 1
-            checkpoint()
-            if progress:
-                progress(done[0], n_c * n)
-
-        jobs = [(noisy_run, (ctrls[g // n][1], params, q0, replace(sensor, seed=int(seeds[g % n])), options))
-                for g in todo]
-        with store.saving(checkpoint):
-            execute(jobs, on_result, workers, dask)
+    _run_study(out, resume, meta, arrays, ("controllers", "seeds"), record, progress, workers, dask,
+               lambda g: (noisy_run, (ctrls[g // n][1], params, q0, replace(sensor, seed=int(seeds[g % n])),
+                                      options)))
     shape = (n_c, n)
     return NoiseResult(controllers=arrays["controllers"], seeds=seeds, meta=meta,
                        rmse=arrays["rmse"].reshape(n_c, n, nq),
