@@ -324,7 +324,7 @@ def sweep_noise(*, controllers=("ida-pbc", "pd", "fl", "lqr"), q0=None, n: int |
                  workers=parse_integer(workers, "workers", minimum=1), dask=dask)
 
 
-def optimal(scenario: str | None = None, *, t_final: float | str = 10.0, intervals: int | str = 100,
+def optimal(scenario: str | None = None, *, t_final: float | str = 10.0, intervals: int | str = 50,
             objective: str = "effort", warm: str = "line", q_max=None, refine: bool = True,
             shooting: bool = True, progress: Callable[[str], None] | None = None, **settings):
     """The open-loop optimal swing-up from the start of ``scenario`` (or ``q0``, ``dq0``) to
@@ -344,6 +344,6 @@ def optimal(scenario: str | None = None, *, t_final: float | str = 10.0, interva
     spec = run.resolve(given)
     return solve(spec.params, q0=spec.q0, dq0=spec.dq0, q_d=spec.q_d,
                  t_final=parse_number(t_final, "t_final"),
-                 intervals=parse_integer(intervals, "intervals", minimum=2), objective=objective, warm=warm,
+                 intervals=parse_integer(intervals, "intervals", minimum=1), objective=objective, warm=warm,
                  q_max=None if q_max is None else parse_pair(q_max, "q_max"), refine=refine,
                  shooting=shooting, progress=progress)

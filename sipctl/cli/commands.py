@@ -216,9 +216,14 @@ def _optimal(args: argparse.Namespace) -> int:
         v = res.verify
         print(f"optimal swing-up ({res.settings['objective']}): {res.status} after {res.iterations} "
               f"iterations, {res.wall_time_s:.1f} s")
-        print(f"  int tau^2 dt = {res.effort:.6g} N^2 m^2 s, peak |tau| {summary['peak_torque']:.4g} N m, "
-              f"T = {res.t[-1]:g} s, {res.settings['intervals']} held torques")
-        print(f"  verified open loop: end {v['end_error']:.2g} from q_d at rest ("
+        kind = res.settings["objective"]
+        minimised = {"effort": "", "l1": f"int |tau| dt = {res.objective:.6g} N m s (minimised), ",
+                     "time": f"T = {res.objective:.6g} s (minimised), "}[kind]
+        print(f"  {minimised}int tau^2 dt = {res.effort:.6g} N^2 m^2 s, peak |tau| "
+              f"{summary['peak_torque']:.4g} N m, T = {res.t[-1]:g} s, {res.settings['intervals']} held "
+              "torques")
+        end = "no end (a run did not complete)" if v["end_error"] is None else f"{v['end_error']:.2g}"
+        print(f"  verified open loop: end {end} from q_d at rest ("
               + ("within" if v["reaches"] else "NOT within") + f" {v['tolerance']:g})")
         if res.mesh:
             m = res.mesh

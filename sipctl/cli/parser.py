@@ -455,12 +455,16 @@ def build_parser() -> argparse.ArgumentParser:
                                     "1e-3 of q_d at rest; and the mesh check: the cost on twice the "
                                     "intervals."))
     o.add_argument("--scenario", help="the start of a preset (sipctl scenarios), e.g. table1-2")
-    o.add_argument("--q0", metavar="'TH0 TH1'", help="start configuration [rad] (or q_sv; default 0 0)")
+    o.add_argument("--q0", metavar="'TH0 TH1'",
+                   help="start configuration [rad] (or q_sv; default pi/4 -pi/4, as simulate's)")
     o.add_argument("--dq0", metavar="'W0 W1'", help="start rates [rad/s] (default 0 0)")
     o.add_argument("--qd", metavar="'TH0 TH1'", help="target [rad] (default 0 0)")
-    o.add_argument("--t-final", metavar="S", default="10", help="the horizon T [s] (default 10)")
+    o.add_argument("--t-final", metavar="S", default="10",
+                   help="the horizon T [s] (default 10); with --objective time, the first guess of T, at "
+                        "most 10 times it")
     _physical(o)
-    o.add_argument("--intervals", metavar="N", default="50", help="intervals of held torque (default 50)")
+    o.add_argument("--intervals", metavar="N", default="50",
+                   help="intervals of held torque, at least 4 (4 end conditions; default 50)")
     o.add_argument("--objective", choices=("effort", "l1", "time"), default="effort",
                    help="effort: int tau^2 dt (default); l1: int |tau| dt; time: the least T (needs "
                         "--tau-max)")

@@ -3,7 +3,8 @@
 From ``x0 = (q0, dq0)`` to ``q_d`` at rest in a fixed time ``T``: ``N`` intervals of length
 ``h = T / N``, the torque constant on each (zero-order hold, as a sampled controller applies
 it: ``control_interpolation = "zoh"``), the state collocated by the 3-stage Radau IIA method
-(order 5, L-stable: the plant's fast mode, about ``-474`` 1/s, needs no small ``h``) on the
+(order 5, L-stable, so the plant's fast mode, about ``-474`` 1/s, cannot make it unstable; it
+is not resolved either: see the shooting stage below) on the
 generated forward dynamics (``sip_forward_dynamics_28_nodes``: the inner quadrature rule of the
 generated integrators, so the state is kept inside that rule's box, ``|theta0| <= 5 pi``,
 ``|theta1| <= 10 pi``). The NLP goes to IPOPT (shipped with CasADi), with the exact Hessian of
@@ -50,6 +51,7 @@ RADAU_A = np.array([[(88 - 7 * SQ6) / 360, (296 - 169 * SQ6) / 1800, (-2 + 3 * S
 OBJECTIVES = ("effort", "l1", "time")
 WARM_STARTS = ("line", "ida-pbc", "pd", "fl", "lqr")
 SHOOTING_TOL = 1e-10  # CVODES's rtol = atol on each interval of the multiple shooting
+INTERVALS = 50  # intervals of held torque, by default (CLI and API)
 VERIFY_TOL = 1e-3  # max |x(T) - x_d| of the re-simulated optimum that counts as reaching q_d
 CONTROL_INTERPOLATION = "zoh"
 
@@ -197,13 +199,19 @@ def _solve(params: PhysicalParams, x0: np.ndarray, xT: np.ndarray, T: float, n: 
     its = stats.get("iterations", {})
     T_opt = float(value(T_var)) if objective == "time" else T
     u_opt = np.atleast_1d(np.array(value(U), dtype=float).ravel())
+    u_opt = np.clip(u_opt, -tau_max, tau_max)  # IPOPT may relax a bound by ~1e-8
     return {"X": np.array(value(X), dtype=float).T.reshape(n + 1, nx), "U": u_opt, "T": T_opt,
             "objective": float(value(opti.f)), "effort": float(T_opt / n * np.sum(u_opt**2)),
             "status": str(stats.get("return_status", "unknown")),
-            "success": bool(stats.get("success", False)), "iterations": int(stats.get("iter_count", -1)),
+            "success": bool(stats.get("success", False)), "iterations": max(0, len(its.get("obj", [])) - 1),
             "kkt": {"inf_pr": float(its["inf_pr"][-1]) if its.get("inf_pr") else None,
                     "inf_du": float(its["inf_du"][-1]) if its.get("inf_du") else None},
             "wall": wall, "transcription": transcription}
+
+
+def _finite(v: float) -> float | None:
+    """``v``, or ``None`` (JSON ``null``) for a value that is not finite: a run that did not end."""
+    return float(v) if math.isfinite(v) else None
 
 
 def replay(params: PhysicalParams, x0: np.ndarray, t: np.ndarray, u: np.ndarray, q_d,
@@ -234,7 +242,7 @@ def replay(params: PhysicalParams, x0: np.ndarray, t: np.ndarray, u: np.ndarray,
 
 def optimal(params: PhysicalParams | None = None, q0: Sequence[float] = (0.0, 0.0),
             dq0: Sequence[float] = (0.0, 0.0), q_d: Sequence[float] = (0.0, 0.0), t_final: float = 10.0,
-            intervals: int = 100, objective: str = "effort", warm: str = "line",
+            intervals: int = INTERVALS, objective: str = "effort", warm: str = "line",
             q_max: Sequence[float] | None = None, max_iter: int = 3000, tol: float = 1e-8,
             refine: bool = True, shooting: bool = True,
             progress: Callable[[str], None] | None = None) -> OptimalResult:
@@ -251,7 +259,8 @@ def optimal(params: PhysicalParams | None = None, q0: Sequence[float] = (0.0, 0.
     q0, dq0 = checks.vector("q0", q0, nq, DIVERGENCE_BOUND), checks.vector("dq0", dq0, nq, DIVERGENCE_BOUND)
     q_d = checks.vector("q_d", q_d, nq, DIVERGENCE_BOUND)
     T = checks.positive("t_final", t_final, "s")
-    n = parse_integer(intervals, "intervals", minimum=2, maximum=100_000)
+    # n torques for 2 n_q end conditions: fewer cannot be solved
+    n = parse_integer(intervals, "intervals", minimum=2 * nq, maximum=100_000)
     if objective not in OBJECTIVES:
         raise ParameterError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}",
                              "objective")
@@ -300,18 +309,26 @@ def optimal(params: PhysicalParams | None = None, q0: Sequence[float] = (0.0, 0.
                         status=r["status"], success=r["success"], iterations=r["iterations"], kkt=r["kkt"],
                         wall_time_s=r["wall"], settings=settings)
     res.stages = {"collocation": {k: rc[k] for k in ("status", "objective", "iterations", "wall")},
-                  **({"shooting": {k: rs[k] for k in ("status", "objective", "iterations", "wall")}}
-                     if shooting else {})}
+                  **({"shooting": {**{k: rs[k] for k in ("status", "objective", "iterations", "wall")},
+                                   "minimised": "effort at the collocation's T" if objective == "time"
+                                   else objective}} if shooting else {})}
     say("verifying: the held torques on the generated adaptive integrator")
     Xr, res.dense_t, res.dense_x = replay(params, x0, t, res.u, q_d)
     err = float(np.max(np.abs(Xr[-1] - xT))) if np.all(np.isfinite(Xr[-1])) else math.inf
-    defect = max(float(np.max(np.abs(replay(params, res.x[k], t[k:k + 2], res.u[k:k + 1], q_d,
-                                                     per_interval=1)[0][-1] - res.x[k + 1])))
-                 for k in range(n))
+    defects = []
+    for k in range(n):
+        if not np.all(np.isfinite(res.x[k])) or np.any(np.abs(res.x[k]) > DIVERGENCE_BOUND):
+            defects.append(math.inf)  # a node a failed solve left anywhere
+            continue
+        end = replay(params, res.x[k], t[k:k + 2], res.u[k:k + 1], q_d, per_interval=1)[0][-1]
+        defects.append(float(np.max(np.abs(end - res.x[k + 1]))) if np.all(np.isfinite(end)) else math.inf)
+    defect = max(defects)
     res.verify = {"method": "held torques, open loop, generated adaptive Radau IIA, rtol = atol = 1e-10",
-                  "end_error": err, "tolerance": VERIFY_TOL, "reaches": err <= VERIFY_TOL,
-                  "max_node_error": float(np.nanmax(np.abs(Xr - res.x[:len(Xr)]))),
-                  "max_interval_defect": defect}
+                  "end_error": _finite(err), "tolerance": VERIFY_TOL, "reaches": err <= VERIFY_TOL,
+                  "max_node_error": _finite(float(np.max(np.abs(Xr - res.x[:len(Xr)])))) if len(Xr) == n + 1
+                  and np.all(np.isfinite(Xr)) else None,
+                  "max_interval_defect": _finite(defect),
+                  "intervals_not_completed": [k for k, d in enumerate(defects) if not math.isfinite(d)]}
     if refine and rc["success"]:
         say(f"mesh check: collocation on {2 * n} intervals")
         t2 = np.linspace(0.0, rc["T"], 2 * n + 1)

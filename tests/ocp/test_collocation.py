@@ -70,3 +70,32 @@ def test_optimal_on_the_command_line(tmp_path):
                         (["--objective", "time"], "--tau-max"), (["--q0", "20", "0"], "--q0"),
                         (["--q-max", "100", "1"], "--q-max")):
         assert_one_line_error(cli("optimal", *args), words)
+
+
+def test_a_replay_that_does_not_end_is_reported_not_a_crash(monkeypatch, tmp_path):
+    """A verification run that did not complete left inf in the result: --json and --out failed
+    with an internal error (JSON has no inf). It reads null now, and the run exits 3."""
+    from sipctl.ocp import collocation
+
+    real = collocation.replay
+
+    def broken(params, x0, t, u, q_d, **kw):
+        nodes, times, states = real(params, x0, t, u, q_d, **kw)
+        nodes[-1] = np.nan
+        return nodes, times, states
+
+    monkeypatch.setattr(collocation, "replay", broken)
+    r = cli("optimal", "--q0", "0.3", "-0.3", "--t-final", "1", "--intervals", "6", "--no-refine",
+            "--out", tmp_path / "o.csv", "--json")
+    assert r.returncode == 3, r.stderr
+    out = json_of(type(r)(r.args, 0, r.stdout, r.stderr))
+    assert out["verify"]["end_error"] is None and out["verify"]["reaches"] is False
+    assert out["verify"]["intervals_not_completed"] == list(range(6))
+    assert (tmp_path / "o.params.json").is_file()
+
+
+def test_too_few_intervals_and_the_iterations_counted():
+    with pytest.raises(sipctl.ParameterError, match="intervals must be an integer >= 4"):
+        sipctl.optimal(q0=START, t_final=1.0, intervals=3)
+    res = sipctl.optimal(q0=(0.3, -0.3), t_final=1.0, intervals=4, refine=False, shooting=False)
+    assert 0 <= res.iterations < 3000
