@@ -153,7 +153,7 @@ def _sweep_spec(settings: dict, t_final, settle_tol, out, resume: bool, dask: st
 
 def sweep_basin(*, grid=(100, 100), th0_range=("-2*pi", "2*pi"), th1_range=("-6*pi", "6*pi"),
                 t_final: float | str = PAPER_HORIZON_S, settle_tol: float | str = SETTLE_TOL,
-                out: str | Path | None = None, resume: bool = False,
+                out: str | Path | None = None, resume: bool = False, force: bool = False,
                 progress: Callable[[int, int], None] | None = None, dask: str | None = None,
                 **settings) -> BasinResult:
     """Basin of attraction of ``q_d``: a ``grid`` of starts at rest over ``th0_range x
@@ -168,12 +168,12 @@ def sweep_basin(*, grid=(100, 100), th0_range=("-2*pi", "2*pi"), th1_range=("-6*
     return basin(spec.make_controller(), spec.params, grid=_grid(grid),
                  th0_range=parse_pair(th0_range, "th0_range"), th1_range=parse_pair(th1_range, "th1_range"),
                  q_d=spec.q_d, t_final=spec.t_final, tol=tol, rtol=spec.rtol, atol=spec.atol,
-                 dt_out=spec.dt, out=out, resume=resume, progress=progress, dask=dask)
+                 dt_out=spec.dt, out=out, resume=resume, force=force, progress=progress, dask=dask)
 
 
 def sweep_robustness(*, spread: float | str = 0.1, n: int | str = 200, seed: int | str = 0,
                      t_final: float | str = PAPER_HORIZON_S, settle_tol: float | str = SETTLE_TOL,
-                     out: str | Path | None = None, resume: bool = False,
+                     out: str | Path | None = None, resume: bool = False, force: bool = False,
                      progress: Callable[[int, int], None] | None = None, dask: str | None = None,
                      **settings) -> RobustnessResult:
     """Monte-Carlo over ``n`` plants with ``m, D, k, beta`` perturbed by up to ``spread``
@@ -190,7 +190,7 @@ def sweep_robustness(*, spread: float | str = 0.1, n: int | str = 200, seed: int
     return robustness(spec.make_controller(), spec.params, spread=parse_number(spread, "spread"),
                       n=count, seed=rng_seed, q0=spec.q0 if given_q0 else None, q_d=spec.q_d,
                       t_final=spec.t_final, tol=tol, rtol=spec.rtol, atol=spec.atol, dt_out=spec.dt,
-                      out=out, resume=resume, progress=progress, dask=dask)
+                      out=out, resume=resume, force=force, progress=progress, dask=dask)
 
 
 def _study_settings(settings: dict, command: str, extra: tuple[str, ...] = ()) -> tuple:
@@ -212,7 +212,7 @@ def _study_settings(settings: dict, command: str, extra: tuple[str, ...] = ()) -
 def sweep_budget(*, controllers=("ida-pbc", "pd", "fl", "lqr"), tau_max=(1, 2, 3, 4, 5, 10, 20, 50),
                  grid=(11, 11), th0_range=("-2*pi", "2*pi"), th1_range=("-6*pi", "6*pi"),
                  t_final: float | str = PAPER_HORIZON_S, settle_tol: float | str = SETTLE_TOL,
-                 out: str | Path | None = None, resume: bool = False,
+                 out: str | Path | None = None, resume: bool = False, force: bool = False,
                  progress: Callable[[int, int], None] | None = None, dask: str | None = None,
                  **settings) -> BudgetResult:
     """How much torque each controller needs: the basin of attraction of ``q_d`` on a ``grid``
@@ -230,7 +230,7 @@ def sweep_budget(*, controllers=("ida-pbc", "pd", "fl", "lqr"), tau_max=(1, 2, 3
                   th0_range=parse_pair(th0_range, "th0_range"), th1_range=parse_pair(th1_range, "th1_range"),
                   q_d=q_d, t_final=parse_number(t_final, "t_final"),
                   tol=parse_number(settle_tol, "settle_tol"), rtol=rtol, atol=atol, dt_out=dt, out=out,
-                  resume=resume, progress=progress, dask=dask)
+                  resume=resume, force=force, progress=progress, dask=dask)
 
 
 def _study_sensor(settings: dict, rate, allowed: tuple[str, ...]):
@@ -249,7 +249,7 @@ SENSOR = ("noise_std", "seed", "quantize", "delay", "velocity_filter", "velocity
 def sweep_delay(*, controllers=("ida-pbc", "pd", "fl", "lqr"), q0=None, control_rate: float | str = 200.0,
                 d_max: float | str = 0.2, resolution: float | str = 1e-3,
                 t_final: float | str = PAPER_HORIZON_S, settle_tol: float | str = SETTLE_TOL,
-                out: str | Path | None = None, resume: bool = False,
+                out: str | Path | None = None, resume: bool = False, force: bool = False,
                 progress: Callable[[int, int], None] | None = None, workers: int | str = 1,
                 dask: str | None = None, **settings) -> DelayMarginResult:
     """The delay margin of each controller from each start ``q0`` (one pair, or a list of them;
@@ -294,13 +294,14 @@ def sweep_delay(*, controllers=("ida-pbc", "pd", "fl", "lqr"), q0=None, control_
                         d_max=parse_number(d_max, "d_max"), resolution=parse_number(resolution, "resolution"),
                         q_d=q_d, t_final=parse_number(t_final, "t_final"),
                         tol=parse_number(settle_tol, "settle_tol"), rtol=rtol, atol=atol, dt_out=dt,
-                        out=out, resume=resume, progress=progress,
+                        out=out, resume=resume, force=force, progress=progress,
                         workers=parse_integer(workers, "workers", minimum=1), dask=dask)
 
 
 def sweep_noise(*, controllers=("ida-pbc", "pd", "fl", "lqr"), q0=None, n: int | str = 20,
                 control_rate: float | str = 200.0, t_final: float | str = PAPER_HORIZON_S,
                 settle_tol: float | str = SETTLE_TOL, out: str | Path | None = None, resume: bool = False,
+                force: bool = False,
                 progress: Callable[[int, int], None] | None = None, workers: int | str = 1,
                 dask: str | None = None, **settings) -> NoiseResult:
     """Success rate and final error of each controller over ``n`` noise draws from ``q0``
@@ -320,7 +321,7 @@ def sweep_noise(*, controllers=("ida-pbc", "pd", "fl", "lqr"), q0=None, n: int |
     return noise(controllers, params, q0=None if q0 is None else parse_pair(q0, "q0"), sensor=sensor,
                  n=parse_integer(n, "n", minimum=1), seed=sensor.seed, control_rate=rate, q_d=q_d,
                  t_final=parse_number(t_final, "t_final"), tol=parse_number(settle_tol, "settle_tol"),
-                 rtol=rtol, atol=atol, dt_out=dt, out=out, resume=resume, progress=progress,
+                 rtol=rtol, atol=atol, dt_out=dt, out=out, resume=resume, force=force, progress=progress,
                  workers=parse_integer(workers, "workers", minimum=1), dask=dask)
 
 

@@ -309,7 +309,7 @@ def _sweep(args: argparse.Namespace) -> int:
             store.save(args.out, result.meta, result.arrays())
     else:
         common = dict(t_final=args.t_final, settle_tol=args.settle_tol, atol=args.rtol, out=args.out,
-                      resume=args.resume, dask=args.dask,
+                      resume=args.resume, force=args.force, dask=args.dask,
                       progress=progress.ProgressBar(f"sweep {args.sweep}",
                                                      unit="bisections" if args.sweep == "delay" else "runs"))
         if args.sweep == "basin":

@@ -331,6 +331,9 @@ def _sweep_parser(sub) -> None:
         p.add_argument("--rtol", metavar="X", default="1e-6", help="rtol = atol (default 1e-6)")
         p.add_argument("--resume", action="store_true",
                        help="continue the --out file of an interrupted sweep")
+        p.add_argument("--force", action="store_true",
+                       help="overwrite an --out file that holds unfinished work or other settings "
+                            "(refused without it)")
         p.add_argument("--dask", metavar="ADDRESS",
                        help="run on this Dask scheduler (pip install 'sipctl[dask]')")
     g = kinds.add_parser("gains", allow_abbrev=False,

@@ -248,13 +248,13 @@ def _studies(res: Assessment, out: Path | None, params: PhysicalParams, realisti
 
     say(f"torque budget: {grid[0]} x {grid[1]} starts per controller and limit")
     b = budget(controllers, params, grid=grid, t_final=t_final, progress=every_quarter("torque budget, runs"),
-               out=None if out is None else out / "budget.npz")
+               out=None if out is None else out / "budget.npz", force=True)  # assess owns its folder
     rate = realistic.control_rate or 200.0
     sensor = Sensor(quantize=realistic.quantize)  # no noise: the margin of the delay alone
     limited = PhysicalParams(**{**params.to_dict(), "tau_max": realistic.tau_max})
     say(f"delay margin at {rate:g} Hz: {len(controllers)} controllers x {len(table1_starts(params))} starts")
     d = delay_margin(controllers, limited, control_rate=rate, sensor=sensor, t_final=t_final, d_max=delays[0],
-                     resolution=delays[1], out=None if out is None else out / "delay.npz",
+                     resolution=delays[1], out=None if out is None else out / "delay.npz", force=True,
                      workers=workers, progress=every_quarter("delay margin, bisections"))
     res.studies = {"budget": {k: v for k, v in b.to_dict().items() if k in (
         "tau_max", "grid", "th0_range", "th1_range", "by_controller", "all_starts_reached_from_tau_max")},

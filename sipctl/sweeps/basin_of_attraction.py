@@ -58,7 +58,8 @@ def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100
           th0_range: tuple[float, float] = (-2 * math.pi, 2 * math.pi),
           th1_range: tuple[float, float] = (-6 * math.pi, 6 * math.pi),
           q_d: Sequence[float] = (0.0, 0.0), t_final: float = SWEEP_T_FINAL, tol: float = SETTLE_TOL,
-          out: str | Path | None = None, resume: bool = False, progress: Progress | None = None,
+          out: str | Path | None = None, resume: bool = False, force: bool = False,
+          progress: Progress | None = None,
           rtol: float = 1e-6, atol: float = 1e-6, dt_out: float = 0.01,
           dask: str | None = None) -> BasinResult:
     """Basin of attraction of ``q_d`` on a ``grid`` of start configurations at rest.
@@ -91,7 +92,7 @@ def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100
               "final_error": np.full(n, np.nan), "status": np.zeros(n, dtype=np.int8)}
     path = Path(out) if out is not None else None
     with store.holding(path):  # a second sweep on this file fails at once
-        store.resume_into(path, resume, meta, arrays, inputs=("th0", "th1"))
+        store.resume_into(path, resume, meta, arrays, inputs=("th0", "th1"), force=force)
         todo = np.flatnonzero(arrays["status"] == 0)
         x0 = np.column_stack([Q0.ravel()[todo], Q1.ravel()[todo], np.zeros((len(todo), 2))])
         checkpoint = store.Checkpoint(path, meta, arrays)

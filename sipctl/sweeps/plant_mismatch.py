@@ -75,7 +75,7 @@ def robustness(ctrl: Controller, nominal: PhysicalParams, spread: float = 0.1, n
                seed: int = 0, q0: Sequence[float] | None = None,
                q_d: Sequence[float] = (0.0, 0.0), t_final: float = SWEEP_T_FINAL, dt_out: float = 0.01,
                tol: float = SETTLE_TOL, rtol: float = 1e-6, atol: float = 1e-6,
-               out: str | Path | None = None, resume: bool = False,
+               out: str | Path | None = None, resume: bool = False, force: bool = False,
                progress: Progress | None = None, dask: str | None = None) -> RobustnessResult:
     """Monte-Carlo robustness: the controller keeps ``nominal``, the plant is perturbed.
 
@@ -103,7 +103,7 @@ def robustness(ctrl: Controller, nominal: PhysicalParams, spread: float = 0.1, n
               "status": np.zeros(n, dtype=np.int8)}
     path = Path(out) if out is not None else None
     with store.holding(path):  # a second sweep on this file fails at once
-        store.resume_into(path, resume, meta, arrays, inputs=("plants",))
+        store.resume_into(path, resume, meta, arrays, inputs=("plants",), force=force)
         checkpoint = store.Checkpoint(path, meta, arrays)
         todo = np.flatnonzero(arrays["status"] == 0)
         x0 = np.tile(np.r_[q0, np.zeros(len(q0))], (len(todo), 1))  # from rest

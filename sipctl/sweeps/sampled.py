@@ -152,7 +152,7 @@ def _local_only(ctrls: list[tuple[str, Controller]], workers: int, dask: str | N
     return workers
 
 
-def _run_study(out: str | Path | None, resume: bool, meta: dict, arrays: dict[str, np.ndarray],
+def _run_study(out: str | Path | None, resume: bool, force: bool, meta: dict, arrays: dict[str, np.ndarray],
                inputs: tuple[str, ...], record: Callable[[int, dict], None], progress: Progress | None,
                workers: int, dask: str | None, job: Callable[[int], tuple[Callable, tuple]]) -> None:
     """A study's jobs into its file: resume what ``out`` holds, run the job of every pending row
@@ -161,7 +161,7 @@ def _run_study(out: str | Path | None, resume: bool, meta: dict, arrays: dict[st
     total = len(arrays["status"])
     path = Path(out) if out is not None else None
     with store.holding(path):
-        store.resume_into(path, resume, meta, arrays, inputs=inputs)
+        store.resume_into(path, resume, meta, arrays, inputs=inputs, force=force)
         todo = np.flatnonzero(arrays["status"] == 0)
         checkpoint = store.Checkpoint(path, meta, arrays)
         done = [total - len(todo)]
@@ -231,7 +231,8 @@ def delay_margin(controllers: Sequence = ("ida-pbc", "pd", "fl", "lqr"), params:
                  d_max: float = DEFAULT_D_MAX, resolution: float = DEFAULT_RESOLUTION,
                  q_d: Sequence[float] = (0.0, 0.0), t_final: float = SWEEP_T_FINAL, tol: float = SETTLE_TOL,
                  rtol: float = 1e-6, atol: float = 1e-6, dt_out: float = 0.01,
-                 out: str | Path | None = None, resume: bool = False, progress: Progress | None = None,
+                 out: str | Path | None = None, resume: bool = False, force: bool = False,
+          progress: Progress | None = None,
                  workers: int = 1, dask: str | None = None) -> DelayMarginResult:
     """The delay margin of each controller from each start (module docstring).
 
@@ -277,7 +278,7 @@ def delay_margin(controllers: Sequence = ("ida-pbc", "pd", "fl", "lqr"), params:
         arrays["settled"][g, :len(r["settled"])] = r["settled"]
         arrays["final_error"][g], arrays["status"][g] = r["final_error"], 1
 
-    _run_study(out, resume, meta, arrays, ("controllers", "starts"), record, progress, workers, dask,
+    _run_study(out, resume, force, meta, arrays, ("controllers", "starts"), record, progress, workers, dask,
                lambda g: (bisect_delay, (ctrls[g // n_s][1], params, q0s[g % n_s], sensor, d_max, resolution,
                                          options)))
     shape = (n_c, n_s)
@@ -324,7 +325,7 @@ def noise(controllers: Sequence = ("ida-pbc", "pd", "fl", "lqr"), params: Physic
           q0: Sequence[float] | None = None, sensor: Sensor | None = None, n: int = 20, seed: int = 0,
           control_rate: float = DEFAULT_RATE, q_d: Sequence[float] = (0.0, 0.0),
           t_final: float = SWEEP_T_FINAL, tol: float = SETTLE_TOL, rtol: float = 1e-6, atol: float = 1e-6,
-          dt_out: float = 0.01, out: str | Path | None = None, resume: bool = False,
+          dt_out: float = 0.01, out: str | Path | None = None, resume: bool = False, force: bool = False,
           progress: Progress | None = None, workers: int = 1,
           dask: str | None = None) -> NoiseResult:
     """Success rate and final error over ``n`` noise draws, per controller.
@@ -364,7 +365,7 @@ def noise(controllers: Sequence = ("ida-pbc", "pd", "fl", "lqr"), params: Physic
             arrays[k][g] = r[k]
         arrays["status"][g] = r["status"]  # codes of sipctl.simulation.pool.STATUS
 
-    _run_study(out, resume, meta, arrays, ("controllers", "seeds"), record, progress, workers, dask,
+    _run_study(out, resume, force, meta, arrays, ("controllers", "seeds"), record, progress, workers, dask,
                lambda g: (noisy_run, (ctrls[g // n][1], params, q0, replace(sensor, seed=int(seeds[g % n])),
                                       options)))
     shape = (n_c, n)

@@ -209,16 +209,43 @@ def load(path: str | Path) -> tuple[dict, dict[str, np.ndarray]]:
     return meta, arrays
 
 
+def check_overwrite(path: Path | None, meta: dict, force: bool = False) -> None:
+    """Refuse, in one line, to start a sweep afresh over a file that holds unfinished work: a
+    sweep file with pending runs or written with other settings, or a file that is not a sweep
+    file at all (``force`` overwrites; ``--resume`` continues a sweep). A finished file of the
+    same settings is simply written again."""
+    if force or path is None or not Path(path).exists():
+        return
+    try:
+        old_meta, old, _ = _read(path)
+    except ParameterError:
+        raise ParameterError(f"{path} exists and is not a sweep file; --force overwrites it",
+                             "out", "force") from None
+    status = old.get("status")
+    pending = 0 if status is None else int(np.count_nonzero(np.asarray(status) == 0))
+    if pending:
+        raise ParameterError(f"{path} holds a sweep with {pending} runs not done; --resume continues it, "
+                             "--force overwrites it", "out", "resume", "force")
+    if old_meta != meta:
+        diff = sorted(str(k) for k in set(meta) | set(old_meta) if meta.get(k) != old_meta.get(k))
+        raise ParameterError(f"{path} holds a finished sweep with other settings ({', '.join(diff)}); "
+                             "--force overwrites it, or choose another --out", "out", "force")
+
+
 def resume_into(path: Path | None, resume: bool, meta: dict, arrays: dict[str, np.ndarray],
-                inputs: tuple[str, ...] = ()) -> None:
+                inputs: tuple[str, ...] = (), force: bool = False) -> None:
     """Fill ``arrays`` in place from a previous file with the same ``meta``: the runs it
-    finished keep their results, the others run again.
+    finished keep their results, the others run again. Without ``resume``, a file of
+    unfinished work is refused unless ``force`` (:func:`check_overwrite`).
 
     The file is checked first, and refused in one line (:class:`ParameterError`) unless it
     has the same settings (``meta``), exactly the entries of ``arrays`` with their shapes and
     dtypes, the same ``inputs`` (the grid of starts, the plants), ``status`` codes of
     :data:`sipctl.simulation.pool.STATUS`, and results consistent with them."""
-    if not (resume and path is not None and Path(path).is_file()):
+    if not resume:
+        check_overwrite(path, meta, force)
+        return
+    if path is None or not Path(path).is_file():
         return
     old_meta, old, described = _read(path)
 

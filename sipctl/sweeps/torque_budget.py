@@ -150,7 +150,8 @@ def budget(controllers: Sequence = DEFAULT_CONTROLLERS, params: PhysicalParams |
            th0_range: tuple[float, float] = (-2 * math.pi, 2 * math.pi),
            th1_range: tuple[float, float] = (-6 * math.pi, 6 * math.pi),
            q_d: Sequence[float] = (0.0, 0.0), t_final: float = SWEEP_T_FINAL, tol: float = SETTLE_TOL,
-           out: str | Path | None = None, resume: bool = False, progress: Progress | None = None,
+           out: str | Path | None = None, resume: bool = False, force: bool = False,
+          progress: Progress | None = None,
            rtol: float = 1e-6, atol: float = 1e-6, dt_out: float = 0.01,
            dask: str | None = None) -> BudgetResult:
     """The basin of attraction of ``q_d`` per controller and actuator limit ``tau_max``.
@@ -194,7 +195,7 @@ def budget(controllers: Sequence = DEFAULT_CONTROLLERS, params: PhysicalParams |
     tau_col = list(model.to_dict()).index("tau_max")
     path = Path(out) if out is not None else None
     with store.holding(path):
-        store.resume_into(path, resume, meta, arrays, inputs=inputs)
+        store.resume_into(path, resume, meta, arrays, inputs=inputs, force=force)
         todo = np.flatnonzero(arrays["status"] == 0)
         checkpoint = store.Checkpoint(path, meta, arrays)
         on_done = recorder(todo, arrays, q_d, checkpoint, progress, {

@@ -180,3 +180,29 @@ def test_a_lone_run_in_the_pool_is_padded_with_finished_lanes():
                        t_final=1.0)
     assert res.status[0] == 1 and res.attempts[0] > 0
     assert res.stats["attempts_computed"] == res.attempts[0]
+
+
+def test_a_sweep_does_not_overwrite_unfinished_work(tmp_path):
+    """After a Ctrl-C, `sweep basin --grid 5 5 --out b3.npz` replaced a partial 40 x 40 file
+    without a word (issue 22, point 4): now refused in one line unless --force."""
+    from tests.helpers import assert_one_line_error
+    from tests.helpers import sipctl as cli
+
+    out = tmp_path / "b3.npz"
+    small = ["--th0-range", "-1 1", "--th1-range", "-2 2", "--t-final", "1", "--out", out]
+    assert cli("sweep", "basin", "--grid", "3 2", *small).returncode == 0
+    assert cli("sweep", "basin", "--grid", "3 2", *small).returncode == 0  # finished, same settings: again
+    assert_one_line_error(cli("sweep", "basin", "--grid", "2 2", *small), "--force")  # other settings
+    meta, arrays = store.load(out)
+    arrays["status"][0, 0] = 0  # an interrupted sweep
+    store.save(out, meta, arrays)
+    assert_one_line_error(cli("sweep", "basin", "--grid", "3 2", *small), "1 runs not done; --resume")
+    assert_one_line_error(cli("sweep", "budget", "--grid", "1 1", "--controllers", "pd", "--tau-max", "1",
+                              *small), "--force")
+    assert cli("sweep", "basin", "--grid", "3 2", *small, "--resume").returncode == 0
+    assert cli("sweep", "basin", "--grid", "2 2", *small, "--force").returncode == 0
+    assert store.load(out)[0]["grid"] == [2, 2]
+    other = tmp_path / "mine.npz"
+    np.savez(other, x=np.ones(3))
+    assert_one_line_error(cli("sweep", "basin", "--grid", "2 2", *small[:-1], other), "not a sweep file")
+    assert np.load(other)["x"].tolist() == [1, 1, 1]  # untouched
