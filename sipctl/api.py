@@ -164,7 +164,7 @@ def sweep_basin(*, grid=(100, 100), th0_range=("-2*pi", "2*pi"), th1_range=("-6*
 
     if "q0" in settings:
         raise ParameterError("sweep basin: the starts come from grid and the ranges, not q0", "q0")
-    spec, tol = _sweep_spec(settings, t_final, settle_tol, out, resume, dask)
+    spec, tol = _sweep_spec({**settings, "force": force}, t_final, settle_tol, out, resume, dask)
     return basin(spec.make_controller(), spec.params, grid=_grid(grid),
                  th0_range=parse_pair(th0_range, "th0_range"), th1_range=parse_pair(th1_range, "th1_range"),
                  q_d=spec.q_d, t_final=spec.t_final, tol=tol, rtol=spec.rtol, atol=spec.atol,
@@ -184,7 +184,7 @@ def sweep_robustness(*, spread: float | str = 0.1, n: int | str = 200, seed: int
     from sipctl.sweeps.plant_mismatch import robustness
 
     given_q0 = settings.get("q0") is not None
-    spec, tol = _sweep_spec(settings, t_final, settle_tol, out, resume, dask)
+    spec, tol = _sweep_spec({**settings, "force": force}, t_final, settle_tol, out, resume, dask)
     count = parse_integer(n, "n", minimum=1)
     rng_seed = parse_integer(seed, "seed", minimum=0, maximum=2**64 - 1)
     return robustness(spec.make_controller(), spec.params, spread=parse_number(spread, "spread"),
@@ -200,7 +200,7 @@ def _study_settings(settings: dict, command: str, extra: tuple[str, ...] = ()) -
     from sipctl import settings as run
 
     settings = {k: v for k, v in settings.items() if k not in extra}
-    unknown = sorted(set(settings) - {*run.PHYSICAL, "q_d", "qd", "dt", "rtol", "atol"})
+    unknown = sorted(set(settings) - {*run.PHYSICAL, "q_d", "qd", "dt", "rtol", "atol", "force"})
     if unknown:
         raise ParameterError(f"{command}: unknown setting {unknown[0]!r} (each controller runs with its "
                              "paper gains; for others give sipctl.model.catalogue.controller(name, gains))",
@@ -225,7 +225,7 @@ def sweep_budget(*, controllers=("ida-pbc", "pd", "fl", "lqr"), tau_max=(1, 2, 3
 
     if resume and out is None:
         raise ParameterError("resume continues the file of out: give out", "resume", "out")
-    params, q_d, dt, rtol, atol = _study_settings(settings, "sweep budget")
+    params, q_d, dt, rtol, atol = _study_settings({**settings, "force": force}, "sweep budget")
     return budget(controllers, params, tau_max=tau_max, grid=_grid(grid),
                   th0_range=parse_pair(th0_range, "th0_range"), th1_range=parse_pair(th1_range, "th1_range"),
                   q_d=q_d, t_final=parse_number(t_final, "t_final"),
@@ -265,7 +265,7 @@ def sweep_delay(*, controllers=("ida-pbc", "pd", "fl", "lqr"), q0=None, control_
     if "delay" in settings:
         raise ParameterError("sweep delay: the delay is what it varies (up to d_max)", "delay", "d_max")
     sensor_keys = tuple(k for k in SENSOR if k != "delay")
-    params, q_d, dt, rtol, atol = _study_settings(settings, "sweep delay", sensor_keys)
+    params, q_d, dt, rtol, atol = _study_settings({**settings, "force": force}, "sweep delay", sensor_keys)
     rate = parse_number(control_rate, "control_rate")
     starts = None
     if q0 is not None:
@@ -314,7 +314,7 @@ def sweep_noise(*, controllers=("ida-pbc", "pd", "fl", "lqr"), q0=None, n: int |
 
     if resume and out is None:
         raise ParameterError("resume continues the file of out: give out", "resume", "out")
-    params, q_d, dt, rtol, atol = _study_settings(settings, "sweep noise", SENSOR)
+    params, q_d, dt, rtol, atol = _study_settings({**settings, "force": force}, "sweep noise", SENSOR)
     rate = parse_number(control_rate, "control_rate")
     given = {"noise_std": (0.01, 0.01), **{k: v for k, v in settings.items() if v is not None}}
     sensor = _study_sensor(given, rate, SENSOR)
@@ -335,7 +335,7 @@ def optimal(scenario: str | None = None, *, t_final: float | str = 10.0, interva
     from sipctl import settings as run
     from sipctl.ocp.collocation import optimal as solve
 
-    allowed = {*run.PHYSICAL, "q0", "dq0", "q_d", "qd"}
+    allowed = {*run.PHYSICAL, "q0", "dq0", "q_d", "qd", "force"}
     unknown = sorted(set(settings) - allowed)
     if unknown:
         raise ParameterError(f"optimal: unknown setting {unknown[0]!r}", unknown[0])

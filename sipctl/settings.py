@@ -74,7 +74,8 @@ def gain_flags() -> dict[str, tuple[str, str]]:
 
 def run_keys() -> tuple[str, ...]:
     """Every key a run's settings may have."""
-    return (*NUMBERS, *gain_flags(), "gains", "t_final", "control_rate", "h", *PAIRS, *TEXTS, *SENSOR_KEYS)
+    return (*NUMBERS, *gain_flags(), "gains", "t_final", "control_rate", "h", *PAIRS, *TEXTS, *SENSOR_KEYS,
+            "force")
 
 
 @dataclass(frozen=True)
@@ -216,8 +217,13 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
     sensor = _sensor(merged, rate)
     start = merged["q0"]
     q0 = q_sv(params) if isinstance(start, str) and start == Q_SV else parse_pair(start, "q0")
+    q_d = parse_pair(merged["qd"], "qd")
+    if not merged.get("force"):  # a target the SIP cannot be held at, refused (eq. (1) at rest)
+        from sipctl.model.equilibrium import check_target
+
+        check_target(params, q_d)
     return RunSpec(controller=label, params=params, gains=gains, q0=tuple(q0),
-                   dq0=parse_pair(merged["dq0"], "dq0"), q_d=parse_pair(merged["qd"], "qd"),
+                   dq0=parse_pair(merged["dq0"], "dq0"), q_d=q_d,
                    t_final=t_final, dt=dt, rtol=num["rtol"], atol=num["atol"],
                    integrator=method.name, scenario=scenario_name, settle_tol=num["settle_tol"],
                    hold=num["hold"], t_cap=num["t_cap"], control_rate=rate, h=h, law=law, sensor=sensor)

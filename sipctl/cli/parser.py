@@ -332,8 +332,8 @@ def _sweep_parser(sub) -> None:
         p.add_argument("--resume", action="store_true",
                        help="continue the --out file of an interrupted sweep")
         p.add_argument("--force", action="store_true",
-                       help="overwrite an --out file that holds unfinished work or other settings "
-                            "(refused without it)")
+                       help="overwrite an --out file that holds unfinished work or other settings, and run "
+                            "a --qd the SIP cannot be held at (both refused without it)")
         p.add_argument("--dask", metavar="ADDRESS",
                        help="run on this Dask scheduler (pip install 'sipctl[dask]')")
     g = kinds.add_parser("gains", allow_abbrev=False,
@@ -377,7 +377,11 @@ def build_parser() -> argparse.ArgumentParser:
     g = s.add_argument_group("start and target")
     g.add_argument("--q0", metavar="'TH0 TH1'", help="start configuration [rad], e.g. --q0 pi/4 -pi/4")
     g.add_argument("--dq0", metavar="'DTH0 DTH1'", help="start velocity [rad/s] (default 0 0)")
-    g.add_argument("--qd", metavar="'TH0 TH1'", help="target q_d [rad] (default 0 0)")
+    g.add_argument("--qd", metavar="'TH0 TH1'",
+                   help="target q_d [rad] (default 0 0); one the SIP cannot be held at (k H q_d + G(q_d) not "
+                        "along A) is refused, naming a nearby one")
+    g.add_argument("--force", action="store_true", default=None,
+                   help="run a target that cannot be held all the same")
     g = s.add_argument_group(GAINS_GROUP)
     _gain_args(g)
     g = s.add_argument_group("horizon and settling")
@@ -461,7 +465,8 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument("--q0", metavar="'TH0 TH1'",
                    help="start configuration [rad] (or q_sv; default pi/4 -pi/4, as simulate's)")
     o.add_argument("--dq0", metavar="'W0 W1'", help="start rates [rad/s] (default 0 0)")
-    o.add_argument("--qd", metavar="'TH0 TH1'", help="target [rad] (default 0 0)")
+    o.add_argument("--qd", metavar="'TH0 TH1'", help="target [rad] (default 0 0; one that cannot be held "
+                                                      "at rest is refused)")
     o.add_argument("--t-final", metavar="S", default="10",
                    help="the horizon T [s] (default 10); with --objective time, the first guess of T, at "
                         "most 10 times it")

@@ -232,3 +232,55 @@ def sweep_by_value(params: PhysicalParams, variable: str, values: np.ndarray, ta
         t = float(v) if variable == "tau" else float(tau)
         out.append((float(v), _classify(pi, t, _dedupe(q[:, sl][:, ok[sl]], box))))
     return out
+
+
+# --- targets that can be held ---------------------------------------------------------------
+
+TARGET_TOL = 1e-9  # N m: the unactuated component of k H q_d + G(q_d) that counts as zero
+
+
+def _actuated() -> tuple[np.ndarray, np.ndarray]:
+    """``A`` and a unit vector orthogonal to it (the unactuated direction)."""
+    A = np.asarray(model().A, dtype=float).ravel()
+    perp = np.array([A[1], -A[0]]) / np.hypot(*A)
+    return A, perp
+
+
+def holding(params: PhysicalParams, q: np.ndarray) -> tuple[float, float, np.ndarray]:
+    """At rest at ``q``: the torque that holds it best, ``tau = A^T r / |A|^2`` with ``r = k H q
+    + G(q)`` (eq. (2) at ``tau = 0``), the part of ``r`` no torque can balance (N m, signed), and
+    that part's gradient in ``q``."""
+    A, perp = _actuated()
+    q = np.asarray(q, dtype=float).reshape(-1, 1)
+    r, J = _static_batch(q, np.zeros(1), params.vector()[:, None])
+    r, J = r[:, 0], J[0]
+    return float(A @ r / (A @ A)), float(perp @ r), perp @ J
+
+
+def admissible_target(params: PhysicalParams, q_d, iterations: int = 50) -> np.ndarray | None:
+    """A target near ``q_d`` that can be held at rest (its unactuated residual zero): Newton's
+    minimum-norm steps onto that curve from ``q_d`` (``None`` if they do not get there)."""
+    q = np.asarray(q_d, dtype=float).copy()
+    for _ in range(iterations):
+        _, off, grad = holding(params, q)
+        if abs(off) <= TARGET_TOL:
+            return q
+        step = off / float(grad @ grad) * grad if float(grad @ grad) > 0 else None
+        if step is None or not np.all(np.isfinite(step)):
+            return None
+        q = q - np.clip(step, -0.5, 0.5)  # step-limited, as the equilibria's Newton
+    return None
+
+
+def check_target(params: PhysicalParams, q_d) -> None:
+    """Refuse a target the SIP cannot be held at (eq. (1) at rest: ``k H q_d + G(q_d)`` must be
+    along ``A``, the one actuated direction), naming a nearby one that can."""
+    tau, off, _ = holding(params, q_d)
+    if abs(off) <= TARGET_TOL * max(1.0, abs(tau)):
+        return
+    near = admissible_target(params, q_d)
+    hint = "" if near is None else (f"; a nearby target that can: [{near[0]:.10g}, {near[1]:.10g}] (held "
+                                    f"by tau = {holding(params, near)[0]:.4g} N m)")
+    raise ParameterError(f"q_d = [{q_d[0]:g}, {q_d[1]:g}] cannot be held at rest: k H q_d + G(q_d) has "
+                         f"{abs(off):.3g} N m off the actuated direction A{hint}; force runs it anyway",
+                         "qd", "force")
