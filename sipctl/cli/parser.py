@@ -251,7 +251,8 @@ def _sensor_args(p: argparse.ArgumentParser, without: tuple[str, ...] = (), titl
 
 
 def _sweep_parser(sub) -> None:
-    w = sub.add_parser("sweep", help="thousands of runs: basin of attraction, Fig. 3 gain map, robustness",
+    w = sub.add_parser("sweep", help="thousands of runs: basin of attraction, Fig. 3 gain map, robustness; "
+                                     "under limits: torque budget, delay margin, noise",
                        allow_abbrev=False)
     kinds = w.add_subparsers(dest="sweep", metavar="SWEEP", parser_class=_Parser)
     kinds.required = True
@@ -358,8 +359,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     parser = _Parser(prog="sipctl", allow_abbrev=False,
                      description="Soft inverted pendulum: simulate the paper's IDA-PBC, PD and FL "
-                                 "controllers, analyse equilibria and stability, reproduce its figures. "
-                                 "Numbers accept pi expressions (pi/4, -6*pi).")
+                                 "controllers, analyse equilibria and stability, reproduce its figures, "
+                                 "assess them under torque limits, sampling, delay and noise, and against "
+                                 "the optimal swing-up. Numbers accept pi expressions (pi/4, -6*pi).")
     parser.add_argument("--version", action=_Version,
                         help="print the version of sipctl, of its generated code, CasADi and Python")
     _verbosity_args(parser, top=True)
