@@ -114,3 +114,34 @@ def parse_pair(value: str | list | tuple, name: str = "value") -> tuple[float, f
     if len(parts) != 2:
         raise ParameterError(f"{name} must be two numbers (e.g. pi/4 -pi/4), got {value!r}", name)
     return parse_number(parts[0], name), parse_number(parts[1], name)
+
+
+MAX_DEGREES = 7200  # 20 turns: beyond it a whole number is not taken for degrees
+
+
+def pi_text(radians_of_degrees: float) -> str:
+    """``d`` degrees as a ``pi`` expression in radians: ``45 -> pi/4``, ``-360 -> -2*pi``."""
+    from fractions import Fraction
+
+    f = Fraction(int(radians_of_degrees), 180)
+    if f == 0:
+        return "0"
+    num = "pi" if abs(f.numerator) == 1 else f"{abs(f.numerator)}*pi"
+    return ("-" if f < 0 else "") + (num if f.denominator == 1 else f"{num}/{f.denominator}")
+
+
+def warn_if_degrees(name: str, values) -> None:
+    """Warn (:class:`sipctl.errors.DegreesWarning`, one line) when angles look like degrees:
+    every value a whole number and every non-zero one beyond ``2 pi`` in magnitude (``--q0 45
+    -45``, ``--th0-range -360 360``), with the radians they would be as ``pi`` expressions."""
+    import warnings
+
+    from sipctl.errors import DegreesWarning
+
+    v = [float(x) for x in values]
+    nonzero = [x for x in v if x != 0]
+    if not nonzero or not all(math.isfinite(x) and abs(x) <= MAX_DEGREES and x == int(x) for x in v) or \
+            not all(abs(x) > 2 * math.pi for x in nonzero):
+        return
+    warnings.warn(f"{name} = {[int(x) for x in v]} looks like degrees; sipctl takes radians: those degrees "
+                  f"are {' '.join(pi_text(x) for x in v)}", DegreesWarning, stacklevel=3)

@@ -165,6 +165,10 @@ def sweep_basin(*, grid=(100, 100), th0_range=("-2*pi", "2*pi"), th1_range=("-6*
     if "q0" in settings:
         raise ParameterError("sweep basin: the starts come from grid and the ranges, not q0", "q0")
     spec, tol = _sweep_spec({**settings, "force": force}, t_final, settle_tol, out, resume, dask)
+    from sipctl.angles import warn_if_degrees
+
+    for name, r in (("th0_range", th0_range), ("th1_range", th1_range)):
+        warn_if_degrees(name, parse_pair(r, name))
     return basin(spec.make_controller(), spec.params, grid=_grid(grid),
                  th0_range=parse_pair(th0_range, "th0_range"), th1_range=parse_pair(th1_range, "th1_range"),
                  q_d=spec.q_d, t_final=spec.t_final, tol=tol, rtol=spec.rtol, atol=spec.atol,

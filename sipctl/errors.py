@@ -82,3 +82,7 @@ class SipctlWarning(UserWarning):
 
 class DomainWarning(SipctlWarning):
     """Angles beyond the domain on which the generated quadrature is verified to round-off."""
+
+
+class DegreesWarning(SipctlWarning):
+    """Angles that look like degrees where sipctl takes radians."""

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from sipctl import checks
-from sipctl.angles import parse_integer, parse_number, parse_pair
+from sipctl.angles import parse_integer, parse_number, parse_pair, warn_if_degrees
 from sipctl.errors import ParameterError
 from sipctl.model.catalogue import Controller, ControllerInfo, catalogue, controller, gain_values
 from sipctl.params import Gains, PhysicalParams, check_gain
@@ -218,6 +218,8 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
     start = merged["q0"]
     q0 = q_sv(params) if isinstance(start, str) and start == Q_SV else parse_pair(start, "q0")
     q_d = parse_pair(merged["qd"], "qd")
+    for name, value in (("q0", q0), ("qd", q_d)):
+        warn_if_degrees(name, value)
     if not merged.get("force"):  # a target the SIP cannot be held at, refused (eq. (1) at rest)
         from sipctl.model.equilibrium import check_target
 

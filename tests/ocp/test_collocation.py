@@ -67,7 +67,7 @@ def test_optimal_on_the_command_line(tmp_path):
     head = out.read_text().splitlines()[0]
     assert head == "t,theta0,theta1,dtheta0,dtheta1,tau"
     for args, words in ((["--intervals", "1"], "--intervals"), (["--t-final", "-1"], "--t-final"),
-                        (["--objective", "time"], "--tau-max"), (["--q0", "20", "0"], "--q0"),
+                        (["--objective", "time"], "--tau-max"), (["--q0", "20.5", "0"], "--q0"),
                         (["--q-max", "100", "1"], "--q-max")):
         assert_one_line_error(cli("optimal", *args), words)
 
