@@ -6,7 +6,10 @@
 - :func:`closed_loop`: eq. (1) under one of the generated laws (IDA-PBC (21), PD, FL), with
   the target ``q_d`` as input and ``tau`` among the outputs.
 - :func:`linearize`: the plant linearised at ``(q, dq, tau)`` as a ``control.StateSpace``
-  from the generated Jacobians (exact, no finite differences), signals named.
+  from the generated Jacobians (exact, no finite differences), signals named;
+- :func:`response`: ``control.input_output_response`` with the settings this stiff loop
+  needs. With python-control's defaults (RK45, rtol 1e-3) Table I test 2's 10 s end 0.033 rad
+  from sipctl's run; with SciPy's Radau at 1e-8, 1e-10.
 
 Everything is evaluated by the generated functions (``make derive``); nothing of the model
 is re-implemented here. These systems are for design and analysis in python-control; for
@@ -116,3 +119,19 @@ def lqr(params: PhysicalParams | None = None, Q=None, R=1.0) -> dict[str, list[f
     about the upright), ready for ``sipctl.simulate(controller="state-feedback", gains=...)``,
     which runs it on the nonlinear plant in generated code."""
     return linear.lqr(params, Q, R)
+
+
+STIFF = {"solve_ivp_method": "Radau", "solve_ivp_kwargs": {"rtol": 1e-8, "atol": 1e-8}}  # see response()
+
+
+def response(sys: ct.NonlinearIOSystem, T, X0, U=0.0, **kwargs) -> ct.TimeResponseData:
+    """``control.input_output_response(sys, T, U, X0)`` with an integrator for this stiff system
+    (:data:`STIFF`: SciPy's Radau at ``rtol = atol = 1e-8``; ``kwargs`` win). The closed loops
+    have modes near ``-300 +- 460i`` 1/s beside ``-0.12`` 1/s: python-control's default RK45 at
+    rtol 1e-3 ends Table I test 2's 10 s 0.033 rad away from :func:`sipctl.simulate`, Radau at
+    1e-8 within 1e-9 (``tests/test_control.py``)."""
+    T = np.asarray(T, dtype=float)
+    if np.ndim(U) == 0:
+        U = np.full((sys.ninputs, len(T)), float(U))
+    options = {**STIFF, **kwargs}
+    return ct.input_output_response(sys, T, U, X0, **options)

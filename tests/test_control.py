@@ -110,3 +110,20 @@ def test_lqr_sampled_at_200_hz_is_unstable_and_at_1_khz_stable():
         radius[rate] = np.max(np.abs(np.linalg.eigvals(Ad - Bd @ K)))
     assert radius[200] == pytest.approx(3.71, abs=0.01) and radius[500] == pytest.approx(2.17, abs=0.01)
     assert 0.99 < radius[1000] < 1
+
+
+def test_response_settles_the_stiff_loop_as_sipctl_does():
+    """python-control's defaults (RK45, rtol 1e-3) end Table I test 2's 10 s 0.033 rad from
+    sipctl's run (issue 22, point 10); sipctl.control.response passes Radau at 1e-8."""
+    import control as ct
+
+    from sipctl.model.equilibrium import side_equilibrium
+
+    P = PhysicalParams()
+    sys = sc.closed_loop("ida-pbc", params=P)
+    T = np.linspace(0, 10, 501)
+    x0 = np.r_[side_equilibrium(P), 0.0, 0.0]
+    ref = sipctl.simulate("table1-2", t_final=10, rtol=1e-10, atol=1e-10).x[-1]
+    assert np.max(np.abs(sc.response(sys, T, x0).states[:, -1] - ref)) < 1e-8
+    default = ct.input_output_response(sys, T, np.zeros((2, len(T))), x0)
+    assert np.max(np.abs(default.states[:, -1] - ref)) > 1e-2  # why response() exists
