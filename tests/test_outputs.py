@@ -296,3 +296,23 @@ def test_json_to_a_full_stdout_is_one_line_and_exit_2(tmp_path):
     assert proc.returncode == 2, proc.stderr
     [line] = proc.stderr.strip().splitlines()
     assert "cannot write to standard output" in line and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".npz"])
+def test_a_saved_run_loads_back_and_plots(tmp_path, suffix):
+    """Reloading a run to .plot() it took 12 lines of undocumented constructors (issue 22, 7)."""
+    import sipctl
+
+    run = sipctl.simulate("fig5-pd", t_final=3, tau_max=2.0)
+    path = tmp_path / f"run{suffix}"
+    run.save(path)
+    back = sipctl.Trajectory.load(path)
+    np.testing.assert_array_equal(back.x, run.x)
+    np.testing.assert_array_equal(back.tau, run.tau)
+    np.testing.assert_array_equal(back.tau_law, run.tau_law)
+    assert back.controller == run.controller and back.params == run.params
+    assert back.rmse.tolist() == run.rmse.tolist() and back.settle_time == run.settle_time
+    assert back.plot().axes
+    path.write_bytes(path.read_bytes()[:-10] + b"0123456789")
+    with pytest.raises(sipctl.ParameterError, match="belongs to another"):
+        sipctl.Trajectory.load(path)

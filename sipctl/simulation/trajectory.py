@@ -188,6 +188,45 @@ class Trajectory:
 
         return list(io.write_trajectory(path, self, self.parameters()))
 
+    @classmethod
+    def load(cls, path: str | Path) -> Trajectory:
+        """A run written by :meth:`save` or ``sipctl simulate --out`` (``.csv`` or ``.npz`` and its
+        ``.params.json``), back as a :class:`Trajectory`: its samples, controller with gains,
+        plant, target and status, so that ``.plot()``, ``.rmse``, ``.settle_time`` work as on the
+        run itself. A law of one's own must be compiled (``sipctl.laws.compile_law``) first."""
+        import json
+
+        from sipctl import io
+        from sipctl.errors import ParameterError
+        from sipctl.model.catalogue import catalogue, controller
+
+        path = Path(path)
+        side = io.params_path(path)
+        if not path.is_file() or not side.is_file():
+            raise ParameterError(f"cannot load {path}: it needs the file and {side.name} beside it")
+        meta = json.loads(side.read_text())
+        if not io.pair_matches(path):
+            raise ParameterError(f"cannot load {path}: {side.name} belongs to another data file")
+        table = io.read_trajectory(path)
+        names = (*("t",), *model().state, *model().input_names)
+        cols = list(names) + (["tau_law"] if table.shape[1] == len(names) + 1 else [])
+        data = dict(zip(cols, table.T, strict=True))
+        name = meta.get("controller")
+        if name not in catalogue().controllers and name not in catalogue().labels:
+            raise ParameterError(f"cannot load {path}: its controller {name!r} is not known here (compile "
+                                 "that law first, sipctl.laws.compile_law)")
+        params = PhysicalParams(**meta["physical"])
+        ctrl = controller(name, dict(meta.get("gains") or {}), params)
+        x = np.column_stack([data[c] for c in model().state])
+        return cls(t=data["t"], x=x, tau=data["tau"], controller=ctrl, params=params,
+                   q_d=np.asarray(meta.get("q_d", [0.0] * model().n_q), dtype=float),
+                   integrator=str(meta.get("integrator", "")), status=str(meta.get("status", "ok")),
+                   message=str(meta.get("message", "")), settle_tol=float(meta.get("settle_tol",
+                                                                                   metrics.SETTLE_TOL)),
+                   settings={k: v for k, v in meta.items() if k not in ("status", "message", "data_file",
+                                                                        "data_sha256")},
+                   tau_law=data.get("tau_law"))
+
     def plot(self, kind: str = "time", title: str = "") -> Figure:
         """A matplotlib figure: ``kind="time"`` (Fig. 4a style) or ``"shape"`` (Fig. 4d)."""
         from sipctl import plots
