@@ -206,9 +206,8 @@ def _optimal(args: argparse.Namespace) -> int:
                                                                    if k != "settings"}, **res.settings})
     if args.plot:
         from sipctl import plots
-        from sipctl.ocp.collocation import compare_runs
 
-        written.append(plots.save(plots.optimal_figure(res, compare_runs(res)), args.plot))
+        written.append(plots.save(res.plot(), args.plot))
     summary = res.to_dict()
     if args.json:
         _print_json(summary)
@@ -336,16 +335,7 @@ def _sweep(args: argparse.Namespace) -> int:
     if args.plot:
         from sipctl import plots  # matplotlib: only for a figure
 
-        if args.sweep == "basin":  # Table I's starts, where they fall in the grid
-            from sipctl.params import PhysicalParams
-            from sipctl.presets import table1_starts
-
-            figure = plots.basin_figure(result, starts=table1_starts(PhysicalParams(**result.meta["params"])))
-        else:
-            draw = {"gains": plots.gain_map_figure, "robustness": plots.robustness_figure,
-                    "budget": plots.budget_figure, "delay": plots.delay_figure,
-                    "noise": plots.noise_figure}[args.sweep]
-            figure = draw(result)
+        figure = result.plot()  # every sweep's result draws its own figure
         plots.save(figure, args.plot)
     summary = result.to_dict()
     if args.json:

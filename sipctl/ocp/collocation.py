@@ -87,6 +87,13 @@ class OptimalResult:
         last one repeated at ``T`` (``control_interpolation = "zoh"``)."""
         return np.column_stack([self.t, self.x, np.r_[self.u, self.u[-1:]]])
 
+    def plot(self, compare: Sequence[str] = ("ida-pbc", "pd", "fl", "lqr")):
+        """The figure of ``sipctl optimal --plot``: the optimum beside ``compare``'s runs from
+        its start over its horizon (:func:`sipctl.plots.optimal_figure`)."""
+        from sipctl import plots
+
+        return plots.optimal_figure(self, compare_runs(self, compare))
+
     def to_dict(self) -> dict:
         return {"status": self.status, "success": self.success, "objective": self.objective,
                 "objective_kind": self.settings["objective"], "effort": self.effort,

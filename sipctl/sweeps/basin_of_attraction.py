@@ -40,6 +40,15 @@ class BasinResult:
     def done(self) -> np.ndarray:
         return self.status > 0
 
+    def plot(self, starts: Sequence[tuple[Sequence[float], str]] | None = None):
+        """The basin as ``sipctl sweep basin --plot`` draws it (:func:`sipctl.plots.basin_figure`),
+        Table I's starts marked by default."""
+        from sipctl import plots
+        from sipctl.presets import table1_starts
+
+        marks = table1_starts(PhysicalParams(**self.meta["params"])) if starts is None else starts
+        return plots.basin_figure(self, starts=marks)
+
     def to_dict(self) -> dict:
         """A JSON-ready summary."""
         d = self.done

@@ -45,6 +45,12 @@ class GainMap:
                 "stable_linearisation": self.stable_linearisation, "stable_boundary": self.stable_boundary,
                 "kp_min": self.kp_min, "k_min": np.array(self.k_min)}
 
+    def plot(self):
+        """The figure of ``sipctl sweep gains --plot`` (:func:`sipctl.plots.gain_map_figure`)."""
+        from sipctl import plots
+
+        return plots.gain_map_figure(self)
+
     def to_dict(self) -> dict:
         return {**self.meta, "points": int(self.stable_boundary.size),
                 "stable_points": int(self.stable_linearisation.sum()),

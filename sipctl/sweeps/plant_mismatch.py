@@ -43,6 +43,12 @@ class RobustnessResult:
     status: np.ndarray  # codes into STATUS
     meta: dict
 
+    def plot(self):
+        """The figure of ``sipctl sweep robustness --plot`` (:func:`sipctl.plots.robustness_figure`)."""
+        from sipctl import plots
+
+        return plots.robustness_figure(self)
+
     def to_dict(self) -> dict:
         d = self.status > 0
 

@@ -208,6 +208,12 @@ class DelayMarginResult:
     status: np.ndarray  # 0 pending, 1 done
     meta: dict
 
+    def plot(self):
+        """The figure of ``sipctl sweep delay --plot`` (:func:`sipctl.plots.delay_figure`)."""
+        from sipctl import plots
+
+        return plots.delay_figure(self)
+
     def to_dict(self) -> dict:
         """A JSON-ready summary: per controller and start, the margin (ms) and the bracket."""
         def ms(v: float) -> float | None:
@@ -302,6 +308,12 @@ class NoiseResult:
     peak_torque: np.ndarray  # max |tau| applied
     status: np.ndarray  # codes of sipctl.simulation.pool.STATUS: 0 pending, 1 ok, 2 diverged, 3 failed
     meta: dict
+
+    def plot(self):
+        """The figure of ``sipctl sweep noise --plot`` (:func:`sipctl.plots.noise_figure`)."""
+        from sipctl import plots
+
+        return plots.noise_figure(self)
 
     def to_dict(self) -> dict:
         """A JSON-ready summary per controller: success rate, final error (median, 95th

@@ -57,6 +57,12 @@ class BudgetResult:
     def done(self) -> np.ndarray:
         return self.status > 0
 
+    def plot(self):
+        """The figure of ``sipctl sweep budget --plot`` (:func:`sipctl.plots.budget_figure`)."""
+        from sipctl import plots
+
+        return plots.budget_figure(self)
+
     def success_rate(self) -> np.ndarray:
         """(C, B): the fraction of the finished starts that reached ``q_d`` (NaN: none finished)."""
         d = self.done.reshape(*self.done.shape[:2], -1)

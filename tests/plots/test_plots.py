@@ -214,3 +214,21 @@ def test_mp4_without_ffmpeg_names_gif(tmp_path, monkeypatch, table1_2):
 def test_other_suffixes_are_refused_before_the_run(tmp_path):
     assert_one_line_error(sipctl("simulate", "--t-final", "1000", "--animate", tmp_path / "a.avi"),
                           "must end in .gif or .mp4")
+
+
+def test_every_study_result_draws_its_own_figure(tmp_path):
+    """`BasinResult` had no .plot() (issue 22, point 7): each result of a study draws the
+    figure its command's --plot draws."""
+    import sipctl
+    from sipctl.sweeps import sampled
+
+    results = [sipctl.sweep_basin(controller="pd", grid=(2, 2), t_final=0.5),
+               sipctl.sweep_gains(grid=(3, 3)),
+               sipctl.sweep_robustness(controller="pd", n=2, t_final=0.5),
+               sipctl.sweep_budget(controllers=["pd"], tau_max=[1, 5], grid=(1, 2), t_final=0.5),
+               sampled.delay_margin(["pd"], starts=[((0.5, -0.5), "a")], t_final=0.5, d_max=0.01,
+                                    resolution=0.005),
+               sampled.noise(["pd"], q0=(0.5, -0.5), n=2, t_final=0.5)]
+    for res in results:
+        fig = res.plot()
+        assert fig.axes, type(res).__name__
