@@ -116,6 +116,14 @@ def parse_pair(value: str | list | tuple, name: str = "value") -> tuple[float, f
     return parse_number(parts[0], name), parse_number(parts[1], name)
 
 
+def parse_grid(value, name: str = "grid") -> tuple[int, int]:
+    """Two whole numbers >= 1 (``(100, 100)`` or ``"100 100"``), never truncated."""
+    parts = value.replace(",", " ").split() if isinstance(value, str) else list(value)
+    if len(parts) != 2:
+        raise ParameterError(f"{name} must be two integers, got {value!r}", name)
+    return parse_integer(parts[0], name, minimum=1), parse_integer(parts[1], name, minimum=1)
+
+
 MAX_DEGREES = 7200  # 20 turns: beyond it a whole number is not taken for degrees
 
 

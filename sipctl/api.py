@@ -16,9 +16,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from sipctl.angles import parse_integer, parse_number, parse_pair
+from sipctl.angles import parse_grid, parse_integer, parse_number, parse_pair
 from sipctl.errors import DomainWarning, ParameterError
 from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
+from sipctl.sweeps import STUDY_CONTROLLERS, TORQUE_BUDGETS
 
 if TYPE_CHECKING:
     from sipctl.model.equilibrium import Equilibrium
@@ -114,7 +115,7 @@ def sweep_gains(*, k_range=(0.5, 5.0), kp_range=(0.0, 40.0), grid=(60, 60), KB: 
     from sipctl.sweeps.gain_map import gains
 
     params = _physical(physical, "sweep gains")
-    nk, npp = _grid(grid)
+    nk, npp = parse_grid(grid)
     (k0, k1), (p0, p1) = parse_pair(k_range, "k_range"), parse_pair(kp_range, "kp_range")
     return gains(np.linspace(k0, k1, nk), np.linspace(p0, p1, npp), K_B=_optional(KB, "KB"),
                  K_V=_optional(KV, "KV"), params=params)
@@ -124,20 +125,17 @@ def _optional(value, name: str) -> float | None:
     return None if value is None else parse_number(value, name)
 
 
-def _grid(value, name: str = "grid") -> tuple[int, int]:
-    """Two whole numbers >= 1 (``(100, 100)`` or ``"100 100"``), never truncated."""
-    parts = value.replace(",", " ").split() if isinstance(value, str) else list(value)
-    if len(parts) != 2:
-        raise ParameterError(f"{name} must be two integers, got {value!r}", name)
-    return parse_integer(parts[0], name, minimum=1), parse_integer(parts[1], name, minimum=1)
+def _check_resume(out, resume: bool) -> None:
+    """``resume`` continues the file of ``out``: it needs one."""
+    if resume and out is None:
+        raise ParameterError("resume continues the file of out: give out", "resume", "out")
 
 
 def _sweep_spec(settings: dict, t_final, settle_tol, out, resume: bool, dask: str | None = None):
     from sipctl import settings as run
     from sipctl.laws import PythonLaw
 
-    if resume and out is None:
-        raise ParameterError("resume continues the file of out: give out", "resume", "out")
+    _check_resume(out, resume)
     spec = run.resolve({**settings, "t_final": t_final})
     if isinstance(spec.law, PythonLaw):
         raise ParameterError("sweeps run their batches in generated code: write the controller as a "
@@ -169,7 +167,7 @@ def sweep_basin(*, grid=(100, 100), th0_range=("-2*pi", "2*pi"), th1_range=("-6*
 
     for name, r in (("th0_range", th0_range), ("th1_range", th1_range)):
         warn_if_degrees(name, parse_pair(r, name))
-    return basin(spec.make_controller(), spec.params, grid=_grid(grid),
+    return basin(spec.make_controller(), spec.params, grid=parse_grid(grid),
                  th0_range=parse_pair(th0_range, "th0_range"), th1_range=parse_pair(th1_range, "th1_range"),
                  q_d=spec.q_d, t_final=spec.t_final, tol=tol, rtol=spec.rtol, atol=spec.atol,
                  dt_out=spec.dt, out=out, resume=resume, force=force, progress=progress, dask=dask)
@@ -213,7 +211,7 @@ def _study_settings(settings: dict, command: str, extra: tuple[str, ...] = ()) -
     return spec.params, spec.q_d, spec.dt, spec.rtol, spec.atol
 
 
-def sweep_budget(*, controllers=("ida-pbc", "pd", "fl", "lqr"), tau_max=(1, 2, 3, 4, 5, 10, 20, 50),
+def sweep_budget(*, controllers=STUDY_CONTROLLERS, tau_max=TORQUE_BUDGETS,
                  grid=(11, 11), th0_range=("-2*pi", "2*pi"), th1_range=("-6*pi", "6*pi"),
                  t_final: float | str = PAPER_HORIZON_S, settle_tol: float | str = SETTLE_TOL,
                  out: str | Path | None = None, resume: bool = False, force: bool = False,
@@ -227,10 +225,9 @@ def sweep_budget(*, controllers=("ida-pbc", "pd", "fl", "lqr"), tau_max=(1, 2, 3
     parameters, ``q_d``, ``dt``, ``rtol``, ``atol``."""
     from sipctl.sweeps.torque_budget import budget
 
-    if resume and out is None:
-        raise ParameterError("resume continues the file of out: give out", "resume", "out")
+    _check_resume(out, resume)
     params, q_d, dt, rtol, atol = _study_settings({**settings, "force": force}, "sweep budget")
-    return budget(controllers, params, tau_max=tau_max, grid=_grid(grid),
+    return budget(controllers, params, tau_max=tau_max, grid=parse_grid(grid),
                   th0_range=parse_pair(th0_range, "th0_range"), th1_range=parse_pair(th1_range, "th1_range"),
                   q_d=q_d, t_final=parse_number(t_final, "t_final"),
                   tol=parse_number(settle_tol, "settle_tol"), rtol=rtol, atol=atol, dt_out=dt, out=out,
@@ -247,10 +244,7 @@ def _study_sensor(settings: dict, rate, allowed: tuple[str, ...]):
     return run._sensor(given, rate) or Sensor()
 
 
-SENSOR = ("noise_std", "seed", "quantize", "delay", "velocity_filter", "velocity_cutoff")
-
-
-def sweep_delay(*, controllers=("ida-pbc", "pd", "fl", "lqr"), q0=None, control_rate: float | str = 200.0,
+def sweep_delay(*, controllers=STUDY_CONTROLLERS, q0=None, control_rate: float | str = 200.0,
                 d_max: float | str = 0.2, resolution: float | str = 1e-3,
                 t_final: float | str = PAPER_HORIZON_S, settle_tol: float | str = SETTLE_TOL,
                 out: str | Path | None = None, resume: bool = False, force: bool = False,
@@ -264,11 +258,12 @@ def sweep_delay(*, controllers=("ida-pbc", "pd", "fl", "lqr"), q0=None, control_
     ``seed``, ``quantize``, ``velocity_filter``, ``velocity_cutoff``)."""
     from sipctl.sweeps.sampled import delay_margin
 
-    if resume and out is None:
-        raise ParameterError("resume continues the file of out: give out", "resume", "out")
+    _check_resume(out, resume)
     if "delay" in settings:
         raise ParameterError("sweep delay: the delay is what it varies (up to d_max)", "delay", "d_max")
-    sensor_keys = tuple(k for k in SENSOR if k != "delay")
+    from sipctl.settings import SENSOR_KEYS
+
+    sensor_keys = tuple(k for k in SENSOR_KEYS if k != "delay")
     params, q_d, dt, rtol, atol = _study_settings({**settings, "force": force}, "sweep delay", sensor_keys)
     rate = parse_number(control_rate, "control_rate")
     starts = None
@@ -277,12 +272,13 @@ def sweep_delay(*, controllers=("ida-pbc", "pd", "fl", "lqr"), q0=None, control_
             return (isinstance(p, str) and len(p.replace(",", " ").split()) > 1) or (
                 not isinstance(p, str) and hasattr(p, "__len__"))
 
-        def is_start(p) -> bool:
-            return is_pair(p) or (isinstance(p, str) and p.strip().lower() == "q_sv")
-
-        pairs = list(q0) if not isinstance(q0, str) and all(is_start(p) for p in q0) and len(q0) else [q0]
         from sipctl.model.equilibrium import side_equilibrium
         from sipctl.presets import Q_SV
+
+        def is_start(p) -> bool:
+            return is_pair(p) or (isinstance(p, str) and p.strip().lower() == Q_SV)
+
+        pairs = list(q0) if not isinstance(q0, str) and all(is_start(p) for p in q0) and len(q0) else [q0]
 
         starts = []
         for p in pairs:
@@ -302,7 +298,7 @@ def sweep_delay(*, controllers=("ida-pbc", "pd", "fl", "lqr"), q0=None, control_
                         workers=parse_integer(workers, "workers", minimum=1), dask=dask)
 
 
-def sweep_noise(*, controllers=("ida-pbc", "pd", "fl", "lqr"), q0=None, n: int | str = 20,
+def sweep_noise(*, controllers=STUDY_CONTROLLERS, q0=None, n: int | str = 20,
                 control_rate: float | str = 200.0, t_final: float | str = PAPER_HORIZON_S,
                 settle_tol: float | str = SETTLE_TOL, out: str | Path | None = None, resume: bool = False,
                 force: bool = False,
@@ -314,14 +310,14 @@ def sweep_noise(*, controllers=("ida-pbc", "pd", "fl", "lqr"), q0=None, n: int |
     ...: ``sipctl sweep noise``. ``settings``: the physical parameters, ``q_d``, ``dt``,
     ``rtol``, ``atol``, and the sensor's (``noise_std``, ``seed``, ``quantize``, ``delay``,
     ``velocity_filter``, ``velocity_cutoff``)."""
+    from sipctl.settings import SENSOR_KEYS
     from sipctl.sweeps.sampled import noise
 
-    if resume and out is None:
-        raise ParameterError("resume continues the file of out: give out", "resume", "out")
-    params, q_d, dt, rtol, atol = _study_settings({**settings, "force": force}, "sweep noise", SENSOR)
+    _check_resume(out, resume)
+    params, q_d, dt, rtol, atol = _study_settings({**settings, "force": force}, "sweep noise", SENSOR_KEYS)
     rate = parse_number(control_rate, "control_rate")
     given = {"noise_std": (0.01, 0.01), **{k: v for k, v in settings.items() if v is not None}}
-    sensor = _study_sensor(given, rate, SENSOR)
+    sensor = _study_sensor(given, rate, SENSOR_KEYS)
     return noise(controllers, params, q0=None if q0 is None else parse_pair(q0, "q0"), sensor=sensor,
                  n=parse_integer(n, "n", minimum=1), seed=sensor.seed, control_rate=rate, q_d=q_d,
                  t_final=parse_number(t_final, "t_final"), tol=parse_number(settle_tol, "settle_tol"),

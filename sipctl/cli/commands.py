@@ -27,6 +27,7 @@ from sipctl.cli.parser import UsageError, build_parser, join_values, options_of
 from sipctl.cli.text import (
     aligned,
     by_controller_tables,
+    cell,
     eigenvalues_text,
     in_cli_terms,
     math_text,
@@ -237,16 +238,13 @@ def _optimal(args: argparse.Namespace) -> int:
 
 
 def _assess(args: argparse.Namespace) -> int:
-    from sipctl.angles import parse_integer, parse_number
+    from sipctl.angles import parse_grid, parse_integer, parse_number
     from sipctl.paper.assessment import assess, check_conditions
 
     realistic = check_conditions(args.tau_max, args.control_rate, args.noise_std, args.seed, args.quantize,
                                  args.delay)
     k = parse_number(args.k, "k")
-    parts = args.budget_grid.replace(",", " ").split()
-    grid = tuple(parse_integer(v, "budget_grid", minimum=1) for v in parts)
-    if len(grid) != 2:
-        raise ParameterError(f"--budget-grid takes two integers, got {args.budget_grid!r}", "budget_grid")
+    grid = parse_grid(args.budget_grid, "budget_grid")
     workers = default_workers() if args.workers is None else parse_integer(args.workers, "workers", minimum=1)
     res = assess(args.out, k=k, realistic=realistic, t_final=parse_number(args.t_final, "t_final"),
                  studies=not args.no_studies, budget_grid=grid, workers=workers,
@@ -282,14 +280,13 @@ def default_workers() -> int:
     return cores()
 
 
-def _study_settings(args: argparse.Namespace) -> dict:
-    """The run settings of a study over several controllers: the parameters (but the one it
-    varies), ``dt``, ``rtol``, ``qd``."""
+def _study_settings(args: argparse.Namespace, varied: tuple[str, ...] = ()) -> dict:
+    """The run settings of a study over several controllers: the parameters but those it
+    ``varied``, ``dt``, ``rtol``, ``qd``."""
     from sipctl.settings import PHYSICAL
 
-    keys = (*PHYSICAL, "dt", "rtol", "qd")
-    return {k: getattr(args, k) for k in keys if getattr(args, k, None) is not None
-            and not isinstance(getattr(args, k), list)}
+    keys = [k for k in (*PHYSICAL, "dt", "rtol", "qd") if k not in varied]
+    return {k: getattr(args, k) for k in keys if getattr(args, k, None) is not None}
 
 
 def _sweep(args: argparse.Namespace) -> int:
@@ -328,7 +325,7 @@ def _sweep(args: argparse.Namespace) -> int:
         elif args.sweep == "budget":
             result = api.sweep_budget(controllers=args.controllers, tau_max=args.tau_max, grid=args.grid,
                                       th0_range=args.th0_range, th1_range=args.th1_range, **common,
-                                      **_study_settings(args))
+                                      **_study_settings(args, varied=("tau_max",)))
         else:
             result = api.sweep_robustness(spread=args.spread, n=args.n, seed=args.seed, **common,
                                           **_sweep_settings(args))
@@ -350,9 +347,7 @@ def _sweep(args: argparse.Namespace) -> int:
         if "by_controller" in summary:
             per = summary["by_controller"]
             if args.sweep == "noise":  # one row per controller
-                rows = [[c, *("-" if row[k] is None else (f"{100 * row[k]:.1f} %" if k.endswith("_rate")
-                                                        else number(row[k])) for k in NOISE_FIELDS)]
-                        for c, row in per.items()]
+                rows = [[c, *(cell(k, row[k]) for k in NOISE_FIELDS)] for c, row in per.items()]
                 text = table(rows, ["", *NOISE_FIELDS.values()])
                 print("\n".join("  " + line for line in text.splitlines()))
             else:

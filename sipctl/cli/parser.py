@@ -16,6 +16,7 @@ from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
 from sipctl.model.catalogue import ControllerInfo, catalogue
 from sipctl.simulation.integrators import DEFAULT, INTEGRATORS
 from sipctl.simulation.sensors import VELOCITY
+from sipctl.sweeps import STUDY_CONTROLLERS, TORQUE_BUDGETS
 
 PAIR_OPTIONS = ("--q0", "--dq0", "--qd", "--box", "--grid", "--th0-range", "--th1-range", "--k-range",
                 "--kp-range", "--q-max", "--budget-grid")
@@ -266,12 +267,13 @@ def _sweep_parser(sub) -> None:
                                      "rest on a grid that settle at q_d by t-final (the law's torque clipped "
                                      "to tau_max, as every closed loop of sipctl clips it): success rate and "
                                      "basin area against tau_max, one curve per controller (--plot).")
-    u.add_argument("--controllers", nargs="+", metavar="NAME", default=["ida-pbc", "pd", "fl", "lqr"],
+    u.add_argument("--controllers", nargs="+", metavar="NAME", default=list(STUDY_CONTROLLERS),
                    help="the controllers, each with its paper gains for k: ida-pbc pd fl state-feedback ... "
                         "and lqr (state feedback with sipctl.control.lqr's gains, Q = diag(1, 1, 0.1, 0.1), "
-                        "R = 1) (default ida-pbc pd fl lqr)")
-    u.add_argument("--tau-max", nargs="+", metavar="N_M", default=["1", "2", "3", "4", "5", "10", "20", "50"],
-                   help="the actuator limits [N m], increasing; inf: no limit (default 1 2 3 4 5 10 20 50)")
+                        f"R = 1) (default {' '.join(STUDY_CONTROLLERS)})")
+    budgets = [f"{v:g}" for v in TORQUE_BUDGETS]
+    u.add_argument("--tau-max", nargs="+", metavar="N_M", default=budgets,
+                   help=f"the actuator limits [N m], increasing; inf: no limit (default {' '.join(budgets)})")
     _physical(u, without=("tau_max",))
     u.add_argument("--grid", metavar="'N0 N1'", default="11 11", help="starts per axis (default 11 11)")
     y = kinds.add_parser("delay", allow_abbrev=False,
@@ -288,9 +290,9 @@ def _sweep_parser(sub) -> None:
                                      "behind a noisy sensor, seeded --seed, --seed + 1, ...: the share that "
                                      "settle at q_d by t-final, and the final error max |q(T) - q_d|.")
     for p in (y, z):
-        p.add_argument("--controllers", nargs="+", metavar="NAME", default=["ida-pbc", "pd", "fl", "lqr"],
-                       help="the controllers, each with its paper gains for k, and lqr (default ida-pbc pd "
-                            "fl lqr)")
+        p.add_argument("--controllers", nargs="+", metavar="NAME", default=list(STUDY_CONTROLLERS),
+                       help="the controllers, each with its paper gains for k, and lqr (default "
+                            f"{' '.join(STUDY_CONTROLLERS)})")
         p.add_argument("--control-rate", metavar="HZ", default="200",
                        help="the law is evaluated this many times a second, its torque held (default 200)")
         _physical(p)
@@ -435,13 +437,21 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--out", metavar="DIR", default="assessment",
                    help="folder for report.md, assess.json, budget.png, delay.png (default assessment)")
     a.add_argument("--k", metavar="X", default="1", help="stiffness [N m/rad] (default 1: Table I tests 1-3)")
+    from sipctl.paper.assessment import REALISTIC  # the one statement of the realistic set
+
+    real = {k: " ".join(f"{v:g}" for v in x) if isinstance(x, tuple) else f"{x:g}"
+            for k, x in REALISTIC.settings().items()}
     g = a.add_argument_group("the realistic set")
-    g.add_argument("--tau-max", metavar="N_M", default="20", help="actuator limit [N m] (default 20)")
-    g.add_argument("--control-rate", metavar="HZ", default="200", help="the law's rate [Hz] (default 200)")
-    g.add_argument("--delay", metavar="S", default="0.005", help="sensor delay [s] (default 0.005)")
-    g.add_argument("--noise-std", metavar="'S0 S1'", default="0.01 0.01",
-                   help="noise on theta0 theta1 [rad] (default 0.01 0.01)")
-    g.add_argument("--seed", metavar="N", default="0", help="seed of the noise (default 0)")
+    g.add_argument("--tau-max", metavar="N_M", default=real["tau_max"],
+                   help=f"actuator limit [N m] (default {real['tau_max']})")
+    g.add_argument("--control-rate", metavar="HZ", default=real["control_rate"],
+                   help=f"the law's rate [Hz] (default {real['control_rate']})")
+    g.add_argument("--delay", metavar="S", default=real["delay"],
+                   help=f"sensor delay [s] (default {real['delay']})")
+    g.add_argument("--noise-std", metavar="'S0 S1'", default=real["noise_std"],
+                   help=f"noise on theta0 theta1 [rad] (default {real['noise_std']})")
+    g.add_argument("--seed", metavar="N", default=real["seed"],
+                   help=f"seed of the noise (default {real['seed']})")
     g.add_argument("--quantize", metavar="RAD", help="angles quantised to this (default: not)")
     a.add_argument("--t-final", metavar="S", default=f"{PAPER_HORIZON_S:g}",
                    help=f"horizon of every run [s] (default {PAPER_HORIZON_S:g})")
@@ -478,7 +488,7 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument("--objective", choices=("effort", "l1", "time"), default="effort",
                    help="effort: int tau^2 dt (default); l1: int |tau| dt; time: the least T (needs "
                         "--tau-max)")
-    o.add_argument("--warm", choices=("line", "ida-pbc", "pd", "fl", "lqr"), default="line",
+    o.add_argument("--warm", choices=("line", *STUDY_CONTROLLERS), default="line",
                    help="initial guess: a straight line at rest (default) or a controller's run")
     o.add_argument("--q-max", metavar="'A B'",
                    help="bounds on |theta0|, |theta1| [rad] (default: the quadrature's inner box, 5 pi, "

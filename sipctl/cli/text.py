@@ -89,6 +89,13 @@ def table(rows: Sequence[Sequence[str]], header: Sequence[str]) -> str:
                      for r in [header, *rows])
 
 
+def cell(key: str, value) -> str:
+    """One result of a study in a table: ``-`` for none, rates in percent."""
+    if value is None:
+        return "-"
+    return f"{100 * value:.1f} %" if key.endswith("_rate") else number(value)
+
+
 def by_controller_tables(per: Mapping[str, Mapping[str, Mapping]], fields: Mapping[str, str],
                          column: str) -> str:
     """A study's results per controller (rows) and per value of what it varies (columns, named
@@ -98,12 +105,7 @@ def by_controller_tables(per: Mapping[str, Mapping[str, Mapping]], fields: Mappi
         cols = list(next(iter(per.values())))
         rows = []
         for name, row in per.items():
-            cells = []
-            for c in cols:
-                v = row[c].get(key)
-                rate = key.endswith("_rate")
-                cells.append("-" if v is None else (f"{100 * v:.1f} %" if rate else number(v)))
-            rows.append([name, *cells])
+            rows.append([name, *(cell(key, row[c].get(key)) for c in cols)])
         out.append(f"  {title}:\n" + "\n".join("    " + line for line in
                                                 table(rows, [f"{column} =", *cols]).splitlines()))
     return "\n".join(out)

@@ -42,6 +42,7 @@ from sipctl.errors import ParameterError
 from sipctl.model.catalogue import catalogue, controller, model
 from sipctl.params import PhysicalParams
 from sipctl.simulation.divergence import DIVERGENCE_BOUND
+from sipctl.sweeps import STUDY_CONTROLLERS
 
 SQ6 = math.sqrt(6.0)
 RADAU_C = np.array([(4 - SQ6) / 10, (4 + SQ6) / 10, 1.0])  # the nodes of Radau IIA, 3 stages
@@ -49,7 +50,7 @@ RADAU_A = np.array([[(88 - 7 * SQ6) / 360, (296 - 169 * SQ6) / 1800, (-2 + 3 * S
                     [(296 + 169 * SQ6) / 1800, (88 + 7 * SQ6) / 360, (-2 - 3 * SQ6) / 225],
                     [(16 - SQ6) / 36, (16 + SQ6) / 36, 1 / 9]])
 OBJECTIVES = ("effort", "l1", "time")
-WARM_STARTS = ("line", "ida-pbc", "pd", "fl", "lqr")
+WARM_STARTS = ("line", *STUDY_CONTROLLERS)
 SHOOTING_TOL = 1e-10  # CVODES's rtol = atol on each interval of the multiple shooting
 INTERVALS = 50  # intervals of held torque, by default (CLI and API)
 VERIFY_TOL = 1e-3  # max |x(T) - x_d| of the re-simulated optimum that counts as reaching q_d
@@ -87,7 +88,7 @@ class OptimalResult:
         last one repeated at ``T`` (``control_interpolation = "zoh"``)."""
         return np.column_stack([self.t, self.x, np.r_[self.u, self.u[-1:]]])
 
-    def plot(self, compare: Sequence[str] = ("ida-pbc", "pd", "fl", "lqr")):
+    def plot(self, compare: Sequence[str] = STUDY_CONTROLLERS):
         """The figure of ``sipctl optimal --plot``: the optimum beside ``compare``'s runs from
         its start over its horizon (:func:`sipctl.plots.optimal_figure`)."""
         from sipctl import plots
@@ -112,6 +113,11 @@ def _dynamics() -> tuple[ca.Function, tuple[float, float]]:
     return rules[0][1], box
 
 
+def _interp(t_new: np.ndarray, t: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """The states ``X`` (one row per time of ``t``) linearly interpolated at ``t_new``."""
+    return np.column_stack([np.interp(t_new, t, X[:, i]) for i in range(X.shape[1])])
+
+
 def _warm(kind: str, params: PhysicalParams, x0: np.ndarray, q_d,
           t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Initial states at the nodes and torques: a straight line at rest, or a controller's run."""
@@ -120,14 +126,13 @@ def _warm(kind: str, params: PhysicalParams, x0: np.ndarray, q_d,
     if kind == "line":
         s = (t / t[-1])[:, None]
         return (1 - s) * x0 + s * xT, np.zeros(n)
-    from sipctl.model import linear
     from sipctl.simulation.runner import simulate
+    from sipctl.sweeps.common import study_controllers
 
-    ctrl = linear.lqr_controller(params) if kind == "lqr" else controller(kind, None, params)
+    (_, ctrl), = study_controllers([kind], params)
     h = t[1] - t[0]
     tr = simulate(ctrl, params, x0[:len(q_d)], x0[len(q_d):], q_d=q_d, t_final=float(t[-1]), dt_out=h)
-    X = np.array([np.interp(t, tr.t, tr.x[:, i]) for i in range(tr.x.shape[1])]).T
-    return X, np.interp(t[:-1], tr.t, tr.tau)
+    return _interp(t, tr.t, tr.x), np.interp(t[:-1], tr.t, tr.tau)
 
 
 def _solve(params: PhysicalParams, x0: np.ndarray, xT: np.ndarray, T: float, n: int, tau_max: float,
@@ -162,7 +167,7 @@ def _solve(params: PhysicalParams, x0: np.ndarray, xT: np.ndarray, T: float, n: 
         opti.subject_to(ca.vec(X[:, 1:] - XC[:, 2::3]) == 0)
         tg = np.linspace(0, 1, n + 1)
         tc = ((np.arange(n)[:, None] + RADAU_C[None, :]) / n).ravel()
-        opti.set_initial(XC, np.array([np.interp(tc, tg, Xg[:, i]) for i in range(nx)]))
+        opti.set_initial(XC, _interp(tc, tg, Xg).T)
         for i, b in enumerate(bounds):
             if math.isfinite(b):
                 opti.subject_to(opti.bounded(-b, XC[i, :], b))
@@ -284,7 +289,6 @@ def optimal(params: PhysicalParams | None = None, q0: Sequence[float] = (0.0, 0.
         raise ParameterError(f"q_max must be positive and within the inner quadrature rule's box "
                              f"{[round(b, 4) for b in box]} rad, got {qb.tolist()}", "q_max")
     x0, xT = np.r_[q0, dq0], np.r_[q_d, np.zeros(nq)]
-    nx = len(x0)
     for name, x in (("q0", q0), ("q_d", q_d)):
         if np.any(np.abs(x) > qb):
             raise ParameterError(f"{name} = {x.tolist()} is outside |q| <= {qb.tolist()} (q_max, or the "
@@ -339,7 +343,7 @@ def optimal(params: PhysicalParams | None = None, q0: Sequence[float] = (0.0, 0.
     if refine and rc["success"]:
         say(f"mesh check: collocation on {2 * n} intervals")
         t2 = np.linspace(0.0, rc["T"], 2 * n + 1)
-        X2 = np.array([np.interp(t2, t, rc["X"][:, i]) for i in range(nx)]).T
+        X2 = _interp(t2, t, rc["X"])
         r2 = _solve(params, x0, xT, rc["T"], 2 * n, tau_max, objective, (X2, np.repeat(rc["U"], 2)), bounds,
                     max_iter, tol)
         change = abs(r2["objective"] - rc["objective"]) / max(abs(rc["objective"]), 1e-300)
@@ -359,17 +363,16 @@ def optimal(params: PhysicalParams | None = None, q0: Sequence[float] = (0.0, 0.
     return res
 
 
-def compare_runs(res: OptimalResult, controllers: Sequence[str] = ("ida-pbc", "pd", "fl", "lqr")) -> dict:
+def compare_runs(res: OptimalResult, controllers: Sequence[str] = STUDY_CONTROLLERS) -> dict:
     """The controllers' runs from the optimum's start over its horizon, on the same plant (its
     actuator limit too): what :func:`sipctl.plots.optimal.optimal_figure` draws beside it."""
-    from sipctl.model import linear
     from sipctl.simulation.runner import simulate
+    from sipctl.sweeps.common import study_controllers
 
     s = res.settings
     params = PhysicalParams(**s["params"])
     out = {}
-    for name in controllers:
-        ctrl = linear.lqr_controller(params) if name == linear.LQR else controller(name, None, params)
+    for name, ctrl in study_controllers(list(controllers), params):
         out[name] = simulate(ctrl, params, s["q0"], s["dq0"], q_d=s["q_d"], t_final=float(res.t[-1]),
                              dt_out=min(0.01, float(res.t[-1]) / 100))
     return out

@@ -32,8 +32,8 @@ from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
 from sipctl.model import linear
 from sipctl.params import PhysicalParams
 from sipctl.presets import table1_starts
+from sipctl.sweeps import STUDY_CONTROLLERS
 
-CONTROLLERS = ("ida-pbc", "pd", "fl", "lqr")
 DELAY_MAX, DELAY_RESOLUTION = 0.2, 1e-3  # s: the delay margin's bracket and bisection tolerance
 
 
@@ -162,7 +162,8 @@ HEADER = ["controller", "start", "settles (0.05 rad)", "RMSE theta0, theta1 [rad
 
 
 def assess(out_dir: str | Path | None = None, k: float = 1.0, realistic: Conditions = REALISTIC,
-           controllers: Sequence[str] = CONTROLLERS, t_final: float = PAPER_HORIZON_S, studies: bool = True,
+           controllers: Sequence[str] = STUDY_CONTROLLERS, t_final: float = PAPER_HORIZON_S,
+           studies: bool = True,
            budget_grid: tuple[int, int] = (7, 7), delay_max: float = DELAY_MAX,
            delay_resolution: float = DELAY_RESOLUTION, workers: int = 1,
            progress: Callable[[str], None] | None = None) -> Assessment:

@@ -1,9 +1,17 @@
 """Studies over thousands of closed-loop runs: the basin of attraction
 (:mod:`~sipctl.sweeps.basin_of_attraction`), the Fig. 3 gain map (:mod:`~sipctl.sweeps.gain_map`)
-and robustness to plant error (:mod:`~sipctl.sweeps.plant_mismatch`); their files
-(:mod:`~sipctl.sweeps.store`) and where they run (:mod:`~sipctl.sweeps.cluster`)."""
+and robustness to plant error (:mod:`~sipctl.sweeps.plant_mismatch`); under limits, the torque
+budget (:mod:`~sipctl.sweeps.torque_budget`), the delay margin and noise
+(:mod:`~sipctl.sweeps.sampled`); their files (:mod:`~sipctl.sweeps.store`) and where they run
+(:mod:`~sipctl.sweeps.cluster`).
+
+The defaults of the studies under limits live here, where the CLI reads them without loading
+the sweeps."""
 
 from sipctl._lazy import attach
+
+STUDY_CONTROLLERS = ("ida-pbc", "pd", "fl", "lqr")  # the paper's three laws and the LQR design
+TORQUE_BUDGETS = (1.0, 2.0, 3.0, 4.0, 5.0, 10.0, 20.0, 50.0)  # N m: sweep budget's limits
 
 __getattr__, __dir__ = attach(__name__, {
     "basin": "sipctl.sweeps.basin_of_attraction:basin",

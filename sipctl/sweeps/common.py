@@ -103,11 +103,13 @@ def study_controllers(entries, params: PhysicalParams,
         elif isinstance(e, str) and e.strip() == linear.LQR:
             item = (linear.LQR, linear.lqr_controller(model_params))
         elif isinstance(e, str):
-            known = catalogue().controllers
-            if not any(e.strip() in (c.name, c.label) for c in known.values()):
-                raise ParameterError(f"unknown controller {e!r}; choose from "
-                                     f"{', '.join([*catalogue().labels, linear.LQR])}", "controllers")
-            c = controller(e.strip(), None, model_params)
+            try:
+                info = catalogue().controller(e.strip())
+            except ParameterError:  # the catalogue's choices, and the studies' own lqr
+                choices = ", ".join([*catalogue().labels, linear.LQR])
+                raise ParameterError(f"unknown controller {e!r}; choose from {choices}",
+                                     "controllers") from None
+            c = controller(info, None, model_params)
             item = (c.label, c)
         else:
             raise ParameterError(f"a controller is a name, 'lqr', a sipctl.laws.Law or a Controller, "

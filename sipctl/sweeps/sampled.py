@@ -40,7 +40,7 @@ from sipctl.model.catalogue import Controller
 from sipctl.params import PhysicalParams
 from sipctl.simulation.runner import simulate
 from sipctl.simulation.sensors import Sensor
-from sipctl.sweeps import store
+from sipctl.sweeps import STUDY_CONTROLLERS, store
 from sipctl.sweeps.common import (
     SWEEP_T_FINAL,
     Progress,
@@ -62,9 +62,8 @@ def _run(ctrl: Controller, params: PhysicalParams, q0, sensor: Sensor, options: 
 
 
 def _summary(traj) -> dict:
-    q_d = np.asarray(traj.q_d)
     return {"settled": bool(traj.reached), "time_to_reach": np.nan if traj.settle_time is None else
-            float(traj.settle_time), "final_error": float(np.max(np.abs(traj.x[-1, :len(q_d)] - q_d))),
+            float(traj.settle_time), "final_error": traj.final_error,
             "rmse": np.asarray(traj.rmse, dtype=float), "peak_torque": float(traj.peak_torque),
             "status": {"ok": 1, "diverged": 2}.get(traj.status, 3)}
 
@@ -231,15 +230,16 @@ def max_tries(d_max: float, resolution: float) -> int:
     return 2 + max(0, math.ceil(math.log2(d_max / resolution)))
 
 
-def delay_margin(controllers: Sequence = ("ida-pbc", "pd", "fl", "lqr"), params: PhysicalParams | None = None,
+def delay_margin(controllers: Sequence = STUDY_CONTROLLERS,
+                 params: PhysicalParams | None = None,
                  starts: Sequence[tuple[Sequence[float], str]] | None = None,
                  control_rate: float = DEFAULT_RATE, sensor: Sensor | None = None,
                  d_max: float = DEFAULT_D_MAX, resolution: float = DEFAULT_RESOLUTION,
                  q_d: Sequence[float] = (0.0, 0.0), t_final: float = SWEEP_T_FINAL, tol: float = SETTLE_TOL,
                  rtol: float = 1e-6, atol: float = 1e-6, dt_out: float = 0.01,
                  out: str | Path | None = None, resume: bool = False, force: bool = False,
-          progress: Progress | None = None,
-                 workers: int = 1, dask: str | None = None) -> DelayMarginResult:
+                 progress: Progress | None = None, workers: int = 1,
+                 dask: str | None = None) -> DelayMarginResult:
     """The delay margin of each controller from each start (module docstring).
 
     ``starts``: ``(q0, label)`` pairs at rest (default: Table I's three starts for ``params.k``,
@@ -278,6 +278,7 @@ def delay_margin(controllers: Sequence = ("ida-pbc", "pd", "fl", "lqr"), params:
               "margin": np.full(n_c * n_s, np.nan), "failing": np.full(n_c * n_s, np.nan),
               "tried": np.full((n_c * n_s, m), np.nan), "settled": np.zeros((n_c * n_s, m), dtype=bool),
               "final_error": np.full(n_c * n_s, np.nan), "status": np.zeros(n_c * n_s, dtype=np.int8)}
+
     def record(g: int, r: dict) -> None:
         arrays["margin"][g], arrays["failing"][g] = r["margin"], r["failing"]
         arrays["tried"][g, :len(r["tried"])] = r["tried"]
@@ -333,7 +334,7 @@ class NoiseResult:
         return {**self.meta, "runs": int((self.status > 0).sum()), "by_controller": per}
 
 
-def noise(controllers: Sequence = ("ida-pbc", "pd", "fl", "lqr"), params: PhysicalParams | None = None,
+def noise(controllers: Sequence = STUDY_CONTROLLERS, params: PhysicalParams | None = None,
           q0: Sequence[float] | None = None, sensor: Sensor | None = None, n: int = 20, seed: int = 0,
           control_rate: float = DEFAULT_RATE, q_d: Sequence[float] = (0.0, 0.0),
           t_final: float = SWEEP_T_FINAL, tol: float = SETTLE_TOL, rtol: float = 1e-6, atol: float = 1e-6,

@@ -209,6 +209,11 @@ def load(path: str | Path) -> tuple[dict, dict[str, np.ndarray]]:
     return meta, arrays
 
 
+def _changed(meta: dict, old: dict) -> str:
+    """The settings two ``meta`` differ in, named."""
+    return ", ".join(sorted(str(k) for k in set(meta) | set(old) if meta.get(k) != old.get(k)))
+
+
 def check_overwrite(path: Path | None, meta: dict, force: bool = False) -> None:
     """Refuse, in one line, to start a sweep afresh over a file that holds unfinished work: a
     sweep file with pending runs or written with other settings, or a file that is not a sweep
@@ -227,8 +232,8 @@ def check_overwrite(path: Path | None, meta: dict, force: bool = False) -> None:
         raise ParameterError(f"{path} holds a sweep with {pending} runs not done; --resume continues it, "
                              "--force overwrites it", "out", "resume", "force")
     if old_meta != meta:
-        diff = sorted(str(k) for k in set(meta) | set(old_meta) if meta.get(k) != old_meta.get(k))
-        raise ParameterError(f"{path} holds a finished sweep with other settings ({', '.join(diff)}); "
+        raise ParameterError(f"{path} holds a finished sweep with other settings "
+                             f"({_changed(meta, old_meta)}); "
                              "--force overwrites it, or choose another --out", "out", "force")
 
 
@@ -253,8 +258,7 @@ def resume_into(path: Path | None, resume: bool, meta: dict, arrays: dict[str, n
         return ParameterError(f"cannot resume {path}: {reason}; delete it, or start afresh without resuming")
 
     if old_meta != meta:
-        diff = sorted(str(k) for k in set(meta) | set(old_meta) if meta.get(k) != old_meta.get(k))
-        raise refuse(f"it was written with different settings ({', '.join(diff)})")
+        raise refuse(f"it was written with different settings ({_changed(meta, old_meta)})")
     if described:  # format version 2: shaped, with the entries that describe them
         expected = describe(meta, arrays)
         bad = sorted(k for k in set(described) | set(expected)

@@ -23,7 +23,7 @@ from sipctl.errors import ParameterError
 from sipctl.metrics import SETTLE_TOL
 from sipctl.params import PhysicalParams
 from sipctl.simulation.divergence import DIVERGENCE_BOUND
-from sipctl.sweeps import store
+from sipctl.sweeps import STUDY_CONTROLLERS, TORQUE_BUDGETS, store
 from sipctl.sweeps.cluster import run_pool
 from sipctl.sweeps.common import (
     SWEEP_T_FINAL,
@@ -33,9 +33,6 @@ from sipctl.sweeps.common import (
     recorder,
     study_controllers,
 )
-
-DEFAULT_BUDGETS = (1.0, 2.0, 3.0, 4.0, 5.0, 10.0, 20.0, 50.0)  # N m; inf: no limit
-DEFAULT_CONTROLLERS = ("ida-pbc", "pd", "fl", "lqr")
 
 
 @dataclass
@@ -151,13 +148,13 @@ def parse_budgets(values: Sequence[float | str] | str) -> np.ndarray:
     return b
 
 
-def budget(controllers: Sequence = DEFAULT_CONTROLLERS, params: PhysicalParams | None = None,
-           tau_max: Sequence[float | str] | str = DEFAULT_BUDGETS, grid: tuple[int, int] = (11, 11),
+def budget(controllers: Sequence = STUDY_CONTROLLERS, params: PhysicalParams | None = None,
+           tau_max: Sequence[float | str] | str = TORQUE_BUDGETS, grid: tuple[int, int] = (11, 11),
            th0_range: tuple[float, float] = (-2 * math.pi, 2 * math.pi),
            th1_range: tuple[float, float] = (-6 * math.pi, 6 * math.pi),
            q_d: Sequence[float] = (0.0, 0.0), t_final: float = SWEEP_T_FINAL, tol: float = SETTLE_TOL,
            out: str | Path | None = None, resume: bool = False, force: bool = False,
-          progress: Progress | None = None,
+           progress: Progress | None = None,
            rtol: float = 1e-6, atol: float = 1e-6, dt_out: float = 0.01,
            dask: str | None = None) -> BudgetResult:
     """The basin of attraction of ``q_d`` per controller and actuator limit ``tau_max``.

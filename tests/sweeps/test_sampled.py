@@ -166,8 +166,7 @@ def test_starts_that_repeat_are_refused_and_labels_stay_apart():
 
 def test_a_diverged_noisy_run_is_stored_as_diverged():
     class Run:
-        q_d, reached, settle_time, rmse, peak_torque = np.zeros(2), False, None, np.ones(2), 1.0
-        x = np.ones((3, 4))
+        reached, settle_time, rmse, peak_torque, final_error = False, None, np.ones(2), 1.0, 1.0
 
     for status, code in (("ok", 1), ("diverged", 2), ("failed", 3)):
         Run.status = status
