@@ -62,6 +62,13 @@ def control_cost(t: np.ndarray, tau: np.ndarray) -> float:
     return float(abs(np.trapezoid(tau, t))) if len(t) > 1 else 0.0
 
 
+def effort(t: np.ndarray, tau: np.ndarray) -> float:
+    """``int tau^2 dt`` by the trapezoidal rule on the samples: what the optimal swing-up
+    minimises (:mod:`sipctl.ocp.collocation`) [N^2 m^2 s]."""
+    tau = np.asarray(tau, dtype=float)
+    return float(np.trapezoid(tau**2, t)) if len(t) > 1 else 0.0
+
+
 def peak_torque(tau: np.ndarray) -> float:
     """``max |tau|`` over the samples (0 for none)."""
     return float(np.max(np.abs(tau))) if len(tau) else 0.0

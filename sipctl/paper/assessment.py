@@ -113,10 +113,9 @@ def run_one(settings: dict) -> dict:
     from sipctl.api import simulate
 
     tr = simulate(**settings)
-    t, tau = tr.t, tr.tau
     return {"status": tr.status, "settled": bool(tr.reached), "settle_time_s": tr.settle_time,
             "rmse": [float(v) for v in tr.rmse], "cost": tr.control_cost,
-            "tau_squared": float(np.trapezoid(tau**2, t)) if len(t) > 1 else 0.0,
+            "tau_squared": tr.effort,
             "peak_torque": tr.peak_torque, "peak_commanded_torque": float(np.max(np.abs(tr.commanded))),
             "time_saturated_s": tr.time_saturated, "final_error": tr.final_error, "t_end": tr.t_end}
 

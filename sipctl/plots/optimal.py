@@ -19,8 +19,7 @@ def optimal_figure(res, runs: Mapping[str, object] = ()) -> Figure:
     axes = fig.subplots(3, 1, sharex=True)
     runs = dict(runs)
     for i, (name, tr) in enumerate(runs.items()):
-        effort = float(np.trapezoid(tr.tau**2, tr.t))
-        label = f"{name}: {effort:.3g} N$^2$m$^2$s" + ("" if tr.reached else ", not settled")
+        label = f"{name}: {tr.effort:.3g} N$^2$m$^2$s" + ("" if tr.reached else ", not settled")
         for j in range(2):
             axes[j].plot(tr.t, tr.q[:, j], color=f"C{i + 1}", lw=1, label=label if j == 0 else None)
         axes[2].plot(tr.t, tr.tau, color=f"C{i + 1}", lw=1)

@@ -124,6 +124,11 @@ class Trajectory:
         return metrics.control_cost(self.t, self.tau)
 
     @property
+    def effort(self) -> float:
+        """``int tau^2 dt`` by the trapezoidal rule [N^2 m^2 s] (:func:`sipctl.metrics.effort`)."""
+        return metrics.effort(self.t, self.tau)
+
+    @property
     def peak_torque(self) -> float:
         """``max |tau|`` over the output samples [N m]."""
         return metrics.peak_torque(self.tau)
