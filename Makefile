@@ -54,6 +54,7 @@ demo: $(RUNTIME_STAMP)
 bench: $(RUNTIME_STAMP)
 	$(PY) -m benchmarks
 	$(PY) -m benchmarks.laws
+	$(PY) -m benchmarks.nmpc
 
 lint: $(TEST_STAMP)
 	$(VENV)/bin/ruff check derive sipctl tests benchmarks

@@ -5,14 +5,17 @@ command as keywords and shares its defaults (:mod:`sipctl.api`):
 
 - :func:`simulate` -> :class:`Trajectory` (``sipctl simulate``), :func:`scenarios`;
 - :func:`equilibria` (``sipctl equilibria``), :func:`stability` (``sipctl stability``);
-- :func:`optimal` (``sipctl optimal``): the open-loop optimal swing-up, the yardstick;
+- :func:`optimal` (``sipctl optimal``): the open-loop optimal swing-up; :func:`yardstick`
+  (``sipctl yardstick``): the optimum beside every controller, and the Pareto front;
 - :func:`sweep_basin`, :func:`sweep_gains`, :func:`sweep_robustness`, and under limits
   :func:`sweep_budget`, :func:`sweep_delay`, :func:`sweep_noise` (``sipctl sweep ...``);
 - :class:`PhysicalParams`: the model's parameters;
 - :class:`ParameterError`: what bad settings raise (the errors are in :mod:`sipctl.errors`);
 - :class:`Law` (:mod:`sipctl.laws`): a control law of one's own as CasADi expressions,
   compiled at run time and run like the built-in ones (``simulate(controller=law)``); any
-  Python callable ``tau(t, x)`` works too, on SciPy (the slow, general path).
+  Python callable ``tau(t, x)`` works too, on SciPy (the slow, general path);
+- :class:`NMPC`, :class:`NMPCSettings` (:mod:`sipctl.ocp.nmpc`): nonlinear model predictive
+  control, a sampled controller (``simulate(controller="nmpc")`` or ``controller=NMPC(...)``).
 
 The runtime loads only the functions that ``make derive`` generated into ``generated/``
 (never SymPy). Behind the API, one subpackage per part of the work (README, Architecture):
@@ -29,13 +32,16 @@ __version__ = "0.1.0"
 
 _API = {name: f"sipctl.api:{name}" for name in ("equilibria", "optimal", "scenarios", "simulate",
                                                  "stability", "sweep_basin", "sweep_budget", "sweep_delay",
-                                                 "sweep_gains", "sweep_noise", "sweep_robustness")}
+                                                 "sweep_gains", "sweep_noise", "sweep_robustness",
+                                                 "yardstick")}
 _SUBPACKAGES = {name: f"sipctl.{name}" for name in
                 ("api", "angles", "cli", "control", "errors", "export", "io", "laws", "limits", "metrics",
                  "model", "ocp", "outputs", "paper", "params", "plots", "presets", "settings", "simulation",
                  "sweeps")}
-__all__ = ["Law", "ParameterError", "PhysicalParams", "Trajectory", *sorted(_API), "__version__"]
+__all__ = ["Law", "NMPC", "NMPCSettings", "ParameterError", "PhysicalParams", "Trajectory", *sorted(_API),
+           "__version__"]
 __getattr__, __dir__ = attach(__name__, {
     **_API, **_SUBPACKAGES, "Law": "sipctl.laws:Law", "ParameterError": "sipctl.errors:ParameterError",
+    "NMPC": "sipctl.ocp.nmpc:NMPC", "NMPCSettings": "sipctl.ocp.nmpc:NMPCSettings",
     "PhysicalParams": "sipctl.params:PhysicalParams", "Trajectory": "sipctl.simulation.trajectory:Trajectory",
 })

@@ -326,8 +326,9 @@ def sweep_noise(*, controllers=STUDY_CONTROLLERS, q0=None, n: int | str = 20,
 
 
 def optimal(scenario: str | None = None, *, t_final: float | str = 10.0, intervals: int | str = 50,
-            objective: str = "effort", warm: str = "line", q_max=None, refine: bool = True,
-            shooting: bool = True, progress: Callable[[str], None] | None = None, **settings):
+            objective: str = "effort", warm="line", q_max=None, refine: bool = True,
+            shooting: bool = True, substeps: int | str = 1, progress: Callable[[str], None] | None = None,
+            **settings):
     """The open-loop optimal swing-up from the start of ``scenario`` (or ``q0``, ``dq0``) to
     ``q_d`` at rest in ``t_final`` seconds, with ``|tau| <= tau_max``: ``sipctl optimal``
     (:func:`sipctl.ocp.collocation.optimal`). ``settings``: the physical parameters,
@@ -347,4 +348,36 @@ def optimal(scenario: str | None = None, *, t_final: float | str = 10.0, interva
                  t_final=parse_number(t_final, "t_final"),
                  intervals=parse_integer(intervals, "intervals", minimum=1), objective=objective, warm=warm,
                  q_max=None if q_max is None else parse_pair(q_max, "q_max"), refine=refine,
-                 shooting=shooting, progress=progress)
+                 shooting=shooting, substeps=parse_integer(substeps, "substeps", minimum=1),
+                 progress=progress)
+
+
+def yardstick(*, k: float | str = 1.0, t_final: float | str | None = None, tau_grid=None, controllers=None,
+              intervals: int | str | None = None, substeps: int | str | None = None, pareto: bool = True,
+              pareto_horizons=None, pareto_tau=None, workers: int | str = 1,
+              out: str | Path | None = None, progress: Callable[[str], None] | None = None):
+    """The optimum beside the controllers over Table I's starts and a grid of actuator limits,
+    and the Pareto front of the optimal effort against the horizon: ``sipctl yardstick``
+    (:func:`sipctl.ocp.yardstick.yardstick`, whose defaults the ``None`` here stand for)."""
+    from sipctl.ocp import yardstick as ys
+
+    t_final = ys.T_FINAL if t_final is None else t_final
+    tau_grid = ys.TAU_GRID if tau_grid is None else tau_grid
+    intervals = ys.INTERVALS if intervals is None else intervals
+    substeps = ys.SUBSTEPS if substeps is None else substeps
+    pareto_horizons = ys.PARETO_HORIZONS if pareto_horizons is None else pareto_horizons
+    pareto_tau = ys.PARETO_TAU if pareto_tau is None else pareto_tau
+
+    def numbers(values, name: str) -> tuple:
+        parts = values.replace(",", " ").split() if isinstance(values, str) else list(values)
+        return tuple(None if v is None or (isinstance(v, str) and v.strip().lower() == "none")
+                     else parse_number(v, name) for v in parts)
+
+    return ys.yardstick(k=parse_number(k, "k"), t_final=parse_number(t_final, "t_final"),
+                        tau_grid=numbers(tau_grid, "tau_grid"),
+                        controllers=ys.CONTROLLERS if controllers is None else tuple(controllers),
+                        intervals=parse_integer(intervals, "intervals", minimum=4),
+                        substeps=parse_integer(substeps, "substeps", minimum=1, maximum=64), pareto=pareto,
+                        pareto_horizons=tuple(v for v in numbers(pareto_horizons, "pareto_horizons")),
+                        pareto_tau=numbers(pareto_tau, "pareto_tau"),
+                        workers=parse_integer(workers, "workers", minimum=1), out_dir=out, progress=progress)

@@ -81,6 +81,19 @@ def _target_mode(path: Path) -> tuple[Path, int | None]:
     return target, mode
 
 
+def make_folder(path: str | Path) -> Path:
+    """The output folder ``path``, created with its parents if missing; :class:`OutputError` if
+    it is something else or cannot be created (``reproduce``, ``assess``, ``yardstick``)."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise OutputError(f"cannot write into {path}: it is not a directory")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise OutputError(f"cannot create {path}: {err.strerror or err}") from None
+    return path
+
+
 def check_writable(path: str | Path, suffixes: tuple[str, ...] | None = None) -> Path:
     """``path`` as a :class:`Path` if a regular file can be written there (before any work
     is done); :class:`OutputError` with the reason otherwise."""

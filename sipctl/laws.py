@@ -114,7 +114,7 @@ class Law:
         if not isinstance(self.name, str) or not _NAME.match(self.name):
             raise ParameterError(f"a law's name must be lower case letters, digits and _, got {self.name!r}")
         known = catalogue().controllers.get(self.name)
-        if self.name == PYTHON or (known is not None and known.builtin) or any(
+        if self.name in (PYTHON, "nmpc") or (known is not None and known.builtin) or any(
                 c.label == self.name for c in catalogue().controllers.values() if c.builtin):
             raise ParameterError(f"{self.name!r} names a built-in controller; give the law another name")
         object.__setattr__(self, "gains", tuple(self.gains))

@@ -57,16 +57,28 @@ def rmse(q: np.ndarray, q_d: np.ndarray) -> np.ndarray:
     return np.sqrt(np.mean((q - np.asarray(q_d, dtype=float)) ** 2, axis=0))
 
 
-def control_cost(t: np.ndarray, tau: np.ndarray) -> float:
-    """``|int tau dt|`` by the trapezoidal rule on the samples, the paper's cost (Sec. IV-C)."""
-    return float(abs(np.trapezoid(tau, t))) if len(t) > 1 else 0.0
+def _integral(t: np.ndarray, f: np.ndarray, held: bool) -> float:
+    """``int f dt`` on the samples: the trapezoidal rule, or, ``held``, the left-point rule,
+    exact for a torque held between control instants when every instant is a sample (``dt``
+    divides the control period; a period finer than ``dt`` is not resolved by either rule)."""
+    if len(t) < 2:
+        return 0.0
+    return float(np.sum(f[:-1] * np.diff(t))) if held else float(np.trapezoid(f, t))
 
 
-def effort(t: np.ndarray, tau: np.ndarray) -> float:
-    """``int tau^2 dt`` by the trapezoidal rule on the samples: what the optimal swing-up
-    minimises (:mod:`sipctl.ocp.collocation`) [N^2 m^2 s]."""
+def control_cost(t: np.ndarray, tau: np.ndarray, held: bool = False) -> float:
+    """``|int tau dt|`` on the samples, the paper's cost (Sec. IV-C): the trapezoidal rule, or
+    for a ``held`` (sampled) torque the left-point rule, exact then."""
+    return abs(_integral(t, np.asarray(tau, dtype=float), held))
+
+
+def effort(t: np.ndarray, tau: np.ndarray, held: bool = False) -> float:
+    """``int tau^2 dt`` on the samples: what the optimal swing-up minimises
+    (:mod:`sipctl.ocp.collocation`) [N^2 m^2 s]; the trapezoidal rule, or for a ``held``
+    (sampled) torque the left-point rule, exact then (the trapezoid was 2.4 % low on NMPC's
+    run from Table I test 1: its first torque is -2.48 N m)."""
     tau = np.asarray(tau, dtype=float)
-    return float(np.trapezoid(tau**2, t)) if len(t) > 1 else 0.0
+    return _integral(t, tau**2, held)
 
 
 def peak_torque(tau: np.ndarray) -> float:

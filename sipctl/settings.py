@@ -17,7 +17,10 @@ the flat keys of the catalogue's gain flags (``KB KP KV``, ``pd_kp pd_kd``, ``fl
 which choose their own steps), ``settle_tol``, ``hold``, ``t_cap``, ``control_rate``; with it,
 the sensor (:mod:`sipctl.simulation.sensors`): ``noise_std`` (2 or 4 numbers), ``seed``,
 ``quantize``, ``delay``, ``velocity_filter`` (``measured`` or ``difference``),
-``velocity_cutoff``; the actuator's limit is the plant parameter ``tau_max``.
+``velocity_cutoff``; the actuator's limit is the plant parameter ``tau_max``; with ``controller
+= "nmpc"`` (:mod:`sipctl.ocp.nmpc`, sampled: ``control_rate`` defaults to 100 Hz), its problem:
+``nmpc_horizon``, ``nmpc_intervals``, ``nmpc_q`` (4 weights), ``nmpc_r``, ``nmpc_iterations``,
+``nmpc_solver`` (``sqp``, ``ipopt``), ``nmpc_tau_bound`` (N m, or ``none``).
 Numbers may be given as ``pi`` expressions (:mod:`sipctl.angles`).
 """
 
@@ -37,6 +40,8 @@ from sipctl import checks
 from sipctl.angles import parse_integer, parse_number, parse_pair, warn_if_degrees
 from sipctl.errors import ParameterError
 from sipctl.model.catalogue import Controller, ControllerInfo, catalogue, controller, gain_values
+from sipctl.ocp.nmpc import NAME as NMPC_NAME
+from sipctl.ocp.nmpc import NMPC, NMPCSettings
 from sipctl.params import Gains, PhysicalParams, check_gain
 from sipctl.presets import Q_SV, get_scenario, q_sv
 from sipctl.simulation.integrators import FIXED_STEP, PYTHON_LAWS, integrator
@@ -49,6 +54,8 @@ PAIRS = ("q0", "dq0", "qd")
 NUMBERS = (*PHYSICAL, "dt", "rtol", "atol", "settle_tol", "hold", "t_cap")
 TEXTS = ("controller", "scenario", "integrator")
 SENSOR_KEYS = ("noise_std", "seed", "quantize", "delay", "velocity_filter", "velocity_cutoff")
+NMPC_KEYS = ("nmpc_horizon", "nmpc_intervals", "nmpc_q", "nmpc_r", "nmpc_iterations",
+             "nmpc_solver", "nmpc_tau_bound")  # sipctl.ocp.nmpc
 OUTPUT_KEYS = ("out", "plot", "shape", "animate")  # the files of `sipctl simulate`, also in its TOML file
 _SIM = inspect.signature(simulate).parameters  # the simulator's own defaults, not a copy
 DEFAULTS: dict = {"controller": "ida-pbc", "q0": (math.pi / 4, -math.pi / 4), "dq0": (0.0, 0.0),
@@ -75,7 +82,7 @@ def gain_flags() -> dict[str, tuple[str, str]]:
 def run_keys() -> tuple[str, ...]:
     """Every key a run's settings may have."""
     return (*NUMBERS, *gain_flags(), "gains", "t_final", "control_rate", "h", *PAIRS, *TEXTS, *SENSOR_KEYS,
-            "force")
+            *NMPC_KEYS, "force")
 
 
 @dataclass(frozen=True)
@@ -124,6 +131,7 @@ class RunSpec:
                 **({"hold": self.hold, "t_cap": self.t_cap} if self.t_final == "auto" else {}),
                 **({"control_rate": self.control_rate} if self.control_rate is not None else {}),
                 **({"sensor": self.sensor.to_dict()} if self.sensor is not None else {}),
+                **({"nmpc": self.law.settings.to_dict()} if isinstance(self.law, NMPC) else {}),
                 **({"h": self.h} if self.h is not None else {})}
 
 
@@ -177,11 +185,14 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
     if own is not None and not isinstance(own, str):
         if isinstance(own, laws.Law):
             law, flags["controller"] = own.validate(), own.name
+        elif isinstance(own, NMPC):
+            law, flags["controller"] = own, NMPC_NAME
         elif callable(own):
             law, flags["controller"] = laws.PythonLaw(own), laws.PYTHON
             _check_python_law(flags)
         else:
-            raise ParameterError(f"controller must be a name, a sipctl.laws.Law or a callable tau(t, x), "
+            raise ParameterError(f"controller must be a name, a sipctl.laws.Law, a sipctl.NMPC or a callable "
+                                 f"tau(t, x), "
                                  f"got {own!r}", "controller")
     file = {k: v for k, v in normalise(config or {}, "config", (*run_keys(), *OUTPUT_KEYS)).items()
             if k in run_keys()}
@@ -190,14 +201,29 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
     merged = {**DEFAULTS, **preset, **file, **flags}
 
     python_law = isinstance(law, laws.PythonLaw)
+    nmpc_given = [k for k in NMPC_KEYS if k in merged]
+    if law is None and isinstance(merged["controller"], str) and merged["controller"].strip() == NMPC_NAME:
+        law = _nmpc(merged)
+    if isinstance(law, NMPC):  # its problem is its settings; a scenario's gains are its own controller's
+        gains_given = sorted(k for k in (*flags, *file) if k in gain_flags() or k == "gains")
+        if gains_given:
+            raise ParameterError(f"nmpc takes no gains ({gains_given[0]}): its problem is set by "
+                                 "nmpc_horizon, nmpc_intervals, nmpc_q, nmpc_r, ...", gains_given[0])
+    elif nmpc_given and isinstance(law, NMPC):
+        raise ParameterError(f"{', '.join(nmpc_given)}: an NMPC object carries its settings", *nmpc_given)
+    elif nmpc_given:
+        raise ParameterError(f"{', '.join(nmpc_given)} set{'s' if len(nmpc_given) == 1 else ''} the NMPC: "
+                             f"give controller {NMPC_NAME}", *nmpc_given)
     if python_law:
         merged["integrator"] = flags.get("integrator", PYTHON_LAW_INTEGRATOR)
+        info = None
+    elif isinstance(law, NMPC):
         info = None
     elif isinstance(law, laws.Law):
         info = law.info()
     else:
         info = catalogue().controller(_text("controller", merged["controller"]))
-    label = laws.PYTHON if info is None else info.label
+    label = (NMPC_NAME if isinstance(law, NMPC) else laws.PYTHON) if info is None else info.label
     method = integrator(_text("integrator", merged["integrator"]))
     num = {k: _number(merged[k], k) for k in NUMBERS if k in merged}
     params = PhysicalParams(**{k: num[k] for k in PHYSICAL})
@@ -209,10 +235,12 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
         checks.positive(key, num[key])
     auto = t_final == checks.AUTO
     dt = checks.sampling(num["dt"], num["t_cap"] if auto else t_final, "t_cap" if auto else "t_final")
-    gains = Gains(laws.PYTHON, (), ()) if info is None else _gains(
+    gains = (law.gains if isinstance(law, NMPC) else Gains(laws.PYTHON, (), ())) if info is None else _gains(
         info, params, [(preset, None), (file, "config"), (flags, "settings")])
     rate = merged.get("control_rate")
     rate = None if rate is None else checks.positive("control_rate", parse_number(rate, "control_rate"), "Hz")
+    if isinstance(law, NMPC) and rate is None:
+        rate = law.rate  # the NMPC is sampled by nature
     h = _step(merged.get("h"), method.name, dt)
     sensor = _sensor(merged, rate)
     start = merged["q0"]
@@ -229,6 +257,30 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
                    t_final=t_final, dt=dt, rtol=num["rtol"], atol=num["atol"],
                    integrator=method.name, scenario=scenario_name, settle_tol=num["settle_tol"],
                    hold=num["hold"], t_cap=num["t_cap"], control_rate=rate, h=h, law=law, sensor=sensor)
+
+
+def _nmpc(merged: Mapping) -> NMPC:
+    """The NMPC of the settings ``nmpc_*`` (:class:`sipctl.ocp.nmpc.NMPCSettings`' defaults for
+    the others)."""
+    given = {}
+    for key, field in (("nmpc_horizon", "horizon"), ("nmpc_r", "R")):
+        if key in merged:
+            given[field] = parse_number(merged[key], key)
+    for key, field in (("nmpc_intervals", "intervals"), ("nmpc_iterations", "iterations")):
+        if key in merged:
+            given[field] = parse_integer(merged[key], key, minimum=1)
+    if "nmpc_tau_bound" in merged:
+        bound = merged["nmpc_tau_bound"]
+        given["tau_bound"] = None if isinstance(bound, str) and bound.strip().lower() == "none" else \
+            parse_number(bound, "nmpc_tau_bound")
+    if "nmpc_solver" in merged:
+        given["solver"] = _text("nmpc_solver", merged["nmpc_solver"])
+    if "nmpc_q" in merged:
+        q = merged["nmpc_q"]
+        parts = q.replace(",", " ").split() if isinstance(q, str) else \
+            list(np.ravel(np.asarray(q, dtype=object)))
+        given["Q"] = tuple(parse_number(v, "nmpc_q") for v in parts)
+    return NMPC(NMPCSettings(**given))
 
 
 def _sensor(merged: Mapping, rate: float | None) -> Sensor | None:

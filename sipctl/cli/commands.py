@@ -179,6 +179,7 @@ def _reproduce(args: argparse.Namespace) -> int:
                                                           (args.rtol, "rtol")))
     resolve({"t_final": t_final, "dt": dt, "rtol": rtol, "integrator": args.integrator})  # validate
     rep = reproduce(args.out, t_final=t_final, dt=dt, integrator=args.integrator, rtol=rtol, study=args.study,
+                    yardstick=args.yardstick, workers=default_workers(),
                     progress=lambda text: progress.status(f"sipctl reproduce: {text}"))
     print(rep.out_dir / "report.md")
     if not rep.ok:
@@ -198,7 +199,7 @@ def _optimal(args: argparse.Namespace) -> int:
     physical = {k: getattr(args, k) for k in PHYSICAL if getattr(args, k) is not None}
     res = api.optimal(args.scenario, t_final=args.t_final, intervals=args.intervals,
                       objective=args.objective, warm=args.warm, q_max=args.q_max,
-                      refine=not args.no_refine, shooting=not args.no_shooting,
+                      refine=not args.no_refine, shooting=not args.no_shooting, substeps=args.substeps,
                       q0=args.q0, dq0=args.dq0, qd=args.qd,
                       progress=lambda text: progress.status(f"sipctl optimal: {text}"), **physical)
     written = []
@@ -234,6 +235,22 @@ def _optimal(args: argparse.Namespace) -> int:
     if not res.success or not res.verify["reaches"]:
         print(f"sipctl: {res.message}", file=sys.stderr)
         return EXIT_SIMULATION
+    return EXIT_OK
+
+
+def _yardstick(args: argparse.Namespace) -> int:
+    from sipctl import api
+    from sipctl.angles import parse_integer
+
+    workers = default_workers() if args.workers is None else parse_integer(args.workers, "workers", minimum=1)
+    res = api.yardstick(k=args.k, t_final=args.t_final, tau_grid=args.tau_grid, controllers=args.controllers,
+                        intervals=args.intervals, substeps=args.substeps, pareto=not args.no_pareto,
+                        pareto_horizons=args.pareto_horizons, pareto_tau=args.pareto_tau, workers=workers,
+                        out=args.out, progress=lambda text: progress.status(f"sipctl yardstick: {text}"))
+    if args.json:
+        _print_json(res.to_dict())
+    else:
+        print(Path(args.out) / "yardstick.md")
     return EXIT_OK
 
 
@@ -398,7 +415,7 @@ def _interrupted(err: BaseException) -> None:
 
 COMMANDS = {"sweep": _sweep, "simulate": _simulate, "scenarios": _scenarios, "equilibria": _equilibria,
             "stability": _stability, "reproduce": _reproduce, "export": _export, "assess": _assess,
-            "optimal": _optimal}
+            "optimal": _optimal, "yardstick": _yardstick}
 
 
 class _Stdout:

@@ -14,6 +14,10 @@ from functools import cache
 
 from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
 from sipctl.model.catalogue import ControllerInfo, catalogue
+from sipctl.ocp.nmpc import NAME as NMPC_NAME
+from sipctl.ocp.nmpc import RATE as NMPC_RATE
+from sipctl.ocp.nmpc import SOLVERS as NMPC_SOLVERS
+from sipctl.ocp.nmpc import NMPCSettings
 from sipctl.simulation.integrators import DEFAULT, INTEGRATORS
 from sipctl.simulation.sensors import VELOCITY
 from sipctl.sweeps import STUDY_CONTROLLERS, TORQUE_BUDGETS
@@ -22,7 +26,8 @@ PAIR_OPTIONS = ("--q0", "--dq0", "--qd", "--box", "--grid", "--th0-range", "--th
                 "--kp-range", "--q-max", "--budget-grid")
 SCALAR_OPTIONS = ("--tau", "--t-final", "--dt", "--rtol", "--atol", "--tol", "--settle-tol", "--hold",
                   "--t-cap", "--control-rate", "--h", "--quantize", "--delay",
-                  "--velocity-cutoff")  # besides the parameters and gains
+                  "--velocity-cutoff", "--nmpc-horizon", "--nmpc-r",
+                  "--nmpc-tau-bound")  # besides the parameters and gains
 SENSOR_NOISE_VALUES = 4  # --noise-std takes 2 or 4
 SHORT_OPTIONS = ("-q", "-v", "-h")  # after a value that may be 2 or 4 numbers: an option
 
@@ -93,7 +98,8 @@ def value_options() -> dict[str, int]:
     """The options whose values may start with ``-`` (``--q0 pi/4 -pi/4``, ``--KP -1``), and how
     many values each takes."""
     cat = catalogue()
-    out = {o: 2 for o in PAIR_OPTIONS} | {o: 1 for o in SCALAR_OPTIONS} | {"--noise-std": SENSOR_NOISE_VALUES}
+    out = {o: 2 for o in PAIR_OPTIONS} | {o: 1 for o in SCALAR_OPTIONS} | {"--noise-std": SENSOR_NOISE_VALUES,
+                                                                             "--nmpc-q": 4}
     out |= {option(p.name): 1 for p in cat.model.parameters}
     for info in cat.controllers.values():
         out |= {option(g.flag): 1 for g in info.gains if g.flag}
@@ -162,11 +168,39 @@ def _equation(text: str) -> str:
     return f"eq. {text}" if text.startswith("(") else text
 
 
-def controller_help() -> str:
-    """The controllers to choose from, each with its equation."""
+def controller_help(nmpc: bool = False) -> str:
+    """The controllers to choose from, each with its equation (and the NMPC where it runs)."""
     cat = catalogue()
     choices = ", ".join(f"{c.label} ({_equation(c.equation)})" for c in cat.controllers.values() if c.builtin)
-    return f"{choices}; default {cat.controller('ida-pbc').label}; or a sipctl.Law from Python"
+    extra = f", {NMPC_NAME} (receding-horizon optimal control, sampled at --control-rate, default " \
+            f"{NMPC_RATE:g} Hz; see the NMPC options)" if nmpc else ""
+    return f"{choices}{extra}; default {cat.controller('ida-pbc').label}; or a sipctl.Law from Python"
+
+
+def _nmpc_args(p: argparse.ArgumentParser) -> None:
+    """The NMPC's problem (:class:`sipctl.ocp.nmpc.NMPCSettings`), for --controller nmpc."""
+    d = NMPCSettings()
+    g = p.add_argument_group("NMPC (--controller nmpc: at each sample, the optimal torques over a horizon on "
+                             "the model, the first applied; CasADi sqpmethod + qrqp)")
+    g.add_argument("--nmpc-horizon", metavar="S", help=f"prediction horizon [s] (default {d.horizon:g})")
+    g.add_argument("--nmpc-intervals", metavar="N",
+                   help=f"intervals of held torque over the horizon, each one Radau IIA step (default "
+                        f"{d.intervals})")
+    g.add_argument("--nmpc-q", metavar="'Q0 Q1 Q2 Q3'",
+                   help="state weights on (theta0 - qd0, theta1 - qd1, dtheta0, dtheta1) (default "
+                        f"{' '.join(f'{v:g}' for v in d.Q)}); the terminal cost is the LQR cost to go "
+                        "of Q, R")
+    g.add_argument("--nmpc-r", metavar="X", help=f"torque weight (default {d.R:g})")
+    g.add_argument("--nmpc-iterations", metavar="N",
+                   help=f"SQP steps per sample (default {d.iterations}: real-time iteration, warm-started "
+                        "from the previous solution shifted by one period; the first sample is solved to "
+                        "convergence)")
+    g.add_argument("--nmpc-tau-bound", metavar="X|none",
+                   help=f"the largest torque [N m] it plans (default {d.tau_bound:g}; the actuator's "
+                        "--tau-max too, if lower); none: only --tau-max")
+    g.add_argument("--nmpc-solver", choices=tuple(NMPC_SOLVERS), metavar="|".join(NMPC_SOLVERS),
+                   help="sqp (default: " + NMPC_SOLVERS["sqp"] + ", --nmpc-iterations per sample) or ipopt "
+                        "(to convergence at every sample: slower, a reference)")
 
 
 def integrator_help() -> str:
@@ -291,8 +325,8 @@ def _sweep_parser(sub) -> None:
                                      "settle at q_d by t-final, and the final error max |q(T) - q_d|.")
     for p in (y, z):
         p.add_argument("--controllers", nargs="+", metavar="NAME", default=list(STUDY_CONTROLLERS),
-                       help="the controllers, each with its paper gains for k, and lqr (default "
-                            f"{' '.join(STUDY_CONTROLLERS)})")
+                       help="the controllers, each with its paper gains for k, lqr, and nmpc (its defaults, "
+                            f"at --control-rate) (default {' '.join(STUDY_CONTROLLERS)})")
         p.add_argument("--control-rate", metavar="HZ", default="200",
                        help="the law is evaluated this many times a second, its torque held (default 200)")
         _physical(p)
@@ -376,7 +410,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "< --config file < flags.")
     s.add_argument("--scenario", help="preset: table1-1..table1-6, fig5-ida, fig5-pd, fig5-fl")
     s.add_argument("--config", metavar="FILE.toml", help="TOML file with the same keys as the flags")
-    s.add_argument("--controller", help=controller_help())
+    s.add_argument("--controller", help=controller_help(nmpc=True))
     _physical(s)
     g = s.add_argument_group("start and target")
     g.add_argument("--q0", metavar="'TH0 TH1'", help="start configuration [rad], e.g. --q0 pi/4 -pi/4")
@@ -403,6 +437,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a discrete controller: the law is evaluated this many times a second and its torque "
                         "held in between (zero-order hold); default: continuous")
     _sensor_args(s)
+    _nmpc_args(s)
     g = s.add_argument_group("integration")
     g.add_argument("--dt", metavar="S", help=f"output sampling [s] (default {DEFAULTS['dt']:g})")
     g.add_argument("--rtol", metavar="X", help=f"relative tolerance (default {DEFAULTS['rtol']:g})")
@@ -488,19 +523,63 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument("--objective", choices=("effort", "l1", "time"), default="effort",
                    help="effort: int tau^2 dt (default); l1: int |tau| dt; time: the least T (needs "
                         "--tau-max)")
-    o.add_argument("--warm", choices=("line", *STUDY_CONTROLLERS), default="line",
-                   help="initial guess: a straight line at rest (default) or a controller's run")
+    o.add_argument("--warm", choices=("line", *STUDY_CONTROLLERS), default=["line"], nargs="+",
+                   help="initial guess: a straight line at rest (default) or a controller's run; several: "
+                        "the collocation from each, the best kept (the problem is not convex)")
     o.add_argument("--q-max", metavar="'A B'",
                    help="bounds on |theta0|, |theta1| [rad] (default: the quadrature's inner box, 5 pi, "
                         "10 pi)")
     o.add_argument("--no-refine", action="store_true", help="skip the mesh check on 2 N intervals")
     o.add_argument("--no-shooting", action="store_true",
                    help="collocation only (faster; its held torques may not verify open loop)")
+    o.add_argument("--substeps", metavar="M", default="1",
+                   help="Radau IIA steps per interval of held torque in the collocation (default 1; 4 brings "
+                        "the collocation's cost within about 1e-4 of the shooting's)")
     o.add_argument("--out", metavar="FILE", help="t, theta0, theta1, dtheta0, dtheta1, tau as .csv or .npz "
                                                   "(tau held on [t_k, t_k+1)), and FILE's .params.json")
     o.add_argument("--plot", metavar="PNG",
                    help="the optimum beside IDA-PBC, PD, FL and LQR from the same start")
     o.add_argument("--json", action="store_true", help="print one JSON object")
+
+    y = sub.add_parser("yardstick", allow_abbrev=False,
+                       help="the optimum beside every controller over Table I's starts and actuator limits, "
+                            "and the Pareto front, into yardstick.md",
+                       description=("For Table I's three starts (of --k; Fig. 5 starts at q_sv) and each "
+                                    "actuator limit of --tau-grid, the least int tau^2 dt that brings the "
+                                    "SIP to q_d at rest in --t-final (sipctl optimal's collocation with "
+                                    "--substeps steps per interval, and its mesh check on twice the "
+                                    "intervals), beside what IDA-PBC, PD, FL, LQR and NMPC spend over the "
+                                    "same horizon under the same limit where they have settled by then, "
+                                    "and the ratio; and the "
+                                    "Pareto front: the optimal effort against the horizon for a few limits, "
+                                    "from [pi/4, -pi/4]. Several minutes: the optima run in --workers "
+                                    "processes."))
+    y.add_argument("--out", metavar="DIR", default="yardstick",
+                   help="folder for yardstick.md, yardstick.json, pareto.png (default yardstick)")
+    from sipctl.ocp import yardstick as ys
+
+    def words(values) -> str:
+        return " ".join("none" if v is None else f"{v:g}" for v in values)
+
+    y.add_argument("--k", metavar="X", default="1", help="stiffness [N m/rad] (default 1)")
+    y.add_argument("--t-final", metavar="S", default=f"{ys.T_FINAL:g}",
+                   help=f"the horizon T of the table [s] (default {ys.T_FINAL:g})")
+    y.add_argument("--tau-grid", metavar="'X ...'", default=words(ys.TAU_GRID),
+                   help=f"actuator limits [N m] of the table, none for no limit (default "
+                        f"{words(ys.TAU_GRID)})")
+    y.add_argument("--controllers", nargs="+", metavar="NAME", default=list(ys.CONTROLLERS),
+                   help=f"beside the optimum (default {' '.join(ys.CONTROLLERS)})")
+    y.add_argument("--intervals", metavar="N", default=str(ys.INTERVALS),
+                   help=f"intervals of held torque (default {ys.INTERVALS})")
+    y.add_argument("--substeps", metavar="M", default=str(ys.SUBSTEPS),
+                   help=f"Radau IIA steps per interval (default {ys.SUBSTEPS})")
+    y.add_argument("--pareto-horizons", metavar="'S ...'", default=words(ys.PARETO_HORIZONS),
+                   help=f"horizons of the Pareto front [s] (default {words(ys.PARETO_HORIZONS)})")
+    y.add_argument("--pareto-tau", metavar="'X ...'", default=words(ys.PARETO_TAU),
+                   help=f"its limits [N m] (default {words(ys.PARETO_TAU)})")
+    y.add_argument("--no-pareto", action="store_true", help="the table only")
+    y.add_argument("--workers", metavar="N", help="processes (default: every core this process may use)")
+    y.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
     c = sub.add_parser("scenarios", help="list the paper's presets", allow_abbrev=False)
     c.add_argument("--json", action="store_true",
@@ -546,6 +625,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "paper's numbers differ; sipctl.paper.comparison): standard (default, about 10 s), "
                         "full (adds SciPy's RK45, Radau IIA at h = 1e-3 and Euler at h = 1e-4; about 30 s "
                         "more) or none")
+    r.add_argument("--yardstick", action="store_true",
+                   help="add the optimum beside the controllers (sipctl yardstick at its defaults, on every "
+                        "core: several minutes) as the report's last section, with pareto.png")
     _sweep_parser(sub)
     x = sub.add_parser("export", help="a controller as a standalone C99 library (tested, timed, documented)",
                        allow_abbrev=False,

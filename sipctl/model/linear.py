@@ -45,13 +45,13 @@ def jacobians(params: PhysicalParams | None = None, q: Sequence[float] = (0.0, 0
     return np.array(jac), np.array(f1 - f0)
 
 
-def lqr(params: PhysicalParams | None = None, Q=None, R=1.0) -> dict[str, list[float] | float]:
-    """An LQR design for the upright configuration, on :func:`jacobians` at ``q = 0, tau = 0``:
-    ``K = R^-1 B^T P`` with ``P`` the stabilising solution of the Riccati equation
-    ``A^T P + P A - P B R^-1 B^T P + Q = 0`` (:func:`scipy.linalg.solve_continuous_are`); state
-    weight ``Q`` (default ``diag(1, 1, 0.1, 0.1)``), input weight ``R``. Returns the gains of the
-    generated ``state-feedback`` controller, ``{"K": [K0, K1, K2, K3], "tau_ff": 0.0}``
-    (``tau = -K x`` about the upright)."""
+def riccati(params: PhysicalParams | None = None, Q=None, R=1.0, q: Sequence[float] = (0.0, 0.0),
+            tau: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """``(K, P)`` of an LQR design on :func:`jacobians` at rest at ``q`` under ``tau``: ``P``
+    the stabilising solution of ``A^T P + P A - P B R^-1 B^T P + Q = 0``
+    (:func:`scipy.linalg.solve_continuous_are`), ``K = R^-1 B^T P``; state weight ``Q``
+    (default ``diag(1, 1, 0.1, 0.1)``), input weight ``R``. ``x^T P x`` is the design's cost to
+    go, the terminal cost of :mod:`sipctl.ocp.nmpc`."""
     from scipy.linalg import solve_continuous_are
 
     nq, nx = model().n_q, model().n_x
@@ -61,12 +61,19 @@ def lqr(params: PhysicalParams | None = None, Q=None, R=1.0) -> dict[str, list[f
         raise ParameterError(f"lqr: Q must be a finite symmetric {nx} x {nx} matrix, got {Q.shape}", "Q")
     if R.shape != (1, 1) or not R[0, 0] > 0 or not np.isfinite(R[0, 0]):
         raise ParameterError(f"lqr: R must be one positive number, got {R.ravel().tolist()}", "R")
-    A, B = jacobians(params)
+    A, B = jacobians(params, q, tau)
     try:
         P = solve_continuous_are(A, B, Q, R)
     except (np.linalg.LinAlgError, ValueError) as err:
         raise ParameterError(f"lqr: no stabilising Riccati solution for these weights ({err})", "Q") from None
-    K = np.linalg.solve(R, B.T @ P)
+    return np.linalg.solve(R, B.T @ P), P
+
+
+def lqr(params: PhysicalParams | None = None, Q=None, R=1.0) -> dict[str, list[float] | float]:
+    """An LQR design for the upright configuration (:func:`riccati` at ``q = 0, tau = 0``):
+    the gains of the generated ``state-feedback`` controller, ``{"K": [K0, K1, K2, K3],
+    "tau_ff": 0.0}`` (``tau = -K x`` about the upright)."""
+    K, _ = riccati(params, Q, R)
     info = catalogue().controller("state-feedback")
     (group, members), = info.groups.items()  # K: K0..K3, the row of state gains
     return {group: [float(v) for v in np.ravel(K)], **{g: 0.0 for g in info.gain_names if g not in members}}

@@ -40,15 +40,11 @@ import numpy as np
 from sipctl import checks
 from sipctl.errors import ParameterError
 from sipctl.model.catalogue import catalogue, controller, model
+from sipctl.ocp.radau_iia import RADAU_A, RADAU_C, dynamics
 from sipctl.params import PhysicalParams
 from sipctl.simulation.divergence import DIVERGENCE_BOUND
 from sipctl.sweeps import STUDY_CONTROLLERS
 
-SQ6 = math.sqrt(6.0)
-RADAU_C = np.array([(4 - SQ6) / 10, (4 + SQ6) / 10, 1.0])  # the nodes of Radau IIA, 3 stages
-RADAU_A = np.array([[(88 - 7 * SQ6) / 360, (296 - 169 * SQ6) / 1800, (-2 + 3 * SQ6) / 225],
-                    [(296 + 169 * SQ6) / 1800, (88 + 7 * SQ6) / 360, (-2 - 3 * SQ6) / 225],
-                    [(16 - SQ6) / 36, (16 + SQ6) / 36, 1 / 9]])
 OBJECTIVES = ("effort", "l1", "time")
 WARM_STARTS = ("line", *STUDY_CONTROLLERS)
 SHOOTING_TOL = 1e-10  # CVODES's rtol = atol on each interval of the multiple shooting
@@ -105,14 +101,6 @@ class OptimalResult:
                 "settings": self.settings, "message": self.message}
 
 
-def _dynamics() -> tuple[ca.Function, tuple[float, float]]:
-    """The generated forward dynamics, inner quadrature rule, and its box."""
-    from sipctl.laws import _quadrature_rules
-
-    rules, box = _quadrature_rules()
-    return rules[0][1], box
-
-
 def _interp(t_new: np.ndarray, t: np.ndarray, X: np.ndarray) -> np.ndarray:
     """The states ``X`` (one row per time of ``t``) linearly interpolated at ``t_new``."""
     return np.column_stack([np.interp(t_new, t, X[:, i]) for i in range(X.shape[1])])
@@ -137,10 +125,10 @@ def _warm(kind: str, params: PhysicalParams, x0: np.ndarray, q_d,
 
 def _solve(params: PhysicalParams, x0: np.ndarray, xT: np.ndarray, T: float, n: int, tau_max: float,
            objective: str, guess: tuple[np.ndarray, np.ndarray], bounds: np.ndarray,
-           max_iter: int, tol: float, transcription: str = "collocation") -> dict:
+           max_iter: int, tol: float, transcription: str = "collocation", substeps: int = 1) -> dict:
     """One NLP on ``n`` intervals of held torque (module docstring): ``collocation`` (Radau
     IIA, exact Hessian) or ``shooting`` (CVODES, limited-memory Hessian)."""
-    fwd, _ = _dynamics()
+    fwd, _ = dynamics()
     nx = len(x0)
     pv = PhysicalParams(**{**params.to_dict(), "tau_max": None}).vector()  # the bound is the NLP's
     opti = ca.Opti()
@@ -158,16 +146,24 @@ def _solve(params: PhysicalParams, x0: np.ndarray, xT: np.ndarray, T: float, n: 
     P = ca.vertcat(U, ca.repmat(duration, 1, n))
     Xg, Ug = guess
     if transcription == "collocation":
-        XC = opti.variable(nx, 3 * n)
-        f = ca.Function("f", [x, p], [scaled]).map(3 * n, "serial")
-        F = f(XC, ca.repmat(P, 3, 1).reshape((2, 3 * n)))
-        blocks = ca.DM(np.kron(np.eye(n), RADAU_A.T))
-        spread = ca.DM(np.kron(np.eye(n), np.ones((1, 3))))
-        opti.subject_to(ca.vec(XC - X[:, :n] @ spread - F @ blocks / n) == 0)
-        opti.subject_to(ca.vec(X[:, 1:] - XC[:, 2::3]) == 0)
+        m = substeps
+        ns = n * m  # Radau IIA steps: ``substeps`` per interval of held torque
+        XS = X if m == 1 else opti.variable(nx, ns + 1)
+        if m > 1:
+            opti.subject_to(ca.vec(XS[:, ::m] - X) == 0)
+        XC = opti.variable(nx, 3 * ns)
+        f = ca.Function("f", [x, p], [scaled]).map(3 * ns, "serial")
+        PS = P @ ca.DM(np.kron(np.eye(n), np.ones((1, m))))  # each torque over its substeps
+        F = f(XC, ca.repmat(PS, 3, 1).reshape((2, 3 * ns)))
+        blocks = ca.DM(np.kron(np.eye(ns), RADAU_A.T))
+        spread = ca.DM(np.kron(np.eye(ns), np.ones((1, 3))))
+        opti.subject_to(ca.vec(XC - XS[:, :ns] @ spread - F @ blocks / ns) == 0)
+        opti.subject_to(ca.vec(XS[:, 1:] - XC[:, 2::3]) == 0)
         tg = np.linspace(0, 1, n + 1)
-        tc = ((np.arange(n)[:, None] + RADAU_C[None, :]) / n).ravel()
+        tc = ((np.arange(ns)[:, None] + RADAU_C[None, :]) / ns).ravel()
         opti.set_initial(XC, _interp(tc, tg, Xg).T)
+        if m > 1:
+            opti.set_initial(XS, _interp(np.linspace(0, 1, ns + 1), tg, Xg).T)
         for i, b in enumerate(bounds):
             if math.isfinite(b):
                 opti.subject_to(opti.bounded(-b, XC[i, :], b))
@@ -254,14 +250,15 @@ def replay(params: PhysicalParams, x0: np.ndarray, t: np.ndarray, u: np.ndarray,
 
 def optimal(params: PhysicalParams | None = None, q0: Sequence[float] = (0.0, 0.0),
             dq0: Sequence[float] = (0.0, 0.0), q_d: Sequence[float] = (0.0, 0.0), t_final: float = 10.0,
-            intervals: int = INTERVALS, objective: str = "effort", warm: str = "line",
+            intervals: int = INTERVALS, objective: str = "effort", warm: str | Sequence[str] = "line",
             q_max: Sequence[float] | None = None, max_iter: int = 3000, tol: float = 1e-8,
-            refine: bool = True, shooting: bool = True,
+            refine: bool = True, shooting: bool = True, substeps: int = 1,
             progress: Callable[[str], None] | None = None) -> OptimalResult:
     """The optimal swing-up (module docstring) on the plant ``params`` (its ``tau_max`` bounds
     the torque), from ``(q0, dq0)`` to ``(q_d, 0)`` at ``t_final`` on ``intervals`` intervals,
     minimising ``objective`` from the ``warm`` start (``line``, or a controller's run:
-    ``ida-pbc``, ``pd``, ``fl``, ``lqr``); ``q_max`` bounds ``|theta0|, |theta1|`` (default and
+    ``ida-pbc``, ``pd``, ``fl``, ``lqr``; several: the collocation from each, the best kept,
+    since the NLP is not convex); ``q_max`` bounds ``|theta0|, |theta1|`` (default and
     at most: the inner quadrature rule's box)."""
     from sipctl.angles import parse_integer
 
@@ -273,16 +270,19 @@ def optimal(params: PhysicalParams | None = None, q0: Sequence[float] = (0.0, 0.
     T = checks.positive("t_final", t_final, "s")
     # n torques for 2 n_q end conditions: fewer cannot be solved
     n = parse_integer(intervals, "intervals", minimum=2 * nq, maximum=100_000)
+    m = parse_integer(substeps, "substeps", minimum=1, maximum=64)
     if objective not in OBJECTIVES:
         raise ParameterError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}",
                              "objective")
-    if warm not in WARM_STARTS:
-        raise ParameterError(f"warm must be one of {', '.join(WARM_STARTS)}, got {warm!r}", "warm")
+    warms = (warm,) if isinstance(warm, str) else tuple(warm)
+    if not warms or any(w not in WARM_STARTS for w in warms) or len(set(warms)) < len(warms):
+        raise ParameterError(f"warm must be one or more of {', '.join(WARM_STARTS)} (no repeats), "
+                             f"got {warm!r}", "warm")
     tau_max = math.inf if params.tau_max is None else params.tau_max
     if objective == "time" and not math.isfinite(tau_max):
         raise ParameterError("the minimum time needs the actuator's limit: give tau_max", "tau_max",
                              "objective")
-    _, box = _dynamics()
+    _, box = dynamics()
     qb = np.array(box if q_max is None else checks.vector("q_max", q_max, nq, DIVERGENCE_BOUND),
                   dtype=float)
     if np.any(qb <= 0) or np.any(qb > np.array(box)):
@@ -295,14 +295,22 @@ def optimal(params: PhysicalParams | None = None, q0: Sequence[float] = (0.0, 0.
                                  "inner quadrature rule's box)", name, "q_max")
     bounds = np.r_[qb, np.full(nq, math.inf)]
     settings = {"params": params.to_dict(), "q0": q0.tolist(), "dq0": dq0.tolist(), "q_d": q_d.tolist(),
-                "t_final": T, "intervals": n, "objective": objective, "warm": warm, "q_max": qb.tolist(),
-                "collocation": "Radau IIA, 3 stages (order 5)", "solver": "ipopt", "tol": tol,
+                "t_final": T, "intervals": n, "objective": objective, "warm": list(warms),
+                "q_max": qb.tolist(),
+                "collocation": "Radau IIA, 3 stages (order 5)", "substeps": m, "solver": "ipopt", "tol": tol,
                 "max_iter": max_iter}
     t = np.linspace(0.0, T, n + 1)
-    say(f"warm start: {warm}")
-    guess = _warm(warm, params, x0, q_d, t)
-    say(f"collocation (Radau IIA) on {n} intervals")
-    rc = _solve(params, x0, xT, T, n, tau_max, objective, guess, bounds, max_iter, tol)
+    rc, guess, candidates = None, None, {}
+    for w in warms:  # the NLP is not convex: each warm start may end in its own local optimum
+        say(f"warm start: {w}; collocation (Radau IIA) on {n} intervals"
+            + (f", {m} steps each" if m > 1 else ""))
+        g = _warm(w, params, x0, q_d, t)
+        rw = _solve(params, x0, xT, T, n, tau_max, objective, g, bounds, max_iter, tol, substeps=m)
+        candidates[w] = {"status": rw["status"], "objective": rw["objective"] if rw["success"] else None,
+                         "wall": rw["wall"]}
+        better = rw["success"] and (rc is None or not rc["success"] or rw["objective"] < rc["objective"])
+        if rc is None or better:
+            rc, guess, settings["warm_used"] = rw, g, w
     r = rc
     if shooting:
         say(f"multiple shooting (CVODES, tolerance {SHOOTING_TOL:g}) from the collocation's optimum")
@@ -319,7 +327,8 @@ def optimal(params: PhysicalParams | None = None, q0: Sequence[float] = (0.0, 0.
     res = OptimalResult(t=t, x=r["X"], u=r["U"], objective=r["objective"], effort=r["effort"],
                         status=r["status"], success=r["success"], iterations=r["iterations"], kkt=r["kkt"],
                         wall_time_s=r["wall"], settings=settings)
-    res.stages = {"collocation": {k: rc[k] for k in ("status", "objective", "iterations", "wall")},
+    res.stages = {"collocation": {**{k: rc[k] for k in ("status", "objective", "iterations", "wall")},
+                                  "warm_starts": candidates},
                   **({"shooting": {**{k: rs[k] for k in ("status", "objective", "iterations", "wall")},
                                    "minimised": "effort at the collocation's T" if objective == "time"
                                    else objective}} if shooting else {})}
@@ -345,7 +354,7 @@ def optimal(params: PhysicalParams | None = None, q0: Sequence[float] = (0.0, 0.
         t2 = np.linspace(0.0, rc["T"], 2 * n + 1)
         X2 = _interp(t2, t, rc["X"])
         r2 = _solve(params, x0, xT, rc["T"], 2 * n, tau_max, objective, (X2, np.repeat(rc["U"], 2)), bounds,
-                    max_iter, tol)
+                    max_iter, tol, substeps=m)
         change = abs(r2["objective"] - rc["objective"]) / max(abs(rc["objective"]), 1e-300)
         res.mesh = {"transcription": "collocation", "intervals": [n, 2 * n],
                     "objective": [rc["objective"], r2["objective"]], "relative_change": change,
@@ -372,7 +381,7 @@ def compare_runs(res: OptimalResult, controllers: Sequence[str] = STUDY_CONTROLL
     s = res.settings
     params = PhysicalParams(**s["params"])
     out = {}
-    for name, ctrl in study_controllers(list(controllers), params):
+    for name, ctrl in study_controllers(list(controllers), params, sampled=True):
         out[name] = simulate(ctrl, params, s["q0"], s["dq0"], q_d=s["q_d"], t_final=float(res.t[-1]),
                              dt_out=min(0.01, float(res.t[-1]) / 100))
     return out

@@ -175,12 +175,7 @@ def assess(out_dir: str | Path | None = None, k: float = 1.0, realistic: Conditi
     start = time.perf_counter()
     out = None if out_dir is None else Path(out_dir)
     if out is not None:
-        if out.exists() and not out.is_dir():
-            raise io.OutputError(f"cannot write into {out}: it is not a directory")
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as err:
-            raise io.OutputError(f"cannot create {out}: {err.strerror or err}") from None
+        io.make_folder(out)
         io.check_writable(out / "report.md")
     params = PhysicalParams(k=k)
     study_controllers(list(controllers), params)  # the names checked before anything runs

@@ -31,23 +31,22 @@ STUDY_LEVELS = ("none", *comparison.LEVELS)
 
 def reproduce(out_dir: str | Path, t_final: float = PAPER_HORIZON_S, dt: float = DEFAULTS["dt"],
               integrator: str = DEFAULTS["integrator"], rtol: float = DEFAULTS["rtol"],
-              study: str = "standard",
+              study: str = "standard", yardstick: bool = False, workers: int = 1,
               progress: Callable[[str], None] | None = None) -> Reproduction:
     """Run Table I and Fig. 5 to ``t_final``, draw Figs. 2-5, run the Sec. IV-C study
     (:func:`sipctl.paper.comparison.study` at ``study`` level, or ``"none"``) and write
     ``out_dir/report.md``. The study uses the Fig. 5 runs when they reach its horizon
-    (60 s, the default solver and sampling), and runs of its own otherwise."""
+    (60 s, the default solver and sampling), and runs of its own otherwise. ``yardstick``
+    adds the optimum beside the controllers (:func:`sipctl.ocp.yardstick.yardstick` at its
+    defaults, in ``workers`` processes: minutes) as the report's last section, with
+    ``pareto.png``, ``yardstick.md`` and ``yardstick.json``."""
     if study not in STUDY_LEVELS:
         raise ValueError(f"unknown study level {study!r}; choose from {', '.join(STUDY_LEVELS)}")
     say = progress or (lambda text: logger.info("reproduce: %s", text))
     start = time.perf_counter()
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise io.OutputError(f"cannot write into {out}: it is not a directory")
-    try:
-        (out / "data").mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise io.OutputError(f"cannot create {out}: {err.strerror or err}") from None
+    io.make_folder(out)
+    io.make_folder(out / "data")
     io.check_writable(out / "report.md")
     rep = Reproduction(out)
     names = [*TABLE1, *FIG5]
@@ -91,8 +90,16 @@ def reproduce(out_dir: str | Path, t_final: float = PAPER_HORIZON_S, dt: float =
         say(f"Sec. IV-C study ({study}): horizons {', '.join(f'{T:g}' for T in comparison.HORIZONS)} s "
             "and the hypotheses (a)-(h)")
         rep.study = comparison.study(_study_runs(rep, dt, integrator, rtol), study, say)
+    extra = ""
+    if yardstick:
+        from sipctl.ocp.yardstick import yardstick as measure
+
+        say("the yardstick: the optimum beside the controllers (minutes)")
+        ys = measure(out_dir=out, workers=workers, progress=say)
+        rep.files += [out / "yardstick.md", out / "yardstick.json", *ys.figures.values()]
+        extra = "\n" + ys.report()
     rep.wall_time_s = time.perf_counter() - start
-    rep.files.append(io.write_text(out / "report.md", report(rep, t_final, dt, integrator, rtol)))
+    rep.files.append(io.write_text(out / "report.md", report(rep, t_final, dt, integrator, rtol) + extra))
     say(f"done in {rep.wall_time_s:.1f} s: {out / 'report.md'}")
     return rep
 

@@ -208,11 +208,17 @@ class GeneratedRadau(Integrator):
         step landing on ``t_k+1``. The torque commanded at each sample is returned too (at a
         period boundary the new one; at the last sample the one the law gives there)."""
         q_d, plant, gains, model = problem.args
-        law = BufferedCall(problem.controller.function("ctrl"))
         rate, grid = problem.control_rate, problem.grid
+        own = getattr(problem.controller, "start", None)  # a sampled law of its own (NMPC)
+        run = None if own is None else own(q_d, model, rate)
+        if run is not None:
+            def control(x) -> float:
+                return run(x)
+        else:
+            law = BufferedCall(problem.controller.function("ctrl"))
 
-        def control(x) -> float:
-            return float(law(x, q_d, model, gains)[0][0])
+            def control(x) -> float:
+                return float(law(x, q_d, model, gains)[0][0])
 
         hold, held = catalogue().hold()  # its gains hold the torque: ``held`` = tau_k, the others 0
         drv = Driver(hold, problem.rtol, problem.atol, problem.x0)
@@ -291,5 +297,6 @@ class GeneratedRadau(Integrator):
             else:
                 last = control(measured(int(p), out[i])) if last is None else last
                 taus.append(last)
-        stats = {**drv.stats, "control_rate_hz": rate, "control_updates": len(held_tau)}
+        stats = {**drv.stats, "control_rate_hz": rate, "control_updates": len(held_tau),
+                 **({} if run is None else {"nmpc": run.stats()})}
         return Solution(out, status, message, stats, tau=np.array(taus))

@@ -71,6 +71,9 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
     dt_out = checks.positive("dt_out", dt_out)  # beyond the horizon, the samples are its ends
     for name, v in (("rtol", rtol), ("atol", atol), ("h", h), ("settle_tol", settle_tol), ("hold", hold)):
         checks.positive(name, v)
+    sampled_only = getattr(ctrl, "start", None) is not None  # a law sampled by nature (NMPC)
+    if sampled_only and control_rate is None:
+        control_rate = ctrl.rate
     if control_rate is not None:
         checks.positive("control_rate", control_rate, "Hz")
         if not method.control_rate:
@@ -130,8 +133,20 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
     return Trajectory(t=grid[:len(states)], x=states, tau=tau, controller=ctrl, params=params,
                       q_d=q_d, integrator=integrator, status=status, message=message,
                       wall_time_s=time.perf_counter() - start, stats=stats, settle_tol=settle_tol,
-                      warnings=domain_warnings(visited), model=None if model == params else model,
+                      warnings=domain_warnings(visited) + _solver_warnings(stats),
+                      model=None if model == params else model,
                       tau_law=tau_law)
+
+
+def _solver_warnings(stats: dict) -> list[str]:
+    """A warning when a controller that solves a problem per sample (NMPC) failed at some."""
+    nmpc = stats.get("nmpc")
+    if not nmpc or not nmpc["failures"]:
+        return []
+    first = nmpc["first_failure"]
+    return [f"the NMPC's solver failed at {nmpc['failures']} of {nmpc['solve_time_s']['solves']} samples "
+            f"(first at t = {first['t']:.6g} s: {first['status']}); those samples applied "
+            f"{nmpc['fallback']}"]
 
 
 def domain_warnings(max_abs_q) -> list[str]:

@@ -120,13 +120,20 @@ class Trajectory:
 
     @property
     def control_cost(self) -> float:
-        """``|int tau dt|`` by the trapezoidal rule, the paper's cost (Sec. IV-C) [N m s]."""
-        return metrics.control_cost(self.t, self.tau)
+        """``|int tau dt|``, the paper's cost (Sec. IV-C) [N m s]: the trapezoidal rule, or for a
+        sampled run the left-point rule, exact for the held torque (:func:`sipctl.metrics.effort`)."""
+        return metrics.control_cost(self.t, self.tau, self.held)
+
+    @property
+    def held(self) -> bool:
+        """Was the torque held between control instants (a run at ``control_rate``)?"""
+        return bool(self.stats.get("control_rate_hz") or (self.settings or {}).get("control_rate"))
 
     @property
     def effort(self) -> float:
-        """``int tau^2 dt`` by the trapezoidal rule [N^2 m^2 s] (:func:`sipctl.metrics.effort`)."""
-        return metrics.effort(self.t, self.tau)
+        """``int tau^2 dt`` [N^2 m^2 s]: the trapezoidal rule, or for a sampled run the left-point
+        rule, exact for the held torque (:func:`sipctl.metrics.effort`)."""
+        return metrics.effort(self.t, self.tau, self.held)
 
     @property
     def peak_torque(self) -> float:
@@ -184,7 +191,8 @@ class Trajectory:
                 "peak_commanded_torque": _finite(metrics.peak_torque(self.commanded)),
                 "time_saturated_s": self.time_saturated,
                 "wall_time_s": self.wall_time_s, "integrator": self.integrator, "samples": len(self.t),
-                "stats": self.stats, "warnings": list(self.warnings), "params": self.parameters()}
+                "stats": self.stats, "warnings": list(self.warnings), "params": self.parameters(),
+                **({"nmpc_solve_time_s": self.stats["nmpc"]["solve_time_s"]} if "nmpc" in self.stats else {})}
 
     def save(self, path: str | Path) -> list[Path]:
         """Write the samples to ``path`` (``.csv`` or ``.npz`` by suffix; the NPZ holds the
@@ -204,6 +212,8 @@ class Trajectory:
         from sipctl import io
         from sipctl.errors import ParameterError
         from sipctl.model.catalogue import catalogue, controller
+        from sipctl.ocp.nmpc import NAME as NMPC_NAME
+        from sipctl.ocp.nmpc import NMPC
 
         path = Path(path)
         side = io.params_path(path)
@@ -217,11 +227,14 @@ class Trajectory:
         cols = list(names) + (["tau_law"] if table.shape[1] == len(names) + 1 else [])
         data = dict(zip(cols, table.T, strict=True))
         name = meta.get("controller")
-        if name not in catalogue().controllers and name not in catalogue().labels:
+        params = PhysicalParams(**meta["physical"])
+        if name == NMPC_NAME:
+            ctrl = NMPC.from_gains(dict(meta.get("gains") or {}))
+        elif name not in catalogue().controllers and name not in catalogue().labels:
             raise ParameterError(f"cannot load {path}: its controller {name!r} is not known here (compile "
                                  "that law first, sipctl.laws.compile_law)")
-        params = PhysicalParams(**meta["physical"])
-        ctrl = controller(name, dict(meta.get("gains") or {}), params)
+        else:
+            ctrl = controller(name, dict(meta.get("gains") or {}), params)
         x = np.column_stack([data[c] for c in model().state])
         return cls(t=data["t"], x=x, tau=data["tau"], controller=ctrl, params=params,
                    q_d=np.asarray(meta.get("q_d", [0.0] * model().n_q), dtype=float),
@@ -258,6 +271,12 @@ class Trajectory:
             lines.append(f"actuator limited to |tau| <= {self.params.tau_max:.4g} N m: saturated "
                          f"{self.time_saturated:.3g} s of {self.t_end:g} s, commanded up to "
                          f"{metrics.peak_torque(self.commanded):.4g} N m")
+        solves = self.stats.get("nmpc", {}).get("solve_time_s")
+        if solves:
+            lines.append(f"NMPC: {solves['solves']} solves, median {1e3 * solves['median']:.3g} ms, p99 "
+                         f"{1e3 * solves['p99']:.3g} ms, max {1e3 * solves['max']:.3g} ms (first "
+                         f"{1e3 * solves['first']:.3g} ms) against a period of {1e3 * solves['period']:.3g} "
+                         f"ms: {'real-time' if solves['real_time'] else 'not real-time'} here")
         return "\n  ".join(lines)
 
 

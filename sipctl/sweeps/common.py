@@ -73,16 +73,20 @@ def recorder(todo: np.ndarray, arrays: dict[str, np.ndarray], q_d, checkpoint: s
     return on_done
 
 
-def study_controllers(entries, params: PhysicalParams,
-                      dask: str | None = None) -> list[tuple[str, Controller]]:
+def study_controllers(entries, params: PhysicalParams, dask: str | None = None,
+                      sampled: bool = False) -> list[tuple[str, Controller]]:
     """The controllers of a study under limits, each with the name its results go by: a name
     of the catalogue (its paper gains for ``params.k``), ``lqr`` (the generated state feedback
     with the gains of :func:`sipctl.model.linear.lqr` on ``params``), a
     :class:`sipctl.laws.Law` (compiled here; not on a Dask cluster, whose workers have only
-    the built-in controllers) or a :class:`Controller` as it is. Names must not repeat."""
+    the built-in controllers) or a :class:`Controller` as it is; for a ``sampled`` study (one
+    sampled run of :func:`sipctl.simulate` per job), also ``nmpc`` (:class:`sipctl.ocp.nmpc.NMPC`
+    with its defaults) or an NMPC. Names must not repeat."""
     from sipctl.laws import Law, compile_law
     from sipctl.model import linear
     from sipctl.model.catalogue import controller
+    from sipctl.ocp.nmpc import NAME as NMPC_NAME
+    from sipctl.ocp.nmpc import NMPC
 
     if isinstance(entries, (str, Law, Controller)):
         entries = [entries]
@@ -92,7 +96,13 @@ def study_controllers(entries, params: PhysicalParams,
     model_params = PhysicalParams(**{**params.to_dict(), "tau_max": None})
     out: list[tuple[str, Controller]] = []
     for e in entries:
-        if isinstance(e, Controller):
+        if isinstance(e, NMPC) or (isinstance(e, str) and e.strip() == NMPC_NAME):
+            if not sampled:
+                raise ParameterError("nmpc solves an optimal control problem per sample: sweep delay and "
+                                     "sweep noise run it; this study's batches run generated laws",
+                                     "controllers")
+            item = (NMPC_NAME, e if isinstance(e, NMPC) else NMPC())
+        elif isinstance(e, Controller):
             item = (e.label, e)
         elif isinstance(e, Law):
             if dask:

@@ -143,8 +143,9 @@ def execute(jobs: list[tuple[Callable, tuple]], on_result: Callable[[int, dict],
 
 
 def _local_only(ctrls: list[tuple[str, Controller]], workers: int, dask: str | None) -> int:
-    """Laws live in this process: a study with one runs here, in one process."""
-    if any(not c.info.builtin for _, c in ctrls):
+    """Laws live in this process: a study with one runs here, in one process (an NMPC is built
+    from its settings in each process: it runs anywhere)."""
+    if any(getattr(c, "info", None) is not None and not c.info.builtin for _, c in ctrls):
         if dask:
             raise ParameterError("dask workers have only the built-in controllers, not a law", "dask")
         return 1
@@ -265,7 +266,7 @@ def delay_margin(controllers: Sequence = STUDY_CONTROLLERS,
     labels = [str(text) for _, text in starts]
     if len({tuple(q) for q in q0s.tolist()}) < len(q0s) or len(set(labels)) < len(labels):
         raise ParameterError(f"starts repeat: {labels}", "starts", "q0")
-    ctrls = study_controllers(controllers, params, dask)
+    ctrls = study_controllers(controllers, params, dask, sampled=True)
     workers = _local_only(ctrls, parse_integer(workers, "workers", minimum=1), dask)
     n_c, n_s, m = len(ctrls), len(q0s), max_tries(d_max, resolution)
     meta = {"sweep": "delay", "controllers": [c for c, _ in ctrls],
@@ -356,7 +357,7 @@ def noise(controllers: Sequence = STUDY_CONTROLLERS, params: PhysicalParams | No
     seed = parse_integer(seed, "seed", minimum=0, maximum=2**64 - 1 - n)
     sensor = Sensor(noise_std=(0.01, 0.01)) if sensor is None else sensor
     q0 = check_configuration("q0", side_equilibrium(params) if q0 is None else q0)
-    ctrls = study_controllers(controllers, params, dask)
+    ctrls = study_controllers(controllers, params, dask, sampled=True)
     workers = _local_only(ctrls, parse_integer(workers, "workers", minimum=1), dask)
     n_c = len(ctrls)
     seeds = np.arange(seed, seed + n, dtype=np.uint64)
