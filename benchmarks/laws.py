@@ -57,8 +57,8 @@ def main(argv: list[str] | None = None) -> int:
     from sipctl import laws
     from sipctl.model import generated
 
-    scenario = "table1-2"
-    ref = sipctl.simulate(scenario, integrator="scipy-radau", rtol=1e-12, atol=1e-12)
+    scenario, T = "table1-2", 10.0  # Table I test 2, its first 10 s (the preset runs 60 s)
+    ref = sipctl.simulate(scenario, t_final=T, integrator="scipy-radau", rtol=1e-12, atol=1e-12)
     rows = []
 
     def row(name: str, seconds: float, traj, note: str = "") -> None:
@@ -66,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
         rows.append((name, seconds, err, note))
         print(f"{name}: {seconds:.4g} s, error {err:.2g} {note}", file=sys.stderr)
 
-    t_builtin, tr = median_time(lambda: sipctl.simulate(scenario), args.repeats)
+    t_builtin, tr = median_time(lambda: sipctl.simulate(scenario, t_final=T), args.repeats)
     row("built-in ida-pbc (generated C, radau)", t_builtin, tr)
 
     with tempfile.TemporaryDirectory() as cache:
@@ -83,19 +83,19 @@ def main(argv: list[str] | None = None) -> int:
         t_load = time.perf_counter() - start
         laws._compiled.cache_clear()
         laws.compile_law(law)
-        t_law, tr = median_time(lambda: sipctl.simulate(scenario, controller=law), args.repeats)
+        t_law, tr = median_time(lambda: sipctl.simulate(scenario, t_final=T, controller=law), args.repeats)
         row("sipctl.Law, compiled at run time (radau)", t_law, tr)
         # the same functions on CasADi's virtual machine (no compiler)
         vm = {f.name(): f for f in functions}
         generated.register(vm)
-        t_vm, tr = median_time(lambda: sipctl.simulate(scenario, controller=law), 1)
+        t_vm, tr = median_time(lambda: sipctl.simulate(scenario, t_final=T, controller=law), 1)
         row("sipctl.Law on CasADi's virtual machine (radau)", t_vm, tr, "(1 repeat)")
         generated.register(compiled)
         del os.environ["SIPCTL_CACHE"]
 
     for integrator in ("scipy-radau", "scipy-lsoda", "scipy-bdf"):
         def run(i=integrator):
-            return sipctl.simulate(scenario, controller=tau_21, integrator=i)
+            return sipctl.simulate(scenario, t_final=T, controller=tau_21, integrator=i)
 
         t_py, tr = median_time(run, args.repeats)
         row(f"Python callable tau(t, x) ({integrator})", t_py, tr, f"({tr.stats['nfev']} calls)")

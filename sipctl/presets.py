@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from functools import cache
 
 from sipctl.errors import ParameterError
+from sipctl.metrics import PAPER_HORIZON_S
 from sipctl.model import generated
 from sipctl.model.catalogue import catalogue
 from sipctl.model.equilibrium import side_equilibrium
@@ -39,7 +40,8 @@ def fig3_K_B() -> float:
 
 @dataclass(frozen=True)
 class Scenario:
-    """One preset: controller, stiffness, start (angles or :data:`Q_SV`) and gains."""
+    """One preset: controller, stiffness, start (angles or :data:`Q_SV`), gains, and its horizon
+    (the paper's runs: :data:`sipctl.metrics.PAPER_HORIZON_S`, by which every one settles)."""
 
     name: str
     description: str
@@ -50,6 +52,7 @@ class Scenario:
     gains: tuple[float, ...]
     q0_text: str = ""
     extra: dict = field(default_factory=dict)
+    t_final: float = PAPER_HORIZON_S
 
     def start(self, params: PhysicalParams | None = None) -> tuple[float, float]:
         """The start configuration; ``q_sv`` is solved for (``params``' other values, this ``k``)."""
@@ -65,13 +68,14 @@ class Scenario:
     def settings(self) -> dict:
         """The run settings this preset fixes (keys as in :mod:`sipctl.settings`)."""
         return {"controller": self.controller, "k": self.k, "q0": self.q0, "qd": (0.0, 0.0),
-                "gains": self.named_gains()}
+                "gains": self.named_gains(), "t_final": self.t_final}
 
     def to_dict(self) -> dict:
         q0 = self.start()
         return {"name": self.name, "description": self.description, "figure": self.figure,
                 "controller": self.controller, "k": self.k, "q0": list(q0),
-                "q0_text": self.q0_text, "q_d": [0.0, 0.0], "gains": self.named_gains()}
+                "q0_text": self.q0_text, "q_d": [0.0, 0.0], "gains": self.named_gains(),
+                "t_final": self.t_final}
 
 
 @cache

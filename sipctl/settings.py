@@ -59,7 +59,7 @@ NMPC_KEYS = ("nmpc_horizon", "nmpc_intervals", "nmpc_q", "nmpc_r", "nmpc_iterati
 OUTPUT_KEYS = ("out", "plot", "shape", "animate")  # the files of `sipctl simulate`, also in its TOML file
 _SIM = inspect.signature(simulate).parameters  # the simulator's own defaults, not a copy
 DEFAULTS: dict = {"controller": "ida-pbc", "q0": (math.pi / 4, -math.pi / 4), "dq0": (0.0, 0.0),
-                  "qd": (0.0, 0.0), "t_final": _SIM["t_final"].default, "dt": _SIM["dt_out"].default,
+                  "qd": (0.0, 0.0), "t_final": checks.AUTO, "dt": _SIM["dt_out"].default,
                   "rtol": _SIM["rtol"].default, "atol": _SIM["atol"].default,
                   "integrator": _SIM["integrator"].default, "settle_tol": _SIM["settle_tol"].default,
                   "hold": _SIM["hold"].default, "t_cap": _SIM["t_cap"].default, **PhysicalParams().to_dict()}

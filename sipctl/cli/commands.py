@@ -94,10 +94,12 @@ def _scenarios(args: argparse.Namespace) -> int:
         _print_json({"scenarios": items})
         return EXIT_OK
     rows = [(s["name"], s["controller"], number(s["k"]), s["q0_text"],
-             f"[{s['q0'][0]:+.4f}, {s['q0'][1]:+.4f}]", named_gains(s["controller"], s["gains"]), s["figure"])
+             f"[{s['q0'][0]:+.4f}, {s['q0'][1]:+.4f}]", named_gains(s["controller"], s["gains"]),
+             f"{number(s['t_final'])} s", s["figure"])
             for s in items]
-    print(table(rows, ("scenario", "controller", "k", "start", "q0 [rad]", "gains", "paper")))
-    print("every preset targets q_d = [0, 0]; q_sv is the left equilibrium of eq. (2) for its k")
+    print(table(rows, ("scenario", "controller", "k", "start", "q0 [rad]", "gains", "horizon", "paper")))
+    print("every preset targets q_d = [0, 0] and runs to its horizon (--t-final overrides it); q_sv is the "
+          "left equilibrium of eq. (2) for its k")
     return EXIT_OK
 
 

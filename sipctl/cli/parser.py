@@ -424,8 +424,9 @@ def build_parser() -> argparse.ArgumentParser:
     _gain_args(g)
     g = s.add_argument_group("horizon and settling")
     g.add_argument("--t-final", metavar="S|auto",
-                   help=f"horizon [s] (default {DEFAULTS['t_final']:g}); 'auto': until the run has settled "
-                        "and held (--hold), at most --t-cap")
+                   help=f"horizon [s], or 'auto': until the run has settled and held (--hold), at most "
+                        f"--t-cap; default a --scenario's horizon ({PAPER_HORIZON_S:g} s for the paper's "
+                        f"presets), else {DEFAULTS['t_final']}")
     g.add_argument("--settle-tol", metavar="RAD",
                    help="settling band: the settling time is the first sample from which max |q - q_d| <= "
                         f"this to the end (default {DEFAULTS['settle_tol']:g})")

@@ -23,9 +23,15 @@ import numpy as np
 
 def output_grid(t_final: float, dt_out: float) -> np.ndarray:
     """``0, dt_out, 2 dt_out, ...`` up to ``t_final``, and ``t_final`` itself when it is not a
-    multiple of ``dt_out``: the samples every run (and every sweep) reports."""
+    multiple of ``dt_out``: the samples every run (and every sweep) reports; for ``dt_out = 1 /
+    rate`` (0.01, 0.001, ...) as ``k / rate``, so a settling time reads ``33.41``, not
+    ``33.410000000000004``."""
     n = int(math.floor(t_final / dt_out + 1e-9))
-    grid = np.arange(n + 1) * dt_out
+    rate = round(1.0 / dt_out)
+    if rate >= 1 and abs(rate * dt_out - 1.0) < 1e-12:  # dt = 1 / rate: k / rate is the nearest double
+        grid = np.arange(n + 1) / rate  # to the decimal time (3341 / 100 = 33.41; 3341 * 0.01 is not)
+    else:
+        grid = np.arange(n + 1) * dt_out
     if grid[-1] < t_final * (1 - 1e-12):
         grid = np.r_[grid, t_final]
     grid[-1] = min(grid[-1], t_final)

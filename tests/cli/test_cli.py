@@ -188,3 +188,20 @@ def test_reproduce(tmp_path):  # apart from the plots above: two xdist workers r
         assert text in report
     assert "Sec. IV-C study" not in report and "Horizon study" not in report  # --study none
     assert not [p for p in res.rglob("*") if ".tmp" in p.name]
+
+
+def test_presets_carry_their_horizon_and_a_plain_run_settles_by_itself():
+    """Issue 22, point 1: the README's first command said "reached": false (the default 10 s
+    horizon; the run settles at 32.8 s). Presets run to their 60 s, `scenarios` shows it, a run
+    without a scenario defaults to auto, and settling times are on the sample grid."""
+    from sipctl.simulation.contract import output_grid
+
+    r = json_of(sipctl("simulate", "--scenario", "table1-2", "--json"))
+    assert r["reached"] and r["t_end"] == 60.0 and 32 < r["settle_time_s"] < 34
+    assert json_of(sipctl("simulate", "--scenario", "table1-2", "--t-final", "5", "--json"))["t_end"] == 5.0
+    listed = sipctl("scenarios")
+    assert "horizon" in listed.stdout and "60 s" in listed.stdout
+    assert all(s["t_final"] == 60.0 for s in json_of(sipctl("scenarios", "--json"))["scenarios"])
+    plain = json_of(sipctl("simulate", "--q0", "0.3", "-0.2", "--json"))
+    assert plain["params"]["t_final"] == "auto" and plain["stats"]["stopped"] == "held" and plain["reached"]
+    assert repr(float(output_grid(40.0, 0.01)[3341])) == "33.41"  # not 33.410000000000004

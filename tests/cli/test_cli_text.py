@@ -58,7 +58,8 @@ def test_scenarios_are_a_table_with_cli_names_and_named_gains():
     code, out, _ = run("scenarios")
     assert code == 0
     lines = out.splitlines()
-    assert lines[0].split() == ["scenario", "controller", "k", "start", "q0", "[rad]", "gains", "paper"]
+    assert lines[0].split() == ["scenario", "controller", "k", "start", "q0", "[rad]", "gains", "horizon",
+                                "paper"]
     t2 = next(line for line in lines if line.startswith("table1-2"))
     assert "K_B = 10, K_P = 25, K_V = 1" in t2 and "{" not in out and "ida_pbc" not in out
     gains_at = {line.index("K_") for line in lines[1:8] if "K_" in line}

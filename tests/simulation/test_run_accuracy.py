@@ -21,18 +21,20 @@ pytestmark = pytest.mark.xdist_group("run-accuracy")  # one worker computes the 
 
 @pytest.fixture(scope="module")
 def reference():
-    _, traj = run({"scenario": "table1-2", "integrator": "scipy-radau", "rtol": 1e-10, "atol": 1e-10})
+    _, traj = run({"scenario": "table1-2", "t_final": 10, "integrator": "scipy-radau", "rtol": 1e-10,
+                    "atol": 1e-10})
     assert traj.ok and traj.t[-1] == pytest.approx(10.0)
     return traj.x[-1]
 
 
 def test_references_agree_with_each_other(reference):
-    _, tight = run({"scenario": "table1-2", "integrator": "radau", "rtol": 1e-12, "atol": 1e-12})
+    _, tight = run({"scenario": "table1-2", "t_final": 10, "integrator": "radau", "rtol": 1e-12,
+                  "atol": 1e-12})
     np.testing.assert_allclose(tight.x[-1], reference, rtol=0, atol=1e-9)
 
 
 def test_default_integrator_final_state_within_1e_6_of_reference(reference):
-    spec, traj = run({"scenario": "table1-2"})
+    spec, traj = run({"scenario": "table1-2", "t_final": 10})
     assert spec.integrator == DEFAULTS["integrator"] == "radau" and spec.t_final == 10.0
     assert traj.ok
     np.testing.assert_allclose(traj.x[-1], reference, rtol=0, atol=1e-6)
