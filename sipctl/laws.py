@@ -290,3 +290,62 @@ class PythonLaw:
             raise ParameterError("the controller callable must return one number tau(t, x), "
                                  f"got: {err}") from None
         return tau
+
+
+_LOADED: dict[str, tuple] = {}  # the files FILE.py:NAME ran, by path: (mtime and size, module)
+
+
+def is_reference(text: str) -> bool:
+    """Does the controller name ``text`` point at a law in a file or module (``FILE.py:NAME``,
+    ``package.module:NAME``), rather than at the catalogue?"""
+    return isinstance(text, str) and ":" in text and not text.startswith(":") and not text.endswith(":")
+
+
+def load_law(reference: str) -> Law:
+    """The :class:`Law` that ``reference`` names: ``path/to/file.py:NAME`` (the file is run as a
+    module of its own) or ``package.module:NAME`` (imported), where ``NAME`` is a ``Law`` or a
+    function of no arguments that returns one; :class:`ParameterError` in one line otherwise
+    (``--controller FILE.py:NAME`` on the command line)."""
+    import hashlib
+    import importlib
+    import importlib.util
+    from pathlib import Path
+
+    where, _, name = reference.rpartition(":")
+    if not where or not name.isidentifier():
+        raise ParameterError(f"controller {reference!r}: give FILE.py:NAME or module:NAME", "controller")
+    try:
+        if where.endswith(".py"):
+            path = Path(where).expanduser()
+            if not path.is_file():
+                raise ParameterError(f"controller {reference!r}: no file {path}", "controller")
+            unique = "sipctl_user_law_" + hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:12]
+            stamp = (path.stat().st_mtime_ns, path.stat().st_size)
+            known = _LOADED.get(unique)
+            if known is not None and known[0] == stamp:  # the same file again: the same laws
+                module = known[1]
+            else:
+                spec = importlib.util.spec_from_file_location(unique, path)
+                module = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
+                spec.loader.exec_module(module)  # type: ignore[union-attr]
+                _LOADED[unique] = (stamp, module)
+        else:
+            module = importlib.import_module(where)
+    except ParameterError:
+        raise
+    except Exception as err:  # the user's code: whatever it raises is reported in one line
+        raise ParameterError(f"controller {reference!r}: loading {where} failed: {type(err).__name__}: "
+                             f"{str(err).splitlines()[0] if str(err) else ''}", "controller") from None
+    if not hasattr(module, name):
+        raise ParameterError(f"controller {reference!r}: {where} has no {name}", "controller")
+    obj = getattr(module, name)
+    if not isinstance(obj, Law) and callable(obj):
+        try:
+            obj = obj()
+        except Exception as err:
+            raise ParameterError(f"controller {reference!r}: {name}() failed: {type(err).__name__}: {err}",
+                                 "controller") from None
+    if not isinstance(obj, Law):
+        raise ParameterError(f"controller {reference!r}: {name} is a {type(obj).__name__}, not a sipctl.Law "
+                             "(or a function returning one)", "controller")
+    return obj

@@ -200,6 +200,9 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
     preset = get_scenario(_text("scenario", scenario_name)).settings() if scenario_name is not None else {}
     merged = {**DEFAULTS, **preset, **file, **flags}
 
+    if law is None and laws.is_reference(merged["controller"]):  # FILE.py:NAME or module:NAME
+        law = laws.load_law(merged["controller"]).validate()
+        merged["controller"] = law.name
     python_law = isinstance(law, laws.PythonLaw)
     nmpc_given = [k for k in NMPC_KEYS if k in merged]
     if law is None and isinstance(merged["controller"], str) and merged["controller"].strip() == NMPC_NAME:

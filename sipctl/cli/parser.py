@@ -174,7 +174,8 @@ def controller_help(nmpc: bool = False) -> str:
     choices = ", ".join(f"{c.label} ({_equation(c.equation)})" for c in cat.controllers.values() if c.builtin)
     extra = f", {NMPC_NAME} (receding-horizon optimal control, sampled at --control-rate, default " \
             f"{NMPC_RATE:g} Hz; see the NMPC options)" if nmpc else ""
-    return f"{choices}{extra}; default {cat.controller('ida-pbc').label}; or a sipctl.Law from Python"
+    return (f"{choices}{extra}; default {cat.controller('ida-pbc').label}; or a law of one's own: "
+            "FILE.py:NAME or module:NAME, a sipctl.Law or a function returning one (compiled on first use)")
 
 
 def _nmpc_args(p: argparse.ArgumentParser) -> None:

@@ -723,6 +723,12 @@ def export(controller: str, out: str | Path, *, force: bool = False, precision: 
     :class:`ExportError`. Either way nothing is left in ``out``. ``check=False`` skips that
     self-test (and so the measurement of the float loss).
     """
+    from sipctl.laws import is_reference
+
+    if is_reference(controller):
+        raise ParameterError(f"export of a law of one's own ({controller}) is not yet supported: export "
+                             "builds from generated/'s functions; the built-in controllers only",
+                             "controller")
     lw = law(controller)
     if precision not in PRECISIONS:
         raise ParameterError(f"unknown precision {precision!r}; choose from {', '.join(PRECISIONS)}")

@@ -82,7 +82,7 @@ def study_controllers(entries, params: PhysicalParams, dask: str | None = None,
     the built-in controllers) or a :class:`Controller` as it is; for a ``sampled`` study (one
     sampled run of :func:`sipctl.simulate` per job), also ``nmpc`` (:class:`sipctl.ocp.nmpc.NMPC`
     with its defaults) or an NMPC. Names must not repeat."""
-    from sipctl.laws import Law, compile_law
+    from sipctl.laws import Law, compile_law, is_reference, load_law
     from sipctl.model import linear
     from sipctl.model.catalogue import controller
     from sipctl.ocp.nmpc import NAME as NMPC_NAME
@@ -110,6 +110,13 @@ def study_controllers(entries, params: PhysicalParams, dask: str | None = None,
                                      "dask")
             compile_law(e.validate())
             item = (e.name, controller(e.name, None, model_params))
+        elif isinstance(e, str) and is_reference(e.strip()):  # FILE.py:NAME, module:NAME
+            if dask:
+                raise ParameterError(f"dask workers have only the built-in controllers, not the law {e}",
+                                     "dask")
+            law = load_law(e.strip())
+            compile_law(law.validate())
+            item = (law.name, controller(law.name, None, model_params))
         elif isinstance(e, str) and e.strip() == linear.LQR:
             item = (linear.LQR, linear.lqr_controller(model_params))
         elif isinstance(e, str):
