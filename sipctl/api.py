@@ -112,10 +112,12 @@ def sweep_gains(*, k_range=(0.5, 5.0), kp_range=(0.0, 40.0), grid=(60, 60), KB: 
     eigenvalues of (23), beside the exact boundary: ``sipctl sweep gains``."""
     import numpy as np
 
-    from sipctl.sweeps.gain_map import gains
+    from sipctl import limits
+    from sipctl.sweeps.gain_map import GAIN_MAP_BYTES_PER_POINT, gains
 
     params = _physical(physical, "sweep gains")
     nk, npp = parse_grid(grid)
+    limits.check_points(float(nk) * float(npp), GAIN_MAP_BYTES_PER_POINT, "a gain map")  # before the grid
     (k0, k1), (p0, p1) = parse_pair(k_range, "k_range"), parse_pair(kp_range, "kp_range")
     return gains(np.linspace(k0, k1, nk), np.linspace(p0, p1, npp), K_B=_optional(KB, "KB"),
                  K_V=_optional(KV, "KV"), params=params)

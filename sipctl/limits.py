@@ -83,6 +83,14 @@ def samples(horizon: float, dt: float) -> float:
     return math.floor(min(horizon / dt, 1e300)) + 2.0
 
 
+def _float(n: float) -> float:
+    """``n`` as a float, ``inf`` for an integer too large for one."""
+    try:
+        return float(n)
+    except OverflowError:
+        return math.inf
+
+
 def check(need: float, what: str) -> None:
     """Refuse (:class:`ParameterError`, the CLI's exit code 2) when ``need`` bytes exceed
     :func:`memory_limit`."""
@@ -103,6 +111,7 @@ def check_run(horizon: float, dt: float) -> None:
 def check_sweep(runs: float, horizon: float, dt: float, batch: int) -> None:
     """A sweep of ``runs`` runs to ``horizon`` sampled every ``dt``, ``batch`` runs per call of the
     generated batch driver (the manifest's ``batch.size``)."""
+    runs = _float(runs)  # --n 1e308: refused, not an overflow
     n = samples(horizon, dt)
     need = runs * SWEEP_BYTES_PER_RUN + min(runs, batch) * n * SWEEP_BYTES_PER_BATCH_SAMPLE + 8 * n
     check(need, f"a sweep of {runs:.4g} runs of {horizon:g} s sampled every {dt:g} s")
@@ -110,6 +119,7 @@ def check_sweep(runs: float, horizon: float, dt: float, batch: int) -> None:
 
 def check_points(points: float, bytes_per_point: float, what: str) -> None:
     """``points`` evaluations held at once, ``bytes_per_point`` each."""
+    points = _float(points)
     check(points * bytes_per_point, f"{what} ({points:.4g} points)")
 
 

@@ -27,6 +27,7 @@ takes ``(x, q_d, params, gains)`` and returns ``tau`` like the others.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -653,6 +654,25 @@ def toolchain() -> tuple[str | None, str | None]:
     return (shlex.join(cc) if cc else None), shutil.which("make")
 
 
+@functools.cache
+def _check_compiler(cc: str) -> None:
+    """:class:`OutputError` (an environment problem, the CLI's exit 2, not a failed package)
+    when ``cc`` cannot compile and link a trivial C program."""
+    with tempfile.TemporaryDirectory(prefix="sipctl-cc-probe-") as tmp:
+        src = Path(tmp) / "probe.c"
+        src.write_text("int main(void) { return 0; }\n")
+        try:
+            proc = subprocess.run([*shlex.split(cc), str(src), "-o", str(Path(tmp) / "probe")],
+                                  capture_output=True, text=True, timeout=60)
+            failed = proc.returncode != 0
+            why = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or [f"exit {proc.returncode}"]
+        except (OSError, subprocess.TimeoutExpired) as err:
+            failed, why = True, [str(err)]
+    if failed:
+        raise OutputError(f"cannot build the exported package: the C compiler {cc!r} does not compile a "
+                          f"trivial program ({why[0][:200]}); set CC to a working one")
+
+
 def build(package: str | Path, *targets: str) -> Path:
     """``make -C package targets`` with the compiler of :func:`toolchain`; :class:`ExportError`
     with the compiler's message on failure, :class:`OutputError` without a toolchain."""
@@ -660,6 +680,7 @@ def build(package: str | Path, *targets: str) -> Path:
     if cc is None or make is None:
         raise OutputError("cannot build the exported package: no " + ("C compiler (cc, gcc, clang)"
                                                                         if cc is None else "make"))
+    _check_compiler(cc)
     package = Path(package)
     proc = subprocess.run([make, "-C", str(package), f"CC={cc}", *targets], capture_output=True, text=True)
     if proc.returncode != 0:
@@ -919,6 +940,9 @@ def _vector(value, n: int, what: str) -> list[float]:
     return vals
 
 
+CLOSED_LOOP_ROW_BYTES = 400  # one output row of the closed-loop program: its text and the parsed row
+
+
 def closed_loop(package: str | Path, *, t_final: float = 10.0, rate: float = 1000.0, substeps: int = 10,
                 q0: Sequence[float] | None = None, dq0: Sequence[float] = (0.0, 0.0),
                 q_d: Sequence[float] = (0.0, 0.0), params: PhysicalParams | None = None,
@@ -963,6 +987,15 @@ def closed_loop(package: str | Path, *, t_final: float = 10.0, rate: float = 100
     q0 = _vector(q0 if q0 is not None else sc.start(params), 2, "q0")
     if not (rate > 0 and t_final >= 0 and int(substeps) == substeps >= 1 and int(every) == every >= 1):
         raise ParameterError("need rate > 0, t_final >= 0 and whole substeps, every >= 1")
+    from sipctl import limits
+
+    steps = min(float(t_final) * float(rate), 1e300) * int(substeps)
+    if steps > limits.MAX_STEP_ATTEMPTS:  # t_final = 1e9: still running after a minute, before
+        raise ParameterError(f"closed_loop: {t_final:g} s at {rate:g} Hz with {int(substeps)} substeps is "
+                             f"{steps:.3g} RK4 steps, more than the limit of {limits.MAX_STEP_ATTEMPTS:,.0f} "
+                             "of a run", "t_final", "rate")
+    limits.check_points(min(float(t_final) * float(rate), 1e300) / int(every) + 1, CLOSED_LOOP_ROW_BYTES,
+                        "the closed-loop program's output rows")
     prog = build(package, f"closed_loop_{lw.c}") / f"closed_loop_{lw.c}"
     args = [str(prog), "--t-final", repr(float(t_final)), "--rate", repr(float(rate)),
             "--substeps", str(int(substeps)), "--every", str(int(every)),

@@ -155,11 +155,13 @@ def start_grid(box: tuple[float, float]) -> tuple[int, int]:
     a coarser grid would miss equilibria, and would not say so."""
     if not (len(box) == 2 and all(math.isfinite(b) and b > 0 for b in box)):
         raise ParameterError(f"the box must be two positive numbers, got {box}", "box")
-    n = tuple(max(d, math.ceil(2 * b / START_SPACING - 1e-9) + 1) for b, d in zip(box, DEFAULT_STARTS,
+    capped = [min(b, MAX_STARTS * START_SPACING) for b in box]  # 1e308: too many, counted finitely
+    n = tuple(max(d, math.ceil(2 * b / START_SPACING - 1e-9) + 1) for b, d in zip(capped, DEFAULT_STARTS,
                                                                                     strict=True))
     if n[0] * n[1] > MAX_STARTS:
         raise ParameterError(f"a search box of |th0| <= {box[0]:.4g}, |th1| <= {box[1]:.4g} needs "
-                             f"{n[0] * n[1]:.3g} Newton starts at the spacing of pi/5 rad, more than "
+                             f"{'more than ' if capped != list(box) else ''}{n[0] * n[1]:.3g} Newton starts "
+                             f"at the spacing of pi/5 rad, more than "
                              f"the limit of {MAX_STARTS}: choose a smaller {setting('box')} "
                              f"(the default is 4*pi 8*pi)")
     return n

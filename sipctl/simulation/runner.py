@@ -30,6 +30,8 @@ from sipctl.simulation.integrators import integrator as get_integrator
 from sipctl.simulation.sensors import Sensor, check_sampled
 from sipctl.simulation.trajectory import Trajectory
 
+SAMPLED_BYTES_PER_INSTANT = 64  # a sampled run's arrays per control instant (edges, delays, torques)
+
 
 def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(0.0, 0.0),
              t_final: float | str = 10.0, dt_out: float = 0.01, integrator: str = "radau",
@@ -84,6 +86,9 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
     x0 = np.r_[checks.vector("q0", q0, nq, DIVERGENCE_BOUND), checks.vector("dq0", dq0, nq, DIVERGENCE_BOUND)]
     q_d = checks.vector("q_d", q_d, nq, DIVERGENCE_BOUND)
     limits.check_run(horizon, dt_out)
+    if control_rate is not None:  # the control instants are held in arrays of their own
+        limits.check_points(horizon * control_rate, SAMPLED_BYTES_PER_INSTANT,
+                            f"a sampled run of {horizon:g} s at {control_rate:g} Hz")
     if method.fixed_step:
         limits.check_fixed_steps(horizon, dt_out, h, divergence.MAX_ATTEMPTS)
     stop = None

@@ -16,7 +16,7 @@ from sipctl.angles import parse_integer
 from sipctl.errors import ParameterError
 from sipctl.model import equilibrium
 from sipctl.params import Gains, PhysicalParams
-from tests.helpers import assert_one_line_error
+from tests.helpers import assert_one_line_error, sipctl
 from tests.helpers import main_every_warning as main  # every warning an error
 
 
@@ -152,3 +152,13 @@ def test_parameters_and_gains_have_ranges():
     with pytest.raises(ParameterError, match="at most 1e\\+09"):
         Gains("pd", (1e10, 1.0), ("kp", "kd"))
     assert PhysicalParams(m=1e6, l=1e-3, g=0.0).m == 1e6
+
+
+def test_sizes_that_overflow_before_their_check_are_refused_in_one_line():
+    """Issue 24, point 4: each of these was an internal error, exit 1 (an OverflowError or NumPy's
+    "Maximum allowed size exceeded" before the size check); exit 2 and one line now."""
+    for args, words in ((("sweep", "robustness", "--n", "1e308"), "memory"),
+                        (("sweep", "gains", "--grid", "1e308", "1"), "memory"),
+                        (("simulate", "--control-rate", "1e300", "--t-final", "1"), "memory"),
+                        (("equilibria", "--box", "1e308", "1"), "Newton starts")):
+        assert_one_line_error(sipctl(*args), words)

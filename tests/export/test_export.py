@@ -192,6 +192,19 @@ def test_closed_loop_reports_divergence_and_keeps_the_samples(exports):
     assert 0 < len(run.t) < 26 and np.all(np.isfinite(run.x))
 
 
+@needs_c
+def test_closed_loop_refuses_a_run_too_long_before_it_starts(exports):
+    """Issue 24, point 4: closed_loop(t_final=1e9) had no size check (still running after 60 s)."""
+    import time
+
+    package = exports("pd", with_model=True)
+    start = time.perf_counter()
+    for kwargs in ({"t_final": 1e9}, {"t_final": 10.0, "rate": 1e300}):
+        with pytest.raises(ParameterError, match="RK4 steps, more than the limit"):
+            cexport.closed_loop(package, **kwargs)
+    assert time.perf_counter() - start < 5
+
+
 # --- bad input --------------------------------------------------------------------------------
 
 def export_cli(*args, capsys):
@@ -204,6 +217,20 @@ def export_cli(*args, capsys):
 def test_unknown_controller_is_one_line_and_exit_2(tmp_path, capsys, controller):
     code, err = export_cli("--controller", controller, "--out", tmp_path / "x", capsys=capsys)
     assert code == 2 and len(err) == 1 and "choose from ida-pbc, pd, fl, state-feedback" in err[0]
+    assert not (tmp_path / "x").exists()
+
+
+def test_a_broken_compiler_is_an_environment_problem_exit_2(tmp_path, capsys, monkeypatch):
+    """Issue 24, point 4: a compiler that fails made export exit 3 (for runs that failed); a
+    compiler that cannot build a trivial program is the machine's problem: exit 2, one line."""
+    monkeypatch.setenv("CC", "/bin/false")
+    cexport._check_compiler.cache_clear()
+    try:
+        code, err = export_cli("--controller", "pd", "--out", tmp_path / "x", capsys=capsys)
+    finally:
+        cexport._check_compiler.cache_clear()
+    errors = [e for e in err if e.startswith("sipctl: error")]
+    assert code == 2 and len(errors) == 1 and "does not compile a trivial program" in errors[0], err
     assert not (tmp_path / "x").exists()
 
 
