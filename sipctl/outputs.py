@@ -52,7 +52,12 @@ def write_outputs(traj: Trajectory, spec: RunSpec, out: str | None = None, plot:
     check_outputs({"out": out, "plot": plot, "shape": shape, "animate": animate})
     written: list[Path] = []
     gains = ", ".join(f"{n} = {v:g}" for n, v in spec.gains.to_dict().items())
-    title = f"{spec.scenario or spec.controller}" + (f" ({gains})" if gains else "") + \
+    name = spec.scenario or spec.controller
+    settings = getattr(spec.law, "settings", None)  # an NMPC: its problem, not its "gains"
+    if settings is not None:
+        gains = f"{settings.horizon:g} s horizon, {settings.intervals} intervals, {spec.control_rate:g} Hz"
+        name = f"{spec.controller}" + (f" from {spec.scenario}'s start" if spec.scenario else "")
+    title = name + (f" ({gains})" if gains else "") + \
         f": k = {spec.params.k:g}, q0 = [{spec.q0[0]:.4g}, {spec.q0[1]:.4g}]" + \
         (f", |tau| <= {spec.params.tau_max:g} N m" if spec.params.tau_max is not None else "")
     if out:

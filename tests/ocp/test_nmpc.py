@@ -111,6 +111,9 @@ def test_nmpc_on_the_command_line_and_back(tmp_path):
                     "--out", out, "--json"))
     assert r["status"] == "ok" and r["nmpc_solve_time_s"]["solves"] == 26
     assert r["params"]["gains"]["horizon"] == 0.5 and r["params"]["control_rate"] == 50
+    png = tmp_path / "n.png"
+    assert cli("simulate", "--scenario", "table1-1", "--controller", "nmpc", "--t-final", "0.2", "--plot",
+               png, "-q").returncode == 0 and png.stat().st_size > 10_000  # titled by its problem
     back = sipctl.Trajectory.load(out)
     assert back.controller.label == "nmpc" and back.controller.settings.intervals == 5
     assert_one_line_error(cli("simulate", "--controller", "pd", "--nmpc-r", "2"), "nmpc")
