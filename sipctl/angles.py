@@ -102,6 +102,25 @@ def parse_integer(value: str | float | int, name: str = "value", minimum: int | 
     return result
 
 
+def parse_limit(value, name: str = "value") -> float | None:
+    """A bound that may be absent: ``None`` or ``"none"`` for none, else a number
+    (:func:`parse_number`): ``--nmpc-tau-bound none``, ``--tau-grid 'none 5 2'``."""
+    if value is None or (isinstance(value, str) and value.strip().lower() == "none"):
+        return None
+    return parse_number(value, name)
+
+
+def split_values(value) -> list:
+    """The values of a setting that takes several: text split at commas and white space
+    (``"10 10 1 1"``, ``"0.01,0.01"``), anything else flattened (a number, a list, an array),
+    NumPy scalars as Python ones; each still to be parsed (:func:`parse_number`)."""
+    if isinstance(value, str):
+        return value.replace(",", " ").split()
+    import numpy as np
+
+    return [v.item() if isinstance(v, np.generic) else v for v in np.ravel(np.asarray(value, dtype=object))]
+
+
 def parse_pair(value: str | list | tuple, name: str = "value") -> tuple[float, float]:
     """Two numbers, from ``[a, b]`` (a list, a tuple or a NumPy array) or from text ``"a b"`` /
     ``"a,b"`` (each as in :func:`parse_number`)."""

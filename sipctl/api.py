@@ -16,7 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from sipctl.angles import parse_grid, parse_integer, parse_number, parse_pair
+from sipctl.angles import parse_grid, parse_integer, parse_limit, parse_number, parse_pair, split_values
 from sipctl.errors import DomainWarning, ParameterError
 from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
 from sipctl.sweeps import STUDY_CONTROLLERS, TORQUE_BUDGETS
@@ -371,9 +371,7 @@ def yardstick(*, k: float | str = 1.0, t_final: float | str | None = None, tau_g
     pareto_tau = ys.PARETO_TAU if pareto_tau is None else pareto_tau
 
     def numbers(values, name: str) -> tuple:
-        parts = values.replace(",", " ").split() if isinstance(values, str) else list(values)
-        return tuple(None if v is None or (isinstance(v, str) and v.strip().lower() == "none")
-                     else parse_number(v, name) for v in parts)
+        return tuple(parse_limit(v, name) for v in split_values(values))
 
     return ys.yardstick(k=parse_number(k, "k"), t_final=parse_number(t_final, "t_final"),
                         tau_grid=numbers(tau_grid, "tau_grid"),

@@ -14,6 +14,8 @@ first output sample time ``t_s`` such that ``e(t) <= tol`` for every output samp
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 SETTLE_TOL = 0.05  # rad
@@ -64,6 +66,13 @@ def _integral(t: np.ndarray, f: np.ndarray, held: bool) -> float:
     if len(t) < 2:
         return 0.0
     return float(np.sum(f[:-1] * np.diff(t))) if held else float(np.trapezoid(f, t))
+
+
+def finite_or_none(v: float) -> float | None:
+    """``v`` as a float, or ``None`` (JSON ``null``) when it is not finite: what every result's
+    ``to_dict`` writes for a figure a run did not reach."""
+    v = float(v)
+    return v if math.isfinite(v) else None
 
 
 def control_cost(t: np.ndarray, tau: np.ndarray, held: bool = False) -> float:

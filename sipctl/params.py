@@ -8,7 +8,7 @@ the manifest), which checks that it lists the same names in the same order and v
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
 
@@ -89,6 +89,11 @@ class PhysicalParams:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    def without_limit(self) -> PhysicalParams:
+        """These parameters with no actuator limit: the model a controller designs on, or a
+        problem that bounds the torque by constraints of its own."""
+        return replace(self, tau_max=None)
 
 
 @dataclass(frozen=True)

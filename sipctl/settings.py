@@ -34,10 +34,8 @@ from dataclasses import dataclass, fields
 from functools import cache
 from pathlib import Path
 
-import numpy as np
-
 from sipctl import checks
-from sipctl.angles import parse_integer, parse_number, parse_pair, warn_if_degrees
+from sipctl.angles import parse_integer, parse_limit, parse_number, parse_pair, split_values, warn_if_degrees
 from sipctl.errors import ParameterError
 from sipctl.model.catalogue import Controller, ControllerInfo, catalogue, controller, gain_values
 from sipctl.ocp.nmpc import NAME as NMPC_NAME
@@ -273,16 +271,11 @@ def _nmpc(merged: Mapping) -> NMPC:
         if key in merged:
             given[field] = parse_integer(merged[key], key, minimum=1)
     if "nmpc_tau_bound" in merged:
-        bound = merged["nmpc_tau_bound"]
-        given["tau_bound"] = None if isinstance(bound, str) and bound.strip().lower() == "none" else \
-            parse_number(bound, "nmpc_tau_bound")
+        given["tau_bound"] = parse_limit(merged["nmpc_tau_bound"], "nmpc_tau_bound")
     if "nmpc_solver" in merged:
         given["solver"] = _text("nmpc_solver", merged["nmpc_solver"])
     if "nmpc_q" in merged:
-        q = merged["nmpc_q"]
-        parts = q.replace(",", " ").split() if isinstance(q, str) else \
-            list(np.ravel(np.asarray(q, dtype=object)))
-        given["Q"] = tuple(parse_number(v, "nmpc_q") for v in parts)
+        given["Q"] = tuple(parse_number(v, "nmpc_q") for v in split_values(merged["nmpc_q"]))
     return NMPC(NMPCSettings(**given))
 
 
@@ -292,9 +285,7 @@ def _sensor(merged: Mapping, rate: float | None) -> Sensor | None:
     given = {k: merged[k] for k in SENSOR_KEYS if merged.get(k) is not None}
     if not given:
         return None
-    std = given.get("noise_std", ())
-    std = std.replace(",", " ").split() if isinstance(std, str) else \
-        [v.item() if isinstance(v, np.generic) else v for v in np.ravel(np.asarray(std, dtype=object))]
+    std = split_values(given.get("noise_std", ()))
     cutoff = given.get("velocity_cutoff")
     quantize = given.get("quantize")
     sensor = Sensor(noise_std=tuple(parse_number(v, "noise_std") for v in std),
@@ -385,7 +376,7 @@ def _gains(info: ControllerInfo, params: PhysicalParams, levels) -> Gains:
     parsed = {}
     for name, (value, key) in given.items():
         if name in info.groups:
-            parts = value.replace(",", " ").split() if isinstance(value, str) else list(np.ravel(value))
+            parts = split_values(value)
             members = info.groups[name]
             if len(parts) != len(members):
                 raise ParameterError(f"{key} must be {len(members)} numbers ({' '.join(members)}), "

@@ -242,9 +242,8 @@ def _optimal(args: argparse.Namespace) -> int:
 
 def _yardstick(args: argparse.Namespace) -> int:
     from sipctl import api
-    from sipctl.angles import parse_integer
 
-    workers = default_workers() if args.workers is None else parse_integer(args.workers, "workers", minimum=1)
+    workers = _workers(args)
     res = api.yardstick(k=args.k, t_final=args.t_final, tau_grid=args.tau_grid, controllers=args.controllers,
                         intervals=args.intervals, substeps=args.substeps, pareto=not args.no_pareto,
                         pareto_horizons=args.pareto_horizons, pareto_tau=args.pareto_tau, workers=workers,
@@ -257,14 +256,14 @@ def _yardstick(args: argparse.Namespace) -> int:
 
 
 def _assess(args: argparse.Namespace) -> int:
-    from sipctl.angles import parse_grid, parse_integer, parse_number
+    from sipctl.angles import parse_grid, parse_number
     from sipctl.paper.assessment import assess, check_conditions
 
     realistic = check_conditions(args.tau_max, args.control_rate, args.noise_std, args.seed, args.quantize,
                                  args.delay)
     k = parse_number(args.k, "k")
     grid = parse_grid(args.budget_grid, "budget_grid")
-    workers = default_workers() if args.workers is None else parse_integer(args.workers, "workers", minimum=1)
+    workers = _workers(args)
     res = assess(args.out, k=k, realistic=realistic, t_final=parse_number(args.t_final, "t_final"),
                  studies=not args.no_studies, budget_grid=grid, workers=workers,
                  progress=lambda text: progress.status(f"sipctl assess: {text}"))
@@ -291,6 +290,13 @@ BY_CONTROLLER = {"budget": {"success_rate": "starts that settle at q_d",
 NOISE_FIELDS = {"success_rate": "settled", "final_error_median": "final error median [rad]",
                 "final_error_p95": "p95 [rad]", "median_time_to_reach_s": "median settling time [s]"}
 COLUMNS = {"budget": "tau_max [N m]", "delay": "start"}
+
+
+def _workers(args: argparse.Namespace) -> int:
+    """``--workers``, or every core this process may use."""
+    from sipctl.angles import parse_integer
+
+    return default_workers() if args.workers is None else parse_integer(args.workers, "workers", minimum=1)
 
 
 def default_workers() -> int:

@@ -286,6 +286,10 @@ def _sensor_args(p: argparse.ArgumentParser, without: tuple[str, ...] = (), titl
         g.add_argument(option(key), **kwargs)
 
 
+def _workers_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--workers", metavar="N", help="processes (default: every core this process may use)")
+
+
 def _sweep_parser(sub) -> None:
     w = sub.add_parser("sweep", help="thousands of runs: basin of attraction, Fig. 3 gain map, robustness; "
                                      "under limits: torque budget, delay margin, noise",
@@ -496,7 +500,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="starts per axis of the torque budget (default 7 7)")
     a.add_argument("--no-studies", action="store_true",
                    help="the table only: no torque budget, no delay margin (a minute instead of several)")
-    a.add_argument("--workers", metavar="N", help="processes (default: every core this process may use)")
+    _workers_arg(a)
     a.add_argument("--json", action="store_true", help="print the assessment as one JSON object")
 
     o = sub.add_parser("optimal", allow_abbrev=False,
@@ -580,7 +584,7 @@ def build_parser() -> argparse.ArgumentParser:
     y.add_argument("--pareto-tau", metavar="'X ...'", default=words(ys.PARETO_TAU),
                    help=f"its limits [N m] (default {words(ys.PARETO_TAU)})")
     y.add_argument("--no-pareto", action="store_true", help="the table only")
-    y.add_argument("--workers", metavar="N", help="processes (default: every core this process may use)")
+    _workers_arg(y)
     y.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
     c = sub.add_parser("scenarios", help="list the paper's presets", allow_abbrev=False)

@@ -33,7 +33,7 @@ def jacobians(params: PhysicalParams | None = None, q: Sequence[float] = (0.0, 0
     if params.tau_max is not None and not abs(tau) < params.tau_max:
         raise ParameterError(f"linearize: tau = {tau:g} N m is not inside the actuator's limit "
                              f"tau_max = {params.tau_max:g} N m", "tau", "tau_max")
-    pv = PhysicalParams(**{**params.to_dict(), "tau_max": None}).vector()  # the clip's inside
+    pv = params.without_limit().vector()  # the clip's inside
     nq, nx = model().n_q, model().n_x
     x = np.array([*q, *dq], dtype=float)
     if x.shape != (nx,) or not np.all(np.isfinite(x)) or not np.isfinite(tau):

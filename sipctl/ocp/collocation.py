@@ -39,6 +39,7 @@ import numpy as np
 
 from sipctl import checks
 from sipctl.errors import ParameterError
+from sipctl.metrics import finite_or_none
 from sipctl.model.catalogue import catalogue, controller, model
 from sipctl.ocp.radau_iia import RADAU_A, RADAU_C, dynamics
 from sipctl.params import PhysicalParams
@@ -130,7 +131,7 @@ def _solve(params: PhysicalParams, x0: np.ndarray, xT: np.ndarray, T: float, n: 
     IIA, exact Hessian) or ``shooting`` (CVODES, limited-memory Hessian)."""
     fwd, _ = dynamics()
     nx = len(x0)
-    pv = PhysicalParams(**{**params.to_dict(), "tau_max": None}).vector()  # the bound is the NLP's
+    pv = params.without_limit().vector()  # the bound is the NLP's
     opti = ca.Opti()
     X, U = opti.variable(nx, n + 1), opti.variable(1, n)
     if objective == "time":
@@ -215,11 +216,6 @@ def _solve(params: PhysicalParams, x0: np.ndarray, xT: np.ndarray, T: float, n: 
             "kkt": {"inf_pr": float(its["inf_pr"][-1]) if its.get("inf_pr") else None,
                     "inf_du": float(its["inf_du"][-1]) if its.get("inf_du") else None},
             "wall": wall, "transcription": transcription}
-
-
-def _finite(v: float) -> float | None:
-    """``v``, or ``None`` (JSON ``null``) for a value that is not finite: a run that did not end."""
-    return float(v) if math.isfinite(v) else None
 
 
 def replay(params: PhysicalParams, x0: np.ndarray, t: np.ndarray, u: np.ndarray, q_d,
@@ -343,11 +339,11 @@ def optimal(params: PhysicalParams | None = None, q0: Sequence[float] = (0.0, 0.
         end = replay(params, res.x[k], t[k:k + 2], res.u[k:k + 1], q_d, per_interval=1)[0][-1]
         defects.append(float(np.max(np.abs(end - res.x[k + 1]))) if np.all(np.isfinite(end)) else math.inf)
     defect = max(defects)
+    complete = len(Xr) == n + 1 and np.all(np.isfinite(Xr))
     res.verify = {"method": "held torques, open loop, generated adaptive Radau IIA, rtol = atol = 1e-10",
-                  "end_error": _finite(err), "tolerance": VERIFY_TOL, "reaches": err <= VERIFY_TOL,
-                  "max_node_error": _finite(float(np.max(np.abs(Xr - res.x[:len(Xr)])))) if len(Xr) == n + 1
-                  and np.all(np.isfinite(Xr)) else None,
-                  "max_interval_defect": _finite(defect),
+                  "end_error": finite_or_none(err), "tolerance": VERIFY_TOL, "reaches": err <= VERIFY_TOL,
+                  "max_node_error": finite_or_none(float(np.max(np.abs(Xr - res.x)))) if complete else None,
+                  "max_interval_defect": finite_or_none(defect),
                   "intervals_not_completed": [k for k, d in enumerate(defects) if not math.isfinite(d)]}
     if refine and rc["success"]:
         say(f"mesh check: collocation on {2 * n} intervals")

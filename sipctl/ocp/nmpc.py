@@ -227,13 +227,13 @@ class NMPCRun:
     def __init__(self, settings: NMPCSettings, q_d: np.ndarray, model: PhysicalParams, rate: float) -> None:
         from sipctl.model.equilibrium import holding
         from sipctl.model.linear import riccati
-        from sipctl.ocp.radau_iia import dynamics
+        from sipctl.ocp.radau_iia import RADAU_C, dynamics
 
         self.s, self.rate = settings, rate
         self.first, self.each, self.layout = _problem(settings)
         limit = math.inf if model.tau_max is None else float(model.tau_max)
         self.tau_max = min(limit, math.inf if settings.tau_bound is None else settings.tau_bound)
-        unclipped = PhysicalParams(**{**model.to_dict(), "tau_max": None})  # the bound is the NLP's
+        unclipped = model.without_limit()  # the bound is the NLP's
         self.tau_d = holding(unclipped, q_d)[0]
         if abs(self.tau_d) >= self.tau_max:
             raise ParameterError(f"nmpc: holding q_d takes {self.tau_d:.4g} N m, beyond its torque bound "
@@ -254,11 +254,10 @@ class NMPCRun:
                 self.lbx[a + i:b:nx], self.ubx[a + i:b:nx] = -bound, bound
         self.w: np.ndarray | None = None
         self.age = 0  # control periods since the solution in ``w``
-        self.lam_g: np.ndarray | None = None
+        self.lam_g: np.ndarray | None = None  # the last good solution's multipliers
+        self.lam_x: np.ndarray | None = None
         self.times: list[float] = []
-        self.statuses: list[str] = []
         self.failures: list[tuple[int, str]] = []
-        from sipctl.ocp.radau_iia import RADAU_C
 
         h = settings.step
         self._t_nodes = np.arange(n + 1) * h  # the variables' times, for the shift
@@ -303,7 +302,6 @@ class NMPCRun:
         except RuntimeError as err:  # CasADi's evaluation errors: a failed solve, not a crash
             status, w = f"error: {str(err).splitlines()[-1][:120]}", None
         self.times.append(time.perf_counter() - start)
-        self.statuses.append(status)
         lo = self.layout["U"][0]
         accepted = CONVERGED if solver is self.first else OK_STATUSES
         if w is not None and status in accepted and np.all(np.isfinite(w)):

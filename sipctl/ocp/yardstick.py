@@ -30,7 +30,7 @@ import numpy as np
 
 from sipctl import checks, io
 from sipctl.errors import ParameterError
-from sipctl.metrics import SETTLE_TOL
+from sipctl.metrics import SETTLE_TOL, finite_or_none
 from sipctl.params import PhysicalParams
 from sipctl.sweeps import STUDY_CONTROLLERS
 
@@ -80,12 +80,10 @@ def run_controller(k: float, q0: Sequence[float], t_final: float, tau_max: float
     (_, ctrl), = study_controllers([controller], params, sampled=True)
     tr = simulate(ctrl, params, q0, t_final=t_final, dt_out=min(0.01, t_final / 100))
     return {"status": tr.status, "reached": bool(tr.reached), "settle_time_s": tr.settle_time,
-            "effort": _finite(tr.effort) if tr.ok else None, "peak_torque": _finite(tr.peak_torque),
-            "final_error": _finite(tr.final_error)}
+            "effort": finite_or_none(tr.effort) if tr.ok else None,
+            "peak_torque": finite_or_none(tr.peak_torque),
+            "final_error": finite_or_none(tr.final_error)}
 
-
-def _finite(v: float) -> float | None:
-    return float(v) if math.isfinite(v) else None
 
 
 @dataclass
@@ -210,9 +208,10 @@ def _carry_over(group: list[tuple[float, dict]]) -> None:
 
 
 def _tau(v) -> float | None:
-    if v is None or (isinstance(v, str) and v.strip().lower() == "none"):
-        return None
-    return checks.positive("tau_max", v, "N m")
+    from sipctl.angles import parse_limit
+
+    v = parse_limit(v, "tau_max")
+    return None if v is None else checks.positive("tau_max", v, "N m")
 
 
 def yardstick(k: float = 1.0, t_final: float = T_FINAL, tau_grid: Sequence = TAU_GRID,

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from sipctl import metrics
+from sipctl.metrics import finite_or_none
 from sipctl.model.catalogue import Controller, model
 from sipctl.params import PhysicalParams
 
@@ -182,13 +183,15 @@ class Trajectory:
         ``sipctl simulate --json`` prints."""
         has = bool(len(self.t))
         return {"reached": self.reached, "settle_time_s": self.settle_time, "settle_tol": self.settle_tol,
-                "final_error": _finite(self.final_error), "final_speed": _finite(self.final_speed),
+                "final_error": finite_or_none(self.final_error),
+                "final_speed": finite_or_none(self.final_speed),
                 "status": self.status, "message": self.message,
-                "final_state": [_finite(v) for v in self.x[-1]] if has else None,
-                "t_end": self.t_end, "rmse": [_finite(v) for v in self.rmse],
-                "control_cost": _finite(self.control_cost), "peak_torque": _finite(self.peak_torque),
+                "final_state": [finite_or_none(v) for v in self.x[-1]] if has else None,
+                "t_end": self.t_end, "rmse": [finite_or_none(v) for v in self.rmse],
+                "control_cost": finite_or_none(self.control_cost),
+                "peak_torque": finite_or_none(self.peak_torque),
                 "tau_max": self.params.tau_max,
-                "peak_commanded_torque": _finite(metrics.peak_torque(self.commanded)),
+                "peak_commanded_torque": finite_or_none(metrics.peak_torque(self.commanded)),
                 "time_saturated_s": self.time_saturated,
                 "wall_time_s": self.wall_time_s, "integrator": self.integrator, "samples": len(self.t),
                 "stats": self.stats, "warnings": list(self.warnings), "params": self.parameters(),
@@ -278,11 +281,6 @@ class Trajectory:
                          f"{1e3 * solves['first']:.3g} ms) against a period of {1e3 * solves['period']:.3g} "
                          f"ms: {'real-time' if solves['real_time'] else 'not real-time'} here")
         return "\n  ".join(lines)
-
-
-def _finite(v: float) -> float | None:
-    v = float(v)
-    return v if math.isfinite(v) else None
 
 
 def _pair(v) -> str:

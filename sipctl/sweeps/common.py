@@ -93,7 +93,7 @@ def study_controllers(entries, params: PhysicalParams, dask: str | None = None,
     entries = list(entries)
     if not entries:
         raise ParameterError("give at least one controller", "controllers")
-    model_params = PhysicalParams(**{**params.to_dict(), "tau_max": None})
+    model_params = params.without_limit()
     out: list[tuple[str, Controller]] = []
     for e in entries:
         if isinstance(e, NMPC) or (isinstance(e, str) and e.strip() == NMPC_NAME):

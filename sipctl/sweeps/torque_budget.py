@@ -183,7 +183,7 @@ def budget(controllers: Sequence = STUDY_CONTROLLERS, params: PhysicalParams | N
     th0, th1 = np.linspace(*th0_range, n0), np.linspace(*th1_range, n1)
     Q0, Q1 = np.meshgrid(th0, th1, indexing="ij")
     n = n_c * n_b * n_s
-    model = PhysicalParams(**{**params.to_dict(), "tau_max": None})
+    model = params.without_limit()
     meta = {"sweep": "budget", "controllers": names,
             "gains": {label: list(c.gains.values) for label, c in ctrls},
             "params": model.to_dict(), "tau_max": [None if not np.isfinite(v) else float(v) for v in b],
