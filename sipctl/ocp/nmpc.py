@@ -168,10 +168,18 @@ class NMPC:
 _LOCAL = threading.local()  # the solvers of each thread: a CasADi solver is not safe to share
 
 
-def _problem(s: NMPCSettings) -> tuple[ca.Function, ca.Function, dict]:
-    """The NLP solvers (first sample, then per sample) and the layout of its variables, built
-    once per settings and thread (a CasADi NLP; its parameters ``x_k, x_d, tau_d, model, P``;
-    solvers shared between threads crashed the process, and ``stats()`` is per solver)."""
+def _layout(s: NMPCSettings, nx: int = 4) -> dict[str, tuple[int, int]]:
+    """Where the NLP's variables sit in its vector: the nodes' states ``X``, the held torques
+    ``U``, the Radau stages ``Z`` (each a ``(start, stop)`` slice)."""
+    n = s.intervals
+    return {"X": (0, nx * (n + 1)), "U": (nx * (n + 1), nx * (n + 1) + n),
+            "Z": (nx * (n + 1) + n, nx * (n + 1) + n + 3 * nx * n)}
+
+
+def _problem(s: NMPCSettings) -> tuple[ca.Function, ca.Function]:
+    """The NLP solvers (first sample, then per sample), built once per settings and thread, on
+    the variables of :func:`_layout` (a CasADi NLP; its parameters ``x_k, x_d, tau_d, model,
+    P``; solvers shared between threads crashed the process, and ``stats()`` is per solver)."""
     key = (s.horizon, s.intervals, s.Q, s.R, s.iterations, s.solver)
     problems = getattr(_LOCAL, "problems", None)
     if problems is None:
@@ -213,9 +221,7 @@ def _problem(s: NMPCSettings) -> tuple[ca.Function, ca.Function, dict]:
         first = each = ca.nlpsol("nmpc", "ipopt", nlp, {
             "print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "show_eval_warnings": False,
             "ipopt.warm_start_init_point": "yes"})
-    layout = {"X": (0, nx * (n + 1)), "U": (nx * (n + 1), nx * (n + 1) + n),
-              "Z": (nx * (n + 1) + n, nx * (n + 1) + n + 3 * nx * n)}
-    problems[key] = (first, each, layout)
+    problems[key] = (first, each)
     return problems[key]
 
 
@@ -230,7 +236,11 @@ class NMPCRun:
         from sipctl.ocp.radau_iia import RADAU_C, dynamics
 
         self.s, self.rate = settings, rate
-        self.first, self.each, self.layout = _problem(settings)
+        self.layout = _layout(settings)
+        # the solvers, built (or found in this thread's cache) at the first call: a run that is
+        # only set up, or whose layout a test reads, does not pay for the NLP
+        self.first: ca.Function | None = None
+        self.each: ca.Function | None = None
         limit = math.inf if model.tau_max is None else float(model.tau_max)
         self.tau_max = min(limit, math.inf if settings.tau_bound is None else settings.tau_bound)
         unclipped = model.without_limit()  # the bound is the NLP's
@@ -286,6 +296,8 @@ class NMPCRun:
     def __call__(self, x: np.ndarray) -> float:
         x = np.asarray(x, dtype=float)
         k = len(self.times)
+        if self.first is None:
+            self.first, self.each = _problem(self.s)
         if self.w is None:
             X = np.tile(x, self.s.intervals + 1)
             guess = np.r_[X, np.full(self.s.intervals, self.tau_d), np.tile(x, 3 * self.s.intervals)]

@@ -20,6 +20,7 @@ each optimum is reported as in ``sipctl optimal``; over long horizons it cannot 
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -252,16 +253,19 @@ def yardstick(k: float = 1.0, t_final: float = T_FINAL, tau_grid: Sequence = TAU
     res = YardstickResult(k=k, t_final=T, intervals=intervals, substeps=substeps, tau_grid=taus,
                           controllers=controllers)
     jobs, where = [], []
+    solved: dict[tuple, dict] = {}  # (q0, T, tau_max, intervals) -> the row that solves that optimum
     for q0, text in starts:
         for tau in taus:
             row = {"start": text, "q0": [float(v) for v in q0], "tau_max": tau, "optimum": {}, "runs": {}}
             res.rows.append(row)
+            solved.setdefault((tuple(row["q0"]), T, tau, intervals), row)
             jobs.append((solve_cell, (k, tuple(q0), T, tau, intervals, substeps)))
             where.append(("optimum", row, None))
             for c in controllers:
                 jobs.append((run_controller, (k, tuple(q0), T, tau, c)))
                 where.append(("run", row, c))
     pareto_start = tuple(float(v) for v in starts[0][0])
+    shared: list[tuple[dict, dict]] = []
     res.pareto_start = pareto_start
     if pareto:
         for tau in tuple(_tau(v) for v in pareto_tau):
@@ -271,6 +275,10 @@ def yardstick(k: float = 1.0, t_final: float = T_FINAL, tau_grid: Sequence = TAU
                 # (an equilibrium at tau = 0) for whole intervals, and the front cannot rise with T
                 point["intervals"] = max(4, round(intervals * point["t_final"] / T))
                 res.pareto.append(point)
+                same = solved.get((pareto_start, point["t_final"], tau, point["intervals"]))
+                if same is not None:  # the table's own problem: its solve, not a second one
+                    shared.append((point, same))
+                    continue
                 jobs.append((solve_cell, (k, pareto_start, point["t_final"], tau, point["intervals"],
                                           substeps)))
                 where.append(("pareto", point, None))
@@ -295,6 +303,8 @@ def yardstick(k: float = 1.0, t_final: float = T_FINAL, tau_grid: Sequence = TAU
         say(f"[{done[0]}/{len(jobs)}] {what}: {r['status']}")
 
     sampled.execute(jobs, on_result, workers)
+    for point, row in shared:  # before the carry-over: each group then decides on its own members
+        point.update(copy.deepcopy(row["optimum"]))
     for group in _by_problem(res.rows, lambda r: r["start"], lambda r: r["optimum"]):
         _carry_over(group)
     for group in _by_problem(res.pareto, lambda p: p["t_final"], lambda p: p):

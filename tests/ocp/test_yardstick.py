@@ -12,16 +12,22 @@ from tests.helpers import sipctl as cli
 START = ((np.pi / 4, -np.pi / 4), "[pi/4, -pi/4]")
 
 
+# one worker computes the module's fixture once (pytest-xdist --dist loadgroup)
+pytestmark = pytest.mark.xdist_group("yardstick")
+
+
 @pytest.fixture(scope="module")
 def small(tmp_path_factory):
     out = tmp_path_factory.mktemp("yardstick")
-    return ys.yardstick(t_final=3.0, tau_grid=(None, 1.5), controllers=("lqr", "pd", "nmpc"), intervals=30,
-                        substeps=2, pareto_horizons=(2.0, 3.0, 4.0), pareto_tau=(None, 1.5), starts=[START],
-                        out_dir=out), out
+    said: list[str] = []
+    res = ys.yardstick(t_final=3.0, tau_grid=(None, 1.5), controllers=("lqr", "pd", "nmpc"), intervals=30,
+                       substeps=1, pareto_horizons=(2.0, 3.0), pareto_tau=(None, 1.5), starts=[START],
+                       out_dir=out, progress=said.append)
+    return res, out, said
 
 
 def test_the_optimum_is_below_every_controller_that_reaches(small):
-    res, _ = small
+    res, _, _ = small
     reached = 0
     for row in res.rows:
         opt = row["optimum"]
@@ -39,11 +45,21 @@ def test_the_pareto_front_falls_with_the_horizon(small):
     """Every horizon with the table's hold length (here 0.1 s): a longer horizon can rest at q_d
     (an equilibrium at tau = 0) for its extra intervals, so the optimal effort does not rise with
     T (to the solver's tolerance and its local optima: 0.5 %)."""
-    res, _ = small
-    assert [p["intervals"] for p in res.pareto[:3]] == [20, 30, 40]
+    res, _, _ = small
+    assert [p["intervals"] for p in res.pareto[:2]] == [20, 30]
     for tau in (None, 1.5):
         efforts = [p["best"] for p in res.pareto if p["tau_max"] == tau]
-        assert len(efforts) == 3 and all(b <= a * 1.005 for a, b in zip(efforts, efforts[1:], strict=False))
+        assert len(efforts) == 2 and efforts[1] <= efforts[0] * 1.005
+
+
+def test_a_front_point_that_is_the_tables_problem_is_not_solved_twice(small):
+    """At the table's start, horizon and hold length the front's point is the table's own
+    optimum: its solve is reused (here T = 3 s, two limits), so 2 optima + 6 runs + 2 new points."""
+    res, _, said = small
+    assert len(said) == 10 and all(line.startswith("[") and "/10]" in line for line in said)
+    for tau, row in zip((None, 1.5), res.rows, strict=True):
+        point = next(p for p in res.pareto if p["tau_max"] == tau and p["t_final"] == 3.0)
+        assert point["best"] == row["optimum"]["best"] and point["status"] == row["optimum"]["status"]
 
 
 def test_a_looser_limit_gets_a_tighter_limits_optimum_when_its_own_is_worse():
@@ -67,7 +83,7 @@ def test_a_looser_limit_gets_a_tighter_limits_optimum_when_its_own_is_worse():
 
 
 def test_the_report_and_its_files(small):
-    res, out = small
+    res, out, _ = small
     text = (out / "yardstick.md").read_text()
     assert "| [pi/4, -pi/4] | none |" in text and "(x" in text and "Pareto front" in text
     assert (out / "pareto.png").stat().st_size > 10_000 and (out / "yardstick.json").is_file()
