@@ -91,7 +91,7 @@ def unit_costs(ctrl, params, states: np.ndarray, repeats: int = 5) -> dict:
 def driver_time(ctrl, params, rtol: float, repeats: int) -> float:
     """Seconds inside the generated driver alone for the run ``simulate()`` makes (the same
     ``integrate_radau_<c>`` calls, without dense output, torques or bookkeeping)."""
-    call = BufferedCall(generated.function(f"integrate_radau_{ctrl.name}"))
+    call = BufferedCall(ctrl.function("integrate_radau"))
     args = ([0.0, 0.0], params.vector(), ctrl.gains.vector(), params.vector())
 
     def once() -> None:

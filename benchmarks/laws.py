@@ -76,10 +76,10 @@ def main(argv: list[str] | None = None) -> int:
         functions = laws.closed_loop_functions(law)
         t_build = time.perf_counter() - start
         start = time.perf_counter()
-        compiled = generated.runtime_library(f"law_{law.name}", functions)
+        compiled = generated.runtime_library(law.namespace, functions)
         t_compile = time.perf_counter() - start
         start = time.perf_counter()
-        generated.runtime_library(f"law_{law.name}", functions)
+        generated.runtime_library(law.namespace, functions)
         t_load = time.perf_counter() - start
         laws._compiled.cache_clear()
         laws.compile_law(law)
@@ -87,10 +87,10 @@ def main(argv: list[str] | None = None) -> int:
         row("sipctl.Law, compiled at run time (radau)", t_law, tr)
         # the same functions on CasADi's virtual machine (no compiler)
         vm = {f.name(): f for f in functions}
-        generated.register(vm)
+        generated.register(law.namespace, vm)
         t_vm, tr = median_time(lambda: sipctl.simulate(scenario, t_final=T, controller=law), 1)
         row("sipctl.Law on CasADi's virtual machine (radau)", t_vm, tr, "(1 repeat)")
-        generated.register(compiled)
+        generated.register(law.namespace, compiled)
         del os.environ["SIPCTL_CACHE"]
 
     for integrator in ("scipy-radau", "scipy-lsoda", "scipy-bdf"):

@@ -100,8 +100,9 @@ class Law:
     """A control law ``tau = build(q, dq, q_d, gains, model)``: ``build`` returns a scalar
     CasADi SX expression of its arguments (SX symbols: ``q``, ``dq``, ``q_d`` n_q x 1);
     ``gains`` maps the names in ``gains`` to symbols; ``model`` is a :class:`Model`. ``name``
-    (lower case, digits, ``_``) names its generated functions (``ctrl_<name>``,
-    ``integrate_radau_<name>``, ...) and the controller; ``defaults`` are its gains when none
+    (lower case, digits, ``_``) names the controller and its generated functions
+    (``ctrl_<name>``, ``integrate_radau_<name>``, ..., in the law's own namespace
+    :attr:`namespace`); ``defaults`` are its gains when none
     are given. Building and compiling wait until the law first runs (:func:`compile_law`)."""
 
     name: str
@@ -130,6 +131,13 @@ class Law:
     def label(self) -> str:
         return self.name
 
+    @property
+    def namespace(self) -> str:
+        """The namespace of the law's functions in :func:`sipctl.model.generated.function`
+        (``law_<name>``): its own, so no name of another law, nor of ``generated/``, can stand
+        for one of its functions (``radau_`` + ``adaptive_y`` is ``radau_adaptive_`` + ``y``)."""
+        return f"law_{self.name}"
+
     def validate(self) -> Law:
         """What can be said of the law before it is compiled, said now: ``build`` gives one SX
         torque (built once, symbolically: under a second), and no other law of this process has
@@ -146,7 +154,9 @@ class Law:
         return ControllerInfo(name=self.name, label=self.name, title=self.name,
                               description=self.description or f"user law {self.name}", equation="",
                               formula="", gains=tuple(GainInfo(g) for g in self.gains), defaults=defaults,
-                              functions=radau.function_names(self.name), builtin=False)
+                              functions={role: generated.qualified(self.namespace, fn) for role, fn
+                                         in radau.function_names(self.name).items()},
+                              builtin=False)
 
 
 def _torque(law: Law, x: ca.SX, q_d: ca.SX, gains: ca.SX, believed: ca.SX) -> ca.SX:
@@ -234,7 +244,7 @@ _LOCK = threading.RLock()  # one compile and registration at a time: threads may
 @cache
 def _compiled(law: Law) -> dict[str, ca.Function]:
     fns = closed_loop_functions(law)
-    return generated.runtime_library(f"law_{law.name}", fns)
+    return generated.runtime_library(law.namespace, fns)
 
 
 def _claimed(law: Law) -> None:
@@ -253,7 +263,7 @@ def compile_law(law: Law) -> Law:
         _claimed(law)
         if _REGISTRY.get(law.name) == law:
             return law
-        generated.register(_compiled(law))
+        generated.register(law.namespace, _compiled(law))
         catalogue().register(law.info())
         _REGISTRY[law.name] = law
     return law

@@ -223,3 +223,43 @@ def test_laws_compiled_from_several_threads_at_once_are_compiled_once(monkeypatc
         t.join()
     assert not errors and built == ["threaded_zero"]
     assert "threaded_zero" in catalogue().controllers and "threaded_zero" not in before
+
+
+@pytest.fixture
+def own_registry(monkeypatch):
+    """The laws a test compiles (on CasADi's virtual machine) end with it: the catalogue, the
+    registry of laws and the run-time functions are as they were afterwards."""
+    from sipctl import laws
+    from sipctl.model.catalogue import catalogue
+
+    monkeypatch.setenv("SIPCTL_BACKEND", "serialized")
+    monkeypatch.setattr(catalogue(), "_controllers", catalogue()._controllers)
+    monkeypatch.setattr(laws, "_REGISTRY", dict(laws._REGISTRY))
+    monkeypatch.setattr(generated, "_RUNTIME", dict(generated._RUNTIME))
+
+@pytest.mark.parametrize("prefix, integrator", [("adaptive", "radau-fixed"), ("jacobian", "scipy-radau")])
+def test_a_law_named_like_a_prefix_of_another_keeps_its_own_functions(own_registry, prefix, integrator):
+    """Issue 24, point 3: a law's functions live in a namespace of its own. ``<prefix>_ns_...``
+    compiled before ``ns_...`` keeps its steps although ``radau_`` + ``adaptive_ns`` and
+    ``radau_adaptive_`` + ``ns`` (``closed_loop_`` + ``jacobian_ns``, ``closed_loop_jacobian_``
+    + ``ns``) spell one name; its run is the same before and after."""
+    short = f"ns_{prefix[:3]}"
+    first = compile_law(Law(f"{prefix}_{short}", ("K_B", "K_P", "K_V"), ida_pbc_by_hand,
+                            defaults=(10, 25, 1)))
+    settings = {"integrator": integrator, "t_final": 0.5, "q0": (0.2, -0.1)}
+    before = sipctl.simulate(controller=first, **settings)
+    compile_law(Law(short, ("K",), lambda q, dq, q_d, g, m: g["K"] * q[1], defaults=(1.0,)))
+    after = sipctl.simulate(controller=first, **settings)
+    assert after.status == before.status == "ok"
+    assert np.array_equal(after.x, before.x)
+
+
+def test_a_law_whose_function_names_spell_generated_ones_runs(own_registry):
+    """Issue 24, point 3: ``radau_`` + ``adaptive_ida_pbc`` is ``generated/``'s
+    ``radau_adaptive_ida_pbc``; in its namespace the law's step is its own, and the built-in
+    controller keeps the generated one."""
+    law = compile_law(Law("adaptive_ida_pbc", ("K_B", "K_P", "K_V"), ida_pbc_by_hand, defaults=(10, 25, 1)))
+    own = sipctl.simulate("table1-2", controller=law, integrator="radau-fixed", t_final=0.5)
+    built_in = sipctl.simulate("table1-2", integrator="radau-fixed", t_final=0.5)
+    assert own.status == built_in.status == "ok"
+    assert np.max(np.abs(own.x - built_in.x)) < 1e-9

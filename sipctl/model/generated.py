@@ -368,23 +368,42 @@ def load(name: str, which: str) -> ca.Function:
     return _serialized()[name]
 
 
-_RUNTIME: dict[str, ca.Function] = {}  # functions built at run time (sipctl.laws), by name
+_RUNTIME: dict[str, dict[str, ca.Function]] = {}  # built at run time (sipctl.laws): namespace -> name -> fn
+NAMESPACE_SEP = ":"  # in neither a namespace nor a CasADi function name
 
 
-def register(functions: dict[str, ca.Function]) -> None:
+def qualified(namespace: str, name: str) -> str:
+    """The name under which :func:`function` finds run-time function ``name`` of ``namespace``:
+    ``<namespace>:<name>``. Neither part may hold a ``:`` (CasADi names never do), so two
+    namespaces never share a name, whatever their functions are called, and no run-time name is
+    one of ``generated/``."""
+    if not namespace or NAMESPACE_SEP in namespace or NAMESPACE_SEP in name:
+        raise ValueError(f"a run-time function needs a namespace and a name without {NAMESPACE_SEP!r}, "
+                         f"got {namespace!r} and {name!r}")
+    return f"{namespace}{NAMESPACE_SEP}{name}"
+
+
+def register(namespace: str, functions: dict[str, ca.Function]) -> dict[str, str]:
     """Make ``functions`` (built at run time, e.g. by :func:`runtime_library`) answer to
-    :func:`function` by name, as the generated ones do. Names of ``generated/`` are refused."""
-    taken = sorted(set(functions) & set(manifest()["functions"]))
-    if taken:
-        raise ValueError(f"{taken[0]!r} is a function of generated/; run-time functions need other names")
-    _RUNTIME.update(functions)
+    :func:`function` under ``qualified(namespace, name)``, as the generated ones do under their
+    names; returns ``{name: qualified name}``. A namespace holds one set of functions:
+    registering it again replaces them all, and leaves every other namespace as it was."""
+    names = {name: qualified(namespace, name) for name in functions}
+    _RUNTIME[namespace] = dict(functions)
+    return names
 
 
 def function(name: str) -> ca.Function:
     """The CasADi function ``name``: one that ``make derive`` generated (see ``manifest.json``
-    for the list) or one :func:`register` added."""
-    found = _RUNTIME.get(name)
-    return found if found is not None else _generated_function(name)
+    for the list), or, for ``<namespace>:<name>`` (:func:`qualified`), one that :func:`register`
+    added."""
+    namespace, sep, local = name.partition(NAMESPACE_SEP)
+    if not sep:
+        return _generated_function(name)
+    found = _RUNTIME.get(namespace, {}).get(local)
+    if found is None:
+        raise KeyError(f"no run-time function {local!r} in namespace {namespace!r}")
+    return found
 
 
 @cache
