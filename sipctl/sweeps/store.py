@@ -246,7 +246,8 @@ def resume_into(path: Path | None, resume: bool, meta: dict, arrays: dict[str, n
     The file is checked first, and refused in one line (:class:`ParameterError`) unless it
     has the same settings (``meta``), exactly the entries of ``arrays`` with their shapes and
     dtypes, the same ``inputs`` (the grid of starts, the plants), ``status`` codes of
-    :data:`sipctl.simulation.pool.STATUS`, and results consistent with them."""
+    :data:`sipctl.simulation.pool.STATUS`, and results that hold :func:`invariants` (the first
+    entry that does not is named: ``its 'time_to_reach'[3, 0] is nan, expected ...``)."""
     if not resume:
         check_overwrite(path, meta, force)
         return
@@ -282,18 +283,97 @@ def resume_into(path: Path | None, resume: bool, meta: dict, arrays: dict[str, n
     for k in inputs:
         if not np.array_equal(old[k], arrays[k]):
             raise refuse(f"its '{k}' differ from this sweep's")
-    status = old["status"]
-    if np.any((status < 0) | (status >= len(STATUS))):
-        raise refuse(f"'status' holds codes outside 0..{len(STATUS) - 1} ({', '.join(STATUS)})")
-    done = status > 0
-    if not np.all(np.isfinite(old["final_error"][done])):
-        raise refuse("finished runs without a finite 'final_error'")
-    for flag in ("reached", "success"):
-        if flag in old and np.any(old[flag][done] & (status[done] != 1)):
-            raise refuse(f"'{flag}' is set for runs that diverged or failed")
+    for key, bad, expected in invariants(meta, old):
+        if np.any(bad):
+            first = tuple(int(i) for i in np.argwhere(bad)[0])
+            stored = (np.unravel_index(first[0], _grid(meta)) if described and _grid(meta) else first[:1])
+            where = ", ".join(str(int(i)) for i in (*stored, *first[1:]))
+            raise refuse(f"its '{key}'[{where}] is {_shown(old[key][first])}, expected {expected}")
+    done = old["status"] > 0
     for k, v in arrays.items():
         if k not in inputs:
             v[done] = old[k][done]  # pending runs keep their initial values and run again
+
+
+def _shown(value) -> str:
+    return f"{value:g}" if isinstance(value, (float, np.floating)) else str(value)
+
+
+def _finite_nonnegative(a: np.ndarray) -> np.ndarray:
+    return np.isfinite(a) & (a >= 0)
+
+
+def _run_limits(meta: dict, results: dict[str, np.ndarray], n: int) -> np.ndarray:
+    """The actuator limit of each of the ``n`` runs (``inf``: none): a torque budget's row of
+    ``tau_max`` per run, else the plant's of ``meta``."""
+    if "tau_max" in results and meta.get("sweep") == "budget":
+        starts = math.prod(meta["grid"])
+        return np.asarray(results["tau_max"], dtype=float)[(np.arange(n) // starts) % len(results["tau_max"])]
+    limit = (meta.get("params") or {}).get("tau_max")
+    return np.full(n, math.inf if limit is None else float(limit))
+
+
+def invariants(meta: dict, results: dict[str, np.ndarray]) -> Iterator[tuple[str, np.ndarray, str]]:
+    """What the results of a sweep file (flat: one row per run, as :func:`from_file` gives them)
+    must hold for its finished runs (``status > 0``), one check at a time: ``(entry, its
+    elements that break it, what was expected)``. Each check may assume the ones before it held.
+
+    ``status`` is a code of :data:`sipctl.simulation.pool.STATUS` (a delay study's only 0 or 1:
+    pending, done); ``final_error``, ``rmse``, ``cost`` and ``peak_torque`` are finite and
+    ``>= 0``, the peak torque at most the run's ``tau_max`` (the applied torque is clipped to
+    it); ``reached`` and ``success`` only for runs that are ok; ``time_to_reach`` within ``[0,
+    t_final]`` exactly when ``reached``, else NaN; a delay study's bracket is one a bisection
+    on ``[0, d_max]`` ends with (:func:`sipctl.sweeps.sampled.bisect_delay`)."""
+    status = results["status"]
+    codes = (0, 1) if meta.get("sweep") == "delay" else tuple(range(len(STATUS)))
+    yield "status", ~np.isin(status, codes), "a code of " + ", ".join(f"{c} ({STATUS[c]})" for c in codes)
+    done, ok = status > 0, status == 1
+
+    def per_run(mask: np.ndarray, key: str) -> np.ndarray:  # rows of done runs, every column
+        return mask & done.reshape(-1, *[1] * (results[key].ndim - 1))
+
+    for key in ("final_error", "rmse", "cost", "peak_torque"):
+        if key in results:
+            yield key, per_run(~_finite_nonnegative(results[key]), key), "finite and >= 0 for a finished run"
+    if "peak_torque" in results:
+        limit = _run_limits(meta, results, len(status))
+        yield "peak_torque", done & (results["peak_torque"] > limit), "at most the run's tau_max"
+    for flag in ("reached", "success"):
+        if flag in results:
+            yield flag, results[flag] & ~ok, "False for a run that diverged or failed"
+    if "time_to_reach" in results:
+        t, reached = results["time_to_reach"], results["reached"]
+        horizon = meta.get("t_final")
+        horizon = float(horizon) if isinstance(horizon, (int, float)) else math.inf
+        with np.errstate(invalid="ignore"):
+            yield "time_to_reach", done & reached & ~((t >= 0) & (t <= horizon)), \
+                f"a settling time within [0, {horizon:g}] s for a run that reached q_d"
+        yield "time_to_reach", done & ~reached & ~np.isnan(t), "NaN for a run that did not reach q_d"
+    if meta.get("sweep") == "delay":
+        yield from _delay_invariants(float(meta["d_max"]), results, done)
+
+
+def _delay_invariants(d_max: float, results: dict[str, np.ndarray],
+                      done: np.ndarray) -> Iterator[tuple[str, np.ndarray, str]]:
+    """A delay study's bisection (:func:`invariants`): the delays tried (NaN: unused) within
+    ``[0, d_max]``, settled only where tried; the margin a delay tried that settled (NaN: none
+    did at 0), the failing delay one tried that did not, above the margin (0 when there is no
+    margin; inf when the run settled at ``d_max``, the margin)."""
+    tried, settled = results["tried"], results["settled"]
+    margin, failing = results["margin"], results["failing"]
+    span = f"[0, {d_max:g}] s"
+    with np.errstate(invalid="ignore"):
+        in_span = (tried >= 0) & (tried <= d_max)
+        yield "tried", done[:, None] & ~(np.isnan(tried) | in_span), f"NaN or a delay in {span}"
+        yield "settled", done[:, None] & settled & np.isnan(tried), "False where no delay was tried"
+        hit = (tried == margin[:, None]) & settled
+        yield "margin", done & ~(np.isnan(margin) | np.any(hit, axis=1)), \
+            f"NaN or a delay in {span} that was tried and settled"
+        missed = np.any((tried == failing[:, None]) & ~settled, axis=1)
+        fits = np.where(np.isinf(failing), margin == d_max,
+                        missed & np.where(np.isnan(margin), failing == 0, failing > margin))
+        yield "failing", done & ~fits, ("a delay tried that did not settle, above the margin (0 without "
+                                        "one; inf if the margin is d_max)")
 
 
 class Checkpoint:

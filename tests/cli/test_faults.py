@@ -211,6 +211,98 @@ def test_a_good_file_resumes(tmp_path, finished):
     assert zipfile.is_zipfile(out)
 
 
+# Every study's file, finished, small: what a resume checks the results of
+STUDIES = {"basin": SMALL,
+           "robustness": ["sweep", "robustness", "--controller", "pd", "--n", "2", "--t-final", "0.1"],
+           "noise": ["sweep", "noise", "--controllers", "pd", "--n", "2", "--t-final", "0.1",
+                     "--workers", "1"],
+           "delay": ["sweep", "delay", "--controllers", "pd", "--q0", "0.1 0", "--t-final", "0.1",
+                     "--d-max", "0.02", "--resolution", "0.01", "--workers", "1"],
+           "budget": ["sweep", "budget", "--controllers", "pd", "--tau-max", "1", "--grid", "2", "1",
+                      "--t-final", "0.1"]}
+
+
+@pytest.fixture(scope="module")
+def finished_study(tmp_path_factory):
+    """``finished_study(kind)``: the bytes of a finished file of study ``kind`` (made once)."""
+    made = {}
+
+    def make(kind: str) -> bytes:
+        if kind not in made:
+            out = tmp_path_factory.mktemp(kind) / f"{kind}.npz"
+            assert cli.main([*STUDIES[kind], "--out", str(out)]) == 0
+            made[kind] = out.read_bytes()
+        return made[kind]
+
+    return make
+
+
+def _set(path, **changes) -> None:
+    """Write the sweep file at ``path`` again with elements replaced: ``entry=(index, value)``,
+    the index into the stored array (flat: ``0`` is its first element)."""
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k].copy() for k in changes}
+    for k, (i, v) in changes.items():
+        arrays[k].flat[i] = v
+    _rewrite(path, **arrays)
+
+
+# (study, the elements changed, what the one line must name: the first bad entry and its value).
+# The finished files: no run reached q_d (0.1 s), all ok; the delay study's start settles at no delay
+BAD_RESULTS = {
+    "reached-nan-time": ("basin", {"reached": (0, True)}, "'time_to_reach'[0, 0] is nan"),
+    "reached-negative-time": ("basin", {"reached": (0, True), "time_to_reach": (0, -1.0)},
+                              "'time_to_reach'[0, 0] is -1"),
+    "reached-beyond-horizon": ("basin", {"reached": (1, True), "time_to_reach": (1, 0.5)},
+                               "'time_to_reach'[1, 0] is 0.5"),
+    "time-but-not-reached": ("basin", {"time_to_reach": (1, 0.05)}, "'time_to_reach'[1, 0] is 0.05"),
+    "negative-peak-torque": ("basin", {"peak_torque": (1, -1.0)}, "'peak_torque'[1, 0] is -1"),
+    "nan-peak-torque": ("basin", {"peak_torque": (0, np.nan)}, "'peak_torque'[0, 0] is nan"),
+    "negative-final-error": ("basin", {"final_error": (1, -0.5)}, "'final_error'[1, 0] is -0.5"),
+    "the-first-of-two": ("basin", {"peak_torque": (1, -1.0), "final_error": (0, -1.0)},
+                         "'final_error'[0, 0] is -1"),
+    "peak-above-tau-max": ("budget", {"peak_torque": (1, 2.0)}, "'peak_torque'[0, 0, 1, 0] is 2"),
+    "budget-reached-nan-time": ("budget", {"reached": (0, True)}, "'time_to_reach'[0, 0, 0, 0] is nan"),
+    "negative-cost": ("robustness", {"cost": (1, -1.0)}, "'cost'[1] is -1"),
+    "nan-rmse": ("robustness", {"rmse": (3, np.nan)}, "'rmse'[1, 1] is nan"),
+    "success-but-diverged": ("robustness", {"success": (0, True), "status": (0, 2)}, "'success'[0] is True"),
+    "noise-inf-peak-torque": ("noise", {"peak_torque": (1, np.inf)}, "'peak_torque'[0, 1] is inf"),
+    "noise-negative-rmse": ("noise", {"rmse": (0, -1.0)}, "'rmse'[0, 0, 0] is -1"),
+    "noise-reached-nan-time": ("noise", {"reached": (1, True)}, "'time_to_reach'[0, 1] is nan"),
+    "margin-beyond-d-max": ("delay", {"margin": (0, 0.5), "failing": (0, np.inf)}, "'margin'[0, 0] is 0.5"),
+    "margin-not-tried": ("delay", {"margin": (0, 0.01), "failing": (0, 0.02)}, "'margin'[0, 0] is 0.01"),
+    "failing-without-margin": ("delay", {"failing": (0, 0.01)}, "'failing'[0, 0] is 0.01"),
+    "delay-negative": ("delay", {"tried": (1, -0.01)}, "'tried'[0, 0, 1] is -0.01"),
+    "settled-untried": ("delay", {"settled": (2, True)}, "'settled'[0, 0, 2] is True"),
+    "delay-status-diverged": ("delay", {"status": (0, 2)}, "'status'[0, 0] is 2"),
+}
+
+
+@pytest.mark.parametrize("kind, changes, named", BAD_RESULTS.values(), ids=BAD_RESULTS.keys())
+def test_resume_refuses_results_that_break_their_invariants_naming_the_first(tmp_path, finished_study, kind,
+                                                                             changes, named):
+    """Issue 24, point 6: shapes and dtypes right, a result wrong (reached <=> a settling time in
+    [0, t_final]; peak torque finite, >= 0, within tau_max; errors, RMSE, cost finite and >= 0;
+    the delay study's bracket): one line, exit 2, the file as it was."""
+    out = tmp_path / f"{kind}.npz"
+    out.write_bytes(finished_study(kind))
+    _set(out, **changes)
+    before = out.read_bytes()
+    code, _, err = main(*STUDIES[kind], "--out", out, "--resume")
+    assert code == 2, err
+    line = one_line(err, "cannot resume")
+    assert named in line, line
+    assert out.read_bytes() == before
+
+
+@pytest.mark.parametrize("kind", STUDIES)
+def test_every_finished_study_resumes(tmp_path, finished_study, kind):
+    out = tmp_path / f"{kind}.npz"
+    out.write_bytes(finished_study(kind))
+    code, _, err = main(*STUDIES[kind], "--out", out, "--resume")
+    assert code == 0, err
+
+
 # --- Dask -------------------------------------------------------------------------------------
 
 
