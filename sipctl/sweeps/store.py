@@ -40,6 +40,7 @@ from sipctl.model.catalogue import catalogue
 from sipctl.simulation.pool import STATUS
 
 FORMAT_VERSION = 2
+SUFFIXES = (".npz",)  # what a sweep file's name ends in (io.check_suffix)
 CODES = {"status": STATUS}  # integer codes -> meaning, stored as "<name>_codes"
 
 
@@ -128,7 +129,7 @@ def describe(meta: dict, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]
 def save(path: Path, meta: dict, arrays: dict[str, np.ndarray]) -> None:
     """Write atomically (a reader, or a resume after Ctrl-C, never sees half a file), shaped
     and described as the module docstring says; ``arrays`` may be flat or shaped."""
-    path = Path(path)
+    path = io.check_suffix(path, SUFFIXES)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as err:
@@ -147,10 +148,12 @@ def save(path: Path, meta: dict, arrays: dict[str, np.ndarray]) -> None:
 @contextlib.contextmanager
 def holding(path: Path | None) -> Iterator[None]:
     """Hold the lock of sweep file ``path`` for the whole sweep (nothing for ``None``): a
-    second sweep on the same file fails at once (:class:`sipctl.io.OutputError`)."""
+    second sweep on the same file fails at once (:class:`sipctl.io.OutputError`), as does a
+    name that does not end in ``.npz`` (:data:`SUFFIXES`), before anything runs."""
     if path is None:
         yield
         return
+    path = io.check_suffix(path, SUFFIXES)
     try:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
     except OSError as err:
@@ -340,7 +343,7 @@ def invariants(meta: dict, results: dict[str, np.ndarray]) -> Iterator[tuple[str
         yield "peak_torque", done & (results["peak_torque"] > limit), "at most the run's tau_max"
     for flag in ("reached", "success"):
         if flag in results:
-            yield flag, results[flag] & ~ok, "False for a run that diverged or failed"
+            yield flag, results[flag] & done & ~ok, "False for a run that diverged or failed"
     if "time_to_reach" in results:
         t, reached = results["time_to_reach"], results["reached"]
         horizon = meta.get("t_final")
