@@ -45,6 +45,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from sipctl import checks
 from sipctl.errors import ExportError, OutputError, ParameterError
 from sipctl.model import generated
 from sipctl.model.catalogue import ControllerInfo, catalogue, model
@@ -934,10 +935,9 @@ def _read_marker(package: str | Path) -> dict:
 
 
 def _vector(value, n: int, what: str) -> list[float]:
-    vals = [float(x) for x in np.ravel(value)]
-    if len(vals) != n or not all(math.isfinite(x) for x in vals):
-        raise ParameterError(f"{what} must be {n} finite numbers, got {value!r}", what)
-    return vals
+    """``n`` finite numbers within the divergence bound (the program's, as a run's:
+    :func:`sipctl.checks.vector`)."""
+    return checks.vector(what, value, n, DIVERGENCE_BOUND).tolist()
 
 
 CLOSED_LOOP_ROW_BYTES = 400  # one output row of the closed-loop program: its text and the parsed row
@@ -975,6 +975,9 @@ def closed_loop(package: str | Path, *, t_final: float = 10.0, rate: float = 100
     preset with the same hold at 1000 Hz and ``dt = 0.01``: then ``c.t`` equals its ``t``
     and ``np.abs(c.x - s.x).max()`` is the difference of the two integrators alone.
     """
+    from sipctl import limits
+    from sipctl.angles import parse_integer
+
     man = _read_marker(package)
     if not man.get("with_model"):
         raise OutputError(f"{package}: exported without --with-model, so it has no closed-loop program")
@@ -985,9 +988,13 @@ def closed_loop(package: str | Path, *, t_final: float = 10.0, rate: float = 100
     ctrl = make_controller(lw.generated, gains if gains is not None else
                            _law_gains(lw, sc.controller, sc.gains, sc.k))
     q0 = _vector(q0 if q0 is not None else sc.start(params), 2, "q0")
-    if not (rate > 0 and t_final >= 0 and int(substeps) == substeps >= 1 and int(every) == every >= 1):
-        raise ParameterError("need rate > 0, t_final >= 0 and whole substeps, every >= 1")
-    from sipctl import limits
+    dq0, q_d = _vector(dq0, 2, "dq0"), _vector(q_d, 2, "q_d")
+    t_final = checks.number("t_final", t_final)
+    if t_final < 0:
+        raise ParameterError(f"t_final must be >= 0 s, got {t_final:g}", "t_final")
+    rate = checks.positive("rate", rate, "Hz")
+    substeps = parse_integer(substeps, "substeps", minimum=1)
+    every = parse_integer(every, "every", minimum=1)
 
     steps = min(float(t_final) * float(rate), 1e300) * int(substeps)
     if steps > limits.MAX_STEP_ATTEMPTS:  # t_final = 1e9: still running after a minute, before
@@ -999,8 +1006,7 @@ def closed_loop(package: str | Path, *, t_final: float = 10.0, rate: float = 100
     prog = build(package, f"closed_loop_{lw.c}") / f"closed_loop_{lw.c}"
     args = [str(prog), "--t-final", repr(float(t_final)), "--rate", repr(float(rate)),
             "--substeps", str(int(substeps)), "--every", str(int(every)),
-            "--q0", *map(repr, q0), "--dq0", *map(repr, _vector(dq0, 2, "dq0")),
-            "--q-ref", *map(repr, _vector(q_d, 2, "q_d")),
+            "--q0", *map(repr, q0), "--dq0", *map(repr, dq0), "--q-ref", *map(repr, q_d),
             "--params", *map(repr, params.vector().tolist()), "--plant", *map(repr, plant.vector().tolist())]
     if len(ctrl.gains.values):
         args += ["--gains", *map(repr, ctrl.gains.values)]

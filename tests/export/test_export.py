@@ -380,3 +380,25 @@ def test_each_exported_closed_loop_starts_from_its_paper_run():
 
     assert {n: lw.closed_loop for n, lw in cexport.laws().items()} == {
         "ida-pbc": "table1-2", "pd": "fig5-pd", "fl": "fig5-fl", "state-feedback": "table1-1"}
+
+
+@pytest.mark.parametrize("kwargs, fragment", [
+    ({"q_d": (1e308, 0.0)}, "q_d must be within +-1e+06"),
+    ({"q0": np.array([[0.1], [0.2]])}, "q0 must be 2 finite numbers, got array([[0.1], [0.2]])"),
+    ({"dq0": (0.0, float("nan"))}, "dq0 must be 2 finite numbers"),
+    ({"t_final": "soon"}, "t_final must be a number"),
+    ({"rate": -1.0}, "rate must be > 0"),
+    ({"substeps": 2.5}, "substeps must be an integer"),
+])
+def test_closed_loop_checks_its_arguments_before_it_builds(tmp_path, monkeypatch, kwargs, fragment):
+    """Issue 24, point 5: the closed loop's settings are checked as a run's are (a target of
+    1e308 was handed to the C program); nothing is built for a bad one."""
+    (tmp_path / cexport.MARKER).write_text(json.dumps({"with_model": True, "controller": "pd"}))
+
+    def never(*_args):
+        raise AssertionError("built with bad settings")
+
+    monkeypatch.setattr(cexport, "build", never)
+    with pytest.raises(ParameterError) as caught:
+        cexport.closed_loop(tmp_path, **kwargs)
+    assert fragment in str(caught.value), str(caught.value)
