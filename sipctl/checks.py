@@ -9,7 +9,7 @@ words wherever it enters (and :mod:`sipctl.cli` turns the names into its flags).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -27,6 +27,16 @@ def number(name: str, value) -> float:
     if not math.isfinite(v):
         raise ParameterError(f"{name} must be finite, got {value!r}", name)
     return v
+
+
+def items(name: str, value, accepted: str) -> tuple:
+    """The items of ``value``, a list, a tuple or a 1-D array, as a tuple; :class:`ParameterError`
+    saying what was given and what is ``accepted`` for anything else: a text or bytes (whose
+    items would be its characters), a mapping, a number, an array of other dimensions."""
+    if isinstance(value, str | bytes | Mapping) or not isinstance(value, Sequence | np.ndarray) or \
+            np.ndim(value) != 1:
+        raise ParameterError(f"{name} must be {accepted}, got {value!r}", name)
+    return tuple(v.item() if isinstance(v, np.generic) else v for v in value)
 
 
 def positive(name: str, value, unit: str = "") -> float:

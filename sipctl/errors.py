@@ -16,6 +16,7 @@ from collections.abc import Callable
 
 _MARK = "\x1f"  # around a setting's name in a message: setting("h") -> "\x1fh\x1f"
 _MARKED = re.compile(f"{_MARK}([^{_MARK}]+){_MARK}")
+_LINE_BREAK = re.compile(r"\s*\n\s*")  # in a value's repr (a NumPy array's rows): one space
 
 
 def setting(name: str) -> str:
@@ -32,9 +33,11 @@ class ParameterError(ValueError):
     ``parameters`` are the Python names of the settings the message names, in the message's
     words (``ParameterError("t_final must be > 0, got -1", "t_final")``); names marked with
     :func:`setting` are among them, and only those words are spelt as options by
-    :meth:`render`."""
+    :meth:`render`. The message is one line: the line breaks of a value shown in it (a NumPy
+    array's ``repr``) become spaces."""
 
     def __init__(self, message: str, *parameters: str) -> None:
+        message = _LINE_BREAK.sub(" ", str(message).strip())
         marked = tuple(dict.fromkeys(_MARKED.findall(message)))
         super().__init__(_MARKED.sub(r"\1", message))
         self.template: str | None = message if marked else None

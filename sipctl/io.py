@@ -94,14 +94,25 @@ def make_folder(path: str | Path) -> Path:
     return path
 
 
-def check_writable(path: str | Path, suffixes: tuple[str, ...] | None = None) -> Path:
-    """``path`` as a :class:`Path` if a regular file can be written there (before any work
-    is done); :class:`OutputError` with the reason otherwise."""
+def check_suffix(path: str | Path, suffixes: tuple[str, ...]) -> Path:
+    """``path`` as a :class:`Path` if its name ends in one of ``suffixes`` (the format it is
+    written in), :class:`OutputError` saying which otherwise: the command line's and the Python
+    API's one rule (``out="x.txt"`` is not written as an NPZ named ``x.txt``)."""
     path = Path(path)
-    target, mode = _target_mode(path)
-    if suffixes is not None and path.suffix.lower() not in suffixes:
+    if path.suffix.lower() not in suffixes:
         raise OutputError(f"cannot write {path}: the file name must end in {', '.join(suffixes[:-1])}"
                           f"{' or ' if len(suffixes) > 1 else ''}{suffixes[-1]}")
+    return path
+
+
+def check_writable(path: str | Path, suffixes: tuple[str, ...] | None = None) -> Path:
+    """``path`` as a :class:`Path` if a regular file can be written there (before any work
+    is done), with a name ending in one of ``suffixes`` if given (:func:`check_suffix`);
+    :class:`OutputError` with the reason otherwise."""
+    path = Path(path)
+    target, mode = _target_mode(path)
+    if suffixes is not None:
+        check_suffix(path, suffixes)
     parent = target.parent if str(target.parent) else Path(".")
     if not parent.is_dir():
         raise OutputError(f"cannot write {path}: folder {parent} does not exist")

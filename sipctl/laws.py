@@ -35,6 +35,7 @@ from functools import cache
 
 import casadi as ca
 
+from sipctl import checks
 from sipctl.errors import ParameterError
 from sipctl.model import generated
 from sipctl.model.catalogue import ControllerInfo, DefaultGains, GainInfo, catalogue, model
@@ -118,11 +119,18 @@ class Law:
         if self.name in (PYTHON, "nmpc") or (known is not None and known.builtin) or any(
                 c.label == self.name for c in catalogue().controllers.values() if c.builtin):
             raise ParameterError(f"{self.name!r} names a built-in controller; give the law another name")
-        object.__setattr__(self, "gains", tuple(self.gains))
+        if not callable(self.build):
+            raise ParameterError(f"law {self.name}: build must be a function (q, dq, q_d, gains, model) -> "
+                                 f"tau, got {self.build!r}", "build")
+        gains = checks.items("gains", self.gains, "a list or tuple of gain names (('K_P', 'K_D'))")
+        if not all(isinstance(g, str) and g for g in gains):
+            raise ParameterError(f"law {self.name}: gains must be names (text), got {self.gains!r}", "gains")
+        object.__setattr__(self, "gains", gains)
         if len(set(self.gains)) != len(self.gains):
             raise ParameterError(f"law {self.name}: gain names repeat: {self.gains}", "gains")
         if self.defaults is not None:
-            object.__setattr__(self, "defaults", tuple(self.defaults))  # hashable, as the law is
+            defaults = checks.items("defaults", self.defaults, "a list or tuple of numbers, one per gain")
+            object.__setattr__(self, "defaults", tuple(checks.number("defaults", v) for v in defaults))
             if len(self.defaults) != len(self.gains):
                 raise ParameterError(f"law {self.name}: {len(self.defaults)} defaults for "
                                      f"{len(self.gains)} gains", "defaults")
@@ -159,12 +167,33 @@ class Law:
                               builtin=False)
 
 
+class _GainSymbols(dict):
+    """A law's gains by name, as its ``build`` sees them: a name it does not have is a
+    :class:`ParameterError` naming the ones it has."""
+
+    def __init__(self, law: Law, symbols: ca.SX) -> None:
+        super().__init__({g: symbols[i] for i, g in enumerate(law.gains)})
+        self.law = law
+
+    def __missing__(self, key):
+        names = ", ".join(self.law.gains) or "none"
+        raise ParameterError(f"law {self.law.name}: build asked for gain {key!r}; its gains: {names} "
+                             "(Law(..., gains=...) names them)", "gains")
+
+
 def _torque(law: Law, x: ca.SX, q_d: ca.SX, gains: ca.SX, believed: ca.SX) -> ca.SX:
     """``law``'s torque as one SX expression of the state ``x``, the target, its ``gains`` and
-    the parameters it ``believed``; :class:`ParameterError` for anything else."""
+    the parameters it ``believed``; :class:`ParameterError` for anything else (whatever ``build``
+    raises, a CasADi dimension mismatch included, is said in one line, the error its cause)."""
     nq = model().n_q
-    named = {g: gains[i] for i, g in enumerate(law.gains)}
-    tau = law.build(x[:nq], x[nq:], q_d, named, Model(believed))
+    try:
+        tau = law.build(x[:nq], x[nq:], q_d, _GainSymbols(law, gains), Model(believed))
+    except ParameterError:
+        raise
+    except Exception as err:  # noqa: BLE001 - the user's code: any error is the law's
+        first = (str(err).strip().splitlines() or [""])[-1].strip()
+        raise ParameterError(f"law {law.name}: building its torque failed ({type(err).__name__}"
+                             f"{': ' + first[:200] if first else ''})") from err
     try:
         tau = ca.SX(tau)
     except (NotImplementedError, TypeError, RuntimeError):
@@ -178,8 +207,16 @@ def _torque(law: Law, x: ca.SX, q_d: ca.SX, gains: ca.SX, believed: ca.SX) -> ca
 @cache
 def _validated(law: Law) -> None:
     info = model()
-    _torque(law, ca.SX.sym("x", info.n_x), ca.SX.sym("q_d", info.n_q), ca.SX.sym("gains", len(law.gains)),
-            ca.SX.sym("params", len(info.parameters)))
+    inputs = [ca.SX.sym("x", info.n_x), ca.SX.sym("q_d", info.n_q), ca.SX.sym("gains", len(law.gains)),
+              ca.SX.sym("params", len(info.parameters))]
+    tau = _torque(law, *inputs)
+    try:
+        ca.Function(f"probe_{law.name}", inputs, [tau])
+    except RuntimeError:  # CasADi: "variables [z] are free"
+        known = {str(v) for v in ca.symvar(ca.vertcat(*inputs))}
+        free = ", ".join(str(v) for v in ca.symvar(tau) if str(v) not in known)
+        raise ParameterError(f"law {law.name}: its torque depends on symbols other than q, dq, q_d, the "
+                             f"gains and the model ({free or 'free symbols'}); make them gains") from None
 
 
 def _quadrature_rules() -> tuple[list[tuple[int, ca.Function]], tuple[float, float]]:

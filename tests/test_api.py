@@ -2,10 +2,12 @@
 
 import json
 
+import casadi as ca
 import numpy as np
 import pytest
 
 import sipctl
+from sipctl.model.catalogue import controller
 from tests.helpers import json_of
 from tests.helpers import sipctl as run_cli
 
@@ -102,3 +104,69 @@ def test_each_study_is_one_call_with_the_cli_defaults():
 def test_bad_study_settings_raise_parameter_error(call, fragment):
     with pytest.raises(sipctl.ParameterError, match=fragment):
         call()
+
+
+# --- the API's edges (issue 24, point 5): one ParameterError of one line, saying what was given ----
+
+COLUMN = np.array([[0.1], [0.2]])  # two numbers, but not a pair
+
+
+def _law(name: str, build, gains=(), defaults=()):
+    return sipctl.Law(name, gains, build, defaults=defaults)
+
+
+def _control_lqr(**kw):
+    from sipctl import control
+
+    return control.lqr(**kw)
+
+
+@pytest.mark.parametrize("call, fragment", [
+    (lambda: sipctl.simulate(q0=COLUMN, t_final=0.1), "q0 must be two numbers, got array([[0.1], [0.2]])"),
+    (lambda: sipctl.simulate(q_d=COLUMN, t_final=0.1), "qd must be two numbers, got array([[0.1], [0.2]])"),
+    (lambda: sipctl.sweep_noise(q0=COLUMN, n=1, t_final=0.1), "q0 must be two numbers"),
+    (lambda: sipctl.equilibria(box=COLUMN), "box must be two numbers"),
+    (lambda: controller("pd", "35"), "gains must be"),
+    (lambda: controller("pd", b"35"), "gains must be"),
+    (lambda: sipctl.Law("chars", "KP", lambda *a: 0.0), "gains must be"),
+    (lambda: sipctl.Law("chars", ("K",), lambda *a: 0.0, defaults="1"), "defaults must be"),
+    (lambda: sipctl.Law("chars", ("K",), 3.0), "build must be a function"),
+    (lambda: sipctl.simulate(controller=_law("asks_other_gain", lambda q, dq, q_d, g, m: g["K_X"] * q[0],
+                                             ("K",), (1.0,)), t_final=0.1),
+     "build asked for gain 'K_X'; its gains: K"),
+    (lambda: sipctl.simulate(controller=_law("casadi_mismatch", lambda q, dq, q_d, g, m: q @ dq),
+                             t_final=0.1), "law casadi_mismatch: building its torque failed"),
+    (lambda: sipctl.simulate(controller=_law("raises_inside", lambda q, dq, q_d, g, m: 1 / 0), t_final=0.1),
+     "law raises_inside: building its torque failed (ZeroDivisionError"),
+    (lambda: sipctl.simulate(controller=_law("free_symbol", lambda q, dq, q_d, g, m: ca.SX.sym("z") * q[0]),
+                             t_final=0.1), "law free_symbol: its torque depends on symbols other than"),
+    (lambda: _control_lqr(Q=-np.eye(4)), "positive semidefinite"),
+    (lambda: _control_lqr(Q=np.diag([1.0, 1.0, -0.1, 0.1])), "positive semidefinite"),
+])
+def test_misuse_at_the_api_edge_is_one_parameter_error_of_one_line(call, fragment):
+    with pytest.raises(sipctl.ParameterError) as caught:
+        call()
+    message = str(caught.value)
+    assert "\n" not in message and fragment in message, message
+
+
+def test_a_python_law_that_is_not_finite_at_the_start_diverges_there():
+    """Non-finite torque from a callable at t = 0 is a run that diverged at 0, as it is later."""
+    for integrator in ("scipy-radau", "scipy-bdf", "scipy-lsoda"):
+        run = sipctl.simulate(controller=lambda t, x: float("nan"), integrator=integrator, t_final=1)
+        assert run.status == "diverged" and run.message.startswith("diverged at t = 0 s"), run.message
+        assert len(run.t) == 1
+        later = sipctl.simulate(controller=lambda t, x: float("inf") if t > 0.25 else 0.0,
+                                integrator=integrator, t_final=1)
+        assert later.status == "diverged" and 0.2 < later.t[-1] <= 0.25 + 1e-12, later.message
+        assert "the law gave tau = inf" in later.message
+
+
+@pytest.mark.parametrize("name", ["x.txt", "x", "x.npz.tmp"])
+def test_a_sweep_file_must_end_in_npz_as_on_the_command_line(tmp_path, name):
+    out = tmp_path / name
+    with pytest.raises(sipctl.errors.OutputError, match="must end in .npz"):
+        sipctl.sweep_basin(grid=(2, 1), t_final=0.1, out=out)
+    code = run_cli("sweep", "basin", "--grid", "2", "1", "--t-final", "0.1", "--out", out)
+    assert code.returncode == 2 and "must end in .npz" in code.stderr
+    assert not out.exists()

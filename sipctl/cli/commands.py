@@ -319,7 +319,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from sipctl.settings import PHYSICAL
     from sipctl.sweeps import store
 
-    for path, suffix in ((args.out, (".npz",)), (args.plot, io.IMAGE_SUFFIXES)):
+    for path, suffix in ((args.out, store.SUFFIXES), (args.plot, io.IMAGE_SUFFIXES)):
         if path:
             io.check_writable(path, suffix)
     if args.sweep == "gains":

@@ -26,6 +26,7 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
+from sipctl import checks
 from sipctl.errors import GeneratedCodeError, ParameterError
 from sipctl.model import generated
 from sipctl.params import Gains, PhysicalParams
@@ -370,7 +371,9 @@ def controller(name: str | ControllerInfo, gains: Sequence[float] | Mapping[str,
     elif isinstance(gains, Mapping):
         values = gain_values(info, gains, k)
     else:
-        values = tuple(gains)
+        names = ", ".join(info.gain_names) or "none"
+        values = checks.items("gains", gains, f"a mapping of {info.label}'s gain names to numbers, or "
+                              f"{len(info.gain_names)} numbers in order ({names})")
         if len(values) != len(info.gain_names):
             raise ParameterError(f"{info.label} takes {len(info.gain_names)} gains "
                                  f"({', '.join(info.gain_names) or 'none'}), got {len(values)}", "gains")

@@ -50,8 +50,8 @@ def riccati(params: PhysicalParams | None = None, Q=None, R=1.0, q: Sequence[flo
     """``(K, P)`` of an LQR design on :func:`jacobians` at rest at ``q`` under ``tau``: ``P``
     the stabilising solution of ``A^T P + P A - P B R^-1 B^T P + Q = 0``
     (:func:`scipy.linalg.solve_continuous_are`), ``K = R^-1 B^T P``; state weight ``Q``
-    (default ``diag(1, 1, 0.1, 0.1)``), input weight ``R``. ``x^T P x`` is the design's cost to
-    go, the terminal cost of :mod:`sipctl.ocp.nmpc`."""
+    (symmetric positive semidefinite; default ``diag(1, 1, 0.1, 0.1)``), input weight ``R > 0``.
+    ``x^T P x`` is the design's cost to go, the terminal cost of :mod:`sipctl.ocp.nmpc`."""
     from scipy.linalg import solve_continuous_are
 
     nq, nx = model().n_q, model().n_x
@@ -59,6 +59,10 @@ def riccati(params: PhysicalParams | None = None, Q=None, R=1.0, q: Sequence[flo
     R = np.atleast_2d(np.asarray(R, dtype=float))
     if Q.shape != (nx, nx) or not np.all(np.isfinite(Q)) or not np.allclose(Q, Q.T):
         raise ParameterError(f"lqr: Q must be a finite symmetric {nx} x {nx} matrix, got {Q.shape}", "Q")
+    lowest = float(np.min(np.linalg.eigvalsh(0.5 * (Q + Q.T))))
+    if lowest < -1e-12 * max(1.0, float(np.max(np.abs(Q)))):  # a cost that rewards a state
+        raise ParameterError(f"lqr: Q must be positive semidefinite (weights >= 0), got an eigenvalue "
+                             f"{lowest:g}", "Q")
     if R.shape != (1, 1) or not R[0, 0] > 0 or not np.isfinite(R[0, 0]):
         raise ParameterError(f"lqr: R must be one positive number, got {R.ravel().tolist()}", "R")
     A, B = jacobians(params, q, tau)

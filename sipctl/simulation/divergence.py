@@ -42,6 +42,15 @@ def torque_message(t: float, tau: float) -> str:
     return f"diverged at t = {t:.6g} s: the law gave tau = {tau}"
 
 
+class NonFiniteTorque(ArithmeticError):
+    """A law evaluated inside an integrator gave a torque that is not finite, at time ``t``: the
+    run has diverged there (:func:`torque_message`), whichever step it was in."""
+
+    def __init__(self, t: float, tau: float) -> None:
+        super().__init__(torque_message(t, tau))
+        self.t, self.tau = float(t), tau
+
+
 def crossing(dense: Callable[[float], np.ndarray], t0: float, t1: float) -> float:
     """The time in ``[t0, t1]`` where the dense output ``dense`` of one step reaches
     :data:`DIVERGENCE_BOUND` (within at ``t0``, beyond or non-finite at ``t1``): what a

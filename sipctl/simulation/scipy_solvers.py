@@ -32,7 +32,10 @@ def closed_loop_rhs(problem: Problem) -> tuple[Callable, Callable | None]:
         plant = BufferedCall(model().function("forward_dynamics"))
 
         def rhs_python(t, x):
-            return plant(x, ctrl.torque(t, x), problem.plant)[1].copy()
+            tau = ctrl.torque(t, x)
+            if not np.isfinite(tau):  # at t = 0 too, where SciPy would refuse its first evaluation
+                raise divergence.NonFiniteTorque(t, tau)
+            return plant(x, tau, problem.plant)[1].copy()
 
         return rhs_python, None
     f = BufferedCall(ctrl.function("closed_loop"))
@@ -58,21 +61,33 @@ class Scipy(Integrator):
         self.name, self.method, self.description = name, method, description
 
     def integrate(self, problem: Problem) -> Solution:
+        """The run; a law that gives a torque that is not finite, wherever the solver evaluates it
+        (its first evaluation at ``t = 0`` included), ends it there as diverged, the samples
+        before kept."""
+        out = [problem.x0.copy()]
+        counts: dict = {"steps": 0}
+        try:
+            return self._integrate(problem, out, counts)
+        except divergence.NonFiniteTorque as bad:
+            return Solution(list(out), "diverged", str(bad), counts)
+
+    def _integrate(self, problem: Problem, out: list, counts: dict) -> Solution:
         import scipy.integrate
 
         rhs, jac = closed_loop_rhs(problem)
         grid = problem.grid
         solver = getattr(scipy.integrate, self.method)(rhs, grid[0], problem.x0, grid[-1], rtol=problem.rtol,
                                                        atol=problem.atol, jac=jac)
-        out = [problem.x0.copy()]
         steps, checked = 0, 1
         n = len(problem.x0)
 
         def stats() -> dict:
-            return {"steps": steps, "nfev": int(solver.nfev), "njev": int(solver.njev),
-                    "nlu": int(solver.nlu)}
+            counts.update({"steps": steps, "nfev": int(solver.nfev), "njev": int(solver.njev),
+                           "nlu": int(solver.nlu)})
+            return counts
 
         while solver.status == "running":
+            stats()  # what a non-finite torque inside the step reports
             message = solver.step()
             steps += 1
             if solver.status == "failed":
