@@ -35,6 +35,7 @@ from functools import cache
 
 import casadi as ca
 
+from sipctl import checks
 from sipctl.errors import ParameterError
 from sipctl.model import generated
 from sipctl.model.catalogue import ControllerInfo, DefaultGains, GainInfo, catalogue, model
@@ -100,8 +101,9 @@ class Law:
     """A control law ``tau = build(q, dq, q_d, gains, model)``: ``build`` returns a scalar
     CasADi SX expression of its arguments (SX symbols: ``q``, ``dq``, ``q_d`` n_q x 1);
     ``gains`` maps the names in ``gains`` to symbols; ``model`` is a :class:`Model`. ``name``
-    (lower case, digits, ``_``) names its generated functions (``ctrl_<name>``,
-    ``integrate_radau_<name>``, ...) and the controller; ``defaults`` are its gains when none
+    (lower case, digits, ``_``) names the controller and its generated functions
+    (``ctrl_<name>``, ``integrate_radau_<name>``, ..., in the law's own namespace
+    :attr:`namespace`); ``defaults`` are its gains when none
     are given. Building and compiling wait until the law first runs (:func:`compile_law`)."""
 
     name: str
@@ -117,11 +119,18 @@ class Law:
         if self.name in (PYTHON, "nmpc") or (known is not None and known.builtin) or any(
                 c.label == self.name for c in catalogue().controllers.values() if c.builtin):
             raise ParameterError(f"{self.name!r} names a built-in controller; give the law another name")
-        object.__setattr__(self, "gains", tuple(self.gains))
+        if not callable(self.build):
+            raise ParameterError(f"law {self.name}: build must be a function (q, dq, q_d, gains, model) -> "
+                                 f"tau, got {self.build!r}", "build")
+        gains = checks.items("gains", self.gains, "a list or tuple of gain names (('K_P', 'K_D'))")
+        if not all(isinstance(g, str) and g for g in gains):
+            raise ParameterError(f"law {self.name}: gains must be names (text), got {self.gains!r}", "gains")
+        object.__setattr__(self, "gains", gains)
         if len(set(self.gains)) != len(self.gains):
             raise ParameterError(f"law {self.name}: gain names repeat: {self.gains}", "gains")
         if self.defaults is not None:
-            object.__setattr__(self, "defaults", tuple(self.defaults))  # hashable, as the law is
+            defaults = checks.items("defaults", self.defaults, "a list or tuple of numbers, one per gain")
+            object.__setattr__(self, "defaults", tuple(checks.number("defaults", v) for v in defaults))
             if len(self.defaults) != len(self.gains):
                 raise ParameterError(f"law {self.name}: {len(self.defaults)} defaults for "
                                      f"{len(self.gains)} gains", "defaults")
@@ -129,6 +138,13 @@ class Law:
     @property
     def label(self) -> str:
         return self.name
+
+    @property
+    def namespace(self) -> str:
+        """The namespace of the law's functions in :func:`sipctl.model.generated.function`
+        (``law_<name>``): its own, so no name of another law, nor of ``generated/``, can stand
+        for one of its functions (``radau_`` + ``adaptive_y`` is ``radau_adaptive_`` + ``y``)."""
+        return f"law_{self.name}"
 
     def validate(self) -> Law:
         """What can be said of the law before it is compiled, said now: ``build`` gives one SX
@@ -146,15 +162,38 @@ class Law:
         return ControllerInfo(name=self.name, label=self.name, title=self.name,
                               description=self.description or f"user law {self.name}", equation="",
                               formula="", gains=tuple(GainInfo(g) for g in self.gains), defaults=defaults,
-                              functions=radau.function_names(self.name), builtin=False)
+                              functions={role: generated.qualified(self.namespace, fn) for role, fn
+                                         in radau.function_names(self.name).items()},
+                              builtin=False)
+
+
+class _GainSymbols(dict):
+    """A law's gains by name, as its ``build`` sees them: a name it does not have is a
+    :class:`ParameterError` naming the ones it has."""
+
+    def __init__(self, law: Law, symbols: ca.SX) -> None:
+        super().__init__({g: symbols[i] for i, g in enumerate(law.gains)})
+        self.law = law
+
+    def __missing__(self, key):
+        names = ", ".join(self.law.gains) or "none"
+        raise ParameterError(f"law {self.law.name}: build asked for gain {key!r}; its gains: {names} "
+                             "(Law(..., gains=...) names them)", "gains")
 
 
 def _torque(law: Law, x: ca.SX, q_d: ca.SX, gains: ca.SX, believed: ca.SX) -> ca.SX:
     """``law``'s torque as one SX expression of the state ``x``, the target, its ``gains`` and
-    the parameters it ``believed``; :class:`ParameterError` for anything else."""
+    the parameters it ``believed``; :class:`ParameterError` for anything else (whatever ``build``
+    raises, a CasADi dimension mismatch included, is said in one line, the error its cause)."""
     nq = model().n_q
-    named = {g: gains[i] for i, g in enumerate(law.gains)}
-    tau = law.build(x[:nq], x[nq:], q_d, named, Model(believed))
+    try:
+        tau = law.build(x[:nq], x[nq:], q_d, _GainSymbols(law, gains), Model(believed))
+    except ParameterError:
+        raise
+    except Exception as err:  # noqa: BLE001 - the user's code: any error is the law's
+        first = (str(err).strip().splitlines() or [""])[-1].strip()
+        raise ParameterError(f"law {law.name}: building its torque failed ({type(err).__name__}"
+                             f"{': ' + first[:200] if first else ''})") from err
     try:
         tau = ca.SX(tau)
     except (NotImplementedError, TypeError, RuntimeError):
@@ -168,8 +207,16 @@ def _torque(law: Law, x: ca.SX, q_d: ca.SX, gains: ca.SX, believed: ca.SX) -> ca
 @cache
 def _validated(law: Law) -> None:
     info = model()
-    _torque(law, ca.SX.sym("x", info.n_x), ca.SX.sym("q_d", info.n_q), ca.SX.sym("gains", len(law.gains)),
-            ca.SX.sym("params", len(info.parameters)))
+    inputs = [ca.SX.sym("x", info.n_x), ca.SX.sym("q_d", info.n_q), ca.SX.sym("gains", len(law.gains)),
+              ca.SX.sym("params", len(info.parameters))]
+    tau = _torque(law, *inputs)
+    try:
+        ca.Function(f"probe_{law.name}", inputs, [tau])
+    except RuntimeError:  # CasADi: "variables [z] are free"
+        known = {str(v) for v in ca.symvar(ca.vertcat(*inputs))}
+        free = ", ".join(str(v) for v in ca.symvar(tau) if str(v) not in known)
+        raise ParameterError(f"law {law.name}: its torque depends on symbols other than q, dq, q_d, the "
+                             f"gains and the model ({free or 'free symbols'}); make them gains") from None
 
 
 def _quadrature_rules() -> tuple[list[tuple[int, ca.Function]], tuple[float, float]]:
@@ -234,7 +281,7 @@ _LOCK = threading.RLock()  # one compile and registration at a time: threads may
 @cache
 def _compiled(law: Law) -> dict[str, ca.Function]:
     fns = closed_loop_functions(law)
-    return generated.runtime_library(f"law_{law.name}", fns)
+    return generated.runtime_library(law.namespace, fns)
 
 
 def _claimed(law: Law) -> None:
@@ -253,7 +300,7 @@ def compile_law(law: Law) -> Law:
         _claimed(law)
         if _REGISTRY.get(law.name) == law:
             return law
-        generated.register(_compiled(law))
+        generated.register(law.namespace, _compiled(law))
         catalogue().register(law.info())
         _REGISTRY[law.name] = law
     return law
