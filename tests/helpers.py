@@ -10,12 +10,15 @@ exit and output, signals, the environment, a command as the README writes it).
 ``main(...)`` is ``sipctl(...)`` with warnings as errors (RuntimeWarnings, or with
 ``errors=Warning`` every warning), as ``(exit code, stdout, stderr)``; ``main_every_warning``
 is the latter. ``ROOT`` is the checkout (where ``pyproject.toml``, ``README.md``,
-``generated/`` and ``sipctl/`` are).
+``generated/`` and ``sipctl/`` are). ``write_tiny_generated(folder)`` writes a generated folder
+of one function (``sip_tiny``, compiled in a fraction of a second) for tests of the compile
+cache (``SIPCTL_GENERATED``).
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import io
 import json
 import os
@@ -23,6 +26,8 @@ import subprocess
 import sys
 import warnings
 from pathlib import Path
+
+import casadi as ca
 
 from sipctl.cli import commands as cli
 
@@ -76,3 +81,25 @@ def main(*args, errors: type[Warning] = RuntimeWarning) -> tuple[int, str, str]:
 def main_every_warning(*args) -> tuple[int, str, str]:
     """``sipctl ARGS`` in this process, with every warning an error (so none can slip out)."""
     return main(*args, errors=Warning)
+
+
+def write_tiny_generated(folder: Path) -> Path:
+    """A generated folder as ``make derive`` writes it (C, header, serialisation, manifest
+    with the content hash of ``derive/codegen.py``), holding one function."""
+    folder.mkdir(parents=True, exist_ok=True)
+    x = ca.SX.sym("x", 2)
+    fn = ca.Function("sip_tiny", [x], [3 * ca.sin(x)])
+    cg = ca.CodeGenerator("sipctl_generated.c", {"with_header": True})
+    cg.add(fn)
+    cg.generate(str(folder) + "/")
+    serializer = ca.StringSerializer()
+    serializer.pack([fn])
+    (folder / "sipctl_generated.casadi").write_text(serializer.encode())
+    digest = hashlib.sha256()
+    for name in ("sipctl_generated.c", "sipctl_generated.h", "sipctl_generated.casadi"):
+        digest.update((folder / name).read_bytes())
+    manifest = {"content_hash": digest.hexdigest(), "c_library": "sipctl_generated.c",
+                "serialized": "sipctl_generated.casadi", "order": ["sip_tiny"],
+                "functions": {"sip_tiny": {}}}
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+    return folder

@@ -219,12 +219,20 @@ def _remove_stale_builds(folder: Path) -> None:
             os.close(fd)
 
 
-def _compile(compiler: list[str], folder: Path, key: str, source: Path, sources_sha256: str) -> None:
-    """Compile ``source`` into a fresh build folder, record the library's hash, move both
-    into place."""
+def _compile(compiler: list[str], folder: Path, key: str, write_source: Callable[[Path], Path],
+             sources_sha256: str) -> None:
+    """Compile the source that ``write_source(build)`` names (and may write into ``build``) in a
+    fresh build folder, record the library's hash, move both into place.
+
+    One build folder, removed by ``shutil.rmtree`` whatever happens. Not a
+    ``TemporaryDirectory``: when the cache turns read-only mid-compile, its cleanup on Python
+    3.11 retries the folder it cannot remove without end (``RecursionError``). A folder that
+    cannot be removed then is removed by the next compile into this cache
+    (:func:`_remove_stale_builds`)."""
     logger.info("compiling generated code once into %s ...", folder)
     build = Path(tempfile.mkdtemp(prefix=BUILD_PREFIX, dir=folder))
     try:
+        source = write_source(build)
         lib = build / LIBRARY
         attempts = [PARALLEL_FLAGS, ()] if _is_gcc(compiler) else [()]
         for extra in attempts:
@@ -301,9 +309,8 @@ def _cached_build(folder: Path, key: str, compiler: list[str], write_source: Cal
             if (folder / LIBRARY).exists():
                 logger.info("the library in %s does not match its build record; rebuilding", folder)
             _remove_stale_builds(folder)
-            with tempfile.TemporaryDirectory(prefix=BUILD_PREFIX, dir=folder) as tmp:
-                _compile(compiler, folder, key, write_source(Path(tmp)), sources_sha256)
-    except OSError as err:  # a file where the folder should be, read-only, full, /proc/...
+            _compile(compiler, folder, key, write_source, sources_sha256)
+    except OSError as err:  # a file where the folder should be, read-only, full, /proc/... (also mid-compile)
         raise CacheUnusable(f"cannot use the compile cache {folder}: {_reason(err)}") from None
     if not _library_ok(folder, key):
         raise CacheUnusable(f"the library compiled into {folder} does not match its build record")
@@ -401,13 +408,17 @@ def runtime_library(name: str, functions: list[ca.Function]) -> dict[str, ca.Fun
     are returned as they are (CasADi's virtual machine, slower), with one warning line."""
     if _backend_choice() == "serialized":
         return {f.name(): f for f in functions}
-    with tempfile.TemporaryDirectory() as tmp:
-        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-        for f in functions:
-            gen.add(f)
-        source = Path(gen.generate(tmp + os.sep))
-        text = source.read_bytes()
     try:
+        try:
+            with tempfile.TemporaryDirectory() as tmp:
+                gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+                for f in functions:
+                    gen.add(f)
+                source = Path(gen.generate(tmp + os.sep))
+                text = source.read_bytes()
+        except OSError as err:  # a full or read-only temporary folder
+            raise CacheUnusable(f"cannot write the C of {name} into {tempfile.gettempdir()}: "
+                                f"{_reason(err)}") from None
         compiler = _compiler()
         sha = hashlib.sha256(text).hexdigest()
         key = hashlib.sha256(json.dumps({"source": sha, "command": [*compiler, *C_FLAGS, "-lm"]},

@@ -5,7 +5,6 @@ second) in place of ``generated/`` and run the runtime in a subprocess, so that 
 (SIGBUS, SIGSEGV) fails the test instead of the test run, and each has its own cache.
 """
 
-import hashlib
 import json
 import os
 import shutil
@@ -16,11 +15,10 @@ import sys
 import time
 from pathlib import Path
 
-import casadi as ca
 import pytest
 
 from sipctl.model import generated
-from tests.helpers import ROOT
+from tests.helpers import ROOT, write_tiny_generated
 
 GCC = shutil.which("gcc") or shutil.which("cc")
 needs_cc = pytest.mark.skipif(GCC is None, reason="no C compiler")
@@ -29,28 +27,6 @@ PROBE = ("from sipctl.model import generated\n"
          "f = generated.function('sip_tiny')\n"
          "print(generated.backend(), round(float(f([0.5, 1.0])[0]), 12))")
 EXPECTED = f"{round(3 * 0.479425538604203, 12)}"
-
-
-def write_tiny_generated(folder: Path) -> Path:
-    """A generated folder as ``make derive`` writes it (C, header, serialisation, manifest
-    with the content hash of ``derive/codegen.py``), holding one function."""
-    folder.mkdir(parents=True, exist_ok=True)
-    x = ca.SX.sym("x", 2)
-    fn = ca.Function("sip_tiny", [x], [3 * ca.sin(x)])
-    cg = ca.CodeGenerator("sipctl_generated.c", {"with_header": True})
-    cg.add(fn)
-    cg.generate(str(folder) + "/")
-    serializer = ca.StringSerializer()
-    serializer.pack([fn])
-    (folder / "sipctl_generated.casadi").write_text(serializer.encode())
-    digest = hashlib.sha256()
-    for name in ("sipctl_generated.c", "sipctl_generated.h", "sipctl_generated.casadi"):
-        digest.update((folder / name).read_bytes())
-    manifest = {"content_hash": digest.hexdigest(), "c_library": "sipctl_generated.c",
-                "serialized": "sipctl_generated.casadi", "order": ["sip_tiny"],
-                "functions": {"sip_tiny": {}}}
-    (folder / "manifest.json").write_text(json.dumps(manifest))
-    return folder
 
 
 @pytest.fixture(scope="module")
