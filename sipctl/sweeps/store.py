@@ -369,6 +369,9 @@ def saving(checkpoint: Checkpoint) -> Iterator[None]:
             checkpoint(force=True)
         except (KeyboardInterrupt, io.OutputError):  # a second Ctrl-C, or a full disk: the last save stands
             if not interrupted:
+                if isinstance(err, io.OutputError) and checkpoint.saved:  # mid-run: say what is kept
+                    raise io.OutputError(f"{err} ({checkpoint.saved} of {len(checkpoint.arrays['status'])} "
+                                         "runs are saved there; resume once it can be written)") from None
                 raise err from None
         if interrupted:
             raise Interrupted(checkpoint.path, checkpoint.saved, len(checkpoint.arrays["status"])) from None
