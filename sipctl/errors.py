@@ -68,6 +68,11 @@ class StdoutError(OutputError):
     """Standard output cannot be written (``> /dev/full``, a full disk)."""
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (``kill``, a job scheduler's stop), raised where the process is so that it ends
+    as after Ctrl-C: temporary files and folders removed, finished runs saved."""
+
+
 class IntegrationFailure(RuntimeError):
     """An integrator gave up (step size underflow, too many attempts, no Newton convergence)."""
 

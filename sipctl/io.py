@@ -60,7 +60,8 @@ def _kind(mode: int) -> str | None:
 
 def target_of(path: str | Path) -> Path:
     """The file a write to ``path`` replaces: ``path`` itself, or, for a symbolic link, the
-    file the link points to (followed through every link)."""
+    file the link points to (followed through every link). The same for a folder that is
+    written whole (``sipctl export``) or into (:func:`make_folder`): a link is never replaced."""
     path = Path(path)
     return Path(os.path.realpath(path)) if path.is_symlink() else path
 
@@ -83,12 +84,15 @@ def _target_mode(path: Path) -> tuple[Path, int | None]:
 
 def make_folder(path: str | Path) -> Path:
     """The output folder ``path``, created with its parents if missing; :class:`OutputError` if
-    it is something else or cannot be created (``reproduce``, ``assess``, ``yardstick``)."""
+    it is something else or cannot be created (``reproduce``, ``assess``, ``yardstick``). A
+    symbolic link is that folder (:func:`target_of`; a link to a folder not yet there: the
+    folder is created where it points), and stays a link."""
     path = Path(path)
-    if path.exists() and not path.is_dir():
+    target = target_of(path)
+    if target.exists() and not target.is_dir():
         raise OutputError(f"cannot write into {path}: it is not a directory")
     try:
-        path.mkdir(parents=True, exist_ok=True)
+        target.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise OutputError(f"cannot create {path}: {err.strerror or err}") from None
     return path

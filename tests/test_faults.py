@@ -41,6 +41,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from sipctl.errors import OutputError
+from sipctl.export import cexport
 from sipctl.model import generated
 from tests.helpers import ROOT, main, write_tiny_generated
 
@@ -433,3 +435,86 @@ def test_a_sweep_whose_saves_fail_mid_run_is_one_line_exit_2_and_keeps_its_last_
     assert saved == 1 and "1 of 8 runs are saved" in err
     code, res, err = main("-q", *SWEEP, "--out", out, "--resume", "--json")
     assert code == 0 and json.loads(res)["runs"] == 8, err
+
+
+# --- export: SIGTERM, two exports into one folder, a folder that fills up, symbolic links -----
+
+EXPORT = ["export", "--controller", "pd"]
+
+
+def _is_export(folder: Path) -> bool:
+    return folder.is_dir() and (folder / cexport.MARKER).is_file() and (folder / "sip_pd.c").is_file()
+
+
+@pytest.mark.parametrize("moment", ["staging", "self-test"])
+def test_sigterm_during_export_removes_its_staging_folder_and_temporary_files(tmp_path, moment):
+    scratch = tmp_path / "tmp"  # the child's TMPDIR: where its self-test builds the package
+    scratch.mkdir()
+    out = tmp_path / "pkg"
+    proc = subprocess.Popen([sys.executable, "-m", "sipctl", *EXPORT, "--out", str(out)], cwd=ROOT,
+                            env={**os.environ, "TMPDIR": str(scratch)}, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    if moment == "staging":
+        signal_once_exists(proc, tmp_path, ".pkg.tmp-*")
+    else:
+        signal_once_exists(proc, scratch, "sipctl-export-check-*/pkg/Makefile")
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    one_line(err, "sipctl: terminated")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["tmp"] and list(scratch.iterdir()) == []
+
+
+def test_two_concurrent_exports_into_one_new_folder_one_wins_the_other_refuses_in_one_line(tmp_path):
+    out = tmp_path / "pkg"
+    procs = [subprocess.Popen([sys.executable, "-m", "sipctl", *EXPORT, "--out", str(out)], cwd=ROOT,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    results = sorted((p.wait(timeout=120), p.stderr.read()) for p in procs)
+    assert [code for code, _ in results] == [0, 2], results
+    line = one_line(results[1][1], "sipctl: error: ")
+    assert "is exporting to" in line or "not empty" in line  # at once, or once the first one finished
+    assert _is_export(out) and sorted(p.name for p in tmp_path.iterdir()) == ["pkg"]
+
+
+def test_an_export_started_while_another_is_assembling_refuses_at_once(tmp_path, monkeypatch):
+    out, refused = tmp_path / "pkg", []
+
+    def second_export() -> None:
+        with pytest.raises(OutputError, match="another sipctl process is exporting to") as caught:
+            cexport.export("pd", out, check=False)
+        refused.append(str(caught.value))
+
+    after_call(monkeypatch, cexport, "_manifest", second_export)
+    result = cexport.export("pd", out, check=False)
+    assert refused and result.out == out and _is_export(out)
+
+
+def test_an_export_whose_folder_filled_up_meanwhile_refuses_and_keeps_what_is_there(tmp_path, monkeypatch):
+    out = tmp_path / "pkg"
+    after_call(monkeypatch, cexport, "_manifest", lambda: (out.mkdir(), (out / "mine.txt").write_text("x")))
+    code, _, err = main(*EXPORT, "--out", out)
+    assert code == 2, err
+    one_line(err, "the folder is not empty")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pkg"] and os.listdir(out) == ["mine.txt"]
+
+
+def test_a_symbolic_link_to_a_folder_is_that_folder_and_stays_a_link(tmp_path):
+    real, link = tmp_path / "real", tmp_path / "link"
+    real.mkdir()
+    link.symlink_to(real)
+    for force in (False, True):  # an empty folder, then (--force) a previous export behind the link
+        cexport.export("pd", link, force=force, check=False)
+        assert link.is_symlink() and os.readlink(link) == str(real) and _is_export(real)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link", "real"]  # no staging, no old copy
+    with pytest.raises(OutputError, match="the folder is not empty"):
+        cexport.export("pd", link, check=False)  # without --force, as for the folder itself
+
+
+@pytest.mark.parametrize("there", [True, False], ids=["folder", "not-yet"])
+def test_make_folder_treats_a_symbolic_link_as_the_folder_it_points_to(tmp_path, there):
+    from sipctl import io as sipctl_io
+
+    real, link = tmp_path / "real", tmp_path / "link"
+    if there:
+        real.mkdir()
+    link.symlink_to(real)
+    assert sipctl_io.make_folder(link) == link and real.is_dir() and link.is_symlink()

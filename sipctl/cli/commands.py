@@ -14,12 +14,15 @@ verbosity of ``-q``/``-v``, and the Agg backend of matplotlib for the files it d
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import os
+import signal
 import sys
+import threading
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from sipctl.cli import progress
@@ -36,10 +39,18 @@ from sipctl.cli.text import (
     summary_value,
     table,
 )
-from sipctl.errors import GeneratedCodeError, OutputError, ParameterError, SipctlWarning, StdoutError
+from sipctl.errors import (
+    GeneratedCodeError,
+    OutputError,
+    ParameterError,
+    SipctlWarning,
+    StdoutError,
+    Terminated,
+)
 from sipctl.log import logger
 
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_SIMULATION, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+EXIT_TERMINATED = 128 + signal.SIGTERM  # 143, as a shell reports a process SIGTERM ended
 
 
 def _print_json(obj) -> None:
@@ -408,17 +419,39 @@ def _export(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _interrupted(err: BaseException) -> None:
-    """One line for Ctrl-C: for a sweep (:class:`sipctl.sweeps.store.Interrupted`), what is
-    saved and how to continue."""
+def _interrupted(err: BaseException, how: str = "interrupted") -> None:
+    """One line for Ctrl-C (or SIGTERM, ``how="terminated"``): for a sweep
+    (:class:`sipctl.sweeps.store.Interrupted`), what is saved and how to continue."""
     total, path = getattr(err, "total", None), getattr(err, "path", None)
     if total is None:
-        print("sipctl: interrupted", file=sys.stderr)
+        print(f"sipctl: {how}", file=sys.stderr)
     elif path is None:
-        print("sipctl: interrupted; nothing was saved (the sweep had no --out)", file=sys.stderr)
+        print(f"sipctl: {how}; nothing was saved (the sweep had no --out)", file=sys.stderr)
     else:
-        print(f"sipctl: interrupted: {err.saved} of {total} runs are saved in {path}; run the same "
+        print(f"sipctl: {how}: {err.saved} of {total} runs are saved in {path}; run the same "
               "command with --resume to continue", file=sys.stderr)
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt(received: list[int]) -> Iterator[None]:
+    """While inside, SIGTERM raises :class:`~sipctl.errors.Terminated` (a ``KeyboardInterrupt``)
+    where the program is, so that it ends as after Ctrl-C (``finally`` blocks run: staging
+    folders and temporary files are removed); ``received`` records it. Only where SIGTERM
+    has its default action, in the main thread; the previous handler is restored."""
+    if threading.current_thread() is not threading.main_thread() or \
+            signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+        yield
+        return
+
+    def handler(signum, _frame) -> None:
+        received.append(signum)
+        raise Terminated
+
+    signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 COMMANDS = {"sweep": _sweep, "simulate": _simulate, "scenarios": _scenarios, "equilibria": _equilibria,
@@ -481,9 +514,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     real_stdout, real_showwarning, level = sys.stdout, warnings.showwarning, progress.verbosity()
     sys.stdout, warnings.showwarning = _Stdout(real_stdout), _one_line_warning
     logger_level = logger.level
-    parser = None
+    parser, terminated = None, []
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), _sigterm_as_interrupt(terminated):
             warnings.simplefilter("always", SipctlWarning)
             parser = build_parser()
             args = parser.parse_args(join_values(argv))
@@ -502,7 +535,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             text = marked if marked is not None else in_cli_terms(text, err.parameters, options)
         print(f"sipctl: error: {text}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt as err:
+    except KeyboardInterrupt as err:  # Ctrl-C, or SIGTERM (Terminated)
+        if terminated or isinstance(err, Terminated):
+            _interrupted(err, "terminated")
+            return EXIT_TERMINATED
         _interrupted(err)
         return EXIT_INTERRUPTED
     except BrokenPipeError:
@@ -516,8 +552,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         from sipctl.sweeps.store import caused_by_interrupt
 
         if caused_by_interrupt(err):  # a Ctrl-C that CasADi wrapped into a SystemError
-            _interrupted(err)
-            return EXIT_INTERRUPTED
+            _interrupted(err, "terminated" if terminated else "interrupted")
+            return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
         if os.environ.get("SIPCTL_DEBUG"):
             raise
         print(f"sipctl: internal error: {type(err).__name__}: {err} (SIPCTL_DEBUG=1 shows the traceback)",

@@ -45,6 +45,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from sipctl import io
 from sipctl.errors import ExportError, OutputError, ParameterError
 from sipctl.model import generated
 from sipctl.model.catalogue import ControllerInfo, catalogue, model
@@ -611,7 +612,8 @@ def check_destination(out: str | Path, force: bool = False) -> Path:
     exist, or is an empty folder, or (with ``force``) holds a previous export; its parent
     folder must be writable (the package is assembled next to it). :class:`OutputError` with
     the reason otherwise, before any work is done."""
-    out = Path(out).expanduser().absolute()
+    given = Path(out).expanduser().absolute()
+    out = io.target_of(given)  # a symbolic link to a folder is that folder; the link stays
     parent = out.parent
     if out.exists() and not out.is_dir():
         raise OutputError(f"cannot export to {out}: it is a file, not a folder")
@@ -630,8 +632,11 @@ def check_destination(out: str | Path, force: bool = False) -> Path:
     return out
 
 
-def _publish(staging: Path, out: Path) -> None:
-    """Move ``staging`` onto ``out`` (which is absent, empty, or a previous export)."""
+def _publish(staging: Path, out: Path, force: bool) -> None:
+    """Move ``staging`` onto ``out``, checked again (:func:`check_destination`: what was
+    checked before the export started may have changed since): absent, empty, or (with
+    ``force``) a previous export. The caller holds ``out``'s lock (:func:`sipctl.io.exclusive`)."""
+    check_destination(out, force)
     if out.is_dir() and any(out.iterdir()):
         old = out.with_name(f".{out.name}.old-{uuid.uuid4().hex[:8]}")
         os.rename(out, old)
@@ -642,7 +647,7 @@ def _publish(staging: Path, out: Path) -> None:
             raise
         shutil.rmtree(old, ignore_errors=True)
     else:
-        os.replace(staging, out)  # an empty folder is replaced too
+        os.rename(staging, out)  # an empty folder is replaced too; one that filled up since is not
 
 
 # --- building and running the package --------------------------------------------------------
@@ -763,6 +768,13 @@ def export(controller: str, out: str | Path, *, force: bool = False, precision: 
              **_program_files(lw, precision, with_model)}
     if with_model:
         files |= _model_files(lw)
+    with io.exclusive(out, what="exporting to"):  # a second export into ``out`` refuses at once
+        return _assemble(lw, out, force, precision, with_model, check, v, files)
+
+
+def _assemble(lw: ExportedLaw, out: Path, force: bool, precision: str, with_model: bool, check: bool,
+              v: Vectors, files: dict[str, str]) -> ExportResult:
+    """Write ``files`` into a staging folder next to ``out``, build and test it there, publish it."""
     try:
         staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.tmp-"))
     except OSError as err:
@@ -785,7 +797,9 @@ def export(controller: str, out: str | Path, *, force: bool = False, precision: 
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(staging, 0o777 & ~umask)
-        _publish(staging, out)
+        _publish(staging, out, force)
+    except OutputError:
+        raise
     except OSError as err:
         raise OutputError(f"cannot export to {out}: {err.strerror or err}") from None
     finally:
