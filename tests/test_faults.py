@@ -518,3 +518,13 @@ def test_make_folder_treats_a_symbolic_link_as_the_folder_it_points_to(tmp_path,
         real.mkdir()
     link.symlink_to(real)
     assert sipctl_io.make_folder(link) == link and real.is_dir() and link.is_symlink()
+
+
+def test_an_export_whose_disk_fills_up_mid_run_is_one_line_exit_2_and_leaves_nothing(tmp_path, monkeypatch):
+    out = tmp_path / "pkg"
+    after_call(monkeypatch, cexport, "_manifest", lambda: disk_full(monkeypatch, tmp_path))
+    code, _, err = main(*EXPORT, "--out", out)
+    monkeypatch.undo()
+    assert code == 2, err
+    one_line(err, "No space left on device")
+    assert list(tmp_path.iterdir()) == []

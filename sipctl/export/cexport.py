@@ -19,7 +19,9 @@ SymPy and nothing re-derived. What goes into ``DIR``:
 The package is assembled in a temporary folder next to ``DIR``, built and tested there when
 a C compiler and ``make`` are present (a package that fails its own test is not published;
 with ``float`` that run measures the loss against double), and moved into place with one
-rename, so ``DIR`` is never half-written.
+rename, so ``DIR`` is never half-written. The export holds ``DIR``'s lock
+(:func:`sipctl.io.exclusive`: a second export into it refuses at once) and checks ``DIR`` again
+as it publishes; a symbolic link ``DIR`` is the folder it points to, and stays a link.
 
 Adding a controller is one entry of :data:`LAWS`, provided its generated ``ctrl_<c>``
 takes ``(x, q_d, params, gains)`` and returns ``tau`` like the others.
