@@ -12,8 +12,8 @@ from sipctl._lazy import attach
 
 _NAMES = {
     "common": ("new_figure", "save", "math_label"),
-    "runs": ("TRANSIENT_S", "backbones", "motion_samples", "time_plot", "shape_plot", "trajectory_figure",
-             "grid_figure"),
+    "runs": ("TRANSIENT_S", "backbones", "motion_samples", "time_plot", "transient_samples", "shape_plot",
+             "trajectory_figure", "grid_figure"),
     "analysis": ("equilibria_figure", "stability_figure", "gain_map_figure"),
     "sweeps": ("basin_figure", "robustness_figure", "budget_figure", "delay_figure", "noise_figure"),
     "optimal": ("optimal_figure",),

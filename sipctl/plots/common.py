@@ -68,6 +68,30 @@ def cell_edges(v: np.ndarray) -> np.ndarray:
     return np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]])
 
 
+def pixel_cells(fig: Figure, ax: Axes, shape: tuple[int, int]) -> None:
+    """Lay ``fig`` out, then shrink ``ax`` to a whole number of pixels per cell of a ``shape``
+    ``(n_x, n_y)`` grid drawn over its whole box, its corner on a pixel, and freeze the layout:
+    each cell is then the same number of pixels wide and high (at the figure's dpi); axes to its
+    right (a colourbar) move along and take its height. Cells of 5
+    and 6 pixels in turn (100 cells on 560 pixels) make a band of single cells a checkerboard."""
+    fig.canvas.draw()
+    box = ax.get_window_extent().frozen()  # a copy: the live box follows set_position
+    cx, cy = int(box.width // shape[0]), int(box.height // shape[1])
+    if cx < 1 or cy < 1:  # more cells than pixels: nothing to align
+        return
+    W, H = fig.bbox.width, fig.bbox.height
+    x0, y1 = round(box.x0), round(box.y1)
+    width, height = cx * shape[0], cy * shape[1]
+    fig.set_layout_engine("none")
+    ax.set_position((x0 / W, (y1 - height) / H, width / W, height / H))
+    for other in fig.axes:  # a colourbar to the right follows: no gap, the same height
+        o = other.get_window_extent().frozen()
+        if other is not ax and o.x0 >= box.x1 - 1:
+            other.set_axes_locator(None)  # a colourbar's places it where the layout had it
+            other.set_position(((o.x0 - (box.x0 + box.width - x0 - width)) / W, (y1 - height) / H,
+                                o.width / W, height / H))
+
+
 def boundary_legend(ax: Axes, extra: Sequence[tuple[object, str]] = ()) -> None:
     """The legend of a gain plot, below the axes (never over the data)."""
     handles, labels = ax.get_legend_handles_labels()

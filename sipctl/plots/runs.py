@@ -16,12 +16,12 @@ from matplotlib.lines import Line2D
 from sipctl.model.catalogue import model
 from sipctl.params import PhysicalParams
 from sipctl.plots.common import BETWEEN, END, START, TAU, TAU_TEXT, THETA0, THETA1, limits, new_figure
+from sipctl.simulation.contract import TRANSIENT_DT, TRANSIENT_S
 
 if TYPE_CHECKING:
     from sipctl.simulation.trajectory import Trajectory
 
-TRANSIENT_S = 0.2  # the start transient's panel: the first 0.2 s of a run ...
-TRANSIENT_MIN_HORIZON = 5 * TRANSIENT_S  # ... drawn when the run is at least this long
+TRANSIENT_MIN_HORIZON = 5 * TRANSIENT_S  # the start transient's panel: drawn when the run is this long
 
 
 def backbones(q: np.ndarray, params: PhysicalParams) -> np.ndarray:
@@ -71,6 +71,10 @@ def time_plot(traj: Trajectory, where: Figure | SubFigure, title: str = "",
     :data:`TRANSIENT_S` at full scale (the start transient: ``tau`` near 690 N m and ``theta1``
     near 27 rad within 0.05 s for Table I test 2) and the whole run, scaled to what follows
     the transient (the transient's extremes run off that panel; its window is shaded). The
+    transient's panel draws :attr:`Trajectory.transient`, the same integration sampled every
+    :data:`~sipctl.simulation.contract.TRANSIENT_DT` (0.5 ms: Table I test 2 rings at 25 Hz, which
+    the default 0.01 s output grid draws with four points a period), where the run has it (a run
+    loaded from a file has only its samples, drawn as dots). The
     settling time (:attr:`Trajectory.settle_time`) is marked on the whole-run panels, with
     the ``settle_tol`` band around ``q_d``; a limited actuator's ``+-tau_max``, dashed.
     """
@@ -83,14 +87,12 @@ def time_plot(traj: Trajectory, where: Figure | SubFigure, title: str = "",
     q_d = np.asarray(traj.q_d, dtype=float)
     for c in range(cols):
         ax_q, ax_tau = axes[0, c], axes[1, c]
+        tc, qc, tauc, dots = t, q, tau, {}
         if zoom and c == 0:
-            sel = t <= TRANSIENT_S + 1e-12
-        else:
-            sel = slice(None)
-        dots = {"marker": ".", "ms": 3} if zoom and c == 0 else {}
-        ax_q.plot(t[sel], q[sel, 0], color=THETA0, lw=1.4, **dots)
-        ax_q.plot(t[sel], q[sel, 1], color=THETA1, lw=1.4, **dots)
-        ax_tau.plot(t[sel], tau[sel], color=TAU, lw=1.3, **dots)
+            tc, qc, tauc, dots = transient_samples(traj)
+        ax_q.plot(tc, qc[:, 0], color=THETA0, lw=1.4, **dots)
+        ax_q.plot(tc, qc[:, 1], color=THETA1, lw=1.4, **dots)
+        ax_tau.plot(tc, tauc, color=TAU, lw=1.3, **dots)
         if traj.params.tau_max is not None:  # the actuator's limit, which tau (applied) never passes
             for sign in (1, -1):
                 ax_tau.axhline(sign * traj.params.tau_max, color=TAU_TEXT, ls="--", lw=0.8)
@@ -133,6 +135,18 @@ def time_plot(traj: Trajectory, where: Figure | SubFigure, title: str = "",
     if title:
         where.suptitle(title, fontsize=10)
     return list(axes.ravel())
+
+
+def transient_samples(traj: Trajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+    """``(t, q, tau, style)`` of the first :data:`TRANSIENT_S` of ``traj`` for its transient panel:
+    the fine samples of :attr:`Trajectory.transient` where the run has them (its output grid
+    otherwise, then drawn with a dot at each sample, so that a coarse grid shows as one)."""
+    fine = traj.transient
+    if fine is not None and len(fine.t) > 1:
+        return fine.t, fine.q, fine.tau, {}
+    sel = traj.t <= TRANSIENT_S + 1e-12
+    dots = {"marker": ".", "ms": 3} if np.any(np.diff(traj.t[sel]) > 2 * TRANSIENT_DT) else {}
+    return traj.t[sel], traj.q[sel], traj.tau[sel], dots
 
 
 def _signal_handles() -> list[Line2D]:

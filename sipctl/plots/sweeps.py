@@ -10,7 +10,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
 from sipctl.params import PhysicalParams
-from sipctl.plots.common import boundary_legend, cell_edges, math_label, new_figure, pair
+from sipctl.plots.common import boundary_legend, cell_edges, math_label, new_figure, pair, pixel_cells
 
 
 def _gains_text(name: str, gains: Sequence[float]) -> str:
@@ -32,7 +32,8 @@ def start_label(q0: Sequence[float], text: str) -> str:
 
 
 def basin_figure(res, starts: Sequence[tuple[Sequence[float], str]] = ()) -> Figure:
-    """Basin of attraction (``sipctl sweep basin``), one cell per start at rest: coloured by
+    """Basin of attraction (``sipctl sweep basin``), one cell per start at rest (each the same
+    whole number of pixels, :func:`~sipctl.plots.common.pixel_cells`): coloured by
     the settling time (:mod:`sipctl.metrics`) where the run settled at ``q_d``; grey where it
     completed without settling by ``t_final``; black where it diverged or the integrator
     failed; white where it has not run (an interrupted sweep). ``starts`` are marked where
@@ -47,9 +48,10 @@ def basin_figure(res, starts: Sequence[tuple[Sequence[float], str]] = ()) -> Fig
     kind = np.full(status.shape, np.nan)
     kind[(status == 1) & ~res.reached] = 0  # completed, never settled
     kind[status >= 2] = 1  # diverged or failed
-    ax.pcolormesh(e0, e1, kind.T, cmap=ListedColormap(["0.78", "black"]), vmin=0, vmax=1, shading="flat",
-                  rasterized=True)
-    im = ax.pcolormesh(e0, e1, t.T, cmap="viridis", shading="flat", rasterized=True)
+    box = (e0[0], e0[-1], e1[0], e1[-1])  # one image per layer, a pixel block per cell: no seams, no blur
+    ax.imshow(kind.T, cmap=ListedColormap(["0.78", "black"]), vmin=0, vmax=1, origin="lower", extent=box,
+              aspect="auto", interpolation="nearest")
+    im = ax.imshow(t.T, cmap="viridis", origin="lower", extent=box, aspect="auto", interpolation="nearest")
     meta = res.meta
     fig.colorbar(im, ax=ax, label=rf"settling time [s] ($|q - q_d| \leq {meta['tol']:g}$ rad to the end)")
     params = PhysicalParams(**meta["params"])
@@ -74,6 +76,7 @@ def basin_figure(res, starts: Sequence[tuple[Sequence[float], str]] = ()) -> Fig
     ax.set_title(f"Basin of attraction of $q_d$ = {pair(meta['q_d'])}: {who}, $k = {params.k:g}$\n"
                  f"{100 * frac:.1f} % of {done} starts settle within {meta['tol']:g} rad "
                  f"by {meta['t_final']:g} s", fontsize=9)
+    pixel_cells(fig, ax, status.shape)
     return fig
 
 

@@ -38,6 +38,37 @@ def output_grid(t_final: float, dt_out: float) -> np.ndarray:
     return grid
 
 
+TRANSIENT_S = 0.2  # the start transient of Figs. 4 and 5: the first 0.2 s of a run ...
+TRANSIENT_DT = 5e-4  # ... sampled this finely for figures: 80 samples a period of its 25 Hz ringing
+
+
+def transient_grid(t_final: float, dt_out: float, step: float | None = None) -> np.ndarray:
+    """The times in ``(0, min(TRANSIENT_S, t_final)]`` every :data:`TRANSIENT_DT` that the output
+    grid of ``dt_out`` lacks: where a run is sampled for the transient panels of Figs. 4 and 5
+    (Table I test 2 rings at 25 Hz, which 0.01 s samples draw with four points a period). Empty
+    when ``dt_out`` is that fine already. The adaptive integrators read these samples off the
+    steps they take anyway (dense output); a fixed-step one (``step``: its step ``h``) gets only
+    times it lands on, every ``d`` of its steps in an output interval, ``d`` a divisor of their
+    number, so that its steps stay the ones it takes without them."""
+    span = min(TRANSIENT_S, t_final)
+    if dt_out <= TRANSIENT_DT * (1 + 1e-9) or span <= 0:
+        return np.zeros(0)
+    fine = TRANSIENT_DT
+    if step is not None:
+        n_sub = max(1, int(math.ceil(dt_out / step - 1e-9)))  # as sipctl.simulation.fixed_step steps
+        h_i = dt_out / n_sub
+        d = max([v for v in range(1, n_sub + 1) if n_sub % v == 0 and v * h_i <= TRANSIENT_DT * (1 + 1e-9)],
+                default=1)
+        if d == n_sub:
+            return np.zeros(0)
+        fine = d * h_i
+    count = np.arange(1, int(math.floor(span / fine + 1e-9)) + 1)
+    times = count / round(1.0 / fine) if step is None else count * fine  # 1 / 2000 s: k / 2000 exactly
+    coarse = output_grid(t_final, dt_out)
+    near = np.abs(times[:, None] - coarse[None, :min(len(coarse), int(span / dt_out) + 2)]).min(axis=1)
+    return times[near > 1e-9 * fine]
+
+
 @dataclass(frozen=True)
 class Problem:
     """A closed-loop run to integrate: eq. (1) under ``controller``'s law from ``x0``, sampled at

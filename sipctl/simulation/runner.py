@@ -24,7 +24,7 @@ from sipctl.model.catalogue import Controller
 from sipctl.model.catalogue import model as generated_model
 from sipctl.params import PhysicalParams
 from sipctl.simulation import divergence
-from sipctl.simulation.contract import Problem, output_grid
+from sipctl.simulation.contract import TRANSIENT_S, Problem, output_grid, transient_grid
 from sipctl.simulation.divergence import DIVERGENCE_BOUND
 from sipctl.simulation.integrators import integrator as get_integrator
 from sipctl.simulation.sensors import Sensor, check_sampled
@@ -107,11 +107,17 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
         raise ParameterError("a controller model different from the plant needs a generated integrator",
                              "model", "integrator")
     grid = output_grid(horizon, dt_out)
-    problem = Problem(ctrl, x0, grid, q_d, params.vector(), model.vector(), ctrl.gains.vector(), rtol, atol,
-                      h, control_rate, sensor, stop, progress)
+    # The start transient is sampled finely too, for the figures (Figs. 4, 5), in the same integration.
+    fine = transient_grid(horizon, dt_out, h if method.fixed_step else None)
+    times = np.union1d(grid, fine) if fine.size else grid
+    on_grid = np.isin(times, grid)
+    problem = Problem(ctrl, x0, times, q_d, params.vector(), model.vector(), ctrl.gains.vector(), rtol, atol,
+                      h, control_rate, sensor, _on_grid(stop, on_grid), progress)
     start = time.perf_counter()
     sol = method.integrate(problem)
-    states = np.asarray(sol.states).reshape(-1, len(x0))
+    every = np.asarray(sol.states).reshape(-1, len(x0))
+    times = times[:len(every)]
+    states = every[on_grid[:len(every)]]
     status, message, stats = sol.status, sol.message, sol.stats
     if auto:
         held = status == "ok" and stop(grid[:len(states)], states) == len(states) - 1
@@ -120,18 +126,27 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
         if status == "ok" and not held:
             message = (f"did not settle within {settle_tol:g} rad and hold {hold:g} s "
                        f"by the cap, t = {t_cap:g} s")
-    n = len(states)
+    n = len(every)
     if sol.tau is not None:
         tau = sol.tau
     elif python_law:
-        tau = np.array([ctrl.torque(t, x) for t, x in zip(grid, states, strict=False)])
+        tau = np.array([ctrl.torque(t, x) for t, x in zip(times, every, strict=False)])
     else:
         tau = mapped(ctrl.info.functions["ctrl"], n)(
-            states.ravel(), np.tile(q_d, n), np.tile(model.vector(), n),  # the controller sees its model
+            every.ravel(), np.tile(q_d, n), np.tile(model.vector(), n),  # the controller sees its model
             np.tile(ctrl.gains.vector(), n))[0].copy() if n else np.zeros(0)
     tau_law = None
     if params.tau_max is not None:  # the actuator applied the clipped command (generated/ clips too)
         tau_law, tau = tau, np.clip(tau, -params.tau_max, params.tau_max)
+    transient = None
+    if fine.size and n:
+        early = times <= TRANSIENT_S * (1 + 1e-12)
+        transient = Trajectory(t=times[early], x=every[early], tau=tau[early], controller=ctrl, params=params,
+                               q_d=q_d, integrator=integrator, settle_tol=settle_tol,
+                               model=None if model == params else model,
+                               tau_law=None if tau_law is None else tau_law[early])
+    kept = on_grid[:n]
+    tau, tau_law = tau[kept], None if tau_law is None else tau_law[kept]
     visited = np.maximum(stats.pop("max_abs_theta", np.zeros(nq)), np.max(np.abs(states[:, :nq]), axis=0)
                          if n else np.zeros(nq))
     stats["max_abs_theta"] = [float(v) for v in visited]
@@ -140,7 +155,23 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
                       wall_time_s=time.perf_counter() - start, stats=stats, settle_tol=settle_tol,
                       warnings=domain_warnings(visited) + _solver_warnings(stats),
                       model=None if model == params else model,
-                      tau_law=tau_law)
+                      tau_law=tau_law, transient=transient)
+
+
+def _on_grid(stop: Callable[[np.ndarray, np.ndarray], int | None] | None,
+             on_grid: np.ndarray) -> Callable[[np.ndarray, np.ndarray], int | None] | None:
+    """``stop`` (``t_final="auto"``), which reads the output samples, for an integration that
+    also samples the transient finely: it is given the output samples only, and the index it
+    names is turned into the integration's."""
+    if stop is None or on_grid.all():
+        return stop
+
+    def on_samples(t: np.ndarray, X: np.ndarray) -> int | None:
+        mine = on_grid[:len(t)]
+        i = stop(t[mine], X[mine])
+        return None if i is None else int(np.flatnonzero(mine)[i])
+
+    return on_samples
 
 
 def _solver_warnings(stats: dict) -> list[str]:

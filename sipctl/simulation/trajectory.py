@@ -49,6 +49,7 @@ class Trajectory:
     settings: dict | None = None  # the resolved settings of the run (RunSpec.to_dict()), if any
     model: PhysicalParams | None = None  # what the controller believed, if not the plant
     tau_law: np.ndarray | None = None  # (n,) the torque the law commanded, if the actuator limits it
+    transient: Trajectory | None = None  # the first TRANSIENT_S s sampled every TRANSIENT_DT, for figures
 
     @property
     def state_names(self) -> tuple[str, ...]:

@@ -163,9 +163,7 @@ def test_basin_plot_marks_unsettled_failed_and_paper_starts():
     assert sv in [pytest.approx(v) for v in starts.values()]
     assert (2 * math.pi, -6 * math.pi) in [pytest.approx(v) for v in starts.values()]
     # cells are centred on the starts: the image spans half a cell beyond the first and last
-    mesh = next(c for c in ax.collections if isinstance(c, QuadMesh))
-    x = mesh.get_coordinates()[0, :, 0]
-    assert x[0] == pytest.approx(-2 * math.pi - 0.4 * math.pi)
+    assert ax.images[0].get_extent()[0] == pytest.approx(-2 * math.pi - 0.4 * math.pi)
 
 
 def test_basin_plot_marks_only_starts_inside_its_range():
@@ -232,3 +230,54 @@ def test_every_study_result_draws_its_own_figure(tmp_path):
     for res in results:
         fig = res.plot()
         assert fig.axes, type(res).__name__
+
+
+# --- issue 22, point 9: figures drawn from more than the output samples ----------------------------
+
+
+def test_the_transient_panel_is_drawn_from_fine_samples_whatever_dt_is(table1_2):
+    """Figs. 4/5's 0.2 s panel: Table I test 2 rings at 25 Hz, which the 0.01 s output grid draws
+    with four points a period; the panel draws the same integration every 0.5 ms."""
+    fig = drawn(plots.trajectory_figure(table1_2, "time"))
+    zoom = [ax for ax in fig.axes if ax.get_xlim() == pytest.approx((0.0, plots.TRANSIENT_S))]
+    assert zoom
+    for ax in zoom:
+        for line in ax.get_lines():
+            if len(line.get_xdata()) > 2:  # the signals, not the zero line
+                assert len(line.get_xdata()) >= 0.2 / 5e-4, len(line.get_xdata())
+    assert len(table1_2.t) == 201 and np.allclose(np.diff(table1_2.t), 0.01)  # the output grid unchanged
+
+
+def test_sampling_the_transient_finely_does_not_change_the_run():
+    coarse = run({"scenario": "table1-2", "t_final": 1.0})[1]
+    fine = run({"scenario": "table1-2", "t_final": 1.0, "dt": 5e-4})[1]  # no extra samples needed here
+    assert fine.transient is None and coarse.transient is not None
+    at = np.searchsorted(fine.t, coarse.t)
+    np.testing.assert_allclose(coarse.x, fine.x[at], rtol=0, atol=1e-12)  # the same steps, read off densely
+    early = np.searchsorted(fine.t, coarse.transient.t)
+    np.testing.assert_allclose(coarse.transient.x, fine.x[early], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(coarse.transient.tau, fine.tau[early], rtol=0, atol=1e-9)
+
+
+def test_basin_cells_are_all_the_same_whole_number_of_pixels():
+    """A 100 x 100 basin on some 560 pixels drew cells of 5 and 6 pixels in turn: bands of single
+    cells came out a checkerboard. Every cell is now one block of equal size."""
+    n = 100
+    res = basin_result()
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    checker = (i + j) % 2 == 0
+    res = sweeps.BasinResult(th0=np.linspace(-2 * math.pi, 2 * math.pi, n),
+                             th1=np.linspace(-6 * math.pi, 6 * math.pi, n), reached=checker,
+                             time_to_reach=np.where(checker, 5.0, np.nan),
+                             peak_torque=np.ones((n, n)), final_error=np.zeros((n, n)),
+                             status=np.ones((n, n), dtype=np.int8), meta={**res.meta, "grid": [n, n]})
+    fig = drawn(plots.basin_figure(res))
+    ax = fig.axes[0]
+    box = ax.get_window_extent()
+    rgb = np.asarray(fig.canvas.buffer_rgba())[..., :3].astype(int)
+    rows = int(fig.bbox.height) - np.array([box.y0 + 0.3 * box.height, box.y0 + 0.7 * box.height]).astype(int)
+    for r in rows:
+        line = rgb[r, int(np.ceil(box.x0)) + 2:int(box.x1) - 2]
+        change = np.flatnonzero(np.any(line[1:] != line[:-1], axis=1)) + 1
+        runs = np.diff(change)
+        assert len(runs) > 80 and len(set(runs.tolist())) == 1, sorted(set(runs.tolist()))
