@@ -11,7 +11,7 @@ kind of figure: :mod:`~sipctl.plots.runs` (Figs. 4, 5: time plots and shapes),
 from sipctl._lazy import attach
 
 _NAMES = {
-    "common": ("new_figure", "save", "math_label"),
+    "common": ("new_figure", "save", "math_label", "gain_label", "gains_text"),
     "runs": ("TRANSIENT_S", "backbones", "motion_samples", "time_plot", "transient_samples", "shape_plot",
              "trajectory_figure", "grid_figure"),
     "analysis": ("equilibria_figure", "stability_figure", "gain_map_figure"),

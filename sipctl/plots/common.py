@@ -48,6 +48,43 @@ def math_label(text: str) -> str:
     return f"${body}$"
 
 
+def wrapped(text: str, width: float, fontsize: float) -> str:
+    """``text`` broken into lines that fit ``width`` inches at ``fontsize`` points (a title over
+    a figure that long titles ran off), never inside a ``$...$`` formula, a ``[...]`` or a ``(...)``."""
+    words = re.findall(r"(?:\$[^$]*\$|\[[^\]]*\]|\([^)]*\)|[^\s$\[(])+", text)  # [..], (..) kept whole
+    per_line = max(10, int(width * 72 / (0.55 * fontsize)))  # characters of an average width
+    lines: list[str] = []
+    for word in words:
+        if lines and len(lines[-1]) + 1 + len(word) <= per_line:
+            lines[-1] += " " + word
+        else:
+            lines.append(word)
+    return "\n".join(lines)
+
+
+GREEK = ("alpha", "beta", "gamma", "delta", "epsilon", "zeta", "eta", "theta", "kappa", "lambda", "mu", "nu",
+         "xi", "pi", "rho", "sigma", "tau", "phi", "chi", "psi", "omega")
+
+
+def gain_label(name: str) -> str:
+    """A gain's name as a figure writes it: a symbol of the paper (one letter or a Greek name,
+    one character below: ``K_B``, ``phi_P``) as mathtext, ``$K_B$``, ``$\\phi_P$``; any other
+    name as it is spelt, outside mathtext (``u_max``, which ``$u_max$`` would draw as ``u``
+    with a subscript ``m`` and ``ax`` after it)."""
+    m = re.fullmatch(r"([A-Za-z]|[a-z]+)_([A-Za-z0-9])", name)
+    if m and (len(m[1]) == 1 or m[1] in GREEK):
+        base = f"\\{m[1]}" if m[1] in GREEK else m[1]
+        return f"${base}_{m[2]}$"
+    return name.replace("$", r"\$")
+
+
+def gains_text(ctrl) -> str:
+    """``IDA-PBC ($K_B$ = 10, $K_P$ = 25, $K_V$ = 1)``: a controller's title and its gains by
+    :func:`gain_label`, for figure titles."""
+    named = ", ".join(f"{gain_label(n)} = {v:g}" for n, v in ctrl.gains.to_dict().items())
+    return ctrl.title + (f" ({named})" if named else "")
+
+
 def limits(values: Sequence[np.ndarray], pad: float = 0.06) -> tuple[float, float]:
     """Axis limits around the finite ``values`` and zero."""
     v = np.concatenate([np.ravel(a) for a in values] + [[0.0]])

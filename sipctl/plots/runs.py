@@ -15,7 +15,18 @@ from matplotlib.lines import Line2D
 
 from sipctl.model.catalogue import model
 from sipctl.params import PhysicalParams
-from sipctl.plots.common import BETWEEN, END, START, TAU, TAU_TEXT, THETA0, THETA1, limits, new_figure
+from sipctl.plots.common import (
+    BETWEEN,
+    END,
+    START,
+    TAU,
+    TAU_TEXT,
+    THETA0,
+    THETA1,
+    limits,
+    new_figure,
+    wrapped,
+)
 from sipctl.simulation.contract import TRANSIENT_DT, TRANSIENT_S
 
 if TYPE_CHECKING:
@@ -133,7 +144,7 @@ def time_plot(traj: Trajectory, where: Figure | SubFigure, title: str = "",
             labels.append(rf"$\pm\tau_{{max}} = \pm{traj.params.tau_max:g}$ N m")
         axes[0, 0].legend(handles, labels, fontsize=7, loc="best", framealpha=0.85)
     if title:
-        where.suptitle(title, fontsize=10)
+        where.suptitle(wrapped(title, _inches(where), 10), fontsize=10)
     return list(axes.ravel())
 
 
@@ -147,6 +158,11 @@ def transient_samples(traj: Trajectory) -> tuple[np.ndarray, np.ndarray, np.ndar
     sel = traj.t <= TRANSIENT_S + 1e-12
     dots = {"marker": ".", "ms": 3} if np.any(np.diff(traj.t[sel]) > 2 * TRANSIENT_DT) else {}
     return traj.t[sel], traj.q[sel], traj.tau[sel], dots
+
+
+def _inches(where: Figure | SubFigure) -> float:
+    """The width of a figure or subfigure [in]."""
+    return where.bbox.width / where.get_figure(root=True).dpi
 
 
 def _signal_handles() -> list[Line2D]:
@@ -182,7 +198,7 @@ def shape_plot(traj: Trajectory, ax: Axes, title: str = "", n_between: int = 12,
         handles, labels = _shape_handles(traj.t[idx])
         ax.legend(handles, labels, loc="best", fontsize=7, framealpha=0.85)
     if title:
-        ax.set_title(title, fontsize=10)
+        ax.set_title(wrapped(title, 0.92 * _inches(ax.get_figure(root=False)), 10), fontsize=10)
 
 
 def _shape_handles(times: np.ndarray) -> tuple[list[Line2D], list[str]]:

@@ -10,15 +10,21 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
 from sipctl.params import PhysicalParams
-from sipctl.plots.common import boundary_legend, cell_edges, math_label, new_figure, pair, pixel_cells
+from sipctl.plots.common import (
+    boundary_legend,
+    cell_edges,
+    gains_text,
+    math_label,
+    new_figure,
+    pair,
+    pixel_cells,
+)
 
 
 def _gains_text(name: str, gains: Sequence[float]) -> str:
     from sipctl.model.catalogue import controller
 
-    c = controller(name, tuple(gains))
-    named = ", ".join(f"${n}$ = {v:g}" if "_" in n else f"{n} = {v:g}" for n, v in c.gains.to_dict().items())
-    return c.title + (f" ({named})" if named else "")
+    return gains_text(controller(name, tuple(gains)))
 
 
 MARKERS = ("o", "^", "s", "D", "v", "P")  # one per marked start, in order

@@ -2,6 +2,8 @@
 must be able to see is on the figure, measured on the drawn artists."""
 
 import math
+import re
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -281,3 +283,34 @@ def test_basin_cells_are_all_the_same_whole_number_of_pixels():
         change = np.flatnonzero(np.any(line[1:] != line[:-1], axis=1)) + 1
         runs = np.diff(change)
         assert len(runs) > 80 and len(set(runs.tolist())) == 1, sorted(set(runs.tolist()))
+
+
+LONG_TITLE = "table1-2 (K_B = 10, K_P = 25, K_V = 1): k = 1, q0 = [-6.188, 6.872], |tau| <= 20 N m"
+
+
+@pytest.mark.parametrize("kind", ["shape", "time"])
+def test_a_long_title_stays_inside_the_figure(table1_2, kind):
+    fig = drawn(plots.trajectory_figure(table1_2, kind, LONG_TITLE))
+    renderer = fig.canvas.get_renderer()
+    titles = [t for t in [fig._suptitle, *(ax.title for ax in fig.axes)] if t is not None and t.get_text()]
+    assert titles
+    for text in titles:
+        box, page = text.get_window_extent(renderer), fig.bbox
+        assert page.x0 <= box.x0 and box.x1 <= page.x1 and box.y1 <= page.y1, (text.get_text(), box)
+    assert " ".join(" ".join(t.get_text().split()) for t in titles).count("q0 = [-6.188, 6.872]") == 1
+
+
+def unbraced_subscripts(text: str) -> list[str]:
+    """Subscripts of more than one character inside ``$...$`` written without braces: ``$u_max$``
+    draws ``u`` with a subscript ``m`` and ``ax`` after it."""
+    return [m for math_part in re.findall(r"\$([^$]*)\$", text) for m in re.findall(r"_\w{2,}", math_part)]
+
+
+def test_gain_names_with_underscores_are_not_drawn_as_subscripts(monkeypatch):
+    law = SimpleNamespace(title="saturated PD",
+                          gains=SimpleNamespace(to_dict=lambda: {"u_max": 2.0, "K_P": 4.0}))
+    monkeypatch.setattr("sipctl.model.catalogue.controller", lambda name, gains: law)  # a law of one's own
+    fig = drawn(plots.basin_figure(basin_result()))
+    title = fig.axes[0].get_title()
+    assert not unbraced_subscripts(title), title
+    assert "u_max = 2" in title and "$K_P$ = 4" in title
