@@ -40,6 +40,18 @@ from sipctl.errors import OutputError
 TRAJECTORY_SUFFIXES = (".csv", ".npz")
 IMAGE_SUFFIXES = (".png", ".pdf", ".svg", ".eps", ".ps", ".jpg", ".jpeg", ".tif", ".tiff", ".webp")
 ANIMATION_SUFFIXES = (".gif", ".mp4")  # .mp4 needs ffmpeg (sipctl.plots.check_animation_path)
+ANIMATION_WIDTH_PX = 800  # an animation's default width: 800 x 707 px for the paper's runs (a 720 p slide)
+
+
+def animation_width(size: int | str | None) -> int:
+    """The width of an animation's frames [px] for ``size`` (``None``: :data:`ANIMATION_WIDTH_PX`),
+    made even (as H.264 needs), from 160 to 3840; :class:`ParameterError` naming ``size`` otherwise."""
+    from sipctl.angles import parse_integer
+
+    if size is None:
+        return ANIMATION_WIDTH_PX
+    width = parse_integer(size, "size", minimum=160, maximum=3840)
+    return width + width % 2
 LOCK_WAIT_S = 30.0  # how long a trajectory write waits for another writer of the same file
 
 

@@ -46,9 +46,11 @@ def check_outputs(outputs: Mapping[str, object]) -> None:
 
 
 def write_outputs(traj: Trajectory, spec: RunSpec, out: str | None = None, plot: str | None = None,
-                  shape: str | None = None, animate: str | None = None) -> list[Path]:
+                  shape: str | None = None, animate: str | None = None,
+                  size: int | str | None = None) -> list[Path]:
     """Write the requested files for one run (atomically): trajectory and parameters, the
-    Fig. 4a-style time plot, the Fig. 4d-style shape plot, the animation."""
+    Fig. 4a-style time plot, the Fig. 4d-style shape plot, the animation (``size`` pixels wide,
+    :func:`sipctl.io.animation_width`)."""
     check_outputs({"out": out, "plot": plot, "shape": shape, "animate": animate})
     written: list[Path] = []
     gains = ", ".join(f"{n} = {v:g}" for n, v in spec.gains.to_dict().items())
@@ -69,5 +71,5 @@ def write_outputs(traj: Trajectory, spec: RunSpec, out: str | None = None, plot:
     if shape:
         written.append(plots.save(plots.trajectory_figure(traj, "shape", title), shape))
     if animate:
-        written.append(plots.animate(traj, animate))
+        written.append(plots.animate(traj, animate, size=size))
     return written

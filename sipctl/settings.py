@@ -55,6 +55,7 @@ SENSOR_KEYS = ("noise_std", "seed", "quantize", "delay", "velocity_filter", "vel
 NMPC_KEYS = ("nmpc_horizon", "nmpc_intervals", "nmpc_q", "nmpc_r", "nmpc_iterations",
              "nmpc_solver", "nmpc_tau_bound")  # sipctl.ocp.nmpc
 OUTPUT_KEYS = ("out", "plot", "shape", "animate")  # the files of `sipctl simulate`, also in its TOML file
+OUTPUT_OPTIONS = ("size",)  # how they are drawn: the animation's width [px]
 _SIM = inspect.signature(simulate).parameters  # the simulator's own defaults, not a copy
 DEFAULTS: dict = {"controller": "ida-pbc", "q0": (math.pi / 4, -math.pi / 4), "dq0": (0.0, 0.0),
                   "qd": (0.0, 0.0), "t_final": checks.AUTO, "dt": _SIM["dt_out"].default,
@@ -163,7 +164,7 @@ def load_config(path: str | Path) -> dict:
     except ValueError:  # Python reads integers of at most 4300 digits
         raise ParameterError(f"config file {path} holds an integer with too many digits to read",
                              "config") from None
-    return normalise(data, f"config file {path}", (*run_keys(), *OUTPUT_KEYS))
+    return normalise(data, f"config file {path}", (*run_keys(), *OUTPUT_KEYS, *OUTPUT_OPTIONS))
 
 
 def _text(key: str, value) -> str:
@@ -192,8 +193,8 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
             raise ParameterError(f"controller must be a name, a sipctl.laws.Law, a sipctl.NMPC or a callable "
                                  f"tau(t, x), "
                                  f"got {own!r}", "controller")
-    file = {k: v for k, v in normalise(config or {}, "config", (*run_keys(), *OUTPUT_KEYS)).items()
-            if k in run_keys()}
+    allowed = (*run_keys(), *OUTPUT_KEYS, *OUTPUT_OPTIONS)
+    file = {k: v for k, v in normalise(config or {}, "config", allowed).items() if k in run_keys()}
     scenario_name = flags.get("scenario", file.get("scenario"))
     preset = get_scenario(_text("scenario", scenario_name)).settings() if scenario_name is not None else {}
     merged = {**DEFAULTS, **preset, **file, **flags}

@@ -53,10 +53,15 @@ def _simulate(args: argparse.Namespace) -> int:
     config = run.load_config(args.config) if args.config else {}
     outputs = {k: getattr(args, k) or config.get(k) for k in files.OUTPUT_KEYS}
     files.check_outputs(outputs)
-    if outputs["animate"]:  # the format, before anything runs
+    size = args.size or config.get("size")
+    if size is not None and not outputs["animate"]:
+        raise ParameterError("--size is the width of --animate's frames: give --animate FILE.gif", "size")
+    if outputs["animate"]:  # the format and the size, before anything runs
+        from sipctl.io import animation_width
         from sipctl.plots.animation import check_animation_path
 
         check_animation_path(outputs["animate"])
+        animation_width(size)
     settings = {k: getattr(args, k, None) for k in run.run_keys()}
     spec, traj = run.run(settings, config)
     progress.detail(f"sipctl simulate: settings {json.dumps(spec.to_dict())}")
@@ -64,7 +69,7 @@ def _simulate(args: argparse.Namespace) -> int:
                     f"wall time {traj.wall_time_s:.3f} s")
     for warning in traj.warnings:
         print(f"sipctl: warning: {warning}", file=sys.stderr)
-    written = files.write_outputs(traj, spec, **outputs)
+    written = files.write_outputs(traj, spec, **outputs, size=size)
     result = run.summary(traj, spec)
     if args.json:
         _print_json(result)

@@ -12,6 +12,7 @@ import argparse
 from collections.abc import Sequence
 from functools import cache
 
+from sipctl.io import ANIMATION_WIDTH_PX
 from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
 from sipctl.model.catalogue import ControllerInfo, catalogue
 from sipctl.ocp.nmpc import NAME as NMPC_NAME
@@ -462,6 +463,10 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--animate", metavar="GIF|MP4",
                    help="animated backbone, paced by motion (the start transient in slow motion): "
                         ".gif, or .mp4 (needs ffmpeg)")
+    g.add_argument("--size", metavar="PX",
+                   help=f"width of the --animate frames [px], 160 to 3840 (default {ANIMATION_WIDTH_PX}: the "
+                        "paper's runs "
+                        "are 800 x 707, the height of a 1280 x 720 slide); text and lines scale with it")
     g.add_argument("--json", action="store_true", help="print one JSON object to stdout")
 
     a = sub.add_parser("assess", allow_abbrev=False,

@@ -9,12 +9,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from sipctl.errors import OutputError
-from sipctl.io import ANIMATION_SUFFIXES, atomic_write, check_writable
-from sipctl.plots.common import END, START, new_figure
+from sipctl.io import ANIMATION_SUFFIXES, animation_width, atomic_write, check_writable
+from sipctl.plots.common import END, START, new_figure, wrapped
 from sipctl.plots.runs import backbone_axes, backbones, motion_samples
 
 if TYPE_CHECKING:
     from sipctl.simulation.trajectory import Trajectory
+
+
+FIGURE_IN = 4.5  # the frame's width in inches: its layout; the pixels come from the dpi
 
 
 def ffmpeg_available() -> bool:
@@ -35,9 +38,10 @@ def check_animation_path(path: str | Path) -> Path:
 
 
 def animate(traj: Trajectory, path: str | Path, fps: int = 20, max_frames: int = 200,
-            max_hold: int = 4) -> Path:
+            max_hold: int = 4, size: int | str | None = None) -> Path:
     """The backbone over time as a GIF (Pillow) or MP4 (matplotlib's ``FFMpegWriter``), by
-    ``path``'s suffix, written atomically.
+    ``path``'s suffix, written atomically, ``size`` pixels wide (default 800, for slides; text and
+    lines scale with it; :func:`sipctl.io.animation_width`).
 
     Frames are paced by simulated time warped towards motion (:func:`motion_samples`): a
     fast start transient gets frames in proportion to how far the backbone moves, so it
@@ -48,6 +52,7 @@ def animate(traj: Trajectory, path: str | Path, fps: int = 20, max_frames: int =
     are drawn once; each frame redraws only what moves onto that background (Agg blitting).
     """
     path = check_animation_path(path)
+    width = animation_width(size)
     idx = motion_samples(traj.t, traj.q, max_frames, distinct=False)  # a sample held = slow motion
     first = np.concatenate([[True], idx[1:] != idx[:-1]])
     run_start = np.maximum.accumulate(np.where(first, np.arange(len(idx)), 0))
@@ -57,25 +62,25 @@ def animate(traj: Trajectory, path: str | Path, fps: int = 20, max_frames: int =
     w = 2  # playback speed, simulated s per shown s, averaged over 2 w frames
     ahead, behind = np.minimum(np.arange(len(t)) + w, len(t) - 1), np.maximum(np.arange(len(t)) - w, 0)
     speed = (t[ahead] - t[behind]) / np.maximum(ahead - behind, 1) * fps
-    dpi, length = 80, traj.params.l
+    dpi, length = width / FIGURE_IN, traj.params.l
     y_low = min(0.0, float(np.nanmin(xy[:, 1]))) - 0.05 * length
     aw = 3.65  # axes width [in]; the height follows the equal aspect of the backbone box
     ah = aw * (1.05 * length - y_low) / (2.1 * length)
     top, below = 0.35, 1.05
     height = math.ceil((top + ah + below) * dpi / 2) * 2 / dpi  # even pixels, as H.264 needs
-    fig = new_figure(4.5, height, layout=None)
+    fig = new_figure(FIGURE_IN, height, layout=None)
     fig.set_dpi(dpi)
-    ax = fig.add_axes((0.65 / 4.5, below / height, aw / 4.5, ah / height))
+    ax = fig.add_axes((0.65 / FIGURE_IN, below / height, aw / FIGURE_IN, ah / height))
     backbone_axes(ax, length, y_low + 0.05 * length)
     ax.plot(xy[0, 0], xy[0, 1], color=START, lw=1.0, alpha=0.6)
-    ax.set_title(f"SIP backbone, {traj.controller.title}, $k = {traj.params.k:g}$",
+    ax.set_title(wrapped(f"SIP backbone, {traj.controller.title}, $k = {traj.params.k:g}$", aw, 10),
                  fontsize=10)
     (line,) = ax.plot([], [], color=END, lw=2.5, animated=True)
     (tip,) = ax.plot([], [], "o", color="k", ms=3, animated=True)
     clock = ax.text(0.03, 0.95, "", transform=ax.transAxes, fontsize=9, va="top", family="monospace",
                     animated=True)
     # the whole run as a time line, filled up to this frame's time
-    timeline = fig.add_axes((0.65 / 4.5, 0.28 / height, aw / 4.5, 0.1 / height))
+    timeline = fig.add_axes((0.65 / FIGURE_IN, 0.28 / height, aw / FIGURE_IN, 0.1 / height))
     timeline.set_xlim(traj.t[0], traj.t[-1])
     timeline.set_ylim(0, 1)
     timeline.set_yticks([])

@@ -314,3 +314,18 @@ def test_gain_names_with_underscores_are_not_drawn_as_subscripts(monkeypatch):
     title = fig.axes[0].get_title()
     assert not unbraced_subscripts(title), title
     assert "u_max = 2" in title and "$K_P$ = 4" in title
+
+
+def test_an_animation_is_wide_enough_for_slides_and_takes_a_size(tmp_path):
+    from PIL import Image
+
+    proc = sipctl("-q", "simulate", "--controller", "pd", "--t-final", "0.3", "--animate", tmp_path / "a.gif")
+    assert proc.returncode == 0, proc.stderr
+    assert Image.open(tmp_path / "a.gif").size[0] == 800  # was 360: a thumbnail on a slide
+    proc = sipctl("-q", "simulate", "--controller", "pd", "--t-final", "0.3", "--animate", tmp_path / "b.gif",
+                  "--size", "480")
+    assert proc.returncode == 0, proc.stderr
+    assert Image.open(tmp_path / "b.gif").size[0] == 480
+    assert_one_line_error(sipctl("simulate", "--animate", tmp_path / "c.gif", "--size", "12"), "size")
+    assert_one_line_error(sipctl("simulate", "--size", "480"), "--animate")
+    assert not (tmp_path / "c.gif").exists()
