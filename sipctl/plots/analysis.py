@@ -63,10 +63,16 @@ def equilibria_figure(by_tau: list[tuple[float, list[Equilibrium]]], k: float,
     return fig
 
 
+INSET_NEAR = 0.02  # a mark this close to the boundary (in axes widths) gets a zoomed inset ...
+INSET_SLOTS = ((0.45, 0.6, 0.32, 0.3), (0.45, 0.13, 0.32, 0.3))  # ... in these places (axes fractions)
+
+
 def stability_figure(smap: StabilityMap, marks: Sequence[tuple[float, float, str]] = ()) -> Figure:
     """Fig. 3: sampled ``(k, K_P)`` points, stable (green circles) or unstable (red crosses)
     by the eigenvalues of (23), under the exact boundary ``K_P > kp_min(k)`` (drawn up to its
-    asymptote ``k = k_min``)."""
+    asymptote ``k = k_min``). A mark that sits on the boundary at this scale (Table I's
+    ``k = 1``, ``K_P = 25`` is 0.02 N m right of the asymptote) gets a zoomed inset that shows
+    which side it is on."""
     fig = new_figure(7.5, 6.2)
     ax = fig.add_subplot()
     s = smap.stable
@@ -87,6 +93,9 @@ def stability_figure(smap: StabilityMap, marks: Sequence[tuple[float, float, str
                     bbox={"boxstyle": "round,pad=0.25", "fc": "white", "ec": "tab:purple", "lw": 0.6})
     ax.set_ylim(min(smap.K_P.min(), 0.0) - 0.03 * span, smap.K_P.max() + 0.03 * span)
     ax.set_xlim(smap.k.min() - 0.05, smap.k.max() + 0.05)
+    near = [(k, kp, text, d) for k, kp, text in marks if (d := _to_boundary(ax, smap, k, kp)) < INSET_NEAR]
+    for (k, kp, text, d), slot in zip(near, INSET_SLOTS, strict=False):
+        _zoom(ax, smap, k, kp, text, 3 * max(d, 1e-4), slot)
     ax.set_xlabel("stiffness $k$ [N m]")
     ax.set_ylabel("$K_P$")
     ax.grid(alpha=0.3)
@@ -94,6 +103,46 @@ def stability_figure(smap: StabilityMap, marks: Sequence[tuple[float, float, str
     ax.set_title(f"Fig. 3: closed-loop stability of the vertical with IDA-PBC (21), $K_B = {smap.K_B:g}$",
                  fontsize=11)
     return fig
+
+
+def _fractions(ax: Axes, k: np.ndarray, kp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    return (np.asarray(k) - x0) / (x1 - x0), (np.asarray(kp) - y0) / (y1 - y0)
+
+
+def _to_boundary(ax: Axes, smap: StabilityMap, k: float, kp: float) -> float:
+    """How far ``(k, kp)`` is from the boundary (the drawn curve and the asymptote), in axes
+    fractions."""
+    ok = np.isfinite(smap.kp_curve)
+    cx, cy = _fractions(ax, smap.k_curve[ok], smap.kp_curve[ok])
+    mx, my = _fractions(ax, np.array([k, smap.k_min]), np.array([kp, kp]))
+    curve = float(np.min(np.hypot(cx - mx[0], cy - my[0]))) if cx.size else np.inf
+    return min(curve, abs(mx[0] - mx[1]))
+
+
+def _zoom(ax: Axes, smap: StabilityMap, k: float, kp: float, text: str, half: float,
+          slot: tuple[float, float, float, float]) -> None:
+    """An inset of ``ax`` around the mark ``(k, kp)``, ``half`` an axes fraction each side of it
+    (scaled to the inset's shape), with the samples, the boundary and the asymptote."""
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    hx, hy = half * (x1 - x0), half * (y1 - y0) * slot[3] / slot[2]
+    ins = ax.inset_axes(slot, xlim=(k - hx, k + hx), ylim=(kp - hy, kp + hy))
+    s = smap.stable
+    ins.scatter(smap.k[s], smap.K_P[s], s=22, facecolors="none", edgecolors=STABLE)
+    ins.scatter(smap.k[~s], smap.K_P[~s], s=22, c=UNSTABLE, marker="x", lw=1.0)
+    ins.plot(smap.k_curve, smap.kp_curve, color="k", lw=1.8)
+    ins.axvline(smap.k_min, color="0.3", ls="--", lw=1.0)
+    ins.plot([k], [kp], "*", color="tab:purple", ms=13, mec="white", mew=0.8, zorder=5)
+    ins.set_xlim(k - hx, k + hx)
+    ins.set_ylim(kp - hy, kp + hy)
+    ins.tick_params(labelsize=7)
+    ins.set_facecolor("white")
+    ok = np.isfinite(smap.kp_curve)
+    margin = kp - float(np.interp(k, smap.k_curve[ok], smap.kp_curve[ok])) if ok.any() else np.nan
+    ins.set_title(f"zoom: {text}\n$k - k_{{\\min}} = {k - smap.k_min:.3g}$, "
+                  f"$K_P - K_{{P,\\min}}(k) = {margin:.3g}$", fontsize=8,
+                  bbox={"boxstyle": "square,pad=0.15", "fc": "white", "ec": "none"})
+    ax.indicate_inset_zoom(ins, edgecolor="tab:purple", alpha=0.8)
 
 
 def gain_map_figure(gm) -> Figure:

@@ -329,3 +329,23 @@ def test_an_animation_is_wide_enough_for_slides_and_takes_a_size(tmp_path):
     assert_one_line_error(sipctl("simulate", "--animate", tmp_path / "c.gif", "--size", "12"), "size")
     assert_one_line_error(sipctl("simulate", "--size", "480"), "--animate")
     assert not (tmp_path / "c.gif").exists()
+
+
+def test_fig3_zooms_on_the_table1_star_that_sits_on_the_boundary():
+    """Table I's k = 1, K_P = 25 is 0.019 N m right of the asymptote k_min = 0.981: on the
+    figure's scale the star covers the boundary; an inset shows which side it is on."""
+    from sipctl.model import stability as analysis
+    from sipctl.paper.figures import table1_gains
+
+    smap = analysis.stability_map(P, 10.0, FIG3_K, FIG3_KP)
+    fig = drawn(plots.stability_figure(smap, table1_gains(10.0)))
+    ax = fig.axes[0]
+    insets = [c for c in ax.child_axes if c.get_xlim()[0] <= 1.0 <= c.get_xlim()[1]]
+    assert len(insets) == 1
+    ins = insets[0]
+    lo, hi = ins.get_xlim()
+    assert hi - lo < 0.2 and lo < smap.k_min < 1.0  # zoomed: the asymptote and the star apart
+    star = ins.transData.transform((1.0, 25.0))
+    asymptote = ins.transData.transform((smap.k_min, 25.0))
+    assert star[0] - asymptote[0] > 30  # pixels between them (on the main axes: 3)
+    assert ins.get_window_extent().width > 150
