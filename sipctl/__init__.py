@@ -4,6 +4,7 @@ The public API is this short list; each function takes the settings of its ``sip
 command as keywords and shares its defaults (:mod:`sipctl.api`):
 
 - :func:`simulate` -> :class:`Trajectory` (``sipctl simulate``), :func:`scenarios`;
+  :func:`compare` (``sipctl compare``): several runs side by side, as Fig. 5;
 - :func:`equilibria` (``sipctl equilibria``), :func:`stability` (``sipctl stability``);
 - :func:`optimal` (``sipctl optimal``): the open-loop optimal swing-up; :func:`yardstick`
   (``sipctl yardstick``): the optimum beside every controller, and the Pareto front;
@@ -30,14 +31,14 @@ from sipctl._lazy import attach
 
 __version__ = "0.1.0"
 
-_API = {name: f"sipctl.api:{name}" for name in ("equilibria", "optimal", "scenarios", "simulate",
+_API = {name: f"sipctl.api:{name}" for name in ("compare", "equilibria", "optimal", "scenarios", "simulate",
                                                  "stability", "sweep_basin", "sweep_budget", "sweep_delay",
                                                  "sweep_gains", "sweep_noise", "sweep_robustness",
                                                  "yardstick")}
 _SUBPACKAGES = {name: f"sipctl.{name}" for name in
-                ("api", "angles", "cli", "control", "errors", "export", "io", "laws", "limits", "metrics",
-                 "model", "ocp", "outputs", "paper", "params", "plots", "presets", "settings", "simulation",
-                 "sweeps")}
+                ("api", "angles", "cli", "comparison", "control", "errors", "export", "io", "laws", "limits",
+                 "metrics", "model", "ocp", "outputs", "paper", "params", "plots", "presets", "settings",
+                 "simulation", "sweeps")}
 __all__ = ["Law", "NMPC", "NMPCSettings", "ParameterError", "PhysicalParams", "Trajectory", *sorted(_API),
            "__version__"]
 __getattr__, __dir__ = attach(__name__, {

@@ -22,6 +22,7 @@ from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
 from sipctl.sweeps import STUDY_CONTROLLERS, TORQUE_BUDGETS
 
 if TYPE_CHECKING:
+    from sipctl.comparison import Comparison
     from sipctl.model.equilibrium import Equilibrium
     from sipctl.simulation.trajectory import Trajectory
     from sipctl.sweeps.basin_of_attraction import BasinResult
@@ -54,6 +55,18 @@ def simulate(scenario: str | None = None, *, config: str | Path | None = None,
     file = run.load_config(config) if config is not None else {}
     spec = run.resolve(settings, file)
     return run.execute(spec, progress)
+
+
+def compare(runs, *, t_final: float | str | None = None) -> Comparison:
+    """Several runs side by side (Fig. 5 compares three controllers): ``sipctl compare RUN ...``.
+    Each run is a :class:`~sipctl.simulation.trajectory.Trajectory`, a run file (``.csv`` or
+    ``.npz`` with its ``.params.json``, from ``sipctl simulate --out`` or ``Trajectory.save``) or
+    a spec ``SCENARIO[:CONTROLLER]`` (``fig5-pd``, ``table1-2:pd``), simulated to ``t_final``
+    (default: the preset's horizon). Returns the :class:`~sipctl.comparison.Comparison`:
+    ``rows()`` (the figures of merit), ``to_dict()``, ``plot()``."""
+    from sipctl.comparison import compare as gather
+
+    return gather(runs, t_final)
 
 
 def scenarios() -> list[dict]:

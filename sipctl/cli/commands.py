@@ -91,6 +91,37 @@ def _simulate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _compare(args: argparse.Namespace) -> int:
+    from sipctl import api, io
+
+    if args.plot:
+        io.check_writable(args.plot, io.IMAGE_SUFFIXES)
+    result = api.compare(args.runs, t_final=args.t_final)
+    written = []
+    if args.plot:
+        from sipctl import plots  # matplotlib: only for a figure
+
+        written.append(plots.save(result.plot(), args.plot))
+    if args.json:
+        _print_json(result.to_dict())
+    else:
+        from sipctl.plots.comparison import HEADER, table_rows
+
+        print(table(table_rows(result), HEADER))
+        print("cost = |int tau dt| (Sec. IV-C), effort = int tau^2 dt; settled: within "
+              f"{number(result.runs[0].settle_tol)} rad of q_d to the end")
+        for label, source in zip(result.labels, result.sources, strict=True):
+            if source != "simulated":
+                print(f"  {label}: {source}")
+        for path in written:
+            print(f"  wrote {path}")
+    failed = [label for label, traj in zip(result.labels, result.runs, strict=True) if not traj.ok]
+    if failed:
+        print(f"sipctl: runs that did not complete: {', '.join(failed)}", file=sys.stderr)
+        return EXIT_SIMULATION
+    return EXIT_OK
+
+
 def _scenarios(args: argparse.Namespace) -> int:
     from sipctl.presets import list_scenarios
 
@@ -426,7 +457,8 @@ def _interrupted(err: BaseException) -> None:
               "command with --resume to continue", file=sys.stderr)
 
 
-COMMANDS = {"sweep": _sweep, "simulate": _simulate, "scenarios": _scenarios, "equilibria": _equilibria,
+COMMANDS = {"sweep": _sweep, "simulate": _simulate, "compare": _compare, "scenarios": _scenarios,
+            "equilibria": _equilibria,
             "stability": _stability, "reproduce": _reproduce, "export": _export, "assess": _assess,
             "optimal": _optimal, "yardstick": _yardstick}
 

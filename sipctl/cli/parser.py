@@ -592,6 +592,30 @@ def build_parser() -> argparse.ArgumentParser:
     _workers_arg(y)
     y.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
+    m = sub.add_parser(
+        "compare", allow_abbrev=False, formatter_class=argparse.RawDescriptionHelpFormatter,
+        help="several runs or controllers side by side: overlaid trajectories, torque and figures of merit",
+        description=(
+            "Compare runs as Fig. 5 compares PD, FL and IDA-PBC: a table of their figures of merit\n"
+            "(settling time, RMSE of theta0 and theta1, |int tau dt|, int tau^2 dt, peak |tau|) on stdout,\n"
+            "and with --plot their theta0, theta1 and tau overlaid, the first 0.2 s beside the whole\n"
+            "runs.\n\n"
+            "Each RUN is\n"
+            "  a run file: run.csv or run.npz, run.params.json beside it (sipctl simulate --out), or\n"
+            "  SCENARIO: a preset of sipctl scenarios (fig5-pd), run to its horizon (or --t-final), or\n"
+            "  SCENARIO:CONTROLLER: that preset's plant, start and horizon under another controller with\n"
+            "    its paper gains (table1-2:pd, table1-2:fl, table1-2:my_laws.py:sat_pd).\n\n"
+            "examples:\n"
+            "  sipctl compare fig5-ida fig5-pd fig5-fl --plot fig5-compared.png   # Fig. 5's three\n"
+            "  sipctl compare table1-2 table1-2:pd table1-2:fl --json\n"
+            "  sipctl simulate --scenario table1-1 --out a.npz && sipctl compare a.npz table1-1:pd"))
+    m.add_argument("runs", nargs="+", metavar="RUN", help="a run file (.csv, .npz) or SCENARIO[:CONTROLLER]")
+    m.add_argument("--t-final", metavar="S|auto",
+                   help=f"horizon of the SCENARIO runs [s] (default their preset's, {PAPER_HORIZON_S:g} s); "
+                        "run files keep their own")
+    m.add_argument("--plot", metavar="PNG", help="the runs overlaid, with the table (Fig. 5 style)")
+    m.add_argument("--json", action="store_true", help="print one JSON object: every run's figures of merit")
+
     c = sub.add_parser("scenarios", help="list the paper's presets", allow_abbrev=False)
     c.add_argument("--json", action="store_true",
                    help="print one JSON object to stdout: every preset with its start (q_sv solved) and "

@@ -17,6 +17,7 @@ _NAMES = {
     "analysis": ("equilibria_figure", "stability_figure", "gain_map_figure"),
     "sweeps": ("basin_figure", "robustness_figure", "budget_figure", "delay_figure", "noise_figure"),
     "optimal": ("optimal_figure",),
+    "comparison": ("compare", "compare_figure", "table_rows", "HEADER"),
     "animation": ("animate", "check_animation_path", "ffmpeg_available"),
 }
 __getattr__, __dir__ = attach(__name__, {
