@@ -4,7 +4,8 @@ No backend is chosen: every figure draws on its own Agg canvas (:mod:`sipctl.plo
 so importing or using this package leaves a notebook's backend as it was. One module per
 kind of figure: :mod:`~sipctl.plots.runs` (Figs. 4, 5: time plots and shapes),
 :mod:`~sipctl.plots.analysis` (Figs. 2, 3 and the gain map), :mod:`~sipctl.plots.sweeps`
-(basin, robustness), :mod:`~sipctl.plots.animation`. Every file is written atomically
+(basin, robustness), :mod:`~sipctl.plots.comparison` (several runs overlaid, as Fig. 5:
+``sipctl compare``), :mod:`~sipctl.plots.animation`. Every file is written atomically
 (:func:`save`, :mod:`sipctl.io`).
 """
 

@@ -30,7 +30,12 @@ class Trajectory:
 
     ``status`` says whether the *integration* completed (``"ok"``, ``"diverged"``,
     ``"failed"``); whether the *controller* did its job is ``reached`` and
-    ``settle_time`` (:mod:`sipctl.metrics`, tolerance ``settle_tol``).
+    ``settle_time`` (:mod:`sipctl.metrics`, tolerance ``settle_tol``). A run made by
+    :func:`sipctl.simulation.runner.simulate` with a grid coarser than
+    :data:`~sipctl.simulation.contract.TRANSIENT_DT` also has ``transient``: its first
+    :data:`~sipctl.simulation.contract.TRANSIENT_S` from the same integration, sampled that
+    finely, which the transient panels of Figs. 4 and 5 draw; every figure of merit is of the
+    output grid. A loaded run has none (:meth:`load`).
     """
 
     t: np.ndarray  # (n,) output times [s]
