@@ -64,10 +64,15 @@ def _simulate(args: argparse.Namespace) -> int:
     config = run.load_config(args.config) if args.config else {}
     outputs = {k: getattr(args, k) or config.get(k) for k in files.OUTPUT_KEYS}
     files.check_outputs(outputs)
-    if outputs["animate"]:  # the format, before anything runs
+    size = args.size or config.get("size")
+    if size is not None and not outputs["animate"]:
+        raise ParameterError("--size is the width of --animate's frames: give --animate FILE.gif", "size")
+    if outputs["animate"]:  # the format and the size, before anything runs
+        from sipctl.io import animation_width
         from sipctl.plots.animation import check_animation_path
 
         check_animation_path(outputs["animate"])
+        animation_width(size)
     settings = {k: getattr(args, k, None) for k in run.run_keys()}
     spec, traj = run.run(settings, config)
     progress.detail(f"sipctl simulate: settings {json.dumps(spec.to_dict())}")
@@ -75,7 +80,7 @@ def _simulate(args: argparse.Namespace) -> int:
                     f"wall time {traj.wall_time_s:.3f} s")
     for warning in traj.warnings:
         print(f"sipctl: warning: {warning}", file=sys.stderr)
-    written = files.write_outputs(traj, spec, **outputs)
+    written = files.write_outputs(traj, spec, **outputs, size=size)
     result = run.summary(traj, spec)
     if args.json:
         _print_json(result)
@@ -93,6 +98,37 @@ def _simulate(args: argparse.Namespace) -> int:
     if not traj.ok:
         print(f"sipctl: simulation {traj.status}: {traj.message}; kept {len(traj.t)} samples up to "
               f"t = {result['t_end']:g} s", file=sys.stderr)
+        return EXIT_SIMULATION
+    return EXIT_OK
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from sipctl import api, io
+
+    if args.plot:
+        io.check_writable(args.plot, io.IMAGE_SUFFIXES)
+    result = api.compare(args.runs, t_final=args.t_final)
+    written = []
+    if args.plot:
+        from sipctl import plots  # matplotlib: only for a figure
+
+        written.append(plots.save(result.plot(), args.plot))
+    if args.json:
+        _print_json(result.to_dict())
+    else:
+        from sipctl.plots.comparison import HEADER, table_rows
+
+        print(table(table_rows(result), HEADER))
+        print("cost = |int tau dt| (Sec. IV-C), effort = int tau^2 dt; settled: within "
+              f"{number(result.runs[0].settle_tol)} rad of q_d to the end")
+        for label, source in zip(result.labels, result.sources, strict=True):
+            if source != "simulated":
+                print(f"  {label}: {source}")
+        for path in written:
+            print(f"  wrote {path}")
+    failed = [label for label, traj in zip(result.labels, result.runs, strict=True) if not traj.ok]
+    if failed:
+        print(f"sipctl: runs that did not complete: {', '.join(failed)}", file=sys.stderr)
         return EXIT_SIMULATION
     return EXIT_OK
 
@@ -454,7 +490,8 @@ def _sigterm_as_interrupt(received: list[int]) -> Iterator[None]:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
-COMMANDS = {"sweep": _sweep, "simulate": _simulate, "scenarios": _scenarios, "equilibria": _equilibria,
+COMMANDS = {"sweep": _sweep, "simulate": _simulate, "compare": _compare, "scenarios": _scenarios,
+            "equilibria": _equilibria,
             "stability": _stability, "reproduce": _reproduce, "export": _export, "assess": _assess,
             "optimal": _optimal, "yardstick": _yardstick}
 

@@ -2,6 +2,8 @@
 must be able to see is on the figure, measured on the drawn artists."""
 
 import math
+import re
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -163,9 +165,7 @@ def test_basin_plot_marks_unsettled_failed_and_paper_starts():
     assert sv in [pytest.approx(v) for v in starts.values()]
     assert (2 * math.pi, -6 * math.pi) in [pytest.approx(v) for v in starts.values()]
     # cells are centred on the starts: the image spans half a cell beyond the first and last
-    mesh = next(c for c in ax.collections if isinstance(c, QuadMesh))
-    x = mesh.get_coordinates()[0, :, 0]
-    assert x[0] == pytest.approx(-2 * math.pi - 0.4 * math.pi)
+    assert ax.images[0].get_extent()[0] == pytest.approx(-2 * math.pi - 0.4 * math.pi)
 
 
 def test_basin_plot_marks_only_starts_inside_its_range():
@@ -232,3 +232,120 @@ def test_every_study_result_draws_its_own_figure(tmp_path):
     for res in results:
         fig = res.plot()
         assert fig.axes, type(res).__name__
+
+
+# --- issue 22, point 9: figures drawn from more than the output samples ----------------------------
+
+
+def test_the_transient_panel_is_drawn_from_fine_samples_whatever_dt_is(table1_2):
+    """Figs. 4/5's 0.2 s panel: Table I test 2 rings at 25 Hz, which the 0.01 s output grid draws
+    with four points a period; the panel draws the same integration every 0.5 ms."""
+    fig = drawn(plots.trajectory_figure(table1_2, "time"))
+    zoom = [ax for ax in fig.axes if ax.get_xlim() == pytest.approx((0.0, plots.TRANSIENT_S))]
+    assert zoom
+    for ax in zoom:
+        for line in ax.get_lines():
+            if len(line.get_xdata()) > 2:  # the signals, not the zero line
+                assert len(line.get_xdata()) >= 0.2 / 5e-4, len(line.get_xdata())
+    assert len(table1_2.t) == 201 and np.allclose(np.diff(table1_2.t), 0.01)  # the output grid unchanged
+
+
+def test_sampling_the_transient_finely_does_not_change_the_run():
+    coarse = run({"scenario": "table1-2", "t_final": 1.0})[1]
+    fine = run({"scenario": "table1-2", "t_final": 1.0, "dt": 5e-4})[1]  # no extra samples needed here
+    assert fine.transient is None and coarse.transient is not None
+    at = np.searchsorted(fine.t, coarse.t)
+    np.testing.assert_allclose(coarse.x, fine.x[at], rtol=0, atol=1e-12)  # the same steps, read off densely
+    early = np.searchsorted(fine.t, coarse.transient.t)
+    np.testing.assert_allclose(coarse.transient.x, fine.x[early], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(coarse.transient.tau, fine.tau[early], rtol=0, atol=1e-9)
+
+
+def test_basin_cells_are_all_the_same_whole_number_of_pixels():
+    """A 100 x 100 basin on some 560 pixels drew cells of 5 and 6 pixels in turn: bands of single
+    cells came out a checkerboard. Every cell is now one block of equal size."""
+    n = 100
+    res = basin_result()
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    checker = (i + j) % 2 == 0
+    res = sweeps.BasinResult(th0=np.linspace(-2 * math.pi, 2 * math.pi, n),
+                             th1=np.linspace(-6 * math.pi, 6 * math.pi, n), reached=checker,
+                             time_to_reach=np.where(checker, 5.0, np.nan),
+                             peak_torque=np.ones((n, n)), final_error=np.zeros((n, n)),
+                             status=np.ones((n, n), dtype=np.int8), meta={**res.meta, "grid": [n, n]})
+    fig = drawn(plots.basin_figure(res))
+    ax = fig.axes[0]
+    box = ax.get_window_extent()
+    rgb = np.asarray(fig.canvas.buffer_rgba())[..., :3].astype(int)
+    rows = int(fig.bbox.height) - np.array([box.y0 + 0.3 * box.height, box.y0 + 0.7 * box.height]).astype(int)
+    for r in rows:
+        line = rgb[r, int(np.ceil(box.x0)) + 2:int(box.x1) - 2]
+        change = np.flatnonzero(np.any(line[1:] != line[:-1], axis=1)) + 1
+        runs = np.diff(change)
+        assert len(runs) > 80 and len(set(runs.tolist())) == 1, sorted(set(runs.tolist()))
+
+
+LONG_TITLE = "table1-2 (K_B = 10, K_P = 25, K_V = 1): k = 1, q0 = [-6.188, 6.872], |tau| <= 20 N m"
+
+
+@pytest.mark.parametrize("kind", ["shape", "time"])
+def test_a_long_title_stays_inside_the_figure(table1_2, kind):
+    fig = drawn(plots.trajectory_figure(table1_2, kind, LONG_TITLE))
+    renderer = fig.canvas.get_renderer()
+    titles = [t for t in [fig._suptitle, *(ax.title for ax in fig.axes)] if t is not None and t.get_text()]
+    assert titles
+    for text in titles:
+        box, page = text.get_window_extent(renderer), fig.bbox
+        assert page.x0 <= box.x0 and box.x1 <= page.x1 and box.y1 <= page.y1, (text.get_text(), box)
+    assert " ".join(" ".join(t.get_text().split()) for t in titles).count("q0 = [-6.188, 6.872]") == 1
+
+
+def unbraced_subscripts(text: str) -> list[str]:
+    """Subscripts of more than one character inside ``$...$`` written without braces: ``$u_max$``
+    draws ``u`` with a subscript ``m`` and ``ax`` after it."""
+    return [m for math_part in re.findall(r"\$([^$]*)\$", text) for m in re.findall(r"_\w{2,}", math_part)]
+
+
+def test_gain_names_with_underscores_are_not_drawn_as_subscripts(monkeypatch):
+    law = SimpleNamespace(title="saturated PD",
+                          gains=SimpleNamespace(to_dict=lambda: {"u_max": 2.0, "K_P": 4.0}))
+    monkeypatch.setattr("sipctl.model.catalogue.controller", lambda name, gains: law)  # a law of one's own
+    fig = drawn(plots.basin_figure(basin_result()))
+    title = fig.axes[0].get_title()
+    assert not unbraced_subscripts(title), title
+    assert "u_max = 2" in title and "$K_P$ = 4" in title
+
+
+def test_an_animation_is_wide_enough_for_slides_and_takes_a_size(tmp_path):
+    from PIL import Image
+
+    proc = sipctl("-q", "simulate", "--controller", "pd", "--t-final", "0.3", "--animate", tmp_path / "a.gif")
+    assert proc.returncode == 0, proc.stderr
+    assert Image.open(tmp_path / "a.gif").size[0] == 800  # was 360: a thumbnail on a slide
+    proc = sipctl("-q", "simulate", "--controller", "pd", "--t-final", "0.3", "--animate", tmp_path / "b.gif",
+                  "--size", "480")
+    assert proc.returncode == 0, proc.stderr
+    assert Image.open(tmp_path / "b.gif").size[0] == 480
+    assert_one_line_error(sipctl("simulate", "--animate", tmp_path / "c.gif", "--size", "12"), "size")
+    assert_one_line_error(sipctl("simulate", "--size", "480"), "--animate")
+    assert not (tmp_path / "c.gif").exists()
+
+
+def test_fig3_zooms_on_the_table1_star_that_sits_on_the_boundary():
+    """Table I's k = 1, K_P = 25 is 0.019 N m right of the asymptote k_min = 0.981: on the
+    figure's scale the star covers the boundary; an inset shows which side it is on."""
+    from sipctl.model import stability as analysis
+    from sipctl.paper.figures import table1_gains
+
+    smap = analysis.stability_map(P, 10.0, FIG3_K, FIG3_KP)
+    fig = drawn(plots.stability_figure(smap, table1_gains(10.0)))
+    ax = fig.axes[0]
+    insets = [c for c in ax.child_axes if c.get_xlim()[0] <= 1.0 <= c.get_xlim()[1]]
+    assert len(insets) == 1
+    ins = insets[0]
+    lo, hi = ins.get_xlim()
+    assert hi - lo < 0.2 and lo < smap.k_min < 1.0  # zoomed: the asymptote and the star apart
+    star = ins.transData.transform((1.0, 25.0))
+    asymptote = ins.transData.transform((smap.k_min, 25.0))
+    assert star[0] - asymptote[0] > 30  # pixels between them (on the main axes: 3)
+    assert ins.get_window_extent().width > 150
