@@ -16,7 +16,8 @@ from collections.abc import Callable
 
 _MARK = "\x1f"  # around a setting's name in a message: setting("h") -> "\x1fh\x1f"
 _MARKED = re.compile(f"{_MARK}([^{_MARK}]+){_MARK}")
-_LINE_BREAK = re.compile(r"\s*\n\s*")  # in a value's repr (a NumPy array's rows): one space
+# in a value's repr (a NumPy array's rows): one space (not \s: it matches the mark, \x1f)
+_LINE_BREAK = re.compile(r"[ \t\r]*\n[ \t\r]*")
 
 
 def setting(name: str) -> str:
@@ -37,7 +38,7 @@ class ParameterError(ValueError):
     array's ``repr``) become spaces."""
 
     def __init__(self, message: str, *parameters: str) -> None:
-        message = _LINE_BREAK.sub(" ", str(message).strip())
+        message = _LINE_BREAK.sub(" ", str(message).strip(" \t\r\n"))
         marked = tuple(dict.fromkeys(_MARKED.findall(message)))
         super().__init__(_MARKED.sub(r"\1", message))
         self.template: str | None = message if marked else None
