@@ -51,6 +51,18 @@ class ParameterError(ValueError):
         return (type(self), (self.template or str(self), *self.parameters))
 
 
+class ClusterLost(ParameterError):
+    """The Dask cluster of a run was lost while it ran: no worker left, or a scheduler that did
+    not answer, for ``SIPCTL_DASK_TIMEOUT`` seconds; a scheduler gone; a chunk of runs that
+    killed every worker that ran it. A sweep keeps its finished runs:
+    :func:`sipctl.sweeps.store.saving` sets ``saved`` of ``total`` runs in ``path`` (``None``:
+    the sweep had no file), as for a Ctrl-C."""
+
+    saved: int | None = None
+    total: int | None = None
+    path = None
+
+
 class GeneratedCodeError(RuntimeError):
     """The generated code is missing, stale or cannot be built."""
 

@@ -14,12 +14,13 @@ verbosity of ``-q``/``-v``, and the Agg backend of matplotlib for the files it d
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import os
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from sipctl.cli import progress
@@ -36,7 +37,14 @@ from sipctl.cli.text import (
     summary_value,
     table,
 )
-from sipctl.errors import GeneratedCodeError, OutputError, ParameterError, SipctlWarning, StdoutError
+from sipctl.errors import (
+    ClusterLost,
+    GeneratedCodeError,
+    OutputError,
+    ParameterError,
+    SipctlWarning,
+    StdoutError,
+)
 from sipctl.log import logger
 
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_SIMULATION, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
@@ -411,14 +419,19 @@ def _export(args: argparse.Namespace) -> int:
 def _interrupted(err: BaseException) -> None:
     """One line for Ctrl-C: for a sweep (:class:`sipctl.sweeps.store.Interrupted`), what is
     saved and how to continue."""
-    total, path = getattr(err, "total", None), getattr(err, "path", None)
-    if total is None:
+    if getattr(err, "total", None) is None:
         print("sipctl: interrupted", file=sys.stderr)
-    elif path is None:
-        print("sipctl: interrupted; nothing was saved (the sweep had no --out)", file=sys.stderr)
     else:
-        print(f"sipctl: interrupted: {err.saved} of {total} runs are saved in {path}; run the same "
-              "command with --resume to continue", file=sys.stderr)
+        print(f"sipctl: interrupted{_kept(err)}", file=sys.stderr)
+
+
+def _kept(err: BaseException) -> str:
+    """What a sweep that stopped early kept (``err``: :class:`sipctl.sweeps.store.Interrupted` or
+    :class:`~sipctl.errors.ClusterLost`), as the end of its one line."""
+    if err.path is None:
+        return "; nothing was saved (the sweep had no --out)"
+    return (f": {err.saved} of {err.total} runs are saved in {err.path}; run the same command with --resume "
+            "to continue")
 
 
 COMMANDS = {"sweep": _sweep, "simulate": _simulate, "scenarios": _scenarios, "equilibria": _equilibria,
@@ -475,6 +488,30 @@ def _silence_stdout() -> None:
         pass
 
 
+@contextlib.contextmanager
+def _quiet_dask(quiet: bool) -> Iterator[None]:
+    """Dask's loggers silent inside (unless ``-v``): its client logs on stderr what it sees of a
+    lost cluster (a scheduler it cannot reach again), which sipctl says in its one line."""
+    if not quiet:
+        yield
+        return
+    try:
+        import distributed  # noqa: F401 - it sets its loggers' levels as it is imported
+    except ImportError:  # the command says so in its own line
+        yield
+        return
+    manager = logging.Logger.manager
+    names = ["distributed", *(n for n in manager.loggerDict if n.startswith("distributed."))]
+    levels = {n: logging.getLogger(n).level for n in names}
+    for n in names:
+        logging.getLogger(n).setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        for n, level in levels.items():
+            logging.getLogger(n).setLevel(level)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``sipctl`` with ``argv`` (default ``sys.argv[1:]``); return the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -489,7 +526,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             args = parser.parse_args(join_values(argv))
             progress.set_verbosity(args.verbosity)
             logger.setLevel(logging.WARNING if args.verbosity < progress.NORMAL else logging.INFO)
-            code = COMMANDS[args.command](args)
+            with _quiet_dask(bool(getattr(args, "dask", None)) and args.verbosity <= progress.NORMAL):
+                code = COMMANDS[args.command](args)
             sys.stdout.flush()  # a failing stdout is reported here, not at exit
             return code
     except (UsageError, ParameterError, OutputError, GeneratedCodeError) as err:
@@ -500,6 +538,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             options = _options(parser, argv)
             marked = err.render(lambda name: options.get(name, name))
             text = marked if marked is not None else in_cli_terms(text, err.parameters, options)
+        if isinstance(err, ClusterLost) and err.total is not None:
+            text += _kept(err)
         print(f"sipctl: error: {text}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt as err:

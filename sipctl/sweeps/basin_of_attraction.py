@@ -111,8 +111,8 @@ def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100
 
         with store.saving(checkpoint):  # saved at the end, on error and on Ctrl-C
             if len(todo):
-                run_pool(ctrl, x0, q_d, params.vector(), on_done, dask=dask, t_final=t_final, tol=tol,
-                         rtol=rtol, atol=atol, dt_out=dt_out)
+                run_pool(ctrl, x0, q_d, params.vector(), on_done, dask=dask, stop=checkpoint.stop,
+                         t_final=t_final, tol=tol, rtol=rtol, atol=atol, dt_out=dt_out)
     shape = (n0, n1)
     return BasinResult(th0=th0, th1=th1, meta=meta,
                        **{k: arrays[k].reshape(shape) for k in

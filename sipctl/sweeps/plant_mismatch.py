@@ -120,5 +120,5 @@ def robustness(ctrl: Controller, nominal: PhysicalParams, spread: float = 0.1, n
         with store.saving(checkpoint):  # saved at the end, on error and on Ctrl-C
             if len(todo):
                 run_pool(ctrl, x0, q_d, plants[todo], on_done, model=nominal.vector(), dask=dask,
-                         t_final=t_final, tol=tol, rtol=rtol, atol=atol, dt_out=dt_out)
+                         stop=checkpoint.stop, t_final=t_final, tol=tol, rtol=rtol, atol=atol, dt_out=dt_out)
     return RobustnessResult(meta=meta, **arrays)

@@ -110,22 +110,15 @@ def default_workers() -> int:
 
 
 def execute(jobs: list[tuple[Callable, tuple]], on_result: Callable[[int, dict], None],
-            workers: int = 1, dask: str | None = None) -> None:
+            workers: int = 1, dask: str | None = None, stop: Callable[[], bool] | None = None) -> None:
     """Run ``jobs`` (``(function, args)``, picklable) and hand each result to ``on_result(index,
     result)`` as it arrives: in this process (``workers=1``), in ``workers`` processes (started
-    afresh: the generated code is loaded in each), or on the Dask cluster at ``dask``."""
+    afresh: the generated code is loaded in each), or on the Dask cluster at ``dask``
+    (:func:`sipctl.sweeps.cluster.run_tasks`: lost workers' jobs run again, ``stop`` is a Ctrl-C)."""
     if dask is not None:
-        from sipctl.sweeps.cluster import connect
+        from sipctl.sweeps.cluster import run_tasks
 
-        client = connect(dask)
-        try:
-            from distributed import as_completed
-
-            futures = {client.submit(fn, *args, pure=False): i for i, (fn, args) in enumerate(jobs)}
-            for fut in as_completed(futures):
-                on_result(futures[fut], fut.result())
-        finally:
-            client.close()
+        run_tasks(dask, jobs, on_result, stop)
         return
     if workers <= 1 or len(jobs) <= 1:
         for i, (fn, args) in enumerate(jobs):
@@ -176,7 +169,7 @@ def _run_study(out: str | Path | None, resume: bool, force: bool, meta: dict, ar
                 progress(done[0], total)
 
         with store.saving(checkpoint):
-            execute([job(g) for g in todo], on_result, workers, dask)
+            execute([job(g) for g in todo], on_result, workers, dask, stop=checkpoint.stop)
 
 
 def _options(q_d, t_final, tol, rtol, atol, dt_out, rate) -> dict:

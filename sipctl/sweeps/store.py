@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from sipctl import io
-from sipctl.errors import ParameterError
+from sipctl.errors import ClusterLost, ParameterError
 from sipctl.model.catalogue import catalogue
 from sipctl.simulation.pool import STATUS
 
@@ -309,6 +309,11 @@ class Checkpoint:
     def done(self) -> int:
         return int(np.count_nonzero(self.arrays["status"] > 0))
 
+    def stop(self) -> bool:
+        """Has a Ctrl-C asked the sweep to stop? (For a wait that can give up at once: on a
+        Dask cluster, :func:`sipctl.sweeps.cluster.run_tasks`.)"""
+        return self.interrupted
+
     def __call__(self, force: bool = False) -> None:
         """Save if due (or ``force``); after a Ctrl-C (:func:`saving`), raise
         ``KeyboardInterrupt`` here, in sipctl's own code, once the finished runs are in."""
@@ -346,7 +351,8 @@ def caused_by_interrupt(err: BaseException | None) -> bool:
 @contextlib.contextmanager
 def saving(checkpoint: Checkpoint) -> Iterator[None]:
     """Run a sweep's runs inside: whatever ends them (the end, an error, Ctrl-C), the finished
-    runs are saved; a Ctrl-C, however wrapped, leaves as :class:`Interrupted`.
+    runs are saved; a Ctrl-C, however wrapped, leaves as :class:`Interrupted`, and a lost Dask
+    cluster (:class:`~sipctl.errors.ClusterLost`) says how many runs are saved where.
 
     While inside, Ctrl-C (SIGINT, when Python's default handler has it) only marks the
     checkpoint; the next checkpoint (after the next finished runs) raises it. A
@@ -372,6 +378,9 @@ def saving(checkpoint: Checkpoint) -> Iterator[None]:
                 raise err from None
         if interrupted:
             raise Interrupted(checkpoint.path, checkpoint.saved, len(checkpoint.arrays["status"])) from None
+        if isinstance(err, ClusterLost):  # says what is kept, as a Ctrl-C does
+            err.path, err.saved = checkpoint.path, checkpoint.saved
+            err.total = len(checkpoint.arrays["status"])
         raise
     finally:
         if previous is not None:

@@ -215,7 +215,8 @@ def budget(controllers: Sequence = STUDY_CONTROLLERS, params: PhysicalParams | N
                 plants[:, tau_col] = b[(run // n_s) % n_b]
                 run_pool(ctrl, starts[run % n_s], q_d, plants,
                          lambda local, r, mine=mine: on_done(mine[local], r), model=model.vector(),
-                         dask=dask, t_final=t_final, tol=tol, rtol=rtol, atol=atol, dt_out=dt_out)
+                         dask=dask, stop=checkpoint.stop, t_final=t_final, tol=tol, rtol=rtol, atol=atol,
+                         dt_out=dt_out)
     shape = (n_c, n_b, n0, n1)
     return BudgetResult(controllers=arrays["controllers"], tau_max=b, th0=th0, th1=th1, meta=meta,
                         **{k: arrays[k].reshape(shape) for k in
