@@ -1,0 +1,236 @@
+"""A sweep on a Dask cluster that loses a machine (issue 24, point 2; :mod:`sipctl.sweeps.cluster`).
+
+Real ``dask scheduler`` and ``dask worker`` processes on localhost (no nanny, so a worker
+killed stays dead, as a machine that is lost), killed with SIGKILL once the sweep's progress
+line says some chunks are done; the sweep runs as ``sipctl`` in a process of its own, with one
+run per Dask task (``DASK_CHUNK = 1``, set by the command that starts it), so that most of its
+tasks are still to run when the kill comes. Every process started here is killed by the
+fixture's finalizer, whatever the test's outcome.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sipctl.sweeps import store
+from tests.helpers import sipctl
+
+pytest.importorskip("distributed")
+pytestmark = pytest.mark.xdist_group("dask")  # the Dask tests on one xdist worker, one at a time
+
+DASK = shutil.which("dask", path=str(Path(sys.executable).parent)) or shutil.which("dask")
+# ``sipctl`` with one run per Dask task (a test's setting: the default chunk is 512 runs)
+SIPCTL = [sys.executable, "-c", "import sys, sipctl.sweeps.cluster as c; c.DASK_CHUNK = 1; "
+          "from sipctl.cli.commands import main; sys.exit(main(sys.argv[1:]))"]
+GRID = ("8", "8")  # 64 runs, 64 tasks of about 25 ms each
+SWEEP = ["sweep", "basin", "--controller", "pd", "--grid", *GRID, "--t-final", "20"]
+WAIT_S = 1.0  # SIPCTL_DASK_TIMEOUT of these tests: a cluster without workers is given up after this
+
+
+class Cluster:
+    """A scheduler and its workers, each a process of its own; :meth:`close` kills them all."""
+
+    def __init__(self, folder: Path):
+        self.folder, self.file = folder, folder / "scheduler.json"
+        self.procs: list[subprocess.Popen] = []
+        # --no-dashboard alone still serves its HTTP routes on port 8787: a free port instead
+        self.scheduler = self._start("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                                     "--dashboard-address", "127.0.0.1:0")
+
+    def _start(self, kind: str, *args: str) -> subprocess.Popen:
+        log = open(self.folder / f"{kind}-{len(self.procs)}.log", "w")  # noqa: SIM115 - closed with the process
+        proc = subprocess.Popen([DASK, kind, *args, "--scheduler-file", str(self.file)], stdout=log,
+                                stderr=subprocess.STDOUT, env=os.environ.copy())
+        proc.log = log
+        self.procs.append(proc)
+        return proc
+
+    def worker(self) -> subprocess.Popen:
+        """One more worker of one thread, without a nanny (killed, it is not restarted)."""
+        return self._start("worker", "--nthreads", "1", "--no-nanny", "--no-dashboard")
+
+    @property
+    def address(self) -> str:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            try:
+                return json.loads(self.file.read_text())["address"]
+            except (OSError, ValueError, KeyError):
+                time.sleep(0.05)
+        raise AssertionError("the scheduler did not start")
+
+    def wait_for_workers(self, n: int) -> None:
+        """Until the scheduler's log has registered ``n`` workers."""
+        deadline = time.monotonic() + 60
+        while self.scheduler_log().count("Register worker") < n:
+            assert time.monotonic() < deadline, self.scheduler_log()
+            time.sleep(0.05)
+
+    def scheduler_log(self) -> str:
+        return (self.folder / "scheduler-0.log").read_text()
+
+    def close(self) -> None:
+        for proc in self.procs:
+            if proc.poll() is None:
+                proc.kill()
+        for proc in self.procs:
+            proc.wait(timeout=30)
+            proc.log.close()
+
+
+@pytest.fixture
+def cluster(tmp_path):
+    made = Cluster(tmp_path)
+    yield made
+    made.close()
+
+
+def start_sweep(*args: str) -> subprocess.Popen:
+    env = {**os.environ, "SIPCTL_DASK_TIMEOUT": str(WAIT_S)}
+    return subprocess.Popen([*SIPCTL, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env)
+
+
+def kill_at_first_progress(sweep: subprocess.Popen, victim: subprocess.Popen) -> str:
+    """SIGKILL ``victim`` when the sweep's first progress line (a quarter of its runs) comes;
+    that line."""
+    line = sweep.stderr.readline()
+    assert re.search(r"\] \d+/64 runs", line), line + sweep.stderr.read()
+    victim.send_signal(signal.SIGKILL)
+    victim.wait(timeout=30)
+    return line
+
+
+def finish(sweep: subprocess.Popen, limit_s: float = 30) -> tuple[int, str, str]:
+    try:
+        out, err = sweep.communicate(timeout=limit_s)
+    except subprocess.TimeoutExpired:
+        sweep.kill()
+        out, err = sweep.communicate()
+        raise AssertionError(f"the sweep still ran {limit_s:g} s after the kill: {err}") from None
+    return sweep.returncode, out, err
+
+
+def one_line(err: str, fragment: str) -> str:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0], err
+    return lines[0]
+
+
+@pytest.fixture(scope="module")
+def local(tmp_path_factory) -> dict[str, np.ndarray]:
+    """The same sweep in this process, without Dask: the results each cluster run must equal."""
+    out = tmp_path_factory.mktemp("local") / "b.npz"
+    proc = sipctl("-q", *SWEEP, "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    return saved(out)
+
+
+def assert_same_runs(arrays: dict[str, np.ndarray], local: dict[str, np.ndarray], done: np.ndarray) -> None:
+    np.testing.assert_array_equal(arrays["status"][done], local["status"][done])
+    np.testing.assert_array_equal(arrays["reached"][done], local["reached"][done])
+    np.testing.assert_allclose(arrays["final_error"][done], local["final_error"][done], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(arrays["peak_torque"][done], local["peak_torque"][done], rtol=0, atol=1e-9)
+
+
+def saved(out: Path) -> dict[str, np.ndarray]:
+    """A basin file's results, one entry per run (the file holds them as its grid)."""
+    arrays = store.load(out)[1]
+    return {k: np.ravel(arrays[k]) for k in ("status", "reached", "final_error", "peak_torque")}
+
+
+def test_a_lost_worker_s_tasks_run_on_the_other_and_the_sweep_completes(cluster, tmp_path, local):
+    """Dask reruns the lost worker's tasks on the one left; a chunk whose result was taken is
+    released, so the scheduler reruns none of the lost worker's finished chunks (the old code
+    held every future to the end: it lost, and ran again, all of them)."""
+    workers = [cluster.worker(), cluster.worker()]
+    cluster.wait_for_workers(2)
+    out = tmp_path / "b.npz"
+    sweep = start_sweep(*SWEEP, "--out", str(out), "--dask", cluster.address)
+    kill_at_first_progress(sweep, workers[0])
+    code, _, err = finish(sweep)
+    assert code == 0, err
+    arrays = saved(out)
+    assert np.all(arrays["status"] == 1)
+    assert_same_runs(arrays, local, np.ones(64, dtype=bool))
+    lost = re.findall(r"lose already computed task\(s\), which will be recomputed elsewhere: \{([^}]*)\}",
+                      cluster.scheduler_log())
+    rerun = sum(len(found.split(",")) for found in lost)
+    assert rerun <= 2, f"{rerun} finished chunks of the lost worker ran again"
+
+
+def test_the_only_worker_lost_saves_the_finished_runs_and_resume_completes_them(cluster, tmp_path, local):
+    worker = cluster.worker()
+    out = tmp_path / "b.npz"
+    sweep = start_sweep(*SWEEP, "--out", str(out), "--dask", cluster.address)
+    kill_at_first_progress(sweep, worker)
+    killed = time.monotonic()
+    code, _, err = finish(sweep)
+    waited = time.monotonic() - killed
+    assert code == 2, err
+    line = one_line(err, "no worker has been left for 1 s")
+    arrays = saved(out)
+    done = arrays["status"] > 0
+    assert 0 < done.sum() < 64
+    assert f"{done.sum()} of 64 runs are saved in {out}; run the same command with --resume" in line
+    assert_same_runs(arrays, local, done)
+    assert WAIT_S <= waited < WAIT_S + 10
+    cluster.worker()  # a new machine
+    code, _, err = finish(start_sweep(*SWEEP, "--out", str(out), "--resume", "--dask", cluster.address))
+    assert code == 0, err
+    arrays = saved(out)
+    assert np.all(arrays["status"] == 1)
+    assert_same_runs(arrays, local, np.ones(64, dtype=bool))
+
+
+def test_a_lost_scheduler_is_one_line_exit_2_and_the_finished_runs_are_saved(cluster, tmp_path, local):
+    cluster.worker()
+    out = tmp_path / "b.npz"
+    sweep = start_sweep(*SWEEP, "--out", str(out), "--dask", cluster.address)
+    kill_at_first_progress(sweep, cluster.scheduler)
+    code, _, err = finish(sweep)
+    assert code == 2, err
+    line = one_line(err, "the scheduler is gone")
+    arrays = saved(out)
+    done = arrays["status"] > 0
+    assert 0 < done.sum() < 64 and f"{done.sum()} of 64 runs are saved" in line
+    assert_same_runs(arrays, local, done)
+
+
+def test_ctrl_c_while_connecting_to_a_port_that_never_answers_exits_130_at_once(tmp_path):
+    silent = socket.socket()
+    silent.bind(("127.0.0.1", 0))
+    silent.listen(16)  # the kernel accepts connections; nobody ever answers
+    silent.settimeout(60)
+    env = {**os.environ, "SIPCTL_DASK_TIMEOUT": "5"}  # given up after 10 s: Ctrl-C must not wait for that
+    sweep = subprocess.Popen([*SIPCTL, *SWEEP, "--out", str(tmp_path / "b.npz"), "--dask",
+                              f"tcp://127.0.0.1:{silent.getsockname()[1]}"], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        conn, _ = silent.accept()  # the client is in its handshake now
+        time.sleep(0.3)
+        sweep.send_signal(signal.SIGINT)
+        interrupted = time.monotonic()
+        code, _, err = finish(sweep, 30)
+        took = time.monotonic() - interrupted
+        conn.close()
+    finally:
+        if sweep.poll() is None:
+            sweep.kill()
+            sweep.wait()
+        silent.close()
+    assert code == 130, err
+    assert took < 2, f"exit {took:.1f} s after Ctrl-C"
+    one_line(err, "interrupted")
