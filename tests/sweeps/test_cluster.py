@@ -42,8 +42,9 @@ WAIT_S = 1.0  # SIPCTL_DASK_TIMEOUT of these tests: a cluster without workers is
 class Cluster:
     """A scheduler and its workers, each a process of its own; :meth:`close` kills them all."""
 
-    def __init__(self, folder: Path):
+    def __init__(self, folder: Path, env: dict[str, str] | None = None):
         self.folder, self.file = folder, folder / "scheduler.json"
+        self.env = {**os.environ, **(env or {})}
         self.procs: list[subprocess.Popen] = []
         # --no-dashboard alone still serves its HTTP routes on port 8787: a free port instead
         self.scheduler = self._start("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
@@ -52,7 +53,7 @@ class Cluster:
     def _start(self, kind: str, *args: str) -> subprocess.Popen:
         log = open(self.folder / f"{kind}-{len(self.procs)}.log", "w")  # noqa: SIM115 - closed with the process
         proc = subprocess.Popen([DASK, kind, *args, "--scheduler-file", str(self.file)], stdout=log,
-                                stderr=subprocess.STDOUT, env=os.environ.copy())
+                                stderr=subprocess.STDOUT, env=self.env)
         proc.log = log
         self.procs.append(proc)
         return proc
@@ -91,14 +92,28 @@ class Cluster:
 
 
 @pytest.fixture
-def cluster(tmp_path):
-    made = Cluster(tmp_path)
-    yield made
-    made.close()
+def clusters(tmp_path):
+    """``clusters(env)``: a new :class:`Cluster` (its processes with ``env`` added), closed after the test."""
+    made: list[Cluster] = []
+
+    def make(env: dict[str, str] | None = None) -> Cluster:
+        folder = tmp_path / f"cluster-{len(made)}"
+        folder.mkdir()
+        made.append(Cluster(folder, env))
+        return made[-1]
+
+    yield make
+    for cluster in made:
+        cluster.close()
 
 
-def start_sweep(*args: str) -> subprocess.Popen:
-    env = {**os.environ, "SIPCTL_DASK_TIMEOUT": str(WAIT_S)}
+@pytest.fixture
+def cluster(clusters) -> Cluster:
+    return clusters()
+
+
+def start_sweep(*args: str, wait_s: float = WAIT_S) -> subprocess.Popen:
+    env = {**os.environ, "SIPCTL_DASK_TIMEOUT": str(wait_s)}
     return subprocess.Popen([*SIPCTL, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=env)
 
@@ -234,3 +249,38 @@ def test_ctrl_c_while_connecting_to_a_port_that_never_answers_exits_130_at_once(
     assert code == 130, err
     assert took < 2, f"exit {took:.1f} s after Ctrl-C"
     one_line(err, "interrupted")
+
+
+def test_ctrl_c_with_no_worker_left_exits_130_at_once_with_the_finished_runs_saved(cluster, tmp_path):
+    worker = cluster.worker()
+    out = tmp_path / "b.npz"
+    sweep = start_sweep(*SWEEP, "--out", str(out), "--dask", cluster.address, wait_s=60)  # no giving up
+    kill_at_first_progress(sweep, worker)
+    time.sleep(0.5)  # the sweep waits for a worker
+    sweep.send_signal(signal.SIGINT)
+    interrupted = time.monotonic()
+    code, _, err = finish(sweep)
+    assert code == 130, err
+    assert time.monotonic() - interrupted < 2
+    done = saved(out)["status"] > 0
+    assert 0 < done.sum() < 64
+    one_line(err, f"interrupted: {done.sum()} of 64 runs are saved in {out}")
+
+
+def test_a_task_that_kills_every_worker_it_runs_on_is_one_line(clusters):
+    """Dask's allowed-failures (0 here: the first death) then KilledWorker: ClusterLost."""
+    cluster = clusters({"DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "0"})
+    cluster.worker()
+    cluster.wait_for_workers(1)
+    code = ("import os, sys\n"
+            "from sipctl.errors import ClusterLost\n"
+            "from sipctl.sweeps.cluster import run_tasks\n"
+            "try:\n"
+            f"    run_tasks({cluster.address!r}, [(os._exit, (3,))], lambda i, r: None)\n"
+            "except ClusterLost as err:\n"
+            "    print(err)\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
+                          env={**os.environ, "SIPCTL_DASK_TIMEOUT": "30"})
+    assert proc.returncode == 0, proc.stderr
+    assert "the workers that ran one chunk of runs died, 1 of them (distributed's allowed-failures)" in \
+        proc.stdout, proc.stdout + proc.stderr
