@@ -40,6 +40,7 @@ from sipctl.cli.text import (
     table,
 )
 from sipctl.errors import (
+    ClusterLost,
     GeneratedCodeError,
     OutputError,
     ParameterError,
@@ -458,14 +459,19 @@ def _export(args: argparse.Namespace) -> int:
 def _interrupted(err: BaseException, how: str = "interrupted") -> None:
     """One line for Ctrl-C (or SIGTERM, ``how="terminated"``): for a sweep
     (:class:`sipctl.sweeps.store.Interrupted`), what is saved and how to continue."""
-    total, path = getattr(err, "total", None), getattr(err, "path", None)
-    if total is None:
+    if getattr(err, "total", None) is None:
         print(f"sipctl: {how}", file=sys.stderr)
-    elif path is None:
-        print(f"sipctl: {how}; nothing was saved (the sweep had no --out)", file=sys.stderr)
     else:
-        print(f"sipctl: {how}: {err.saved} of {total} runs are saved in {path}; run the same "
-              "command with --resume to continue", file=sys.stderr)
+        print(f"sipctl: {how}{_kept(err)}", file=sys.stderr)
+
+
+def _kept(err: BaseException) -> str:
+    """What a sweep that stopped early kept (``err``: :class:`sipctl.sweeps.store.Interrupted` or
+    :class:`~sipctl.errors.ClusterLost`), as the end of its one line."""
+    if err.path is None:
+        return "; nothing was saved (the sweep had no --out)"
+    return (f": {err.saved} of {err.total} runs are saved in {err.path}; run the same command with --resume "
+            "to continue")
 
 
 @contextlib.contextmanager
@@ -545,6 +551,30 @@ def _silence_stdout() -> None:
         pass
 
 
+@contextlib.contextmanager
+def _quiet_dask(quiet: bool) -> Iterator[None]:
+    """Dask's loggers silent inside (unless ``-v``): its client logs on stderr what it sees of a
+    lost cluster (a scheduler it cannot reach again), which sipctl says in its one line."""
+    if not quiet:
+        yield
+        return
+    try:
+        import distributed  # noqa: F401 - it sets its loggers' levels as it is imported
+    except ImportError:  # the command says so in its own line
+        yield
+        return
+    manager = logging.Logger.manager
+    names = ["distributed", *(n for n in manager.loggerDict if n.startswith("distributed."))]
+    levels = {n: logging.getLogger(n).level for n in names}
+    for n in names:
+        logging.getLogger(n).setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        for n, level in levels.items():
+            logging.getLogger(n).setLevel(level)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``sipctl`` with ``argv`` (default ``sys.argv[1:]``); return the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -559,7 +589,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             args = parser.parse_args(join_values(argv))
             progress.set_verbosity(args.verbosity)
             logger.setLevel(logging.WARNING if args.verbosity < progress.NORMAL else logging.INFO)
-            code = COMMANDS[args.command](args)
+            with _quiet_dask(bool(getattr(args, "dask", None)) and args.verbosity <= progress.NORMAL):
+                code = COMMANDS[args.command](args)
             sys.stdout.flush()  # a failing stdout is reported here, not at exit
             return code
     except (UsageError, ParameterError, OutputError, GeneratedCodeError) as err:
@@ -570,6 +601,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             options = _options(parser, argv)
             marked = err.render(lambda name: options.get(name, name))
             text = marked if marked is not None else in_cli_terms(text, err.parameters, options)
+        if isinstance(err, ClusterLost) and err.total is not None:
+            text += _kept(err)
         print(f"sipctl: error: {text}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt as err:  # Ctrl-C, or SIGTERM (Terminated)
