@@ -17,11 +17,15 @@ P = PhysicalParams()
 START = (np.pi / 4, -np.pi / 4)
 
 
+SWING = pytest.mark.xdist_group("collocation-swing")  # the tests of the one swing-up, on one worker
+
+
 @pytest.fixture(scope="module")
 def swing():
     return sipctl.optimal(q0=START, t_final=3.0, intervals=20)
 
 
+@SWING
 def test_the_held_torques_reach_q_d_on_an_independent_plant(swing):
     """SciPy's LSODA on the generated right-hand side (the 72-node rule, the C library), the
     torque held on each interval: the end is within the stated tolerance of q_d at rest."""
@@ -36,6 +40,7 @@ def test_the_held_torques_reach_q_d_on_an_independent_plant(swing):
     assert np.max(np.abs(x)) < swing.verify["tolerance"]
 
 
+@SWING
 def test_the_optimum_spends_less_than_every_controller_that_reaches(swing):
     """The effort of the optimum against each controller's int tau^2 dt over the same 3 s from
     the same start, where it settles within 0.05 rad by then (here LQR: 1.64 against 1.25)."""
