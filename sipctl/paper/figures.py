@@ -37,9 +37,10 @@ def equilibria_data(params: PhysicalParams, tau: float = 0.0, tau_range=TAU_RANG
 
 def figure2(params: PhysicalParams, path: str | Path, tau: float = 0.0,
             box: tuple[float, float] = equilibrium.DEFAULT_BOX,
-            progress: Callable[[int, int], None] | None = None) -> Path:
-    """Fig. 2 for ``params`` (panel a at ``params.k``, panel b at torque ``tau``)."""
-    by_tau, by_k = equilibria_data(params, tau, box=box, progress=progress)
+            progress: Callable[[int, int], None] | None = None, data: tuple | None = None) -> Path:
+    """Fig. 2 for ``params`` (panel a at ``params.k``, panel b at torque ``tau``); ``data``:
+    :func:`equilibria_data`'s sweeps if already computed."""
+    by_tau, by_k = equilibria_data(params, tau, box=box, progress=progress) if data is None else data
     return save(equilibria_figure(by_tau, params.k, by_k, tau, box), path)
 
 

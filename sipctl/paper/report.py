@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from sipctl.model import generated
+from sipctl.paper.claims import FigureClaim
 from sipctl.paper.comparison import (
     COMPARED,
     FIGURE_NAMES,
@@ -92,6 +93,11 @@ def _joint_best(s: Study, names: Sequence[str], which: Sequence[int]) -> tuple[H
     return h, v, max(worst(v.figures[n], n, which) for n in names)
 
 
+def _not_explained(unexplained: Sequence[str]) -> str:
+    return ("- **Not explained** by any variant tested (within 5 %): "
+            + ("; ".join(unexplained) if unexplained else "nothing") + ".")
+
+
 def conclusion_markdown(s: Study) -> list[str]:
     """What the evidence supports, computed from the study's numbers: per controller the
     closest explanation of the RMSE and of the cost, whether one horizon can give the paper's
@@ -138,8 +144,7 @@ def conclusion_markdown(s: Study) -> list[str]:
               if dev <= MATCH_TOL else
               f"- No single setting gives IDA-PBC's and FL's RMSE together within 5 % (closest: ({h.key}) "
               f"'{v.label}', {_pct(dev)})."]
-    lines.append("- **Not explained** by any variant tested (within 5 %): "
-                 + ("; ".join(unexplained) if unexplained else "nothing") + ".")
+    lines.append(_not_explained(unexplained))
     ratio = {n: float(np.trapezoid(np.abs(s.runs[n].tau), s.runs[n].t)) / max(s.runs[n].control_cost, 1e-300)
              for n in COMPARED}
     plant = next((h for h in s.hypotheses if h.key == "h"), None)
@@ -181,6 +186,8 @@ class Reproduction:
     files: list[Path] = field(default_factory=list)
     study: Study | None = None
     wall_time_s: float = 0.0
+    setup_s: float = 0.0  # the generated code checked and its C compiled or loaded, before any run
+    claims: list[FigureClaim] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -210,11 +217,82 @@ def _settling_summary(rep: Reproduction, t_final: float, tol: float) -> str:
             f"slowest, {slowest}, at {done[slowest].settle_time:.2f} s.")
 
 
+def _deviation(ours: float | None, paper: float) -> str:
+    if ours is None or not np.isfinite(ours):
+        return "n/a"
+    return f"{'+' if ours >= paper else ''}{_pct((ours - paper) / paper)}"
+
+
+def summary_markdown(rep: Reproduction, t_final: float, tol: float) -> list[str]:
+    """The report's first section: what reproduces, within how much, what does not and the
+    best explanation tested, and how Figs. 2-5 compare (computed from the runs, the study and
+    :mod:`sipctl.paper.claims`)."""
+    lines = ["## Summary", ""]
+    table = [n for n in TABLE1 if n in rep.runs]
+    if table:
+        done = [n for n in table if rep.runs[n][1].reached]
+        slow = max(done, key=lambda n: rep.runs[n][1].settle_time) if done else None
+        slowest = f" (the slowest, test {slow[-1]}, at {rep.runs[slow][1].settle_time:.2f} s)" if slow else ""
+        lines.append(f"- **Table I (Fig. 4)**: {len(done)} of {len(table)} IDA-PBC swing-ups reach q_d "
+                     f"within {tol:g} rad by {t_final:g} s{slowest}"
+                     + ". The paper gives no numbers for them: its claims about them are measured in the "
+                     "figures' table below.")
+    compared = [n for n in COMPARED if n in rep.runs]
+    if compared:
+        cells, within = [], []
+        for name in compared:
+            spec, traj = rep.runs[name]
+            sm = summary(traj, spec)
+            ours = (*sm["rmse"], sm["control_cost"])
+            devs = [_deviation(o, p) for o, p in zip(ours, PAPER[name].values(), strict=True)]
+            cells.append(f"{label(name)} {' / '.join(devs)}")
+            pairs = enumerate(zip(ours, PAPER[name].values(), strict=True))
+            within += [f"{label(name)}'s {FIGURE_NAMES[i]}" for i, (o, p) in pairs
+                       if o is not None and np.isfinite(o) and abs(o - p) <= MATCH_TOL * abs(p)]
+        lines.append(f"- **Sec. IV-C (Fig. 5, k = 1 from q_sv)**, ours against the paper (RMSE theta0 / RMSE "
+                     f"theta1 / |int tau dt|): {'; '.join(cells)}. Within {100 * MATCH_TOL:g} %: "
+                     + (", ".join(within) if within else "none") + ".")
+    if rep.study is not None:
+        picked = [line for line in conclusion_markdown(rep.study)
+                  if line.startswith(("- **Supported**", "- No single setting", "- **Not explained**"))]
+        lines += [line.replace("- **Supported**", "- **Best explanation tested**", 1) for line in picked]
+    else:
+        lines.append("- The explanations of the differences are tested by the study of Sec. IV-C "
+                     "(`sipctl reproduce` without `--study none`).")
+    if rep.claims:
+        held = [c for c in rep.claims if c.holds]
+        failed = [c for c in rep.claims if c.holds is False]
+        nots = " (not: " + "; ".join(f"{c.figure}: {c.statement}" for c in failed) + ")" if failed else ""
+        open_ = [c for c in rep.claims if c.holds is None]
+        if open_:
+            nots += f", {len(open_)} undecided (a run it needs did not settle)"
+        lines.append(f"- **Figs. 2-5**: the paper's figures are drawings without data, so what is compared "
+                     f"is what its text says about each; {len(held)} of {len(rep.claims)} statements hold on "
+                     f"ours{nots}"
+                     + ", measured as the table in *Figs. 2-5 against the paper's text* says.")
+    return lines + [""]
+
+
+def claims_markdown(claims: Sequence[FigureClaim]) -> list[str]:
+    """The paper's statements about its figures beside our measurement of each."""
+    out = ["## Figs. 2-5 against the paper's text", "",
+           "The paper's figures have no data to compare with, so each statement its text makes about "
+           "them is measured on our runs and analyses (`sipctl/paper/claims.py`); the curves themselves "
+           "can be set beside the paper's by eye below.", "",
+           "| figure | the paper says | measured by | ours | holds |", "|---|---|---|---|---|"]
+    for c in claims:
+        verdict = "yes" if c.holds else "**no**" if c.holds is False else "undecided"
+        out.append(f"| {_md(c.figure)} | {_md(c.statement)} | {_md(c.measure)} | {_md(c.evidence)} "
+                   f"| {verdict} |")
+    return out
+
+
 def report(rep: Reproduction, t_final: float, dt: float, integrator: str, rtol: float) -> str:
     tol = next(iter(rep.runs.values()))[1].settle_tol if rep.runs else 0.05
     lines = ["# Reproduction of the paper's simulations", "",
              "Generated by `sipctl reproduce` (`make demo`). Paper: *Assessing an Energy-Based Control "
              "for the Soft Inverted Pendulum in Hamiltonian Form*.", "",
+             *summary_markdown(rep, t_final, tol),
              "## How these numbers were computed", "",
              f"- **Horizon**: {t_final:g} s from rest (`dq0 = 0`), target `q_d = [0, 0]`. The paper does "
              "not state its horizon; RMSE and cost depend on it"
@@ -238,9 +316,10 @@ def report(rep: Reproduction, t_final: float, dt: float, integrator: str, rtol: 
              "solved numerically for each k.", "",
              "## Sec. IV-C: comparison (k = 1, start q_sv, Fig. 5)", "",
              "| controller | reached q_d | settling time [s] | RMSE theta0 (ours) | RMSE theta0 (paper) "
-             "| RMSE theta1 (ours) | RMSE theta1 (paper) | cost (ours) | cost (paper) | peak torque [N m] "
-             "| final state [th0, th1] | status |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| deviation | RMSE theta1 (ours) | RMSE theta1 (paper) | deviation | cost (ours) "
+             "| cost (paper) "
+             "| deviation | peak torque [N m] | final state [th0, th1] | status |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name in FIG5:
         if name not in rep.runs:
             continue
@@ -250,12 +329,15 @@ def report(rep: Reproduction, t_final: float, dt: float, integrator: str, rtol: 
         fs = s["final_state"] or [None, None]
         reached, ts = _reach(traj)
         lines.append(f"| {label(name)} | {reached} | {ts} | {_fmt(s['rmse'][0])} | {p0:.4f} | "
-                     f"{_fmt(s['rmse'][1])} | {p1:.4f} | {_fmt(s['control_cost'])} | {pc:.4f} | "
+                     f"{_deviation(s['rmse'][0], p0)} | {_fmt(s['rmse'][1])} | {p1:.4f} | "
+                     f"{_deviation(s['rmse'][1], p1)} | {_fmt(s['control_cost'])} | {pc:.4f} | "
+                     f"{_deviation(s['control_cost'], pc)} | "
                      f"{_fmt(s['peak_torque'], 2)} | "
                      f"[{_fmt(fs[0], 3)}, {_fmt(fs[1], 3)}] | {traj.status} |")
     lines += ["", "## Table I (Fig. 4): IDA-PBC swing-up", "",
               "| test | reached q_d | settling time [s] | k | start q | K_B, K_P, K_V | RMSE theta0 "
-              "| RMSE theta1 | cost | peak torque [N m] | final state [th0, th1, dth0, dth1] | wall time [s] "
+              "| RMSE theta1 | cost | peak torque [N m] | final state [th0, th1, dth0, dth1] "
+              "| wall time of the run [s] "
               "| status |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name in TABLE1:
@@ -281,6 +363,8 @@ def report(rep: Reproduction, t_final: float, dt: float, integrator: str, rtol: 
         lines += [f"- {n}: {w}" for n, w in warned]
     if rep.study is not None:
         lines += study_sections(rep.study)
+    if rep.claims:
+        lines += ["", *claims_markdown(rep.claims)]
     lines += ["", "## Figures", "",
               "Fig. 2: equilibria of eq. (2) over the torque at k = 1 (a) and over the stiffness at "
               "tau = 0 (b); stable = the potential's Hessian is positive definite.", "",
@@ -296,8 +380,9 @@ def report(rep: Reproduction, t_final: float, dt: float, integrator: str, rtol: 
               "![Fig. 5](fig5.png)", "",
               "Each run's trajectory is in `data/<scenario>.csv` with its parameters in "
               "`data/<scenario>.params.json`.", "",
-              f"Total wall time {rep.wall_time_s:.1f} s"
-              + (f", of which the Sec. IV-C study {rep.study.wall_time_s:.1f} s" if rep.study else "")
+              f"Total wall time {rep.wall_time_s:.1f} s, of which the one-time set-up (the generated code "
+              f"checked, its C compiled or loaded from the cache) {rep.setup_s:.2f} s, in no run's wall time"
+              + (f", and the Sec. IV-C study {rep.study.wall_time_s:.1f} s" if rep.study else "")
               + f" (Python {platform.python_version()}, backend `{generated.backend()}`).", ""]
     return "\n".join(lines)
 

@@ -17,9 +17,12 @@ from pathlib import Path
 from sipctl import io, plots
 from sipctl.log import logger
 from sipctl.metrics import PAPER_HORIZON_S
+from sipctl.model import generated
 from sipctl.model.catalogue import catalogue
+from sipctl.model.stability import ida_pbc_gain
 from sipctl.paper import comparison
-from sipctl.paper.figures import K_RANGE, TAU_RANGE, figure2, figure3
+from sipctl.paper.claims import figure_claims
+from sipctl.paper.figures import FIG3_K, K_RANGE, TAU_RANGE, equilibria_data, figure2, figure3, table1_gains
 from sipctl.paper.report import Reproduction, report
 from sipctl.params import PhysicalParams
 from sipctl.presets import FIG5, TABLE1, fig3_K_B, scenarios
@@ -49,6 +52,10 @@ def reproduce(out_dir: str | Path, t_final: float = PAPER_HORIZON_S, dt: float =
     io.make_folder(out / "data")
     io.check_writable(out / "report.md")
     rep = Reproduction(out)
+    set_up = time.perf_counter()
+    backend = generated.backend()  # the one-time compile (or the cache's library): no run's wall time
+    rep.setup_s = time.perf_counter() - set_up
+    say(f"generated code checked, backend {backend} ready in {rep.setup_s:.2f} s")
     names = [*TABLE1, *FIG5]
     for i, name in enumerate(names, 1):
         spec = resolve({"scenario": name, "t_final": t_final, "dt": dt, "integrator": integrator,
@@ -83,9 +90,12 @@ def reproduce(out_dir: str | Path, t_final: float = PAPER_HORIZON_S, dt: float =
         out / "fig5.png"))
     params = PhysicalParams()
     say(f"Fig. 2: equilibria of eq. (2) over {TAU_RANGE[2]} torques and {K_RANGE[2]} stiffnesses")
-    rep.files.append(figure2(params, out / "fig2.png"))
+    sweeps = equilibria_data(params)
+    rep.files.append(figure2(params, out / "fig2.png", data=sweeps))
     say(f"Fig. 3: closed-loop stability map at K_B = {fig3_K_B():g}")
     rep.files.append(figure3(params, None, out / "fig3.png"))
+    rep.claims = figure_claims(rep.runs, params, sweeps[1], (fig3_K_B(), ida_pbc_gain(None, "K_V"),
+                                                             table1_gains(fig3_K_B()), FIG3_K))
     if study != "none":
         say(f"Sec. IV-C study ({study}): horizons {', '.join(f'{T:g}' for T in comparison.HORIZONS)} s "
             "and the hypotheses (a)-(h)")

@@ -188,6 +188,15 @@ def test_reproduce(tmp_path):  # apart from the plots above: two xdist workers r
         assert text in report
     assert "Sec. IV-C study" not in report and "Horizon study" not in report  # --study none
     assert not [p for p in res.rglob("*") if ".tmp" in p.name]
+    # issue 22, point 12: the summary first, a deviation beside each of the paper's numbers, the
+    # figures' statements measured, the one-time set-up apart from the runs' wall times
+    assert report.index("## Summary") < report.index("## How these numbers were computed")
+    summary = report[report.index("## Summary"):report.index("## How these numbers")]
+    assert "Sec. IV-C (Fig. 5" in summary and "IDA-PBC +380 % / " in summary  # 2 s: far from the paper
+    assert "0 of 6 IDA-PBC swing-ups reach" in summary and "1 undecided" in summary
+    assert "| RMSE theta0 (paper) | deviation |" in report and "| 1.0989 | +380 % |" in report
+    assert "## Figs. 2-5 against the paper's text" in report and "| Fig. 3 | a softer robot" in report
+    assert "of which the one-time set-up" in report and "wall time of the run [s]" in report
 
 
 def test_presets_carry_their_horizon_and_a_plain_run_settles_by_itself():
