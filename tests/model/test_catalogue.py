@@ -47,8 +47,8 @@ def test_the_manifest_names_the_gains_as_the_paper_does():
     assert cat["ida_pbc"]["gains"] == ["K_B", "K_P", "K_V"]
     assert cat["pd"]["gains"] == ["K_P", "K_D"]  # were kp, kd in the manifest, K_P, K_D in the runtime
     assert cat["fl"]["gains"] == ["phi_P", "phi_D"]
-    assert [c.label for c in catalogue().controllers.values()] == ["ida-pbc", "pd", "fl", "none",
-                                                                   "state-feedback"]
+    builtin = [c.label for c in catalogue().controllers.values() if c.builtin]  # not the laws of other tests
+    assert builtin == ["ida-pbc", "pd", "fl", "none", "state-feedback"]
 
 
 def test_physical_params_are_the_models_parameters_in_order_and_value():
@@ -73,7 +73,7 @@ def test_the_cli_reads_its_gain_flags_controllers_and_integrators_from_the_catal
         for group in info.groups:
             assert f"--{group}" in options
     helps = {a.dest: a.help for a in simulate._actions}
-    assert all(c.label in helps["controller"] for c in catalogue().controllers.values())
+    assert all(c.label in helps["controller"] for c in catalogue().controllers.values() if c.builtin)
     assert all(name in helps["integrator"] for name in INTEGRATORS)
     assert FIXED_STEP == ("radau-fixed", "rk4")
 
