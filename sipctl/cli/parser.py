@@ -21,7 +21,7 @@ from sipctl.ocp.nmpc import SOLVERS as NMPC_SOLVERS
 from sipctl.ocp.nmpc import NMPCSettings
 from sipctl.simulation.integrators import DEFAULT, INTEGRATORS
 from sipctl.simulation.sensors import VELOCITY
-from sipctl.sweeps import STUDY_CONTROLLERS, TORQUE_BUDGETS
+from sipctl.sweeps import CAUSES, STUDY_CONTROLLERS, TORQUE_BUDGETS
 
 PAIR_OPTIONS = ("--q0", "--dq0", "--qd", "--box", "--grid", "--th0-range", "--th1-range", "--k-range",
                 "--kp-range", "--q-max", "--budget-grid")
@@ -350,14 +350,22 @@ def _sweep_parser(sub) -> None:
     z.add_argument("--n", metavar="N", default="20", help="noise draws per controller (default 20)")
     _sensor_args(z, title="the sensor", defaults={"noise_std": "0.01 0.01"})
     r = kinds.add_parser("robustness", allow_abbrev=False,
-                         help="Monte-Carlo over mismatched plants; the controller keeps its nominal model")
+                         help="Monte-Carlo over mismatched plants; the controller keeps its nominal model",
+                         description="Monte-Carlo over mismatched plants; the controller keeps its nominal "
+                                     "model. Each run ends with a cause: " + ", ".join(CAUSES[1:]) + " (the "
+                                     "first that applies; README, Sweeps).")
     _controller_args(r)
     r.add_argument("--spread", metavar="X", default="0.1",
-                   help="relative spread of m, D, k, beta (default 0.1)")
+                   help="relative spread: each of m, D, k, beta of each plant is its nominal value times "
+                        "1 + X*u, u uniform on [-1, 1], drawn independently per parameter and plant from "
+                        "--seed; l, g and the controller's model stay nominal (default 0.1)")
     r.add_argument("--n", metavar="N", default="200", help="plants (default 200)")
     r.add_argument("--seed", metavar="N", default="0",
                    help="seed of the random plants (default 0; the same seed gives the same plants)")
     r.add_argument("--q0", metavar="'TH0 TH1'", help="start (default: the left equilibrium of Fig. 5)")
+    r.add_argument("--qd", metavar="'TH0 TH1'",
+                   help="the target q_d (default 0 0; a plant that cannot be held there fails with the "
+                        "cause 'no equilibrium at q_d')")
     u.add_argument("--qd", metavar="'TH0 TH1'", help="the target q_d (default 0 0)")
     for p in (b, u):
         p.add_argument("--th0-range", metavar="'A B'", default="-2*pi 2*pi",

@@ -155,3 +155,57 @@ def boundary_k_grid(k_min: float, k_lo: float, k_hi: float, n: int = 400) -> np.
     if k_lo < k_min < k_hi:
         k = np.concatenate([k, k_min + (k_hi - k_min) * np.geomspace(1e-7, 1.0, n)])
     return np.unique(k)
+
+
+HELD_TOL = 1e-9  # rad/s^2: the acceleration at rest at q_d that counts as zero (an equilibrium)
+
+
+@dataclass(frozen=True)
+class PlantVerdict:
+    """Per plant, what the closed loop does at the target: ``acceleration`` (``max |qdd|`` at rest
+    at ``q_d``: zero iff ``q_d`` is an equilibrium of the closed loop on that plant), ``held``
+    (it is, within :data:`HELD_TOL`), ``max_real_eig`` (the largest real part of the eigenvalues
+    of the closed loop linearised at ``(q_d, 0)``, eq. (23) for IDA-PBC) and ``stable`` (held and
+    that part below ``-EIG_TOL``: Lyapunov's indirect method)."""
+
+    acceleration: np.ndarray
+    held: np.ndarray
+    max_real_eig: np.ndarray
+    stable: np.ndarray
+
+
+def plant_verdicts(ctrl, plants: np.ndarray, model_params: np.ndarray, q_d) -> PlantVerdict:
+    """The closed loop of ``ctrl`` (its law on the model ``model_params``, e.g. the nominal plant)
+    on each plant of ``plants`` (``(n, n_p)`` parameter vectors), at rest at ``q_d``: is ``q_d``
+    an equilibrium there (eq. (2) with the law's torque), and is it asymptotically stable?
+
+    One batched call of the generated ``closed_loop_jacobian_<ctrl>`` (plant and model apart;
+    ``d qdd / dx`` at ``x = (q_d, 0)``, the linearisation (23)), whatever the controller: for
+    IDA-PBC at ``q_d = 0`` with ``plant == model`` the verdict is the exact boundary of
+    ``stability_boundary`` (``k > m g l / 10`` and ``K_P > kp_min``)."""
+    info = model()
+    plants = np.atleast_2d(np.asarray(plants, dtype=float))
+    n, nq = len(plants), info.n_q
+    if n == 0:
+        empty = np.zeros(0)
+        return PlantVerdict(empty, empty.astype(bool), empty, empty.astype(bool))
+    q_d = np.asarray(q_d, dtype=float).reshape(nq)
+    x = np.tile(np.r_[q_d, np.zeros(nq)][:, None], (1, n))
+    gains = np.tile(np.asarray(ctrl.gains.values, dtype=float).reshape(-1, 1), (1, n))
+    fn = ctrl.function("closed_loop_jacobian").map(n)
+    f, jac = fn(x, np.tile(q_d[:, None], (1, n)), plants.T, gains,
+                np.tile(np.asarray(model_params, dtype=float).reshape(-1, 1), (1, n)))
+    qdd = np.array(f)[nq:].T
+    J = np.array(jac).reshape(nq, n, 2 * nq).transpose(1, 0, 2)
+    full = np.zeros((n, 2 * nq, 2 * nq))
+    full[:, :nq, nq:] = np.eye(nq)
+    full[:, nq:, :] = J
+    with np.errstate(invalid="ignore"):
+        acceleration = np.max(np.abs(qdd), axis=1)
+        finite = np.all(np.isfinite(full.reshape(n, -1)), axis=1)
+        max_re = np.full(n, np.nan)
+        if finite.any():
+            max_re[finite] = np.max(np.linalg.eigvals(full[finite]).real, axis=1)
+        held = acceleration <= HELD_TOL
+        stable = held & (max_re < -EIG_TOL)
+    return PlantVerdict(acceleration, held, max_re, stable)

@@ -18,6 +18,7 @@ from sipctl.plots.common import (
     new_figure,
     pair,
     pixel_cells,
+    wrapped,
 )
 
 
@@ -86,22 +87,120 @@ def basin_figure(res, starts: Sequence[tuple[Sequence[float], str]] = ()) -> Fig
     return fig
 
 
+CAUSE_STYLE = {  # marker, colour of each cause of sipctl.sweeps.CAUSES in the robustness figure
+    "settled": ("o", "tab:green"), "no equilibrium at q_d": ("s", "tab:purple"),
+    "q_d not stabilised": ("x", "tab:red"), "diverged or failed": ("D", "black"),
+    "not settled by t_final": ("^", "tab:orange")}
+
+
+def _span(v: np.ndarray, pad: float = 0.04) -> tuple[float, float]:
+    """Axis limits around the finite values ``v``."""
+    v = v[np.isfinite(v)]
+    lo, hi = (float(v.min()), float(v.max())) if v.size else (0.0, 1.0)
+    d = (hi - lo) * pad or 0.5 * max(abs(lo), 1.0)
+    return lo - d, hi + d
+
+
+def _feature_label(name: str) -> str:
+    return {"k/(m g l)": r"$k / (m g l)$", "beta": r"$\beta$"}.get(name, f"${name}$")
+
+
 def robustness_figure(res) -> Figure:
-    """``sipctl sweep robustness``: distributions of RMSE and cost over mismatched plants."""
-    fig = new_figure(10, 3.6)
-    axes = fig.subplots(1, 3)
-    d = res.status > 0
-    for ax, data, label in ((axes[0], res.rmse[d, 0], r"RMSE $\theta_0$ [rad]"),
-                            (axes[1], res.rmse[d, 1], r"RMSE $\theta_1$ [rad]"),
-                            (axes[2], res.cost[d], r"cost $|\int \tau\, dt|$ [N m s]")):
-        ax.hist(data[np.isfinite(data)], bins=20, color="tab:blue", alpha=0.8)
-        ax.set_xlabel(label)
-    axes[0].set_ylabel("plants")
+    """``sipctl sweep robustness``: which plants the controller holds, and why the others fail.
+
+    Top left: every plant at its ``k/(m g l)`` (the stiffness ratio of the closed-loop bound)
+    and the sampled parameter that, after it, best separates success from failure
+    (:meth:`~sipctl.sweeps.plant_mismatch.RobustnessResult.separation`), marked by its cause
+    (:data:`sipctl.sweeps.CAUSES`); the solid line is the exact stability boundary over those
+    axes (the zero level of the generated linearisation's largest real eigenvalue, the other
+    parameters nominal), the dashed one IDA-PBC's ``k = k_min = m g l / 10`` of the generated
+    ``stability_boundary`` (``sipctl stability``). Top right: the failures by cause. Bottom: the
+    success rate binned over each feature, ordered by how well it separates."""
+    from sipctl.sweeps import CAUSES
+
     meta = res.meta
+    d = res.status > 0
+    features, order = res.features(), list(res.separation())
+    fig = new_figure(12, 8.2)
+    rows = fig.add_gridspec(2, 1, height_ratios=[2.3, 1])
+    top, bottom = rows[0].subgridspec(1, 2, width_ratios=[2.2, 1]), rows[1].subgridspec(1, len(order))
+    side = top[1].subgridspec(2, 1, height_ratios=[1.3, 1])
+    ax, bars, key = fig.add_subplot(top[0]), fig.add_subplot(side[0]), fig.add_subplot(side[1])
+    x_name = "k/(m g l)"
+    y_name = next(n for n in order if n != x_name)
+    x, y = features[x_name], features[y_name]
+    for code, name in enumerate(CAUSES[1:], start=1):
+        sel = d & (res.cause == code)
+        if sel.any():
+            marker, color = CAUSE_STYLE[name]
+            ax.plot(x[sel], y[sel], marker, color=color, ms=4.5 if marker != "x" else 5, alpha=0.75,
+                    ls="none", mfc=color if marker in "x^" else "none" if code > 1 else color,
+                    label=f"{name} ({int(sel.sum())})")
+    (x_lo, x_hi), (y_lo, y_hi) = _span(x[d]), _span(y[d])
+    k_min = res.k_min_ratio()
+    if y_name in ("k", "m"):  # over these axes the linearisation's boundary is exact for every plant
+        rx, ry = np.linspace(x_lo, x_hi, 241), np.linspace(y_lo, y_hi, 61)
+        if k_min is not None and x_lo < k_min < x_hi:  # crowd towards the asymptote
+            rx = np.unique(np.r_[rx, k_min + (x_hi - k_min) * np.geomspace(1e-6, 1e-2, 40)])
+        v = res.stability_grid(y_name, rx, ry)
+        margin = np.where(v.held, v.max_real_eig, np.nan).reshape(ry.size, rx.size)
+        if np.any(margin < 0) and np.any(margin > 0):
+            ax.contour(rx, ry, margin, levels=[0.0], colors="black", linewidths=1.4)
+            ax.plot([], [], "-", color="black", lw=1.4,
+                    label="exact boundary (linearisation (23))")
+    if k_min is not None and x_lo < k_min < x_hi:
+        ax.axvline(k_min, color="black", ls="--", lw=0.9,
+                   label=f"$k = m g l / 10$ ({k_min:g}): no $K_P$ holds left")
+    ax.set_xlim(x_lo, x_hi)
+    ax.set_ylim(y_lo, y_hi)
+    ax.set_xlabel(rf"plant {_feature_label(x_name)}")
+    ax.set_ylabel(rf"plant {_feature_label(y_name)}")
+    ax.grid(True, alpha=0.25)
+
+    counts = np.bincount(res.cause[d], minlength=len(CAUSES))[1:]
+    names = list(CAUSES[1:])
+    bars.barh(np.arange(len(names)), counts, color=[CAUSE_STYLE[n][1] for n in names])
+    for i, c in enumerate(counts):
+        bars.annotate(f"{c}", (c, i), xytext=(3, 0), textcoords="offset points", va="center", fontsize=8)
+    bars.set_yticks(np.arange(len(names)), names, fontsize=8)
+    bars.invert_yaxis()
+    bars.set_xlim(0, 1.18 * max(1, counts.max()))
+    bars.set_xlabel("plants")
+    bars.set_title("how each run ended", fontsize=9)
+    handles, labels = ax.get_legend_handles_labels()  # the scatter's key, where the bars leave room
+    key.axis("off")
+    key.legend(handles, labels, fontsize=8, loc="center", frameon=False)
+
+    separation = res.separation()
+    for j, name in enumerate(order):
+        a = fig.add_subplot(bottom[j])
+        v = features[name][d]
+        ok = res.success[d]
+        finite = np.isfinite(v)
+        if finite.any() and np.ptp(v[finite]) > 0:
+            edges = np.linspace(v[finite].min(), v[finite].max(), 11)
+            idx = np.clip(np.digitize(v[finite], edges) - 1, 0, 9)
+            n_bin = np.bincount(idx, minlength=10)
+            rate = np.bincount(idx, weights=ok[finite], minlength=10) / np.maximum(n_bin, 1)
+            a.bar(edges[:-1], 100 * np.where(n_bin > 0, rate, np.nan), width=np.diff(edges), align="edge",
+                  color="tab:green", alpha=0.7, edgecolor="white")
+            if name == x_name and k_min is not None:
+                a.axvline(k_min, color="black", ls="--", lw=0.9)
+        a.set_ylim(0, 105)
+        a.set_xlabel(_feature_label(name))
+        a.set_title(f"separation |2 AUC - 1| = {separation[name]:.2f}" if j == 0 else
+                    f"separation {separation[name]:.2f}", fontsize=8)
+        a.tick_params(labelsize=7)
+        if j == 0:
+            a.set_ylabel("settled [%]")
+        else:
+            a.set_yticklabels([])
     rate = float(res.success[d].mean()) if d.any() else 0.0
-    fig.suptitle(f"Robustness, {_gains_text(meta['controller'], meta['gains'])}: m, D, k, beta within "
-                 f"+-{100 * meta['spread']:g}%, "
-                 f"{int(d.sum())} plants, success {100 * rate:.1f}%", fontsize=10)
+    who = _gains_text(meta["controller"], meta["gains"])
+    fig.suptitle(wrapped(f"Robustness, {who}, $q_d$ = {pair(meta['q_d'])}: "
+                 f"{int(d.sum())} plants, m, D, k, $\\beta$ each x (1 + {meta['spread']:g} u), u ~ U(-1, 1) "
+                 f"independently; {100 * rate:.1f} % settle within {meta['tol']:g} rad by "
+                 f"{meta['t_final']:g} s", 11.5, 10), fontsize=10)
     return fig
 
 

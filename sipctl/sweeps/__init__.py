@@ -12,6 +12,10 @@ from sipctl._lazy import attach
 
 STUDY_CONTROLLERS = ("ida-pbc", "pd", "fl", "lqr")  # the paper's three laws and the LQR design
 TORQUE_BUDGETS = (1.0, 2.0, 3.0, 4.0, 5.0, 10.0, 20.0, 50.0)  # N m: sweep budget's limits
+# Why a run of a robustness sweep ended as it did (its ``cause``; the first that applies, in this
+# order after "pending" and "settled"; sipctl.sweeps.plant_mismatch.failure_causes):
+CAUSES = ("pending", "settled", "no equilibrium at q_d", "q_d not stabilised", "diverged or failed",
+          "not settled by t_final")
 
 __getattr__, __dir__ = attach(__name__, {
     "basin": "sipctl.sweeps.basin_of_attraction:basin",

@@ -38,10 +38,11 @@ from sipctl import io
 from sipctl.errors import ClusterLost, ParameterError
 from sipctl.model.catalogue import catalogue
 from sipctl.simulation.pool import STATUS
+from sipctl.sweeps import CAUSES
 
 FORMAT_VERSION = 2
 SUFFIXES = (".npz",)  # what a sweep file's name ends in (io.check_suffix)
-CODES = {"status": STATUS}  # integer codes -> meaning, stored as "<name>_codes"
+CODES = {"status": STATUS, "cause": CAUSES}  # integer codes -> meaning, stored as "<name>_codes"
 
 
 def columns() -> dict[str, tuple[str, ...]]:
@@ -325,8 +326,9 @@ def invariants(meta: dict, results: dict[str, np.ndarray]) -> Iterator[tuple[str
     pending, done); ``final_error``, ``rmse``, ``cost`` and ``peak_torque`` are finite and
     ``>= 0``, the peak torque at most the run's ``tau_max`` (the applied torque is clipped to
     it); ``reached`` and ``success`` only for runs that are ok; ``time_to_reach`` within ``[0,
-    t_final]`` exactly when ``reached``, else NaN; a delay study's bracket is one a bisection
-    on ``[0, d_max]`` ends with (:func:`sipctl.sweeps.sampled.bisect_delay`)."""
+    t_final]`` exactly when ``reached``, else NaN; a robustness sweep's ``cause`` is one of
+    :data:`sipctl.sweeps.CAUSES`, ``settled`` exactly when ``success``; a delay study's bracket
+    is one a bisection on ``[0, d_max]`` ends with (:func:`sipctl.sweeps.sampled.bisect_delay`)."""
     status = results["status"]
     codes = (0, 1) if meta.get("sweep") == "delay" else tuple(range(len(STATUS)))
     yield "status", ~np.isin(status, codes), "a code of " + ", ".join(f"{c} ({STATUS[c]})" for c in codes)
@@ -352,6 +354,11 @@ def invariants(meta: dict, results: dict[str, np.ndarray]) -> Iterator[tuple[str
             yield "time_to_reach", done & reached & ~((t >= 0) & (t <= horizon)), \
                 f"a settling time within [0, {horizon:g}] s for a run that reached q_d"
         yield "time_to_reach", done & ~reached & ~np.isnan(t), "NaN for a run that did not reach q_d"
+    if "cause" in results and "success" in results:  # a robustness sweep: why each run ended so
+        cause = results["cause"]
+        yield "cause", done & ~np.isin(cause, range(1, len(CAUSES))), "a cause of a finished run"
+        yield "cause", done & ((cause == 1) != results["success"]), \
+            "'settled' exactly for a run that succeeded"
     if meta.get("sweep") == "delay":
         yield from _delay_invariants(float(meta["d_max"]), results, done)
 
