@@ -353,7 +353,7 @@ def _sweep_parser(sub) -> None:
                          help="Monte-Carlo over mismatched plants; the controller keeps its nominal model",
                          description="Monte-Carlo over mismatched plants; the controller keeps its nominal "
                                      "model. Each run ends with a cause: " + ", ".join(CAUSES[1:]) + " (the "
-                                     "first that applies; README, Sweeps).")
+                                     "first that applies; README, What a result means).")
     _controller_args(r)
     r.add_argument("--spread", metavar="X", default="0.1",
                    help="relative spread: each of m, D, k, beta of each plant is its nominal value times "
