@@ -31,10 +31,10 @@ from sipctl._lazy import attach
 
 __version__ = "0.1.0"
 
-_API = {name: f"sipctl.api:{name}" for name in ("compare", "equilibria", "optimal", "scenarios", "simulate",
-                                                 "stability", "sweep_basin", "sweep_budget", "sweep_delay",
-                                                 "sweep_gains", "sweep_noise", "sweep_robustness",
-                                                 "yardstick")}
+_API = {name: f"sipctl.api:{name}" for name in ("assess", "compare", "equilibria", "optimal", "reproduce",
+                                                 "scenarios", "simulate", "stability", "sweep_basin",
+                                                 "sweep_budget", "sweep_delay", "sweep_gains", "sweep_noise",
+                                                 "sweep_robustness", "yardstick")}
 _SUBPACKAGES = {name: f"sipctl.{name}" for name in
                 ("api", "angles", "cli", "comparison", "control", "errors", "export", "io", "laws", "limits",
                  "metrics", "model", "ocp", "outputs", "paper", "params", "plots", "presets", "settings",

@@ -394,3 +394,43 @@ def yardstick(*, k: float | str = 1.0, t_final: float | str | None = None, tau_g
                         pareto_horizons=tuple(v for v in numbers(pareto_horizons, "pareto_horizons")),
                         pareto_tau=numbers(pareto_tau, "pareto_tau"),
                         workers=parse_integer(workers, "workers", minimum=1), out_dir=out, progress=progress)
+
+
+def reproduce(out: str | Path = "results", *, t_final: float | str = PAPER_HORIZON_S, dt: float | str = 0.01,
+              rtol: float | str | None = None, integrator: str | None = None, study: str = "standard",
+              yardstick: bool = False, workers: int | str | None = None,
+              progress: Callable[[str], None] | None = None):
+    """Table I and Fig. 5 to the horizon, Figs. 2-5 and ``out/report.md`` with the Sec. IV-C
+    study: ``sipctl reproduce`` (:func:`sipctl.paper.reproduce.reproduce`); ``rtol`` is also
+    ``atol``, ``workers`` (default: every core) runs the yardstick's solves."""
+    from sipctl import settings as run
+    from sipctl.paper.reproduce import reproduce as run_all
+    from sipctl.sweeps.sampled import default_workers
+
+    rtol = run.DEFAULTS["rtol"] if rtol is None else rtol
+    integrator = run.DEFAULTS["integrator"] if integrator is None else integrator
+    t_final, dt, rtol = (parse_number(v, n) for v, n in ((t_final, "t_final"), (dt, "dt"), (rtol, "rtol")))
+    run.resolve({"t_final": t_final, "dt": dt, "rtol": rtol, "integrator": integrator})  # checked as a run's
+    workers = default_workers() if workers is None else parse_integer(workers, "workers", minimum=1)
+    return run_all(out, t_final=t_final, dt=dt, integrator=integrator, rtol=rtol, study=study,
+                   yardstick=yardstick, workers=workers, progress=progress)
+
+
+def assess(out: str | Path | None = "assessment", *, k: float | str = 1.0, tau_max=None, control_rate=None,
+           delay=None, noise_std=None, seed=None, quantize=None, t_final: float | str = PAPER_HORIZON_S,
+           budget_grid=(7, 7), studies: bool = True, workers: int | str = 1,
+           progress: Callable[[str], None] | None = None):
+    """The four controllers under ideal and realistic conditions, with the budget and delay
+    studies: ``sipctl assess`` (:func:`sipctl.paper.assessment.assess`). The realistic set's
+    ``tau_max``, ``control_rate``, ``delay``, ``noise_std``, ``seed``, ``quantize`` default
+    (``None``) to :data:`sipctl.paper.assessment.REALISTIC`'s, as on the command line."""
+    from sipctl.paper.assessment import REALISTIC, check_conditions
+    from sipctl.paper.assessment import assess as run_all
+
+    real = REALISTIC.settings()
+    given = {"tau_max": tau_max, "control_rate": control_rate, "noise_std": noise_std, "seed": seed,
+             "quantize": quantize, "delay": delay}
+    realistic = check_conditions(**{n: real.get(n) if v is None else v for n, v in given.items()})
+    return run_all(out, k=parse_number(k, "k"), realistic=realistic, t_final=parse_number(t_final, "t_final"),
+                   studies=studies, budget_grid=parse_grid(budget_grid, "budget_grid"),
+                   workers=parse_integer(workers, "workers", minimum=1), progress=progress)

@@ -221,16 +221,11 @@ def _stability(args: argparse.Namespace) -> int:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from sipctl.angles import parse_number
-    from sipctl.paper.reproduce import reproduce
-    from sipctl.settings import resolve
+    from sipctl import api
 
-    t_final, dt, rtol = (parse_number(v, n) for v, n in ((args.t_final, "t_final"), (args.dt, "dt"),
-                                                          (args.rtol, "rtol")))
-    resolve({"t_final": t_final, "dt": dt, "rtol": rtol, "integrator": args.integrator})  # validate
-    rep = reproduce(args.out, t_final=t_final, dt=dt, integrator=args.integrator, rtol=rtol, study=args.study,
-                    yardstick=args.yardstick, workers=default_workers(),
-                    progress=lambda text: progress.status(f"sipctl reproduce: {text}"))
+    rep = api.reproduce(args.out, t_final=args.t_final, dt=args.dt, integrator=args.integrator,
+                        rtol=args.rtol, study=args.study, yardstick=args.yardstick,
+                        progress=lambda text: progress.status(f"sipctl reproduce: {text}"))
     print(rep.out_dir / "report.md")
     if not rep.ok:
         bad = ", ".join(n for n, (_, t) in rep.runs.items() if not t.ok)
@@ -304,17 +299,13 @@ def _yardstick(args: argparse.Namespace) -> int:
 
 
 def _assess(args: argparse.Namespace) -> int:
-    from sipctl.angles import parse_grid, parse_number
-    from sipctl.paper.assessment import assess, check_conditions
+    from sipctl import api
 
-    realistic = check_conditions(args.tau_max, args.control_rate, args.noise_std, args.seed, args.quantize,
-                                 args.delay)
-    k = parse_number(args.k, "k")
-    grid = parse_grid(args.budget_grid, "budget_grid")
-    workers = _workers(args)
-    res = assess(args.out, k=k, realistic=realistic, t_final=parse_number(args.t_final, "t_final"),
-                 studies=not args.no_studies, budget_grid=grid, workers=workers,
-                 progress=lambda text: progress.status(f"sipctl assess: {text}"))
+    res = api.assess(args.out, k=args.k, tau_max=args.tau_max, control_rate=args.control_rate,
+                     delay=args.delay, noise_std=args.noise_std, seed=args.seed, quantize=args.quantize,
+                     t_final=args.t_final, budget_grid=args.budget_grid, studies=not args.no_studies,
+                     workers=_workers(args),
+                     progress=lambda text: progress.status(f"sipctl assess: {text}"))
     if args.json:
         _print_json(res.to_dict())
     else:
