@@ -18,13 +18,13 @@ API = {"simulate": "sipctl.simulate", "compare": "sipctl.compare", "scenarios": 
        "equilibria": "sipctl.equilibria", "stability": "sipctl.stability", "reproduce": "sipctl.reproduce",
        "assess": "sipctl.assess", "optimal": "sipctl.optimal", "yardstick": "sipctl.yardstick",
        "export": "sipctl.export.export",
-       **{f"sweep {s}": f"sipctl.sweep_{s}"
+       **{f"sweep {s}": "sipctl." + f"sweep_{s}"  # sipctl.sweep_basin, ...
           for s in ("basin", "gains", "robustness", "budget", "delay", "noise")}}
 
 # what only the command line needs; in Python: the result's methods, or nothing
 CLI_ONLY = {"help": "-", "verbosity": "`logging` (the `sipctl` logger)", "json": "the result's `.to_dict()`",
             "plot": "the result's `.plot()` (a Matplotlib figure)", "animate": "`sipctl.plots.animate`",
-            "shape": "`sipctl.plots.shape`", "size": "`sipctl.plots.animate(size=)`"}
+            "shape": "`sipctl.plots.shape_plot`", "size": "`size=` of `sipctl.plots.animate`"}
 CLI_ONLY_IN = {("out", "simulate"): "`sipctl.io.write_trajectory`",
                ("out", "optimal"): "`sipctl.io.write_trajectory`",
                ("out", "sweep gains"): "the result's `.to_dict()`", ("workers", "reproduce"): "-"}

@@ -110,9 +110,9 @@ def _settings(controller: str, k: float) -> tuple[dict, list[str]]:
 
 def run_one(settings: dict) -> dict:
     """One run of the assessment (a job for :func:`sipctl.sweeps.sampled.execute`): its figures."""
-    from sipctl.api import simulate
+    from sipctl import settings as run
 
-    tr = simulate(**settings)
+    tr = run.execute(run.resolve(settings))  # what sipctl.simulate does
     return {"status": tr.status, "settled": bool(tr.reached), "settle_time_s": tr.settle_time,
             "rmse": [float(v) for v in tr.rmse], "cost": tr.control_cost,
             "tau_squared": tr.effort,
