@@ -24,6 +24,7 @@ from sipctl.errors import OutputError, ParameterError
 from sipctl.export import cexport
 from sipctl.model import generated
 from sipctl.model.catalogue import model
+from tests.helpers import ROOT
 
 CC, MAKE = cexport.toolchain()
 MISSING = "C compiler (cc, gcc, clang)" if CC is None else "make"
@@ -149,6 +150,12 @@ def test_float_export_computes_in_float_and_reports_the_loss(exports):
     # really single precision (a double law would be exact), and within the documented tolerance
     assert 1e-7 < loss["max_rel_error"] < man["tolerance"]["rel"]
     assert f"{loss['max_abs_error']:.3g} N m" in (package / "README.md").read_text()
+    # the project README's export table says the same (issue 22, point 11: it said 1.7e-3 N m,
+    # measured on the generated code of before the 72-node rule and the 128 vectors)
+    rel = f"{loss['max_rel_error']:.1e}".replace("e-0", "e-")
+    row = "| FL (quadrature, `B~` and its Schur complement) |"
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    assert row in readme and f"| max {loss['max_abs_error']:.2g} N m, {rel} relative |" in readme.split(row)[1][:80]
     header = (package / "sip_fl.h").read_text()
     assert "float sip_fl_tau(const float q[2], const float qd[2], const float q_ref[2]" in header
     # no arithmetic is promoted to double: -Wdouble-promotion finds nothing in the law
