@@ -1,7 +1,12 @@
 """The README's Python examples run as written (issue 10: a notebook-style example that runs
-as a test)."""
+as a test), and its numbers are what their commands give (issue 22, point 11)."""
 
+import functools
 import re
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import pytest
 
 from tests.helpers import ROOT
 
@@ -40,13 +45,6 @@ def test_the_readme_python_examples_run(tmp_path, monkeypatch):
 # included, collapsed), so a number that goes stale fails here with the line to fix. Numbers
 # too costly to compute in the suite (benchmarks, timings, studies of minutes) say in the README
 # which command and file hold them; the claims of MEASURED check that the file says the same.
-
-import functools  # noqa: E402
-from collections.abc import Callable  # noqa: E402
-from dataclasses import dataclass  # noqa: E402
-
-import pytest  # noqa: E402
-
 
 def flat(text: str) -> str:
     return " ".join(text.split())
@@ -131,33 +129,46 @@ def export_facts() -> dict:
     return {"n": len(cexport.reference_vectors(cexport.law("pd"))), "nodes": nodes and nodes[1]}
 
 
+ROW = " / ".join(["{%s0:.4f}", "{%s1:.4f}", "{%sc:.4f}"])  # RMSE theta0 / RMSE theta1 / cost
+ROW4 = ROW.replace(".4f", ".4g")  # the emulation's: as report.md prints it
+LQR_ROW = ("{l%ds:.3g} s | {l%dc:.%dg} N m s | {l%dp:.2g} N m | {i%ds:.3g} s | {i%dc:.%dg} N m s |"
+           " {i%dp:.%dg} N m |")
+TAU_MAX_ROWS = ("none (the paper's)", "100 N m", "20 N m", "5 N m", "2 N m", "1 N m")
+
+
+def controllers(row: str) -> str:
+    return " | ".join(row % (c, c, c) for c in ("ida", "pd", "fl")) + " |"
+
+
+def lqr_row(i: int, start: str, digits: tuple[int, int, int]) -> str:
+    lc, ic, ip = digits
+    return f"| {i}, `{start}` | " + LQR_ROW % (i, i, lc, i, i, i, ic, i, ip)
+
+
 CLAIMS = [
     Claim("sec4c-ours", "sipctl reproduce (report.md, first table)",
-          "| ours: 60 s, uniform 0.01 s, Radau IIA 1e-6 | {ida0:.4f} / {ida1:.4f} / {idac:.4f} | "
-          "{pd0:.4f} / {pd1:.4f} / {pdc:.4f} | {fl0:.4f} / {fl1:.4f} / {flc:.4f} |", sec4c_row),
+          "| ours: 60 s, uniform 0.01 s, Radau IIA 1e-6 | " + controllers(ROW), sec4c_row),
     Claim("sec4c-settling", "sipctl reproduce (report.md, first table)",
           "the slowest (Table I test 2, which is Fig. 5's IDA-PBC run) at {ida_settle:.3g} s, "
           "PD at {pd_settle:.3g} s, FL at {fl_settle:.3g} s", sec4c_row),
     Claim("sec4c-costs", "sipctl reproduce (report.md, first table)",
           "cost PD < FL < IDA-PBC ({flc:.3g} against {idac:.3g})", sec4c_row),
     Claim("sec4c-ode45", "sipctl reproduce (report.md, Sec. IV-C study (b), T = 50 s)",
-          "| MATLAB `ode45` defaults, its own output points, T = 50 s (emulated) | {ida0:.4g} / {ida1:.4g} / "
-          "{idac:.4g} | {pd0:.4g} / {pd1:.4g} / {pdc:.4g} | {fl0:.4g} / {fl1:.4g} / {flc:.4g} |", ode45_row),
+          "| MATLAB `ode45` defaults, its own output points, T = 50 s (emulated) | " + controllers(ROW4),
+          ode45_row),
     Claim("sec4c-ode45-grid", "sipctl reproduce (report.md, Sec. IV-C study (c))",
           "on a 0.01 s grid it gives {ida0:.4g} / {ida1:.4g} (IDA-PBC)", lambda: ode45_row(t_eval=True)),
     Claim("settle-table1-2", "sipctl simulate --scenario table1-2 --json",
           "IDA-PBC) settle at {ida_settle:.3g} s, so `reproduce`", sec4c_row),
-    Claim("lqr-table", "sipctl simulate --scenario table1-N [--controller state-feedback --K ...] --t-final 60",
-          "| 1, `[pi/4, -pi/4]` | {l1s:.3g} s | {l1c:.3g} N m s | {l1p:.2g} N m | {i1s:.3g} s | {i1c:.3g} N m s | "
-          "{i1p:.2g} N m | | 2, `q_sv` | {l2s:.3g} s | {l2c:.3g} N m s | {l2p:.2g} N m | {i2s:.3g} s | "
-          "{i2c:.3g} N m s | {i2p:.3g} N m | | 3, `[2 pi, -6 pi]` | {l3s:.3g} s | {l3c:.2g} N m s | {l3p:.2g} N m | "
-          "{i3s:.3g} s | {i3c:.1g} N m s | {i3p:.3g} N m |", lqr_table),
-    Claim("lqr-example", "the Python example of python-control", "# {l1s:.3g} against {i1s:.3g} s", lqr_table),
+    Claim("lqr-table", "sipctl simulate --scenario table1-N [--controller state-feedback --K ...]"
+                       " --t-final 60",
+          " ".join((lqr_row(1, "[pi/4, -pi/4]", (3, 3, 2)), lqr_row(2, "q_sv", (3, 3, 3)),
+                    lqr_row(3, "[2 pi, -6 pi]", (2, 1, 3)))), lqr_table),
+    Claim("lqr-example", "the Python example of python-control", "# {l1s:.3g} against {i1s:.3g} s",
+          lqr_table),
     Claim("tau-max-table", "sipctl simulate --scenario S --t-final 60 --tau-max X",
-          "| none (the paper's) | {r0c0} | {r0c1} | {r0c2} | {r0c3} | {r0c4} | "
-          "| 100 N m | {r1c0} | {r1c1} | {r1c2} | {r1c3} | {r1c4} | | 20 N m | {r2c0} | {r2c1} | {r2c2} | {r2c3} | "
-          "{r2c4} | | 5 N m | {r3c0} | {r3c1} | {r3c2} | {r3c3} | {r3c4} | | 2 N m | {r4c0} | {r4c1} | {r4c2} | "
-          "{r4c3} | {r4c4} | | 1 N m | {r5c0} | {r5c1} | {r5c2} | {r5c3} | {r5c4} |", tau_max_table),
+          " ".join(f"| {name} | " + " | ".join(f"{{r{j}c{i}}}" for i in range(5)) + " |"
+                   for j, name in enumerate(TAU_MAX_ROWS)), tau_max_table),
     Claim("kp-bounds", "sipctl stability --k 1 --json, sipctl stability --k 2 --json",
           "`K_P > {k1:.4g}` for `k = 1` and `K_P > {k2:.3g}` for `k = 2`", stability_bounds),
     Claim("export-vectors", "sipctl export --json (vectors)", "`vectors_<c>.h/.csv` ({n} reference vectors",
@@ -176,7 +187,8 @@ def test_the_readme_says_what_its_command_gives(claim):
         n = max((i for i in range(1, len(words)) if " ".join(words[:i]) in text), default=0)
         at = text.find(" ".join(words[:n])) if n else -1
         reads = text[at:at + len(expected) + 20] if n else "(no text like it)"
-        pytest.fail(f"README.md is stale: `{claim.command}` gives\n  {expected}\nwhere the README reads\n  {reads}")
+        pytest.fail(f"README.md is stale: `{claim.command}` gives\n  {expected}\nwhere the README"
+                    f" reads\n  {reads}")
 
 
 @dataclass(frozen=True)
@@ -198,24 +210,33 @@ MEASURED = [
         "| Python callable tau(t, x) (scipy-radau) | 0.4172 | 35.9 | 0.00033 | (6655 calls) |",
         "| Python callable tau(t, x) (scipy-lsoda) | 0.07379 | 6.35 | 0.014 | (2528 calls) |",
         "| Python callable tau(t, x) (scipy-bdf) | 0.3192 | 27.5 | 0.017 | (3180 calls) |",
-        "A new law's first use: building its CasADi functions 0.96 s, generating and compiling their C 4.7 s")),
+        "A new law's first use: building its CasADi functions 0.96 s, generating and compiling"
+        " their C 4.7 s")),
     Measured("benchmarks/results.md",
-             "| Table I test 2, 10 s | 9.8 ms (9e-9); 6.3 ms at rtol 1e-5 (1.3e-7) | 0.66 s, LSODA 1e-8 (4.6e-7) | 67x; 105x |",
-             "| table1-2 | 0.0098 | 9.1e-09 | 0.658 | 4.6e-07 | solve_ivp LSODA, rtol = atol = 1e-08, FD Jacobian "
+             "| Table I test 2, 10 s | 9.8 ms (9e-9); 6.3 ms at rtol 1e-5 (1.3e-7) | 0.66 s, LSODA"
+             " 1e-8 (4.6e-7) | 67x; 105x |",
+             "| table1-2 | 0.0098 | 9.1e-09 | 0.658 | 4.6e-07 | solve_ivp LSODA, rtol = atol ="
+             " 1e-08, FD Jacobian "
              "| **67x** | 0.0063 (rtol 1e-05, error 1.3e-07) | **105x** |"),
     Measured("benchmarks/results.md",
-             "| Fig. 5 PD, 10 s | 5.6 ms (9e-9); 4.1 ms at rtol 1e-5 (4.3e-7) | 0.43 s, LSODA 1e-9 (1.4e-7) | 76x; 103x |",
-             "| fig5-pd | 0.0056 | 9.1e-09 | 0.426 | 1.4e-07 | solve_ivp LSODA, rtol = atol = 1e-09, FD Jacobian "
+             "| Fig. 5 PD, 10 s | 5.6 ms (9e-9); 4.1 ms at rtol 1e-5 (4.3e-7) | 0.43 s, LSODA 1e-9"
+             " (1.4e-7) | 76x; 103x |",
+             "| fig5-pd | 0.0056 | 9.1e-09 | 0.426 | 1.4e-07 | solve_ivp LSODA, rtol = atol ="
+             " 1e-09, FD Jacobian "
              "| **76x** | 0.0041 (rtol 1e-05, error 4.3e-07) | **103x** |"),
     Measured("benchmarks/results.md",
-             "| Fig. 5 FL, 10 s | 3.0 ms (1.8e-8); 2.6 ms at rtol 1e-5 (3.4e-7) | 0.12 s, LSODA 1e-7 (2.1e-7) | 40x; 46x |",
-             "| fig5-fl | 0.0030 | 1.8e-08 | 0.118 | 2.1e-07 | solve_ivp LSODA, rtol = atol = 1e-07, FD Jacobian "
+             "| Fig. 5 FL, 10 s | 3.0 ms (1.8e-8); 2.6 ms at rtol 1e-5 (3.4e-7) | 0.12 s, LSODA"
+             " 1e-7 (2.1e-7) | 40x; 46x |",
+             "| fig5-fl | 0.0030 | 1.8e-08 | 0.118 | 2.1e-07 | solve_ivp LSODA, rtol = atol ="
+             " 1e-07, FD Jacobian "
              "| **40x** | 0.0026 (rtol 1e-05, error 3.4e-07) | **46x** |"),
     Measured("benchmarks/results.md", "| 73.5 s, 136 runs/s | 1.70 runs/s (extrapolated) | 80x |",
-             "| sipctl basin | 136 | 73.5 | | baseline looped | 1.70 | 5893 (extrapolated) | Ratio: **80x**."),
+             "| sipctl basin | 136 | 73.5 | | baseline looped | 1.70 | 5893 (extrapolated) | Ratio:"
+             " **80x**."),
     Measured("benchmarks/results.md", "| `sipctl simulate --scenario table1-2 --json`, warm cache | 0.33 s |",
              "warm caches: **0.33 s**"),
-    Measured("benchmarks/results.md", "| `make derive` (23 proofs + code generation) | 34 s |", "34.3 s (ok: True)"),
+    Measured("benchmarks/results.md", "| `make derive` (23 proofs + code generation) | 34 s |",
+             "34.3 s (ok: True)"),
     Measured("benchmarks/results.md", "with 5,759 right-hand sides and 498 Jacobians for 757 steps",
              "| table1-2 | 757 / 35 | 1666 | 5759 | 498 |"),
     Measured("benchmarks/results.md", "the process's CPU time was 1.59 x its wall time in the last run",
@@ -223,9 +244,11 @@ MEASURED = [
     Measured("benchmarks/results.md", "6 of the 10,000 starts are reported diverged", "[0, 9994, 6, 0]"),
     Measured("benchmarks/nmpc.md", "the RTI solve takes 3.31 ms (median), 4.34 ms (p99), 14.7 ms at most",
              "| 3.31 | 4.34 | 14.7 | 14.7 | 0 | yes | 2.4 | 1.2859 |"),
-    Measured("benchmarks/nmpc.md", "warm-started IPOPT to convergence takes 16.3 ms (median), 600 of its 601 solves",
+    Measured("benchmarks/nmpc.md", "warm-started IPOPT to convergence takes 16.3 ms (median), 600"
+                                   " of its 601 solves",
              "| 16.3 | 20.7 | 31.8 | 21.6 | 600 | no | 2.4 | 1.2798 |"),
-    Measured("benchmarks/nmpc.md", "differ by at most 0.046 rad in the angles (`int tau^2 dt` 1.2859 against 1.2798)",
+    Measured("benchmarks/nmpc.md", "differ by at most 0.046 rad in the angles (`int tau^2 dt`"
+                                   " 1.2859 against 1.2798)",
              "differ by at most 0.046 rad in the angles"),
 ]
 

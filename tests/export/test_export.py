@@ -155,7 +155,8 @@ def test_float_export_computes_in_float_and_reports_the_loss(exports):
     rel = f"{loss['max_rel_error']:.1e}".replace("e-0", "e-")
     row = "| FL (quadrature, `B~` and its Schur complement) |"
     readme = " ".join((ROOT / "README.md").read_text().split())
-    assert row in readme and f"| max {loss['max_abs_error']:.2g} N m, {rel} relative |" in readme.split(row)[1][:80]
+    said = readme.split(row)[1][:80] if row in readme else ""
+    assert f"| max {loss['max_abs_error']:.2g} N m, {rel} relative |" in said, said
     header = (package / "sip_fl.h").read_text()
     assert "float sip_fl_tau(const float q[2], const float qd[2], const float q_ref[2]" in header
     # no arithmetic is promoted to double: -Wdouble-promotion finds nothing in the law
