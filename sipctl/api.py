@@ -148,17 +148,17 @@ def _check_resume(out, resume: bool) -> None:
 
 def _sweep_spec(settings: dict, t_final, settle_tol, out, resume: bool, dask: str | None = None):
     from sipctl import settings as run
-    from sipctl.laws import PythonLaw
+    from sipctl.laws import Law, PythonLaw, shipment
 
     _check_resume(out, resume)
     spec = run.resolve({**settings, "t_final": t_final})
     if isinstance(spec.law, PythonLaw):
         raise ParameterError("sweeps run their batches in generated code: write the controller as a "
                              "sipctl.laws.Law, not a Python callable", "controller")
-    if dask and spec.law is not None:
-        raise ParameterError(f"dask workers have only the built-in controllers, not the law "
-                             f"{spec.controller}",
-                             "dask")
+    if dask and isinstance(spec.law, Law):
+        shipment(spec.law)  # the workers load it from its file or module: one made in Python is refused
+    elif dask and spec.law is not None:
+        raise ParameterError(f"dask workers run generated laws, not {spec.controller}", "dask")
     if spec.t_final == "auto":
         raise ParameterError("sweeps need a number for t_final, not 'auto'", "t_final")
     return spec, parse_number(settle_tol, "settle_tol")

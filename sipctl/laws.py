@@ -60,14 +60,15 @@ class Model:
     def __init__(self, params):
         info = model()
         self.params = params
+        self.used: set[str] = set()  # the roles of the generated functions the law called
         self.A = ca.DM(list(info.A))
         self.H = ca.DM([list(row) for row in info.H])
         for i, name in enumerate(info.parameter_names):
             setattr(self, name, params[i])
 
-    @staticmethod
-    def _f(role: str) -> ca.Function:
+    def _f(self, role: str) -> ca.Function:
         # CasADi graphs: they code-generate with the law
+        self.used.add(role)
         return generated.load(model().function_name(role), "serialized")
 
     def B(self, q):
@@ -181,13 +182,17 @@ class _GainSymbols(dict):
                              "(Law(..., gains=...) names them)", "gains")
 
 
-def _torque(law: Law, x: ca.SX, q_d: ca.SX, gains: ca.SX, believed: ca.SX) -> ca.SX:
+def _torque(law: Law, x: ca.SX, q_d: ca.SX, gains: ca.SX, believed: ca.SX, used: set | None = None) -> ca.SX:
     """``law``'s torque as one SX expression of the state ``x``, the target, its ``gains`` and
     the parameters it ``believed``; :class:`ParameterError` for anything else (whatever ``build``
-    raises, a CasADi dimension mismatch included, is said in one line, the error its cause)."""
+    raises, a CasADi dimension mismatch included, is said in one line, the error its cause).
+    ``used`` receives the roles of the model's functions that ``build`` called (``inertia``, ...)."""
     nq = model().n_q
     try:
-        tau = law.build(x[:nq], x[nq:], q_d, _GainSymbols(law, gains), Model(believed))
+        seen = Model(believed)
+        tau = law.build(x[:nq], x[nq:], q_d, _GainSymbols(law, gains), seen)
+        if used is not None:
+            used |= seen.used
     except ParameterError:
         raise
     except Exception as err:  # noqa: BLE001 - the user's code: any error is the law's
@@ -249,7 +254,7 @@ def closed_loop_functions(law: Law) -> list[ca.Function]:
     gains = ca.SX.sym("gains", len(law.gains))
 
     tau_model, tau_plant = (_torque(law, x, q_d, gains, p) for p in (model_params, params))
-    loop_in, names = [x, q_d, params, gains], ["x", "q_d", "params", "gains"]
+    loop_in, names = [x, q_d, params, gains], list(CTRL_INPUTS)
     drive_in, drive_names = [x, q_d, params, gains, model_params], list(radau.XDOT_INPUTS)
     actuator = generated.load(info.function_name("actuator"), "serialized")
     tau_applied = actuator(tau_plant, params)  # clip(tau, -tau_max, tau_max), as the plant applies it
@@ -270,6 +275,43 @@ def closed_loop_functions(law: Law) -> list[ca.Function]:
     loop, xdot_fn, jac_fn = (radau.switched(names_of[role], fns, box) for role, fns in built.items())
     ctrl = ca.Function(names_of["ctrl"], loop_in, [tau_plant], names, ["tau"])
     return [ctrl, loop, *radau.build_drivers(xdot_fn, law.name, jac_fn).values()]
+
+
+CTRL_INPUTS = ("x", "q_d", "params", "gains")  # the inputs of every ctrl_<name>, generated or a law's
+
+
+@cache
+def ctrl_function(law: Law) -> ca.Function:
+    """``ctrl_<name>`` of ``law`` alone, ``(x, q_d, params, gains) -> tau`` (the commanded
+    torque, SX), as :func:`closed_loop_functions` builds it, without the closed loop and its
+    integrators (a second, not ten): what ``sipctl export`` writes as C, and what says whether
+    two loads of a law are the same law (:func:`digest`)."""
+    info = model()
+    inputs = [ca.SX.sym("x", info.n_x), ca.SX.sym("q_d", info.n_q), ca.SX.sym("params", len(info.parameters)),
+              ca.SX.sym("gains", len(law.gains))]
+    tau = _torque(law, inputs[0], inputs[1], inputs[3], inputs[2])
+    return ca.Function(radau.function_names(law.name)["ctrl"], inputs, [tau], list(CTRL_INPUTS), ["tau"])
+
+
+@cache
+def model_functions_used(law: Law) -> tuple[str, ...]:
+    """The roles of the generated model functions (:class:`Model`: ``inertia``, ``gravity``,
+    ...) that ``law``'s torque calls, sorted: none means it evaluates no backbone integral."""
+    info = model()
+    used: set[str] = set()
+    _torque(law, ca.SX.sym("x", info.n_x), ca.SX.sym("q_d", info.n_q), ca.SX.sym("gains", len(law.gains)),
+            ca.SX.sym("params", len(info.parameters)), used)
+    return tuple(sorted(used))
+
+
+def digest(law: Law) -> str:
+    """The SHA-256 of ``law``'s definition: its name, gains, defaults and its torque as CasADi
+    serialises ``ctrl_<name>`` (:func:`ctrl_function`): equal for two loads of the same code,
+    in any process."""
+    import hashlib
+
+    text = repr((law.name, law.gains, law.defaults)) + ctrl_function(law).serialize()
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 # --- registry: compiled laws are controllers ------------------------------------------------
@@ -339,7 +381,20 @@ class PythonLaw:
         return tau
 
 
-_LOADED: dict[str, tuple] = {}  # the files FILE.py:NAME ran, by path: (mtime and size, module)
+_LOADED: dict[str, tuple] = {}  # the files FILE.py:NAME ran, by path: (the hash of their text, module)
+_ORIGINS: dict[int, tuple[Law, LawSource]] = {}  # id(law) -> the law and where it was loaded from
+
+
+@dataclass(frozen=True)
+class LawSource:
+    """Where a law of :func:`load_law` came from, as a Dask worker needs it to load the same law
+    (:func:`rebuild`): the ``reference`` (``FILE.py:NAME`` or ``module:NAME``), the file's text
+    (``None`` for a module: the worker imports it), and the law's :func:`digest`."""
+
+    reference: str
+    name: str
+    source: str | None
+    digest: str
 
 
 def is_reference(text: str) -> bool:
@@ -348,41 +403,44 @@ def is_reference(text: str) -> bool:
     return isinstance(text, str) and ":" in text and not text.startswith(":") and not text.endswith(":")
 
 
-def load_law(reference: str) -> Law:
-    """The :class:`Law` that ``reference`` names: ``path/to/file.py:NAME`` (the file is run as a
-    module of its own) or ``package.module:NAME`` (imported), where ``NAME`` is a ``Law`` or a
-    function of no arguments that returns one; :class:`ParameterError` in one line otherwise
-    (``--controller FILE.py:NAME`` on the command line)."""
+def _split(reference: str) -> tuple[str, str]:
+    where, _, name = reference.rpartition(":")
+    if not where or not name.isidentifier():
+        raise ParameterError(f"controller {reference!r}: give FILE.py:NAME or module:NAME", "controller")
+    return where, name
+
+
+def _module_of(reference: str, where: str, text: str | None):
+    """The module ``where`` of ``reference``: a file's ``text`` run as a module of its own (named
+    after the file's absolute path, once per text), or the module imported; the user's errors as
+    one :class:`ParameterError` line."""
     import hashlib
     import importlib
     import importlib.util
     from pathlib import Path
 
-    where, _, name = reference.rpartition(":")
-    if not where or not name.isidentifier():
-        raise ParameterError(f"controller {reference!r}: give FILE.py:NAME or module:NAME", "controller")
     try:
-        if where.endswith(".py"):
-            path = Path(where).expanduser()
-            if not path.is_file():
-                raise ParameterError(f"controller {reference!r}: no file {path}", "controller")
-            unique = "sipctl_user_law_" + hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:12]
-            stamp = (path.stat().st_mtime_ns, path.stat().st_size)
-            known = _LOADED.get(unique)
-            if known is not None and known[0] == stamp:  # the same file again: the same laws
-                module = known[1]
-            else:
-                spec = importlib.util.spec_from_file_location(unique, path)
-                module = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
-                spec.loader.exec_module(module)  # type: ignore[union-attr]
-                _LOADED[unique] = (stamp, module)
-        else:
-            module = importlib.import_module(where)
-    except ParameterError:
-        raise
+        if text is None:
+            return importlib.import_module(where)
+        path = Path(where).expanduser().absolute()
+        unique = "sipctl_user_law_" + hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:12]
+        stamp = hashlib.sha256(text.encode()).hexdigest()
+        known = _LOADED.get(unique)
+        if known is not None and known[0] == stamp:  # the same file again: the same laws
+            return known[1]
+        spec = importlib.util.spec_from_loader(unique, loader=None, origin=str(path))
+        module = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
+        module.__file__ = str(path)
+        exec(compile(text, str(path), "exec"), module.__dict__)  # noqa: S102 - the user's own law file
+        _LOADED[unique] = (stamp, module)
+        return module
     except Exception as err:  # the user's code: whatever it raises is reported in one line
         raise ParameterError(f"controller {reference!r}: loading {where} failed: {type(err).__name__}: "
                              f"{str(err).splitlines()[0] if str(err) else ''}", "controller") from None
+
+
+def _law_in(reference: str, module, name: str) -> Law:
+    where = reference.rpartition(":")[0]
     if not hasattr(module, name):
         raise ParameterError(f"controller {reference!r}: {where} has no {name}", "controller")
     obj = getattr(module, name)
@@ -396,3 +454,105 @@ def load_law(reference: str) -> Law:
         raise ParameterError(f"controller {reference!r}: {name} is a {type(obj).__name__}, not a sipctl.Law "
                              "(or a function returning one)", "controller")
     return obj
+
+
+def load_law(reference: str) -> Law:
+    """The :class:`Law` that ``reference`` names: ``path/to/file.py:NAME`` (the file is run as a
+    module of its own) or ``package.module:NAME`` (imported), where ``NAME`` is a ``Law`` or a
+    function of no arguments that returns one; :class:`ParameterError` in one line otherwise
+    (``--controller FILE.py:NAME`` on the command line). Where it came from is kept
+    (:func:`origin`), so that a Dask worker can load it the same way."""
+    from pathlib import Path
+
+    where, name = _split(reference)
+    text = None
+    if where.endswith(".py"):
+        path = Path(where).expanduser()
+        if not path.is_file():
+            raise ParameterError(f"controller {reference!r}: no file {path}", "controller")
+        try:
+            text = path.read_text()
+        except (OSError, UnicodeDecodeError) as err:
+            raise ParameterError(f"controller {reference!r}: cannot read {path}: {err}",
+                                 "controller") from None
+    law = _law_in(reference, _module_of(reference, where, text), name)
+    _ORIGINS.setdefault(id(law), (law, LawSource(reference, law.name, text, "")))
+    return law
+
+
+def origin(law: Law) -> LawSource | None:
+    """Where ``law`` was loaded from by :func:`load_law` (with its :func:`digest`), or ``None``
+    for a law made in Python (no Dask worker can load that one)."""
+    known = _ORIGINS.get(id(law))
+    if known is None or known[0] is not law:
+        return None
+    src = known[1]
+    if not src.digest:
+        src = LawSource(src.reference, src.name, src.source, digest(law))
+        _ORIGINS[id(law)] = (law, src)
+    return src
+
+
+def shipment(law: Law) -> LawSource:
+    """What a Dask worker needs to load ``law`` (:func:`origin`); :class:`ParameterError` for a
+    law made in Python, which a worker has no way to load."""
+    src = origin(law)
+    if src is None:
+        raise ParameterError(f"dask workers load a law from its file or module: give the law {law.name} as "
+                             "FILE.py:NAME or module:NAME, not as a Python object", "dask")
+    return src
+
+
+_REBUILT: dict[LawSource, Law] = {}
+
+
+def rebuild(src: LawSource) -> Law:
+    """On a Dask worker: the law of ``src`` loaded as :func:`load_law` loads it (the file's text
+    as shipped, or the module imported), checked to be the same law (its :func:`digest`), and
+    compiled (:func:`compile_law`); once per process. The law this process already runs under
+    that name, if it is the same (a worker in the client's process). :class:`ParameterError` in
+    one line, naming the worker, if it cannot be loaded or differs."""
+    if src in _REBUILT:
+        return _REBUILT[src]
+    with _LOCK:
+        known = _REGISTRY.get(src.name)
+        if known is not None and digest(known) == src.digest:
+            _REBUILT[src] = known
+            return known
+        try:
+            where, name = _split(src.reference)
+            law = _law_in(src.reference, _module_of(src.reference, where, src.source), name)
+            if digest(law) != src.digest:
+                raise ParameterError(f"controller {src.reference!r} is not the same law here as where the "
+                                     "sweep was started (another version of its module?)", "controller")
+            compile_law(law.validate())
+        except ParameterError as err:
+            raise ParameterError(f"on Dask worker {_worker_name()}: {err}", *err.parameters) from None
+        _REBUILT[src] = law
+    return law
+
+
+def _worker_name() -> str:
+    try:
+        from distributed import get_worker
+
+        return get_worker().address
+    except (ImportError, ValueError):
+        import os
+        import socket
+
+        return f"{socket.gethostname()} (pid {os.getpid()})"
+
+
+def shipments(controllers) -> tuple[LawSource, ...]:
+    """What Dask workers need to load the laws of one's own among ``controllers`` (catalogue
+    controllers; built-in ones and anything else need nothing): :func:`shipment` of each."""
+    out = []
+    for c in controllers:
+        info = getattr(c, "info", None)
+        if isinstance(info, ControllerInfo) and not info.builtin:
+            law = _REGISTRY.get(info.name)
+            if law is None:
+                raise ParameterError(f"controller {info.name} is no law of this process", "controller")
+            out.append(shipment(law))
+    return tuple(dict.fromkeys(out))

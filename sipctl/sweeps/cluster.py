@@ -3,8 +3,10 @@
 :func:`run_pool` hands the runs to :func:`sipctl.simulation.pool.rollout_pool` in this process, or, with
 a scheduler address, splits them into chunks of :data:`DASK_CHUNK` runs, one Dask task each,
 run by :func:`run_tasks` (as the sampled studies run their jobs); each finished chunk reaches
-``on_done`` as it completes. Needs ``pip install 'sipctl[dask]'`` (and ``sipctl`` importable on
-the workers).
+``on_done`` as it completes. A law of one's own (``FILE.py:NAME``, ``module:NAME``) goes to the
+workers as its file's text or its module's name, and each worker loads and compiles it before
+its first task (:func:`sipctl.laws.rebuild`). Needs ``pip install 'sipctl[dask]'`` (and
+``sipctl`` importable on the workers).
 
 A cluster that loses machines (:func:`run_tasks`): a worker that dies takes its running and
 queued tasks with it, and Dask's scheduler runs them again on the workers left (a finished
@@ -42,6 +44,16 @@ def _pool_job(ctrl: Controller, x0: np.ndarray, q_d, params: np.ndarray, model: 
               options: dict) -> PoolResult:
     """One chunk of runs, on whichever process executes it (a Dask worker, say)."""
     return rollout_pool(ctrl, x0, q_d, params, model=model, **options)
+
+
+def _with_laws(laws: tuple, fn: Callable, args: tuple):
+    """``fn(*args)`` on a worker once the laws of one's own it runs are loaded and compiled there
+    (:func:`sipctl.laws.rebuild`: once per worker process)."""
+    from sipctl.laws import rebuild
+
+    for src in laws:
+        rebuild(src)
+    return fn(*args)
 
 
 def connect_timeout() -> float:
@@ -185,14 +197,18 @@ def _failed(address: str, result) -> BaseException:
 
 
 def run_tasks(address: str, tasks: Sequence[tuple[Callable, tuple]], on_result: Callable[[int, object], None],
-              stop: Callable[[], bool] | None = None) -> None:
+              stop: Callable[[], bool] | None = None, laws: Sequence = ()) -> None:
     """Each of ``tasks`` (``(function, args)``, picklable, with ``sipctl`` importable on the
     workers) as one task on the Dask cluster at ``address``; each result to ``on_result(index,
-    result)`` as it arrives, in this thread. Lost workers' tasks run again on the others; a
-    lost cluster is :class:`ClusterLost`, a task's own error is raised here, ``stop()`` true
-    raises ``KeyboardInterrupt`` (module docstring)."""
+    result)`` as it arrives, in this thread. ``laws`` (:class:`sipctl.laws.LawSource`, from
+    :func:`sipctl.laws.shipments`) are loaded on each worker before its first task that needs
+    them. Lost workers' tasks run again on the others; a lost cluster is :class:`ClusterLost`, a
+    task's own error (a law a worker cannot load, say) is raised here, ``stop()`` true raises
+    ``KeyboardInterrupt`` (module docstring)."""
     from distributed import as_completed
 
+    if laws:
+        tasks = [(_with_laws, (tuple(laws), fn, args)) for fn, args in tasks]
     timeout = connect_timeout()
     client = connect(address, stop)
     try:
@@ -230,7 +246,10 @@ def run_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params: np.
     """:func:`rollout_pool` here, or, with ``dask`` (a scheduler address such as
     ``tcp://127.0.0.1:8786``), in chunks of ``chunk`` runs on that Dask cluster
     (:func:`run_tasks`, which looks at ``stop``); each finished chunk reaches ``on_done`` as it
-    completes. Needs ``pip install sipctl[dask]`` (and ``sipctl`` importable on the workers)."""
+    completes: a law of one's own is loaded on the workers (:func:`run_tasks`). Needs ``pip install
+    sipctl[dask]`` (and ``sipctl`` importable on the workers)."""
+    from sipctl.laws import shipments
+
     if dask is None:
         rollout_pool(ctrl, x0, q_d, params, model=model, on_done=on_done, **options)
         return
@@ -245,4 +264,4 @@ def run_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params: np.
     chunks = [np.arange(c0, min(n, c0 + chunk)) for c0 in range(0, n, chunk)]
     tasks = [(_pool_job, (ctrl, x0[rows], q_d, params[rows], None if model is None else model[rows], options))
              for rows in chunks]
-    run_tasks(dask, tasks, lambda i, result: on_done(chunks[i], result), stop)
+    run_tasks(dask, tasks, lambda i, result: on_done(chunks[i], result), stop, laws=shipments([ctrl]))

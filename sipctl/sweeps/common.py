@@ -78,11 +78,12 @@ def study_controllers(entries, params: PhysicalParams, dask: str | None = None,
     """The controllers of a study under limits, each with the name its results go by: a name
     of the catalogue (its paper gains for ``params.k``), ``lqr`` (the generated state feedback
     with the gains of :func:`sipctl.model.linear.lqr` on ``params``), a
-    :class:`sipctl.laws.Law` (compiled here; not on a Dask cluster, whose workers have only
-    the built-in controllers) or a :class:`Controller` as it is; for a ``sampled`` study (one
-    sampled run of :func:`sipctl.simulate` per job), also ``nmpc`` (:class:`sipctl.ocp.nmpc.NMPC`
-    with its defaults) or an NMPC. Names must not repeat."""
-    from sipctl.laws import Law, compile_law, is_reference, load_law
+    :class:`sipctl.laws.Law` or ``FILE.py:NAME`` / ``module:NAME`` (compiled here; on a Dask
+    cluster, loaded from its file or module by each worker, :func:`sipctl.laws.rebuild`) or a
+    :class:`Controller` as it is; for a ``sampled`` study (one sampled run of
+    :func:`sipctl.simulate` per job), also ``nmpc`` (:class:`sipctl.ocp.nmpc.NMPC` with its
+    defaults) or an NMPC. Names must not repeat."""
+    from sipctl.laws import Law, compile_law, is_reference, load_law, shipment
     from sipctl.model import linear
     from sipctl.model.catalogue import controller
     from sipctl.ocp.nmpc import NAME as NMPC_NAME
@@ -104,17 +105,10 @@ def study_controllers(entries, params: PhysicalParams, dask: str | None = None,
             item = (NMPC_NAME, e if isinstance(e, NMPC) else NMPC())
         elif isinstance(e, Controller):
             item = (e.label, e)
-        elif isinstance(e, Law):
+        elif isinstance(e, Law) or (isinstance(e, str) and is_reference(e.strip())):  # FILE.py:NAME
+            law = e if isinstance(e, Law) else load_law(e.strip())
             if dask:
-                raise ParameterError(f"dask workers have only the built-in controllers, not the law {e.name}",
-                                     "dask")
-            compile_law(e.validate())
-            item = (e.name, controller(e.name, None, model_params))
-        elif isinstance(e, str) and is_reference(e.strip()):  # FILE.py:NAME, module:NAME
-            if dask:
-                raise ParameterError(f"dask workers have only the built-in controllers, not the law {e}",
-                                     "dask")
-            law = load_law(e.strip())
+                shipment(law)  # the workers load it from its file or module: one made in Python is refused
             compile_law(law.validate())
             item = (law.name, controller(law.name, None, model_params))
         elif isinstance(e, str) and e.strip() == linear.LQR:

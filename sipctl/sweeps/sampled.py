@@ -7,9 +7,9 @@ Every run is :func:`sipctl.simulation.runner.simulate` with ``control_rate`` (th
 ``q_d`` by ``t_final`` (:mod:`sipctl.metrics`). The sampled path runs one control period per
 call of the generated integrator, so these studies can run their jobs (a bisection, a noisy
 run) in ``workers`` processes (default 1, this process; the CLI uses every core), or on a Dask
-cluster; built-in controllers and ``lqr`` only there, a :class:`sipctl.laws.Law` in this
-process. The processes are started by ``spawn`` (no fork of a process that holds CasADi's
-threads), so a script that asks for ``workers > 1`` runs its study under
+cluster (a law of one's own from its file or module: each Dask worker loads it; locally,
+a study with one runs in this process). The processes are started by ``spawn`` (no fork of a
+process that holds CasADi's threads), so a script that asks for ``workers > 1`` runs its study under
 ``if __name__ == "__main__":``, as every use of :mod:`multiprocessing` does.
 
 *Delay margin* (:func:`delay_margin`): per controller and start, the largest delay ``D`` of
@@ -110,15 +110,17 @@ def default_workers() -> int:
 
 
 def execute(jobs: list[tuple[Callable, tuple]], on_result: Callable[[int, dict], None],
-            workers: int = 1, dask: str | None = None, stop: Callable[[], bool] | None = None) -> None:
+            workers: int = 1, dask: str | None = None, stop: Callable[[], bool] | None = None,
+            laws: Sequence = ()) -> None:
     """Run ``jobs`` (``(function, args)``, picklable) and hand each result to ``on_result(index,
     result)`` as it arrives: in this process (``workers=1``), in ``workers`` processes (started
     afresh: the generated code is loaded in each), or on the Dask cluster at ``dask``
-    (:func:`sipctl.sweeps.cluster.run_tasks`: lost workers' jobs run again, ``stop`` is a Ctrl-C)."""
+    (:func:`sipctl.sweeps.cluster.run_tasks`: lost workers' jobs run again, ``stop`` is a Ctrl-C,
+    the ``laws`` of one's own the jobs run are loaded on each worker)."""
     if dask is not None:
         from sipctl.sweeps.cluster import run_tasks
 
-        run_tasks(dask, jobs, on_result, stop)
+        run_tasks(dask, jobs, on_result, stop, laws=laws)
         return
     if workers <= 1 or len(jobs) <= 1:
         for i, (fn, args) in enumerate(jobs):
@@ -136,18 +138,25 @@ def execute(jobs: list[tuple[Callable, tuple]], on_result: Callable[[int, dict],
 
 
 def _local_only(ctrls: list[tuple[str, Controller]], workers: int, dask: str | None) -> int:
-    """Laws live in this process: a study with one runs here, in one process (an NMPC is built
+    """Laws of one's own are compiled in this process: without Dask (whose workers load them
+    from their file or module), a study with one runs here, in one process (an NMPC is built
     from its settings in each process: it runs anywhere)."""
-    if any(getattr(c, "info", None) is not None and not c.info.builtin for _, c in ctrls):
-        if dask:
-            raise ParameterError("dask workers have only the built-in controllers, not a law", "dask")
+    if not dask and any(getattr(c, "info", None) is not None and not c.info.builtin for _, c in ctrls):
         return 1
     return workers
 
 
+def _shipments(ctrls: list[tuple[str, Controller]]) -> tuple:
+    """What the Dask workers need to load the study's laws of one's own (:func:`sipctl.laws.shipments`)."""
+    from sipctl.laws import shipments
+
+    return shipments(c for _, c in ctrls)
+
+
 def _run_study(out: str | Path | None, resume: bool, force: bool, meta: dict, arrays: dict[str, np.ndarray],
                inputs: tuple[str, ...], record: Callable[[int, dict], None], progress: Progress | None,
-               workers: int, dask: str | None, job: Callable[[int], tuple[Callable, tuple]]) -> None:
+               workers: int, dask: str | None, job: Callable[[int], tuple[Callable, tuple]],
+               laws: Sequence = ()) -> None:
     """A study's jobs into its file: resume what ``out`` holds, run the job of every pending row
     (``job(row)``), ``record(row, result)`` each as it arrives, checkpoint and report progress;
     whatever ends the study, the finished rows are saved (:mod:`sipctl.sweeps.store`)."""
@@ -169,7 +178,7 @@ def _run_study(out: str | Path | None, resume: bool, force: bool, meta: dict, ar
                 progress(done[0], total)
 
         with store.saving(checkpoint):
-            execute([job(g) for g in todo], on_result, workers, dask, stop=checkpoint.stop)
+            execute([job(g) for g in todo], on_result, workers, dask, stop=checkpoint.stop, laws=laws)
 
 
 def _options(q_d, t_final, tol, rtol, atol, dt_out, rate) -> dict:
@@ -281,7 +290,7 @@ def delay_margin(controllers: Sequence = STUDY_CONTROLLERS,
 
     _run_study(out, resume, force, meta, arrays, ("controllers", "starts"), record, progress, workers, dask,
                lambda g: (bisect_delay, (ctrls[g // n_s][1], params, q0s[g % n_s], sensor, d_max, resolution,
-                                         options)))
+                                         options)), laws=_shipments(ctrls))
     shape = (n_c, n_s)
     return DelayMarginResult(controllers=arrays["controllers"], starts=q0s, meta=meta,
                              tried=arrays["tried"].reshape(n_c, n_s, m),
@@ -374,7 +383,7 @@ def noise(controllers: Sequence = STUDY_CONTROLLERS, params: PhysicalParams | No
 
     _run_study(out, resume, force, meta, arrays, ("controllers", "seeds"), record, progress, workers, dask,
                lambda g: (noisy_run, (ctrls[g // n][1], params, q0, replace(sensor, seed=int(seeds[g % n])),
-                                      options)))
+                                      options)), laws=_shipments(ctrls))
     shape = (n_c, n)
     return NoiseResult(controllers=arrays["controllers"], seeds=seeds, meta=meta,
                        rmse=arrays["rmse"].reshape(n_c, n, nq),

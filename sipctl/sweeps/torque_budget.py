@@ -166,7 +166,7 @@ def budget(controllers: Sequence = STUDY_CONTROLLERS, params: PhysicalParams | N
     the law's torque clipped to ``tau_max``) to ``t_final`` with the controller's model
     ``params`` (without a limit: the controller does not know it is limited). With ``out``,
     results are saved as they finish (``resume=True`` continues that file); with ``dask`` the
-    runs go to that cluster (built-in controllers only).
+    runs go to that cluster (whose workers load a law of one's own from its file or module).
     """
     params = PhysicalParams() if params is None else params
     if len(grid) != 2:
