@@ -1,6 +1,7 @@
 """Issue 22, point 2: one's own law from the command line, ``--controller FILE.py:NAME`` or
 ``module:NAME`` (a ``sipctl.Law``, or a function returning one). Before: "unknown controller"."""
 
+import json
 import sys
 import textwrap
 
@@ -63,8 +64,8 @@ def test_bad_references_are_one_line_errors(law_file, tmp_path):
                        (f"{tmp_path}/missing.py:LAW", "no file"), (f"{broken}:LAW", "RuntimeError: oops"),
                        ("no_such_module_here:LAW", "ModuleNotFoundError")):
         assert_one_line_error(cli("simulate", "--controller", ref, "--t-final", "0.1"), words)
-    assert_one_line_error(cli("export", "--controller", f"{law_file}:LAW", "--out", str(tmp_path / "x")),
-                          "not yet")
+    assert_one_line_error(cli("export", "--controller", f"{law_file}:NOT_A_LAW", "--out",
+                              str(tmp_path / "x")), "not a sipctl.Law")
 
 
 @pytest.fixture(scope="module")
@@ -108,3 +109,40 @@ def test_a_law_the_workers_cannot_load_is_one_line_and_one_made_in_python_is_ref
                      defaults=(3.0, 0.5))
     with pytest.raises(sipctl.errors.ParameterError, match="FILE.py:NAME or module:NAME, not as a Python "):
         sipctl.sweep_basin(controller=law, grid=(2, 1), t_final=1, dask=local_cluster)
+
+
+def test_optimal_warm_starts_from_a_law_s_run(law_file):
+    """``sipctl optimal --warm FILE.py:NAME``: the collocation starts from that law's run
+    (before: argparse refused the choice)."""
+    proc = cli("optimal", "--q0", "0.3", "-0.2", "--t-final", "2", "--intervals", "8", "--warm", "line",
+               f"{law_file}:LAW", "--no-refine", "--no-shooting", "--json")
+    r = json.loads(proc.stdout)
+    assert set(r["stages"]["collocation"]["warm_starts"]) == {"line", f"{law_file}:LAW"}
+    assert r["stages"]["collocation"]["warm_starts"][f"{law_file}:LAW"]["status"] == "Solve_Succeeded"
+    assert_one_line_error(cli("optimal", "--warm", f"{law_file}:NOPE", "--intervals", "8"), "has no NOPE")
+
+
+def test_assess_puts_a_law_beside_the_paper_s_controllers(law_file, tmp_path):
+    """``sipctl assess --controllers pd FILE.py:NAME`` (before: no --controllers; the API had it)."""
+    r = json_of(cli("-q", "assess", "--controllers", "pd", f"{law_file}:LAW", "--no-studies", "--t-final",
+                    "2", "--workers", "1", "--out", tmp_path / "a", "--json"))
+    mine = [row for row in r["runs"] if row["controller"] == f"{law_file}:LAW"]
+    assert len(mine) == 6 and all(row["status"] == "ok" for row in mine)  # 3 starts x ideal, realistic
+    assert f"--controller {law_file}:LAW" in mine[0]["command"]
+    again = sipctl.simulate(controller=f"{law_file}:LAW", k=1, q0=mine[0]["command"].split("'")[1], t_final=2)
+    assert again.peak_torque == pytest.approx(mine[0]["peak_torque"], rel=1e-9)
+
+
+def test_yardstick_runs_a_law_beside_the_optimum(law_file, tmp_path, monkeypatch):
+    """``sipctl yardstick --controllers FILE.py:NAME`` (before: "unknown controller"); the optima
+    are stubbed here (a minute and a half of IPOPT), the law's runs are real."""
+    from sipctl.ocp import yardstick
+
+    monkeypatch.setattr(yardstick, "solve_cell", lambda *a: {"status": "refused", "success": False,
+                                                              "message": "stub", "wall_time_s": 0.0})
+    r = json_of(cli("-q", "yardstick", "--controllers", f"{law_file}:LAW", "--tau-grid", "none",
+                    "--no-pareto", "--t-final", "3", "--workers", "1", "--out", tmp_path / "y", "--json"))
+    runs = [row["runs"][f"{law_file}:LAW"] for row in r["rows"]]
+    assert len(runs) == 3 and all(run["status"] == "ok" for run in runs)
+    assert_one_line_error(cli("yardstick", "--controllers", f"{law_file}:NOPE", "--out", tmp_path / "z"),
+                          "has no NOPE")

@@ -313,7 +313,7 @@ def _assess(args: argparse.Namespace) -> int:
     grid = parse_grid(args.budget_grid, "budget_grid")
     workers = _workers(args)
     res = assess(args.out, k=k, realistic=realistic, t_final=parse_number(args.t_final, "t_final"),
-                 studies=not args.no_studies, budget_grid=grid, workers=workers,
+                 controllers=args.controllers, studies=not args.no_studies, budget_grid=grid, workers=workers,
                  progress=lambda text: progress.status(f"sipctl assess: {text}"))
     if args.json:
         _print_json(res.to_dict())

@@ -501,6 +501,10 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--quantize", metavar="RAD", help="angles quantised to this (default: not)")
     a.add_argument("--t-final", metavar="S", default=f"{PAPER_HORIZON_S:g}",
                    help=f"horizon of every run [s] (default {PAPER_HORIZON_S:g})")
+    a.add_argument("--controllers", nargs="+", metavar="NAME", default=list(STUDY_CONTROLLERS),
+                   help=f"the controllers side by side, each with its paper gains for --k (default "
+                        f"{' '.join(STUDY_CONTROLLERS)}); also a law of one's own, FILE.py:NAME or "
+                        "module:NAME, with its defaults")
     a.add_argument("--budget-grid", metavar="'N0 N1'", default="7 7",
                    help="starts per axis of the torque budget (default 7 7)")
     a.add_argument("--no-studies", action="store_true",
@@ -534,9 +538,11 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument("--objective", choices=("effort", "l1", "time"), default="effort",
                    help="effort: int tau^2 dt (default); l1: int |tau| dt; time: the least T (needs "
                         "--tau-max)")
-    o.add_argument("--warm", choices=("line", *STUDY_CONTROLLERS), default=["line"], nargs="+",
-                   help="initial guess: a straight line at rest (default) or a controller's run; several: "
-                        "the collocation from each, the best kept (the problem is not convex)")
+    o.add_argument("--warm", metavar="START", default=["line"], nargs="+",
+                   help=f"initial guess: a straight line at rest (line, the default) or a controller's run "
+                        f"({', '.join(STUDY_CONTROLLERS)}, or a law of one's own: FILE.py:NAME or "
+                        "module:NAME); several: the collocation from each, the best kept (the problem is not "
+                        "convex)")
     o.add_argument("--q-max", metavar="'A B'",
                    help="bounds on |theta0|, |theta1| [rad] (default: the quadrature's inner box, 5 pi, "
                         "10 pi)")
@@ -579,7 +585,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"actuator limits [N m] of the table, none for no limit (default "
                         f"{words(ys.TAU_GRID)})")
     y.add_argument("--controllers", nargs="+", metavar="NAME", default=list(ys.CONTROLLERS),
-                   help=f"beside the optimum (default {' '.join(ys.CONTROLLERS)})")
+                   help=f"beside the optimum (default {' '.join(ys.CONTROLLERS)}); also a law of one's own, "
+                        "FILE.py:NAME or module:NAME")
     y.add_argument("--intervals", metavar="N", default=str(ys.INTERVALS),
                    help=f"intervals of held torque (default {ys.INTERVALS})")
     y.add_argument("--substeps", metavar="M", default=str(ys.SUBSTEPS),
@@ -666,14 +673,17 @@ def build_parser() -> argparse.ArgumentParser:
     _sweep_parser(sub)
     x = sub.add_parser("export", help="a controller as a standalone C99 library (tested, timed, documented)",
                        allow_abbrev=False,
-                       description="Write the control law of generated/ as a self-contained C99 "
+                       description="Write the control law of generated/ (or a sipctl.Law of one's "
+                                   "own) as a self-contained C99 "
                                    "package into DIR: sip_<c>.c/.h (no heap, re-entrant, libm only), "
                                    "reference vectors from the paper's runs, test_<c>.c, bench_<c>.c, a "
                                    "Makefile and a README. The package is built and tested before it is "
                                    "moved into place (when a C compiler and make are present).")
     x.add_argument("--controller", required=True,
                    help=", ".join(f"{c.label} ({_equation(c.equation)})"
-                                  for c in catalogue().controllers.values() if c.builtin and c.gains))
+                                  for c in catalogue().controllers.values() if c.builtin and c.gains)
+                   + "; or a law of one's own, FILE.py:NAME or module:NAME (a sipctl.Law with defaults, "
+                     "its vectors from the law itself)"),
     x.add_argument("--out", required=True, metavar="DIR",
                    help="the package folder (must not exist, or be empty)")
     x.add_argument("--force", action="store_true", help="replace DIR if it holds a previous export")

@@ -2,7 +2,10 @@
 
 The package is written from the same CasADi functions as ``generated/`` (their serialised
 form, :func:`sipctl.model.generated.load`), lowered to C by :class:`casadi.CodeGenerator`, with no
-SymPy and nothing re-derived. What goes into ``DIR``:
+SymPy and nothing re-derived. A law of one's own (``FILE.py:NAME``, ``module:NAME``:
+:func:`user_law`) is exported the same way from its ``ctrl_<name>``
+(:func:`sipctl.laws.ctrl_function`, built from the law and the generated model), its vectors'
+``tau`` computed by that function and its gains its defaults. What goes into ``DIR``:
 
 - ``sip_<c>.c``/``.h``: the control law ``ctrl_<c>`` (CasADi's array interface
   ``sip_<c>_ctrl``) and a plain wrapper with named arguments ``sip_<c>_tau``; no heap, no
@@ -43,6 +46,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -50,12 +54,15 @@ import numpy as np
 from sipctl import checks, io
 from sipctl.errors import ExportError, OutputError, ParameterError
 from sipctl.model import generated
-from sipctl.model.catalogue import ControllerInfo, catalogue, model
+from sipctl.model.catalogue import ControllerInfo, DefaultGains, GainInfo, catalogue, model
 from sipctl.model.catalogue import controller as make_controller
 from sipctl.params import PhysicalParams
 from sipctl.presets import Q_SV, get_scenario, scenarios
 from sipctl.simulation.divergence import DIVERGENCE_BOUND
 from sipctl.simulation.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from sipctl.laws import Law
 
 TEMPLATES = Path(__file__).parent / "templates" / "cexport"
 PRECISIONS = ("double", "float")
@@ -88,11 +95,49 @@ class ExportedLaw:
 
     info: ControllerInfo  # the catalogue's entry: names, gains, defaults, formula, quadrature
     closed_loop: str  # preset whose start, parameters and gains the closed-loop program defaults to
+    law: Law | None = None  # a law of one's own (FILE.py:NAME, module:NAME): its ctrl is built from it
+    reference: str | None = None  # how it was named: FILE.py:NAME or module:NAME
 
     name = property(lambda self: self.info.label, doc="How a user names it (``ida-pbc``).")
     generated = property(lambda self: self.info.name, doc="Its generated name: ``ctrl_<generated>``.")
     c = generated  # the C identifier stem: ``sip_<c>_tau``
-    title = property(lambda self: self.info.description, doc="The law as the header names it.")
+
+    @property
+    def title(self) -> str:
+        """The law as the header names it."""
+        if self.law is None:
+            return self.info.description
+        return self.law.description or f"{self.c} (a sipctl.Law)"
+
+    @property
+    def source(self) -> str:
+        """Where its ``ctrl_<c>`` comes from, in words."""
+        return "sipctl's generated/" if self.reference is None else f"the sipctl.Law {self.reference}"
+
+    @property
+    def formula(self) -> str:
+        if self.law is None:
+            return self.info.formula
+        return f"tau = {self.c}(q, qd, q_ref, params, gains): the sipctl.Law {self.reference}"
+
+    @property
+    def quadrature(self) -> bool:
+        """Does the law evaluate backbone integrals (a law of one's own: does it call ``B``, ``G``,
+        ... of the model, :func:`sipctl.laws.model_functions_used`)?"""
+        if self.law is None:
+            return self.info.quadrature
+        from sipctl.laws import model_functions_used
+
+        return bool(model_functions_used(self.law))
+
+    def ctrl(self) -> ca.Function:
+        """``ctrl_<c>``, ``(x, q_d, params, gains) -> tau``: generated/'s (serialised), or, for a law
+        of one's own, built from it (:func:`sipctl.laws.ctrl_function`, SX)."""
+        if self.law is None:
+            return generated.load(f"ctrl_{self.generated}", "serialized")
+        from sipctl.laws import ctrl_function
+
+        return ctrl_function(self.law)
 
     @property
     def gains(self) -> dict[str, str]:
@@ -117,11 +162,38 @@ def laws() -> dict[str, ExportedLaw]:
 
 def law(name: str) -> ExportedLaw:
     """The exportable controller ``name`` (``ida-pbc`` or ``ida_pbc``, ``pd``, ``fl``,
-    ``state-feedback``); :class:`ParameterError` naming the choices otherwise."""
+    ``state-feedback``), or a law of one's own, ``FILE.py:NAME`` or ``module:NAME``
+    (:func:`user_law`); :class:`ParameterError` naming the choices otherwise."""
+    from sipctl.laws import is_reference
+
+    if is_reference(name):
+        return user_law(name)
     found = laws().get(name) or next((lw for lw in laws().values() if lw.generated == name), None)
     if found is None:
-        raise ParameterError(f"cannot export controller {name!r}; choose from {', '.join(laws())}")
+        raise ParameterError(f"cannot export controller {name!r}; choose from {', '.join(laws())}, or a law "
+                             "of one's own as FILE.py:NAME or module:NAME", "controller")
     return found
+
+
+def user_law(reference: str) -> ExportedLaw:
+    """The law of one's own that ``reference`` names (:func:`sipctl.laws.load_law`) as the export
+    writes it: its ``ctrl_<name>`` built from it, its vectors with its default gains (it must
+    have them), its closed-loop program starting as IDA-PBC's does (Table I, test 2)."""
+    from sipctl.laws import load_law
+
+    lw = load_law(reference).validate()
+    if lw.defaults is None:
+        raise ParameterError(f"export of {reference}: the law {lw.name} has no default gains, which its "
+                             "reference vectors and closed-loop program use: give it defaults "
+                             "(sipctl.Law(..., defaults=...))", "controller")
+    return ExportedLaw(lw.info(), user_law_scenario(), law=lw, reference=reference)
+
+
+def user_law_scenario() -> str:
+    """The preset a law of one's own starts its closed-loop program from: the first that starts at
+    the side equilibrium ``q_sv`` (Table I, test 2), else the first."""
+    runs = [sc.name for sc in scenarios().values() if sc.q0 == Q_SV]
+    return runs[0] if runs else next(iter(scenarios()))
 
 
 # --- reference vectors ----------------------------------------------------------------------
@@ -175,7 +247,8 @@ def reference_vectors(lw: ExportedLaw, runs: Sequence[str] = VECTOR_RUNS, t_fina
     ``theta1`` set to exactly 0, each run's start under an actuator limited to
     :data:`VECTOR_TAU_MAX` (the plant's clip), and the target at rest; with each run's parameters and this
     law's gains (the run's own if it ran this law). ``tau`` and ``xdot`` are the generated
-    functions' (serialised backend, double): the values the export must reproduce."""
+    functions' (serialised backend, double; a law of one's own: its SX ``ctrl_<name>`` on
+    CasADi's virtual machine): the values the export must reproduce."""
     rows: list[tuple] = []
     for name in runs:
         sc = get_scenario(name)
@@ -197,7 +270,7 @@ def reference_vectors(lw: ExportedLaw, runs: Sequence[str] = VECTOR_RUNS, t_fina
         params = PhysicalParams(k=k).vector()
         rows.append((np.zeros(4), np.zeros(2), params, _law_gains(lw, "", (), k),
                      f"rest at q = q_d = 0, k={k:g}"))
-    ctrl = generated.load(f"ctrl_{lw.generated}", "serialized")
+    ctrl = lw.ctrl()
     plant = generated.load("sip_forward_dynamics", "serialized")
     x, q_d, params, gains, source = (list(c) for c in zip(*rows, strict=True))
     X, Qd, P = np.array(x, dtype=float), np.array(q_d, dtype=float), np.array(params, dtype=float)
@@ -305,19 +378,22 @@ def _law_files(lw: ExportedLaw, real: str, ctrl: ca.Function) -> dict[str, str]:
     quad = (f"It evaluates the backbone integrals by {quadrature_rule()}, verified to "
             f"{domain['max_abs_error']:g} on |theta0| <= {domain['theta0']:.6g}, "
             f"|theta1| <= {domain['theta1']:.6g} rad (outside: {domain['error_outside']})."
-            if lw.info.quadrature else
-            "It contains no backbone integral (eq. (21) is affine in q and qd): no domain limit.")
+            if lw.quadrature else
+            "It contains no backbone integral (eq. (21) is affine in q and qd): no domain limit."
+            if lw.law is None else "It calls none of the model's functions (no backbone integral): no "
+            "domain limit.")
     man = generated.manifest()
     header = f"""/* {stem}.h: the {lw.title} control law of the soft inverted pendulum as a
  * standalone C99 library ({real} precision).
  *
- * Written by `sipctl export --controller {lw.name}{' --precision float' if real == 'float' else ''}` \
-from ctrl_{lw.generated} of sipctl's generated/
- * (content hash {man['content_hash'][:16]}, CasADi {ca.__version__}); see README.md.
+ * Written by `sipctl export --controller {lw.reference or lw.name}\
+{' --precision float' if real == 'float' else ''}`
+ * from ctrl_{lw.generated} of {lw.source}
+ * (generated/'s content hash {man['content_hash'][:16]}, CasADi {ca.__version__}); see README.md.
  * Re-entrant: no heap allocation, no mutable global state; needs only libm. Stack: about
  * {fn.sz_w()} {real} locals per call.
  *
- *   {lw.info.formula}
+ *   {lw.formula}
  *
  * {_wrap(quad, ' * ')}
  *
@@ -493,14 +569,15 @@ extern "C" {{
 def _vector_files(lw: ExportedLaw, v: Vectors, with_model: bool) -> dict[str, str]:
     n_g = v.gains.shape[1]
     model_doc = "; xdot: sip_forward_dynamics at tau." if with_model else "."
+    fallback = "the paper's" if lw.law is None else "its defaults"
     gains = np.hstack([v.gains, np.zeros((len(v), 1))])  # one spare column: never zero-length
     src = ",\n".join(f"  {json.dumps(s)}" for s in v.source)
     h = f"""/* vectors_{lw.c}.h: reference vectors for sip_{lw.c}, written by `sipctl export`.
  * States: the paper's runs (sipctl.simulate(preset, t_final={VECTOR_T_FINAL:g}): {', '.join(VECTOR_RUNS)})
  * at t = {', '.join(f'{t:g}' for t in VECTOR_TIMES)} s, each run's state at its theta1 sign
  * changes with theta1 set to 0, and rest at q = q_d = 0; each run's parameters, and the gains
- * of {lw.name} (the run's own if it ran {lw.name}, else the paper's).
- * tau: ctrl_{lw.generated} of generated/ (double){model_doc}
+ * of {lw.name} (the run's own if it ran {lw.name}, else {fallback}).
+ * tau: ctrl_{lw.generated} of {lw.source} (double){model_doc}
  */
 #include <math.h> /* INFINITY: no actuator limit */
 
@@ -549,8 +626,8 @@ def _program_files(lw: ExportedLaw, real: str, with_model: bool) -> dict[str, st
                if real == "double" else
                "float: single-precision round-off of the inputs and of every operation; the loss "
                "measured at export is in README.md")
-    base = {"C": c, "GEN": lw.generated, "REAL": real, "TAU_FN": f"{stem}_tau", "CTRL_FN": f"{stem}_ctrl",
-            "N_GAINS": n_g, "LABEL": lw.title, **_dims()}
+    base = {"C": c, "GEN": lw.generated, "SOURCE": lw.source, "REAL": real, "TAU_FN": f"{stem}_tau",
+            "CTRL_FN": f"{stem}_ctrl", "N_GAINS": n_g, "LABEL": lw.title, **_dims()}
     loads = ["  load(x, vec_x[i], 4);", "  load(q_ref, vec_q_ref[i], 2);",
              f"  load(params, vec_params[i], {_dims()['NP']});", f"  load(gains, vec_gains[i], {n_g});"]
     gain_args = "".join(f", gains[{i}]" for i in range(n_g))
@@ -751,17 +828,11 @@ def export(controller: str, out: str | Path, *, force: bool = False, precision: 
     :class:`ExportError`. Either way nothing is left in ``out``. ``check=False`` skips that
     self-test (and so the measurement of the float loss).
     """
-    from sipctl.laws import is_reference
-
-    if is_reference(controller):
-        raise ParameterError(f"export of a law of one's own ({controller}) is not yet supported: export "
-                             "builds from generated/'s functions; the built-in controllers only",
-                             "controller")
     lw = law(controller)
     if precision not in PRECISIONS:
         raise ParameterError(f"unknown precision {precision!r}; choose from {', '.join(PRECISIONS)}")
     out = check_destination(out, force)
-    ctrl = generated.load(f"ctrl_{lw.generated}", "serialized")
+    ctrl = lw.ctrl()
     if tuple(ctrl.name_in()) != LAW_INPUTS or tuple(ctrl.name_out()) != ("tau",):
         raise ExportError(f"ctrl_{lw.generated} takes {ctrl.name_in()} -> {ctrl.name_out()}; the export "
                           f"expects {list(LAW_INPUTS)} -> ['tau']")
@@ -825,7 +896,7 @@ def _manifest(lw: ExportedLaw, real: str, with_model: bool, v: Vectors, check: d
             checked["model_max_abs_error"] = check["model_max_abs_error"]
     return {
         "generator": "sipctl export", "sipctl": __version__, "casadi": ca.__version__,
-        "command": (f"sipctl export --controller {lw.name} --out DIR"
+        "command": (f"sipctl export --controller {lw.reference or lw.name} --out DIR"
                     + (" --precision float" if real == "float" else "")
                     + (" --with-model" if with_model else "")),
         "controller": lw.name, "function": f"ctrl_{lw.generated}", "law": lw.title,
@@ -838,11 +909,35 @@ def _manifest(lw: ExportedLaw, real: str, with_model: bool, v: Vectors, check: d
         "check": checked, "check_skipped": skipped,
         "float_vs_double": ({k: checked[k] for k in ("max_abs_error", "max_rel_error", "worst_vector")}
                             if real == "float" and checked else None),
-        "quadrature": quadrature_rule() if lw.info.quadrature else None,
+        "quadrature": quadrature_rule() if lw.quadrature else None,
         "verified_domain": generated.verified_domain(),
         "closed_loop": {"program": f"closed_loop_{lw.c}", "scenario": lw.closed_loop} if with_model else None,
         "files": files,
+        **({} if lw.law is None else {"user_law": {"reference": lw.reference, "digest": _digest(lw.law),
+                                              "defaults": list(lw.law.defaults or ())}}),
     }
+
+
+def _digest(law: Law) -> str:
+    from sipctl.laws import digest
+
+    return digest(law)
+
+
+def _package_law(man: dict) -> ExportedLaw:
+    """The law of an export (its ``export.json``): a built-in controller, or a law of one's own as
+    the manifest describes it (its name, gains, defaults; its file is not needed: the package
+    holds its C)."""
+    own = man.get("user_law")
+    if own is None:
+        return law(man["controller"])
+    defaults = (DefaultGains(float("-inf"), tuple(own["defaults"]), "the law's defaults"),)
+    info = ControllerInfo(name=man["controller"], label=man["controller"], title=man["controller"],
+                          description=man["law"], equation="", formula="",
+                          gains=tuple(GainInfo(g) for g in man["gains"]), defaults=defaults, functions={},
+                          builtin=False)
+    scenario = (man.get("closed_loop") or {}).get("scenario") or user_law_scenario()
+    return ExportedLaw(info, scenario, reference=own["reference"])
 
 
 def outside_domain(x: np.ndarray) -> int:
@@ -883,13 +978,13 @@ def package_readme(lw: ExportedLaw, real: str, with_model: bool, v: Vectors, man
             f"{domain['max_abs_error']:g} (moments) on |theta0| <= {domain['theta0']:.6g} rad, "
             f"|theta1| <= {domain['theta1']:.6g} rad; outside that box the error grows "
             f"({domain['error_outside']}). Keep the robot inside it, or check there."
-            if lw.info.quadrature else
+            if lw.quadrature else
             "This law contains no backbone integral (eq. (21) is affine in q and qd), so it has no "
             f"domain limit; the plant model of `--with-model` does ({man['verified_domain']['theta0']:.6g}, "
             f"{man['verified_domain']['theta1']:.6g} rad, see `{stem}_model.h`).")
     values = {
         **_dims(), "TITLE": lw.title, "C": c, "STEM": stem, "REAL": real, "COMMAND": man["command"],
-        "FORMULA": lw.info.formula, "GAINS": gains,
+        "FORMULA": lw.formula, "GAINS": gains,
         "GAIN_ROWS": "\n".join(f"| `{g}` | {doc} |" for g, doc in lw.gains.items()),
         "PARAM_ROWS": "\n".join(f"| `params[{i}]` = `{n}` | {u} | {d} |"
                                 for i, (n, u, d) in enumerate(_param_doc())),
@@ -899,7 +994,8 @@ def package_readme(lw: ExportedLaw, real: str, with_model: bool, v: Vectors, man
         "TIMES": ", ".join(f"{t:g}" for t in VECTOR_TIMES), "MEASURED": measured, "QUADRATURE": quad,
         "OUTSIDE": _outside_note(v),
         "HASH": man["generated_content_hash"][:16], "CASADI": man["casadi"], "SIPCTL": man["sipctl"],
-        "FUNCTION": man["function"],
+        "FUNCTION": man["function"], "SOURCE": lw.source,
+        "FALLBACK": "the paper's" if lw.law is None else "its defaults",
         "PRECISION_NOTE": ("The law computes in single precision throughout (`<tgmath.h>`, float "
                            "literals): no double arithmetic on an MCU without a double FPU."
                            if real == "float" else
@@ -996,11 +1092,11 @@ def closed_loop(package: str | Path, *, t_final: float = 10.0, rate: float = 100
     man = _read_marker(package)
     if not man.get("with_model"):
         raise OutputError(f"{package}: exported without --with-model, so it has no closed-loop program")
-    lw = law(man["controller"])
+    lw = _package_law(man)
     sc = get_scenario(lw.closed_loop)
     params = params if params is not None else PhysicalParams(k=sc.k)
     plant = plant if plant is not None else params
-    ctrl = make_controller(lw.generated, gains if gains is not None else
+    ctrl = make_controller(lw.info, gains if gains is not None else
                            _law_gains(lw, sc.controller, sc.gains, sc.k))
     q0 = _vector(q0 if q0 is not None else sc.start(params), 2, "q0")
     dq0, q_d = _vector(dq0, 2, "dq0"), _vector(q_d, 2, "q_d")
@@ -1044,7 +1140,7 @@ def bench(package: str | Path, calls: int = 200000) -> dict[str, float]:
     """Build and run ``bench_<c>`` of ``package``: ns per call of each function it times (the
     best of its 7 runs of ``calls`` calls)."""
     man = _read_marker(package)
-    c = law(man["controller"]).c
+    c = _package_law(man).c
     prog = build(package, f"bench_{c}") / f"bench_{c}"
     proc = subprocess.run([str(prog), str(int(calls))], capture_output=True, text=True, check=True)
     found = re.findall(r"^bench_\w+: (\w+) ([\d.]+) ns/call", proc.stdout, flags=re.M)

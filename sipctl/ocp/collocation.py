@@ -270,10 +270,16 @@ def optimal(params: PhysicalParams | None = None, q0: Sequence[float] = (0.0, 0.
     if objective not in OBJECTIVES:
         raise ParameterError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}",
                              "objective")
+    from sipctl.laws import is_reference, load_law
+
     warms = (warm,) if isinstance(warm, str) else tuple(warm)
-    if not warms or any(w not in WARM_STARTS for w in warms) or len(set(warms)) < len(warms):
-        raise ParameterError(f"warm must be one or more of {', '.join(WARM_STARTS)} (no repeats), "
-                             f"got {warm!r}", "warm")
+    known = [isinstance(w, str) and (w in WARM_STARTS or is_reference(w)) for w in warms]
+    if not warms or not all(known) or len(set(warms)) < len(warms):
+        raise ParameterError(f"warm must be one or more of {', '.join(WARM_STARTS)} or a law of one's own, "
+                             f"FILE.py:NAME or module:NAME (no repeats), got {warm!r}", "warm")
+    for w in warms:
+        if is_reference(w):
+            load_law(w).validate()  # a bad reference is said now, before any solve
     tau_max = math.inf if params.tau_max is None else params.tau_max
     if objective == "time" and not math.isfinite(tau_max):
         raise ParameterError("the minimum time needs the actuator's limit: give tau_max", "tau_max",

@@ -239,10 +239,15 @@ def yardstick(k: float = 1.0, t_final: float = T_FINAL, tau_grid: Sequence = TAU
     if not taus:
         raise ParameterError("give at least one tau_max (none: no limit)", "tau_grid")
     controllers = tuple(controllers)
+    from sipctl.laws import is_reference, load_law
+
     known = (*STUDY_CONTROLLERS, "nmpc")
     for c in controllers:
-        if c not in known:
-            raise ParameterError(f"unknown controller {c!r}; choose from {', '.join(known)}", "controllers")
+        if is_reference(c):
+            load_law(c).validate()  # a bad reference is said now; each worker process loads it again
+        elif c not in known:
+            raise ParameterError(f"unknown controller {c!r}; choose from {', '.join(known)}, or a law of "
+                                 "one's own, FILE.py:NAME or module:NAME", "controllers")
     out = None if out_dir is None else Path(out_dir)
     if out is not None:
         io.make_folder(out)

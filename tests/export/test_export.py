@@ -402,3 +402,65 @@ def test_closed_loop_checks_its_arguments_before_it_builds(tmp_path, monkeypatch
     with pytest.raises(ParameterError) as caught:
         cexport.closed_loop(tmp_path, **kwargs)
     assert fragment in str(caught.value), str(caught.value)
+
+
+OWN_LAW = '''
+import casadi as ca
+
+import sipctl
+
+
+def _sat_pd(q, dq, q_d, g, model):
+    e = (q[0] - q_d[0]) + (q[1] - q_d[1]) / 2
+    G = model.G(q)  # the generated gravity vector: backbone integrals
+    return -g["K"] * ca.tanh(e) - g["D"] * (dq[0] + dq[1] / 2) + 0.1 * (G[0] + G[1] / 2)
+
+
+def sat_pd():
+    return sipctl.Law("sat_pd", ("K", "D"), _sat_pd, defaults=(3.0, 0.5))
+
+
+NO_DEFAULTS = sipctl.Law("no_defaults_pd", ("K",), lambda q, dq, q_d, g, model: -g["K"] * q[0])
+'''
+
+
+@needs_c
+def test_an_exported_law_of_one_s_own_builds_and_passes_its_own_vectors(tmp_path):
+    """Issue 22, point 2: ``sipctl export --controller FILE.py:NAME`` (before: "not yet supported",
+    exit 2) writes the law's C, vectors from the law itself with its defaults, and passes its
+    self-test; the C equals the law's ``ctrl`` to 1e-12, both interfaces; its closed-loop program
+    is the toolkit's sampled control of the law."""
+    from tests.helpers import json_of
+    from tests.helpers import sipctl as cli_run
+
+    (tmp_path / "my_laws.py").write_text(OWN_LAW)
+    ref, out = f"{tmp_path / 'my_laws.py'}:sat_pd", tmp_path / "pkg"
+    man = json_of(cli_run("export", "--controller", ref, "--out", out, "--with-model", "--json"))
+    assert man["check"]["passed"] and man["check"]["max_abs_error"] <= 1e-12
+    assert man["controller"] == "sat_pd" and man["user_law"]["reference"] == ref
+    assert man["quadrature"] is not None  # it calls the model's G: the domain is stated
+    results = run_c_test(out, "sat_pd")
+    ctrl = sipctl.laws.ctrl_function(sipctl.laws.load_law(ref))
+    rows = read_vectors(out, "sat_pd")
+    assert {(float(r["K"]), float(r["D"])) for r in rows} == {(3.0, 0.5)}  # the law's defaults
+    for row, (_, tau, tau_array, _) in zip(rows, results[:, :4], strict=True):
+        x = [float(row[k]) for k in ("theta0", "theta1", "dtheta0", "dtheta1")]
+        q_d = [float(row["theta0_d"]), float(row["theta1_d"])]
+        params = [float(row[k]) for k in model().parameter_names]
+        expected = float(ctrl(x, q_d, params, [3.0, 0.5]))
+        assert abs(tau - expected) <= 1e-12 * max(1.0, abs(expected)), (row["source"], tau, expected)
+        assert abs(tau_array - expected) <= 1e-12 * max(1.0, abs(expected)), row["source"]
+    c = cexport.closed_loop(out, t_final=2, rate=1000, every=10, substeps=40)
+    toolkit = sipctl.simulate("table1-2", controller=ref, t_final=2, control_rate=1000, rtol=1e-10,
+                              atol=1e-10)
+    assert c.controller.label == "sat_pd" and toolkit.controller.label == "sat_pd"
+    np.testing.assert_allclose(c.t, toolkit.t, rtol=0, atol=1e-12)
+    assert np.abs(c.x - toolkit.x).max() < 1e-8 and np.abs(c.tau - toolkit.tau).max() < 1e-8
+
+
+def test_a_law_of_one_s_own_without_defaults_is_refused_in_one_line(tmp_path, capsys):
+    (tmp_path / "my_laws.py").write_text(OWN_LAW)
+    code, err = export_cli("--controller", f"{tmp_path / 'my_laws.py'}:NO_DEFAULTS", "--out", tmp_path / "x",
+                           capsys=capsys)
+    assert code == 2 and len(err) == 1 and "has no default gains" in err[0], err
+    assert not (tmp_path / "x").exists()
