@@ -148,17 +148,17 @@ def _check_resume(out, resume: bool) -> None:
 
 def _sweep_spec(settings: dict, t_final, settle_tol, out, resume: bool, dask: str | None = None):
     from sipctl import settings as run
-    from sipctl.laws import PythonLaw
+    from sipctl.laws import Law, PythonLaw, shipment
 
     _check_resume(out, resume)
     spec = run.resolve({**settings, "t_final": t_final})
     if isinstance(spec.law, PythonLaw):
         raise ParameterError("sweeps run their batches in generated code: write the controller as a "
                              "sipctl.laws.Law, not a Python callable", "controller")
-    if dask and spec.law is not None:
-        raise ParameterError(f"dask workers have only the built-in controllers, not the law "
-                             f"{spec.controller}",
-                             "dask")
+    if dask and isinstance(spec.law, Law):
+        shipment(spec.law)  # the workers load it from its file or module: one made in Python is refused
+    elif dask and spec.law is not None:
+        raise ParameterError(f"dask workers run generated laws, not {spec.controller}", "dask")
     if spec.t_final == "auto":
         raise ParameterError("sweeps need a number for t_final, not 'auto'", "t_final")
     return spec, parse_number(settle_tol, "settle_tol")
@@ -418,7 +418,7 @@ def reproduce(out: str | Path = "results", *, t_final: float | str = PAPER_HORIZ
 
 def assess(out: str | Path | None = "assessment", *, k: float | str = 1.0, tau_max=None, control_rate=None,
            delay=None, noise_std=None, seed=None, quantize=None, t_final: float | str = PAPER_HORIZON_S,
-           budget_grid=(7, 7), studies: bool = True, workers: int | str = 1,
+           controllers=STUDY_CONTROLLERS, budget_grid=(7, 7), studies: bool = True, workers: int | str = 1,
            progress: Callable[[str], None] | None = None):
     """The four controllers under ideal and realistic conditions, with the budget and delay
     studies: ``sipctl assess`` (:func:`sipctl.paper.assessment.assess`). The realistic set's
@@ -432,5 +432,5 @@ def assess(out: str | Path | None = "assessment", *, k: float | str = 1.0, tau_m
              "quantize": quantize, "delay": delay}
     realistic = check_conditions(**{n: real.get(n) if v is None else v for n, v in given.items()})
     return run_all(out, k=parse_number(k, "k"), realistic=realistic, t_final=parse_number(t_final, "t_final"),
-                   studies=studies, budget_grid=parse_grid(budget_grid, "budget_grid"),
-                   workers=parse_integer(workers, "workers", minimum=1), progress=progress)
+                   controllers=tuple(controllers), studies=studies,
+                   budget_grid=parse_grid(budget_grid, "budget_grid"), workers=parse_integer(workers, "workers", minimum=1), progress=progress)

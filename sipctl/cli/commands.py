@@ -303,8 +303,8 @@ def _assess(args: argparse.Namespace) -> int:
 
     res = api.assess(args.out, k=args.k, tau_max=args.tau_max, control_rate=args.control_rate,
                      delay=args.delay, noise_std=args.noise_std, seed=args.seed, quantize=args.quantize,
-                     t_final=args.t_final, budget_grid=args.budget_grid, studies=not args.no_studies,
-                     workers=_workers(args),
+                     t_final=args.t_final, controllers=args.controllers, budget_grid=args.budget_grid,
+                     studies=not args.no_studies, workers=_workers(args),
                      progress=lambda text: progress.status(f"sipctl assess: {text}"))
     if args.json:
         _print_json(res.to_dict())
