@@ -433,4 +433,5 @@ def assess(out: str | Path | None = "assessment", *, k: float | str = 1.0, tau_m
     realistic = check_conditions(**{n: real.get(n) if v is None else v for n, v in given.items()})
     return run_all(out, k=parse_number(k, "k"), realistic=realistic, t_final=parse_number(t_final, "t_final"),
                    controllers=tuple(controllers), studies=studies,
-                   budget_grid=parse_grid(budget_grid, "budget_grid"), workers=parse_integer(workers, "workers", minimum=1), progress=progress)
+                   budget_grid=parse_grid(budget_grid, "budget_grid"),
+                   workers=parse_integer(workers, "workers", minimum=1), progress=progress)
