@@ -1,4 +1,4 @@
-# sipctl: make demo | make test | make derive | make bench | make lint
+# sipctl: make demo | make test | make derive [MODEL=name] | make bench | make lint
 #
 # PYTHON: the newest of python3.14 ... python3.11 on the PATH, else python3 if it is >= 3.11;
 # `make demo PYTHON=/path/to/python` chooses. An existing .venv is kept as it is
@@ -38,8 +38,10 @@ $(TEST_STAMP): pyproject.toml constraints.txt | $(PY)
 	@$(PIP) -e '.[test]'
 	@touch $@ $(RUNTIME_STAMP)
 
+# MODEL=name: one member of the family (issue 21) into generated/<name>/ (python -m derive --model name)
+MODEL ?=
 derive: $(TEST_STAMP)
-	$(PY) -m derive
+	$(PY) -m derive $(if $(MODEL),--model $(MODEL))
 
 # pytest-xdist, one worker per core (TEST_WORKERS=0: one process); --dist loadgroup keeps the
 # tests of one xdist_group (an expensive shared fixture) on one worker. tests/conftest.py
