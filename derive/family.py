@@ -60,7 +60,8 @@ class Member:
         curv = {1: "constant curvature kappa = theta0 (PCC)", 2: "affine curvature kappa = theta0 + theta1 s",
                 3: "quadratic curvature kappa = theta0 + theta1 s + theta2 s^2"}[self.order]
         mass = ("its mass m at the tip over the diameter D" if self.mass == "tip"
-                else "its mass m spread evenly along s in [0, 1], each slice with its cross-section's inertia")
+                else "its mass m spread evenly along s in [0, 1], each slice with its cross-section's "
+                     "inertia")
         return f"the soft inverted pendulum with {curv}, {mass}"
 
 

@@ -97,7 +97,8 @@ def model_functions(mb: family.Member) -> list[ca.Function]:
         _fn("sip_energy", {"x": x, "params": params}, {"H": energy}),
         _fn("sip_static", {"q": q_sx, "tau": tau_sx, "params": params},
             {"residual": static, "jacobian": ca.densify(ca.jacobian(static, q_sx))}),
-        _fn("sip_tip", {"q": q_sx, "params": params}, {"tip": tip, "jacobian": ca.densify(ca.jacobian(tip, q_sx))}),
+        _fn("sip_tip", {"q": q_sx, "params": params},
+            {"tip": tip, "jacobian": ca.densify(ca.jacobian(tip, q_sx))}),
         _fn("sip_backbone", {"q": q_sx, "params": params}, {"xy": shape}),
         _fn("sip_actuator", {"tau": tau_sx, "params": params}, {"tau_applied": _applied(tau_sx, params)}),
         _fn("stability_boundary", {"params": params}, {"open_loop_threshold": ca.SX(threshold)}),
@@ -117,7 +118,8 @@ def model_entry(mb: family.Member, functions: dict) -> dict:
         "order": n, "mass": mb.mass,
         "configuration": [str(v) for v in family.configuration(n)],
         "state": [str(v) for v in family.state(n)],
-        "inputs": [{"name": str(sym), "unit": unit, "description": text} for sym, (unit, text) in INPUTS.items()],
+        "inputs": [{"name": str(sym), "unit": unit, "description": text}
+                   for sym, (unit, text) in INPUTS.items()],
         "parameters": [{"name": str(sym), "unit": unit, "description": text, "default": value, "note": note}
                        for sym, (unit, text, value, note) in (PARAMETERS | ACTUATOR).items()],
         "A": [float(v) for v in family.input_vector(n)],
@@ -180,8 +182,8 @@ SEARCH_STARTS = {1: 241, 2: 25, 3: 9}  # starts per axis of the equilibrium sear
 
 def equilibria(mb: family.Member, fns: list[ca.Function], k_value: float = 1.0) -> list[dict]:
     """Equilibria at ``tau = 0`` with the paper's ``m, l, D, g`` and ``k = k_value``: damped Newton
-    on ``sip_static`` from a grid (:data:`SEARCH_STARTS` per axis) of starts over the member's box; kept when the
-    residual is below 1e-10, rounded to 1e-6 to merge repeats, sorted; ``stable`` when the
+    on ``sip_static`` from a grid of starts (:data:`SEARCH_STARTS` per axis) over the member's box;
+    kept when the residual is below 1e-10, rounded to 1e-6 to merge repeats, sorted; ``stable`` when the
     static Jacobian (the potential's Hessian) is positive definite."""
     import itertools
 
@@ -203,7 +205,8 @@ def equilibria(mb: family.Member, fns: list[ca.Function], k_value: float = 1.0) 
             except np.linalg.LinAlgError:
                 break
             t = 1.0
-            while t > 1e-4 and np.max(np.abs(np.array(static(qv - t * step, 0.0, params)[0]))) >= np.max(np.abs(res)):
+            worst = np.max(np.abs(res))
+            while t > 1e-4 and np.max(np.abs(np.array(static(qv - t * step, 0.0, params)[0]))) >= worst:
                 t /= 2
             qv = qv - t * step
         res, jac = (np.array(v) for v in static(qv, 0.0, params))

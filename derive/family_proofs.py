@@ -15,8 +15,8 @@ from itertools import combinations
 import sympy as sp
 
 from derive import family
-from derive.proofs import Claim, reduce
-from derive.symbols import D, beta, k, l, m, s, tau
+from derive.proofs import Claim
+from derive.symbols import D, beta, k, l, s, tau
 
 
 def _cancel(e: sp.Matrix) -> sp.Matrix:
@@ -152,7 +152,8 @@ def claim_hamiltonian_form_generic(mb: family.Member) -> Claim:
     B_qdd = a * tau - family.coriolis_matrix(B, q, qd) * qd - G - k * Hn * q - beta * Hn * qd
     del p
     return _symbolic("hamiltonian_form_generic", "(4)-(5) vs (1)",
-                     f"(5) with p = B qd is (1), for any symmetric positive definite B(q) and any U(q), n = {n}",
+                     f"(5) with p = B qd is (1), for any symmetric positive definite B(q) and any U(q), "
+                     f"n = {n}",
                      pdot - (Bdot * qd + B_qdd),
                      "symbolic: residual cancels to 0 (d Binv/dq = -Binv dB/dq Binv)")
 
@@ -182,7 +183,8 @@ def claim_inertia_determinant_cauchy_binet(mb: family.Member) -> Claim | None:
 def claim_vertical_is_equilibrium(mb: family.Member) -> Claim:
     n = mb.order
     G0 = family.at_origin(family.gravity_vector(mb), n)
-    return _symbolic("vertical_is_equilibrium", "(2)", "G(0) = 0: q = 0 is an equilibrium with tau = 0, every k",
+    return _symbolic("vertical_is_equilibrium", "(2)",
+                     "G(0) = 0: q = 0 is an equilibrium with tau = 0, every k",
                      G0)
 
 
