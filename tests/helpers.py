@@ -103,3 +103,15 @@ def write_tiny_generated(folder: Path) -> Path:
                 "functions": {"sip_tiny": {}}}
     (folder / "manifest.json").write_text(json.dumps(manifest))
     return folder
+
+
+def load_member(name: str) -> dict[str, ca.Function]:
+    """The generated functions of the family's member ``name`` (``generated/<name>/``, issue 21)
+    by name, from CasADi's serialisation (no compiler needed)."""
+    text = (ROOT / "generated" / name / "sipctl_generated.casadi").read_text()
+    return {f.name(): f for f in ca.StringDeserializer(text).unpack()}
+
+
+def member_manifest(name: str) -> dict:
+    """``generated/<name>/manifest.json``."""
+    return json.loads((ROOT / "generated" / name / "manifest.json").read_text())
