@@ -116,6 +116,9 @@ def test_optimal_warm_starts_from_a_law_s_run(law_file):
     (before: argparse refused the choice)."""
     proc = cli("optimal", "--q0", "0.3", "-0.2", "--t-final", "2", "--intervals", "8", "--warm", "line",
                f"{law_file}:LAW", "--no-refine", "--no-shooting", "--json")
+    # 8 intervals without the shooting stage may miss the verification's 1e-3 (exit 3, as the
+    # command says): either way the JSON names both warm starts
+    assert proc.returncode in (0, 3) and proc.stdout.strip(), (proc.returncode, proc.stderr)
     r = json.loads(proc.stdout)
     assert set(r["stages"]["collocation"]["warm_starts"]) == {"line", f"{law_file}:LAW"}
     assert r["stages"]["collocation"]["warm_starts"][f"{law_file}:LAW"]["status"] == "Solve_Succeeded"
