@@ -193,12 +193,32 @@ def stability_functions(b: Builder) -> list[ca.Function]:
         "kp_min": L(gb.kp_min), "k_min": L(gb.k_min)})]
 
 
+def certificate_functions(b: Builder) -> list[ca.Function]:
+    """``ida_pbc_certificate(q_d, params, gains)``: what the runtime needs to verify that a
+    sublevel set ``{H_d < c}`` of eq. (7) is invariant (issue 23, :mod:`sipctl.simulation.certificate`):
+    ``d2V_d_bound``, bounds on ``|d^2 V_d / dq_i^2|`` valid for every ``q``
+    (:func:`derive.idapbc.potential_curvature_terms`), and ``applies``, 1 where Proposition 2's
+    ``dH_d/dt <= 0`` and ``H_d >= V_d`` hold for these gains and parameters
+    (:func:`derive.idapbc.dissipation_conditions`), else 0. Generated after every other function,
+    so that theirs stay as they were."""
+    spec = controller_specs()[0]
+    gains, L = b.with_gains(spec)
+    bound = ca.vertcat(*[ca.fabs(L(poly)) + ca.fabs(L(gravity)) for poly, gravity in
+                         idapbc.potential_curvature_terms()])
+    applies = ca.SX(1)
+    for sym, strict in idapbc.dissipation_conditions():
+        v = L(sym)
+        applies = applies * ca.if_else(v > 0 if strict else v >= 0, 1, 0)
+    return [_fn("ida_pbc_certificate", {"q_d": b.q_d, "params": b.params, "gains": gains},
+                {"d2V_d_bound": bound, "applies": applies})]
+
+
 def all_functions() -> list[ca.Function]:
     b = Builder()
     fns = model_functions(b) + stability_functions(b)
     for spec in controller_specs():
         fns += controller_functions(b, spec)
-    return fns
+    return fns + certificate_functions(b)
 
 
 MODEL_NAME = "affine-tip"  # the paper's: affine curvature, the mass at the tip
@@ -225,12 +245,14 @@ def model_entry(functions: dict) -> dict:
 
 def _controller_roles(name: str, functions: dict) -> dict[str, str]:
     """Controller ``name``'s generated functions by role (:data:`sipctl.simulation.radau.ROLES`;
-    ``ctrl`` -> ``ctrl_<name>``), and ``energy`` where there is one (``ida_pbc_energy``)."""
+    ``ctrl`` -> ``ctrl_<name>``), and ``energy`` and ``certificate`` where there are
+    (``ida_pbc_energy``, ``ida_pbc_certificate``)."""
     roles = radau.function_names(name)
     missing = sorted(f for f in roles.values() if f not in functions)
     if missing:
         raise RuntimeError(f"controller {name}: no generated {', '.join(missing)}")
-    return roles | ({"energy": f"{name}_energy"} if f"{name}_energy" in functions else {})
+    extra = {role: f"{name}_{role}" for role in ("energy", "certificate") if f"{name}_{role}" in functions}
+    return roles | extra
 
 
 def _signature(f: ca.Function) -> dict:

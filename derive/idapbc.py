@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import sympy as sp
 
-from derive import lagrangian
+from derive import kinematics, lagrangian
 from derive.hamiltonian import Z2, grad, hamiltonian, inverse
-from derive.symbols import K_B, K_P, K_V, ONE_HALF, A, A_perp, H, beta, g, gamma, k, m, p, q, q_d, qd
+from derive.symbols import K_B, K_P, K_V, ONE_HALF, A, A_perp, H, beta, g, gamma, k, l, m, p, q, q_d, qd, s
 
 A_left_inverse = (A.T * A).inv() * A.T  # A* = (A^T A)^-1 A^T, below eq. (14)
 
@@ -117,3 +117,35 @@ def claimed_energy_rate(B: sp.Matrix, B_d: sp.Matrix, V_d: sp.Expr) -> sp.Expr:
     """Proposition 2's proof: ``-grad_p H_d^T (A K_V A^T + beta H K_B) grad_p H_d``."""
     gp = grad(desired_hamiltonian(B_d, V_d), p)
     return -(gp.T * (A * K_V * A.T + beta * H * K_B) * gp)[0]
+
+
+# --- the invariant sublevel sets of H_d (issue 23: exact early stops) ------------------------
+
+
+def potential_curvature_terms() -> list[tuple[sp.Expr, sp.Expr]]:
+    """Per configuration coordinate ``q_i``, the two terms of a bound on ``|d^2 V_d / dq_i^2|``
+    that holds for every ``q``: ``|P_ii| + G_i`` with ``P_ii = d^2/dq_i^2`` of eq. (17)'s
+    polynomial part (``V_d`` with ``h = 0``, a constant) and ``G_i = m g l / K_B int_0^1
+    (dphi/dq_i)^2 ds`` (returned as ``(P_ii, G_i)``).
+
+    Why: ``V_d = P(q) + m g h(q) / K_B`` (17) with ``h = l int_0^1 cos(phi(s)) ds`` and ``phi``
+    linear in ``q``, so ``d^2 h / dq_i^2 = -l int_0^1 (dphi/dq_i)^2 cos(phi) ds`` and
+    ``|cos| <= 1``. The same bound holds for the generated Gauss-Legendre ``h``: its weights are
+    positive and it integrates ``(dphi/dq_i)^2`` (``s^2``, ``s^4 / 4``) exactly.
+    """
+    phi = kinematics.curvature_angle(s)
+    P = desired_potential(sp.Integer(0))
+    out = []
+    for qi in q:
+        poly = sp.simplify(sp.diff(P, qi, 2))
+        gravity = m * g * l / K_B * sp.integrate(sp.diff(phi, qi) ** 2, (s, 0, 1))
+        out.append((poly, sp.simplify(gravity)))
+    return out
+
+
+def dissipation_conditions() -> tuple[tuple[sp.Symbol, bool], ...]:
+    """When Proposition 2's ``dH_d/dt = -grad_p H_d^T (A K_V A^T + beta H K_B) grad_p H_d``
+    is ``<= 0`` and ``H_d >= V_d`` (eq. (7) with ``B_d = K_B B``, ``B`` positive definite):
+    ``(symbol, strict)`` pairs, each ``symbol > 0`` (strict) or ``>= 0``: ``K_B > 0``,
+    ``K_V >= 0``, ``beta >= 0`` (``H`` is positive definite)."""
+    return ((K_B, True), (K_V, False), (beta, False))

@@ -1043,6 +1043,24 @@ int integrate_batch_state_feedback_work_bytes(casadi_int *sz_arg, casadi_int* sz
 #define integrate_batch_state_feedback_SZ_RES 56
 #define integrate_batch_state_feedback_SZ_IW 2
 #define integrate_batch_state_feedback_SZ_W 982794
+int ida_pbc_certificate(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ida_pbc_certificate_checkout(void);
+void ida_pbc_certificate_release(int mem);
+void ida_pbc_certificate_incref(void);
+void ida_pbc_certificate_decref(void);
+casadi_int ida_pbc_certificate_n_in(void);
+casadi_int ida_pbc_certificate_n_out(void);
+casadi_real ida_pbc_certificate_default_in(casadi_int i);
+const char* ida_pbc_certificate_name_in(casadi_int i);
+const char* ida_pbc_certificate_name_out(casadi_int i);
+const casadi_int* ida_pbc_certificate_sparsity_in(casadi_int i);
+const casadi_int* ida_pbc_certificate_sparsity_out(casadi_int i);
+int ida_pbc_certificate_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ida_pbc_certificate_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ida_pbc_certificate_SZ_ARG 3
+#define ida_pbc_certificate_SZ_RES 2
+#define ida_pbc_certificate_SZ_IW 0
+#define ida_pbc_certificate_SZ_W 0
 void sipctl_generated_casadi_version(int* major, int* minor, int* patch);
 int sipctl_generated_casadi_int_size(void);
 int sipctl_generated_casadi_real_size(void);
