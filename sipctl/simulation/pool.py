@@ -5,6 +5,12 @@ generated ``integrate_batch_<c>`` (64 runs per C call, each advanced by hundreds
 error-controlled Radau IIA attempts on the generated code's threads) and keeps, per run, the
 figures of merit of :mod:`sipctl.metrics` on the same output grid as
 :mod:`sipctl.simulation.runner`: settling, RMSE, cost, peak torque.
+
+With ``early_stop``, a run that has entered an invariant region inside the settling band
+(:mod:`sipctl.simulation.certificate`: IDA-PBC's ``{H_d < c}``) stops after the call in which
+it did: its ``status`` (``ok``) and settling time are those of the full run; its ``t_stop`` is
+where it stopped, and the figures that need the rest of the run are then partial
+(:class:`PoolResult`).
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ from sipctl.model import generated
 from sipctl.model.calls import BufferedCall, mapped
 from sipctl.model.catalogue import Controller
 from sipctl.model.catalogue import model as model_info
-from sipctl.simulation import radau
+from sipctl.simulation import certificate, radau
 from sipctl.simulation.contract import output_grid
 from sipctl.simulation.divergence import MAX_ATTEMPTS
 from sipctl.simulation.generated_radau import X as XS
@@ -47,18 +53,28 @@ class PoolResult:
     steps: np.ndarray  # accepted steps
     rejected: np.ndarray  # rejected attempts
     attempts: np.ndarray  # step attempts tried (accepted + rejected)
+    # where a run stopped early, certified (sipctl.simulation.certificate); NaN: it ran to t_final.
+    # For such a run x_final, peak_torque, sq_error, samples and torque_integral cover [0, t_stop]
+    # only (peak_torque is then a lower bound of the full run's; rmse and control_cost are NaN).
+    t_stop: np.ndarray = field(default_factory=lambda: np.zeros(0))
     stats: dict = field(default_factory=dict)
+
+    @property
+    def stopped_early(self) -> np.ndarray:
+        """Per run: did it stop early, certified (``t_stop`` finite)?"""
+        return np.isfinite(self.t_stop)
 
     @property
     def rmse(self) -> np.ndarray:
         """RMSE of ``theta0, theta1`` against ``q_d`` on the uniform output grid (Sec. IV-C),
-        (n, 2): the same number as :attr:`Trajectory.rmse`."""
-        return np.sqrt(self.sq_error / self.samples[:, None])
+        (n, 2): the same number as :attr:`Trajectory.rmse`; NaN for a run that stopped early
+        (not computed)."""
+        return np.where(self.stopped_early[:, None], np.nan, np.sqrt(self.sq_error / self.samples[:, None]))
 
     @property
     def control_cost(self) -> np.ndarray:
-        """``|int tau dt|``, the paper's cost (Sec. IV-C)."""
-        return np.abs(self.torque_integral)
+        """``|int tau dt|``, the paper's cost (Sec. IV-C); NaN for a run that stopped early."""
+        return np.where(self.stopped_early, np.nan, np.abs(self.torque_integral))
 
     def take(self, rows: np.ndarray) -> PoolResult:
         """The summaries of ``rows`` only, in that order."""
@@ -87,7 +103,7 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
                  t_final: float = 10.0, tol: float = SETTLE_TOL, rtol: float = 1e-6, atol: float = 1e-6,
                  dt_out: float = 0.01, model: np.ndarray | None = None,
                  on_done: Callable[[np.ndarray, PoolResult], None] | None = None,
-                 lanes: int | None = None) -> PoolResult:
+                 lanes: int | None = None, early_stop: bool = False) -> PoolResult:
     """Integrate ``n`` closed-loop runs of eq. (1) from ``x0`` (n, n_x) to ``t_final``.
 
     ``params`` is one plant parameter vector ``[m, l, D, g, beta, k, tau_max]`` or one per run;
@@ -102,6 +118,9 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
     does.
     ``on_done(indices, result)`` is called whenever runs finish, with ``result`` holding the
     summaries of exactly those runs (:meth:`PoolResult.take`).
+    ``early_stop``: stop each run whose last sample of a call is certified
+    (:mod:`sipctl.simulation.certificate`; runs without a certificate go to ``t_final``);
+    ``stats["early_stop"]`` says how many stopped and the simulated time not integrated.
     """
     fn = ctrl.function("integrate_batch")
     call = BufferedCall(fn)
@@ -125,7 +144,18 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
                      sq_error=np.zeros((n, nq)),
                      samples=np.ones(n, dtype=np.int64), torque_integral=np.zeros(n),
                      steps=np.zeros(n, dtype=np.int64), rejected=np.zeros(n, dtype=np.int64),
-                     attempts=np.zeros(n, dtype=np.int64))
+                     attempts=np.zeros(n, dtype=np.int64), t_stop=np.full(n, np.nan))
+    levels: dict[bytes, certificate.Level | None] = {}
+    reasons: set[str] = set()
+
+    def level_of(i: int) -> certificate.Level | None:
+        key = params[i].tobytes() + model[i].tobytes()
+        if key not in levels:
+            levels[key], why = certificate.level_for(ctrl, params[i], q_d, tol, model=model[i])
+            if why:
+                reasons.add(why)
+        return levels[key]
+
     if n == 0:
         return res
     tau_start = ctrl.function("ctrl").map(n)
@@ -227,6 +257,8 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
                 last_tau[i] = tj[-1]
                 res.t_end[i], res.x_final[i] = times[-1], X[-1]
                 emitted[i] += len(times)
+            if early_stop:
+                _certify(res, [(idx[sel[j]], X[-1]) for j, _, X in samples], level_of, emitted, grid)
             for lane in sel:
                 i = idx[lane]
                 if res.status[i] == 0:
@@ -248,5 +280,36 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
     res.stats = {"calls": calls, "lanes": lanes, "attempts_computed": computed,
                  "wall_time_s": time.perf_counter() - start,
                  "rtol": rtol, "atol": atol, "dt_out": dt_out, "attempts_per_call": attempts,
-                 "batch": batch}
+                 "batch": batch, "early_stop": _early_stop_stats(res, early_stop, t_final, levels, reasons)}
     return res
+
+
+def _certify(res: PoolResult, last: list[tuple[int, np.ndarray]], level_of, emitted: np.ndarray,
+             grid: np.ndarray) -> None:
+    """Stop the runs whose last sample of this call is certified: ``status`` ok, the settling
+    time the one known (every later sample is inside the band), ``t_stop`` that sample's time."""
+    groups: dict[int, tuple[certificate.Level, list[int], list[np.ndarray]]] = {}
+    for i, x in last:
+        if res.status[i] != 0 or emitted[i] >= len(grid):
+            continue
+        lv = level_of(i)
+        if lv is not None:
+            groups.setdefault(id(lv), (lv, [], []))[1].append(i)
+            groups[id(lv)][2].append(x)
+    for lv, rows, X in groups.values():
+        for i in np.asarray(rows)[lv.certified(np.vstack(X))]:
+            res.status[i] = 1
+            res.settle_time[i] = grid[res.last_outside[i] + 1]  # the last sample is inside the band
+            res.t_stop[i] = res.t_end[i]
+
+
+def _early_stop_stats(res: PoolResult, enabled: bool, t_final: float, levels: dict,
+                      reasons: set[str]) -> dict:
+    """What ``stats["early_stop"]`` says: enabled, runs stopped, the simulated time not
+    integrated, each certificate level used, and why runs had none."""
+    stopped = res.stopped_early
+    return {"enabled": enabled, "stopped": int(stopped.sum()), "runs": len(stopped),
+            "simulated_s_saved": float(np.sum(t_final - res.t_stop[stopped])),
+            "simulated_s_total": float(t_final * len(stopped)),
+            "levels": [lv.to_dict() for lv in levels.values() if lv is not None],
+            "no_certificate": sorted(reasons)}

@@ -31,10 +31,11 @@ class BasinResult:
     th1: np.ndarray  # (N1,) start theta1 values
     reached: np.ndarray  # bool: the run settled within tol by t_final (sipctl.metrics)
     time_to_reach: np.ndarray  # its settling time [s] (NaN if not reached)
-    peak_torque: np.ndarray  # max |tau| over the run
-    final_error: np.ndarray  # |q(t_final) - q_d|_inf
+    peak_torque: np.ndarray  # max |tau| over the run (over [0, t_stop] for a run stopped early: a lower bound)
+    final_error: np.ndarray  # |q(t_final) - q_d|_inf (NaN for a run stopped early: not computed, < tol)
     status: np.ndarray  # codes into STATUS ("pending" for runs not done)
     meta: dict
+    t_stop: np.ndarray | None = None  # where a run stopped early, certified; NaN: it ran to t_final
 
     @property
     def done(self) -> np.ndarray:
@@ -56,7 +57,22 @@ class BasinResult:
                 "reached_fraction": float(self.reached[d].mean()) if d.any() else 0.0,
                 "diverged": int((self.status == 2).sum()), "failed": int((self.status == 3).sum()),
                 "median_time_to_reach_s": _nanmedian(self.time_to_reach[d & self.reached]),
-                "max_peak_torque": float(self.peak_torque[d].max()) if d.any() else 0.0}
+                "max_peak_torque": float(self.peak_torque[d].max()) if d.any() else 0.0,
+                **({} if self.t_stop is None else {"early_stop": self.early_stop_summary()})}
+
+    def early_stop_summary(self) -> dict:
+        """How many runs stopped early (certified, :mod:`sipctl.simulation.certificate`) and the
+        simulated time they did not integrate; for those runs ``final_error`` is not computed
+        (NaN; it is < ``tol``) and ``peak_torque`` is over ``[0, t_stop]`` only (a lower bound,
+        so ``max_peak_torque`` is one too when any stopped)."""
+        stopped = np.isfinite(self.t_stop) & self.done
+        horizon = float(self.meta["t_final"])
+        saved = float(np.sum(horizon - self.t_stop[stopped]))
+        total = horizon * int(self.done.sum())
+        return {"enabled": bool(self.meta.get("early_stop", False)), "stopped": int(stopped.sum()),
+                "simulated_s_saved": saved, "simulated_fraction_saved": saved / total if total else 0.0,
+                "max_peak_torque_is_lower_bound": bool(stopped.any()),
+                "certificate": self.meta.get("certificate")}
 
 
 def _nanmedian(a: np.ndarray) -> float | None:
@@ -70,7 +86,7 @@ def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100
           out: str | Path | None = None, resume: bool = False, force: bool = False,
           progress: Progress | None = None,
           rtol: float = 1e-6, atol: float = 1e-6, dt_out: float = 0.01,
-          dask: str | None = None) -> BasinResult:
+          dask: str | None = None, early_stop: bool = True) -> BasinResult:
     """Basin of attraction of ``q_d`` on a ``grid`` of start configurations at rest.
 
     Each start ``(theta0, theta1, 0, 0)`` runs the closed loop (eq. (1) with the controller's
@@ -80,6 +96,11 @@ def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100
     horizon is long (:data:`SWEEP_T_FINAL`).
     With ``out``, results are saved as they finish (``resume=True`` continues that file);
     with ``dask`` (a scheduler address) the runs go to that cluster in chunks (:func:`run_pool`).
+    ``early_stop`` (default): a run that has entered a region it provably never leaves inside
+    ``tol`` stops there (:mod:`sipctl.simulation.certificate`; IDA-PBC without a torque limit):
+    ``reached``, ``time_to_reach`` and ``status`` are those of the full run; its ``t_stop`` is
+    finite, its ``final_error`` NaN (not computed) and its ``peak_torque`` over ``[0, t_stop]``.
+    ``early_stop=False`` runs every start to ``t_final``.
     """
     if len(grid) != 2:
         raise ParameterError(f"grid must be two positive integers, got {grid}", "grid")
@@ -95,10 +116,16 @@ def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100
     meta = {"sweep": "basin", "controller": ctrl.name, "gains": list(ctrl.gains.values),
             "params": params.to_dict(), "grid": [n0, n1], "th0_range": list(th0_range),
             "th1_range": list(th1_range), "q_d": [float(v) for v in q_d], "t_final": t_final,
-            "tol": tol, "rtol": rtol, "atol": atol, "dt_out": dt_out}
+            "tol": tol, "rtol": rtol, "atol": atol, "dt_out": dt_out, "early_stop": bool(early_stop)}
+    if early_stop:
+        from sipctl.simulation import certificate
+
+        level, why = certificate.level_for(ctrl, params.vector(), q_d, tol)
+        meta["certificate"] = level.to_dict() if level is not None else f"none: {why}"
     arrays = {"th0": th0, "th1": th1, "reached": np.zeros(n, dtype=bool),
               "time_to_reach": np.full(n, np.nan), "peak_torque": np.full(n, np.nan),
-              "final_error": np.full(n, np.nan), "status": np.zeros(n, dtype=np.int8)}
+              "final_error": np.full(n, np.nan), "status": np.zeros(n, dtype=np.int8),
+              "t_stop": np.full(n, np.nan)}
     path = Path(out) if out is not None else None
     with store.holding(path):  # a second sweep on this file fails at once
         store.resume_into(path, resume, meta, arrays, inputs=("th0", "th1"), force=force)
@@ -107,13 +134,16 @@ def basin(ctrl: Controller, params: PhysicalParams, grid: tuple[int, int] = (100
         checkpoint = store.Checkpoint(path, meta, arrays)
         on_done = recorder(todo, arrays, q_d, checkpoint, progress, {
             "reached": lambda r: np.isfinite(r.settle_time),  # finite only for completed runs
-            "time_to_reach": lambda r: r.settle_time, "peak_torque": lambda r: r.peak_torque})
+            "time_to_reach": lambda r: r.settle_time, "peak_torque": lambda r: r.peak_torque,
+            "t_stop": lambda r: r.t_stop,  # final_error: not computed for a run stopped early
+            "final_error": lambda r: np.where(r.stopped_early, np.nan, np.max(np.abs(
+                r.x_final[:, :len(q_d)] - np.asarray(q_d)), axis=1))})
 
         with store.saving(checkpoint):  # saved at the end, on error and on Ctrl-C
             if len(todo):
                 run_pool(ctrl, x0, q_d, params.vector(), on_done, dask=dask, stop=checkpoint.stop,
-                         t_final=t_final, tol=tol, rtol=rtol, atol=atol, dt_out=dt_out)
+                         t_final=t_final, tol=tol, rtol=rtol, atol=atol, dt_out=dt_out, early_stop=early_stop)
     shape = (n0, n1)
-    return BasinResult(th0=th0, th1=th1, meta=meta,
+    return BasinResult(th0=th0, th1=th1, meta=meta, t_stop=arrays["t_stop"].reshape((n0, n1)),
                        **{k: arrays[k].reshape(shape) for k in
                           ("reached", "time_to_reach", "peak_torque", "final_error", "status")})

@@ -335,9 +335,16 @@ def invariants(meta: dict, results: dict[str, np.ndarray]) -> Iterator[tuple[str
     def per_run(mask: np.ndarray, key: str) -> np.ndarray:  # rows of done runs, every column
         return mask & done.reshape(-1, *[1] * (results[key].ndim - 1))
 
+    # a run stopped early (t_stop finite, sipctl.simulation.certificate) has no final error
+    stopped = np.isfinite(results["t_stop"]) if "t_stop" in results else np.zeros(status.shape, bool)
     for key in ("final_error", "rmse", "cost", "peak_torque"):
         if key in results:
-            yield key, per_run(~_finite_nonnegative(results[key]), key), "finite and >= 0 for a finished run"
+            bad = ~_finite_nonnegative(results[key])
+            if key == "final_error":
+                bad = bad & ~(stopped & np.isnan(results[key]))
+            yield key, per_run(bad, key), "finite and >= 0 for a finished run (final_error: NaN if stopped early)"
+    if "t_stop" in results:
+        yield "t_stop", done & stopped & ~(status == 1), "NaN for a run that did not stop early, certified"
     if "peak_torque" in results:
         limit = _run_limits(meta, results, len(status))
         yield "peak_torque", done & (results["peak_torque"] > limit), "at most the run's tau_max"
