@@ -55,6 +55,7 @@ bench: $(RUNTIME_STAMP)
 	$(PY) -m benchmarks
 	$(PY) -m benchmarks.laws
 	$(PY) -m benchmarks.nmpc
+	$(PY) -m benchmarks.early_stop
 
 lint: $(TEST_STAMP)
 	$(VENV)/bin/ruff check derive sipctl tests benchmarks

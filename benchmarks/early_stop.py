@@ -52,21 +52,25 @@ def measure(k: float, grid: int, t_final: float) -> dict:
 def render(rows: list[dict]) -> str:
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     lines = ["# Exact early stops (issue 23, point 1): `python -m benchmarks.early_stop`", "",
-             f"One process, load average {load:.2f} at the end, 2 cores shared with other work. Each row: the "
-             "basin sweep run in full (`early_stop=False`) and with early stops, same process; "
+             f"One process, load average {load:.2f} at the end, 2 cores shared with other work. Each row: "
+             "the basin sweep run in full (`early_stop=False`) and with early stops, same process; "
              "`reached`, settling time and `status` compared start by start.", "",
-             "| k (gains) | starts, horizon | identical reached / settling / status | reached | stopped early "
-             "| simulated time saved | wall full | wall early | saved | CPU full | CPU early |",
+             "| k (gains) | starts, horizon | identical reached / settling / status | reached "
+             "| stopped early | simulated time saved | wall full | wall early | saved "
+             "| CPU full | CPU early |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         ident = " / ".join("yes" if r["same"][k] else "NO" for k in ("reached", "time_to_reach", "status"))
-        lines.append(f"| {r['k']:g} ({', '.join(f'{v:g}' for v in r['gains'])}) | {r['runs']:,}, {r['t_final']:g} s "
+        gains = ", ".join(f"{v:g}" for v in r["gains"])
+        lines.append(f"| {r['k']:g} ({gains}) | {r['runs']:,}, {r['t_final']:g} s "
                      f"| {ident} | {r['reached']:,} | {r['stopped']:,} | {r['saved_s']:,.0f} s "
-                     f"({100 * r['saved_fraction']:.1f} %) | {r['wall_full']:.1f} s | {r['wall_early']:.1f} s "
+                     f"({100 * r['saved_fraction']:.1f} %) | {r['wall_full']:.1f} s "
+                     f"| {r['wall_early']:.1f} s "
                      f"| {100 * (1 - r['wall_early'] / r['wall_full']):.1f} % | {r['cpu_full']:.1f} s "
                      f"| {r['cpu_early']:.1f} s |")
-    lines += ["", "Peak torque of the stopped runs: over `[0, t_stop]` (a lower bound); it differed from the "
-              "full run's in " + ", ".join(f"{r['peak_differs']} (k = {r['k']:g})" for r in rows) + " runs.", ""]
+    differs = ", ".join(f"{r['peak_differs']} (k = {r['k']:g})" for r in rows)
+    lines += ["", "Peak torque of the stopped runs: over `[0, t_stop]` (a lower bound); it differed from "
+              f"the full run's in {differs} runs.", ""]
     return "\n".join(lines)
 
 

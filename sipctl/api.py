@@ -172,7 +172,9 @@ def sweep_basin(*, grid=(100, 100), th0_range=("-2*pi", "2*pi"), th1_range=("-6*
     """Basin of attraction of ``q_d``: a ``grid`` of starts at rest over ``th0_range x
     th1_range``, each a success when it settles within ``settle_tol`` by ``t_final``:
     ``sipctl sweep basin``. ``settings``: the controller, its gains, the physical parameters,
-    ``q_d``, ``dt``, ``rtol``, ``atol``, as for :func:`simulate`."""
+    ``q_d``, ``dt``, ``rtol``, ``atol``, as for :func:`simulate`, and ``early_stop`` (default
+    True; ``--no-early-stop``): stop the runs certified to stay settled
+    (:mod:`sipctl.simulation.certificate`), with the same reached, settling time and status."""
     from sipctl.sweeps.basin_of_attraction import basin
 
     if "q0" in settings:
@@ -185,7 +187,8 @@ def sweep_basin(*, grid=(100, 100), th0_range=("-2*pi", "2*pi"), th1_range=("-6*
     return basin(spec.make_controller(), spec.params, grid=parse_grid(grid),
                  th0_range=parse_pair(th0_range, "th0_range"), th1_range=parse_pair(th1_range, "th1_range"),
                  q_d=spec.q_d, t_final=spec.t_final, tol=tol, rtol=spec.rtol, atol=spec.atol,
-                 dt_out=spec.dt, out=out, resume=resume, force=force, progress=progress, dask=dask)
+                 dt_out=spec.dt, out=out, resume=resume, force=force, progress=progress, dask=dask,
+                 early_stop=spec.early_stop)
 
 
 def sweep_robustness(*, spread: float | str = 0.1, n: int | str = 200, seed: int | str = 0,

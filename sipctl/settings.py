@@ -81,7 +81,7 @@ def gain_flags() -> dict[str, tuple[str, str]]:
 def run_keys() -> tuple[str, ...]:
     """Every key a run's settings may have."""
     return (*NUMBERS, *gain_flags(), "gains", "t_final", "control_rate", "h", *PAIRS, *TEXTS, *SENSOR_KEYS,
-            *NMPC_KEYS, "force")
+            *NMPC_KEYS, "force", "early_stop")
 
 
 @dataclass(frozen=True)
@@ -107,6 +107,7 @@ class RunSpec:
     h: float | None = None  # s: the step of a fixed-step integrator (radau-fixed, rk4); None: adaptive
     law: object | None = None  # a sipctl.laws.Law (compiled when the run starts) or PythonLaw, else None
     sensor: Sensor | None = None  # what the sampled law sees; None: the true state (no sensor settings)
+    early_stop: bool = True  # t_final auto: end where the run is certified to stay settled (simulate's)
 
     def make_controller(self) -> Controller:
         """The controller with its gains; a :class:`sipctl.laws.Law` is built and compiled here
@@ -127,7 +128,8 @@ class RunSpec:
                 "q0": list(self.q0), "dq0": list(self.dq0), "q_d": list(self.q_d),
                 "t_final": self.t_final, "dt": self.dt, "rtol": self.rtol, "atol": self.atol,
                 "integrator": self.integrator, "settle_tol": self.settle_tol,
-                **({"hold": self.hold, "t_cap": self.t_cap} if self.t_final == "auto" else {}),
+                **({"hold": self.hold, "t_cap": self.t_cap, "early_stop": self.early_stop}
+                   if self.t_final == "auto" else {}),
                 **({"control_rate": self.control_rate} if self.control_rate is not None else {}),
                 **({"sensor": self.sensor.to_dict()} if self.sensor is not None else {}),
                 **({"nmpc": self.law.settings.to_dict()} if isinstance(self.law, NMPC) else {}),
@@ -258,7 +260,15 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
                    dq0=parse_pair(merged["dq0"], "dq0"), q_d=q_d,
                    t_final=t_final, dt=dt, rtol=num["rtol"], atol=num["atol"],
                    integrator=method.name, scenario=scenario_name, settle_tol=num["settle_tol"],
-                   hold=num["hold"], t_cap=num["t_cap"], control_rate=rate, h=h, law=law, sensor=sensor)
+                   hold=num["hold"], t_cap=num["t_cap"], control_rate=rate, h=h, law=law, sensor=sensor,
+                   early_stop=_flag("early_stop", merged.get("early_stop", True)))
+
+
+def _flag(name: str, value) -> bool:
+    """A yes/no setting: a bool (a TOML file's ``true``/``false``), else refused naming ``name``."""
+    if not isinstance(value, bool):
+        raise ParameterError(f"{name} must be true or false, got {value!r}", name)
+    return value
 
 
 def _nmpc(merged: Mapping) -> NMPC:
@@ -395,6 +405,7 @@ def execute(spec: RunSpec, progress: Callable[[float], None] | None = None) -> T
                     t_final=spec.t_final, dt_out=spec.dt, integrator=spec.integrator,
                     rtol=spec.rtol, atol=spec.atol, progress=progress, settle_tol=spec.settle_tol,
                     hold=spec.hold, t_cap=spec.t_cap, control_rate=spec.control_rate, sensor=spec.sensor,
+                    early_stop=spec.early_stop,
                     **({"h": spec.h} if spec.h is not None else {}))
     traj.settings = spec.to_dict()
     return traj

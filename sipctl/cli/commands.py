@@ -327,7 +327,8 @@ def _sweep_settings(args: argparse.Namespace) -> dict:
     flags (the catalogue's), ``dt``, ``rtol``, ``q0``, ``qd``."""
     from sipctl.settings import PHYSICAL, gain_flags
 
-    keys = ("controller", *PHYSICAL, *gain_flags(), "dt", "rtol", "q0", "qd")  # force: the sweep's own
+    # force: the sweep's own
+    keys = ("controller", *PHYSICAL, *gain_flags(), "dt", "rtol", "q0", "qd", "early_stop")
     return {k: getattr(args, k) for k in keys if getattr(args, k, None) is not None}
 
 

@@ -249,6 +249,12 @@ def _ida_pbc_gain_args(p: argparse.ArgumentParser, flags: Sequence[str]) -> None
                            help=f"IDA-PBC {g.name} (default {defaults[g.name]:g})")
 
 
+def _early_stop_arg(p, text: str) -> None:
+    """``--no-early-stop``: the setting ``early_stop = False`` (:mod:`sipctl.simulation.certificate`)."""
+    p.add_argument("--no-early-stop", dest="early_stop", action="store_const", const=False, default=None,
+                   help=text)
+
+
 def _controller_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", help=controller_help())
     _physical(p)
@@ -301,6 +307,8 @@ def _sweep_parser(sub) -> None:
                          help="which starts (at rest) reach q_d by t-final, how fast, with what torque")
     _controller_args(b)
     b.add_argument("--grid", metavar="'N0 N1'", default="100 100", help="starts per axis (default 100 100)")
+    _early_stop_arg(b, "run every start to --t-final, also those certified to stay settled (IDA-PBC's "
+                       "H_d < c; README, Exact early stops)")
     u = kinds.add_parser("budget", allow_abbrev=False,
                          help="how much torque each controller needs: the basin under actuator limits",
                          description="For each controller and each actuator limit tau_max, the starts at "
@@ -440,6 +448,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"--t-final auto: stay settled this long (default {DEFAULTS['hold']:g})")
     g.add_argument("--t-cap", metavar="S",
                    help=f"--t-final auto: stop here at the latest (default {DEFAULTS['t_cap']:g})")
+    _early_stop_arg(g, "--t-final auto: wait for the hold even where the run is certified to stay settled "
+                       "(IDA-PBC's H_d < c; README, Exact early stops)")
     g.add_argument("--control-rate", metavar="HZ",
                    help="a discrete controller: the law is evaluated this many times a second and its torque "
                         "held in between (zero-order hold); default: continuous")

@@ -14,7 +14,8 @@ those of the full run.
 ``ida_pbc_energy``) on ``BOUNDARY_POINTS`` equally spaced points of each of the box's four
 edges (spacing ``delta``); along an edge ``V_d`` is a function of one coordinate whose second
 derivative is bounded by ``M_i`` (the generated ``ida_pbc_certificate``: ``|P_ii| + m g l /
-K_B int (dphi/dq_i)^2 ds``, valid for every ``q``, derived in :func:`derive.idapbc.potential_curvature_terms`).
+K_B int (dphi/dq_i)^2 ds``, valid for every ``q``, derived in
+:func:`derive.idapbc.potential_curvature_terms`).
 Between two grid points ``a, b`` a function with ``|f''| <= M`` is at least its chord minus
 ``M (t - a)(b - t) / 2 >= min(f(a), f(b)) - M delta^2 / 8``; so the minimum of ``V_d`` on the
 boundary is at least ``min_grid V_d - M delta^2 / 8 - EVAL_ERROR`` (the last for round-off

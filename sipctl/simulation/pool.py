@@ -156,6 +156,9 @@ def rollout_pool(ctrl: Controller, x0: np.ndarray, q_d: Sequence[float], params:
                 reasons.add(why)
         return levels[key]
 
+    if early_stop:  # each distinct plant's level once, up front (the reasons for none said in stats)
+        for i in range(n):
+            level_of(i)
     if n == 0:
         return res
     tau_start = ctrl.function("ctrl").map(n)

@@ -23,7 +23,7 @@ from sipctl.model.calls import mapped
 from sipctl.model.catalogue import Controller
 from sipctl.model.catalogue import model as generated_model
 from sipctl.params import PhysicalParams
-from sipctl.simulation import divergence
+from sipctl.simulation import certificate, divergence
 from sipctl.simulation.contract import TRANSIENT_S, Problem, output_grid, transient_grid
 from sipctl.simulation.divergence import DIVERGENCE_BOUND
 from sipctl.simulation.integrators import integrator as get_integrator
@@ -39,7 +39,8 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
              progress: Callable[[float], None] | None = None,
              model: PhysicalParams | None = None, settle_tol: float = SETTLE_TOL,
              hold: float = HOLD_S, t_cap: float = AUTO_CAP_S,
-             control_rate: float | None = None, sensor: Sensor | None = None) -> Trajectory:
+             control_rate: float | None = None, sensor: Sensor | None = None,
+             early_stop: bool = True) -> Trajectory:
     """Simulate the closed loop from ``(q0, dq0)`` to ``t_final``, sampled every ``dt_out``.
 
     ``integrator`` is a name of :data:`sipctl.simulation.integrators.INTEGRATORS`.
@@ -51,7 +52,13 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
 
     ``t_final="auto"`` integrates until the run has settled within ``settle_tol`` and stayed
     there for ``hold`` seconds (:func:`sipctl.metrics.hold_index`), or until ``t_cap``; the
-    run ends at that sample, nothing is integrated twice.
+    run ends at that sample, nothing is integrated twice. With ``early_stop`` (default) it ends
+    earlier where the run is certified never to leave ``settle_tol`` again
+    (:mod:`sipctl.simulation.certificate`: IDA-PBC's ``{H_d < c}``, continuous control, no torque
+    limit, the model the plant, an adaptive integrator): ``reached``, the settling time and
+    ``status`` are those of the run without it, the samples end at the certified one
+    (``stats["early_stop"]``); ``early_stop=False`` waits for the hold. A run with a number for
+    ``t_final`` always goes to it.
 
     ``h`` is the step of the fixed-step integrators (``radau-fixed``, ``rk4``: steps of at
     most ``h`` landing on every sample; a run that needs more than
@@ -92,10 +99,25 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
     if method.fixed_step:
         limits.check_fixed_steps(horizon, dt_out, h, divergence.MAX_ATTEMPTS)
     stop = None
+    model = params if model is None else model
+    level, why = None, "off (early_stop=False)"
+    if auto and early_stop:
+        level, why = ((None, "a fixed-step integrator") if method.fixed_step else certificate.level_for(
+            ctrl, params.vector(), q_d, settle_tol, model=model.vector(), control_rate=control_rate,
+            sensor=sensor))
+    certified_at: list[int] = []  # the first certified sample, once found
+    checked = [0]  # samples the certificate has looked at
     if auto:
         def stop(t: np.ndarray, X: np.ndarray) -> int | None:
-            return hold_index(t, sample_error(X[:, :nq], q_d), settle_tol, hold)
-    model = params if model is None else model
+            j = hold_index(t, sample_error(X[:, :nq], q_d), settle_tol, hold)
+            if level is not None and not certified_at and len(X) > checked[0]:
+                first, checked[0] = checked[0], len(X)
+                new = np.flatnonzero(level.certified(X[first:]))
+                if new.size:  # from here on every sample is inside: the outcome is known
+                    certified_at.append(first + int(new[0]))
+            if certified_at and (j is None or certified_at[0] < j):
+                return certified_at[0]
+            return j
     python_law = getattr(ctrl, "fn", None) is not None  # sipctl.laws.PythonLaw: tau = fn(t, x)
     if python_law and not method.python_laws:
         raise ParameterError("a controller given as a Python callable runs on SciPy's integrators, "
@@ -122,7 +144,12 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
     if auto:
         held = status == "ok" and stop(grid[:len(states)], states) == len(states) - 1
         stats["t_final"] = "auto"
-        stats["stopped"] = "held" if held else "cap"
+        stats["stopped"] = ("certified" if certified_at and certified_at[0] == len(states) - 1 else "held") \
+            if held else "cap"
+        stats["early_stop"] = {"enabled": bool(early_stop),
+                               "certificate": level.to_dict() if level is not None else f"none: {why}",
+                               "t_stop": float(grid[len(states) - 1])
+                               if stats["stopped"] == "certified" else None}
         if status == "ok" and not held:
             message = (f"did not settle within {settle_tol:g} rad and hold {hold:g} s "
                        f"by the cap, t = {t_cap:g} s")

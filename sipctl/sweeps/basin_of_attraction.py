@@ -31,7 +31,7 @@ class BasinResult:
     th1: np.ndarray  # (N1,) start theta1 values
     reached: np.ndarray  # bool: the run settled within tol by t_final (sipctl.metrics)
     time_to_reach: np.ndarray  # its settling time [s] (NaN if not reached)
-    peak_torque: np.ndarray  # max |tau| over the run (over [0, t_stop] for a run stopped early: a lower bound)
+    peak_torque: np.ndarray  # max |tau| over the run (over [0, t_stop] if it stopped early: a lower bound)
     final_error: np.ndarray  # |q(t_final) - q_d|_inf (NaN for a run stopped early: not computed, < tol)
     status: np.ndarray  # codes into STATUS ("pending" for runs not done)
     meta: dict

@@ -342,7 +342,8 @@ def invariants(meta: dict, results: dict[str, np.ndarray]) -> Iterator[tuple[str
             bad = ~_finite_nonnegative(results[key])
             if key == "final_error":
                 bad = bad & ~(stopped & np.isnan(results[key]))
-            yield key, per_run(bad, key), "finite and >= 0 for a finished run (final_error: NaN if stopped early)"
+            yield key, per_run(bad, key), \
+                "finite and >= 0 for a finished run (final_error: NaN if stopped early)"
     if "t_stop" in results:
         yield "t_stop", done & stopped & ~(status == 1), "NaN for a run that did not stop early, certified"
     if "peak_torque" in results:

@@ -231,6 +231,42 @@ def test_desired_energy_never_increases_under_ida_pbc():
     assert Hd[-1] < 0.5 * Hd[0]
 
 
+def _v_d_second_derivatives(q: np.ndarray, params: np.ndarray, gains: np.ndarray,
+                            h: float = 1e-3) -> np.ndarray:
+    """``d^2 V_d / dq_i^2`` of the generated ``ida_pbc_energy`` by central differences (error
+    about ``h^2 / 12`` of the fourth derivative plus round-off ``1e-16 |V_d| / h^2``), (n, 2)."""
+    f = generated.function("ida_pbc_energy")
+    out = np.zeros((len(q), 2))
+    for i in range(2):
+        e = np.eye(2)[i] * h
+        pts = np.vstack([q + e, q, q - e])
+        X = np.column_stack([pts, np.zeros_like(pts)])
+        n = len(X)
+        v = np.array(f.map(n)(X.T, np.tile(Q_D[:, None], (1, n)), np.tile(params[:, None], (1, n)),
+                              np.tile(gains[:, None], (1, n)))[1]).ravel().reshape(3, -1)
+        out[:, i] = (v[0] - 2 * v[1] + v[2]) / h**2
+    return out
+
+
+@pytest.mark.parametrize("gravity_scale", [1.0, 0.5])
+def test_v_d_curvature_bound_holds_everywhere_and_is_not_loose(gravity_scale):
+    """ida_pbc_certificate's bound on |d^2 V_d / dq_i^2| (derive/idapbc.py: |P_ii| + m g l / K_B
+    int (dphi/dq_i)^2 ds, from |cos| <= 1) holds at random and special q; with its gravity term
+    halved it fails somewhere (the test can fail)."""
+    gains = GAINS["ida_pbc"]
+    bound = np.asarray(generated.function("ida_pbc_certificate")(Q_D, PARAMS, gains)[0]).ravel()
+    assert float(generated.function("ida_pbc_certificate")(Q_D, PARAMS, gains)[1]) == 1.0
+    rng = np.random.default_rng(5)
+    q = np.vstack([SPECIAL, [(PI, 0.0), (0.0, 2 * PI), (-PI, PI)], rng.uniform(-4 * PI, 4 * PI, (300, 2))])
+    d2 = np.abs(_v_d_second_derivatives(q, PARAMS, gains))
+    m, length, g, K_B = PARAMS[0], PARAMS[1], PARAMS[3], gains[0]
+    poly = np.array([gains[1] + PARAMS[5] / (2 * K_B), gains[1] / 4 + 5 * PARAMS[5] / (24 * K_B)])
+    scaled = np.abs(poly) + gravity_scale * (bound - np.abs(poly))
+    assert np.allclose(bound - np.abs(poly), m * g * length / K_B * np.array([1 / 3, 1 / 20]))
+    held = np.all(d2 <= scaled + 1e-5)  # the differences' error is below 1e-6 here
+    assert held if gravity_scale == 1.0 else not held
+
+
 def test_checked_in_generated_code_is_up_to_date(tmp_path):
     """Regenerating gives byte-identical files (and so `make derive` twice changes nothing)."""
     codegen.generate(tmp_path, log=lambda *_: None)
