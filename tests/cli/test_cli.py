@@ -212,5 +212,9 @@ def test_presets_carry_their_horizon_and_a_plain_run_settles_by_itself():
     assert "horizon" in listed.stdout and "60 s" in listed.stdout
     assert all(s["t_final"] == 60.0 for s in json_of(sipctl("scenarios", "--json"))["scenarios"])
     plain = json_of(sipctl("simulate", "--q0", "0.3", "-0.2", "--json"))
-    assert plain["params"]["t_final"] == "auto" and plain["stats"]["stopped"] == "held" and plain["reached"]
+    assert plain["params"]["t_final"] == "auto" and plain["reached"]
+    assert plain["stats"]["stopped"] == "certified"  # issue 23: ended where it provably stays settled
+    held = json_of(sipctl("simulate", "--q0", "0.3", "-0.2", "--no-early-stop", "--json"))  # issue 23
+    assert held["stats"]["stopped"] == "held" and held["settle_time_s"] == plain["settle_time_s"]
+    assert plain["t_end"] < held["t_end"] and held["params"]["early_stop"] is False
     assert repr(float(output_grid(40.0, 0.01)[3341])) == "33.41"  # not 33.410000000000004

@@ -71,8 +71,10 @@ def test_scipy_integrators_keep_the_attempt_limit(monkeypatch, name):
 
 def test_t_final_auto_with_a_scipy_integrator_stops_once_settled_and_held():
     args = (controller("ida-pbc"), P, (0.3, -0.2))
-    auto = simulation.simulate(*args, t_final="auto", hold=2.0, integrator="scipy-lsoda")
+    auto = simulation.simulate(*args, t_final="auto", hold=2.0, integrator="scipy-lsoda", early_stop=False)
     assert auto.ok and auto.reached and auto.stats["stopped"] == "held"
+    early = simulation.simulate(*args, t_final="auto", hold=2.0, integrator="scipy-lsoda")  # issue 23
+    assert early.stats["stopped"] == "certified" and early.settle_time == auto.settle_time
     assert auto.t[-1] == pytest.approx(auto.settle_time + 2.0, abs=0.011)
     fixed = simulation.simulate(*args, t_final=float(auto.t[-1]), integrator="scipy-lsoda")
     np.testing.assert_allclose(auto.x, fixed.x, atol=1e-4)  # LSODA's steps depend on the horizon
