@@ -41,7 +41,7 @@ def measure(k: float, grid: int, t_final: float) -> dict:
             "status": bool(np.array_equal(full.status, early.status))}
     summary = early.early_stop_summary()
     return {"k": k, "gains": list(ctrl.gains.values), "grid": grid, "t_final": t_final, "same": same,
-            "reached": int(full.reached.sum()), "runs": grid * grid, "stopped": summary["stopped"],
+            "reached": int(full.reached.sum()), "runs": grid * grid, "stopped": summary["stopped_early"],
             "saved_s": summary["simulated_s_saved"], "saved_fraction": summary["simulated_fraction_saved"],
             "wall_full": wall_f, "wall_early": wall_e, "cpu_full": cpu_f, "cpu_early": cpu_e,
             "c": (early.meta.get("certificate") or {}).get("c") if isinstance(early.meta.get("certificate"),

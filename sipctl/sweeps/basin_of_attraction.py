@@ -58,7 +58,7 @@ class BasinResult:
                 "diverged": int((self.status == 2).sum()), "failed": int((self.status == 3).sum()),
                 "median_time_to_reach_s": _nanmedian(self.time_to_reach[d & self.reached]),
                 "max_peak_torque": float(self.peak_torque[d].max()) if d.any() else 0.0,
-                **({} if self.t_stop is None else {"early_stop": self.early_stop_summary()})}
+                **({} if self.t_stop is None else self.early_stop_summary())}
 
     def early_stop_summary(self) -> dict:
         """How many runs stopped early (certified, :mod:`sipctl.simulation.certificate`) and the
@@ -69,10 +69,9 @@ class BasinResult:
         horizon = float(self.meta["t_final"])
         saved = float(np.sum(horizon - self.t_stop[stopped]))
         total = horizon * int(self.done.sum())
-        return {"enabled": bool(self.meta.get("early_stop", False)), "stopped": int(stopped.sum()),
-                "simulated_s_saved": saved, "simulated_fraction_saved": saved / total if total else 0.0,
-                "max_peak_torque_is_lower_bound": bool(stopped.any()),
-                "certificate": self.meta.get("certificate")}
+        return {"stopped_early": int(stopped.sum()), "simulated_s_saved": saved,
+                "simulated_fraction_saved": saved / total if total else 0.0,
+                "max_peak_torque_is_lower_bound": bool(stopped.any())}
 
 
 def _nanmedian(a: np.ndarray) -> float | None:

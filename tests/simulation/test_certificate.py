@@ -107,8 +107,10 @@ def test_basin_file_marks_stopped_runs_and_resumes(tmp_path):
     stopped = np.isfinite(res.t_stop)
     assert stopped.any() and np.all(np.isnan(res.final_error[stopped]))
     assert np.all(np.isfinite(res.final_error[~stopped]))
-    summary = res.to_dict()["early_stop"]
-    assert summary["stopped"] == stopped.sum() and summary["simulated_s_saved"] > 0
+    summary = res.to_dict()
+    assert summary["stopped_early"] == stopped.sum() and summary["simulated_s_saved"] > 0
+    level = summary["certificate"]
+    assert summary["early_stop"] is True and level["c"] > level["V_d_at_q_d"]
     with np.load(out) as f:
         assert "t_stop" in f.files
     again = basin(ctrl, p, grid=(4, 4), th0_range=(-1.0, 1.0), th1_range=(-2.0, 2.0), t_final=30.0,
