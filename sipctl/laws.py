@@ -461,7 +461,8 @@ def load_law(reference: str) -> Law:
     module of its own) or ``package.module:NAME`` (imported), where ``NAME`` is a ``Law`` or a
     function of no arguments that returns one; :class:`ParameterError` in one line otherwise
     (``--controller FILE.py:NAME`` on the command line). Where it came from is kept
-    (:func:`origin`), so that a Dask worker can load it the same way."""
+    (:func:`origin`), so that a Dask worker can load it the same way. A law this process already
+    runs under that name with the same definition (:func:`digest`) is that law."""
     from pathlib import Path
 
     where, name = _split(reference)
@@ -476,6 +477,10 @@ def load_law(reference: str) -> Law:
             raise ParameterError(f"controller {reference!r}: cannot read {path}: {err}",
                                  "controller") from None
     law = _law_in(reference, _module_of(reference, where, text), name)
+    with _LOCK:
+        known = _REGISTRY.get(law.name)
+        if known is not None and known != law and digest(known) == digest(law):
+            law = known  # the same law loaded again (a copy of the file, a re-run cell): the one running
     _ORIGINS.setdefault(id(law), (law, LawSource(reference, law.name, text, "")))
     return law
 

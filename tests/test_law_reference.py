@@ -49,6 +49,21 @@ def test_a_law_from_a_file_runs_from_the_command_line_as_from_python(law_file):
     assert list(ref.x[-1]) == pytest.approx(r["final_state"], abs=1e-12)
 
 
+def test_the_same_law_loaded_from_a_second_copy_of_its_file_is_the_law_that_runs(law_file, tmp_path):
+    """Two loads of one definition are one law (its digest): a copy of the file elsewhere (or the
+    fixture made again, as pytest-xdist does between a module's tests) was refused as "a different
+    law named 'file_pd'"; a law that differs under that name still is."""
+    first = sipctl.simulate(controller=f"{law_file}:LAW", q0=(0.2, -0.1), t_final=0.5)
+    copy = tmp_path / "copy_of_my_laws.py"
+    copy.write_text(law_file.read_text())
+    again = sipctl.simulate(controller=f"{copy}:LAW", q0=(0.2, -0.1), t_final=0.5)
+    assert np.array_equal(first.x, again.x)
+    other = tmp_path / "other_laws.py"
+    other.write_text(law_file.read_text().replace("defaults=(3.0, 0.5)", "defaults=(4.0, 0.5)"))
+    with pytest.raises(sipctl.ParameterError, match="a different law named 'file_pd'"):
+        sipctl.simulate(controller=f"{other}:LAW", q0=(0.2, -0.1), t_final=0.5)
+
+
 def test_a_law_from_a_module(tmp_path, monkeypatch):
     (tmp_path / "module_laws.py").write_text(LAW_FILE.replace('"file_pd"', '"module_pd"'))
     monkeypatch.syspath_prepend(str(tmp_path))

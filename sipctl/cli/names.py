@@ -76,6 +76,10 @@ def options(parser: argparse.ArgumentParser | None = None) -> list[Option]:
         dest = action.dest
         instead = CLI_ONLY_IN.get((dest, command)) or CLI_ONLY.get(dest)
         keyword = None if instead is not None else SPELLED.get(dest, dest)
+        negated = isinstance(action, argparse._StoreFalseAction) or (
+            isinstance(action, argparse._StoreConstAction) and action.const is False)
+        if keyword == dest and negated:
+            keyword = f"{dest}=False"  # --no-early-stop: early_stop=False
         out.append(Option(command, tuple(action.option_strings), dest, keyword, instead or "",
                           _first(action.help)))
     return out
