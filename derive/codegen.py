@@ -262,11 +262,11 @@ def _signature(f: ca.Function) -> dict:
     }
 
 
-def generate(out_dir: Path | str, log=print) -> dict:
-    """Write the C library, the serialised functions and the manifest into ``out_dir``."""
-    out_dir = Path(out_dir)
+def write_library(fns: list[ca.Function], out_dir: Path):
+    """Write ``fns`` into ``out_dir`` as the C library with its header and CasADi's text
+    serialisation, one stream (shared kernels are stored once); returns the SHA-256 of the three
+    (to be completed with the manifest's own text) and each function's signature."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    fns = all_functions()
     cg = ca.CodeGenerator(f"{C_NAME}.c", {"with_header": True, "indent": 1})
     for f in fns:
         cg.add(f)
@@ -275,11 +275,18 @@ def generate(out_dir: Path | str, log=print) -> dict:
     digest.update((out_dir / f"{C_NAME}.c").read_bytes())
     digest.update((out_dir / f"{C_NAME}.h").read_bytes())
     serializer = ca.StringSerializer()
-    serializer.pack(fns)  # one stream: shared kernels are stored once
+    serializer.pack(fns)
     text = serializer.encode()
     (out_dir / f"{C_NAME}.casadi").write_text(text)
     digest.update(text.encode())
-    functions = {f.name(): _signature(f) for f in fns}
+    return digest, {f.name(): _signature(f) for f in fns}
+
+
+def generate(out_dir: Path | str, log=print) -> dict:
+    """Write the C library, the serialised functions and the manifest into ``out_dir``."""
+    out_dir = Path(out_dir)
+    fns = all_functions()
+    digest, functions = write_library(fns, out_dir)
     specs = controller_specs()
     manifest = {
         "generator": "python -m derive (derive/codegen.py)",

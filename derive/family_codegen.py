@@ -24,7 +24,7 @@ import casadi as ca
 import sympy as sp
 
 from derive import family
-from derive.codegen import C_NAME, SHAPE_POINTS
+from derive.codegen import C_NAME, SHAPE_POINTS, write_library
 from derive.family_lowering import FamilyLowering
 from derive.symbols import ACTUATOR, INPUTS, PARAMETERS, PARAMS, k, l, tau
 
@@ -105,11 +105,6 @@ def model_functions(mb: family.Member) -> list[ca.Function]:
     ]
 
 
-def _signature(f: ca.Function) -> dict:
-    return {"inputs": [[f.name_in(i), f.size1_in(i), f.size2_in(i)] for i in range(f.n_in())],
-            "outputs": [[f.name_out(i), f.size1_out(i), f.size2_out(i)] for i in range(f.n_out())]}
-
-
 def model_entry(mb: family.Member, functions: dict) -> dict:
     """The catalogue entry ``models.<name>`` (the default's fields, derive/codegen.py)."""
     n = mb.order
@@ -132,21 +127,8 @@ def generate(mb: family.Member, out_dir: Path | str, claims: dict[str, str], qua
              log=print) -> dict:
     """Write ``<out_dir>/`` for the member: C library, serialised functions, manifest."""
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     fns = model_functions(mb)
-    cg = ca.CodeGenerator(f"{C_NAME}.c", {"with_header": True, "indent": 1})
-    for f in fns:
-        cg.add(f)
-    cg.generate(str(out_dir) + "/")
-    digest = hashlib.sha256()
-    digest.update((out_dir / f"{C_NAME}.c").read_bytes())
-    digest.update((out_dir / f"{C_NAME}.h").read_bytes())
-    serializer = ca.StringSerializer()
-    serializer.pack(fns)
-    text = serializer.encode()
-    (out_dir / f"{C_NAME}.casadi").write_text(text)
-    digest.update(text.encode())
-    functions = {f.name(): _signature(f) for f in fns}
+    digest, functions = write_library(fns, out_dir)
     thr = family.open_loop_threshold(mb.name)
     manifest = {
         "generator": f"python -m derive --model {mb.name} (derive/family_codegen.py)",
