@@ -135,6 +135,25 @@ def parse_pair(value: str | list | tuple, name: str = "value") -> tuple[float, f
     return parse_number(parts[0], name), parse_number(parts[1], name)
 
 
+def parse_angles(value: str | list | tuple, name: str, names: tuple[str, ...],
+                 model: str = "") -> tuple[float, ...]:
+    """One number per configuration coordinate ``names`` (``("theta0", "theta1", "theta2")`` for a
+    model with three angles), from a sequence or text as in :func:`parse_pair`; ``model`` names
+    the model in the error."""
+    n = len(names)
+    if isinstance(value, str):
+        parts = value.replace(",", " ").split()
+    elif isinstance(value, list | tuple) or getattr(value, "ndim", None) == 1:
+        parts = [v.item() if hasattr(v, "item") else v for v in value]
+    else:
+        parts = [value]
+    if len(parts) != n:
+        whose = f" for model {model}" if model else ""
+        raise ParameterError(f"{name} must be {n} number{'s' if n != 1 else ''}{whose} "
+                             f"({' '.join(names)}), got {value!r}", name)
+    return tuple(parse_number(v, name) for v in parts)
+
+
 def parse_grid(value, name: str = "grid") -> tuple[int, int]:
     """Two whole numbers >= 1 (``(100, 100)`` or ``"100 100"``), never truncated."""
     parts = value.replace(",", " ").split() if isinstance(value, str) else list(value)

@@ -11,12 +11,21 @@ available for finer control.
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from sipctl.angles import parse_grid, parse_integer, parse_limit, parse_number, parse_pair, split_values
+from sipctl.angles import (
+    parse_angles,
+    parse_grid,
+    parse_integer,
+    parse_limit,
+    parse_number,
+    parse_pair,
+    split_values,
+)
 from sipctl.errors import DomainWarning, ParameterError
 from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
 from sipctl.sweeps import STUDY_CONTROLLERS, TORQUE_BUDGETS
@@ -88,34 +97,52 @@ def _physical(settings: dict, command: str):
     return run.physical_params(settings)
 
 
-def equilibria(*, tau: float | str = 0.0, box: tuple | str | None = None, **physical) -> list[Equilibrium]:
+def equilibria(*, tau: float | str = 0.0, box: tuple | str | None = None, model: str | None = None,
+               **physical) -> list[Equilibrium]:
     """Every equilibrium of eq. (2) at torque ``tau`` in the box ``|theta0| <= box[0]``,
     ``|theta1| <= box[1]`` (default 4 pi, 8 pi), with its stability: ``sipctl equilibria``.
-    ``physical``: ``m l D g beta k``. The Newton start grid scales with the box (a box it
-    cannot cover is refused); a box beyond the quadrature's verified domain gets a
+    ``physical``: ``m l D g beta k``. ``model``: a member of the family of models (issue 21,
+    ``"pcc-tip"``, ...; default the paper's), its box one bound per angle (default
+    :func:`sipctl.model.equilibrium.default_box`). The Newton start grid scales with the box (a
+    box it cannot cover is refused); a box beyond the quadrature's verified domain gets a
     :class:`~sipctl.errors.DomainWarning`."""
     from sipctl.model import equilibrium, generated
+    from sipctl.model.catalogue import model as find_model
 
+    info = find_model(model)
     params = _physical(physical, "equilibria")
-    box = equilibrium.DEFAULT_BOX if box is None else parse_pair(box, "box")
+    box = equilibrium.default_box(info) if box is None else parse_angles(box, "box", info.configuration,
+                                                                          info.name if info.member else "")
     starts = equilibrium.start_grid(box)  # refuses a box it cannot cover
-    domain = generated.verified_domain()
-    if box[0] > domain["theta0"] + 1e-9 or box[1] > domain["theta1"] + 1e-9:
-        warnings.warn(f"the box goes beyond the quadrature's verified domain (|th0| <= "
-                      f"{domain['theta0']:.4g}, |th1| <= {domain['theta1']:.4g}); model error there up "
+    domain = dict(info.domain) if info.member else generated.verified_domain()
+    bounds = [domain.get(name, math.inf) for name in info.configuration]
+    if any(b > d + 1e-9 for b, d in zip(box, bounds, strict=True)):
+        shown = ", ".join(f"|{name}| <= {d:.4g}" for name, d in zip(info.configuration, bounds, strict=True))
+        warnings.warn(f"the box goes beyond the quadrature's verified domain ({shown}); model error there up "
                       f"to about {domain.get('error_outside', 'unknown')}", DomainWarning, stacklevel=2)
-    return equilibrium.find_equilibria(params, parse_number(tau, "tau"), box, starts)
+    return equilibrium.find_equilibria(params, parse_number(tau, "tau"), box, starts, info)
 
 
 def stability(*, KB: float | str | None = None, KP: float | str | None = None, KV: float | str | None = None,
-              **physical) -> dict:
+              model: str | None = None, **physical) -> dict:
     """Eq. (3)'s open-loop threshold and the exact closed-loop bound on ``K_P`` of IDA-PBC (21)
     at ``K_B`` (Sec. III-A, Fig. 3); with ``KP``, whether that gain stabilises, by the bound
     and by the eigenvalues of (23): ``sipctl stability``. ``KB``, ``KV`` default to Table I's
-    ``k = 1`` row (the catalogue's first IDA-PBC defaults)."""
-    from sipctl.model.stability import stability_report
+    ``k = 1`` row (the catalogue's first IDA-PBC defaults). ``model``: a member of the family of
+    models (issue 21): its open-loop threshold only (its controllers are not derived yet, so
+    ``KB``, ``KP``, ``KV`` are refused)."""
+    from sipctl.model.catalogue import NOT_DERIVED
+    from sipctl.model.catalogue import model as find_model
+    from sipctl.model.stability import open_loop_report, stability_report
 
+    info = find_model(model)
     params = _physical(physical, "stability")
+    if info.member:
+        given = [name for name, v in (("KB", KB), ("KP", KP), ("KV", KV)) if v is not None]
+        if given:
+            raise ParameterError(f"{given[0]}: IDA-PBC is {NOT_DERIVED} (model {info.name}: the open-loop "
+                                 "threshold only)", given[0], "model")
+        return open_loop_report(params, info)
     return stability_report(params, _optional(KB, "KB"), _optional(KP, "KP"), _optional(KV, "KV"))
 
 

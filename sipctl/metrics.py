@@ -27,8 +27,8 @@ PAPER_HORIZON_S = 60.0
 
 
 def sample_error(q: np.ndarray, q_d: np.ndarray) -> np.ndarray:
-    """``e(t) = max_j |q_j(t) - q_d,j|`` for each row of ``q`` ``(n, 2)``."""
-    q = np.asarray(q, dtype=float).reshape(-1, 2)
+    """``e(t) = max_j |q_j(t) - q_d,j|`` for each row of ``q`` ``(n, n_q)``, ``n_q = len(q_d)``."""
+    q = np.asarray(q, dtype=float).reshape(-1, np.size(q_d))
     return np.max(np.abs(q - np.asarray(q_d, dtype=float)), axis=1) if len(q) else np.zeros(0)
 
 
@@ -52,10 +52,11 @@ def settling_time(t: np.ndarray, q: np.ndarray, q_d: np.ndarray, tol: float = SE
 
 
 def rmse(q: np.ndarray, q_d: np.ndarray) -> np.ndarray:
-    """RMSE of ``theta0, theta1`` against ``q_d`` over the samples (Sec. IV-C): shape ``(2,)``."""
-    q = np.asarray(q, dtype=float).reshape(-1, 2)
+    """RMSE of ``theta0, theta1`` (each angle) against ``q_d`` over the samples (Sec. IV-C): shape
+    ``(n_q,)``, ``n_q = len(q_d)``."""
+    q = np.asarray(q, dtype=float).reshape(-1, np.size(q_d))
     if not len(q):
-        return np.full(2, np.nan)
+        return np.full(np.size(q_d), np.nan)
     return np.sqrt(np.mean((q - np.asarray(q_d, dtype=float)) ** 2, axis=0))
 
 

@@ -35,14 +35,30 @@ from functools import cache
 from pathlib import Path
 
 from sipctl import checks
-from sipctl.angles import parse_integer, parse_limit, parse_number, parse_pair, split_values, warn_if_degrees
+from sipctl.angles import (
+    parse_angles,
+    parse_integer,
+    parse_limit,
+    parse_number,
+    parse_pair,
+    split_values,
+    warn_if_degrees,
+)
 from sipctl.errors import ParameterError
-from sipctl.model.catalogue import Controller, ControllerInfo, catalogue, controller, gain_values
+from sipctl.model.catalogue import (
+    NOT_DERIVED,
+    Controller,
+    ControllerInfo,
+    ModelInfo,
+    catalogue,
+    controller,
+    gain_values,
+)
 from sipctl.ocp.nmpc import NAME as NMPC_NAME
 from sipctl.ocp.nmpc import NMPC, NMPCSettings
 from sipctl.params import Gains, PhysicalParams, check_gain
 from sipctl.presets import Q_SV, get_scenario, q_sv
-from sipctl.simulation.integrators import FIXED_STEP, PYTHON_LAWS, integrator
+from sipctl.simulation.integrators import FIXED_STEP, MEMBERS, PYTHON_LAWS, integrator
 from sipctl.simulation.runner import simulate
 from sipctl.simulation.sensors import Sensor, check_sampled
 from sipctl.simulation.trajectory import Trajectory
@@ -50,7 +66,7 @@ from sipctl.simulation.trajectory import Trajectory
 PHYSICAL = tuple(f.name for f in fields(PhysicalParams))  # m l D g beta k tau_max: the model's parameters
 PAIRS = ("q0", "dq0", "qd")
 NUMBERS = (*PHYSICAL, "dt", "rtol", "atol", "settle_tol", "hold", "t_cap")
-TEXTS = ("controller", "scenario", "integrator")
+TEXTS = ("controller", "scenario", "integrator", "model")
 SENSOR_KEYS = ("noise_std", "seed", "quantize", "delay", "velocity_filter", "velocity_cutoff")
 NMPC_KEYS = ("nmpc_horizon", "nmpc_intervals", "nmpc_q", "nmpc_r", "nmpc_iterations",
              "nmpc_solver", "nmpc_tau_bound")  # sipctl.ocp.nmpc
@@ -108,6 +124,7 @@ class RunSpec:
     law: object | None = None  # a sipctl.laws.Law (compiled when the run starts) or PythonLaw, else None
     sensor: Sensor | None = None  # what the sampled law sees; None: the true state (no sensor settings)
     early_stop: bool = True  # t_final auto: end where the run is certified to stay settled (simulate's)
+    model: ModelInfo | None = None  # a member of the family of models (issue 21); None: the default
 
     def make_controller(self) -> Controller:
         """The controller with its gains; a :class:`sipctl.laws.Law` is built and compiled here
@@ -133,7 +150,8 @@ class RunSpec:
                 **({"control_rate": self.control_rate} if self.control_rate is not None else {}),
                 **({"sensor": self.sensor.to_dict()} if self.sensor is not None else {}),
                 **({"nmpc": self.law.settings.to_dict()} if isinstance(self.law, NMPC) else {}),
-                **({"h": self.h} if self.h is not None else {})}
+                **({"h": self.h} if self.h is not None else {}),
+                **({"model": self.model.name} if self.model is not None else {})}
 
 
 def normalise(settings: Mapping, source: str, allowed: tuple[str, ...] | None = None) -> dict:
@@ -198,6 +216,9 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
     allowed = (*run_keys(), *OUTPUT_KEYS, *OUTPUT_OPTIONS)
     file = {k: v for k, v in normalise(config or {}, "config", allowed).items() if k in run_keys()}
     scenario_name = flags.get("scenario", file.get("scenario"))
+    system = _model(flags.get("model", file.get("model")))
+    if system.member:  # a member of the family: its open loop (runner.simulate's model_info)
+        return _resolve_member(system, law, flags, file, scenario_name)
     preset = get_scenario(_text("scenario", scenario_name)).settings() if scenario_name is not None else {}
     merged = {**DEFAULTS, **preset, **file, **flags}
 
@@ -262,6 +283,66 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
                    integrator=method.name, scenario=scenario_name, settle_tol=num["settle_tol"],
                    hold=num["hold"], t_cap=num["t_cap"], control_rate=rate, h=h, law=law, sensor=sensor,
                    early_stop=_flag("early_stop", merged.get("early_stop", True)))
+
+
+def _model(name) -> ModelInfo:
+    """The model a run names (``None``: the default, the paper's)."""
+    return catalogue().find_model(None if name is None else _text("model", name))
+
+
+def _resolve_member(system: ModelInfo, law, flags: dict, file: dict, scenario_name) -> RunSpec:
+    """A run of a member of the family (issue 21): its open loop, ``controller = "none"`` (the
+    default for a member) or a Python callable ``tau(t, x)``, on SciPy's integrators (default
+    ``scipy-radau``, with the member's generated Jacobian); ``q0`` is required, with one angle per
+    configuration coordinate, ``dq0`` and ``qd`` default to zeros. The paper's presets, its
+    controllers and the generated drivers are the default model's, and are refused here."""
+    from sipctl import laws
+
+    given = {**file, **flags}
+    name = system.name
+    if scenario_name is not None:
+        raise ParameterError(f"scenario {scenario_name} is a preset of the paper's model "
+                             f"({catalogue().default_model}), not of model {name}", "scenario", "model")
+    python_law = isinstance(law, laws.PythonLaw)
+    label = laws.PYTHON if python_law else given.get("controller", "none")
+    if not python_law and (law is not None or not isinstance(label, str) or label.strip() != "none"):
+        shown = getattr(law, "name", None) or label
+        raise ParameterError(f"controller {shown} is {NOT_DERIVED} (model {name}: controller none, "
+                             "tau = 0, or a Python callable tau(t, x))", "controller")
+    extra = sorted(k for k in given if k in gain_flags() or k in ("gains", "control_rate", "h", "force",
+                                                                    *SENSOR_KEYS, *NMPC_KEYS))
+    if extra:
+        raise ParameterError(f"{extra[0]} does not apply to model {name}: its open loop has no gains, no "
+                             "sampling, no sensor and runs on SciPy's adaptive integrators", extra[0],
+                             "model")
+    method = integrator(_text("integrator", given.get("integrator", MEMBERS[0])))
+    if method.name not in MEMBERS:
+        raise ParameterError(f"integrator {method.name} is the generated driver of the default model "
+                             f"({catalogue().default_model}) only; model {name} runs on {', '.join(MEMBERS)}",
+                             "integrator", "model")
+    if "q0" not in given:
+        raise ParameterError(f"model {name}: give q0, its {system.n_q} angle{'s' if system.n_q != 1 else ''} "
+                             f"({' '.join(system.configuration)})", "q0", "model")
+    merged = {**DEFAULTS, **given}
+    num = {k: _number(merged[k], k) for k in NUMBERS if k in merged}
+    params = PhysicalParams(**{k: num[k] for k in PHYSICAL})
+    t_final = merged["t_final"]
+    if not (isinstance(t_final, str) and t_final.strip().lower() == checks.AUTO):
+        t_final = parse_number(t_final, "t_final")
+    t_final = checks.horizon(t_final, num["t_cap"])
+    for key in ("rtol", "atol", "settle_tol", "hold", "t_cap"):
+        checks.positive(key, num[key])
+    auto = t_final == checks.AUTO
+    dt = checks.sampling(num["dt"], num["t_cap"] if auto else t_final, "t_cap" if auto else "t_final")
+    zeros = (0.0,) * system.n_q
+    q0, dq0, q_d = (parse_angles(given.get(key, zeros), key, system.configuration, name)
+                    for key in ("q0", "dq0", "qd"))
+    for key, value in (("q0", q0), ("qd", q_d)):
+        warn_if_degrees(key, value)
+    return RunSpec(controller=label, params=params, gains=Gains(label, (), ()), q0=q0, dq0=dq0, q_d=q_d,
+                   t_final=t_final, dt=dt, rtol=num["rtol"], atol=num["atol"], integrator=method.name,
+                   settle_tol=num["settle_tol"], hold=num["hold"], t_cap=num["t_cap"], law=law,
+                   early_stop=_flag("early_stop", merged.get("early_stop", True)), model=system)
 
 
 def _flag(name: str, value) -> bool:
@@ -405,7 +486,7 @@ def execute(spec: RunSpec, progress: Callable[[float], None] | None = None) -> T
                     t_final=spec.t_final, dt_out=spec.dt, integrator=spec.integrator,
                     rtol=spec.rtol, atol=spec.atol, progress=progress, settle_tol=spec.settle_tol,
                     hold=spec.hold, t_cap=spec.t_cap, control_rate=spec.control_rate, sensor=spec.sensor,
-                    early_stop=spec.early_stop,
+                    early_stop=spec.early_stop, model_info=spec.model,
                     **({"h": spec.h} if spec.h is not None else {}))
     traj.settings = spec.to_dict()
     return traj

@@ -33,6 +33,8 @@ from sipctl.params import Gains, PhysicalParams
 
 # --- the model --------------------------------------------------------------------------------
 
+NOT_DERIVED = "not derived for this model yet: issue 21 point 1"  # a member's controllers, closed loop
+
 
 @dataclass(frozen=True)
 class Parameter:
@@ -59,6 +61,9 @@ class ModelInfo:
     A: tuple[float, ...]  # the input vector of eq. (5)
     H: tuple[tuple[float, ...], ...]  # the Hankel matrix of eq. (1)
     functions: Mapping[str, str]  # role -> generated function name
+    member: bool = False  # a member of the family in generated/<name>/ (model functions only)
+    stability: Mapping = field(default_factory=dict)  # the manifest's "stability" (open-loop threshold)
+    domain: Mapping = field(default_factory=dict)  # the quadrature's verified box (per configuration name)
 
     @property
     def n_q(self) -> int:
@@ -213,18 +218,23 @@ def _controller_info(name: str, entry: Mapping) -> ControllerInfo:
         quadrature=bool(entry.get("quadrature", True)), holds=entry.get("holds"))
 
 
-def _model_info(name: str, entry: Mapping) -> ModelInfo:
+def _model_info(name: str, entry: Mapping, member: bool = False, stability: Mapping | None = None,
+                domain: Mapping | None = None) -> ModelInfo:
     def params(items) -> tuple[Parameter, ...]:
         return tuple(Parameter(p["name"], p.get("unit", ""), p.get("description", ""),
                                None if p.get("default") is None else float(p["default"]), p.get("note", ""))
                      for p in items)
 
+    functions = dict(entry["functions"])
+    if member:  # generated/<name>/'s functions, by their qualified names
+        functions = {role: generated.member_qualified(name, fn) for role, fn in functions.items()}
     return ModelInfo(name=name, description=entry.get("description", ""),
                      configuration=tuple(entry["configuration"]), state=tuple(entry["state"]),
                      inputs=params(entry["inputs"]), parameters=params(entry["parameters"]),
                      A=tuple(float(v) for v in entry["A"]),
                      H=tuple(tuple(float(v) for v in row) for row in entry["H"]),
-                     functions=dict(entry["functions"]))
+                     functions=functions, member=member, stability=dict(stability or {}),
+                     domain=dict(domain or {}))
 
 
 class Catalogue:
@@ -239,6 +249,7 @@ class Catalogue:
             order = manifest.get("controller_order", list(entries))
             self._controllers = {n: _controller_info(n, entries[n]) for n in order}
             self._lock = threading.Lock()
+            self._members: dict[str, ModelInfo] = {}
         except (KeyError, TypeError) as err:
             raise GeneratedCodeError(f"the manifest has no catalogue of the model and its controllers "
                                      f"({err}): run `make derive`") from None
@@ -252,6 +263,27 @@ class Catalogue:
     def model(self) -> ModelInfo:
         """The model of the generated code."""
         return self.models[self.default_model]
+
+    @property
+    def model_names(self) -> tuple[str, ...]:
+        """Every model a run may name: the default first, then the members of the family with a
+        folder in ``generated/`` (:func:`sipctl.model.generated.member_names`)."""
+        return tuple(dict.fromkeys((self.default_model, *self.models, *generated.member_names())))
+
+    def find_model(self, name: str | None = None) -> ModelInfo:
+        """The model ``name`` (``None``: the default, the paper's ``affine-tip``, with its controllers
+        and generated Radau IIA driver); a member of the family from ``generated/<name>/manifest.json``
+        (model functions only, issue 21); :class:`ParameterError` naming the choices otherwise."""
+        if name is None or name in self.models:
+            return self.models[self.default_model if name is None else name]
+        if not isinstance(name, str) or name not in generated.member_names():
+            choices = ", ".join(f"{n} (default)" if n == self.default_model else n for n in self.model_names)
+            raise ParameterError(f"unknown model {name!r}; choose from {choices}", "model")
+        with self._lock:
+            found = self._members.get(name)
+            if found is None:
+                found = self._members[name] = _member_info(name, self.model)
+        return found
 
     @property
     def controllers(self) -> dict[str, ControllerInfo]:
@@ -296,15 +328,32 @@ class Catalogue:
             self._controllers = {**current, info.name: info}
 
 
+def _member_info(name: str, default: ModelInfo) -> ModelInfo:
+    """The member ``name`` of ``generated/<name>/manifest.json``; its parameters must be the
+    default's (those of :class:`PhysicalParams`)."""
+    man = generated.member_manifest(name)
+    try:
+        info = _model_info(name, man["models"][name], member=True, stability=man.get("stability"),
+                           domain=man.get("quadrature", {}).get("verified_domain"))
+    except (KeyError, TypeError) as err:
+        raise GeneratedCodeError(f"the manifest of generated/{name} has no model {name!r} ({err}): run "
+                                 f"`make derive MODEL={name}`") from None
+    if [(p.name, p.default) for p in info.parameters] != [(p.name, p.default) for p in default.parameters]:
+        raise GeneratedCodeError(f"the parameters of model {name} are not those of sipctl.PhysicalParams: "
+                                 f"run `make derive MODEL={name}` with this sipctl")
+    return info
+
+
 @cache
 def catalogue() -> Catalogue:
     """The catalogue of ``generated/`` (read once per process)."""
     return Catalogue(generated.manifest())
 
 
-def model() -> ModelInfo:
-    """The model of the generated code (:attr:`Catalogue.model`)."""
-    return catalogue().model
+def model(name: str | None = None) -> ModelInfo:
+    """The model ``name`` (:meth:`Catalogue.find_model`): by default the model of the generated
+    code (:attr:`Catalogue.model`); ``model("quadratic-tip")`` a member of the family."""
+    return catalogue().model if name is None else catalogue().find_model(name)
 
 
 # --- a controller with its gains ------------------------------------------------------------------

@@ -76,7 +76,12 @@ def generated_dir() -> Path:
 @cache
 def manifest() -> dict:
     """The manifest written by ``python -m derive``."""
-    path = generated_dir() / "manifest.json"
+    return _read_manifest(generated_dir())
+
+
+def _read_manifest(folder: Path) -> dict:
+    """``folder/manifest.json``, checked to be a manifest of generated code."""
+    path = folder / "manifest.json"
     try:
         man = json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
@@ -87,10 +92,11 @@ def manifest() -> dict:
     return man
 
 
-def _sources() -> list[Path]:
+def _sources(folder: Path | None = None, man: dict | None = None) -> list[Path]:
     """The generated files the manifest's ``content_hash`` covers, in its order (C, header,
-    serialisation; ``derive/codegen.py``)."""
-    man, folder = manifest(), generated_dir()
+    serialisation; ``derive/codegen.py``); of ``generated/`` unless ``folder`` (a member's,
+    with its manifest ``man``) is given."""
+    man, folder = (manifest(), generated_dir()) if folder is None else (man, folder)
     c = folder / man["c_library"]
     return [c, c.with_suffix(".h"), folder / man["serialized"]]
 
@@ -101,8 +107,13 @@ def verified_sources() -> str:
     the header and the serialisation); return the SHA-256 of the C source and header, which
     is what the compiler sees. Edited, stale or missing files raise
     :class:`GeneratedCodeError` ("run `make derive`")."""
+    return _verify(generated_dir(), manifest())
+
+
+def _verify(folder: Path, man: dict) -> str:
+    """:func:`verified_sources` for the generated ``folder`` with its manifest ``man``."""
     content, compiled = hashlib.sha256(), hashlib.sha256()
-    for i, path in enumerate(_sources()):
+    for i, path in enumerate(_sources(folder, man)):
         try:
             data = path.read_bytes()
         except OSError as err:
@@ -111,8 +122,8 @@ def verified_sources() -> str:
         content.update(data)
         if i < 2:
             compiled.update(data)
-    if content.hexdigest() != manifest()["content_hash"]:
-        raise GeneratedCodeError(f"the generated code in {generated_dir()} does not match its manifest "
+    if content.hexdigest() != man["content_hash"]:
+        raise GeneratedCodeError(f"the generated code in {folder} does not match its manifest "
                                  "(edited or stale): run `make derive`")
     return compiled.hexdigest()
 
@@ -357,8 +368,11 @@ def backend() -> str:
 @cache
 def _serialized() -> dict[str, ca.Function]:
     verified_sources()
-    man = manifest()
-    text = (generated_dir() / man["serialized"]).read_text()
+    return _deserialize(generated_dir(), manifest())
+
+
+def _deserialize(folder: Path, man: dict) -> dict[str, ca.Function]:
+    text = (folder / man["serialized"]).read_text()
     funcs = ca.StringDeserializer(text).unpack()
     return dict(zip(man["order"], funcs, strict=True))
 
@@ -402,11 +416,13 @@ def register(namespace: str, functions: dict[str, ca.Function]) -> dict[str, str
 
 def function(name: str) -> ca.Function:
     """The CasADi function ``name``: one that ``make derive`` generated (see ``manifest.json``
-    for the list), or, for ``<namespace>:<name>`` (:func:`qualified`), one that :func:`register`
-    added."""
+    for the list); for ``<member>/<name>`` (:func:`member_qualified`) one of a member of the family
+    of models, ``generated/<member>/``; or, for ``<namespace>:<name>`` (:func:`qualified`), one
+    that :func:`register` added."""
     namespace, sep, local = name.partition(NAMESPACE_SEP)
     if not sep:
-        return _generated_function(name)
+        member, slash, own = name.partition(MEMBER_SEP)
+        return _member_function(member, own) if slash else _generated_function(name)
     found = _RUNTIME.get(namespace, {}).get(local)
     if found is None:
         raise KeyError(f"no run-time function {local!r} in namespace {namespace!r}")
@@ -455,6 +471,92 @@ def runtime_library(name: str, functions: list[ca.Function]) -> dict[str, ca.Fun
             raise GeneratedCodeError(f"SIPCTL_BACKEND=c but {err}") from None
         logger.warning("%s; running %s on CasADi's virtual machine (slower)", err, name)
         return {f.name(): f for f in functions}
+
+
+# --- the members of the family of models (issue 21): generated/<member>/ ------------------------
+
+MEMBER_SEP = "/"  # <member>/<function>: in no CasADi function name, no member name
+
+
+def member_names() -> tuple[str, ...]:
+    """The members of the family with a folder of their own in ``generated/`` (each a
+    ``generated/<member>/manifest.json`` written by ``python -m derive --model <member>``), sorted.
+    An installed wheel carries only ``generated/`` itself, the default model."""
+    try:
+        found = [p.name for p in generated_dir().iterdir()
+                 if p.is_dir() and MEMBER_SEP not in p.name and NAMESPACE_SEP not in p.name
+                 and (p / "manifest.json").is_file()]
+    except OSError:
+        return ()
+    return tuple(sorted(found))
+
+
+def member_qualified(member: str, name: str) -> str:
+    """The name under which :func:`function` finds generated function ``name`` of ``member``."""
+    return f"{member}{MEMBER_SEP}{name}"
+
+
+@cache
+def member_manifest(member: str) -> dict:
+    """``generated/<member>/manifest.json`` (:func:`member_names`)."""
+    if member not in member_names():
+        raise GeneratedCodeError(f"no generated model {member!r} in {generated_dir()}: run "
+                                 f"`make derive MODEL={member}`")
+    return _read_manifest(generated_dir() / member)
+
+
+@cache
+def _member_sources(member: str) -> str:
+    """The member's folder checked against its manifest's ``content_hash`` (:func:`verified_sources`)."""
+    return _verify(generated_dir() / member, member_manifest(member))
+
+
+@cache
+def _member_library(member: str) -> Path:
+    """The member's generated C, compiled once into the compile cache under ``<member>-<key>``
+    (keyed, like ``generated/``'s, by its C and header and the compiler command)."""
+    compiler = _compiler()
+    record = {"sources": _member_sources(member), "command": [*compiler, *C_FLAGS, "-lm"]}
+    key = hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
+    folder, man = generated_dir() / member, member_manifest(member)
+    return _cached_build(cache_dir() / f"{member}-{key[:16]}", key, compiler,
+                         lambda _tmp: folder / man["c_library"], _member_sources(member))
+
+
+@cache
+def member_backend(member: str) -> str:
+    """:func:`backend` for ``member``: its C compiled once, or its serialised functions with one
+    warning line (``SIPCTL_BACKEND`` chooses as for ``generated/``)."""
+    _member_sources(member)
+    choice = _backend_choice()
+    if choice == "serialized":
+        return "serialized"
+    try:
+        _member_library(member)
+    except CacheUnusable as err:
+        if choice == "c":
+            raise GeneratedCodeError(f"SIPCTL_BACKEND=c but {err}") from None
+        logger.warning("%s; using the serialised CasADi functions of %s (slower)", err, member)
+        return "serialized"
+    return "c"
+
+
+@cache
+def _member_serialized(member: str) -> dict[str, ca.Function]:
+    _member_sources(member)
+    return _deserialize(generated_dir() / member, member_manifest(member))
+
+
+@cache
+def _member_function(member: str, name: str) -> ca.Function:
+    if name not in member_manifest(member)["functions"]:
+        raise KeyError(f"no generated function {name!r} of model {member}")
+    if member_backend(member) == "c":
+        try:
+            return _external(name, _member_library(member))
+        except CacheUnusable as err:
+            raise GeneratedCodeError(str(err)) from None
+    return _member_serialized(member)[name]
 
 
 # What derive/quadrature_study.py verified before the manifest recorded it (|theta0| <= 4 pi,

@@ -1,5 +1,6 @@
 """Stability of the vertical equilibrium: open loop, eq. (3), and in closed loop with the
-IDA-PBC (21), Sec. III-A.
+IDA-PBC (21), Sec. III-A; for a member of the family of models (issue 21) the open loop only
+(:func:`open_loop_report`).
 
 The exact closed-loop boundary was derived symbolically (``derive/stability.py``) and is
 evaluated through the generated ``stability_boundary``; its formula is in the manifest.
@@ -15,9 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sipctl.errors import ParameterError
+from sipctl.errors import GeneratedCodeError, ParameterError
 from sipctl.model import generated
-from sipctl.model.catalogue import ControllerInfo, catalogue, model
+from sipctl.model.catalogue import NOT_DERIVED, ControllerInfo, ModelInfo, catalogue, model
 from sipctl.params import PhysicalParams, check_gain
 
 EIG_TOL = 1e-9
@@ -36,6 +37,26 @@ def ida_pbc_gain(value: float | None, gain: str) -> float:
 def _boundary(params: PhysicalParams, gains: np.ndarray) -> tuple[float, float, float]:
     thr, kp_min, k_min = model().function("stability_boundary")(params.vector(), gains)
     return float(thr), float(kp_min), float(k_min)
+
+
+def open_loop_report(params: PhysicalParams, info: ModelInfo) -> dict:
+    """The open-loop threshold of a member of the family (issue 21), the analogue of eq. (3):
+    the vertical is stable iff ``k/(l g m)`` exceeds the member's threshold, derived exactly by
+    ``derive/`` and carried by its manifest (``stability``); its closed loop is not derived yet.
+    Keys as :func:`stability_report`'s open-loop ones, and ``model``."""
+    stab = info.stability
+    try:
+        thr = float(stab["open_loop_threshold_value"])
+    except (KeyError, TypeError, ValueError):
+        raise GeneratedCodeError(f"the manifest of model {info.name} has no open-loop threshold: run "
+                                 f"`make derive MODEL={info.name}`") from None
+    lgm = params.l * params.g * params.m
+    return {"model": info.name, "k": params.k, "open_loop_threshold": thr,
+            "k_over_lgm": params.k / lgm if lgm > 0 else None,
+            "open_loop_stable": bool(params.k > thr * lgm),
+            "open_loop_formula": f"k/(l*g*m) > {stab.get('open_loop_threshold', thr)}  "
+                                 "(the analogue of eq. (3))",
+            "closed_loop": NOT_DERIVED}
 
 
 def stability_report(params: PhysicalParams, K_B: float | None = None, K_P: float | None = None,

@@ -80,7 +80,9 @@ class Problem:
     controller discrete (zero-order hold); ``None``: continuous; ``sensor`` is what the sampled
     law sees (:mod:`sipctl.simulation.sensors`; ``None``: the true state). ``stop(t, X)`` returns the
     index of the sample at which the run may end (``t_final="auto"``), or ``None``;
-    ``progress(t)`` is told how far the run has come."""
+    ``progress(t)`` is told how far the run has come. ``model_info`` is a member of the family of
+    models (issue 21) whose open loop (``tau = 0``; or a Python callable's torque) is integrated on its
+    generated forward dynamics; ``None``: the default model, through the controller's functions."""
 
     controller: object  # sipctl.model.catalogue.Controller, or sipctl.laws.PythonLaw
     x0: np.ndarray
@@ -96,6 +98,12 @@ class Problem:
     sensor: object | None = None  # a sipctl.simulation.sensors.Sensor (with control_rate); None: ideal
     stop: Callable[[np.ndarray, np.ndarray], int | None] | None = None
     progress: Callable[[float], None] | None = None
+    model_info: object | None = None  # a member of the family (catalogue.ModelInfo); None: the default
+
+    @property
+    def open_loop(self) -> bool:
+        """Is this a member's open loop, ``tau = 0`` on its generated forward dynamics (issue 21)?"""
+        return getattr(self.model_info, "member", False) and not self.python_law
 
     @property
     def args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -139,6 +147,7 @@ class Integrator:
     python_laws: bool = False  # can integrate a Python callable tau(t, x) (no generated Jacobian)
     separate_model: bool = True  # the controller may believe other parameters than the plant's
     control_rate: bool = False  # can run a sampled controller (zero-order hold)
+    members: bool = False  # can run a member of the family: its forward dynamics, no generated driver
 
     def integrate(self, problem: Problem) -> Solution:  # pragma: no cover - the contract
         raise NotImplementedError

@@ -29,6 +29,7 @@ INTEGRATORS: dict[str, Integrator] = {i.name: i for i in (
 DEFAULT = "radau"
 FIXED_STEP = tuple(name for name, i in INTEGRATORS.items() if i.fixed_step)  # take steps of h
 PYTHON_LAWS = tuple(name for name, i in INTEGRATORS.items() if i.python_laws)  # run a Python callable
+MEMBERS = tuple(name for name, i in INTEGRATORS.items() if i.members)  # run a member of the family
 
 
 def integrator(name: str) -> Integrator:

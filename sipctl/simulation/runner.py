@@ -20,7 +20,7 @@ from sipctl.errors import ParameterError
 from sipctl.metrics import AUTO_CAP_S, HOLD_S, SETTLE_TOL, hold_index, sample_error
 from sipctl.model import generated
 from sipctl.model.calls import mapped
-from sipctl.model.catalogue import Controller
+from sipctl.model.catalogue import NOT_DERIVED, Controller, ModelInfo
 from sipctl.model.catalogue import model as generated_model
 from sipctl.params import PhysicalParams
 from sipctl.simulation import certificate, divergence
@@ -40,7 +40,7 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
              model: PhysicalParams | None = None, settle_tol: float = SETTLE_TOL,
              hold: float = HOLD_S, t_cap: float = AUTO_CAP_S,
              control_rate: float | None = None, sensor: Sensor | None = None,
-             early_stop: bool = True) -> Trajectory:
+             early_stop: bool = True, model_info: ModelInfo | None = None) -> Trajectory:
     """Simulate the closed loop from ``(q0, dq0)`` to ``t_final``, sampled every ``dt_out``.
 
     ``integrator`` is a name of :data:`sipctl.simulation.integrators.INTEGRATORS`.
@@ -72,8 +72,17 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
     then is kept. ``settle_tol`` is the band of the settling figures (:mod:`sipctl.metrics`).
     The largest ``|theta0|``, ``|theta1|`` the run visited are in ``stats["max_abs_theta"]``;
     a run that leaves the quadrature's verified domain says so in ``warnings``.
+
+    ``model_info`` (:func:`sipctl.model.catalogue.model`) is the model run, by default the
+    catalogue's (the paper's, with its controllers). A member of the family of models (issue 21,
+    ``generated/<member>/``: model functions only) runs its open loop, eq. (1) with ``n`` angles
+    and ``tau = 0`` (``ctrl`` the catalogue's ``none``), or a Python callable's torque, on an
+    integrator of the registry that takes members (SciPy's: the generated Radau IIA driver is the
+    default model's); ``q0``, ``dq0``, ``q_d`` then have ``n`` angles.
     """
     method = get_integrator(integrator)
+    info = generated_model() if model_info is None else model_info
+    _check_member(info, ctrl, method)
     t_final = checks.horizon(t_final, t_cap)
     auto = t_final == checks.AUTO
     horizon = checks.positive("t_cap", t_cap) if auto else t_final
@@ -89,7 +98,7 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
             raise ParameterError("control_rate runs on the generated adaptive Radau IIA driver "
                                  f"(integrator radau), not {integrator}", "control_rate", "integrator")
     check_sampled(sensor, control_rate)
-    nq = generated_model().n_q
+    nq = info.n_q
     x0 = np.r_[checks.vector("q0", q0, nq, DIVERGENCE_BOUND), checks.vector("dq0", dq0, nq, DIVERGENCE_BOUND)]
     q_d = checks.vector("q_d", q_d, nq, DIVERGENCE_BOUND)
     limits.check_run(horizon, dt_out)
@@ -134,7 +143,8 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
     times = np.union1d(grid, fine) if fine.size else grid
     on_grid = np.isin(times, grid)
     problem = Problem(ctrl, x0, times, q_d, params.vector(), model.vector(), ctrl.gains.vector(), rtol, atol,
-                      h, control_rate, sensor, _on_grid(stop, on_grid), progress)
+                      h, control_rate, sensor, _on_grid(stop, on_grid), progress,
+                      info if info.member else None)
     start = time.perf_counter()
     sol = method.integrate(problem)
     every = np.asarray(sol.states).reshape(-1, len(x0))
@@ -158,6 +168,8 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
         tau = sol.tau
     elif python_law:
         tau = np.array([ctrl.torque(t, x) for t, x in zip(times, every, strict=False)])
+    elif info.member:  # its open loop
+        tau = np.zeros(n)
     else:
         tau = mapped(ctrl.info.functions["ctrl"], n)(
             every.ravel(), np.tile(q_d, n), np.tile(model.vector(), n),  # the controller sees its model
@@ -171,7 +183,8 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
         transient = Trajectory(t=times[early], x=every[early], tau=tau[early], controller=ctrl, params=params,
                                q_d=q_d, integrator=integrator, settle_tol=settle_tol,
                                model=None if model == params else model,
-                               tau_law=None if tau_law is None else tau_law[early])
+                               tau_law=None if tau_law is None else tau_law[early],
+                               model_info=info if info.member else None)
     kept = on_grid[:n]
     tau, tau_law = tau[kept], None if tau_law is None else tau_law[kept]
     visited = np.maximum(stats.pop("max_abs_theta", np.zeros(nq)), np.max(np.abs(states[:, :nq]), axis=0)
@@ -180,9 +193,27 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
     return Trajectory(t=grid[:len(states)], x=states, tau=tau, controller=ctrl, params=params,
                       q_d=q_d, integrator=integrator, status=status, message=message,
                       wall_time_s=time.perf_counter() - start, stats=stats, settle_tol=settle_tol,
-                      warnings=domain_warnings(visited) + _solver_warnings(stats),
+                      warnings=domain_warnings(visited, info) + _solver_warnings(stats),
                       model=None if model == params else model,
-                      tau_law=tau_law, transient=transient)
+                      tau_law=tau_law, transient=transient, model_info=info if info.member else None)
+
+
+def _check_member(info: ModelInfo, ctrl, method) -> None:
+    """A member of the family runs only its open loop (or a Python callable's torque), on an
+    integrator that takes members: its controllers are not derived yet, and the generated Radau
+    IIA driver (and the fixed-step ones built on it) is the default model's."""
+    if not info.member:
+        return
+    label = getattr(ctrl, "label", None)
+    if getattr(ctrl, "fn", None) is None and label != "none":
+        raise ParameterError(f"controller {label or ctrl!r} is {NOT_DERIVED} (model {info.name}: "
+                             "controller none, tau = 0, or a Python callable tau(t, x))", "controller")
+    if not method.members:
+        from sipctl.simulation.integrators import MEMBERS
+
+        raise ParameterError(f"integrator {method.name} is the generated driver of the default model "
+                             f"({generated_model().name}) only; model {info.name} runs on "
+                             f"{', '.join(MEMBERS)}", "integrator")
 
 
 def _on_grid(stop: Callable[[np.ndarray, np.ndarray], int | None] | None,
@@ -212,12 +243,13 @@ def _solver_warnings(stats: dict) -> list[str]:
             f"{nmpc['fallback']}"]
 
 
-def domain_warnings(max_abs_q) -> list[str]:
+def domain_warnings(max_abs_q, info: ModelInfo | None = None) -> list[str]:
     """A warning when a configuration coordinate (``|theta0|``, ``|theta1|``) went beyond the
     domain on which the generated quadrature is verified to round-off
-    (:func:`sipctl.model.generated.verified_domain`); empty otherwise."""
-    box = generated.verified_domain()
-    names = generated_model().configuration
+    (:func:`sipctl.model.generated.verified_domain`; a member's: its manifest's); empty otherwise."""
+    info = generated_model() if info is None else info
+    box = dict(info.domain) if info.member else generated.verified_domain()
+    names = info.configuration
     over = [f"|{name}| reached {v:.4g} rad (verified to {box[name]:.4g})"
             for name, v in zip(names, max_abs_q, strict=True) if name in box and v > box[name]]
     if not over:

@@ -26,10 +26,24 @@ STOP_CHECK_SAMPLES = 100  # t_final="auto": how often (in new samples) the stop 
 def closed_loop_rhs(problem: Problem) -> tuple[Callable, Callable | None]:
     """The closed loop's right-hand side and Jacobian for SciPy: the generated
     ``closed_loop_<c>``; for a Python callable ``tau(t, x)`` the generated plant (forward
-    dynamics) with that torque, and no Jacobian (SciPy's finite differences)."""
+    dynamics) with that torque, and no Jacobian (SciPy's finite differences); for a member's open
+    loop (:attr:`Problem.open_loop`) its generated forward dynamics at ``tau = 0`` (eq. (1) with
+    ``n`` angles) and their generated Jacobian ``dxdot/dx``."""
     ctrl = problem.controller
+    info = problem.model_info or model()
+    n = len(problem.x0)
+    if problem.open_loop:
+        dynamics = BufferedCall(info.function("forward_dynamics"))
+
+        def rhs_open(_t, x):
+            return dynamics(x, 0.0, problem.plant)[1].copy()
+
+        def jac_open(_t, x):
+            return dynamics(x, 0.0, problem.plant)[2].reshape(n, n, order="F").copy()
+
+        return rhs_open, jac_open
     if problem.python_law:
-        plant = BufferedCall(model().function("forward_dynamics"))
+        plant = BufferedCall(info.function("forward_dynamics"))
 
         def rhs_python(t, x):
             tau = ctrl.torque(t, x)
@@ -40,7 +54,6 @@ def closed_loop_rhs(problem: Problem) -> tuple[Callable, Callable | None]:
         return rhs_python, None
     f = BufferedCall(ctrl.function("closed_loop"))
     args = (problem.q_d, problem.plant, problem.gains)
-    n = len(problem.x0)
 
     def rhs(_t, x):
         return f(x, *args)[0].copy()
@@ -55,6 +68,7 @@ class Scipy(Integrator):
     """``scipy.integrate.<method>`` on the generated right-hand side and its generated Jacobian."""
 
     python_laws = True
+    members = True  # the forward dynamics of any member, with their generated Jacobian
     separate_model = False  # the generated closed loop evaluates law and plant with one parameter set
 
     def __init__(self, name: str, method: str, description: str):

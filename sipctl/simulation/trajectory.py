@@ -17,7 +17,7 @@ import numpy as np
 
 from sipctl import metrics
 from sipctl.metrics import finite_or_none
-from sipctl.model.catalogue import Controller, model
+from sipctl.model.catalogue import Controller, ModelInfo, model
 from sipctl.params import PhysicalParams
 
 if TYPE_CHECKING:  # plotting pulls in matplotlib; only when asked
@@ -39,11 +39,11 @@ class Trajectory:
     """
 
     t: np.ndarray  # (n,) output times [s]
-    x: np.ndarray  # (n, n_x): the state (state_names), theta0, theta1 [rad], dtheta0, dtheta1 [rad/s]
+    x: np.ndarray  # (n, n_x): the state (state_names), e.g. theta0, theta1 [rad], dtheta0, dtheta1 [rad/s]
     tau: np.ndarray  # (n,) tip torque the actuator applied [N m]
     controller: Controller
     params: PhysicalParams  # the plant
-    q_d: np.ndarray  # (2,) target configuration [rad]
+    q_d: np.ndarray  # (n_q,) target configuration [rad]
     integrator: str
     status: str = "ok"  # "ok", "diverged", "failed"
     message: str = ""
@@ -55,18 +55,24 @@ class Trajectory:
     model: PhysicalParams | None = None  # what the controller believed, if not the plant
     tau_law: np.ndarray | None = None  # (n,) the torque the law commanded, if the actuator limits it
     transient: Trajectory | None = None  # the first TRANSIENT_S s sampled every TRANSIENT_DT, for figures
+    model_info: ModelInfo | None = None  # the model run, a member of the family (issue 21); None: the default
+
+    @property
+    def system(self) -> ModelInfo:
+        """The model run: :attr:`model_info`, or the catalogue's default model."""
+        return model() if self.model_info is None else self.model_info
 
     @property
     def state_names(self) -> tuple[str, ...]:
         """The names of the columns of :attr:`x` (the model's state, from the catalogue)."""
-        return model().state
+        return self.system.state
 
     @property
     def columns(self) -> tuple[str, ...]:
         """The columns of the run's table and files: ``t``, the state, the inputs (``tau``, as
         applied), and for a limited actuator (``params.tau_max``) the commanded ``tau_law``."""
         limited = ("tau_law",) if self.params.tau_max is not None else ()
-        return ("t", *model().state, *model().input_names, *limited)
+        return ("t", *self.system.state, *self.system.input_names, *limited)
 
     def table(self) -> np.ndarray:
         """The samples as one array, a column each of :attr:`columns`."""
@@ -77,13 +83,13 @@ class Trajectory:
 
     @property
     def q(self) -> np.ndarray:
-        """Configurations ``[theta0, theta1]`` (n, 2) [rad]."""
-        return self.x[:, :model().n_q]
+        """Configurations ``[theta0, theta1, ...]`` (n, n_q) [rad]."""
+        return self.x[:, :self.system.n_q]
 
     @property
     def dq(self) -> np.ndarray:
-        """Velocities ``[dtheta0, dtheta1]`` (n, 2) [rad/s]."""
-        return self.x[:, model().n_q:]
+        """Velocities ``[dtheta0, dtheta1, ...]`` (n, n_q) [rad/s]."""
+        return self.x[:, self.system.n_q:]
 
     @property
     def ok(self) -> bool:
@@ -182,6 +188,8 @@ class Trajectory:
                "integrator": self.integrator}
         if self.model is not None and self.model != self.params:
             out["model"] = self.model.to_dict()
+        if self.model_info is not None:  # a member (its runs have no controller model of their own)
+            out["model"] = self.model_info.name
         return out
 
     def to_dict(self) -> dict:
@@ -232,7 +240,9 @@ class Trajectory:
         if not io.pair_matches(path):
             raise ParameterError(f"cannot load {path}: {side.name} belongs to another data file")
         table = io.read_trajectory(path)
-        names = (*("t",), *model().state, *model().input_names)
+        # "model": a member's name (issue 21), or the controller's own parameters (a dict)
+        info = model(meta["model"] if isinstance(meta.get("model"), str) else None)
+        names = (*("t",), *info.state, *info.input_names)
         cols = list(names) + (["tau_law"] if table.shape[1] == len(names) + 1 else [])
         data = dict(zip(cols, table.T, strict=True))
         name = meta.get("controller")
@@ -244,15 +254,15 @@ class Trajectory:
                                  "that law first, sipctl.laws.compile_law)")
         else:
             ctrl = controller(name, dict(meta.get("gains") or {}), params)
-        x = np.column_stack([data[c] for c in model().state])
+        x = np.column_stack([data[c] for c in info.state])
         return cls(t=data["t"], x=x, tau=data["tau"], controller=ctrl, params=params,
-                   q_d=np.asarray(meta.get("q_d", [0.0] * model().n_q), dtype=float),
+                   q_d=np.asarray(meta.get("q_d", [0.0] * info.n_q), dtype=float),
                    integrator=str(meta.get("integrator", "")), status=str(meta.get("status", "ok")),
                    message=str(meta.get("message", "")), settle_tol=float(meta.get("settle_tol",
                                                                                    metrics.SETTLE_TOL)),
                    settings={k: v for k, v in meta.items() if k not in ("status", "message", "data_file",
                                                                         "data_sha256")},
-                   tau_law=data.get("tau_law"))
+                   tau_law=data.get("tau_law"), model_info=info if info.member else None)
 
     def plot(self, kind: str = "time", title: str = "") -> Figure:
         """A matplotlib figure: ``kind="time"`` (Fig. 4a style) or ``"shape"`` (Fig. 4d)."""
@@ -261,7 +271,8 @@ class Trajectory:
         return plots.trajectory_figure(self, kind, title)
 
     def __repr__(self) -> str:
-        name = self.controller.label
+        name = self.controller.label if self.model_info is None else (
+            f"{self.model_info.name}, {self.controller.label}")
         head = (f"Trajectory({name}, k = {self.params.k:g}, {len(self.t)} samples to t = {self.t_end:g} s, "
                 f"{self.integrator}: {self.status})")
         if self.reached:
@@ -273,7 +284,7 @@ class Trajectory:
         else:
             reach = self.message
         r = self.rmse
-        figures = (f"final error {self.final_error:.3g} rad, rmse [{r[0]:.4g}, {r[1]:.4g}] rad, "
+        figures = (f"final error {self.final_error:.3g} rad, rmse [{', '.join(f'{v:.4g}' for v in r)}] rad, "
                    f"cost {self.control_cost:.4g} N m s, peak |tau| {self.peak_torque:.4g} N m")
         lines = [head, reach, figures]
         if self.params.tau_max is not None:
@@ -290,4 +301,4 @@ class Trajectory:
 
 
 def _pair(v) -> str:
-    return f"[{float(v[0]):.4g}, {float(v[1]):.4g}]"
+    return f"[{', '.join(f'{float(x):.4g}' for x in v)}]"
