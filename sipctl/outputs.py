@@ -59,8 +59,10 @@ def write_outputs(traj: Trajectory, spec: RunSpec, out: str | None = None, plot:
     if settings is not None:
         gains = f"{settings.horizon:g} s horizon, {settings.intervals} intervals, {spec.control_rate:g} Hz"
         name = f"{spec.controller}" + (f" from {spec.scenario}'s start" if spec.scenario else "")
+    if spec.model is not None:  # a member of the family (issue 21)
+        name = f"{spec.model.name}, {name}"
     title = name + (f" ({gains})" if gains else "") + \
-        f": k = {spec.params.k:g}, q0 = [{spec.q0[0]:.4g}, {spec.q0[1]:.4g}]" + \
+        f": k = {spec.params.k:g}, q0 = [{', '.join(f'{v:.4g}' for v in spec.q0)}]" + \
         (f", |tau| <= {spec.params.tau_max:g} N m" if spec.params.tau_max is not None else "")
     if out:
         written += io.write_trajectory(out, traj, spec.to_dict())

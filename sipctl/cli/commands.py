@@ -153,17 +153,23 @@ def _scenarios(args: argparse.Namespace) -> int:
 
 def _equilibria(args: argparse.Namespace) -> int:
     from sipctl import api, io
-    from sipctl.angles import parse_number, parse_pair
+    from sipctl.angles import parse_angles, parse_number
     from sipctl.model import equilibrium
+    from sipctl.model.catalogue import model
     from sipctl.settings import PHYSICAL, physical_params
 
+    info = model(args.model)
+    if args.plot and info.member:
+        raise ParameterError(f"--plot draws Fig. 2, of the paper's model; not for model {info.name} yet",
+                             "plot", "model")
     if args.plot:
         io.check_writable(args.plot, io.IMAGE_SUFFIXES)
     physical = {k: getattr(args, k) for k in PHYSICAL if getattr(args, k) is not None}
-    eqs = api.equilibria(tau=args.tau, box=args.box, **physical)
+    eqs = api.equilibria(tau=args.tau, box=args.box, model=args.model, **physical)
     params, tau = physical_params(physical), parse_number(args.tau, "tau")
-    box = parse_pair(args.box, "box") if args.box else equilibrium.DEFAULT_BOX
+    box = parse_angles(args.box, "box", info.configuration) if args.box else equilibrium.default_box(info)
     starts = equilibrium.start_grid(box)
+    names = info.configuration
     if args.plot:
         from sipctl.paper.figures import figure2  # matplotlib: only for a figure (0.5-1 s of start-up)
 
@@ -171,50 +177,60 @@ def _equilibria(args: argparse.Namespace) -> int:
                 progress=progress.ProgressBar("equilibria for Fig. 2", unit="Newton iterations"))
     if args.json:
         _print_json({"equilibria": [e.to_dict() for e in eqs], "k": params.k, "tau": tau,
-                     "box": {"theta0": [-box[0], box[0]], "theta1": [-box[1], box[1]]},
-                     "starts": list(starts), "params": params.to_dict()})
+                     "box": {name: [-b, b] for name, b in zip(names, box, strict=True)},
+                     "starts": list(starts), "params": params.to_dict(),
+                     **({"model": info.name} if info.member else {})})
     else:
-        print(f"equilibria of eq. (2) at k = {params.k:g}, tau = {tau:g} in |th0| <= {box[0]:.4g}, "
-              f"|th1| <= {box[1]:.4g} (Newton from a {starts[0]} x {starts[1]} grid of starts):")
+        bounds = ", ".join(f"|th{i}| <= {b:.4g}" for i, b in enumerate(box))
+        of = f" of model {info.name}" if info.member else ""
+        print(f"equilibria of eq. (2){of} at k = {params.k:g}, tau = {tau:g} in {bounds} (Newton from a "
+              f"{' x '.join(str(n) for n in starts)} grid of starts):")
         for e in eqs:
-            print(f"  theta = [{e.theta[0]:+.6f}, {e.theta[1]:+.6f}]  {'stable' if e.stable else 'unstable'}")
+            angles = ", ".join(f"{v:+.6f}" for v in e.theta)
+            print(f"  theta = [{angles}]  {'stable' if e.stable else 'unstable'}")
         if args.plot:
             print(f"wrote {args.plot}")
     return EXIT_OK
 
 
 def _stability(args: argparse.Namespace) -> int:
-    from sipctl import io
-    from sipctl.angles import parse_number
-    from sipctl.model.stability import stability_report
-    from sipctl.settings import physical_params
+    from sipctl import api, io
+    from sipctl.settings import PHYSICAL
 
-    params = physical_params(vars(args))
-    K_B, K_V = parse_number(args.KB, "KB"), parse_number(args.KV, "KV")
-    K_P = parse_number(args.KP, "KP") if args.KP is not None else None
     if args.plot:
         io.check_writable(args.plot, io.IMAGE_SUFFIXES)
-    report = stability_report(params, K_B, K_P, K_V)
+    physical = {k: getattr(args, k) for k in PHYSICAL if getattr(args, k) is not None}
+    report = api.stability(KB=args.KB, KP=args.KP, KV=args.KV, model=args.model, **physical)
+    if args.plot and "model" in report:
+        raise ParameterError(f"--plot draws Fig. 3, IDA-PBC's; {report['closed_loop']}", "plot", "model")
+    K_B, K_P = report.get("K_B"), report.get("K_P")
     if args.plot:
+        from sipctl.angles import parse_number
         from sipctl.paper.figures import figure3  # matplotlib: only for a figure
+        from sipctl.settings import physical_params
 
-        figure3(params, K_B, args.plot, K_V=K_V)
+        K_V = None if args.KV is None else parse_number(args.KV, "KV")
+        figure3(physical_params(physical), K_B, args.plot, K_V=K_V)
     if args.json:
         _print_json(report)
     else:
         word = {True: "stable", False: "unstable"}
         ratio = "undefined (l g m = 0)" if report["k_over_lgm"] is None else f"{report['k_over_lgm']:.6g}"
-        print(f"open loop (eq. (3)): k/(l g m) = {ratio} vs threshold "
+        of = f"model {report['model']}, " if "model" in report else ""
+        print(f"open loop ({of}{'the analogue of ' if of else ''}eq. (3)): k/(l g m) = {ratio} vs threshold "
               f"{report['open_loop_threshold']:.6g}: {word[report['open_loop_stable']]}")
-        if report["kp_min"] is None:
-            print(f"closed loop: k = {params.k:g} <= k_min = {report['k_min']:.6g}: no K_P stabilises")
+        if "model" in report:
+            print(f"closed loop: {report['closed_loop']}")
+        elif report["kp_min"] is None:
+            print(f"closed loop: k = {report['k']:g} <= k_min = {report['k_min']:.6g}: no K_P stabilises")
         else:
             print(f"closed loop at K_B = {K_B:g}: stable iff K_P > kp_min = {report['kp_min']:.6g}")
         if K_P is not None:
-            print(f"  K_P = {K_P:g}, K_V = {K_V:g}: {word[report['closed_loop_stable']]} "
+            print(f"  K_P = {K_P:g}, K_V = {report['K_V']:g}: {word[report['closed_loop_stable']]} "
                   f"(eigenvalues of (23): {word[report['closed_loop_stable_eigenvalues']]})")
             print(f"  eigenvalues of (23) at q = q_d = 0 [1/s]: {eigenvalues_text(report['eigenvalues'])}")
-        print(f"  {math_text(report['formula'])}")
+        if "formula" in report:
+            print(f"  {math_text(report['formula'])}")
         if args.plot:
             print(f"wrote {args.plot}")
     return EXIT_OK

@@ -12,6 +12,7 @@ import argparse
 from collections.abc import Sequence
 from functools import cache
 
+from sipctl.errors import GeneratedCodeError, ParameterError
 from sipctl.io import ANIMATION_WIDTH_PX
 from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
 from sipctl.model.catalogue import ControllerInfo, catalogue
@@ -25,6 +26,7 @@ from sipctl.sweeps import CAUSES, STUDY_CONTROLLERS, TORQUE_BUDGETS
 
 PAIR_OPTIONS = ("--q0", "--dq0", "--qd", "--box", "--grid", "--th0-range", "--th1-range", "--k-range",
                 "--kp-range", "--q-max", "--budget-grid")
+ANGLE_OPTIONS = ("--q0", "--dq0", "--qd", "--box")  # one value per angle of --model's model
 SCALAR_OPTIONS = ("--tau", "--t-final", "--dt", "--rtol", "--atol", "--tol", "--settle-tol", "--hold",
                   "--t-cap", "--control-rate", "--h", "--quantize", "--delay",
                   "--velocity-cutoff", "--nmpc-horizon", "--nmpc-r",
@@ -108,11 +110,29 @@ def value_options() -> dict[str, int]:
     return out
 
 
+def _angles_of(argv: Sequence[str]) -> int | None:
+    """The number of angles of the model ``--model NAME`` in ``argv`` names (a member of the
+    family of models), or ``None``: none given, or a name the resolver will refuse."""
+    if "--model" not in argv and not any(a.startswith("--model=") for a in argv):
+        return None  # the catalogue is not asked (start-up time)
+    for i, tok in enumerate(argv):
+        name = argv[i + 1] if tok == "--model" and i + 1 < len(argv) else (
+            tok.partition("=")[2] if tok.startswith("--model=") else None)
+        if name is not None:
+            try:
+                return catalogue().find_model(name).n_q
+            except (ParameterError, GeneratedCodeError):
+                return None
+    return None
+
+
 def join_values(argv: Sequence[str]) -> list[str]:
     """Let values start with ``-``: ``--q0 pi/4 -pi/4`` becomes ``--q0=pi/4 -pi/4`` (``--K``
-    takes four values) and ``--KP -1`` becomes ``--KP=-1``, so argparse does not read
-    ``-pi/4`` as an option."""
+    takes four values; ``--q0`` one per angle of ``--model``'s model) and ``--KP -1`` becomes
+    ``--KP=-1``, so argparse does not read ``-pi/4`` as an option."""
     counts = value_options()
+    if _angles_of(argv) is not None:  # a member: every value up to the next option, checked by the resolver
+        counts = {**counts, **dict.fromkeys(ANGLE_OPTIONS, len(argv))}
     out: list[str] = []
     i = 0
     while i < len(argv):
@@ -205,6 +225,19 @@ def _nmpc_args(p: argparse.ArgumentParser) -> None:
                         "(to convergence at every sample: slower, a reference)")
 
 
+def model_help() -> str:
+    """The models to choose from: the default and the members of the family in ``generated/``."""
+    cat = catalogue()
+    return (f"the model (default {cat.default_model}, the paper's); a member of the family of models "
+            "(issue 21): "
+            f"{', '.join(n for n in cat.model_names if n != cat.default_model) or 'none generated'}; "
+            "a member has no controllers yet: its open loop (--controller none) on SciPy's integrators")
+
+
+def _model_arg(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("--model", metavar="NAME", help=f"{model_help()}; {what}")
+
+
 def integrator_help() -> str:
     """The integrators to choose from, from the registry."""
     return "; ".join(f"{name}{' (default)' if name == DEFAULT else ''}: {i.description}"
@@ -244,8 +277,8 @@ def _ida_pbc_gain_args(p: argparse.ArgumentParser, flags: Sequence[str]) -> None
     info = catalogue().controller("ida-pbc")
     defaults = dict(zip(info.gain_names, info.default_gains(), strict=True))
     for g in info.gains:
-        if g.flag in flags:
-            p.add_argument(option(g.flag), metavar="X", default=f"{defaults[g.name]:g}",
+        if g.flag in flags:  # not given: the library's default (sipctl.model.stability.ida_pbc_gain)
+            p.add_argument(option(g.flag), metavar="X",
                            help=f"IDA-PBC {g.name} (default {defaults[g.name]:g})")
 
 
@@ -433,6 +466,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--scenario", help="preset: table1-1..table1-6, fig5-ida, fig5-pd, fig5-fl")
     s.add_argument("--config", metavar="FILE.toml", help="TOML file with the same keys as the flags")
     s.add_argument("--controller", help=controller_help(nmpc=True))
+    _model_arg(s, "--q0, --dq0, --qd then take one angle each (default for a member: scipy-radau, "
+                  "--controller none)")
     _physical(s)
     g = s.add_argument_group("start and target")
     g.add_argument("--q0", metavar="'TH0 TH1'", help="start configuration [rad], e.g. --q0 pi/4 -pi/4")
@@ -650,7 +685,10 @@ def build_parser() -> argparse.ArgumentParser:
                        allow_abbrev=False)
     _physical(e)
     e.add_argument("--tau", metavar="NM", default="0", help="torque [N m] (default 0)")
-    e.add_argument("--box", metavar="'TH0MAX TH1MAX'", help="search box (default 4*pi 8*pi)")
+    e.add_argument("--box", metavar="'TH0MAX TH1MAX'",
+                   help="search box (default 4*pi 8*pi; for --model, one bound per angle: 4*pi for one, "
+                        "4*pi 8*pi 4*pi for three)")
+    _model_arg(e, "its equilibria from its generated sip_static")
     e.add_argument("--plot", metavar="PNG",
                    help="draw Fig. 2: (a) over tau at this k, (b) over k at this tau")
     e.add_argument("--json", action="store_true",
@@ -662,6 +700,7 @@ def build_parser() -> argparse.ArgumentParser:
     _physical(t)
     _ida_pbc_gain_args(t, ("KB", "KV"))
     t.add_argument("--KP", metavar="X", help="also check this K_P")
+    _model_arg(t, "its open-loop threshold k/(m g l) (the analogue of (3)) from its manifest")
     t.add_argument("--plot", metavar="PNG", help="draw Fig. 3 at this K_B")
     t.add_argument("--json", action="store_true",
                    help="print one JSON object to stdout: thresholds, the K_P bound and, with --KP, the "

@@ -58,7 +58,7 @@ def animate(traj: Trajectory, path: str | Path, fps: int = 20, max_frames: int =
     run_start = np.maximum.accumulate(np.where(first, np.arange(len(idx)), 0))
     idx = idx[np.arange(len(idx)) - run_start < max_hold]
     t = traj.t[idx]
-    xy = backbones(traj.q[idx], traj.params)
+    xy = backbones(traj.q[idx], traj.params, traj.model_info)
     w = 2  # playback speed, simulated s per shown s, averaged over 2 w frames
     ahead, behind = np.minimum(np.arange(len(t)) + w, len(t) - 1), np.maximum(np.arange(len(t)) - w, 0)
     speed = (t[ahead] - t[behind]) / np.maximum(ahead - behind, 1) * fps

@@ -13,7 +13,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure, SubFigure
 from matplotlib.lines import Line2D
 
-from sipctl.model.catalogue import model
+from sipctl.model.catalogue import ModelInfo, model
 from sipctl.params import PhysicalParams
 from sipctl.plots.common import (
     BETWEEN,
@@ -35,11 +35,15 @@ if TYPE_CHECKING:
 TRANSIENT_MIN_HORIZON = 5 * TRANSIENT_S  # the start transient's panel: drawn when the run is this long
 
 
-def backbones(q: np.ndarray, params: PhysicalParams) -> np.ndarray:
-    """Backbone points ``(n, 2, 21)`` (x, y in m) of the configurations ``q`` ``(n, 2)``."""
+ANGLES = (THETA0, THETA1, "tab:purple")  # a colour per angle: the paper's two, then a member's third
+
+
+def backbones(q: np.ndarray, params: PhysicalParams, info: ModelInfo | None = None) -> np.ndarray:
+    """Backbone points ``(n, 2, 21)`` (x, y in m) of the configurations ``q`` ``(n, n_q)`` of the
+    model ``info`` (default the paper's), from its generated ``sip_backbone``."""
     q = np.atleast_2d(q)
     n = len(q)
-    xy = np.array(model().function("backbone").map(n)(q.T, params.vector()))
+    xy = np.array((info or model()).function("backbone").map(n)(q.T, params.vector()))
     return xy.reshape(2, n, -1).transpose(1, 0, 2)
 
 
@@ -101,8 +105,8 @@ def time_plot(traj: Trajectory, where: Figure | SubFigure, title: str = "",
         tc, qc, tauc, dots = t, q, tau, {}
         if zoom and c == 0:
             tc, qc, tauc, dots = transient_samples(traj)
-        ax_q.plot(tc, qc[:, 0], color=THETA0, lw=1.4, **dots)
-        ax_q.plot(tc, qc[:, 1], color=THETA1, lw=1.4, **dots)
+        for j in range(qc.shape[1]):  # theta0 (green), theta1 (red), and a member's others
+            ax_q.plot(tc, qc[:, j], color=ANGLES[j % len(ANGLES)], lw=1.4, **dots)
         ax_tau.plot(tc, tauc, color=TAU, lw=1.3, **dots)
         if traj.params.tau_max is not None:  # the actuator's limit, which tau (applied) never passes
             for sign in (1, -1):
@@ -127,7 +131,7 @@ def time_plot(traj: Trajectory, where: Figure | SubFigure, title: str = "",
                         ax.set_ylim(lo, hi)
                     ax.axvspan(0.0, TRANSIENT_S, color="0.85", lw=0, zorder=0)
             ax_q.set_title(f"0 - {traj.t_end:g} s", fontsize=8)
-        for j in range(2):
+        for j in range(len(q_d)):
             ax_q.axhspan(q_d[j] - traj.settle_tol, q_d[j] + traj.settle_tol, color="0.5", alpha=0.25, lw=0)
         if traj.reached:
             for ax in (ax_q, ax_tau):
@@ -135,10 +139,11 @@ def time_plot(traj: Trajectory, where: Figure | SubFigure, title: str = "",
         ax_q.text(0.98, 0.95, _settle_text(traj), transform=ax_q.transAxes, ha="right", va="top",
                   fontsize=7, color="k" if traj.ok else "red",
                   bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none", "alpha": 0.85})
-    axes[0, 0].set_ylabel(r"$\theta_0$, $\theta_1$ [rad]")
+    angles = [rf"$\theta_{j}$" for j in range(q.shape[1])]
+    axes[0, 0].set_ylabel(f"{', '.join(angles)} [rad]")
     axes[1, 0].set_ylabel(r"$\tau$ [N m]", color=TAU_TEXT)
     if legend:
-        handles, labels = _signal_handles(), [r"$\theta_0$", r"$\theta_1$", r"$\tau$ (applied)"]
+        handles, labels = _signal_handles(q.shape[1]), [*angles, r"$\tau$ (applied)"]
         if traj.params.tau_max is not None:
             handles.append(Line2D([], [], color=TAU_TEXT, ls="--", lw=0.8))
             labels.append(rf"$\pm\tau_{{max}} = \pm{traj.params.tau_max:g}$ N m")
@@ -165,8 +170,8 @@ def _inches(where: Figure | SubFigure) -> float:
     return where.bbox.width / where.get_figure(root=True).dpi
 
 
-def _signal_handles() -> list[Line2D]:
-    return [Line2D([], [], color=c, lw=1.6) for c in (THETA0, THETA1, TAU)]
+def _signal_handles(n_q: int = 2) -> list[Line2D]:
+    return [Line2D([], [], color=c, lw=1.6) for c in (*(ANGLES[j % len(ANGLES)] for j in range(n_q)), TAU)]
 
 
 def backbone_axes(ax: Axes, length: float, y_low: float = 0.0) -> None:
@@ -187,7 +192,7 @@ def shape_plot(traj: Trajectory, ax: Axes, title: str = "", n_between: int = 12,
     times spread by how far the configuration moves (:func:`motion_samples`), so that a
     fast start is not drawn as one line."""
     idx = motion_samples(traj.t, traj.q, n_between + 2)
-    xy = backbones(traj.q[idx], traj.params)
+    xy = backbones(traj.q[idx], traj.params, traj.model_info)
     for pts in xy[1:-1]:
         ax.plot(pts[0], pts[1], color=BETWEEN, lw=1.0)
     ax.plot(xy[0, 0], xy[0, 1], color=START, lw=2.2)
