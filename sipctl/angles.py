@@ -149,8 +149,9 @@ def parse_angles(value: str | list | tuple, name: str, names: tuple[str, ...],
         parts = [value]
     if len(parts) != n:
         whose = f" for model {model}" if model else ""
+        shown = " ".join(repr(value).split())  # one line, an array's repr too
         raise ParameterError(f"{name} must be {n} number{'s' if n != 1 else ''}{whose} "
-                             f"({' '.join(names)}), got {value!r}", name)
+                             f"({' '.join(names)}), got {shown}", name)
     return tuple(parse_number(v, name) for v in parts)
 
 

@@ -26,7 +26,7 @@ from sipctl.angles import (
     parse_pair,
     split_values,
 )
-from sipctl.errors import DomainWarning, ParameterError
+from sipctl.errors import DomainWarning, ParameterError, setting
 from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
 from sipctl.sweeps import STUDY_CONTROLLERS, TORQUE_BUDGETS
 
@@ -111,8 +111,12 @@ def equilibria(*, tau: float | str = 0.0, box: tuple | str | None = None, model:
 
     info = find_model(model)
     params = _physical(physical, "equilibria")
-    box = equilibrium.default_box(info) if box is None else parse_angles(box, "box", info.configuration,
-                                                                          info.name if info.member else "")
+    if box is None:
+        box = equilibrium.default_box(info)
+    elif info.member:  # one bound per angle
+        box = parse_angles(box, "box", info.configuration, info.name)
+    else:  # the paper's model: two numbers, as ever
+        box = parse_pair(box, "box")
     starts = equilibrium.start_grid(box)  # refuses a box it cannot cover
     domain = dict(info.domain) if info.member else generated.verified_domain()
     bounds = [domain.get(name, math.inf) for name in info.configuration]
@@ -140,8 +144,8 @@ def stability(*, KB: float | str | None = None, KP: float | str | None = None, K
     if info.member:
         given = [name for name, v in (("KB", KB), ("KP", KP), ("KV", KV)) if v is not None]
         if given:
-            raise ParameterError(f"{given[0]}: IDA-PBC is {NOT_DERIVED} (model {info.name}: the open-loop "
-                                 "threshold only)", given[0], "model")
+            raise ParameterError(f"{setting(given[0])}: IDA-PBC is {NOT_DERIVED} ({setting('model')} "
+                                 f"{info.name}: the open-loop threshold only)")
         return open_loop_report(params, info)
     return stability_report(params, _optional(KB, "KB"), _optional(KP, "KP"), _optional(KV, "KV"))
 

@@ -44,7 +44,7 @@ from sipctl.angles import (
     split_values,
     warn_if_degrees,
 )
-from sipctl.errors import ParameterError
+from sipctl.errors import ParameterError, setting
 from sipctl.model.catalogue import (
     NOT_DERIVED,
     Controller,
@@ -301,8 +301,8 @@ def _resolve_member(system: ModelInfo, law, flags: dict, file: dict, scenario_na
     given = {**file, **flags}
     name = system.name
     if scenario_name is not None:
-        raise ParameterError(f"scenario {scenario_name} is a preset of the paper's model "
-                             f"({catalogue().default_model}), not of model {name}", "scenario", "model")
+        raise ParameterError(f"{setting('scenario')} {scenario_name} is a preset of the paper's model "
+                             f"({catalogue().default_model}), not of {setting('model')} {name}")
     python_law = isinstance(law, laws.PythonLaw)
     label = laws.PYTHON if python_law else given.get("controller", "none")
     if not python_law and (law is not None or not isinstance(label, str) or label.strip() != "none"):
@@ -317,9 +317,9 @@ def _resolve_member(system: ModelInfo, law, flags: dict, file: dict, scenario_na
                              "model")
     method = integrator(_text("integrator", given.get("integrator", MEMBERS[0])))
     if method.name not in MEMBERS:
-        raise ParameterError(f"integrator {method.name} is the generated driver of the default model "
-                             f"({catalogue().default_model}) only; model {name} runs on {', '.join(MEMBERS)}",
-                             "integrator", "model")
+        raise ParameterError(f"{setting('integrator')} {method.name} is the generated driver of the default "
+                             f"model ({catalogue().default_model}) only; {setting('model')} {name} runs on "
+                             f"{', '.join(MEMBERS)}")
     if "q0" not in given:
         raise ParameterError(f"model {name}: give q0, its {system.n_q} angle{'s' if system.n_q != 1 else ''} "
                              f"({' '.join(system.configuration)})", "q0", "model")

@@ -153,7 +153,7 @@ def _scenarios(args: argparse.Namespace) -> int:
 
 def _equilibria(args: argparse.Namespace) -> int:
     from sipctl import api, io
-    from sipctl.angles import parse_angles, parse_number
+    from sipctl.angles import parse_angles, parse_number, parse_pair
     from sipctl.model import equilibrium
     from sipctl.model.catalogue import model
     from sipctl.settings import PHYSICAL, physical_params
@@ -167,7 +167,8 @@ def _equilibria(args: argparse.Namespace) -> int:
     physical = {k: getattr(args, k) for k in PHYSICAL if getattr(args, k) is not None}
     eqs = api.equilibria(tau=args.tau, box=args.box, model=args.model, **physical)
     params, tau = physical_params(physical), parse_number(args.tau, "tau")
-    box = parse_angles(args.box, "box", info.configuration) if args.box else equilibrium.default_box(info)
+    box = equilibrium.default_box(info) if not args.box else (
+        parse_angles(args.box, "box", info.configuration) if info.member else parse_pair(args.box, "box"))
     starts = equilibrium.start_grid(box)
     names = info.configuration
     if args.plot:

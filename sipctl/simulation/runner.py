@@ -16,7 +16,7 @@ from collections.abc import Callable
 import numpy as np
 
 from sipctl import checks, limits
-from sipctl.errors import ParameterError
+from sipctl.errors import ParameterError, setting
 from sipctl.metrics import AUTO_CAP_S, HOLD_S, SETTLE_TOL, hold_index, sample_error
 from sipctl.model import generated
 from sipctl.model.calls import mapped
@@ -211,9 +211,9 @@ def _check_member(info: ModelInfo, ctrl, method) -> None:
     if not method.members:
         from sipctl.simulation.integrators import MEMBERS
 
-        raise ParameterError(f"integrator {method.name} is the generated driver of the default model "
-                             f"({generated_model().name}) only; model {info.name} runs on "
-                             f"{', '.join(MEMBERS)}", "integrator")
+        raise ParameterError(f"{setting('integrator')} {method.name} is the generated driver of the default "
+                             f"model ({generated_model().name}) only; {setting('model_info')} {info.name} "
+                             f"runs on {', '.join(MEMBERS)}")
 
 
 def _on_grid(stop: Callable[[np.ndarray, np.ndarray], int | None] | None,
