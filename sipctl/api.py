@@ -50,7 +50,9 @@ def simulate(scenario: str | None = None, *, config: str | Path | None = None,
     ``controller="pd"`` (or a :class:`sipctl.Law`, or a callable ``tau(t, x)``), ``k=2``,
     ``q0=(pi/4, -pi/4)``, ``q_d=(0, 0)``, ``gains={"K_P": 30}`` (by name, missing ones from the
     defaults), ``t_final=20`` or ``"auto"``, ``dt``, ``integrator``, ``rtol``, ``atol``,
-    ``settle_tol``, ... (see :mod:`sipctl.settings`). ``config`` is a TOML file as for
+    ``settle_tol``, ... (see :mod:`sipctl.settings`); ``model="pcc-tip"`` (a member of the family of
+    models, issue 21) runs that member's open loop (``controller="none"``, ``q0`` with its ``n``
+    angles, on SciPy's Radau). ``config`` is a TOML file as for
     ``--config``; keywords win over it, and it wins over the scenario. ``progress(t)`` is called
     as the run advances.
 

@@ -21,6 +21,9 @@ the sensor (:mod:`sipctl.simulation.sensors`): ``noise_std`` (2 or 4 numbers), `
 = "nmpc"`` (:mod:`sipctl.ocp.nmpc`, sampled: ``control_rate`` defaults to 100 Hz), its problem:
 ``nmpc_horizon``, ``nmpc_intervals``, ``nmpc_q`` (4 weights), ``nmpc_r``, ``nmpc_iterations``,
 ``nmpc_solver`` (``sqp``, ``ipopt``), ``nmpc_tau_bound`` (N m, or ``none``).
+``model``: a member of the family of models (issue 21, ``pcc-tip``, ``quadratic-tip``, ...;
+default the paper's ``affine-tip``), whose open loop runs (:func:`_resolve_member`): ``q0``,
+``dq0``, ``qd`` then have one angle per configuration coordinate.
 Numbers may be given as ``pi`` expressions (:mod:`sipctl.angles`).
 """
 
