@@ -183,6 +183,12 @@ class _Watch:
                               f"{self.timeout:g} s (SIPCTL_DASK_TIMEOUT sets the wait)", "dask")
 
 
+def _erred(result) -> bool:
+    """Is ``result`` what ``as_completed(raise_errors=False)`` gives for a task that erred,
+    ``(type, exception, traceback)``?"""
+    return isinstance(result, tuple) and len(result) == 3 and isinstance(result[1], BaseException)
+
+
 def _failed(address: str, result) -> BaseException:
     """The exception of a task that erred: its own, or :class:`ClusterLost` for a task that
     killed every worker that ran it."""
@@ -206,6 +212,7 @@ def run_tasks(address: str, tasks: Sequence[tuple[Callable, tuple]], on_result: 
     task's own error (a law a worker cannot load, say) is raised here, ``stop()`` true raises
     ``KeyboardInterrupt`` (module docstring)."""
     from distributed import as_completed
+    from distributed.utils import CancelledError
 
     if laws:
         tasks = [(_with_laws, (tuple(laws), fn, args)) for fn, args in tasks]
@@ -223,13 +230,15 @@ def run_tasks(address: str, tasks: Sequence[tuple[Callable, tuple]], on_result: 
                 fut, result = batch.pop(0)
                 i, status = pending.pop(fut), fut.status
                 del fut  # released: the scheduler forgets it, a later lost worker does not rerun it
-                if status == "finished":
-                    on_result(i, result)
-                elif status == "cancelled":  # the client lost its scheduler
+                # What the result is says what happened, not the future's status now: a worker
+                # that held a result already taken may die since ('lost', then 'pending' as the
+                # scheduler recomputes it), a scheduler gone cancels every future ('cancelled').
+                if isinstance(result, CancelledError):  # the client lost its scheduler
                     raise ClusterLost(f"the Dask cluster at {address} was lost mid-run: the scheduler is "
                                       "gone", "dask")
-                else:
+                if status == "error" and _erred(result):
                     raise _failed(address, result)
+                on_result(i, result)
                 del result
             _check_stop(stop)
             if pending:

@@ -284,3 +284,50 @@ def test_a_task_that_kills_every_worker_it_runs_on_is_one_line(clusters):
     assert proc.returncode == 0, proc.stderr
     assert "the workers that ran one chunk of runs died, 1 of them (distributed's allowed-failures)" in \
         proc.stdout, proc.stdout + proc.stderr
+
+
+class _Future:
+    """A stand-in for a ``distributed.Future`` whose status has moved on since its result was taken."""
+
+    def __init__(self, status: str):
+        self.status = status
+
+
+def test_a_result_taken_before_its_worker_died_is_kept_whatever_the_future_says_now(monkeypatch):
+    """``as_completed(with_results=True)`` hands over a chunk's result; if the worker that held it
+    dies before the loop reads the future, its status is 'lost' (then 'pending': the scheduler
+    recomputes it). The result in hand is the chunk's, to keep once: it was taken for an error
+    and unpacked as ``(type, exception, traceback)``, a TypeError traceback (exit 1)."""
+    import distributed
+
+    from sipctl.sweeps import cluster
+
+    statuses = ["lost", "pending", "cancelled"]  # the last: its scheduler gone since
+    futures = [_Future(s) for s in statuses]
+
+    class Client:
+        def __init__(self):
+            self.made = iter(futures)
+            self.closed = False
+
+        def submit(self, fn, *args, pure=True):
+            return next(self.made)
+
+        def close(self):
+            self.closed = True
+
+    class AsCompleted:
+        def __init__(self, fs, with_results, raise_errors):
+            self.batch = [(f, f"result of {i}") for i, f in enumerate(fs)]
+
+        def next_batch(self, block=True):
+            batch, self.batch = self.batch, []
+            return batch
+
+    client = Client()
+    monkeypatch.setattr(cluster, "connect", lambda address, stop=None: client)
+    monkeypatch.setattr(distributed, "as_completed", AsCompleted)
+    got: list[tuple[int, object]] = []
+    cluster.run_tasks("tcp://nowhere:1", [(len, ((),))] * 3, lambda i, r: got.append((i, r)))
+    assert got == [(0, "result of 0"), (1, "result of 1"), (2, "result of 2")]
+    assert client.closed
