@@ -123,7 +123,7 @@ def _fig3(params: PhysicalParams, K_B: float, K_V: float, marks: Sequence[tuple[
 
 
 def _table1(runs: Mapping[str, tuple[RunSpec, Trajectory]]) -> list[FigureClaim]:
-    from sipctl.presets import TABLE1
+    from sipctl.presets import TABLE1, scenarios
 
     have = [n for n in TABLE1 if n in runs]
     if len(have) < len(TABLE1):
@@ -146,12 +146,15 @@ def _table1(runs: Mapping[str, tuple[RunSpec, Trajectory]]) -> list[FigureClaim]
                            "configuration from the desired one", "peak |tau| of Table I's runs at each k, "
                            "ordered by |q0 - q_d|", "; ".join(parts), rising))
     ks = sorted(by_k)
-    soft, stiff = by_k[ks[0]], by_k[ks[-1]]
-    pairs = list(zip(soft, stiff, strict=True))
-    softer = all(_peak(a[2]) > _peak(b[2]) for a, b in pairs)
+    start = {name: scenarios()[name].q0_text for name in TABLE1}  # Table I's own words: q_sv is each k's
+    stiff = {start[n]: (d, n, t) for d, n, t in by_k[ks[-1]]}
+    pairs = [(row, stiff[start[row[1]]]) for row in sorted(by_k[ks[0]], key=lambda r: TABLE1.index(r[1]))
+             if start[row[1]] in stiff]
+    softer = bool(pairs) and all(_peak(a[2]) > _peak(b[2]) for a, b in pairs)
     out.append(FigureClaim("Fig. 4", "... and with the softness of the robot",
-                           f"peak |tau| at k = {ks[0]:g} against k = {ks[-1]:g} from the same start "
-                           "(Table I's gains differ between the two)",
+                           f"peak |tau| at k = {ks[0]:g} against k = {ks[-1]:g} from the start of the same "
+                           "name in Table I (q_sv is each k's own side equilibrium; Table I's gains differ "
+                           "between the two)",
                            "; ".join(f"test {a[1][-1]} {_peak(a[2]):.3g} against test {b[1][-1]} "
                                      f"{_peak(b[2]):.3g} N m" for a, b in pairs), softer))
     settled = all(t.reached for rows in by_k.values() for _, _, t in rows)
@@ -160,7 +163,7 @@ def _table1(runs: Mapping[str, tuple[RunSpec, Trajectory]]) -> list[FigureClaim]
     out.append(FigureClaim("Fig. 4", "the robot's behaviour becomes significantly more oscillatory as k "
                            "increases",
                            f"reversals of d theta0/dt (dead band {REVERSAL_DEADBAND:g} rad/s) until "
-                           "the run settles, same start",
+                           "the run settles, the start of the same name",
                            "; ".join(f"test {a[1][-1]} {w} against test {b[1][-1]} {s}"
                                      for (a, b), (w, s) in zip(pairs, rev, strict=True)),
                            more if settled else None))

@@ -326,7 +326,8 @@ def invariants(meta: dict, results: dict[str, np.ndarray]) -> Iterator[tuple[str
     pending, done); ``final_error``, ``rmse``, ``cost`` and ``peak_torque`` are finite and
     ``>= 0``, the peak torque at most the run's ``tau_max`` (the applied torque is clipped to
     it); ``reached`` and ``success`` only for runs that are ok; ``time_to_reach`` within ``[0,
-    t_final]`` exactly when ``reached``, else NaN; a robustness sweep's ``cause`` is one of
+    t_final]`` exactly when ``reached``, else NaN; a ``t_stop`` (stopped early) only for a run that
+    reached q_d, from its settling time to ``t_final``; a robustness sweep's ``cause`` is one of
     :data:`sipctl.sweeps.CAUSES`, ``settled`` exactly when ``success``; a delay study's bracket
     is one a bisection on ``[0, d_max]`` ends with (:func:`sipctl.sweeps.sampled.bisect_delay`)."""
     status = results["status"]
@@ -362,6 +363,11 @@ def invariants(meta: dict, results: dict[str, np.ndarray]) -> Iterator[tuple[str
             yield "time_to_reach", done & reached & ~((t >= 0) & (t <= horizon)), \
                 f"a settling time within [0, {horizon:g}] s for a run that reached q_d"
         yield "time_to_reach", done & ~reached & ~np.isnan(t), "NaN for a run that did not reach q_d"
+        if "t_stop" in results:  # the certificate stops a run inside the band: it has reached q_d there
+            with np.errstate(invalid="ignore"):
+                yield "t_stop", done & stopped & ~(reached & (results["t_stop"] >= t) &
+                                                   (results["t_stop"] <= horizon)), \
+                    f"a stop within [settling time, {horizon:g}] s, for a run that reached q_d"
     if "cause" in results and "success" in results:  # a robustness sweep: why each run ended so
         cause = results["cause"]
         yield "cause", done & ~np.isin(cause, range(1, len(CAUSES))), "a cause of a finished run"
