@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 from functools import cache
 
+import casadi as ca
 import numpy as np
 import pytest
 import sympy as sp
@@ -132,12 +133,16 @@ def test_energy_balance_along_a_simulated_trajectory(name):
     a = 1.0 / np.arange(1, n + 1)
     beta = PARAMS[4]
     fd, energy = fns["sip_forward_dynamics"], fns["sip_energy"]
+    # the generated expressions of xdot alone (the same SX graph, its values bit for bit): the
+    # solver calls the right-hand side 10,000 times, and fd's Jacobian output is 2/3 of its work
+    xs = fd.sx_in()
+    xdot = ca.Function("xdot", xs, [fd.call(xs)[fd.index_out("xdot")]])
 
     def rhs(t, y):
         x, tau = y[:-1], 0.8 * np.sin(3 * t)
         qd = x[n:]
         power = -beta * qd @ H @ qd + qd @ a * tau
-        return np.r_[np.array(fd(x, tau, PARAMS)[1]).ravel(), power]
+        return np.r_[np.array(xdot(x, tau, PARAMS)).ravel(), power]
 
     x0 = np.r_[np.linspace(0.6, -0.4, n), np.linspace(-0.5, 0.7, n)]
     def jac(t, y):
