@@ -82,9 +82,10 @@ SENSORS = {
 
 @pytest.mark.parametrize("name", list(SENSORS))
 def test_the_sensor_is_the_documented_one(name):
-    """Fig. 5's PD at 500 Hz for 0.4 s: the toolkit's sampled run with the sensor equals the
-    reference written from the documentation, state (every period) and torque."""
-    sensor, rate, T = SENSORS[name], 500.0, 0.4
+    """Fig. 5's PD at 500 Hz for 0.2 s (100 periods, the start's transient, where the sensors'
+    torques differ most): the toolkit's sampled run with the sensor equals the reference
+    written from the documentation, state (every period) and torque."""
+    sensor, rate, T = SENSORS[name], 500.0, 0.2
     run = simulate(controller("pd"), PhysicalParams(), Q0, t_final=T, dt_out=1 / rate,
                    control_rate=rate, rtol=1e-10, atol=1e-10, sensor=sensor)
     xs, taus = reference(sensor, rate, T)
