@@ -32,7 +32,10 @@ pytestmark = pytest.mark.xdist_group("dask")  # the Dask tests on one xdist work
 
 DASK = shutil.which("dask", path=str(Path(sys.executable).parent)) or shutil.which("dask")
 # ``sipctl`` with one run per Dask task (a test's setting: the default chunk is 512 runs)
-SIPCTL = [sys.executable, "-c", "import sys, sipctl.sweeps.cluster as c; c.DASK_CHUNK = 1; "
+# SIGINT's Python default restored first: a suite started in the background by a non-interactive
+# shell (as CI may) has SIGINT ignored, a child inherits that, and the Ctrl-C tests then failed
+SIPCTL = [sys.executable, "-c", "import signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
+          "import sys, sipctl.sweeps.cluster as c; c.DASK_CHUNK = 1; "
           "from sipctl.cli.commands import main; sys.exit(main(sys.argv[1:]))"]
 GRID = ("8", "8")  # 64 runs, 64 tasks of about 25 ms each
 SWEEP = ["sweep", "basin", "--controller", "pd", "--grid", *GRID, "--t-final", "20"]
