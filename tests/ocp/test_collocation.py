@@ -56,7 +56,7 @@ def test_the_optimum_spends_less_than_every_controller_that_reaches(swing):
 
 
 def test_a_torque_limit_bounds_the_optimum():
-    res = sipctl.optimal(q0=START, t_final=3.0, intervals=12, tau_max=1.5, refine=False)
+    res = sipctl.optimal(q0=START, t_final=3.0, intervals=8, tau_max=1.5, refine=False)
     assert res.success and res.verify["reaches"]
     assert np.max(np.abs(res.u)) <= 1.5 + 1e-7 and np.max(np.abs(res.u)) > 1.4  # it is active
 
