@@ -344,13 +344,32 @@ def _library() -> Path:
     return compiled_library()
 
 
+_SET_UP_S = [0.0]  # seconds the first backend() took: sources checked, the C compiled or found
+
+
+def set_up_time() -> float:
+    """How long this process spent making the generated code ready (:func:`backend`'s first
+    call: the sources checked, the C compiled or found in the cache), wherever that happened:
+    the one-time cost no run's wall time includes."""
+    return _SET_UP_S[0]
+
+
 @cache
 def backend() -> str:
     """``'c'`` (compiled generated C) or ``'serialized'`` (CasADi's virtual machine).
 
     The generated sources are checked first (refused if edited or stale, whatever the
     backend). ``SIPCTL_BACKEND=c`` makes a missing compiler or an unusable cache an error;
-    otherwise the serialised functions stand in, with one warning line."""
+    otherwise the serialised functions stand in, with one warning line. Its time is
+    :func:`set_up_time`."""
+    start = time.perf_counter()
+    try:
+        return _backend()
+    finally:
+        _SET_UP_S[0] = time.perf_counter() - start
+
+
+def _backend() -> str:
     verified_sources()
     choice = _backend_choice()
     if choice == "serialized":

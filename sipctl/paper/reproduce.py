@@ -52,9 +52,8 @@ def reproduce(out_dir: str | Path, t_final: float = PAPER_HORIZON_S, dt: float =
     io.make_folder(out / "data")
     io.check_writable(out / "report.md")
     rep = Reproduction(out)
-    set_up = time.perf_counter()
     backend = generated.backend()  # the one-time compile (or the cache's library): no run's wall time
-    rep.setup_s = time.perf_counter() - set_up
+    rep.setup_s = generated.set_up_time()  # here, or earlier in this process (the CLI's checks of q_d)
     say(f"generated code checked, backend {backend} ready in {rep.setup_s:.2f} s")
     names = [*TABLE1, *FIG5]
     for i, name in enumerate(names, 1):

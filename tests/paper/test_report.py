@@ -59,9 +59,11 @@ def test_the_fig3_statement_reads_the_exact_boundary():
 
 def test_the_wall_time_of_a_run_leaves_out_the_one_time_compile(tmp_path):
     """A compile of 1.5 s (made to take that long) is said apart, in the total and in no run's
-    wall time (before, the report did not say it: it hid in the total)."""
+    wall time, from the command line as from Python (before: the report did not say it; then,
+    from the CLI, whose check of q_d compiles first, it said 0.00 s)."""
     code = f"""
-import functools, time
+import functools, re, sys, time
+from pathlib import Path
 from sipctl.model import generated
 real = generated._library.__wrapped__
 @functools.cache
@@ -69,14 +71,14 @@ def slow():
     time.sleep(1.5)
     return real()
 generated._library = slow
-from sipctl.paper.reproduce import reproduce
-rep = reproduce({str(tmp_path / 'r')!r}, t_final=0.5, study="none")
-walls = [t.wall_time_s for _, t in rep.runs.values()]
-assert rep.setup_s >= 1.5 and max(walls) < 1.0, (rep.setup_s, walls)
-text = (rep.out_dir / "report.md").read_text()
-assert "of which the one-time set-up (the generated code checked, its C compiled or loaded from the " \\
-    "cache) 1." in text
+from sipctl.cli.commands import main
+assert main(["-q", "reproduce", "--out", {str(tmp_path / 'r')!r}, "--t-final", "0.5", "--study", "none"]) == 0
+text = (Path({str(tmp_path / 'r')!r}) / "report.md").read_text()
+setup = float(re.search(r"of which the one-time set-up \\(the generated code checked, its C compiled or "
+                        r"loaded from the cache\\) ([0-9.]+) s", text).group(1))
+walls = [float(row.split("|")[-3]) for row in text.splitlines() if re.match(r"\\| [1-6] \\(Fig", row)]
+assert setup >= 1.5 and len(walls) == 6 and max(walls) < 1.0, (setup, walls)
 print("ok")
 """
     done = python(code, timeout=240)
-    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr[-3000:]
+    assert done.returncode == 0 and done.stdout.strip().endswith("report.md\nok"), done.stderr[-3000:]
