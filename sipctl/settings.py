@@ -196,6 +196,22 @@ def _text(key: str, value) -> str:
     return value
 
 
+
+def _numbers_and_horizon(merged: dict) -> tuple[dict, PhysicalParams, float | str, bool, float]:
+    """The numeric settings of a run (parsed), its plant, its horizon (a number or ``auto``,
+    checked against ``t_cap``), whether it is ``auto``, and its output sampling, checked."""
+    num = {k: _number(merged[k], k) for k in NUMBERS if k in merged}
+    params = PhysicalParams(**{k: num[k] for k in PHYSICAL})
+    t_final = merged["t_final"]
+    if not (isinstance(t_final, str) and t_final.strip().lower() == checks.AUTO):
+        t_final = parse_number(t_final, "t_final")
+    t_final = checks.horizon(t_final, num["t_cap"])
+    for key in ("rtol", "atol", "settle_tol", "hold", "t_cap"):
+        checks.positive(key, num[key])
+    auto = t_final == checks.AUTO
+    dt = checks.sampling(num["dt"], num["t_cap"] if auto else t_final, "t_cap" if auto else "t_final")
+    return num, params, t_final, auto, dt
+
 def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> RunSpec:
     """The :class:`RunSpec` from explicit ``settings`` over ``config`` over the scenario over
     the defaults (see the module docstring)."""
@@ -253,16 +269,7 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
         info = catalogue().controller(_text("controller", merged["controller"]))
     label = (NMPC_NAME if isinstance(law, NMPC) else laws.PYTHON) if info is None else info.label
     method = integrator(_text("integrator", merged["integrator"]))
-    num = {k: _number(merged[k], k) for k in NUMBERS if k in merged}
-    params = PhysicalParams(**{k: num[k] for k in PHYSICAL})
-    t_final = merged["t_final"]
-    if not (isinstance(t_final, str) and t_final.strip().lower() == checks.AUTO):
-        t_final = parse_number(t_final, "t_final")
-    t_final = checks.horizon(t_final, num["t_cap"])
-    for key in ("rtol", "atol", "settle_tol", "hold", "t_cap"):
-        checks.positive(key, num[key])
-    auto = t_final == checks.AUTO
-    dt = checks.sampling(num["dt"], num["t_cap"] if auto else t_final, "t_cap" if auto else "t_final")
+    num, params, t_final, auto, dt = _numbers_and_horizon(merged)
     gains = (law.gains if isinstance(law, NMPC) else Gains(laws.PYTHON, (), ())) if info is None else _gains(
         info, params, [(preset, None), (file, "config"), (flags, "settings")])
     rate = merged.get("control_rate")
@@ -327,16 +334,7 @@ def _resolve_member(system: ModelInfo, law, flags: dict, file: dict, scenario_na
         raise ParameterError(f"model {name}: give q0, its {system.n_q} angle{'s' if system.n_q != 1 else ''} "
                              f"({' '.join(system.configuration)})", "q0", "model")
     merged = {**DEFAULTS, **given}
-    num = {k: _number(merged[k], k) for k in NUMBERS if k in merged}
-    params = PhysicalParams(**{k: num[k] for k in PHYSICAL})
-    t_final = merged["t_final"]
-    if not (isinstance(t_final, str) and t_final.strip().lower() == checks.AUTO):
-        t_final = parse_number(t_final, "t_final")
-    t_final = checks.horizon(t_final, num["t_cap"])
-    for key in ("rtol", "atol", "settle_tol", "hold", "t_cap"):
-        checks.positive(key, num[key])
-    auto = t_final == checks.AUTO
-    dt = checks.sampling(num["dt"], num["t_cap"] if auto else t_final, "t_cap" if auto else "t_final")
+    num, params, t_final, auto, dt = _numbers_and_horizon(merged)
     zeros = (0.0,) * system.n_q
     q0, dq0, q_d = (parse_angles(given.get(key, zeros), key, system.configuration, name)
                     for key in ("q0", "dq0", "qd"))
