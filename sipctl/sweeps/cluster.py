@@ -16,7 +16,8 @@ a cluster with no worker, or a scheduler that does not answer, for :func:`connec
 seconds, a scheduler that is gone, or a chunk that has killed every worker that ran it
 (distributed's ``allowed-failures``) is :class:`~sipctl.errors.ClusterLost`, in one line; the
 sweep keeps the runs finished so far. ``stop`` (a sweep's Ctrl-C, :func:`sipctl.sweeps.store.saving`)
-is looked at every :data:`POLL_S` seconds, while connecting too.
+is looked at every :data:`POLL_S` seconds, while connecting too, and after at most
+:data:`ASK_S` seconds while the scheduler is asked how many workers it has (a silent one).
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from sipctl.simulation.pool import PoolResult, rollout_pool
 DASK_CHUNK = 512  # runs per Dask task
 DASK_CONNECT_TIMEOUT_S = 10.0  # a scheduler that has not answered by then is given up
 POLL_S = 0.02  # how often a wait on the cluster looks for results and at Ctrl-C (``stop``)
+ASK_S = 1.0  # the longest wait for the scheduler's count of its workers (Ctrl-C waits on it)
 LOOK_S = 0.5  # how often it asks the scheduler how many workers it has
 
 
@@ -79,7 +81,7 @@ def _check_stop(stop: Callable[[], bool] | None) -> None:
 def _workers(client) -> int | None:
     """How many workers the scheduler has, or ``None`` if it does not say within a second."""
     try:
-        return int(client.sync(client.scheduler.identity, n_workers=0, callback_timeout=1.0)["n_workers"])
+        return int(client.sync(client.scheduler.identity, n_workers=0, callback_timeout=ASK_S)["n_workers"])
     except Exception:  # noqa: BLE001 - a closed comm, a time-out: no answer
         return None
 
