@@ -27,9 +27,9 @@ CLI_ONLY = {"help": "-", "verbosity": "`logging` (the `sipctl` logger)", "json":
             "shape": "`sipctl.plots.shape_plot`", "size": "`size=` of `sipctl.plots.animate`"}
 CLI_ONLY_IN = {("out", "simulate"): "`sipctl.io.write_trajectory`",
                ("out", "optimal"): "`sipctl.io.write_trajectory`",
-               ("out", "sweep gains"): "the result's `.to_dict()`", ("workers", "reproduce"): "-"}
+               ("out", "sweep gains"): "the result's `.to_dict()`"}
 SPELLED = {"no_refine": "refine=False", "no_shooting": "shooting=False", "no_pareto": "pareto=False",
-           "no_studies": "studies=False", "no_resume": "resume=False"}
+           "no_studies": "studies=False"}
 
 
 _END = re.compile(r"(?<!Sec)(?<!Fig)(?<!Figs)(?<!eq)(?<!Eq)\.\s+(?=[A-Z])|;\s|\s\(default")
