@@ -98,29 +98,22 @@ def _not_explained(unexplained: Sequence[str]) -> str:
             + ("; ".join(unexplained) if unexplained else "nothing") + ".")
 
 
-def conclusion_markdown(s: Study) -> list[str]:
-    """What the evidence supports, computed from the study's numbers: per controller the
-    closest explanation of the RMSE and of the cost, whether one horizon can give the paper's
-    figures, how well-conditioned the cost is, and the orderings."""
-    hs = s.horizon
-    base = s.baseline
-    lines = []
-    unexplained = []
+def _unexplained(s: Study) -> list[str]:
+    """Each figure no variant tested brings within :data:`MATCH_TOL` of the paper's."""
+    out = []
     for name in COMPARED:
-        h, v = s.best(name, (0, 1))
-        hc, vc = s.best(name, (2,))
-        r, c = worst(v.figures[name], name, (0, 1)), worst(vc.figures[name], name, (2,))
-        T_all, dev_all = hs.common([name], (0, 1, 2))
-        for what, dev in (("RMSE", r), ("cost", c)):
+        for what, which in (("RMSE", (0, 1)), ("cost", (2,))):
+            _, v = s.best(name, which)
+            dev = worst(v.figures[name], name, which)
             if dev > MATCH_TOL:
-                unexplained.append(f"{label(name)}'s {what} (closest {_pct(dev)})")
-        ours_r, ours_c = worst(base.figures[name], name, (0, 1)), worst(base.figures[name], name, (2,))
-        lines.append(
-            f"- **{label(name)}**: ours is off by up to {_pct(ours_r)} on the "
-            f"RMSE and {_pct(ours_c)} on the cost. Closest RMSE: ({h.key}) "
-            f"'{v.label}', off by up to {_pct(r)}; closest cost: ({hc.key}) '{vc.label}', off by {_pct(c)}. "
-            f"On our uniform samples the best single horizon for all three figures, T = {T_all:.2f} s, "
-            f"leaves them up to {_pct(dev_all)} off.")
+                out.append(f"{label(name)}'s {what} (closest {_pct(dev)})")
+    return out
+
+
+def _explanation(s: Study, supported: str = "Supported") -> tuple[list[str], Variant, float]:
+    """The best single setting for IDA-PBC's and FL's RMSE together (the ``supported`` line, or
+    that there is none) and what no variant explains; with that setting and its deviation."""
+    hs = s.horizon
     pair = ("fig5-ida", "fig5-fl")
     h, v, dev = _joint_best(s, pair, (0, 1))
     T_c, dev_c = hs.common(pair)
@@ -137,14 +130,36 @@ def conclusion_markdown(s: Study) -> list[str]:
                      if moved.figures.get(n) and v.figures.get(n))
         late += (f"; a rounding-level change of the start moves these figures by up to {_pct(spread)}, "
                  "the emulation's own uncertainty")
-    lines += ["", (f"- **Supported**: ({h.key}) '{v.label}' gives IDA-PBC's and FL's RMSE (all four numbers) "
-                   f"within {_pct(dev)} of the paper's, one setting for both. Uniform sampling at one "
-                   f"horizon for both comes no closer than {_pct(dev_c)} (T = {T_c:.1f} s); with a horizon "
-                   f"of its own for each ({each}) within {_pct(own)}{late}.")
-              if dev <= MATCH_TOL else
-              f"- No single setting gives IDA-PBC's and FL's RMSE together within 5 % (closest: ({h.key}) "
-              f"'{v.label}', {_pct(dev)})."]
-    lines.append(_not_explained(unexplained))
+    best = (f"- **{supported}**: ({h.key}) '{v.label}' gives IDA-PBC's and FL's RMSE (all four numbers) "
+            f"within {_pct(dev)} of the paper's, one setting for both. Uniform sampling at one "
+            f"horizon for both comes no closer than {_pct(dev_c)} (T = {T_c:.1f} s); with a horizon "
+            f"of its own for each ({each}) within {_pct(own)}{late}.") if dev <= MATCH_TOL else (
+        f"- No single setting gives IDA-PBC's and FL's RMSE together within 5 % (closest: ({h.key}) "
+        f"'{v.label}', {_pct(dev)}).")
+    return [best, _not_explained(_unexplained(s))], v, dev
+
+
+def conclusion_markdown(s: Study) -> list[str]:
+    """What the evidence supports, computed from the study's numbers: per controller the
+    closest explanation of the RMSE and of the cost, whether one horizon can give the paper's
+    figures, how well-conditioned the cost is, and the orderings."""
+    hs = s.horizon
+    base = s.baseline
+    lines = []
+    for name in COMPARED:
+        h, v = s.best(name, (0, 1))
+        hc, vc = s.best(name, (2,))
+        r, c = worst(v.figures[name], name, (0, 1)), worst(vc.figures[name], name, (2,))
+        T_all, dev_all = hs.common([name], (0, 1, 2))
+        ours_r, ours_c = worst(base.figures[name], name, (0, 1)), worst(base.figures[name], name, (2,))
+        lines.append(
+            f"- **{label(name)}**: ours is off by up to {_pct(ours_r)} on the "
+            f"RMSE and {_pct(ours_c)} on the cost. Closest RMSE: ({h.key}) "
+            f"'{v.label}', off by up to {_pct(r)}; closest cost: ({hc.key}) '{vc.label}', off by {_pct(c)}. "
+            f"On our uniform samples the best single horizon for all three figures, T = {T_all:.2f} s, "
+            f"leaves them up to {_pct(dev_all)} off.")
+    explained, v, dev = _explanation(s)
+    lines += ["", *explained]
     ratio = {n: float(np.trapezoid(np.abs(s.runs[n].tau), s.runs[n].t)) / max(s.runs[n].control_cost, 1e-300)
              for n in COMPARED}
     plant = next((h for h in s.hypotheses if h.key == "h"), None)
@@ -253,9 +268,7 @@ def summary_markdown(rep: Reproduction, t_final: float, tol: float) -> list[str]
                      f"theta1 / |int tau dt|): {'; '.join(cells)}. Within {100 * MATCH_TOL:g} %: "
                      + (", ".join(within) if within else "none") + ".")
     if rep.study is not None:
-        picked = [line for line in conclusion_markdown(rep.study)
-                  if line.startswith(("- **Supported**", "- No single setting", "- **Not explained**"))]
-        lines += [line.replace("- **Supported**", "- **Best explanation tested**", 1) for line in picked]
+        lines += _explanation(rep.study, "Best explanation tested")[0]
     else:
         lines.append("- The explanations of the differences are tested by the study of Sec. IV-C "
                      "(`sipctl reproduce` without `--study none`).")
