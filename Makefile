@@ -58,6 +58,7 @@ bench: $(RUNTIME_STAMP)
 	$(PY) -m benchmarks.laws
 	$(PY) -m benchmarks.nmpc
 	$(PY) -m benchmarks.early_stop
+	$(PY) -m benchmarks.family
 
 lint: $(TEST_STAMP)
 	$(VENV)/bin/ruff check derive sipctl tests benchmarks

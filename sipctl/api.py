@@ -26,7 +26,7 @@ from sipctl.angles import (
     parse_pair,
     split_values,
 )
-from sipctl.errors import DomainWarning, ParameterError, setting
+from sipctl.errors import DomainWarning, ParameterError
 from sipctl.metrics import PAPER_HORIZON_S, SETTLE_TOL
 from sipctl.sweeps import STUDY_CONTROLLERS, TORQUE_BUDGETS
 
@@ -135,21 +135,14 @@ def stability(*, KB: float | str | None = None, KP: float | str | None = None, K
     at ``K_B`` (Sec. III-A, Fig. 3); with ``KP``, whether that gain stabilises, by the bound
     and by the eigenvalues of (23): ``sipctl stability``. ``KB``, ``KV`` default to Table I's
     ``k = 1`` row (the catalogue's first IDA-PBC defaults). ``model``: a member of the family of
-    models (issue 21): its open-loop threshold only (its controllers are not derived yet, so
-    ``KB``, ``KP``, ``KV`` are refused)."""
-    from sipctl.model.catalogue import NOT_DERIVED
+    models (issue 21): its threshold, its IDA-PBC's boundary at ``q_d = 0`` and eigenvalues."""
     from sipctl.model.catalogue import model as find_model
-    from sipctl.model.stability import open_loop_report, stability_report
+    from sipctl.model.stability import stability_report
 
     info = find_model(model)
     params = _physical(physical, "stability")
-    if info.member:
-        given = [name for name, v in (("KB", KB), ("KP", KP), ("KV", KV)) if v is not None]
-        if given:
-            raise ParameterError(f"{setting(given[0])}: IDA-PBC is {NOT_DERIVED} ({setting('model')} "
-                                 f"{info.name}: the open-loop threshold only)")
-        return open_loop_report(params, info)
-    return stability_report(params, _optional(KB, "KB"), _optional(KP, "KP"), _optional(KV, "KV"))
+    return stability_report(params, _optional(KB, "KB"), _optional(KP, "KP"), _optional(KV, "KV"),
+                            info=info)
 
 
 def sweep_gains(*, k_range=(0.5, 5.0), kp_range=(0.0, 40.0), grid=(60, 60), KB: float | str | None = None,

@@ -49,7 +49,6 @@ from sipctl.angles import (
 )
 from sipctl.errors import ParameterError, setting
 from sipctl.model.catalogue import (
-    NOT_DERIVED,
     Controller,
     ControllerInfo,
     ModelInfo,
@@ -139,7 +138,7 @@ class RunSpec:
             return controller(self.law.name, self.gains.values)
         if self.law is not None:  # a Python callable
             return self.law
-        return controller(self.controller, self.gains.values)
+        return controller(self.controller, self.gains.values, model=self.model)
 
     def to_dict(self) -> dict:
         """The resolved parameters, as saved next to outputs and printed by ``--json``."""
@@ -236,7 +235,7 @@ def resolve(settings: Mapping | None = None, config: Mapping | None = None) -> R
     file = {k: v for k, v in normalise(config or {}, "config", allowed).items() if k in run_keys()}
     scenario_name = flags.get("scenario", file.get("scenario"))
     system = _model(flags.get("model", file.get("model")))
-    if system.member:  # a member of the family: its open loop (runner.simulate's model_info)
+    if system.member:  # a member of the family (runner.simulate's model_info)
         return _resolve_member(system, law, flags, file, scenario_name)
     preset = get_scenario(_text("scenario", scenario_name)).settings() if scenario_name is not None else {}
     merged = {**DEFAULTS, **preset, **file, **flags}
@@ -301,11 +300,14 @@ def _model(name) -> ModelInfo:
 
 
 def _resolve_member(system: ModelInfo, law, flags: dict, file: dict, scenario_name) -> RunSpec:
-    """A run of a member of the family (issue 21): its open loop, ``controller = "none"`` (the
-    default for a member) or a Python callable ``tau(t, x)``, on SciPy's integrators (default
-    ``scipy-radau``, with the member's generated Jacobian); ``q0`` is required, with one angle per
-    configuration coordinate, ``dq0`` and ``qd`` default to zeros. The paper's presets, its
-    controllers and the generated drivers are the default model's, and are refused here."""
+    """A run of a member of the family (issue 21): one of its own controllers (IDA-PBC for ``n``
+    angles, PD, collocated FL, ``none``, the default: derive/family_controllers.py) with their
+    gains as for the paper's model, or a Python callable ``tau(t, x)``, on SciPy's integrators
+    (default ``scipy-radau``, with the member's generated Jacobian); ``q0`` is required, with one
+    angle per configuration coordinate, ``dq0`` and ``qd`` default to zeros, and a target that
+    cannot be held is refused unless ``force``. The paper's presets, the laws compiled at run
+    time, sampling, sensors and the generated Radau IIA drivers are the default model's, and are
+    refused here."""
     from sipctl import laws
 
     given = {**file, **flags}
@@ -315,16 +317,16 @@ def _resolve_member(system: ModelInfo, law, flags: dict, file: dict, scenario_na
                              f"({catalogue().default_model}), not of {setting('model')} {name}")
     python_law = isinstance(law, laws.PythonLaw)
     label = laws.PYTHON if python_law else given.get("controller", "none")
-    if not python_law and (law is not None or not isinstance(label, str) or label.strip() != "none"):
+    if not python_law and (law is not None or not isinstance(label, str)):
         shown = getattr(law, "name", None) or label
-        raise ParameterError(f"controller {shown} is {NOT_DERIVED} (model {name}: controller none, "
-                             "tau = 0, or a Python callable tau(t, x))", "controller")
-    extra = sorted(k for k in given if k in gain_flags() or k in ("gains", "control_rate", "h", "force",
-                                                                    *SENSOR_KEYS, *NMPC_KEYS))
+        raise ParameterError(f"controller {shown} is not derived for model {name}: its own controllers "
+                             f"({', '.join(c.label for c in system.controllers.values())}) or a Python "
+                             "callable tau(t, x)", "controller", "model")
+    info = None if python_law else system.controller(_text("controller", label).strip())
+    extra = sorted(k for k in given if k in ("control_rate", "h", *SENSOR_KEYS, *NMPC_KEYS))
     if extra:
-        raise ParameterError(f"{extra[0]} does not apply to model {name}: its open loop has no gains, no "
-                             "sampling, no sensor and runs on SciPy's adaptive integrators", extra[0],
-                             "model")
+        raise ParameterError(f"{extra[0]} does not apply to model {name}: its runs are continuous, with "
+                             "no sensor, on SciPy's adaptive integrators", extra[0], "model")
     method = integrator(_text("integrator", given.get("integrator", MEMBERS[0])))
     if method.name not in MEMBERS:
         raise ParameterError(f"{setting('integrator')} {method.name} is the generated driver of the default "
@@ -335,12 +337,27 @@ def _resolve_member(system: ModelInfo, law, flags: dict, file: dict, scenario_na
                              f"({' '.join(system.configuration)})", "q0", "model")
     merged = {**DEFAULTS, **given}
     num, params, t_final, auto, dt = _numbers_and_horizon(merged)
+    if info is None:
+        gains = Gains(label, (), ())
+    else:
+        known = {g.flag for c in system.controllers.values() for g in c.gains if g.flag}
+        foreign = sorted(k for k in given if k in gain_flags() and k not in known)
+        if foreign:
+            owner = gain_flags()[foreign[0]][0]
+            raise ParameterError(f"{foreign[0]} is a gain of the paper's model's {owner}, which model {name} "
+                                 "does not have", foreign[0])
+        gains = _gains(info, params, [(file, "config"), (flags, "settings")])
+        label = info.label
     zeros = (0.0,) * system.n_q
     q0, dq0, q_d = (parse_angles(given.get(key, zeros), key, system.configuration, name)
                     for key in ("q0", "dq0", "qd"))
     for key, value in (("q0", q0), ("qd", q_d)):
         warn_if_degrees(key, value)
-    return RunSpec(controller=label, params=params, gains=Gains(label, (), ()), q0=q0, dq0=dq0, q_d=q_d,
+    if info is not None and info.name != "none" and not merged.get("force"):
+        from sipctl.model.equilibrium import check_target
+
+        check_target(params, q_d, system)
+    return RunSpec(controller=label, params=params, gains=gains, q0=q0, dq0=dq0, q_d=q_d,
                    t_final=t_final, dt=dt, rtol=num["rtol"], atol=num["atol"], integrator=method.name,
                    settle_tol=num["settle_tol"], hold=num["hold"], t_cap=num["t_cap"], law=law,
                    early_stop=_flag("early_stop", merged.get("early_stop", True)), model=system)

@@ -120,6 +120,18 @@ def stability_bounds() -> dict:
     return {"k1": sipctl.stability(k=1)["kp_min"], "k2": sipctl.stability(k=2)["kp_min"]}
 
 
+def family_bounds() -> dict:
+    """kp_min at k = 1, K_B = 10 of each member (its generated stability_boundary, serialised)."""
+    import numpy as np
+
+    from tests.helpers import load_member
+
+    params = [1.0, 1.0, 0.1, 9.81, 0.1, 1.0, np.inf]
+    gains = [10.0, 25.0, 1.0]
+    return {name.replace("-", "_"): float(load_member(name)["stability_boundary"](params, gains)[1])
+            for name in ("affine-tip", "affine-uniform", "pcc-tip", "quadratic-tip", "quadratic-uniform")}
+
+
 def export_facts() -> dict:
     import re
 
@@ -171,6 +183,13 @@ CLAIMS = [
                    for j, name in enumerate(TAU_MAX_ROWS)), tau_max_table),
     Claim("kp-bounds", "sipctl stability --k 1 --json, sipctl stability --k 2 --json",
           "`K_P > {k1:.4g}` for `k = 1` and `K_P > {k2:.3g}` for `k = 2`", stability_bounds),
+    Claim("family-boundary", "sipctl stability --model M --k 1 --json (kp_min at K_B = 10)",
+          "| `affine-tip` | `1/10` | {affine_tip:.4g} | stabilise | | `affine-uniform` | `1/20` | "
+          "{affine_uniform:.3g} | stabilise | | `pcc-tip` | none (fully actuated) | {pcc_tip:.3g} | "
+          "stabilise | | `quadratic-tip` | `1/10` | {quadratic_tip:.4g} |", family_bounds),
+    Claim("family-boundary-q", "sipctl stability --model quadratic-uniform --k 1 --json",
+          "| `quadratic-uniform` | `(13 + sqrt(79))/420 = 0.0521` | {quadratic_uniform:.3g} | stabilise |",
+          family_bounds),
     Claim("export-vectors", "sipctl export --json (vectors)", "`vectors_<c>.h/.csv` ({n} reference vectors",
           export_facts),
     Claim("export-quadrature", "sipctl export --controller pd (sip_pd.h)", "| PD ({nodes}-node quadrature) |",
@@ -247,6 +266,13 @@ MEASURED = [
     Measured("benchmarks/nmpc.md", "warm-started IPOPT to convergence takes 16.3 ms (median), 600"
                                    " of its 601 solves",
              "| 16.3 | 20.7 | 31.8 | 21.6 | 600 | no | 2.4 | 1.2798 |"),
+    *(Measured("benchmarks/family.md", row, row) for row in (
+        "| `pcc-tip`, `(0.5)` | 5.71 s / 124.75 N m | 10.14 s / 2.59 N m | 4.72 s / 1.22 N m |",
+        "| `affine-uniform`, `(0.5, -0.3)` | 1.89 s / 87.33 N m | 3.17 s / 1.01 N m | 5.60 s / 0.29 N m |",
+        "| `quadratic-uniform`, `(0.3, -0.2, 0.1)` | 1.96 s / 58.22 N m | 3.23 s / 0.65 N m | "
+        "5.60 s / 0.21 N m |",
+        "| `quadratic-tip`, `(0.5, -0.3, 0.1)` | failed: integrator failed at t = 0.0064624 s: Required step",
+    )),
     Measured("benchmarks/nmpc.md", "differ by at most 0.046 rad in the angles (`int tau^2 dt`"
                                    " 1.2859 against 1.2798)",
              "differ by at most 0.046 rad in the angles"),

@@ -86,7 +86,7 @@ const casadi_int* sip_forward_dynamics_sparsity_out(casadi_int i);
 int sip_forward_dynamics_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int sip_forward_dynamics_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define sip_forward_dynamics_SZ_ARG 3
-#define sip_forward_dynamics_SZ_RES 3
+#define sip_forward_dynamics_SZ_RES 4
 #define sip_forward_dynamics_SZ_IW 0
 #define sip_forward_dynamics_SZ_W 0
 int sip_hamiltonian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
@@ -211,10 +211,172 @@ const casadi_int* stability_boundary_sparsity_in(casadi_int i);
 const casadi_int* stability_boundary_sparsity_out(casadi_int i);
 int stability_boundary_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int stability_boundary_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define stability_boundary_SZ_ARG 1
-#define stability_boundary_SZ_RES 1
+#define stability_boundary_SZ_ARG 2
+#define stability_boundary_SZ_RES 3
 #define stability_boundary_SZ_IW 0
 #define stability_boundary_SZ_W 0
+int ctrl_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ctrl_ida_pbc_checkout(void);
+void ctrl_ida_pbc_release(int mem);
+void ctrl_ida_pbc_incref(void);
+void ctrl_ida_pbc_decref(void);
+casadi_int ctrl_ida_pbc_n_in(void);
+casadi_int ctrl_ida_pbc_n_out(void);
+casadi_real ctrl_ida_pbc_default_in(casadi_int i);
+const char* ctrl_ida_pbc_name_in(casadi_int i);
+const char* ctrl_ida_pbc_name_out(casadi_int i);
+const casadi_int* ctrl_ida_pbc_sparsity_in(casadi_int i);
+const casadi_int* ctrl_ida_pbc_sparsity_out(casadi_int i);
+int ctrl_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ctrl_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ctrl_ida_pbc_SZ_ARG 4
+#define ctrl_ida_pbc_SZ_RES 2
+#define ctrl_ida_pbc_SZ_IW 0
+#define ctrl_ida_pbc_SZ_W 0
+int closed_loop_ida_pbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int closed_loop_ida_pbc_checkout(void);
+void closed_loop_ida_pbc_release(int mem);
+void closed_loop_ida_pbc_incref(void);
+void closed_loop_ida_pbc_decref(void);
+casadi_int closed_loop_ida_pbc_n_in(void);
+casadi_int closed_loop_ida_pbc_n_out(void);
+casadi_real closed_loop_ida_pbc_default_in(casadi_int i);
+const char* closed_loop_ida_pbc_name_in(casadi_int i);
+const char* closed_loop_ida_pbc_name_out(casadi_int i);
+const casadi_int* closed_loop_ida_pbc_sparsity_in(casadi_int i);
+const casadi_int* closed_loop_ida_pbc_sparsity_out(casadi_int i);
+int closed_loop_ida_pbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int closed_loop_ida_pbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define closed_loop_ida_pbc_SZ_ARG 8
+#define closed_loop_ida_pbc_SZ_RES 7
+#define closed_loop_ida_pbc_SZ_IW 0
+#define closed_loop_ida_pbc_SZ_W 982
+int ida_pbc_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ida_pbc_energy_checkout(void);
+void ida_pbc_energy_release(int mem);
+void ida_pbc_energy_incref(void);
+void ida_pbc_energy_decref(void);
+casadi_int ida_pbc_energy_n_in(void);
+casadi_int ida_pbc_energy_n_out(void);
+casadi_real ida_pbc_energy_default_in(casadi_int i);
+const char* ida_pbc_energy_name_in(casadi_int i);
+const char* ida_pbc_energy_name_out(casadi_int i);
+const casadi_int* ida_pbc_energy_sparsity_in(casadi_int i);
+const casadi_int* ida_pbc_energy_sparsity_out(casadi_int i);
+int ida_pbc_energy_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ida_pbc_energy_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ida_pbc_energy_SZ_ARG 4
+#define ida_pbc_energy_SZ_RES 1
+#define ida_pbc_energy_SZ_IW 0
+#define ida_pbc_energy_SZ_W 0
+int ctrl_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ctrl_pd_checkout(void);
+void ctrl_pd_release(int mem);
+void ctrl_pd_incref(void);
+void ctrl_pd_decref(void);
+casadi_int ctrl_pd_n_in(void);
+casadi_int ctrl_pd_n_out(void);
+casadi_real ctrl_pd_default_in(casadi_int i);
+const char* ctrl_pd_name_in(casadi_int i);
+const char* ctrl_pd_name_out(casadi_int i);
+const casadi_int* ctrl_pd_sparsity_in(casadi_int i);
+const casadi_int* ctrl_pd_sparsity_out(casadi_int i);
+int ctrl_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ctrl_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ctrl_pd_SZ_ARG 4
+#define ctrl_pd_SZ_RES 2
+#define ctrl_pd_SZ_IW 0
+#define ctrl_pd_SZ_W 0
+int closed_loop_pd(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int closed_loop_pd_checkout(void);
+void closed_loop_pd_release(int mem);
+void closed_loop_pd_incref(void);
+void closed_loop_pd_decref(void);
+casadi_int closed_loop_pd_n_in(void);
+casadi_int closed_loop_pd_n_out(void);
+casadi_real closed_loop_pd_default_in(casadi_int i);
+const char* closed_loop_pd_name_in(casadi_int i);
+const char* closed_loop_pd_name_out(casadi_int i);
+const casadi_int* closed_loop_pd_sparsity_in(casadi_int i);
+const casadi_int* closed_loop_pd_sparsity_out(casadi_int i);
+int closed_loop_pd_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int closed_loop_pd_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define closed_loop_pd_SZ_ARG 8
+#define closed_loop_pd_SZ_RES 7
+#define closed_loop_pd_SZ_IW 0
+#define closed_loop_pd_SZ_W 981
+int ctrl_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ctrl_fl_checkout(void);
+void ctrl_fl_release(int mem);
+void ctrl_fl_incref(void);
+void ctrl_fl_decref(void);
+casadi_int ctrl_fl_n_in(void);
+casadi_int ctrl_fl_n_out(void);
+casadi_real ctrl_fl_default_in(casadi_int i);
+const char* ctrl_fl_name_in(casadi_int i);
+const char* ctrl_fl_name_out(casadi_int i);
+const casadi_int* ctrl_fl_sparsity_in(casadi_int i);
+const casadi_int* ctrl_fl_sparsity_out(casadi_int i);
+int ctrl_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ctrl_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ctrl_fl_SZ_ARG 4
+#define ctrl_fl_SZ_RES 2
+#define ctrl_fl_SZ_IW 0
+#define ctrl_fl_SZ_W 0
+int closed_loop_fl(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int closed_loop_fl_checkout(void);
+void closed_loop_fl_release(int mem);
+void closed_loop_fl_incref(void);
+void closed_loop_fl_decref(void);
+casadi_int closed_loop_fl_n_in(void);
+casadi_int closed_loop_fl_n_out(void);
+casadi_real closed_loop_fl_default_in(casadi_int i);
+const char* closed_loop_fl_name_in(casadi_int i);
+const char* closed_loop_fl_name_out(casadi_int i);
+const casadi_int* closed_loop_fl_sparsity_in(casadi_int i);
+const casadi_int* closed_loop_fl_sparsity_out(casadi_int i);
+int closed_loop_fl_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int closed_loop_fl_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define closed_loop_fl_SZ_ARG 8
+#define closed_loop_fl_SZ_RES 7
+#define closed_loop_fl_SZ_IW 0
+#define closed_loop_fl_SZ_W 1072
+int ctrl_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ctrl_none_checkout(void);
+void ctrl_none_release(int mem);
+void ctrl_none_incref(void);
+void ctrl_none_decref(void);
+casadi_int ctrl_none_n_in(void);
+casadi_int ctrl_none_n_out(void);
+casadi_real ctrl_none_default_in(casadi_int i);
+const char* ctrl_none_name_in(casadi_int i);
+const char* ctrl_none_name_out(casadi_int i);
+const casadi_int* ctrl_none_sparsity_in(casadi_int i);
+const casadi_int* ctrl_none_sparsity_out(casadi_int i);
+int ctrl_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ctrl_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ctrl_none_SZ_ARG 4
+#define ctrl_none_SZ_RES 2
+#define ctrl_none_SZ_IW 0
+#define ctrl_none_SZ_W 0
+int closed_loop_none(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int closed_loop_none_checkout(void);
+void closed_loop_none_release(int mem);
+void closed_loop_none_incref(void);
+void closed_loop_none_decref(void);
+casadi_int closed_loop_none_n_in(void);
+casadi_int closed_loop_none_n_out(void);
+casadi_real closed_loop_none_default_in(casadi_int i);
+const char* closed_loop_none_name_in(casadi_int i);
+const char* closed_loop_none_name_out(casadi_int i);
+const casadi_int* closed_loop_none_sparsity_in(casadi_int i);
+const casadi_int* closed_loop_none_sparsity_out(casadi_int i);
+int closed_loop_none_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int closed_loop_none_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define closed_loop_none_SZ_ARG 7
+#define closed_loop_none_SZ_RES 7
+#define closed_loop_none_SZ_IW 0
+#define closed_loop_none_SZ_W 928
 void sipctl_generated_casadi_version(int* major, int* minor, int* patch);
 int sipctl_generated_casadi_int_size(void);
 int sipctl_generated_casadi_real_size(void);

@@ -203,7 +203,8 @@ def _stability(args: argparse.Namespace) -> int:
     physical = {k: getattr(args, k) for k in PHYSICAL if getattr(args, k) is not None}
     report = api.stability(KB=args.KB, KP=args.KP, KV=args.KV, model=args.model, **physical)
     if args.plot and "model" in report:
-        raise ParameterError(f"--plot draws Fig. 3, IDA-PBC's; {report['closed_loop']}", "plot", "model")
+        raise ParameterError(f"--plot draws Fig. 3, the paper's model's; model {report['model']}: its "
+                             "boundary is the formula this command prints", "plot", "model")
     K_B, K_P = report.get("K_B"), report.get("K_P")
     if args.plot:
         from sipctl.angles import parse_number
@@ -220,18 +221,21 @@ def _stability(args: argparse.Namespace) -> int:
         of = f"model {report['model']}, " if "model" in report else ""
         print(f"open loop ({of}{'the analogue of ' if of else ''}eq. (3)): k/(l g m) = {ratio} vs threshold "
               f"{report['open_loop_threshold']:.6g}: {word[report['open_loop_stable']]}")
-        if "model" in report:
-            print(f"closed loop: {report['closed_loop']}")
-        elif report["kp_min"] is None:
+        if report["kp_min"] is None:
             print(f"closed loop: k = {report['k']:g} <= k_min = {report['k_min']:.6g}: no K_P stabilises")
         else:
             print(f"closed loop at K_B = {K_B:g}: stable iff K_P > kp_min = {report['kp_min']:.6g}")
-        if K_P is not None:
+        if K_P is not None and report["eigenvalues"] is None:
+            print(f"  K_P = {K_P:g}, K_V = {report['K_V']:g}: {word[report['closed_loop_stable']]} "
+                  "(V_d's minimum; no eigenvalues: see the note)")
+        elif K_P is not None:
             print(f"  K_P = {K_P:g}, K_V = {report['K_V']:g}: {word[report['closed_loop_stable']]} "
                   f"(eigenvalues of (23): {word[report['closed_loop_stable_eigenvalues']]})")
             print(f"  eigenvalues of (23) at q = q_d = 0 [1/s]: {eigenvalues_text(report['eigenvalues'])}")
         if "formula" in report:
             print(f"  {math_text(report['formula'])}")
+        if "note" in report:
+            print(f"  note: {report['note']}")
         if args.plot:
             print(f"wrote {args.plot}")
     return EXIT_OK

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from functools import cache
 
 import casadi as ca
@@ -61,9 +61,10 @@ class ModelInfo:
     A: tuple[float, ...]  # the input vector of eq. (5)
     H: tuple[tuple[float, ...], ...]  # the Hankel matrix of eq. (1)
     functions: Mapping[str, str]  # role -> generated function name
-    member: bool = False  # a member of the family in generated/<name>/ (model functions only)
-    stability: Mapping = field(default_factory=dict)  # the manifest's "stability" (open-loop threshold)
+    member: bool = False  # a member of the family in generated/<name>/ (its own manifest)
+    stability: Mapping = field(default_factory=dict)  # the manifest's "stability" (thresholds, boundary)
     domain: Mapping = field(default_factory=dict)  # the quadrature's verified box (per configuration name)
+    controllers: Mapping[str, ControllerInfo] = field(default_factory=dict)  # a member's own, in order
 
     @property
     def n_q(self) -> int:
@@ -84,6 +85,18 @@ class ModelInfo:
     def function(self, role: str) -> ca.Function:
         """The generated function of ``role`` (``"forward_dynamics"`` -> ``sip_forward_dynamics``)."""
         return generated.function(self.function_name(role))
+
+    def controller(self, name: str) -> ControllerInfo:
+        """A member's controller ``name`` (label or generated name, derive/family_controllers.py);
+        :class:`ParameterError` naming the member's controllers otherwise."""
+        found = self.controllers.get(name) or next(
+            (c for c in self.controllers.values() if c.label == name), None)
+        if found is None:
+            labels = ", ".join(c.label for c in self.controllers.values()) or "none"
+            raise ParameterError(f"controller {name!r} is not derived for model {self.name}; its "
+                                 f"controllers: {labels}, or a Python callable tau(t, x)",
+                                 "controller", "model")
+        return found
 
     def function_name(self, role: str) -> str:
         try:
@@ -341,7 +354,18 @@ def _member_info(name: str, default: ModelInfo) -> ModelInfo:
     if [(p.name, p.default) for p in info.parameters] != [(p.name, p.default) for p in default.parameters]:
         raise GeneratedCodeError(f"the parameters of model {name} are not those of sipctl.PhysicalParams: "
                                  f"run `make derive MODEL={name}` with this sipctl")
-    return info
+    try:
+        entries = man.get("controllers", {})
+        order = man.get("controller_order", list(entries))
+        controllers = {}
+        for c in order:
+            ci = _controller_info(c, entries[c])
+            qualified = {role: generated.member_qualified(name, fn) for role, fn in ci.functions.items()}
+            controllers[c] = replace(ci, functions=qualified)
+    except (KeyError, TypeError) as err:
+        raise GeneratedCodeError(f"the manifest of generated/{name} has a malformed controller ({err}): run "
+                                 f"`make derive MODEL={name}`") from None
+    return replace(info, controllers=controllers)
 
 
 @cache
@@ -407,13 +431,19 @@ def gain_values(info: ControllerInfo, given: Mapping[str, float],
 
 
 def controller(name: str | ControllerInfo, gains: Sequence[float] | Mapping[str, float] | None = None,
-               params: PhysicalParams | None = None) -> Controller:
+               params: PhysicalParams | None = None, model: ModelInfo | None = None) -> Controller:
     """A controller of the catalogue with its gains: ``name`` by label (``ida-pbc``) or generated
     name (``ida_pbc``); ``gains`` in order, or by name (``{"K_P": 30}``, the others from the
     defaults), or ``None`` for the defaults; the defaults are those of ``params.k`` (the plant's
     stiffness; Table I's ``k = 1`` row without ``params``). One rule for every caller: the
-    Python API, the CLI, :mod:`sipctl.control` and the sweeps."""
-    info = name if isinstance(name, ControllerInfo) else catalogue().controller(name)
+    Python API, the CLI, :mod:`sipctl.control` and the sweeps. ``model``, a member of the family
+    (:func:`model`), takes the member's own controller of that name (issue 21)."""
+    if isinstance(name, ControllerInfo):
+        info = name
+    elif model is not None and model.member:
+        info = model.controller(name)
+    else:
+        info = catalogue().controller(name)
     k = None if params is None else params.k
     if gains is None:
         values = info.default_gains(k)

@@ -288,48 +288,66 @@ def sweep_by_value(params: PhysicalParams, variable: str, values: np.ndarray, ta
 TARGET_TOL = 1e-9  # N m: the unactuated component of k H q_d + G(q_d) that counts as zero
 
 
-def _actuated() -> tuple[np.ndarray, np.ndarray]:
-    """``A`` and a unit vector orthogonal to it (the unactuated direction)."""
-    A = np.asarray(model().A, dtype=float).ravel()
-    perp = np.array([A[1], -A[0]]) / np.hypot(*A)
-    return A, perp
+def _actuated(info: ModelInfo | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``A`` and an orthonormal basis of the directions orthogonal to it (the unactuated ones,
+    ``(n_q - 1, n_q)``; for ``n_q = 2`` the one row ``[A_1, -A_0] / |A|``)."""
+    A = np.asarray((info or model()).A, dtype=float).ravel()
+    if A.size == 2:
+        return A, (np.array([A[1], -A[0]]) / np.hypot(*A))[None, :]
+    _, _, vt = np.linalg.svd(A[None, :])
+    return A, vt[1:]
 
 
-def holding(params: PhysicalParams, q: np.ndarray) -> tuple[float, float, np.ndarray]:
+def holding(params: PhysicalParams, q: np.ndarray, info: ModelInfo | None = None
+            ) -> tuple[float, float, np.ndarray]:
     """At rest at ``q``: the torque that holds it best, ``tau = A^T r / |A|^2`` with ``r = k H q
-    + G(q)`` (eq. (2) at ``tau = 0``), the part of ``r`` no torque can balance (N m, signed), and
-    that part's gradient in ``q``."""
-    A, perp = _actuated()
+    + G(q)`` (eq. (2) at ``tau = 0``), the part of ``r`` no torque can balance (N m: signed for
+    two angles, its norm for more, 0 for one), and that part's gradient in ``q`` (a row
+    ``(n_q,)`` for two angles, else ``(n_q - 1, n_q)``). ``info``: a member of the family."""
+    A, perp = _actuated(info)
     q = np.asarray(q, dtype=float).reshape(-1, 1)
-    r, J = _static_batch(q, np.zeros(1), params.vector()[:, None])
+    r, J = _static_batch(q, np.zeros(1), params.vector()[:, None], info)
     r, J = r[:, 0], J[0]
-    return float(A @ r / (A @ A)), float(perp @ r), perp @ J
+    off, grad = perp @ r, perp @ J
+    tau = float(A @ r / (A @ A))
+    if off.size == 1:
+        return tau, float(off[0]), grad[0]
+    return tau, float(np.linalg.norm(off)), grad
 
 
-def admissible_target(params: PhysicalParams, q_d, iterations: int = 50) -> np.ndarray | None:
+def admissible_target(params: PhysicalParams, q_d, iterations: int = 50,
+                      info: ModelInfo | None = None) -> np.ndarray | None:
     """A target near ``q_d`` that can be held at rest (its unactuated residual zero): Newton's
-    minimum-norm steps onto that curve from ``q_d`` (``None`` if they do not get there)."""
+    minimum-norm steps onto that set from ``q_d`` (``None`` if they do not get there)."""
     q = np.asarray(q_d, dtype=float).copy()
+    _, perp = _actuated(info)
     for _ in range(iterations):
-        _, off, grad = holding(params, q)
-        if abs(off) <= TARGET_TOL:
+        r, J = _static_batch(q.reshape(-1, 1), np.zeros(1), params.vector()[:, None], info)
+        residual, grad = perp @ r[:, 0], perp @ J[0]
+        if np.linalg.norm(residual) <= TARGET_TOL:
             return q
-        step = off / float(grad @ grad) * grad if float(grad @ grad) > 0 else None
-        if step is None or not np.all(np.isfinite(step)):
+        if not (np.all(np.isfinite(grad)) and np.any(grad)):
+            return None
+        step = np.linalg.lstsq(grad, residual, rcond=None)[0]  # minimum norm
+        if not np.all(np.isfinite(step)):
             return None
         q = q - np.clip(step, -0.5, 0.5)  # step-limited, as the equilibria's Newton
     return None
 
 
-def check_target(params: PhysicalParams, q_d) -> None:
+def check_target(params: PhysicalParams, q_d, info: ModelInfo | None = None) -> None:
     """Refuse a target the SIP cannot be held at (eq. (1) at rest: ``k H q_d + G(q_d)`` must be
-    along ``A``, the one actuated direction), naming a nearby one that can."""
-    tau, off, _ = holding(params, q_d)
+    along ``A``, the one actuated direction), naming a nearby one that can; of the member
+    ``info`` of the family if given (one angle: every target is held)."""
+    _, perp = _actuated(info)
+    if perp.shape[0] == 0:
+        return
+    tau, off, _ = holding(params, q_d, info)
     if abs(off) <= TARGET_TOL * max(1.0, abs(tau)):
         return
-    near = admissible_target(params, q_d)
-    hint = "" if near is None else (f"; a nearby target that can: [{near[0]:.10g}, {near[1]:.10g}] (held "
-                                    f"by tau = {holding(params, near)[0]:.4g} N m)")
-    raise ParameterError(f"q_d = [{q_d[0]:g}, {q_d[1]:g}] cannot be held at rest: k H q_d + G(q_d) has "
-                         f"{abs(off):.3g} N m off the actuated direction A{hint}; force runs it anyway",
-                         "qd", "force")
+    near = admissible_target(params, q_d, info=info)
+    hint = "" if near is None else (f"; a nearby target that can: [{', '.join(f'{v:.10g}' for v in near)}] "
+                                    f"(held by tau = {holding(params, near, info)[0]:.4g} N m)")
+    raise ParameterError(f"q_d = [{', '.join(f'{v:g}' for v in np.ravel(q_d))}] cannot be held at rest: "
+                         f"k H q_d + G(q_d) has {abs(off):.3g} N m off the actuated direction A{hint}; "
+                         "force runs it anyway", "qd", "force")

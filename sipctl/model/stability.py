@@ -1,6 +1,6 @@
 """Stability of the vertical equilibrium: open loop, eq. (3), and in closed loop with the
-IDA-PBC (21), Sec. III-A; for a member of the family of models (issue 21) the open loop only
-(:func:`open_loop_report`).
+IDA-PBC (21), Sec. III-A; for a member of the family of models (issue 21) the same, with the
+member's own threshold, boundary (derive/family_controllers.py) and closed loop (``info=``).
 
 The exact closed-loop boundary was derived symbolically (``derive/stability.py``) and is
 evaluated through the generated ``stability_boundary``; its formula is in the manifest.
@@ -18,14 +18,17 @@ import numpy as np
 
 from sipctl.errors import GeneratedCodeError, ParameterError
 from sipctl.model import generated
-from sipctl.model.catalogue import NOT_DERIVED, ControllerInfo, ModelInfo, catalogue, model
+from sipctl.model.catalogue import ControllerInfo, ModelInfo, catalogue, model
 from sipctl.params import PhysicalParams, check_gain
 
 EIG_TOL = 1e-9
 
 
-def _ida_pbc() -> ControllerInfo:
-    """The controller whose closed loop (23) and boundary this module studies."""
+def _ida_pbc(info: ModelInfo | None = None) -> ControllerInfo:
+    """The controller whose closed loop (23) and boundary this module studies (a member's own
+    with ``info``)."""
+    if info is not None and info.member:
+        return info.controller("ida-pbc")
     return catalogue().controller("ida-pbc")
 
 
@@ -34,33 +37,14 @@ def ida_pbc_gain(value: float | None, gain: str) -> float:
     return _ida_pbc().default_gain(gain) if value is None else value
 
 
-def _boundary(params: PhysicalParams, gains: np.ndarray) -> tuple[float, float, float]:
-    thr, kp_min, k_min = model().function("stability_boundary")(params.vector(), gains)
+def _boundary(params: PhysicalParams, gains: np.ndarray, info: ModelInfo | None = None
+              ) -> tuple[float, float, float]:
+    thr, kp_min, k_min = (info or model()).function("stability_boundary")(params.vector(), gains)
     return float(thr), float(kp_min), float(k_min)
 
 
-def open_loop_report(params: PhysicalParams, info: ModelInfo) -> dict:
-    """The open-loop threshold of a member of the family (issue 21), the analogue of eq. (3):
-    the vertical is stable iff ``k/(l g m)`` exceeds the member's threshold, derived exactly by
-    ``derive/`` and carried by its manifest (``stability``); its closed loop is not derived yet.
-    Keys as :func:`stability_report`'s open-loop ones, and ``model``."""
-    stab = info.stability
-    try:
-        thr = float(stab["open_loop_threshold_value"])
-    except (KeyError, TypeError, ValueError):
-        raise GeneratedCodeError(f"the manifest of model {info.name} has no open-loop threshold: run "
-                                 f"`make derive MODEL={info.name}`") from None
-    lgm = params.l * params.g * params.m
-    return {"model": info.name, "k": params.k, "open_loop_threshold": thr,
-            "k_over_lgm": params.k / lgm if lgm > 0 else None,
-            "open_loop_stable": bool(params.k > thr * lgm),
-            "open_loop_formula": f"k/(l*g*m) > {stab.get('open_loop_threshold', thr)}  "
-                                 "(the analogue of eq. (3))",
-            "closed_loop": NOT_DERIVED}
-
-
 def stability_report(params: PhysicalParams, K_B: float | None = None, K_P: float | None = None,
-                     K_V: float | None = None) -> dict:
+                     K_V: float | None = None, info: ModelInfo | None = None) -> dict:
     """The open-loop threshold of eq. (3) and the exact closed-loop bound on ``K_P``.
 
     Keys: ``open_loop_threshold`` (the bound on ``k/(l g m)`` of eq. (3)), ``k_over_lgm``,
@@ -69,36 +53,52 @@ def stability_report(params: PhysicalParams, K_B: float | None = None, K_P: floa
     stabilises), ``k_min``, ``formula`` and ``open_loop_formula`` (text), and, if ``K_P`` is
     given, ``closed_loop_stable`` from the formula and from the eigenvalues of (23). ``K_B`` and
     ``K_V`` default to the catalogue's first row of IDA-PBC defaults (Table I, ``k = 1``).
+    ``info``: a member of the family (issue 21): its threshold (the analogue of eq. (3)), its
+    boundary at ``q_d = 0`` (derive/family_controllers.py) and its closed loop's eigenvalues, and
+    the key ``model``.
     """
     K_B, K_V = ida_pbc_gain(K_B, "K_B"), ida_pbc_gain(K_V, "K_V")
     K_B, K_V = check_gain("KB (K_B)", K_B), check_gain("KV (K_V)", K_V)
     K_P = None if K_P is None else check_gain("KP (K_P)", K_P)
     kp = 0.0 if K_P is None else K_P
-    _ida_pbc().check((K_B, kp, K_V))  # the law's own constraints (K_B > 0)
-    thr, kp_min, k_min = _boundary(params, np.array([K_B, kp, K_V]))
+    member = info is not None and info.member
+    _ida_pbc(info).check((K_B, kp, K_V))  # the law's own constraints (K_B > 0)
+    thr, kp_min, k_min = _boundary(params, np.array([K_B, kp, K_V]), info if member else None)
     lgm = params.l * params.g * params.m  # 0 without gravity: then k/(l g m) is infinite
     ratio = params.k / lgm if lgm > 0 else None
-    man = generated.manifest()["stability"]
-    out = {"k": params.k, "K_B": K_B, "open_loop_threshold": thr, "k_over_lgm": ratio,
-           "open_loop_stable": bool(params.k > thr * lgm),
-           "open_loop_formula": f"k/(l*g*m) > {man['open_loop_threshold']}  (eq. (3))",
+    man = info.stability if member else generated.manifest()["stability"]
+    if "closed_loop" not in man or "open_loop_threshold" not in man:
+        raise GeneratedCodeError(f"the manifest of model {info.name if member else model().name} has no "
+                                 "stability boundary: run `make derive`")
+    out = {**({"model": info.name} if member else {}), "k": params.k, "K_B": K_B, "open_loop_threshold": thr,
+           "k_over_lgm": ratio, "open_loop_stable": bool(params.k > thr * lgm),
+           "open_loop_formula": f"k/(l*g*m) > {man['open_loop_threshold']}  "
+                                f"({'the analogue of eq. (3)' if member else 'eq. (3)'})",
            "k_min": k_min, "kp_min": kp_min if params.k > k_min else None,
            "formula": man["closed_loop"]}
+    singular = member and bool(man.get("inertia_singular_at_vertical"))
+    if singular:
+        out["note"] = (f"model {info.name}'s inertia matrix B is singular at q = 0 (det B(0) = 0, "
+                       f"generated/{info.name}/derivation_report.md): the closed loop has no linearisation "
+                       "(23) at the vertical; the boundary is that of V_d's strict minimum at q_d = 0")
     if K_P is not None:
-        stable, eig = linear_stability(params, (K_B, K_P, K_V))
-        out.update({"K_P": K_P, "K_V": K_V,
-                    "closed_loop_stable": bool(params.k > k_min and K_P > kp_min),
-                    "closed_loop_stable_eigenvalues": stable,
-                    "eigenvalues": [[float(e.real), float(e.imag)] for e in eig]})
+        out.update({"K_P": K_P, "K_V": K_V, "closed_loop_stable": bool(params.k > k_min and K_P > kp_min)})
+        if singular:
+            out.update({"closed_loop_stable_eigenvalues": None, "eigenvalues": None})
+        else:
+            stable, eig = linear_stability(params, (K_B, K_P, K_V), info if member else None)
+            out.update({"closed_loop_stable_eigenvalues": stable,
+                        "eigenvalues": [[float(e.real), float(e.imag)] for e in eig]})
     return out
 
 
-def linear_stability(params: PhysicalParams, gains: tuple[float, float, float]) -> tuple[bool, np.ndarray]:
-    """Eigenvalues of the linearised IDA-PBC closed loop (23) at the vertical, and whether
-    all have negative real part."""
-    info = model()
-    _, _, jac = _ida_pbc().function("closed_loop")(np.zeros(info.n_x), np.zeros(info.n_q), params.vector(),
-                                                   np.asarray(gains, dtype=float))
+def linear_stability(params: PhysicalParams, gains: tuple[float, float, float],
+                     info: ModelInfo | None = None) -> tuple[bool, np.ndarray]:
+    """Eigenvalues of the linearised IDA-PBC closed loop (23) at the vertical (of the member
+    ``info``), and whether all have negative real part."""
+    ctrl, info = _ida_pbc(info), info or model()
+    _, _, jac = ctrl.function("closed_loop")(np.zeros(info.n_x), np.zeros(info.n_q), params.vector(),
+                                             np.asarray(gains, dtype=float))
     jac = np.array(jac)
     if not np.all(np.isfinite(jac)):
         raise ParameterError("the linearisation (23) is not finite at these parameters and gains "

@@ -102,8 +102,11 @@ class Problem:
 
     @property
     def open_loop(self) -> bool:
-        """Is this a member's open loop, ``tau = 0`` on its generated forward dynamics (issue 21)?"""
-        return getattr(self.model_info, "member", False) and not self.python_law
+        """Is this a member's open loop with no generated closed loop, ``tau = 0`` on its generated
+        forward dynamics (issue 21)? (A member's own controllers have their ``closed_loop``.)"""
+        functions = getattr(getattr(self.controller, "info", None), "functions", {})
+        member = getattr(self.model_info, "member", False)
+        return member and not self.python_law and "closed_loop" not in functions
 
     @property
     def args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

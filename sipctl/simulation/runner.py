@@ -20,7 +20,7 @@ from sipctl.errors import ParameterError, setting
 from sipctl.metrics import AUTO_CAP_S, HOLD_S, SETTLE_TOL, hold_index, sample_error
 from sipctl.model import generated
 from sipctl.model.calls import mapped
-from sipctl.model.catalogue import NOT_DERIVED, Controller, ModelInfo
+from sipctl.model.catalogue import Controller, ModelInfo
 from sipctl.model.catalogue import model as generated_model
 from sipctl.params import PhysicalParams
 from sipctl.simulation import certificate, divergence
@@ -75,10 +75,11 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
 
     ``model_info`` (:func:`sipctl.model.catalogue.model`) is the model run, by default the
     catalogue's (the paper's, with its controllers). A member of the family of models (issue 21,
-    ``generated/<member>/``: model functions only) runs its open loop, eq. (1) with ``n`` angles
-    and ``tau = 0`` (``ctrl`` the catalogue's ``none``), or a Python callable's torque, on an
-    integrator of the registry that takes members (SciPy's: the generated Radau IIA driver is the
-    default model's); ``q0``, ``dq0``, ``q_d`` then have ``n`` angles.
+    ``generated/<member>/``) runs eq. (1) with ``n`` angles under one of its own controllers
+    (``ctrl = sipctl.controller(name, model=info)``: IDA-PBC for ``n`` angles, PD, collocated FL,
+    none) or a Python callable's torque, on an integrator of the registry that takes members
+    (SciPy's: the generated Radau IIA driver is the default model's); ``q0``, ``dq0``, ``q_d``
+    then have ``n`` angles.
     """
     method = get_integrator(integrator)
     info = generated_model() if model_info is None else model_info
@@ -168,8 +169,6 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
         tau = sol.tau
     elif python_law:
         tau = np.array([ctrl.torque(t, x) for t, x in zip(times, every, strict=False)])
-    elif info.member:  # its open loop
-        tau = np.zeros(n)
     else:
         tau = mapped(ctrl.info.functions["ctrl"], n)(
             every.ravel(), np.tile(q_d, n), np.tile(model.vector(), n),  # the controller sees its model
@@ -199,15 +198,18 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
 
 
 def _check_member(info: ModelInfo, ctrl, method) -> None:
-    """A member of the family runs only its open loop (or a Python callable's torque), on an
-    integrator that takes members: its controllers are not derived yet, and the generated Radau
-    IIA driver (and the fixed-step ones built on it) is the default model's."""
+    """A member of the family runs one of its own controllers (``info.controllers``) or a Python
+    callable's torque, on an integrator that takes members: the generated Radau IIA driver (and
+    the fixed-step ones built on it) is the default model's."""
     if not info.member:
         return
-    label = getattr(ctrl, "label", None)
-    if getattr(ctrl, "fn", None) is None and label != "none":
-        raise ParameterError(f"controller {label or ctrl!r} is {NOT_DERIVED} (model {info.name}: "
-                             "controller none, tau = 0, or a Python callable tau(t, x))", "controller")
+    own = getattr(ctrl, "info", None)
+    if getattr(ctrl, "fn", None) is None and not any(own is c for c in info.controllers.values()):
+        label = getattr(ctrl, "label", None)
+        raise ParameterError(f"controller {label or ctrl!r} is not model {info.name}'s: give one of its own "
+                             f"({', '.join(c.label for c in info.controllers.values())}: "
+                             "sipctl.controller(name, model=...)) or a Python callable tau(t, x)",
+                             "controller")
     if not method.members:
         from sipctl.simulation.integrators import MEMBERS
 

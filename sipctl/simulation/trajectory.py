@@ -253,7 +253,8 @@ class Trajectory:
             raise ParameterError(f"cannot load {path}: its controller {name!r} is not known here (compile "
                                  "that law first, sipctl.laws.compile_law)")
         else:
-            ctrl = controller(name, dict(meta.get("gains") or {}), params)
+            ctrl = controller(name, dict(meta.get("gains") or {}), params,
+                              model=info if info.member else None)
         x = np.column_stack([data[c] for c in info.state])
         return cls(t=data["t"], x=x, tau=data["tau"], controller=ctrl, params=params,
                    q_d=np.asarray(meta.get("q_d", [0.0] * info.n_q), dtype=float),

@@ -192,8 +192,8 @@ def test_affine_tip_member_reproduces_the_default():
                            ("sip_tip", (x[:2], PARAMS)), ("sip_backbone", (x[:2], PARAMS)),
                            ("sip_static", (outside[:2], 0.7, PARAMS)),
                            ("sip_forward_dynamics", (outside, 0.7, PARAMS))]:
-            for got, want in zip(fns[name].call(list(args)), generated.function(name).call(list(args)),
-                                 strict=True):
+            paper = generated.function(name).call(list(args))  # a member's forward dynamics has a 4th
+            for got, want in zip(fns[name].call(list(args))[:len(paper)], paper, strict=True):  # dxdot_dtau
                 got, want = np.array(got), np.array(want)
                 assert np.max(np.abs(got - want)) <= 1e-14 * max(1.0, np.max(np.abs(want))), (name, x)
 
@@ -223,7 +223,7 @@ def test_open_loop_threshold_decides_the_stability_of_the_vertical(name):
     is positive definite, just below it is not; the affine-tip one is the paper's eq. (3)."""
     fns, man = functions(name), member_manifest(name)
     thr = man["stability"]["open_loop_threshold_value"]
-    assert float(fns["stability_boundary"](PARAMS)) == thr
+    assert float(fns["stability_boundary"](PARAMS, [10.0, 25.0, 1.0])[0]) == thr
     if name == family.DEFAULT:
         assert thr == pytest.approx((13 + 2 * np.sqrt(31)) / 60, rel=1e-15)
     n = family.member(name).order
@@ -293,7 +293,7 @@ def test_member_folder_is_up_to_date_with_derive(name):
     for f in ("sipctl_generated.c", "sipctl_generated.h", "sipctl_generated.casadi"):
         digest.update((folder / f).read_bytes())
     assert digest.hexdigest() == man["content_hash"]
-    assert man["model"] == name and man["controllers"] == {} and "later slice" in man["controllers_note"]
+    assert man["model"] == name and man["controller_order"] == ["ida_pbc", "pd", "fl", "none"]
 
 
 def test_pcc_tip_regenerates_byte_identical(tmp_path):

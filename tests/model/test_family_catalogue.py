@@ -71,9 +71,5 @@ def test_stability_of_a_member_is_its_manifest_threshold(name):
     for k, stable in ((1.02 * thr * 9.81, True), (0.98 * thr * 9.81, False)):
         report = sipctl.stability(model=name, k=k)
         assert report["open_loop_threshold"] == thr and report["open_loop_stable"] is stable
-        assert report["model"] == name and "issue 21 point 1" in report["closed_loop"]
-
-
-def test_a_member_s_stability_refuses_the_ida_pbc_gains():
-    with pytest.raises(ParameterError, match="not derived for this model yet"):
-        sipctl.stability(model="pcc-tip", KP=25)
+        assert report["model"] == name
+        assert report["formula"] == member_manifest(name)["stability"]["closed_loop"]

@@ -80,11 +80,12 @@ def test_a_member_run_is_a_trajectory_of_its_angles_saved_and_loaded(tmp_path):
 @pytest.mark.parametrize(("settings", "fragment"), [
     ({"q0": (0.1, 0.2)}, "q0 must be 1 number for model pcc-tip (theta0)"),
     ({}, "model pcc-tip: give q0, its 1 angle"),
-    ({"q0": (0.1,), "controller": "ida-pbc"}, "not derived for this model yet: issue 21 point 1"),
+    ({"q0": (0.1,), "controller": "state-feedback"}, "'state-feedback' is not derived for model pcc-tip"),
     ({"q0": (0.1,), "integrator": "radau"}, "generated driver of the default model (affine-tip) only"),
     ({"q0": (0.1,), "integrator": "rk4"}, "runs on scipy-radau, scipy-bdf, scipy-lsoda"),
     ({"q0": (0.1,), "scenario": "table1-2"}, "a preset of the paper's model"),
-    ({"q0": (0.1,), "KP": 3}, "KP does not apply to model pcc-tip"),
+    ({"q0": (0.1,), "K": "1 2 3 4"}, "K is a gain of the paper's model's state-feedback"),
+    ({"q0": (0.1,), "control_rate": 100}, "control_rate does not apply to model pcc-tip"),
 ])
 def test_what_a_member_does_not_run_is_one_parameter_error(settings, fragment):
     with pytest.raises(ParameterError) as caught:
