@@ -76,7 +76,7 @@ def simulate(ctrl: Controller, params: PhysicalParams, q0, dq0=(0.0, 0.0), q_d=(
     ``model_info`` (:func:`sipctl.model.catalogue.model`) is the model run, by default the
     catalogue's (the paper's, with its controllers). A member of the family of models (issue 21,
     ``generated/<member>/``) runs eq. (1) with ``n`` angles under one of its own controllers
-    (``ctrl = sipctl.controller(name, model=info)``: IDA-PBC for ``n`` angles, PD, collocated FL,
+    (``ctrl = sipctl.model.catalogue.controller(name, model=info)``: IDA-PBC for ``n`` angles, PD, FL,
     none) or a Python callable's torque, on an integrator of the registry that takes members
     (SciPy's: the generated Radau IIA driver is the default model's); ``q0``, ``dq0``, ``q_d``
     then have ``n`` angles.
@@ -208,7 +208,8 @@ def _check_member(info: ModelInfo, ctrl, method) -> None:
         label = getattr(ctrl, "label", None)
         raise ParameterError(f"controller {label or ctrl!r} is not model {info.name}'s: give one of its own "
                              f"({', '.join(c.label for c in info.controllers.values())}: "
-                             "sipctl.controller(name, model=...)) or a Python callable tau(t, x)",
+                             "sipctl.model.catalogue.controller(name, model=...)) or a Python callable "
+                             "tau(t, x)",
                              "controller")
     if not method.members:
         from sipctl.simulation.integrators import MEMBERS
