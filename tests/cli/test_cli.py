@@ -175,11 +175,11 @@ def test_analysis_plots(tmp_path):
 
 
 @pytest.mark.slow
-def test_reproduce(tmp_path):  # apart from the plots above: two xdist workers run them at once
-    proc = sipctl("reproduce", "--out", tmp_path / "res", "--t-final", "2", "--study", "none", process=True)
+@pytest.mark.xdist_group("reproduce")  # its run (tests/conftest.py) is the report test's too
+def test_reproduce(reproduced):  # apart from the plots above: two xdist workers run them at once
+    proc, res = reproduced  # sipctl reproduce --out RES --t-final 2 --study none
     assert proc.returncode == 0, proc.stderr
     assert "[9/9] fig5-fl" in proc.stderr and "done in" in proc.stderr  # progress
-    res = tmp_path / "res"
     for name in ("fig2.png", "fig3.png", "fig4.png", "fig5.png", "report.md", "data/table1-6.csv"):
         assert (res / name).stat().st_size > 0
     report = (res / "report.md").read_text()

@@ -1,14 +1,15 @@
 """The reproduction's report (issue 22, point 12): its summary and the paper's statements about
 Figs. 2-5 measured on ours, each measure checked on runs whose answer is known."""
 
+import re
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 from sipctl.model.equilibrium import Equilibrium
 from sipctl.paper import claims
 from sipctl.params import PhysicalParams
-from tests.helpers import python
 
 
 def _run(t, theta0, reached=True, settle=None):
@@ -57,28 +58,15 @@ def test_the_fig3_statement_reads_the_exact_boundary():
     assert "stable" in c.evidence
 
 
-def test_the_wall_time_of_a_run_leaves_out_the_one_time_compile(tmp_path):
+@pytest.mark.xdist_group("reproduce")  # its run (tests/conftest.py) is test_reproduce's too
+def test_the_wall_time_of_a_run_leaves_out_the_one_time_compile(reproduced):
     """A compile of 1.5 s (made to take that long) is said apart, in the total and in no run's
     wall time, from the command line as from Python (before: the report did not say it; then,
     from the CLI, whose check of q_d compiles first, it said 0.00 s)."""
-    code = f"""
-import functools, re, sys, time
-from pathlib import Path
-from sipctl.model import generated
-real = generated._library.__wrapped__
-@functools.cache
-def slow():
-    time.sleep(1.5)
-    return real()
-generated._library = slow
-from sipctl.cli.commands import main
-assert main(["-q", "reproduce", "--out", {str(tmp_path / 'r')!r}, "--t-final", "0.5", "--study", "none"]) == 0
-text = (Path({str(tmp_path / 'r')!r}) / "report.md").read_text()
-setup = float(re.search(r"of which the one-time set-up \\(the generated code checked, its C compiled or "
-                        r"loaded from the cache\\) ([0-9.]+) s", text).group(1))
-walls = [float(row.split("|")[-3]) for row in text.splitlines() if re.match(r"\\| [1-6] \\(Fig", row)]
-assert setup >= 1.5 and len(walls) == 6 and max(walls) < 1.0, (setup, walls)
-print("ok")
-"""
-    done = python(code, timeout=240)
-    assert done.returncode == 0 and done.stdout.strip().endswith("report.md\nok"), done.stderr[-3000:]
+    done, out = reproduced  # `main` of the CLI in a fresh interpreter, its compile slowed to 1.5 s
+    assert done.returncode == 0 and done.stdout.strip().endswith("report.md"), done.stderr[-3000:]
+    text = (out / "report.md").read_text()
+    setup = float(re.search(r"of which the one-time set-up \(the generated code checked, its C compiled or "
+                            r"loaded from the cache\) ([0-9.]+) s", text).group(1))
+    walls = [float(row.split("|")[-3]) for row in text.splitlines() if re.match(r"\| [1-6] \(Fig", row)]
+    assert setup >= 1.5 and len(walls) == 6 and max(walls) < 1.0, (setup, walls)
