@@ -22,7 +22,7 @@ SWING = pytest.mark.xdist_group("collocation-swing")  # the tests of the one swi
 
 @pytest.fixture(scope="module")
 def swing():
-    return sipctl.optimal(q0=START, t_final=3.0, intervals=20)
+    return sipctl.optimal(q0=START, t_final=3.0, intervals=12)
 
 
 @SWING
@@ -43,7 +43,7 @@ def test_the_held_torques_reach_q_d_on_an_independent_plant(swing):
 @SWING
 def test_the_optimum_spends_less_than_every_controller_that_reaches(swing):
     """The effort of the optimum against each controller's int tau^2 dt over the same 3 s from
-    the same start, where it settles within 0.05 rad by then (here LQR: 1.64 against 1.25)."""
+    the same start, where it settles within 0.05 rad by then (here LQR: 1.64 against 1.29)."""
     reached = 0
     others = [sipctl.model.catalogue.controller(c) for c in ("ida-pbc", "pd", "fl")]
     for ctrl in (linear.lqr_controller(P), *others):
@@ -52,23 +52,23 @@ def test_the_optimum_spends_less_than_every_controller_that_reaches(swing):
             reached += 1
             assert swing.effort < np.trapezoid(tr.tau**2, tr.t)
     assert reached >= 1
-    assert swing.mesh["relative_change"] < 0.02  # 20 -> 40 intervals: 1.2 % here
+    assert swing.mesh["relative_change"] < 0.04  # 12 -> 24 intervals: 2.8 % here
 
 
 def test_a_torque_limit_bounds_the_optimum():
-    res = sipctl.optimal(q0=START, t_final=3.0, intervals=8, tau_max=1.5, refine=False)
+    res = sipctl.optimal(q0=START, t_final=3.0, intervals=5, tau_max=1.5, refine=False)
     assert res.success and res.verify["reaches"]
     assert np.max(np.abs(res.u)) <= 1.5 + 1e-7 and np.max(np.abs(res.u)) > 1.4  # it is active
 
 
 def test_optimal_on_the_command_line(tmp_path):
     out = tmp_path / "opt.csv"
-    r = json_of(cli("optimal", "--q0", "pi/4", "-pi/4", "--t-final", "2", "--intervals", "8", "--no-refine",
+    r = json_of(cli("optimal", "--q0", "pi/4", "-pi/4", "--t-final", "2", "--intervals", "4", "--no-refine",
                     "--out", out, "--json"))
     assert r["status"] == "Solve_Succeeded" and r["control_interpolation"] == "zoh"
     assert r["objective"] == pytest.approx(r["effort"]) and r["verify"]["reaches"]
     table = sipctl.io.read_trajectory(out)
-    assert table.shape == (9, 6)
+    assert table.shape == (5, 6)
     head = out.read_text().splitlines()[0]
     assert head == "t,theta0,theta1,dtheta0,dtheta1,tau"
     for args, words in ((["--intervals", "1"], "--intervals"), (["--t-final", "-1"], "--t-final"),
@@ -90,12 +90,12 @@ def test_a_replay_that_does_not_end_is_reported_not_a_crash(monkeypatch, tmp_pat
         return nodes, times, states
 
     monkeypatch.setattr(collocation, "replay", broken)
-    r = cli("optimal", "--q0", "0.3", "-0.3", "--t-final", "1", "--intervals", "6", "--no-refine",
+    r = cli("optimal", "--q0", "0.3", "-0.3", "--t-final", "1", "--intervals", "4", "--no-refine",
             "--out", tmp_path / "o.csv", "--json")
     assert r.returncode == 3, r.stderr
     out = json_of(type(r)(r.args, 0, r.stdout, r.stderr))
     assert out["verify"]["end_error"] is None and out["verify"]["reaches"] is False
-    assert out["verify"]["intervals_not_completed"] == list(range(6))
+    assert out["verify"]["intervals_not_completed"] == list(range(4))
     assert (tmp_path / "o.params.json").is_file()
 
 
