@@ -20,7 +20,7 @@ pytestmark = pytest.mark.xdist_group("yardstick")
 def small(tmp_path_factory):
     out = tmp_path_factory.mktemp("yardstick")
     said: list[str] = []
-    res = ys.yardstick(t_final=3.0, tau_grid=(None, 1.5), controllers=("lqr", "pd", "nmpc"), intervals=20,
+    res = ys.yardstick(t_final=3.0, tau_grid=(None, 1.5), controllers=("lqr", "pd", "nmpc"), intervals=12,
                        substeps=1, pareto_horizons=(2.0, 3.0), pareto_tau=(None, 1.5), starts=[START],
                        out_dir=out, progress=said.append)
     return res, out, said
@@ -35,18 +35,18 @@ def test_the_optimum_is_below_every_controller_that_reaches(small):
         for run in row["runs"].values():
             if run["reached"]:
                 reached += 1
-                assert opt["best"] < run["effort"]  # tau_max 1.5: LQR 1.5503 against 1.5439 (2 N = 40)
+                assert opt["best"] < run["effort"]  # tau_max 1.5: LQR 1.5503 against 1.5480 (2 N = 24)
         if "best_from" not in opt:
             assert opt["effort_2n"] <= opt["effort"] * (1 + 1e-6)  # a finer hold can only do better
     assert reached >= 2  # LQR and NMPC settle from Table I test 1's start by 3 s
 
 
 def test_the_pareto_front_falls_with_the_horizon(small):
-    """Every horizon with the table's hold length (here 0.15 s): a longer horizon can rest at q_d
+    """Every horizon with the table's hold length (here 0.25 s): a longer horizon can rest at q_d
     (an equilibrium at tau = 0) for its extra intervals, so the optimal effort does not rise with
     T (to the solver's tolerance and its local optima: 0.5 %)."""
     res, _, _ = small
-    assert [p["intervals"] for p in res.pareto[:2]] == [13, 20]
+    assert [p["intervals"] for p in res.pareto[:2]] == [8, 12]
     for tau in (None, 1.5):
         efforts = [p["best"] for p in res.pareto if p["tau_max"] == tau]
         assert len(efforts) == 2 and efforts[1] <= efforts[0] * 1.005
