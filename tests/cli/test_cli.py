@@ -75,7 +75,7 @@ def test_config_file_is_read_and_flags_win(tmp_path):
 def test_simulate_writes_every_output(tmp_path):
     files = [tmp_path / n for n in ("t.csv", "t.png", "s.png", "a.gif")]
     proc = sipctl("simulate", "--t-final", "1", "--out", files[0], "--plot", files[1], "--shape", files[2],
-                  "--animate", files[3])
+                  "--animate", files[3], "--size", "160")  # the smallest frames: each is drawn
     assert proc.returncode == 0, proc.stderr
     for f in [*files, tmp_path / "t.params.json"]:
         assert f.stat().st_size > 0
