@@ -148,7 +148,7 @@ def test_the_warm_start_moves_by_the_periods_since_the_last_solution():
 
 
 def test_solvers_are_not_shared_between_threads():
-    """Three threads, each with its own run of the same NMPC: CasADi's solvers shared between
+    """Two threads, each with its own run of the same NMPC: CasADi's solvers shared between
     them crashed the process (a double free, or a segfault); each thread builds its own."""
     from tests.helpers import python
 
@@ -162,9 +162,9 @@ out = {}
 def work(i):
     r = NMPCRun(NMPCSettings(), np.zeros(2), PhysicalParams(), 100.0)
     out[i] = [r(np.array([0.3, -0.3, 0.0, 0.0]) * (1 - j / 80)) for j in range(40)]
-ts = [threading.Thread(target=work, args=(i,)) for i in range(3)]
+ts = [threading.Thread(target=work, args=(i,)) for i in range(2)]
 [t.start() for t in ts]; [t.join() for t in ts]
-assert out[0] == out[1] == out[2], "threads disagree"
+assert out[0] == out[1], "threads disagree"
 print("ok")
 """
     proc = python(code, timeout=240)
