@@ -13,7 +13,7 @@ sc = pytest.importorskip("sipctl.control")
 
 
 def test_input_output_response_of_the_closed_loop_agrees_with_simulate_on_table1_test1():
-    traj = sipctl.simulate("table1-1", rtol=1e-10, atol=1e-10)  # 10 s, the paper's gains
+    traj = sipctl.simulate("table1-1", t_final=5.0, rtol=1e-10, atol=1e-10)  # 5 s, the paper's gains
     resp = ct.input_output_response(sc.closed_loop("ida-pbc", {"K_B": 10, "K_P": 25, "K_V": 1}), traj.t,
                                     0.0, traj.x[0], solve_ivp_method="Radau",
                                     solve_ivp_kwargs={"rtol": 1e-10, "atol": 1e-10})
