@@ -171,7 +171,10 @@ def _solve(params: PhysicalParams, x0: np.ndarray, xT: np.ndarray, T: float, n: 
         options = {"expand": True}
     else:
         step = ca.integrator("step", "cvodes", {"x": x, "p": p, "ode": scaled}, 0.0, 1.0 / n,
-                             {"abstol": SHOOTING_TOL, "reltol": SHOOTING_TOL})
+                             {"abstol": SHOOTING_TOL, "reltol": SHOOTING_TOL,
+                              # the sensitivities' Newton matrix without the second-order term: the same
+                              # sensitivities to the tolerance, about a third of the time
+                              "second_order_correction": False})
         ends = step.map(n, "thread", 2)(x0=X[:, :n], p=P)["xf"]
         opti.subject_to(ca.vec(X[:, 1:] - ends) == 0)
         options = {"ipopt.hessian_approximation": "limited-memory"}
