@@ -125,8 +125,10 @@ def test_inertia_is_symmetric_positive_definite(name):
 @pytest.mark.parametrize("name", family.MEMBERS)
 def test_energy_balance_along_a_simulated_trajectory(name):
     """dH/dt = -qd^T beta H qd + qd^T a(1) tau: the energy's change equals the integrated power
-    along 0.2 s of the generated forward dynamics under tau(t) = 0.8 sin(3 t) (Radau with the
-    generated Jacobian, 1e-11: the small cross-section inertia makes the dynamics stiff)."""
+    along 0.2 s of the generated forward dynamics under tau(t) = 0.8 sin(3 t) (DOP853, 1e-11: the
+    small cross-section inertia gives a fast mode, about 1e3 rad/s, but an oscillating one, not a
+    decaying one, so an implicit method gains nothing: Radau with the generated Jacobian took 2-6
+    times as long at the same tolerance)."""
     mb, fns = family.member(name), functions(name)
     n = mb.order
     H = 1.0 / (np.add.outer(np.arange(n), np.arange(n)) + 1)
@@ -134,7 +136,7 @@ def test_energy_balance_along_a_simulated_trajectory(name):
     beta = PARAMS[4]
     fd, energy = fns["sip_forward_dynamics"], fns["sip_energy"]
     # the generated expressions of xdot alone (the same SX graph, its values bit for bit): the
-    # solver calls the right-hand side 10,000 times, and fd's Jacobian output is 2/3 of its work
+    # solver calls the right-hand side thousands of times, and fd's Jacobian output is 2/3 of its work
     xs = fd.sx_in()
     xdot = ca.Function("xdot", xs, [fd.call(xs)[fd.index_out("xdot")]])
 
@@ -145,13 +147,7 @@ def test_energy_balance_along_a_simulated_trajectory(name):
         return np.r_[np.array(xdot(x, tau, PARAMS)).ravel(), power]
 
     x0 = np.r_[np.linspace(0.6, -0.4, n), np.linspace(-0.5, 0.7, n)]
-    def jac(t, y):
-        x, tau = y[:-1], 0.8 * np.sin(3 * t)
-        top = np.array(fd(x, tau, PARAMS)[2])
-        dpower = np.r_[np.zeros(n), -2 * beta * H @ x[n:] + a * tau]
-        return np.block([[top, np.zeros((2 * n, 1))], [dpower[None, :], np.zeros((1, 1))]])
-
-    sol = solve_ivp(rhs, (0.0, 0.2), np.r_[x0, 0.0], method="Radau", jac=jac, rtol=1e-11, atol=1e-11,
+    sol = solve_ivp(rhs, (0.0, 0.2), np.r_[x0, 0.0], method="DOP853", rtol=1e-11, atol=1e-11,
                     t_eval=np.linspace(0, 0.2, 5))
     assert sol.success
     E = np.array([float(energy(y[:-1], PARAMS)) for y in sol.y.T])
