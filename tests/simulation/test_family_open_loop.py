@@ -1,6 +1,7 @@
 """The open loop of a member of the family of models (issue 21 point 4): ``sipctl.simulate(model=...)``
 integrates the member's generated forward dynamics (eq. (1) with ``n`` angles, ``tau = 0``) on SciPy's
-Radau with the member's generated Jacobian.
+Radau (the default) with the member's generated Jacobian; the damped runs on LSODA, with the same
+plant and Jacobian (quadratic-tip's second of it takes Radau 7 s on its fast mode, LSODA 0.1 s).
 
 Physics checks on the runs: with ``beta = 0`` the energy (the member's generated ``sip_energy``) is
 conserved to the integrator's tolerance; with damping it never increases (``dH/dt = -qd^T beta H qd``);
@@ -43,8 +44,10 @@ def test_open_loop_energy_is_conserved_without_damping(name, q0, t_final, tol):
 @pytest.mark.parametrize(("name", "q0"), [("pcc-tip", (0.5,)), ("quadratic-tip", (0.3, -0.2, 0.1))])
 def test_open_loop_energy_decreases_with_damping(name, q0):
     """dH/dt = -qd^T beta H qd <= 0 with tau = 0 (H positive definite): never an increase beyond the
-    integrator's error, and a real loss over the run."""
-    traj = sipctl.simulate(model=name, q0=q0, beta=0.5, t_final=1.0, rtol=1e-9, atol=1e-9)
+    integrator's error, and a real loss over the run (on LSODA: see the module's docstring)."""
+    traj = sipctl.simulate(model=name, q0=q0, beta=0.5, t_final=1.0, rtol=1e-9, atol=1e-9,
+                           integrator="scipy-lsoda")
+    assert traj.integrator == "scipy-lsoda"
     E = _energy(traj)
     assert np.max(np.diff(E)) < 1e-7
     assert E[0] - E[-1] > 0.1
