@@ -4,13 +4,16 @@ computes in float and says what it loses; the C closed loop integrates what it s
 bad input is one line and exit 2, with nothing left behind.
 
 Exports are module-scoped fixtures (a few seconds each); without a C compiler or ``make``
-the tests that build C are skipped with the reason.
+the tests that build C are skipped with the reason. The module's builds share a compile cache
+(``compile_cache``): an export's self-test and the test's own build of the same package
+compile each of its sources once (the plant's C takes 4-7 s at -O2).
 """
 
 import csv
 import json
 import os
 import re
+import shlex
 import shutil
 import subprocess
 import sys
@@ -30,6 +33,47 @@ CC, MAKE = cexport.toolchain()
 MISSING = "C compiler (cc, gcc, clang)" if CC is None else "make"
 needs_c = pytest.mark.skipif(CC is None or MAKE is None, reason=f"no {MISSING} on the path")
 pytestmark = pytest.mark.xdist_group("export")  # one worker makes each export of `exports` once
+
+# ``CACHE_CC CC ARGS``: ``CC ARGS`` but for a compile to an object (``-c SRC -o OBJ``), whose
+# object is kept under the SHA-256 of the command, the source and the headers beside it (the
+# build's folder: the package's own headers), and copied on the next same compile, as ccache does.
+CACHE_CC = """#!/bin/sh
+obj= src= compile= prev=
+for a in "$@"; do
+    [ "$prev" = -o ] && obj=$a
+    case $a in -c) compile=1 ;; *.c) src=$a ;; esac
+    prev=$a
+done
+[ -n "$compile" ] && [ -n "$obj" ] && [ -n "$src" ] || exec "$@"
+key=$( { printf '%s\\n' "$@"; cat "$src" "$(dirname "$src")"/*.h; } 2>/dev/null | sha256sum | cut -c1-64)
+if [ -f {cache}/"$key".o ]; then exec cp {cache}/"$key".o "$obj"; fi
+"$@" || exit $?
+cp "$obj" {cache}/"$key".$$ && mv {cache}/"$key".$$ {cache}/"$key".o
+"""
+
+
+@pytest.fixture(scope="module", autouse=True)
+def compile_cache(tmp_path_factory):
+    """The module's builds (:func:`cexport.build`, the export's self-test, :func:`run_c_test`)
+    compile with the compiler of :func:`cexport.toolchain` (``CC`` or cc, gcc, clang) through
+    :data:`CACHE_CC`: a source compiled with the same command, source and headers (the self-test's
+    scratch copy, then the published package) is compiled once."""
+    if CC is None:
+        yield
+        return
+    folder = tmp_path_factory.mktemp("cc-cache")
+    script = folder / "cache-cc"
+    script.write_text(CACHE_CC.replace("{cache}", shlex.quote(str(folder))))
+    script.chmod(0o755)
+    toolchain = cexport.toolchain
+
+    def cached():
+        cc, make = toolchain()
+        return (None if cc is None else f"{shlex.quote(str(script))} {cc}"), make
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(cexport, "toolchain", cached)
+        yield
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +103,8 @@ def read_vectors(package, c):
 def run_c_test(package, c):
     """Build the package in place with the system compiler (``make test``), then return the
     per-vector results of ``test_<c> --print``."""
-    made = subprocess.run([MAKE, "-C", str(package), f"CC={CC}", "test"], capture_output=True, text=True)
+    cc, make = cexport.toolchain()  # through the module's compile cache
+    made = subprocess.run([make, "-C", str(package), f"CC={cc}", "test"], capture_output=True, text=True)
     assert made.returncode == 0, made.stdout + made.stderr
     assert f"test_{c}: ok" in made.stdout
     proc = subprocess.run([str(package / f"test_{c}"), "--print"], capture_output=True, text=True)
