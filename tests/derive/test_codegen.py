@@ -17,6 +17,12 @@ from derive.symbols import K_B, K_P, K_V, PHYSICAL, fl_kd, fl_kp, p, pd_kd, pd_k
 from sipctl.model import generated
 from tests.helpers import ROOT, python
 
+# the derivation's tests on one xdist worker (test_codegen, test_derive_model, test_derive_proofs,
+# test_quadrature): SymPy's cache and derive's own (gain_boundary, the Gauss-Legendre rules)
+# are filled once, by the regeneration of test_codegen, which comes first (the four files' durations:
+# 74 s in four processes, 59 s in one, measured at load 4 on 2 cores)
+pytestmark = pytest.mark.xdist_group("derive")
+
 PI = np.pi
 SPECIAL = [(0.0, 0.0), (1.1, 0.0), (0.0, -2.3), (2 * PI, -6 * PI), (4 * PI, 8 * PI), (-4 * PI, -8 * PI)]
 V0, V1 = generated.verified_domain()["theta0"], generated.verified_domain()["theta1"]
@@ -43,7 +49,7 @@ GAINS = {"ida_pbc": np.array([10.0, 25.0, 1.0]), "pd": np.array([3.0, 0.01]),
          "fl": np.array([1.0, 1.0])}
 
 
-@cache
+@cache  # once per worker: the module is in one xdist group
 def references() -> dict:
     """Each generated output as a SymPy expression, evaluated by mpmath at 30 digits."""
     B = lagrangian.inertia_matrix()
@@ -117,7 +123,6 @@ def _key_id(key) -> str:
     return f"{key[0]}.{key[1]}"
 
 
-@pytest.mark.xdist_group("mpmath-references")  # one worker builds references() and _moments() once
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("key", KEYS, ids=_key_id)
 def test_generated_code_matches_high_precision_derivation(key, backend):

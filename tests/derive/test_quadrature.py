@@ -1,9 +1,17 @@
 """The quadrature orders of the generated code are backed by a convergence study against
 high-precision (mpmath) quadrature, and the manifest records the domain they are verified on."""
 
+import pytest
+
 from derive import quadrature_study
 from derive.lowering import INNER_BOX, INNER_NODES, QUADRATURE_NODES, VERIFIED_BOX, VERIFIED_MAX_ERROR
 from sipctl.model import generated
+
+# the derivation's tests on one xdist worker (test_codegen, test_derive_model, test_derive_proofs,
+# test_quadrature): SymPy's cache and derive's own (gain_boundary, the Gauss-Legendre rules)
+# are filled once, by the regeneration of test_codegen, which comes first (the four files' durations:
+# 74 s in four processes, 59 s in one, measured at load 4 on 2 cores)
+pytestmark = pytest.mark.xdist_group("derive")
 
 
 def test_inner_order_reaches_round_off_and_fewer_nodes_do_not():
