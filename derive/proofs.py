@@ -362,13 +362,13 @@ def claim_fl_linearizes_collocated() -> Claim:
     B, h = generic_inertia_matrix(), generic_height()
     form = baselines.collocated_form(B, lagrangian.coriolis_matrix(B), lagrangian.gravity_vector(h))
     law = baselines.feedback_linearization_control(form)
-    z0dd, z1dd = sp.symbols("z0dd z1dd")
-    rows = form.B * sp.Matrix([z0dd, z1dd]) + form.bias() - sp.Matrix([law, 0])
-    sol = sp.solve(list(rows), [z0dd, z1dd], dict=True)[0]
+    # B~ zdd + bias = [law, 0] solved for zdd with B~^-1 = adj(B~)/det(B~) (B~ is an inertia,
+    # det B~ != 0); sp.solve's Gauss-Jordan on the same system took twice as long
+    zdd = hamiltonian.inverse(form.B) * (sp.Matrix([law, 0]) - form.bias())
     v = -baselines.fl_kp * (form.z[0] - (H * q_d)[0]) - baselines.fl_kd * form.zd[0]
     return _symbolic("fl_linearizes_collocated", "Sec. IV-B-2",
                      "with the FL law, z0'' = -varphi_P (z_0 - z_d0) - varphi_D z0'",
-                     sp.Matrix([sol[z0dd] - v]))
+                     sp.Matrix([zdd[0] - v]))
 
 
 def claim_pd_compensates_at_rest() -> Claim:
