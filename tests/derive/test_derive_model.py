@@ -15,8 +15,8 @@ from derive.symbols import H, beta, g, k, l, m, q, qd, tau
 
 # the derivation's tests on one xdist worker (test_codegen, test_derive_model, test_derive_proofs,
 # test_quadrature): SymPy's cache and derive's own (gain_boundary, the Gauss-Legendre rules)
-# are filled once, by the regeneration of test_codegen, which comes first (the four files' durations:
-# 74 s in four processes, 59 s in one, measured at load 4 on 2 cores)
+# are filled once, by the regeneration of test_codegen, which comes first (the four files' user CPU:
+# 61 s in four processes, 44 s in one, process start-up included; measured on a loaded machine)
 pytestmark = pytest.mark.xdist_group("derive")
 
 MODEL = {m: 1, l: 1, D_sym: sp.Rational(1, 10), g: sp.Rational(981, 100), beta: sp.Rational(1, 10)}

@@ -16,8 +16,8 @@ from derive.symbols import I2, K_B, K_P, g, gamma, k, l, m
 
 # the derivation's tests on one xdist worker (test_codegen, test_derive_model, test_derive_proofs,
 # test_quadrature): SymPy's cache and derive's own (gain_boundary, the Gauss-Legendre rules)
-# are filled once, by the regeneration of test_codegen, which comes first (the four files' durations:
-# 74 s in four processes, 59 s in one, measured at load 4 on 2 cores)
+# are filled once, by the regeneration of test_codegen, which comes first (the four files' user CPU:
+# 61 s in four processes, 44 s in one, process start-up included; measured on a loaded machine)
 pytestmark = pytest.mark.xdist_group("derive")
 
 
