@@ -14,11 +14,11 @@ from tests.helpers import sipctl as cli
 
 P = PhysicalParams()
 START = (0.785, -0.785)
-QUICK = dict(control_rate=200.0, t_final=6.0, tol=0.5)  # PD settles within 0.5 rad by ~3.5 s
+QUICK = dict(control_rate=200.0, t_final=4.0, tol=0.5)  # PD settles within 0.5 rad by ~3.5 s
 
 
 def run(delay: float, **sensor) -> sipctl.Trajectory:
-    return sipctl.simulate(controller="pd", q0=START, control_rate=200, t_final=6.0, settle_tol=0.5,
+    return sipctl.simulate(controller="pd", q0=START, control_rate=200, t_final=4.0, settle_tol=0.5,
                            delay=delay, **sensor)
 
 
@@ -83,7 +83,7 @@ def test_sampled_studies_refuse_bad_settings_in_one_line(args, words):
 
 
 def test_sweep_delay_and_noise_on_the_command_line(tmp_path):
-    common = ["--controllers", "pd", "--control-rate", "200", "--t-final", "6", "--settle-tol", "0.5",
+    common = ["--controllers", "pd", "--control-rate", "200", "--t-final", "4", "--settle-tol", "0.5",
               "--workers", "1", "--json"]
     d = json_of(cli("sweep", "delay", *common, "--q0", "0.785 -0.785", "--d-max", "0.01", "--resolution",
                     "0.005", "--quantize", "0.001", "--plot", tmp_path / "d.png", "--out",
