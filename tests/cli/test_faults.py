@@ -23,7 +23,7 @@ from sipctl.simulation import divergence
 from sipctl.simulation import runner as simulation
 from sipctl.simulation.divergence import DIVERGENCE_BOUND
 from sipctl.sweeps import basin_of_attraction, store
-from tests.helpers import main
+from tests.helpers import ROOT, main
 
 P = PhysicalParams()
 Q0 = (math.pi / 4, -math.pi / 4)
@@ -311,15 +311,32 @@ def test_every_finished_study_resumes(tmp_path, finished_study, kind):
 # --- Dask -------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("address", ["foo://bar", "::::", "tcp://127.0.0.1:notaport", "tcp://[::1", " "])
-def test_a_malformed_dask_address_is_one_line_and_exit_2(address):
-    # In a process of its own: a failed Dask Client left in this one can deadlock distributed's
-    # loop lock when it is collected (a later LocalCluster in the same worker then hung 600 s).
+MALFORMED = ["foo://bar", "::::", "tcp://127.0.0.1:notaport", "tcp://[::1", " "]
+
+
+@pytest.fixture(scope="module")
+def malformed_runs() -> dict[str, list]:
+    """``sipctl SMALL --dask ADDRESS`` for each of :data:`MALFORMED`, in one process of its own:
+    a failed Dask Client left in this one can deadlock distributed's loop lock when it is
+    collected (a later LocalCluster in the same worker then hung 600 s). There each command runs
+    as ``tests.helpers.sipctl`` runs it (its stdout, stderr and exit code captured); whatever
+    reaches the process's own stderr besides (distributed's loggers, say) fails every test."""
     pytest.importorskip("distributed")
-    proc = subprocess.run([sys.executable, "-m", "sipctl", *SMALL, "--dask", address], capture_output=True,
-                          text=True, timeout=90)
-    assert proc.returncode == 2, proc.stderr
-    one_line(proc.stderr, "scheduler")
+    code = ("import json, sys\n"
+            "from tests.helpers import sipctl\n"
+            "done = {a: sipctl(*sys.argv[1:-1], '--dask', a) for a in json.loads(sys.argv[-1])}\n"
+            "print(json.dumps({a: [p.returncode, p.stderr] for a, p in done.items()}))\n")
+    proc = subprocess.run([sys.executable, "-c", code, *SMALL, json.dumps(MALFORMED)], capture_output=True,
+                          text=True, timeout=120, cwd=ROOT)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    return json.loads(proc.stdout)
+
+
+@pytest.mark.parametrize("address", MALFORMED)
+def test_a_malformed_dask_address_is_one_line_and_exit_2(malformed_runs, address):
+    code, err = malformed_runs[address]
+    assert code == 2, err
+    one_line(err, "scheduler")
 
 
 def test_a_port_that_accepts_but_never_answers_times_out_in_one_line():
@@ -331,11 +348,11 @@ def test_a_port_that_accepts_but_never_answers_times_out_in_one_line():
         start = time.monotonic()
         proc = subprocess.run([sys.executable, "-m", "sipctl", *SMALL, "--dask",
                                f"tcp://127.0.0.1:{silent.getsockname()[1]}"], capture_output=True, text=True,
-                              timeout=90, env={**os.environ, "SIPCTL_DASK_TIMEOUT": "1"})
+                              timeout=90, env={**os.environ, "SIPCTL_DASK_TIMEOUT": "0.25"})
     finally:
         silent.close()
     assert proc.returncode == 2, proc.stderr
-    one_line(proc.stderr, "did not answer within 2 s")
+    one_line(proc.stderr, "did not answer within 0.5 s")
     assert time.monotonic() - start < 30
 
 
