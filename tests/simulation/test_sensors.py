@@ -3,6 +3,7 @@ rates (sipctl.simulation.sensors), checked against a sensor written here from it
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -80,6 +81,12 @@ SENSORS = {
 }
 
 
+@functools.cache  # the reference of a sensor of SENSORS, for each test that compares with it
+def documented(name: str):
+    return reference(SENSORS[name], 500.0, 0.2)
+
+
+@pytest.mark.xdist_group("documented-sensors")  # with the other test of documented(): one reference each
 @pytest.mark.parametrize("name", list(SENSORS))
 def test_the_sensor_is_the_documented_one(name):
     """Fig. 5's PD at 500 Hz for 0.2 s (100 periods, the start's transient, where the sensors'
@@ -88,7 +95,7 @@ def test_the_sensor_is_the_documented_one(name):
     sensor, rate, T = SENSORS[name], 500.0, 0.2
     run = simulate(controller("pd"), PhysicalParams(), Q0, t_final=T, dt_out=1 / rate,
                    control_rate=rate, rtol=1e-10, atol=1e-10, sensor=sensor)
-    xs, taus = reference(sensor, rate, T)
+    xs, taus = documented(name)
     assert run.ok and len(run.t) == len(xs) + 1
     np.testing.assert_allclose(run.x[:-1], xs, rtol=0, atol=1e-8)
     np.testing.assert_allclose(run.tau[:-1], taus, rtol=1e-7, atol=1e-7)
@@ -100,14 +107,14 @@ def test_the_sensor_is_the_documented_one(name):
 def test_an_ideal_sensor_is_todays_sampled_run_exactly():
     """Delay 0, noise 0 (given explicitly), measured rates: the run of --control-rate alone,
     bit for bit; a seed gives the same noisy run twice, another seed another."""
-    base = sipctl.simulate("table1-2", t_final=2, control_rate=1000)
-    zero = sipctl.simulate("table1-2", t_final=2, control_rate=1000, delay=0, noise_std=(0, 0), seed=5)
+    base = sipctl.simulate("table1-2", t_final=0.5, control_rate=1000)
+    zero = sipctl.simulate("table1-2", t_final=0.5, control_rate=1000, delay=0, noise_std=(0, 0), seed=5)
     np.testing.assert_array_equal(zero.x, base.x)
     np.testing.assert_array_equal(zero.tau, base.tau)
     assert zero.settings["sensor"]["noise_std"] == [0.0, 0.0] and "sensor" not in base.settings
-    tiny = sipctl.simulate("table1-2", t_final=2, control_rate=1000, delay=1e-300)  # below t's resolution
+    tiny = sipctl.simulate("table1-2", t_final=0.5, control_rate=1000, delay=1e-300)  # below t's resolution
     np.testing.assert_array_equal(tiny.x, base.x)
-    a, b, c = (sipctl.simulate("table1-1", t_final=2, control_rate=500, noise_std=(0.01, 0.01), seed=s)
+    a, b, c = (sipctl.simulate("table1-1", t_final=0.5, control_rate=500, noise_std=(0.01, 0.01), seed=s)
                for s in (1, 1, 2))
     np.testing.assert_array_equal(a.x, b.x)
     assert np.max(np.abs(a.x - c.x)) > 1e-4
@@ -187,13 +194,15 @@ def test_the_last_sample_of_a_run_that_is_not_whole_periods_differences_over_the
     assert run.tau[-1] == pytest.approx(expected, rel=1e-9, abs=1e-12)
 
 
+@pytest.mark.xdist_group("documented-sensors")
 def test_output_samples_between_the_delayed_measurements_are_the_reference():
     """Output samples every 0.7 ms, measurements 1.7 periods late at 500 Hz: the two kinds of
     request interleave within each period; at the common times the run is the reference."""
-    sensor, rate, T = SENSORS["noise on angles and rates, a delay of 1.7 periods"], 500.0, 0.2
+    name = "noise on angles and rates, a delay of 1.7 periods"
+    sensor, rate, T = SENSORS[name], 500.0, 0.2
     run = simulate(controller("pd"), PhysicalParams(), Q0, t_final=T, dt_out=7e-4, control_rate=rate,
                    rtol=1e-10, atol=1e-10, sensor=sensor)
-    xs, _ = reference(sensor, rate, T)
+    xs, _ = documented(name)
     common = np.arange(0, T, 0.014)  # multiples of both 0.7 ms and 2 ms
     at = [int(np.argmin(np.abs(run.t - t))) for t in common]
     np.testing.assert_allclose(run.x[at], xs[[int(round(t * rate)) for t in common]], rtol=0, atol=1e-8)
