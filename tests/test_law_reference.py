@@ -103,8 +103,8 @@ def test_dask_workers_load_a_law_from_its_file_and_run_it_as_here(law_file, loca
     here, remote = (np.load(tmp_path / f"{name}.npz") for name in ("here", "there"))
     assert np.all(remote["status"] == 1)
     np.testing.assert_allclose(remote["final_error"], here["final_error"], rtol=0, atol=1e-12)
-    delay = ("sweep", "delay", "--controllers", f"{law_file}:LAW", "pd", "--d-max", "0.01", "--resolution",
-             "0.005", "--t-final", "2", "--json")
+    delay = ("sweep", "delay", "--controllers", f"{law_file}:LAW", "pd", "--q0", "0.785 -0.785", "--d-max",
+             "0.01", "--resolution", "0.005", "--t-final", "2", "--json")  # one start: two jobs
     remote_delay = json_of(cli(*delay, "--dask", local_cluster))
     assert remote_delay["by_controller"] == json_of(cli(*delay))["by_controller"]
 
