@@ -319,10 +319,10 @@ def test_gain_names_with_underscores_are_not_drawn_as_subscripts(monkeypatch):
 def test_an_animation_is_wide_enough_for_slides_and_takes_a_size(tmp_path):
     from PIL import Image
 
-    proc = sipctl("-q", "simulate", "--controller", "pd", "--t-final", "0.3", "--animate", tmp_path / "a.gif")
+    proc = sipctl("-q", "simulate", "--controller", "pd", "--t-final", "0.1", "--animate", tmp_path / "a.gif")
     assert proc.returncode == 0, proc.stderr
     assert Image.open(tmp_path / "a.gif").size[0] == 800  # was 360: a thumbnail on a slide
-    proc = sipctl("-q", "simulate", "--controller", "pd", "--t-final", "0.3", "--animate", tmp_path / "b.gif",
+    proc = sipctl("-q", "simulate", "--controller", "pd", "--t-final", "0.1", "--animate", tmp_path / "b.gif",
                   "--size", "480")
     assert proc.returncode == 0, proc.stderr
     assert Image.open(tmp_path / "b.gif").size[0] == 480
