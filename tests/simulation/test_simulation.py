@@ -33,7 +33,9 @@ def _table1_test1():
 
 @functools.cache  # both tolerances are checked against one reference
 def _table1_test1_reference():
-    return simulate(*_table1_test1(), t_final=3.0, integrator="scipy-radau", rtol=1e-12, atol=1e-12)
+    # LSODA (ODEPACK, compiled) at 1e-12: within 2e-9 of SciPy's Radau at 1e-12 on every sample
+    # (6e-11 at the end), in a fortieth of its time, and a method of another family
+    return simulate(*_table1_test1(), t_final=3.0, integrator="scipy-lsoda", rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.xdist_group("table1-test1-reference")
@@ -61,8 +63,9 @@ def test_unstable_gains_stop_quickly_with_a_reason():
 
 def test_sampled_control_is_a_zero_order_hold_checked_against_scipy():
     """--control-rate: the law at t_k = k / rate, its torque held on [t_k, t_k+1). An
-    independent implementation (SciPy's Radau period by period on the generated forward
-    dynamics) gives the same run."""
+    independent implementation (SciPy's DOP853 period by period on the generated forward
+    dynamics, at 1e-13: within 1e-10 of the run, SciPy's Radau at 1e-11 within 4e-10, in a
+    twentieth of Radau's time) gives the same run."""
     from scipy.integrate import solve_ivp
 
     from sipctl.model import generated
@@ -80,8 +83,7 @@ def test_sampled_control_is_a_zero_order_hold_checked_against_scipy():
             xs.append(x.copy())
             taus.append(tau)
         sol = solve_ivp(lambda _t, y, u=tau: fd(y, u, p.vector())[1].copy(), (k / rate, (k + 1) / rate), x,
-                        method="Radau", rtol=1e-11, atol=1e-11,
-                        jac=lambda _t, y, u=tau: fd(y, u, p.vector())[2].reshape(4, 4, order="F").copy())
+                        method="DOP853", rtol=1e-13, atol=1e-13)
         x = sol.y[:, -1]
     np.testing.assert_allclose(tr.x[:-1], xs, rtol=0, atol=1e-8)
     np.testing.assert_allclose(tr.tau[:-1], taus, rtol=1e-9)  # the torque held at each sample
