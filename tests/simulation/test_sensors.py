@@ -3,7 +3,6 @@ rates (sipctl.simulation.sensors), checked against a sensor written here from it
 
 from __future__ import annotations
 
-import functools
 import math
 
 import numpy as np
@@ -26,8 +25,9 @@ Q0 = (-6.18754099, 6.87201864)  # q_sv, k = 1: Fig. 5's start (IDA-PBC's Table I
 
 def reference(sensor: Sensor, rate: float, T: float, q0=Q0, tau_max: float = math.inf):
     """The sampled closed loop with ``sensor``, from the module docstring of
-    sipctl.simulation.sensors: SciPy's Radau period by period on the generated forward dynamics,
-    the delayed states from its dense output, the noise, quantisation and rate filter by hand."""
+    sipctl.simulation.sensors: SciPy's DOP853 period by period on the generated forward dynamics
+    (at 1e-13: as close to the run as its Radau at 1e-11, in a tenth of the time), the delayed
+    states from its dense output, the noise, quantisation and rate filter by hand."""
     p, ctrl = PhysicalParams(tau_max=None if tau_max == math.inf else tau_max), controller("pd")
     law = BufferedCall(generated.function("ctrl_pd"))
     fd = BufferedCall(generated.function("sip_forward_dynamics"))
@@ -65,8 +65,7 @@ def reference(sensor: Sensor, rate: float, T: float, q0=Q0, tau_max: float = mat
         xs.append(x.copy())
         taus.append(tau)
         sol = solve_ivp(lambda _t, y, u=tau: fd(y, u, p.vector())[1].copy(), (t_k, (k + 1) / rate), x,
-                        method="Radau", rtol=1e-11, atol=1e-11, dense_output=True,
-                        jac=lambda _t, y, u=tau: fd(y, u, p.vector())[2].reshape(4, 4, order="F").copy())
+                        method="DOP853", rtol=1e-13, atol=1e-13, dense_output=True)
         pieces.append((t_k, (k + 1) / rate, sol.sol))
         x = sol.y[:, -1]
     return np.array(xs), np.array(taus)
@@ -81,12 +80,6 @@ SENSORS = {
 }
 
 
-@functools.cache  # the reference of a sensor of SENSORS, for each test that compares with it
-def documented(name: str):
-    return reference(SENSORS[name], 500.0, 0.2)
-
-
-@pytest.mark.xdist_group("documented-sensors")  # with the other test of documented(): one reference each
 @pytest.mark.parametrize("name", list(SENSORS))
 def test_the_sensor_is_the_documented_one(name):
     """Fig. 5's PD at 500 Hz for 0.2 s (100 periods, the start's transient, where the sensors'
@@ -95,7 +88,7 @@ def test_the_sensor_is_the_documented_one(name):
     sensor, rate, T = SENSORS[name], 500.0, 0.2
     run = simulate(controller("pd"), PhysicalParams(), Q0, t_final=T, dt_out=1 / rate,
                    control_rate=rate, rtol=1e-10, atol=1e-10, sensor=sensor)
-    xs, taus = documented(name)
+    xs, taus = reference(sensor, rate, T)
     assert run.ok and len(run.t) == len(xs) + 1
     np.testing.assert_allclose(run.x[:-1], xs, rtol=0, atol=1e-8)
     np.testing.assert_allclose(run.tau[:-1], taus, rtol=1e-7, atol=1e-7)
@@ -194,15 +187,13 @@ def test_the_last_sample_of_a_run_that_is_not_whole_periods_differences_over_the
     assert run.tau[-1] == pytest.approx(expected, rel=1e-9, abs=1e-12)
 
 
-@pytest.mark.xdist_group("documented-sensors")
 def test_output_samples_between_the_delayed_measurements_are_the_reference():
     """Output samples every 0.7 ms, measurements 1.7 periods late at 500 Hz: the two kinds of
     request interleave within each period; at the common times the run is the reference."""
-    name = "noise on angles and rates, a delay of 1.7 periods"
-    sensor, rate, T = SENSORS[name], 500.0, 0.2
+    sensor, rate, T = SENSORS["noise on angles and rates, a delay of 1.7 periods"], 500.0, 0.2
     run = simulate(controller("pd"), PhysicalParams(), Q0, t_final=T, dt_out=7e-4, control_rate=rate,
                    rtol=1e-10, atol=1e-10, sensor=sensor)
-    xs, _ = documented(name)
+    xs, _ = reference(sensor, rate, T)
     common = np.arange(0, T, 0.014)  # multiples of both 0.7 ms and 2 ms
     at = [int(np.argmin(np.abs(run.t - t))) for t in common]
     np.testing.assert_allclose(run.x[at], xs[[int(round(t * rate)) for t in common]], rtol=0, atol=1e-8)
