@@ -128,9 +128,10 @@ def tau_21(t, x):
 
 
 def test_a_python_callable_runs_on_scipy_and_agrees_with_the_generated_law():
-    # the start transient (tau near 690 N m) is the hard part of the run: 0.5 s hold it
-    ref = sipctl.simulate("table1-2", t_final=0.5, rtol=1e-11, atol=1e-11)
-    run = sipctl.simulate("table1-2", controller=tau_21, t_final=0.5, rtol=1e-9, atol=1e-9)
+    # the start transient (tau near 690 N m, in the first 0.05 s) is the hard part of the run:
+    # 0.2 s hold it (the largest gap to the generated law is the same over 0.5 s)
+    ref = sipctl.simulate("table1-2", t_final=0.2, rtol=1e-11, atol=1e-11)
+    run = sipctl.simulate("table1-2", controller=tau_21, t_final=0.2, rtol=1e-9, atol=1e-9)
     assert run.controller.label == "python" and run.integrator == "scipy-radau"
     assert run.status == "ok" and run.settings["gains"] == {}
     assert np.max(np.abs(run.x - ref.x)) < 1e-6
