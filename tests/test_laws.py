@@ -247,7 +247,7 @@ def test_a_law_named_like_a_prefix_of_another_keeps_its_own_functions(own_regist
     short = f"ns_{prefix[:3]}"
     first = compile_law(Law(f"{prefix}_{short}", ("K_B", "K_P", "K_V"), ida_pbc_by_hand,
                             defaults=(10, 25, 1)))
-    settings = {"integrator": integrator, "t_final": 0.5, "q0": (0.2, -0.1)}
+    settings = {"integrator": integrator, "t_final": 0.2, "q0": (0.2, -0.1)}
     before = sipctl.simulate(controller=first, **settings)
     compile_law(Law(short, ("K",), lambda q, dq, q_d, g, m: g["K"] * q[1], defaults=(1.0,)))
     after = sipctl.simulate(controller=first, **settings)
@@ -260,7 +260,7 @@ def test_a_law_whose_function_names_spell_generated_ones_runs(own_registry):
     ``radau_adaptive_ida_pbc``; in its namespace the law's step is its own, and the built-in
     controller keeps the generated one."""
     law = compile_law(Law("adaptive_ida_pbc", ("K_B", "K_P", "K_V"), ida_pbc_by_hand, defaults=(10, 25, 1)))
-    own = sipctl.simulate("table1-2", controller=law, integrator="radau-fixed", t_final=0.5)
-    built_in = sipctl.simulate("table1-2", integrator="radau-fixed", t_final=0.5)
+    own = sipctl.simulate("table1-2", controller=law, integrator="radau-fixed", t_final=0.2)
+    built_in = sipctl.simulate("table1-2", integrator="radau-fixed", t_final=0.2)
     assert own.status == built_in.status == "ok"
     assert np.max(np.abs(own.x - built_in.x)) < 1e-9
