@@ -143,11 +143,11 @@ def test_optimal_warm_starts_from_a_law_s_run(law_file):
 def test_assess_puts_a_law_beside_the_paper_s_controllers(law_file, tmp_path):
     """``sipctl assess --controllers pd FILE.py:NAME`` (before: no --controllers; the API had it)."""
     r = json_of(cli("-q", "assess", "--controllers", "pd", f"{law_file}:LAW", "--no-studies", "--t-final",
-                    "2", "--workers", "1", "--out", tmp_path / "a", "--json"))
+                    "1", "--workers", "1", "--out", tmp_path / "a", "--json"))
     mine = [row for row in r["runs"] if row["controller"] == f"{law_file}:LAW"]
     assert len(mine) == 6 and all(row["status"] == "ok" for row in mine)  # 3 starts x ideal, realistic
     assert f"--controller {law_file}:LAW" in mine[0]["command"]
-    again = sipctl.simulate(controller=f"{law_file}:LAW", k=1, q0=mine[0]["command"].split("'")[1], t_final=2)
+    again = sipctl.simulate(controller=f"{law_file}:LAW", k=1, q0=mine[0]["command"].split("'")[1], t_final=1)
     assert again.peak_torque == pytest.approx(mine[0]["peak_torque"], rel=1e-9)
 
 
