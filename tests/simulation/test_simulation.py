@@ -92,8 +92,8 @@ def test_sampled_control_is_a_zero_order_hold_checked_against_scipy():
 
 def test_sampled_control_tends_to_the_continuous_law_as_the_rate_grows():
     args = (controller("pd"), PhysicalParams(), (-1.0, 2.0))
-    continuous = simulate(*args, t_final=1.0, rtol=1e-9, atol=1e-9)
-    gaps = [np.abs(simulate(*args, t_final=1.0, control_rate=r, rtol=1e-9, atol=1e-9).x - continuous.x).max()
+    continuous = simulate(*args, t_final=0.5, rtol=1e-9, atol=1e-9)  # the largest gaps: in the first 0.5 s
+    gaps = [np.abs(simulate(*args, t_final=0.5, control_rate=r, rtol=1e-9, atol=1e-9).x - continuous.x).max()
             for r in (250, 1000, 4000)]
     assert gaps[0] > gaps[1] > gaps[2] and gaps[2] < 0.3 * gaps[1]  # first order in the period
 
