@@ -4,8 +4,11 @@ Real ``dask scheduler`` and ``dask worker`` processes on localhost (no nanny, so
 killed stays dead, as a machine that is lost), killed with SIGKILL once the sweep's progress
 line says some chunks are done; the sweep runs as ``sipctl`` in a process of its own, with one
 run per Dask task (``DASK_CHUNK = 1``, set by the command that starts it), so that most of its
-tasks are still to run when the kill comes. Every process started here is killed by the
-fixture's finalizer, whatever the test's outcome.
+tasks are still to run when the kill comes. The tests that kill only workers share one
+scheduler (started once for the module; each test's workers are killed after it, and the
+scheduler has removed them before the next test starts); a test that kills the scheduler, or
+needs other settings, starts its own. Every process started here is killed by the fixture's
+finalizer, whatever the test's outcome.
 """
 
 from __future__ import annotations
@@ -49,6 +52,7 @@ class Cluster:
         self.folder, self.file = folder, folder / "scheduler.json"
         self.env = {**os.environ, **(env or {})}
         self.procs: list[subprocess.Popen] = []
+        self.mark = 0  # where this test's part of the scheduler's log starts (a shared scheduler)
         # --no-dashboard alone still serves its HTTP routes on port 8787: a free port instead
         self.scheduler = self._start("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
                                      "--dashboard-address", "127.0.0.1:0")
@@ -83,7 +87,30 @@ class Cluster:
             time.sleep(0.05)
 
     def scheduler_log(self) -> str:
+        """The scheduler's log since :meth:`begin` (all of it for a cluster of one test)."""
+        return self._log()[self.mark:]
+
+    def _log(self) -> str:
         return (self.folder / "scheduler-0.log").read_text()
+
+    def begin(self) -> None:
+        """A test starts on this (shared) scheduler: its log and its workers from here on."""
+        self.mark, self.first = len(self._log()), len(self.procs)
+
+    def end(self) -> None:
+        """Kill the workers started since :meth:`begin`; return once the scheduler has removed
+        every worker it registered (the next test starts on a scheduler without workers)."""
+        for proc in self.procs[self.first:]:
+            if proc.poll() is None:
+                proc.kill()
+        for proc in self.procs[self.first:]:
+            proc.wait(timeout=30)
+            proc.log.close()
+        del self.procs[self.first:]
+        deadline = time.monotonic() + 30
+        while self._log().count("Remove worker") < self._log().count("Register worker"):
+            assert time.monotonic() < deadline, self._log()[self.mark:]
+            time.sleep(0.02)
 
     def close(self) -> None:
         for proc in self.procs:
@@ -110,9 +137,21 @@ def clusters(tmp_path):
         cluster.close()
 
 
+@pytest.fixture(scope="module")
+def shared(tmp_path_factory) -> Cluster:
+    """One scheduler for the module's tests that kill only workers; killed after the module."""
+    folder = tmp_path_factory.mktemp("shared-cluster")
+    made = Cluster(folder)
+    yield made
+    made.close()
+
+
 @pytest.fixture
-def cluster(clusters) -> Cluster:
-    return clusters()
+def cluster(shared) -> Cluster:
+    """The shared scheduler, without workers; the workers the test starts are killed after it."""
+    shared.begin()
+    yield shared
+    shared.end()
 
 
 def start_sweep(*args: str, wait_s: float = WAIT_S) -> subprocess.Popen:
@@ -213,7 +252,8 @@ def test_the_only_worker_lost_saves_the_finished_runs_and_resume_completes_them(
     assert_same_runs(arrays, local, np.ones(64, dtype=bool))
 
 
-def test_a_lost_scheduler_is_one_line_exit_2_and_the_finished_runs_are_saved(cluster, tmp_path, local):
+def test_a_lost_scheduler_is_one_line_exit_2_and_the_finished_runs_are_saved(clusters, tmp_path, local):
+    cluster = clusters()  # a scheduler of its own: it is killed
     cluster.worker()
     out = tmp_path / "b.npz"
     sweep = start_sweep(*SWEEP, "--out", str(out), "--dask", cluster.address)
