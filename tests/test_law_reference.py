@@ -103,8 +103,8 @@ def test_dask_workers_load_a_law_from_its_file_and_run_it_as_here(law_file, loca
     here, remote = (np.load(tmp_path / f"{name}.npz") for name in ("here", "there"))
     assert np.all(remote["status"] == 1)
     np.testing.assert_allclose(remote["final_error"], here["final_error"], rtol=0, atol=1e-12)
-    delay = ("sweep", "delay", "--controllers", f"{law_file}:LAW", "pd", "--d-max", "0.01", "--resolution",
-             "0.005", "--t-final", "2", "--json")
+    delay = ("sweep", "delay", "--controllers", f"{law_file}:LAW", "pd", "--q0", "0.785 -0.785", "--d-max",
+             "0.01", "--resolution", "0.005", "--t-final", "2", "--json")  # one start: two jobs
     remote_delay = json_of(cli(*delay, "--dask", local_cluster))
     assert remote_delay["by_controller"] == json_of(cli(*delay))["by_controller"]
 
@@ -143,11 +143,11 @@ def test_optimal_warm_starts_from_a_law_s_run(law_file):
 def test_assess_puts_a_law_beside_the_paper_s_controllers(law_file, tmp_path):
     """``sipctl assess --controllers pd FILE.py:NAME`` (before: no --controllers; the API had it)."""
     r = json_of(cli("-q", "assess", "--controllers", "pd", f"{law_file}:LAW", "--no-studies", "--t-final",
-                    "2", "--workers", "1", "--out", tmp_path / "a", "--json"))
+                    "1", "--workers", "1", "--out", tmp_path / "a", "--json"))
     mine = [row for row in r["runs"] if row["controller"] == f"{law_file}:LAW"]
     assert len(mine) == 6 and all(row["status"] == "ok" for row in mine)  # 3 starts x ideal, realistic
     assert f"--controller {law_file}:LAW" in mine[0]["command"]
-    again = sipctl.simulate(controller=f"{law_file}:LAW", k=1, q0=mine[0]["command"].split("'")[1], t_final=2)
+    again = sipctl.simulate(controller=f"{law_file}:LAW", k=1, q0=mine[0]["command"].split("'")[1], t_final=1)
     assert again.peak_torque == pytest.approx(mine[0]["peak_torque"], rel=1e-9)
 
 

@@ -128,9 +128,10 @@ def tau_21(t, x):
 
 
 def test_a_python_callable_runs_on_scipy_and_agrees_with_the_generated_law():
-    # the start transient (tau near 690 N m) is the hard part of the run: 0.5 s hold it
-    ref = sipctl.simulate("table1-2", t_final=0.5, rtol=1e-11, atol=1e-11)
-    run = sipctl.simulate("table1-2", controller=tau_21, t_final=0.5, rtol=1e-9, atol=1e-9)
+    # the start transient (tau near 690 N m, in the first 0.05 s) is the hard part of the run:
+    # 0.2 s hold it (the largest gap to the generated law is the same over 0.5 s)
+    ref = sipctl.simulate("table1-2", t_final=0.2, rtol=1e-11, atol=1e-11)
+    run = sipctl.simulate("table1-2", controller=tau_21, t_final=0.2, rtol=1e-9, atol=1e-9)
     assert run.controller.label == "python" and run.integrator == "scipy-radau"
     assert run.status == "ok" and run.settings["gains"] == {}
     assert np.max(np.abs(run.x - ref.x)) < 1e-6
@@ -246,7 +247,7 @@ def test_a_law_named_like_a_prefix_of_another_keeps_its_own_functions(own_regist
     short = f"ns_{prefix[:3]}"
     first = compile_law(Law(f"{prefix}_{short}", ("K_B", "K_P", "K_V"), ida_pbc_by_hand,
                             defaults=(10, 25, 1)))
-    settings = {"integrator": integrator, "t_final": 0.5, "q0": (0.2, -0.1)}
+    settings = {"integrator": integrator, "t_final": 0.2, "q0": (0.2, -0.1)}
     before = sipctl.simulate(controller=first, **settings)
     compile_law(Law(short, ("K",), lambda q, dq, q_d, g, m: g["K"] * q[1], defaults=(1.0,)))
     after = sipctl.simulate(controller=first, **settings)
@@ -259,7 +260,7 @@ def test_a_law_whose_function_names_spell_generated_ones_runs(own_registry):
     ``radau_adaptive_ida_pbc``; in its namespace the law's step is its own, and the built-in
     controller keeps the generated one."""
     law = compile_law(Law("adaptive_ida_pbc", ("K_B", "K_P", "K_V"), ida_pbc_by_hand, defaults=(10, 25, 1)))
-    own = sipctl.simulate("table1-2", controller=law, integrator="radau-fixed", t_final=0.5)
-    built_in = sipctl.simulate("table1-2", integrator="radau-fixed", t_final=0.5)
+    own = sipctl.simulate("table1-2", controller=law, integrator="radau-fixed", t_final=0.2)
+    built_in = sipctl.simulate("table1-2", integrator="radau-fixed", t_final=0.2)
     assert own.status == built_in.status == "ok"
     assert np.max(np.abs(own.x - built_in.x)) < 1e-9

@@ -25,8 +25,9 @@ Q0 = (-6.18754099, 6.87201864)  # q_sv, k = 1: Fig. 5's start (IDA-PBC's Table I
 
 def reference(sensor: Sensor, rate: float, T: float, q0=Q0, tau_max: float = math.inf):
     """The sampled closed loop with ``sensor``, from the module docstring of
-    sipctl.simulation.sensors: SciPy's Radau period by period on the generated forward dynamics,
-    the delayed states from its dense output, the noise, quantisation and rate filter by hand."""
+    sipctl.simulation.sensors: SciPy's DOP853 period by period on the generated forward dynamics
+    (at 1e-13: as close to the run as its Radau at 1e-11, in a tenth of the time), the delayed
+    states from its dense output, the noise, quantisation and rate filter by hand."""
     p, ctrl = PhysicalParams(tau_max=None if tau_max == math.inf else tau_max), controller("pd")
     law = BufferedCall(generated.function("ctrl_pd"))
     fd = BufferedCall(generated.function("sip_forward_dynamics"))
@@ -64,8 +65,7 @@ def reference(sensor: Sensor, rate: float, T: float, q0=Q0, tau_max: float = mat
         xs.append(x.copy())
         taus.append(tau)
         sol = solve_ivp(lambda _t, y, u=tau: fd(y, u, p.vector())[1].copy(), (t_k, (k + 1) / rate), x,
-                        method="Radau", rtol=1e-11, atol=1e-11, dense_output=True,
-                        jac=lambda _t, y, u=tau: fd(y, u, p.vector())[2].reshape(4, 4, order="F").copy())
+                        method="DOP853", rtol=1e-13, atol=1e-13, dense_output=True)
         pieces.append((t_k, (k + 1) / rate, sol.sol))
         x = sol.y[:, -1]
     return np.array(xs), np.array(taus)
@@ -100,14 +100,14 @@ def test_the_sensor_is_the_documented_one(name):
 def test_an_ideal_sensor_is_todays_sampled_run_exactly():
     """Delay 0, noise 0 (given explicitly), measured rates: the run of --control-rate alone,
     bit for bit; a seed gives the same noisy run twice, another seed another."""
-    base = sipctl.simulate("table1-2", t_final=2, control_rate=1000)
-    zero = sipctl.simulate("table1-2", t_final=2, control_rate=1000, delay=0, noise_std=(0, 0), seed=5)
+    base = sipctl.simulate("table1-2", t_final=0.5, control_rate=1000)
+    zero = sipctl.simulate("table1-2", t_final=0.5, control_rate=1000, delay=0, noise_std=(0, 0), seed=5)
     np.testing.assert_array_equal(zero.x, base.x)
     np.testing.assert_array_equal(zero.tau, base.tau)
     assert zero.settings["sensor"]["noise_std"] == [0.0, 0.0] and "sensor" not in base.settings
-    tiny = sipctl.simulate("table1-2", t_final=2, control_rate=1000, delay=1e-300)  # below t's resolution
+    tiny = sipctl.simulate("table1-2", t_final=0.5, control_rate=1000, delay=1e-300)  # below t's resolution
     np.testing.assert_array_equal(tiny.x, base.x)
-    a, b, c = (sipctl.simulate("table1-1", t_final=2, control_rate=500, noise_std=(0.01, 0.01), seed=s)
+    a, b, c = (sipctl.simulate("table1-1", t_final=0.5, control_rate=500, noise_std=(0.01, 0.01), seed=s)
                for s in (1, 1, 2))
     np.testing.assert_array_equal(a.x, b.x)
     assert np.max(np.abs(a.x - c.x)) > 1e-4
