@@ -9,6 +9,8 @@ compile); runs use ``pcc-tip`` and ``quadratic-tip``, whose C the open-loop test
 
 from __future__ import annotations
 
+import zlib
+
 import numpy as np
 import pytest
 
@@ -23,7 +25,12 @@ from tests.helpers import sipctl as cli
 
 PARAMS = np.array([1.0, 1.0, 0.1, 9.81, 0.1, 1.0, np.inf])  # m, l, D, g, beta, k, tau_max
 TIP = ("pcc-tip", "affine-tip", "quadratic-tip")
-RNG = np.random.default_rng(21)
+
+
+def _rng(*key) -> np.random.Generator:
+    """A generator of its own per test and case (its draws do not depend on which tests ran
+    before in this process)."""
+    return np.random.default_rng(zlib.crc32(repr(key).encode()))
 
 
 def _A(n: int) -> np.ndarray:
@@ -35,8 +42,8 @@ def _H(n: int) -> np.ndarray:
     return 1.0 / (i[:, None] + i[None, :] + 1)
 
 
-def _states(n: int, count: int) -> list[np.ndarray]:
-    return [np.r_[RNG.uniform(-0.8, 0.8, n), RNG.uniform(-0.5, 0.5, n)] + 0.05 for _ in range(count)]
+def _states(rng: np.random.Generator, n: int, count: int) -> list[np.ndarray]:
+    return [np.r_[rng.uniform(-0.8, 0.8, n), rng.uniform(-0.5, 0.5, n)] + 0.05 for _ in range(count)]
 
 
 @pytest.mark.parametrize("name", [*TIP, "affine-uniform", "quadratic-uniform"])
@@ -45,9 +52,9 @@ def test_the_generated_ida_pbc_is_the_closed_form_with_a_of_1(name):
     generated gradient dtau/dx is that formula's."""
     f = load_member(name)["ctrl_ida_pbc"]
     n = member_manifest(name)["models"][name]["order"]
-    A, (K_B, K_P, K_V) = _A(n), (10.0, 25.0, 1.0)
-    for x in _states(n, 3):
-        q_d = RNG.uniform(-0.2, 0.2, n)
+    A, (K_B, K_P, K_V), rng = _A(n), (10.0, 25.0, 1.0), _rng("ida", name)
+    for x in _states(rng, n, 3):
+        q_d = rng.uniform(-0.2, 0.2, n)
         tau, grad = (np.array(v).ravel() for v in f(x, q_d, PARAMS, [K_B, K_P, K_V]))
         q, qd = x[:n], x[n:]
         closed_form = -K_B * K_P * A @ (q - q_d) + 0.5 * A @ q - K_V / K_B * A @ qd
@@ -62,8 +69,9 @@ def test_the_affine_tip_member_s_controllers_are_the_paper_s(ctrl):
     mine = load_member("affine-tip")[f"ctrl_{ctrl}"]
     paper = generated.function(f"ctrl_{ctrl}")
     gains = {"ida_pbc": [10.0, 25.0, 1.0], "pd": [3.0, 0.01], "fl": [1.0, 1.0]}[ctrl]
-    for x in _states(2, 6):
-        q_d = RNG.uniform(-0.3, 0.3, 2)
+    rng = _rng("paper", ctrl)
+    for x in _states(rng, 2, 6):
+        q_d = rng.uniform(-0.3, 0.3, 2)
         a = float(mine(x, q_d, PARAMS, gains)[0])
         b = float(paper(x, q_d, PARAMS, gains))
         assert a == pytest.approx(b, rel=1e-9, abs=1e-11), (x, a, b)
@@ -74,21 +82,24 @@ def test_the_affine_tip_member_s_controllers_are_the_paper_s(ctrl):
 @pytest.mark.parametrize("ctrl", ["ida_pbc", "pd", "fl"])
 def test_a_closed_loop_is_the_plant_driven_by_its_law_with_the_chain_rule(name, count, ctrl):
     """closed_loop_<c> = sip_forward_dynamics(x, ctrl_<c>(x)), and its dxdot/dx agrees with
-    central differences of its xdot (to their truncation error)."""
+    Richardson-extrapolated central differences of its xdot (to their truncation error; leaving
+    out the chain rule's df/dtau dtau/dx is an error of order 1)."""
     fns = load_member(name)
     n = member_manifest(name)["models"][name]["order"]
     loop, plant, law = fns[f"closed_loop_{ctrl}"], fns["sip_forward_dynamics"], fns[f"ctrl_{ctrl}"]
     gains = {"ida_pbc": [10.0, 25.0, 1.0], "pd": [3.0, 0.01], "fl": [1.0, 1.0]}[ctrl]
     q_d = np.zeros(n)
-    for x in _states(n, count):
+    for x in _states(_rng("loop", name, ctrl), n, count):
         xdot, tau, J = (np.array(v) for v in loop(x, q_d, PARAMS, gains))
         assert tau.item() == float(law(x, q_d, PARAMS, gains)[0])
         assert np.array_equal(xdot.ravel(), np.array(plant(x, tau.item(), PARAMS)[1]).ravel())
-        h = 1e-4
-        fd = np.column_stack([(np.array(loop(x + h * e, q_d, PARAMS, gains)[0]).ravel()
-                               - np.array(loop(x - h * e, q_d, PARAMS, gains)[0]).ravel()) / (2 * h)
-                              for e in np.eye(2 * n)])
-        assert np.max(np.abs(fd - J)) < 1e-5 * np.max(np.abs(J)), np.max(np.abs(fd - J))
+        def central(h: float, x: np.ndarray = x) -> np.ndarray:
+            return np.column_stack([(np.array(loop(x + h * e, q_d, PARAMS, gains)[0]).ravel()
+                                     - np.array(loop(x - h * e, q_d, PARAMS, gains)[0]).ravel()) / (2 * h)
+                                    for e in np.eye(2 * n)])
+
+        fd = (4 * central(5e-5) - central(1e-4)) / 3  # Richardson: B is ill-conditioned (quadratic-tip)
+        assert np.max(np.abs(fd - J)) < 1e-4 * np.max(np.abs(J)), np.max(np.abs(fd - J))
 
 
 @pytest.mark.parametrize(("name", "count"), [("pcc-tip", 3), ("affine-tip", 3), ("quadratic-tip", 3),
@@ -98,9 +109,9 @@ def test_fl_makes_the_collocated_coordinate_follow_its_outer_loop(name, count):
     -phi_P A^T (q - q_d) - phi_D A^T qd (Sec. IV-B-2 for n angles; z_0 = (H q)_0 = A^T q)."""
     fns = load_member(name)
     n = member_manifest(name)["models"][name]["order"]
-    A, H, (kp, kd) = _A(n), _H(n), (2.0, 0.7)
-    for x in _states(n, count):
-        q_d = RNG.uniform(-0.2, 0.2, n)
+    A, H, (kp, kd), rng = _A(n), _H(n), (2.0, 0.7), _rng("fl", name)
+    for x in _states(rng, n, count):
+        q_d = rng.uniform(-0.2, 0.2, n)
         tau = float(fns["ctrl_fl"](x, q_d, PARAMS, [kp, kd])[0])
         qdd = np.array(fns["sip_forward_dynamics"](x, tau, PARAMS)[0]).ravel()
         v = -kp * A @ (x[:n] - q_d) - kd * A @ x[n:]
@@ -113,7 +124,7 @@ def test_pd_at_rest_at_its_target_is_the_static_balance(name):
     fns = load_member(name)
     n = member_manifest(name)["models"][name]["order"]
     A, H = _A(n), _H(n)
-    for q in RNG.uniform(-1.0, 1.0, (3, n)):
+    for q in _rng("pd", name).uniform(-1.0, 1.0, (3, n)):
         G = np.array(fns["sip_gravity"](q, PARAMS)).ravel()
         tau = float(fns["ctrl_pd"](np.r_[q, np.zeros(n)], q, PARAMS, [3.0, 0.01])[0])
         assert tau == pytest.approx(A @ (PARAMS[5] * H @ q + G) / (A @ A), rel=1e-12, abs=1e-12)
