@@ -8,8 +8,16 @@ from sipctl.model.equilibrium import find_equilibria
 from sipctl.model.stability import stability_report
 from sipctl.params import PhysicalParams
 
-ct = pytest.importorskip("control")
-sc = pytest.importorskip("sipctl.control")
+# python-control takes about 2 s to import: in the one worker that runs these tests (their xdist
+# group), when they run, not in every worker while it collects.
+pytestmark = pytest.mark.xdist_group("python-control")
+ct = sc = None
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _python_control():
+    global ct, sc
+    ct, sc = pytest.importorskip("control"), pytest.importorskip("sipctl.control")
 
 
 def test_input_output_response_of_the_closed_loop_agrees_with_simulate_on_table1_test1():

@@ -17,12 +17,12 @@ from sipctl.model.catalogue import catalogue, controller, model
 from sipctl.params import PhysicalParams
 from sipctl.simulation.integrators import FIXED_STEP, INTEGRATORS
 
-ctl = pytest.importorskip("sipctl.control")
 
-
+@pytest.mark.xdist_group("python-control")
 def test_the_default_gains_of_python_control_and_of_simulate_are_the_same_for_k_2():
     """The bug of issue 18: ``sipctl.control.closed_loop(params=PhysicalParams(k=2))`` ran IDA-PBC
     with Table I's ``k = 1`` gains while ``sipctl.simulate(k=2)`` used the ``k = 2`` row."""
+    ctl = pytest.importorskip("sipctl.control")
     x0 = np.array([math.pi / 4, -math.pi / 4, 0.3, -0.2])
     run = sipctl.simulate(k=2, q0=x0[:2], dq0=x0[2:], t_final=0.01)
     assert run.parameters()["gains"] == {"K_B": 10.0, "K_P": 1.0, "K_V": 0.1}  # Table I, k = 2

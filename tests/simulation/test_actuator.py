@@ -146,6 +146,7 @@ def test_an_equilibrium_under_a_torque_the_actuator_cannot_apply_is_refused():
     assert len(sipctl.equilibria(tau=10, tau_max=20)) == len(sipctl.equilibria(tau=10))
 
 
+@pytest.mark.xdist_group("python-control")
 def test_the_linearisation_is_inside_the_actuators_limit():
     """sipctl.control.linearize takes B inside the limit (the clip's slope is 1 there): the same
     B, and the same LQR gains, with a limit; a torque at or beyond the limit is refused."""
