@@ -273,6 +273,14 @@ MEASURED = [
         "5.60 s / 0.21 N m |",
         "| `quadratic-tip`, `(0.5, -0.3, 0.1)` | failed: integrator failed at t = 0.0064624 s: Required step",
     )),
+    *(Measured("benchmarks/family.md", readme, recorded) for readme, recorded in (
+        ("the paper's tip mass leaves a slow unactuated mode (settles 22.61 s)",
+         "| `affine-tip` | settles 22.61 s |"),
+        ("settles in 2.42 s (`affine-uniform`)", "| `affine-uniform` | settles 2.42 s |"),
+        ("and 2.71 s (`quadratic-uniform`)", "| `quadratic-uniform` | settles 2.71 s |"),
+        ("rings at about 5 Hz and settles 5.71 s", "| `pcc-tip` | settles 5.71 s |"),
+        ("124.75 N m, for all", "| `affine-tip` | settles 22.61 s | 124.75 N m |"),
+    )),
     Measured("benchmarks/nmpc.md", "differ by at most 0.046 rad in the angles (`int tau^2 dt`"
                                    " 1.2859 against 1.2798)",
              "differ by at most 0.046 rad in the angles"),
