@@ -5,6 +5,7 @@
   ``tip_x, tip_y`` [m]; its update function is the generated forward dynamics.
 - :func:`closed_loop`: eq. (1) under one of the generated laws (IDA-PBC (21), PD, FL), with
   the target ``q_d`` as input and ``tau`` among the outputs.
+- both with ``model_name=``: a member of the family of models (issue 21), ``n`` angles.
 - :func:`linearize`: the plant linearised at ``(q, dq, tau)`` as a ``control.StateSpace``
   from the generated Jacobians (exact, no finite differences), signals named;
 - :func:`response`: ``control.input_output_response`` with the settings this stiff loop
@@ -40,18 +41,20 @@ def _params(params: PhysicalParams | None) -> PhysicalParams:
     return PhysicalParams() if params is None else params
 
 
-def _states() -> list[str]:
-    return list(model().state)
+def _states(system: str | None = None) -> list[str]:
+    return list(model(system).state)
 
 
-def plant(params: PhysicalParams | None = None, name: str = "sip") -> ct.NonlinearIOSystem:
-    """Eq. (1) as a nonlinear I/O system: input ``tau``, the four states, outputs the states
-    and the tip position (the generated forward dynamics and tip, ``sip_forward_dynamics``,
-    ``sip_tip``)."""
+def plant(params: PhysicalParams | None = None, name: str = "sip", model_name: str | None = None
+          ) -> ct.NonlinearIOSystem:
+    """Eq. (1) as a nonlinear I/O system: input ``tau``, the states, outputs the states and the
+    tip position (the generated forward dynamics and tip, ``sip_forward_dynamics``,
+    ``sip_tip``); ``model_name``: a member of the family (issue 21, ``n`` angles)."""
+    info = model(model_name)
     pv = _params(params).vector()
-    dyn = BufferedCall(model().function("forward_dynamics"))
-    tip = BufferedCall(model().function("tip"))
-    nq = model().n_q
+    dyn = BufferedCall(info.function("forward_dynamics"))
+    tip = BufferedCall(info.function("tip"))
+    nq = info.n_q
 
     def update(_t, x, u, _p):
         return dyn(x, u[0], pv)[1].copy()
@@ -59,23 +62,27 @@ def plant(params: PhysicalParams | None = None, name: str = "sip") -> ct.Nonline
     def output(_t, x, _u, _p):
         return np.r_[x, tip(x[:nq], pv)[0]]
 
-    return ct.nlsys(update, output, inputs=list(model().input_names), states=_states(),
-                    outputs=[*_states(), *TIP], name=name)
+    return ct.nlsys(update, output, inputs=list(info.input_names), states=_states(model_name),
+                    outputs=[*_states(model_name), *TIP], name=name)
 
 
 def closed_loop(controller: str = "ida-pbc", gains: Sequence[float] | Mapping[str, float] | None = None,
-                params: PhysicalParams | None = None, name: str | None = None) -> ct.NonlinearIOSystem:
+                params: PhysicalParams | None = None, name: str | None = None,
+                model_name: str | None = None) -> ct.NonlinearIOSystem:
     """Eq. (1) under a generated control law (``closed_loop_<c>``), as an I/O system with
-    inputs ``q_d0, q_d1`` (the target, rad), the four states, and outputs the states, ``tau``
+    inputs ``q_d0, q_d1, ...`` (the target, rad), the states, and outputs the states, ``tau``
     and the tip position. ``gains`` in the generated order or by name (``{"K_P": 30}``);
     default: the paper's for the plant's stiffness, by the catalogue's rule as for
-    ``sipctl.simulate`` (Table I's ``k = 2`` row from ``k = 2`` on)."""
+    ``sipctl.simulate`` (Table I's ``k = 2`` row from ``k = 2`` on). ``model_name``: a member of
+    the family (issue 21) under its own controller of that name."""
+    info = model(model_name)
     plant_params = _params(params)
-    ctrl = make_controller(controller, dict(gains) if isinstance(gains, Mapping) else gains, plant_params)
+    ctrl = make_controller(controller, dict(gains) if isinstance(gains, Mapping) else gains, plant_params,
+                           model=info if info.member else None)
     pv, gv = plant_params.vector(), ctrl.gains.vector()
     loop = BufferedCall(ctrl.function("closed_loop"))
-    tip = BufferedCall(model().function("tip"))
-    nq = model().n_q
+    tip = BufferedCall(info.function("tip"))
+    nq = info.n_q
 
     def update(_t, x, u, _p):
         return loop(x, u, pv, gv)[0].copy()
@@ -84,8 +91,9 @@ def closed_loop(controller: str = "ida-pbc", gains: Sequence[float] | Mapping[st
         xdot, tau, _ = loop(x, u, pv, gv)
         return np.r_[x, tau, tip(x[:nq], pv)[0]]
 
-    return ct.nlsys(update, output, inputs=[f"q_d{i}" for i in range(nq)], states=_states(),
-                    outputs=[*_states(), *model().input_names, *TIP], name=name or f"sip_{ctrl.name}")
+    return ct.nlsys(update, output, inputs=[f"q_d{i}" for i in range(nq)], states=_states(model_name),
+                    outputs=[*_states(model_name), *info.input_names, *TIP],
+                    name=name or f"sip_{ctrl.name}")
 
 
 def linearize(params: PhysicalParams | None = None, q: Sequence[float] = (0.0, 0.0),

@@ -135,3 +135,17 @@ def test_response_settles_the_stiff_loop_as_sipctl_does():
     assert np.max(np.abs(sc.response(sys, T, x0).states[:, -1] - ref)) < 1e-8
     default = ct.input_output_response(sys, T, np.zeros((2, len(T))), x0)
     assert np.max(np.abs(default.states[:, -1] - ref)) > 1e-2  # why response() exists
+
+
+def test_a_member_of_the_family_as_python_control_systems():
+    """``model_name=`` (issue 21): pcc-tip's plant and its own IDA-PBC closed loop, with one angle,
+    driven by python-control with the stiff settings, end where sipctl.simulate ends."""
+    loop = sc.closed_loop("ida-pbc", params=PhysicalParams(), model_name="pcc-tip")
+    assert loop.ninputs == 1 and loop.state_labels == ["theta0", "dtheta0"]
+    traj = sipctl.simulate(model="pcc-tip", controller="ida-pbc", q0=(0.4,), t_final=1.0, rtol=1e-10,
+                           atol=1e-10)
+    resp = sc.response(loop, traj.t, [0.4, 0.0], U=np.zeros((1, len(traj.t))))
+    assert np.max(np.abs(resp.states.T - traj.x)) < 1e-6
+    assert np.allclose(resp.outputs[2], traj.tau, rtol=1e-5, atol=1e-5)  # tau, the third output
+    open_loop = sc.plant(model_name="quadratic-tip")
+    assert open_loop.nstates == 6 and open_loop.input_labels == ["tau"]
