@@ -57,12 +57,38 @@ def main() -> int:
         start = ", ".join(f"{v:g}" for v in q0)
         lines.append(f"| `{name}`, `({start})` | " + " | ".join(cells) + " |")
     rows = figure()
+    methods = integrators()
     compared = ["", "IDA-PBC from theta0 = 0.5 (the other angles 0, at rest), 40 s "
                 "(`benchmarks/family.png`):", "",
                 "| model | settles | peak torque |", "|---|---|---|", *rows]
-    OUT.write_text("\n".join(lines + timing + compared) + "\n")
+    OUT.write_text("\n".join(lines + timing + compared + methods) + "\n")
     print(f"wrote {OUT} and {FIGURE}")
     return 0
+
+
+def integrators() -> list[str]:
+    """SciPy's Radau, LSODA and BDF at the default tolerance (rtol = atol = 1e-6) on each member's
+    runs over 10 s (0.2 s for quadratic-tip's open loop): wall time and the largest state error
+    against Radau at 1e-11, as table rows."""
+    import numpy as np
+
+    out = ["", "SciPy's integrators at rtol = atol = 1e-6 over 10 s: wall time (s) / largest state error "
+           "against scipy-radau at 1e-11:", "",
+           "| member | controller | scipy-radau | scipy-lsoda | scipy-bdf |", "|---|---|---|---|---|"]
+    for name, q0 in (*RUNS[:3], ("quadratic-tip", (0.3, -0.2, 0.1))):
+        for ctrl in (CONTROLLERS if name != "quadratic-tip" else ("none",)):
+            horizon = 0.2 if name == "quadratic-tip" else 10.0
+            kw = {"model": name, "controller": ctrl, "q0": q0, "t_final": horizon}
+            ref = sipctl.simulate(**kw, integrator="scipy-radau", rtol=1e-11, atol=1e-11)
+            cells = []
+            for method in ("scipy-radau", "scipy-lsoda", "scipy-bdf"):
+                t0 = time.perf_counter()
+                traj = sipctl.simulate(**kw, integrator=method)
+                wall = time.perf_counter() - t0
+                n = min(len(traj.x), len(ref.x))
+                cells.append(f"{wall:.2f} / {np.max(np.abs(traj.x[:n] - ref.x[:n])):.1e}")
+            out.append(f"| {name} | {ctrl} | " + " | ".join(cells) + " |")
+    return out
 
 
 def figure() -> list[str]:

@@ -280,6 +280,8 @@ MEASURED = [
         ("and 2.71 s (`quadratic-uniform`)", "| `quadratic-uniform` | settles 2.71 s |"),
         ("rings at about 5 Hz and settles 5.71 s", "| `pcc-tip` | settles 5.71 s |"),
         ("124.75 N m, for all", "| `affine-tip` | settles 22.61 s | 124.75 N m |"),
+        ("`| pcc-tip | ida-pbc | 1.02 / 2.2e-06 | 0.13 / 1.3e-03 |`",
+         "| pcc-tip | ida-pbc | 1.02 / 2.2e-06 | 0.13 / 1.3e-03 |"),
     )),
     Measured("benchmarks/nmpc.md", "differ by at most 0.046 rad in the angles (`int tau^2 dt`"
                                    " 1.2859 against 1.2798)",
