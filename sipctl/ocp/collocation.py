@@ -30,7 +30,9 @@ objective (``mesh``).
 from __future__ import annotations
 
 import math
+import threading
 import time
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -124,28 +126,56 @@ def _warm(kind: str, params: PhysicalParams, x0: np.ndarray, q_d,
     return _interp(t, tr.t, tr.x), np.interp(t[:-1], tr.t, tr.tau)
 
 
-def _solve(params: PhysicalParams, x0: np.ndarray, xT: np.ndarray, T: float, n: int, tau_max: float,
-           objective: str, guess: tuple[np.ndarray, np.ndarray], bounds: np.ndarray,
-           max_iter: int, tol: float, transcription: str = "collocation", substeps: int = 1) -> dict:
-    """One NLP on ``n`` intervals of held torque (module docstring): ``collocation`` (Radau
-    IIA, exact Hessian) or ``shooting`` (CVODES, limited-memory Hessian)."""
+_LOCAL = threading.local()  # the NLPs of each thread: a CasADi solver is not safe to share
+PROBLEMS_PER_THREAD = 16  # the most recently used NLPs each thread keeps
+
+
+@dataclass
+class _Problem:
+    """One NLP of :func:`_solve`, built once per size and thread: its Opti, variables and
+    parameters (the start, the target and the torque limit, set for each solve)."""
+
+    opti: ca.Opti
+    X: ca.MX
+    U: ca.MX
+    x0: ca.MX
+    xT: ca.MX
+    tau_max: ca.MX | None
+    T_var: ca.MX | None
+    XS: ca.MX | None
+    XC: ca.MX | None
+    S: ca.MX | None
+
+
+def _problem(pv: tuple[float, ...], nx: int, T: float, n: int, limited: bool, objective: str,
+             bounds: tuple[float, ...], max_iter: int, tol: float, transcription: str,
+             substeps: int) -> _Problem:
+    """The NLP of :func:`_solve` for this size and these settings, built at its first use in
+    this thread (CasADi's solvers shared between threads crash; ``stats()`` is per solver) and
+    kept for the next solves of the same size; the start, target and limit are its parameters."""
+    key = (pv, nx, T, n, limited, objective, bounds, max_iter, tol, transcription, substeps)
+    problems = getattr(_LOCAL, "problems", None)
+    if problems is None:
+        problems = _LOCAL.problems = OrderedDict()
+    if key in problems:
+        problems.move_to_end(key)
+        return problems[key]
     fwd, _ = dynamics()
-    nx = len(x0)
-    pv = params.without_limit().vector()  # the bound is the NLP's
+    pv_dm = ca.DM(pv)
     opti = ca.Opti()
     X, U = opti.variable(nx, n + 1), opti.variable(1, n)
+    x0, xT = opti.parameter(nx), opti.parameter(nx)
+    T_var = XS = XC = S = tau_max = None
     if objective == "time":
         T_var = opti.variable()
         opti.subject_to(opti.bounded(1e-3, T_var, 10 * T))
-        opti.set_initial(T_var, T)
         duration = T_var
     else:
         duration = T
     h = duration / n
     x, p = ca.SX.sym("x", nx), ca.SX.sym("p", 2)  # p = [tau, T]: the dynamics in time t / T
-    scaled = p[1] * fwd(x, p[0], pv)[1]
+    scaled = p[1] * fwd(x, p[0], pv_dm)[1]
     P = ca.vertcat(U, ca.repmat(duration, 1, n))
-    Xg, Ug = guess
     if transcription == "collocation":
         m = substeps
         ns = n * m  # Radau IIA steps: ``substeps`` per interval of held torque
@@ -160,11 +190,6 @@ def _solve(params: PhysicalParams, x0: np.ndarray, xT: np.ndarray, T: float, n: 
         spread = ca.DM(np.kron(np.eye(ns), np.ones((1, 3))))
         opti.subject_to(ca.vec(XC - XS[:, :ns] @ spread - F @ blocks / ns) == 0)
         opti.subject_to(ca.vec(XS[:, 1:] - XC[:, 2::3]) == 0)
-        tg = np.linspace(0, 1, n + 1)
-        tc = ((np.arange(ns)[:, None] + RADAU_C[None, :]) / ns).ravel()
-        opti.set_initial(XC, _interp(tc, tg, Xg).T)
-        if m > 1:
-            opti.set_initial(XS, _interp(np.linspace(0, 1, ns + 1), tg, Xg).T)
         for i, b in enumerate(bounds):
             if math.isfinite(b):
                 opti.subject_to(opti.bounded(-b, XC[i, :], b))
@@ -180,7 +205,8 @@ def _solve(params: PhysicalParams, x0: np.ndarray, xT: np.ndarray, T: float, n: 
         options = {"ipopt.hessian_approximation": "limited-memory"}
     opti.subject_to(X[:, 0] == x0)
     opti.subject_to(X[:, n] == xT)
-    if math.isfinite(tau_max):
+    if limited:
+        tau_max = opti.parameter()
         opti.subject_to(opti.bounded(-tau_max, U, tau_max))
     for i, b in enumerate(bounds):
         if math.isfinite(b):
@@ -193,13 +219,47 @@ def _solve(params: PhysicalParams, x0: np.ndarray, xT: np.ndarray, T: float, n: 
         opti.subject_to(S >= U)
         opti.subject_to(S >= -U)
         opti.minimize(h * ca.sum2(S))
-        opti.set_initial(S, np.abs(Ug)[None, :])
     else:
         opti.minimize(T_var)
-    opti.set_initial(X, Xg.T)
-    opti.set_initial(U, Ug[None, :])
     opti.solver("ipopt", {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
                           "ipopt.max_iter": max_iter, "ipopt.tol": tol, **options})
+    problems[key] = _Problem(opti, X, U, x0, xT, tau_max, T_var, XS, XC, S)
+    while len(problems) > PROBLEMS_PER_THREAD:
+        problems.popitem(last=False)
+    return problems[key]
+
+
+def _solve(params: PhysicalParams, x0: np.ndarray, xT: np.ndarray, T: float, n: int, tau_max: float,
+           objective: str, guess: tuple[np.ndarray, np.ndarray], bounds: np.ndarray,
+           max_iter: int, tol: float, transcription: str = "collocation", substeps: int = 1) -> dict:
+    """One NLP on ``n`` intervals of held torque (module docstring): ``collocation`` (Radau
+    IIA, exact Hessian) or ``shooting`` (CVODES, limited-memory Hessian); the problem of this
+    size is built once per thread (:func:`_problem`) and solved again from each start."""
+    nx = len(x0)
+    pv = tuple(float(v) for v in params.without_limit().vector())  # the bound is the NLP's
+    pb = _problem(pv, nx, float(T), n, math.isfinite(tau_max), objective,
+                  tuple(float(b) for b in bounds), max_iter, tol, transcription, substeps)
+    opti, X, U = pb.opti, pb.X, pb.U
+    opti.set_value(pb.x0, x0)
+    opti.set_value(pb.xT, xT)
+    if pb.tau_max is not None:
+        opti.set_value(pb.tau_max, tau_max)
+    # every variable's initial value, each solve: none is left from the previous solve
+    Xg, Ug = guess
+    if pb.T_var is not None:
+        opti.set_initial(pb.T_var, T)
+    if transcription == "collocation":
+        m = substeps
+        ns = n * m
+        tg = np.linspace(0, 1, n + 1)
+        tc = ((np.arange(ns)[:, None] + RADAU_C[None, :]) / ns).ravel()
+        opti.set_initial(pb.XC, _interp(tc, tg, Xg).T)
+        if m > 1:
+            opti.set_initial(pb.XS, _interp(np.linspace(0, 1, ns + 1), tg, Xg).T)
+    if pb.S is not None:
+        opti.set_initial(pb.S, np.abs(Ug)[None, :])
+    opti.set_initial(X, Xg.T)
+    opti.set_initial(U, Ug[None, :])
     start = time.perf_counter()
     try:
         sol = opti.solve()
@@ -209,7 +269,7 @@ def _solve(params: PhysicalParams, x0: np.ndarray, xT: np.ndarray, T: float, n: 
     wall = time.perf_counter() - start
     stats = opti.stats()
     its = stats.get("iterations", {})
-    T_opt = float(value(T_var)) if objective == "time" else T
+    T_opt = float(value(pb.T_var)) if objective == "time" else T
     u_opt = np.atleast_1d(np.array(value(U), dtype=float).ravel())
     u_opt = np.clip(u_opt, -tau_max, tau_max)  # IPOPT may relax a bound by ~1e-8
     return {"X": np.array(value(X), dtype=float).T.reshape(n + 1, nx), "U": u_opt, "T": T_opt,

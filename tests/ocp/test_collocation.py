@@ -104,3 +104,45 @@ def test_too_few_intervals_and_the_iterations_counted():
         sipctl.optimal(q0=START, t_final=1.0, intervals=3)
     res = sipctl.optimal(q0=(0.3, -0.3), t_final=1.0, intervals=4, refine=False, shooting=False)
     assert 0 <= res.iterations < 3000
+
+
+def test_one_problem_per_size_and_thread_solves_each_start_as_a_fresh_build(monkeypatch):
+    """The collocation NLP of one size is built once per thread and solved again with the start,
+    the target and the torque limit as its parameters: the second problem's optimum is the one
+    a fresh build finds, and another thread builds its own (CasADi's solvers shared between
+    threads crash the process)."""
+    import threading
+
+    from sipctl.ocp import collocation
+
+    def solve(q0, q_d, tau_max):
+        return sipctl.optimal(q0=q0, q_d=q_d, tau_max=tau_max, t_final=1.5, intervals=5, refine=False,
+                              shooting=False)
+
+    second = ((0.4, -0.2), (0.03021683864, -0.05996890607), 1.2)  # a target that can be held
+    monkeypatch.setattr(collocation, "_LOCAL", threading.local())
+    first = solve((0.3, -0.3), (0.0, 0.0), 1.5)
+    reused = solve(*second)
+    mine = collocation._LOCAL.problems
+    assert len(mine) == 1 and first.success and reused.success
+    assert abs(first.effort - reused.effort) > 1e-3 and np.max(np.abs(reused.u)) > 1.19  # its limit active
+    monkeypatch.setattr(collocation, "_LOCAL", threading.local())
+    fresh = solve(*second)
+    np.testing.assert_allclose(reused.u, fresh.u, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(reused.x, fresh.x, rtol=0, atol=1e-9)
+    assert reused.effort == pytest.approx(fresh.effort, rel=1e-10)
+    theirs = {}
+
+    def work():
+        theirs["res"] = solve(*second)
+        theirs["problems"] = collocation._LOCAL.problems
+
+    monkeypatch.setattr(collocation, "_LOCAL", threading.local())
+    collocation._LOCAL.problems = mine
+    t = threading.Thread(target=work)
+    t.start()
+    t.join()
+    assert theirs["problems"] is not mine and len(mine) == 1
+    assert set(theirs["problems"]) == set(mine)  # the same size, a problem of its own
+    assert next(iter(theirs["problems"].values())) is not next(iter(mine.values()))
+    np.testing.assert_allclose(theirs["res"].u, fresh.u, rtol=0, atol=1e-9)
