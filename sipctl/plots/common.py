@@ -36,7 +36,27 @@ def save(fig: Figure, path: str | Path) -> Path:
     """Write ``fig`` to ``path`` (format from the suffix), atomically."""
     path = check_writable(path)
     fmt = path.suffix.lstrip(".").lower() or "png"
-    return atomic_write(path, lambda tmp: fig.savefig(tmp, format=fmt))
+    return atomic_write(path, lambda tmp: _savefig(fig, tmp, fmt))
+
+
+def _savefig(fig: Figure, tmp, fmt: str) -> None:
+    """``fig.savefig``, drawn once: with a layout engine, ``savefig`` draws the whole figure a
+    first time (not rendered) only to run the layout, then again. A PNG is drawn on the Agg
+    canvas the layout measures with, so the layout is run here, on that canvas, and the figure
+    saved without the engine (the same pixels), which is then given back."""
+    engine = fig.get_layout_engine()
+    if engine is None or fmt != "png":
+        fig.savefig(tmp, format=fmt)
+        return
+    try:
+        engine.execute(fig)
+    except ValueError:  # as Figure.draw: a layout that cannot be made leaves the figure as it is
+        pass
+    fig.set_layout_engine(None)
+    try:
+        fig.savefig(tmp, format=fmt)
+    finally:
+        fig.set_layout_engine(engine)
 
 
 def math_label(text: str) -> str:
@@ -111,7 +131,7 @@ def pixel_cells(fig: Figure, ax: Axes, shape: tuple[int, int]) -> None:
     each cell is then the same number of pixels wide and high (at the figure's dpi); axes to its
     right (a colourbar) move along and take its height. Cells of 5
     and 6 pixels in turn (100 cells on 560 pixels) make a band of single cells a checkerboard."""
-    fig.canvas.draw()
+    fig.draw_without_rendering()  # the layout, and every artist placed, without the pixels
     box = ax.get_window_extent().frozen()  # a copy: the live box follows set_position
     cx, cy = int(box.width // shape[0]), int(box.height // shape[1])
     if cx < 1 or cy < 1:  # more cells than pixels: nothing to align

@@ -349,3 +349,29 @@ def test_fig3_zooms_on_the_table1_star_that_sits_on_the_boundary():
     asymptote = ins.transData.transform((smap.k_min, 25.0))
     assert star[0] - asymptote[0] > 30  # pixels between them (on the main axes: 3)
     assert ins.get_window_extent().width > 150
+
+
+def test_a_saved_png_is_drawn_once_with_the_pixels_of_savefig(tmp_path, table1_2, monkeypatch):
+    """``plots.save`` lays a figure out once and draws its PNG once (``savefig`` with a layout
+    engine drew the whole figure twice, the first time only to lay it out): the same bytes as
+    ``savefig``'s, and the figure keeps its layout engine (a second save lays it out again)."""
+    from matplotlib.figure import Figure
+
+    def figure():
+        return plots.trajectory_figure(table1_2, "time", LONG_TITLE)
+
+    by_savefig = figure()
+    by_savefig.savefig(tmp_path / "savefig.png")
+    by_savefig.set_size_inches(6.0, 4.0)  # laid out anew for its new size
+    by_savefig.savefig(tmp_path / "savefig_small.png")
+    draws = []
+    real = Figure.draw
+    monkeypatch.setattr(Figure, "draw", lambda self, renderer: draws.append(1) or real(self, renderer))
+    fig = figure()
+    engine = fig.get_layout_engine()
+    plots.save(fig, tmp_path / "save.png")
+    assert len(draws) == 1 and fig.get_layout_engine() is engine
+    assert (tmp_path / "save.png").read_bytes() == (tmp_path / "savefig.png").read_bytes()
+    fig.set_size_inches(6.0, 4.0)
+    plots.save(fig, tmp_path / "small.png")
+    assert (tmp_path / "small.png").read_bytes() == (tmp_path / "savefig_small.png").read_bytes()
