@@ -46,3 +46,40 @@ from sipctl.cli.commands import main
 sys.exit(main(["reproduce", "--out", {str(out)!r}, "--t-final", "2", "--study", "none"]))
 """
     return python(code, timeout=240), out
+
+
+
+_DASK: dict = {}  # the running cluster of ``dask_cluster``, while the tests that run next use it
+
+
+@pytest.fixture
+def dask_cluster():
+    """The address of a local Dask cluster (two worker processes, one thread each) for the tests
+    that only submit work to it, shared by such tests that run one after the other (their
+    ``xdist_group("dask")`` keeps them together on one xdist worker: one cluster for them all).
+    It is started before the test that first asks for it changes ``sys.path``, and closed after
+    the last of a run of them (:func:`pytest_runtest_teardown`): an idle cluster takes about a
+    tenth of a core. The tests that kill workers or the scheduler start real processes of their
+    own (``tests/sweeps/test_cluster.py``)."""
+    if "cluster" not in _DASK:
+        distributed = pytest.importorskip("distributed")
+        # a free port for its HTTP routes: with dashboard_address=None they take 8787, and a second
+        # cluster at the same time (another test, another user's) warns that the port is in use
+        _DASK["cluster"] = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                                    dashboard_address="127.0.0.1:0")
+    return _DASK["cluster"].scheduler_address
+
+
+def _close_dask() -> None:
+    cluster = _DASK.pop("cluster", None)
+    if cluster is not None:
+        cluster.close()
+
+
+def pytest_runtest_teardown(item: pytest.Item, nextitem: pytest.Item | None) -> None:
+    if nextitem is None or "dask_cluster" not in getattr(nextitem, "fixturenames", ()):
+        _close_dask()
+
+
+def pytest_sessionfinish(session: pytest.Session) -> None:
+    _close_dask()  # an interrupted session too

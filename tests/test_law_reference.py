@@ -83,47 +83,37 @@ def test_bad_references_are_one_line_errors(law_file, tmp_path):
                               str(tmp_path / "x")), "not a sipctl.Law")
 
 
-@pytest.fixture(scope="module")
-def local_cluster():
-    """A local Dask cluster of two worker processes (started before any test changes sys.path)."""
-    distributed = pytest.importorskip("distributed")
-    # a free port for its HTTP routes: with dashboard_address=None they take 8787
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address="127.0.0.1:0") as cluster:
-        yield cluster.scheduler_address
-
-
 @pytest.mark.xdist_group("dask")  # the Dask tests on one xdist worker, one at a time
-def test_dask_workers_load_a_law_from_its_file_and_run_it_as_here(law_file, local_cluster, tmp_path):
+def test_dask_workers_load_a_law_from_its_file_and_run_it_as_here(law_file, dask_cluster, tmp_path):
     """Before: "dask workers have only the built-in controllers" (exit 2)."""
     basin = ("sweep", "basin", "--controller", f"{law_file}:LAW", "--grid", "3", "2", "--t-final", "2")
     cli(*basin, "--out", tmp_path / "here.npz")
-    there = cli(*basin, "--out", tmp_path / "there.npz", "--dask", local_cluster)
+    there = cli(*basin, "--out", tmp_path / "there.npz", "--dask", dask_cluster)
     assert there.returncode == 0, there.stderr
     here, remote = (np.load(tmp_path / f"{name}.npz") for name in ("here", "there"))
     assert np.all(remote["status"] == 1)
     np.testing.assert_allclose(remote["final_error"], here["final_error"], rtol=0, atol=1e-12)
     delay = ("sweep", "delay", "--controllers", f"{law_file}:LAW", "pd", "--q0", "0.785 -0.785", "--d-max",
              "0.01", "--resolution", "0.005", "--t-final", "2", "--json")  # one start: two jobs
-    remote_delay = json_of(cli(*delay, "--dask", local_cluster))
+    remote_delay = json_of(cli(*delay, "--dask", dask_cluster))
     assert remote_delay["by_controller"] == json_of(cli(*delay))["by_controller"]
 
 
 @pytest.mark.xdist_group("dask")
-def test_a_law_the_workers_cannot_load_is_one_line_and_one_made_in_python_is_refused(local_cluster, tmp_path,
+def test_a_law_the_workers_cannot_load_is_one_line_and_one_made_in_python_is_refused(dask_cluster, tmp_path,
                                                                                        monkeypatch):
     (tmp_path / "here_only_laws.py").write_text(LAW_FILE.replace('"file_pd"', '"here_only_pd"'))
     monkeypatch.syspath_prepend(str(tmp_path))  # here, not on the workers (started before)
     sys.modules.pop("here_only_laws", None)
     # -q: no line of the first compile of this law here (a fresh cache)
     proc = cli("-q", "sweep", "basin", "--controller", "here_only_laws:LAW", "--grid", "2", "1", "--t-final",
-               "1", "--dask", local_cluster)
+               "1", "--dask", dask_cluster)
     assert_one_line_error(proc, "on Dask worker tcp://")
     assert "ModuleNotFoundError: No module named 'here_only_laws'" in proc.stderr
     law = sipctl.Law("python_pd", ("K", "D"), lambda q, dq, q_d, g, m: -g["K"] * q[0] - g["D"] * dq[0],
                      defaults=(3.0, 0.5))
     with pytest.raises(sipctl.errors.ParameterError, match="FILE.py:NAME or module:NAME, not as a Python "):
-        sipctl.sweep_basin(controller=law, grid=(2, 1), t_final=1, dask=local_cluster)
+        sipctl.sweep_basin(controller=law, grid=(2, 1), t_final=1, dask=dask_cluster)
 
 
 def test_optimal_warm_starts_from_a_law_s_run(law_file):

@@ -118,15 +118,10 @@ def test_a_delay_study_resumes_its_file(tmp_path):
 
 
 @pytest.mark.xdist_group("dask")  # the Dask tests on one xdist worker, one at a time
-def test_the_sampled_studies_on_a_local_dask_cluster():
-    distributed = pytest.importorskip("distributed")
+def test_the_sampled_studies_on_a_local_dask_cluster(dask_cluster):
     kwargs = dict(starts=[(START, "a")], d_max=0.01, resolution=0.005, **QUICK)
     here = sampled.delay_margin(["pd", "lqr"], P, **kwargs)
-    # a free port for its HTTP routes: with dashboard_address=None they take 8787, and a second
-    # cluster at the same time (another test, another user's) warns that the port is in use
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address="127.0.0.1:0") as cluster:
-        there = sampled.delay_margin(["pd", "lqr"], P, dask=cluster.scheduler_address, **kwargs)
+    there = sampled.delay_margin(["pd", "lqr"], P, dask=dask_cluster, **kwargs)
     np.testing.assert_array_equal(there.tried, here.tried)
     np.testing.assert_array_equal(there.final_error, here.final_error)
 

@@ -122,21 +122,15 @@ def test_mismatched_plant_changes_the_run_and_matching_model_does_not():
 
 
 @pytest.mark.xdist_group("dask")  # the Dask tests on one xdist worker, one at a time
-def test_basin_on_a_local_dask_cluster_equals_the_local_run(monkeypatch):
-    distributed = pytest.importorskip("distributed")
+def test_basin_on_a_local_dask_cluster_equals_the_local_run(monkeypatch, dask_cluster):
     monkeypatch.setattr(sipctl.sweeps.cluster, "DASK_CHUNK", 5)  # 12 runs: three tasks
     kwargs = dict(grid=(4, 3), th0_range=(-1, 1), th1_range=(-2, 2), t_final=2.0)
     local = sweeps.basin(controller("pd"), P, **kwargs)
     limited = PhysicalParams(tau_max=0.5)  # the workers run the plant's actuator limit too
     local_limited = sweeps.basin(controller("pd"), limited, **kwargs)
-    # a free port for its HTTP routes: with dashboard_address=None they take 8787, and a second
-    # cluster at the same time (another test, another user's) warns that the port is in use
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address="127.0.0.1:0") as cluster:
-        remote = sweeps.basin(controller("pd"), P, dask=cluster.scheduler_address, **kwargs)
-        remote_limited = sweeps.basin(controller("pd"), limited, dask=cluster.scheduler_address, **kwargs)
-        remote_budget = budget(["pd", "lqr"], P, tau_max=[0.5, 5.0], dask=cluster.scheduler_address,
-                               **kwargs)
+    remote = sweeps.basin(controller("pd"), P, dask=dask_cluster, **kwargs)
+    remote_limited = sweeps.basin(controller("pd"), limited, dask=dask_cluster, **kwargs)
+    remote_budget = budget(["pd", "lqr"], P, tau_max=[0.5, 5.0], dask=dask_cluster, **kwargs)
     local_budget = budget(["pd", "lqr"], P, tau_max=[0.5, 5.0], **kwargs)
     np.testing.assert_allclose(remote_budget.final_error, local_budget.final_error, rtol=0, atol=1e-12)
     np.testing.assert_allclose(remote_budget.final_error[0, 0], local_limited.final_error, rtol=0, atol=1e-12)
