@@ -127,7 +127,10 @@ def _warm(kind: str, params: PhysicalParams, x0: np.ndarray, q_d,
 
 
 _LOCAL = threading.local()  # the NLPs of each thread: a CasADi solver is not safe to share
-PROBLEMS_PER_THREAD = 16  # the most recently used NLPs each thread keeps
+# The NLPs each thread keeps, the most recently used: at most this many steps (intervals times
+# substeps) in all, the one in use always. A step holds about 2.4 MB (measured: 50 intervals of
+# 4 substeps, 530 MB; 100 of 4, 950 MB), so a thread keeps about as much as its largest solve needs.
+PROBLEM_STEPS_PER_THREAD = 400
 
 
 @dataclass
@@ -145,6 +148,7 @@ class _Problem:
     XS: ca.MX | None
     XC: ca.MX | None
     S: ca.MX | None
+    steps: int  # its Radau steps (collocation) or shooting intervals: what it holds in memory
 
 
 def _problem(pv: tuple[float, ...], nx: int, T: float, n: int, limited: bool, objective: str,
@@ -152,7 +156,8 @@ def _problem(pv: tuple[float, ...], nx: int, T: float, n: int, limited: bool, ob
              substeps: int) -> _Problem:
     """The NLP of :func:`_solve` for this size and these settings, built at its first use in
     this thread (CasADi's solvers shared between threads crash; ``stats()`` is per solver) and
-    kept for the next solves of the same size; the start, target and limit are its parameters."""
+    kept for the next solves of the same size (:data:`PROBLEM_STEPS_PER_THREAD`); the start,
+    target and limit are its parameters."""
     key = (pv, nx, T, n, limited, objective, bounds, max_iter, tol, transcription, substeps)
     problems = getattr(_LOCAL, "problems", None)
     if problems is None:
@@ -160,6 +165,9 @@ def _problem(pv: tuple[float, ...], nx: int, T: float, n: int, limited: bool, ob
     if key in problems:
         problems.move_to_end(key)
         return problems[key]
+    steps = n * substeps if transcription == "collocation" else n
+    while problems and sum(pb.steps for pb in problems.values()) + steps > PROBLEM_STEPS_PER_THREAD:
+        problems.popitem(last=False)  # freed before the new one is built
     fwd, _ = dynamics()
     pv_dm = ca.DM(pv)
     opti = ca.Opti()
@@ -223,9 +231,7 @@ def _problem(pv: tuple[float, ...], nx: int, T: float, n: int, limited: bool, ob
         opti.minimize(T_var)
     opti.solver("ipopt", {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
                           "ipopt.max_iter": max_iter, "ipopt.tol": tol, **options})
-    problems[key] = _Problem(opti, X, U, x0, xT, tau_max, T_var, XS, XC, S)
-    while len(problems) > PROBLEMS_PER_THREAD:
-        problems.popitem(last=False)
+    problems[key] = _Problem(opti, X, U, x0, xT, tau_max, T_var, XS, XC, S, steps)
     return problems[key]
 
 

@@ -109,8 +109,8 @@ def test_too_few_intervals_and_the_iterations_counted():
 def test_one_problem_per_size_and_thread_solves_each_start_as_a_fresh_build(monkeypatch):
     """The collocation NLP of one size is built once per thread and solved again with the start,
     the target and the torque limit as its parameters: the second problem's optimum is the one
-    a fresh build finds, and another thread builds its own (CasADi's solvers shared between
-    threads crash the process)."""
+    a fresh build finds, another thread builds its own (CasADi's solvers shared between threads
+    crash the process), and a thread keeps only so many."""
     import threading
 
     from sipctl.ocp import collocation
@@ -146,3 +146,8 @@ def test_one_problem_per_size_and_thread_solves_each_start_as_a_fresh_build(monk
     assert set(theirs["problems"]) == set(mine)  # the same size, a problem of its own
     assert next(iter(theirs["problems"].values())) is not next(iter(mine.values()))
     np.testing.assert_allclose(theirs["res"].u, fresh.u, rtol=0, atol=1e-9)
+    # a thread keeps at most PROBLEM_STEPS_PER_THREAD steps (the NLP at 100 intervals of 4 steps
+    # holds about 1 GB): the least recently used problem is freed before a new one is built
+    monkeypatch.setattr(collocation, "PROBLEM_STEPS_PER_THREAD", 10)  # 5 and 6 intervals: not both
+    sipctl.optimal(q0=(0.3, -0.3), t_final=1.5, intervals=6, refine=False, shooting=False)
+    assert [key[3] for key in collocation._LOCAL.problems] == [6]
