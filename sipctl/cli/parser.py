@@ -231,7 +231,8 @@ def model_help() -> str:
     return (f"the model (default {cat.default_model}, the paper's); a member of the family of models "
             "(issue 21): "
             f"{', '.join(n for n in cat.model_names if n != cat.default_model) or 'none generated'}; "
-            "a member has no controllers yet: its open loop (--controller none) on SciPy's integrators")
+            "a member runs its own ida-pbc, pd, fl or none (the default for a member; the same gain flags) "
+            "on SciPy's integrators")
 
 
 def _model_arg(p: argparse.ArgumentParser, what: str) -> None:
@@ -700,7 +701,8 @@ def build_parser() -> argparse.ArgumentParser:
     _physical(t)
     _ida_pbc_gain_args(t, ("KB", "KV"))
     t.add_argument("--KP", metavar="X", help="also check this K_P")
-    _model_arg(t, "its open-loop threshold k/(m g l) (the analogue of (3)) from its manifest")
+    _model_arg(t, "its open-loop threshold k/(m g l) (the analogue of (3)), its IDA-PBC's exact boundary "
+                  "at q_d = 0 and, with --KP, the eigenvalues of its linearised closed loop")
     t.add_argument("--plot", metavar="PNG", help="draw Fig. 3 at this K_B")
     t.add_argument("--json", action="store_true",
                    help="print one JSON object to stdout: thresholds, the K_P bound and, with --KP, the "

@@ -286,7 +286,8 @@ class Catalogue:
     def find_model(self, name: str | None = None) -> ModelInfo:
         """The model ``name`` (``None``: the default, the paper's ``affine-tip``, with its controllers
         and generated Radau IIA driver); a member of the family from ``generated/<name>/manifest.json``
-        (model functions only, issue 21); :class:`ParameterError` naming the choices otherwise."""
+        (its model functions and its own controllers, issue 21); :class:`ParameterError` naming the
+        choices otherwise."""
         if name is None or name in self.models:
             return self.models[self.default_model if name is None else name]
         if not isinstance(name, str) or name not in generated.member_names():
