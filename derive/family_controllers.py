@@ -210,15 +210,16 @@ def boundary_text(name: str) -> str:
     gb = gain_boundary(name)
     first = ("" if gb.kappa_u is None
              else f"k/(g*l*m) > {sp.sstr(gb.kappa_u)} (= {float(gb.kappa_u):.6g}) and ")
-    return (f"q_d = 0 asymptotically stable iff {first}K_B*K_P > {sp.sstr(gb.kbkp_min)} "
-            "(with beta > 0, K_B > 0, K_V >= 0)")
+    condition = f"{first}K_B*K_P > {sp.sstr(gb.kbkp_min)}"
+    if singular_at_vertical(name):
+        return (f"q_d = 0 is a strict minimum of V_d iff {condition}; no stability claim: B is singular at "
+                "q = 0 (det B(0) = 0), so H_d's kinetic part is not positive definite there and the "
+                "closed loop has no linearisation")
+    return f"q_d = 0 asymptotically stable iff {condition} (with beta > 0, K_B > 0, K_V >= 0)"
 
 
-def paper_gains_stabilise(name: str, gains: tuple[float, float, float], k_value: float) -> bool:
-    """Do the IDA-PBC gains ``(K_B, K_P, K_V)`` make ``q_d = 0`` a strict minimum of ``V_d`` at
-    stiffness ``k_value`` with the paper's ``m, l, g``?"""
-    gb = gain_boundary(name)
-    vals = {m: 1, l: 1, g: sp.Rational(981, 100), k: sp.nsimplify(k_value)}
-    if gb.kappa_u is not None and not float(k_value / 9.81) > float(gb.kappa_u):
-        return False
-    return float(gains[0] * gains[1]) > float(gb.kbkp_min.subs(vals))
+def singular_at_vertical(name: str) -> bool:
+    """Is the member's ``B(0)`` singular (a tip mass with ``n >= 3``: the claim
+    ``inertia_at_vertical`` of derive/family_proofs.py proves ``det B(0) = 0``)?"""
+    mb = family.member(name)
+    return mb.mass == "tip" and mb.order >= 3

@@ -282,7 +282,8 @@ def claim_prop1_kinetic_pde_family(mb: family.Member) -> Claim | None:
     T, T_d = (p.T * Binv * p)[0], (p.T * Binv * p)[0] / K_B  # p^T B^-1 p, p^T B_d^-1 p
     res = fc.left_annihilator(n) * (_grad(T, q) - K_B * _grad(T_d, q))  # B_d B^-1 = K_B I, J_2 = 0
     return _symbolic("prop1_kinetic_pde_family", "(15)-(16)",
-                     f"the kinetic part of (15) vanishes with B_d = K_B B, J_2 = 0, for any B(q), n = {n}",
+                     f"the kinetic part of (15) vanishes with B_d = K_B B, J_2 = 0, for any B(q), n = {n} "
+                     "(by construction: B_d B^-1 = K_B I and B_d^-1 = B^-1/K_B are used, not re-derived)",
                      res)
 
 
@@ -396,14 +397,25 @@ def claim_closed_loop_gain_boundary_family(mb: family.Member) -> Claim:
     if n > 1:  # A^T adj(S_0) A is a positive multiple of det N^T S_0 N: > 0 where N^T S_0 N > 0
         ratio = sp.cancel(slope / (gb.N.T * gb.S0 * gb.N).det())
         res += [sp.Integer(0) if ratio.is_number and ratio > 0 else sp.Integer(1)]
+        # kappa_u: N^T S_0 N / (m g l) = kappa N^T H N + N^T M N with N^T H N > 0 (its leading
+        # minors), so it is positive definite iff kappa exceeds every root of its determinant (all
+        # real: generalised eigenvalues of a symmetric pencil with a definite matrix); kappa_u is
+        # the largest, and a root.
+        R = (gb.N.T * family.open_loop_stiffness(mb) * gb.N).applyfunc(sp.expand)
+        NHN = gb.N.T * Hn * gb.N
+        poly = sp.Poly(sp.expand(R.det()), family.kappa)
+        roots = poly.real_roots()
+        res += [sp.Integer(0) if all(NHN[:i, :i].det() > 0 for i in range(1, n)) else sp.Integer(1),
+                sp.Integer(len(roots) - poly.degree()),
+                sp.Integer(0) if sp.simplify(max(roots, key=float) - gb.kappa_u) == 0 else sp.Integer(1),
+                sp.Integer(0) if poly.eval(gb.kappa_u).equals(0) else sp.Integer(1)]
     if mb.name == family.DEFAULT:  # the paper's model: Fig. 3's boundary of derive/stability.py
         from derive import stability
 
         res.append(sp.simplify(gb.kbkp_min / K_B - stability.gain_boundary().kp_min))
     return Claim("closed_loop_gain_boundary_family", "(22)-(23), Fig. 3",
-                 "linearised closed loop at q_d = 0 is asymptotically stable iff "
-                 f"{fc.boundary_text(mb.name)}; "
-                 "the same S = K_B hess V_d(0), so this is when q_d = 0 is a strict minimum of V_d",
+                 f"{fc.boundary_text(mb.name)}; S = K_B hess V_d(0) is the linearised closed loop's "
+                 "stiffness, so this is also when q_d = 0 is a strict minimum of V_d",
                  "symbolic: S = S_0 + c A A^T, det S affine in c (matrix determinant lemma), "
                  "N^T S_0 N > 0 solved exactly", sp.Matrix(res).applyfunc(sp.simplify))
 

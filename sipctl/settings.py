@@ -353,7 +353,7 @@ def _resolve_member(system: ModelInfo, law, flags: dict, file: dict, scenario_na
                     for key in ("q0", "dq0", "qd"))
     for key, value in (("q0", q0), ("qd", q_d)):
         warn_if_degrees(key, value)
-    if info is not None and info.name != "none" and not merged.get("force"):
+    if info is not None and not merged.get("force"):  # as for the paper's model, none included
         from sipctl.model.equilibrium import check_target
 
         check_target(params, q_d, system)

@@ -226,8 +226,9 @@ def _stability(args: argparse.Namespace) -> int:
         else:
             print(f"closed loop at K_B = {K_B:g}: stable iff K_P > kp_min = {report['kp_min']:.6g}")
         if K_P is not None and report["eigenvalues"] is None:
-            print(f"  K_P = {K_P:g}, K_V = {report['K_V']:g}: {word[report['closed_loop_stable']]} "
-                  "(V_d's minimum; no eigenvalues: see the note)")
+            minimum = "a strict minimum" if report["vd_strict_minimum"] else "no strict minimum"
+            print(f"  K_P = {K_P:g}, K_V = {report['K_V']:g}: V_d has {minimum} at q_d = 0 "
+                  "(no stability claim, no eigenvalues: see the note)")
         elif K_P is not None:
             print(f"  K_P = {K_P:g}, K_V = {report['K_V']:g}: {word[report['closed_loop_stable']]} "
                   f"(eigenvalues of (23): {word[report['closed_loop_stable_eigenvalues']]})")

@@ -83,8 +83,10 @@ def stability_report(params: PhysicalParams, K_B: float | None = None, K_P: floa
                        "(23) at the vertical; the boundary is that of V_d's strict minimum at q_d = 0")
     if K_P is not None:
         out.update({"K_P": K_P, "K_V": K_V, "closed_loop_stable": bool(params.k > k_min and K_P > kp_min)})
-        if singular:
-            out.update({"closed_loop_stable_eigenvalues": None, "eigenvalues": None})
+        if singular:  # the bound is V_d's strict minimum only: no stability claim, no eigenvalues
+            out.update({"closed_loop_stable": None,
+                        "vd_strict_minimum": bool(params.k > k_min and K_P > kp_min),
+                        "closed_loop_stable_eigenvalues": None, "eigenvalues": None})
         else:
             stable, eig = linear_stability(params, (K_B, K_P, K_V), info if member else None)
             out.update({"closed_loop_stable_eigenvalues": stable,

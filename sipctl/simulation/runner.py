@@ -201,9 +201,13 @@ def _check_member(info: ModelInfo, ctrl, method) -> None:
     """A member of the family runs one of its own controllers (``info.controllers``) or a Python
     callable's torque, on an integrator that takes members: the generated Radau IIA driver (and
     the fixed-step ones built on it) is the default model's."""
-    if not info.member:
-        return
     own = getattr(ctrl, "info", None)
+    if not info.member:
+        if own is not None and any(generated.MEMBER_SEP in f for f in own.functions.values()):
+            raise ParameterError(f"controller {own.label} is a member's of the family (its functions "
+                                 f"{next(iter(own.functions.values()))}, ...): run it with that member as "
+                                 "model_info", "controller", "model_info")
+        return
     if getattr(ctrl, "fn", None) is None and not any(own is c for c in info.controllers.values()):
         label = getattr(ctrl, "label", None)
         raise ParameterError(f"controller {label or ctrl!r} is not model {info.name}'s: give one of its own "

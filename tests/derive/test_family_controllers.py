@@ -13,6 +13,7 @@ import zlib
 
 import numpy as np
 import pytest
+import sympy as sp
 
 import sipctl
 from derive import family
@@ -53,13 +54,15 @@ def test_the_generated_ida_pbc_is_the_closed_form_with_a_of_1(name):
     f = load_member(name)["ctrl_ida_pbc"]
     n = member_manifest(name)["models"][name]["order"]
     A, (K_B, K_P, K_V), rng = _A(n), (10.0, 25.0, 1.0), _rng("ida", name)
+    params = PARAMS.copy()
+    params[5] = k = 1.7  # not 1: the k/2 A^T q term is told apart from 0.5 A^T q
     for x in _states(rng, n, 3):
         q_d = rng.uniform(-0.2, 0.2, n)
-        tau, grad = (np.array(v).ravel() for v in f(x, q_d, PARAMS, [K_B, K_P, K_V]))
+        tau, grad = (np.array(v).ravel() for v in f(x, q_d, params, [K_B, K_P, K_V]))
         q, qd = x[:n], x[n:]
-        closed_form = -K_B * K_P * A @ (q - q_d) + 0.5 * A @ q - K_V / K_B * A @ qd
+        closed_form = -K_B * K_P * A @ (q - q_d) + k / 2 * A @ q - K_V / K_B * A @ qd
         assert tau[0] == pytest.approx(closed_form, rel=1e-13)
-        assert np.allclose(grad, np.r_[(-K_B * K_P + 0.5) * A, -K_V / K_B * A], rtol=1e-13, atol=0)
+        assert np.allclose(grad, np.r_[(-K_B * K_P + k / 2) * A, -K_V / K_B * A], rtol=1e-13, atol=0)
 
 
 @pytest.mark.parametrize("ctrl", ["ida_pbc", "pd", "fl"])
@@ -88,8 +91,9 @@ def test_a_closed_loop_is_the_plant_driven_by_its_law_with_the_chain_rule(name, 
     n = member_manifest(name)["models"][name]["order"]
     loop, plant, law = fns[f"closed_loop_{ctrl}"], fns["sip_forward_dynamics"], fns[f"ctrl_{ctrl}"]
     gains = {"ida_pbc": [10.0, 25.0, 1.0], "pd": [3.0, 0.01], "fl": [1.0, 1.0]}[ctrl]
-    q_d = np.zeros(n)
-    for x in _states(_rng("loop", name, ctrl), n, count):
+    rng = _rng("loop", name, ctrl)
+    q_d = rng.uniform(-0.2, 0.2, n)  # not 0: a loop that dropped q_d would differ
+    for x in _states(rng, n, count):
         xdot, tau, J = (np.array(v) for v in loop(x, q_d, PARAMS, gains))
         assert tau.item() == float(law(x, q_d, PARAMS, gains)[0])
         assert np.array_equal(xdot.ravel(), np.array(plant(x, tau.item(), PARAMS)[1]).ravel())
@@ -167,9 +171,10 @@ def test_quadratic_tip_has_no_inertia_along_one_direction_at_the_vertical():
     assert member_manifest("quadratic-uniform")["stability"]["inertia_singular_at_vertical"] is False
     report = sipctl.stability(model="quadratic-tip", KP=25)
     assert report["eigenvalues"] is None and "singular at q = 0" in report["note"]
-    assert report["closed_loop_stable"] is True
+    assert report["closed_loop_stable"] is None and report["vd_strict_minimum"] is True
+    assert "no stability claim" in report["formula"]
     text = cli("stability", "--model", "quadratic-tip", "--KP", "25")
-    assert text.returncode == 0 and "no eigenvalues: see the note" in text.stdout
+    assert text.returncode == 0 and "V_d has a strict minimum at q_d = 0 (no stability claim" in text.stdout
 
 
 def test_every_claim_of_the_report_has_a_verdict_for_every_member():
@@ -200,6 +205,27 @@ def test_a_wrong_law_is_refuted_by_the_family_s_claims(monkeypatch):
     assert not fp.claim_prop2_control_closed_form_family(mb).proved
     assert not fp.claim_prop2_closed_loop_matches_open_loop_family(mb).proved
     assert not fp.claim_closed_loop_gain_boundary_family(mb).proved
+
+
+def test_a_wrong_k_threshold_is_refuted_by_the_boundary_claim(monkeypatch):
+    """The boundary claim checks its kappa_u (the bound on k/(m g l) where N^T S_0 N > 0): a wrong
+    one (1/3 for affine-uniform's 1/20) is refuted."""
+    from dataclasses import replace
+
+    mb = family.member("affine-uniform")
+    right = fc.gain_boundary("affine-uniform")
+    monkeypatch.setattr(fc, "gain_boundary", lambda name: replace(right, kappa_u=sp.Rational(1, 3)))
+    assert not fp.claim_closed_loop_gain_boundary_family(mb).proved
+
+
+def test_a_member_s_controller_on_the_paper_s_model_is_one_parameter_error():
+    from sipctl.model.catalogue import controller, model
+    from sipctl.params import PhysicalParams
+    from sipctl.simulation.runner import simulate
+
+    ctrl = controller("pd", model=model("pcc-tip"))
+    with pytest.raises(ParameterError, match="is a member's of the family"):
+        simulate(ctrl, PhysicalParams(), (0.1, 0.1), t_final=0.5)
 
 
 @pytest.mark.parametrize(("ctrl", "extra"), [("ida-pbc", ()), ("pd", ("--pd-kp", "30", "--pd-kd", "3")),
