@@ -304,15 +304,20 @@ def holding(params: PhysicalParams, q: np.ndarray, info: ModelInfo | None = None
     + G(q)`` (eq. (2) at ``tau = 0``), the part of ``r`` no torque can balance (N m: signed for
     two angles, its norm for more, 0 for one), and that part's gradient in ``q`` (a row
     ``(n_q,)`` for two angles, else ``(n_q - 1, n_q)``). ``info``: a member of the family."""
-    A, perp = _actuated(info)
-    q = np.asarray(q, dtype=float).reshape(-1, 1)
-    r, J = _static_batch(q, np.zeros(1), params.vector()[:, None], info)
-    r, J = r[:, 0], J[0]
-    off, grad = perp @ r, perp @ J
-    tau = float(A @ r / (A @ A))
+    tau, off, grad = _unactuated(params, q, info)
     if off.size == 1:
         return tau, float(off[0]), grad[0]
     return tau, float(np.linalg.norm(off)), grad
+
+
+def _unactuated(params: PhysicalParams, q, info: ModelInfo | None) -> tuple[float, np.ndarray, np.ndarray]:
+    """At rest at ``q``: ``A^T r / |A|^2``, the components of ``r = k H q + G(q)`` along the
+    unactuated directions (``(n_q - 1,)``) and their Jacobian (``(n_q - 1, n_q)``)."""
+    A, perp = _actuated(info)
+    column = np.asarray(q, dtype=float).reshape(-1, 1)
+    r, J = _static_batch(column, np.zeros(1), params.vector()[:, None], info)
+    r, J = r[:, 0], J[0]
+    return float(A @ r / (A @ A)), perp @ r, perp @ J
 
 
 def admissible_target(params: PhysicalParams, q_d, iterations: int = 50,
@@ -320,10 +325,8 @@ def admissible_target(params: PhysicalParams, q_d, iterations: int = 50,
     """A target near ``q_d`` that can be held at rest (its unactuated residual zero): Newton's
     minimum-norm steps onto that set from ``q_d`` (``None`` if they do not get there)."""
     q = np.asarray(q_d, dtype=float).copy()
-    _, perp = _actuated(info)
     for _ in range(iterations):
-        r, J = _static_batch(q.reshape(-1, 1), np.zeros(1), params.vector()[:, None], info)
-        residual, grad = perp @ r[:, 0], perp @ J[0]
+        _, residual, grad = _unactuated(params, q, info)
         if np.linalg.norm(residual) <= TARGET_TOL:
             return q
         if not (np.all(np.isfinite(grad)) and np.any(grad)):
