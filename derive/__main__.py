@@ -34,8 +34,9 @@ def derive_member(name: str, out: Path) -> bool:
         return False
     quadrature = family_quadrature.study(mb)
     folder = out / name
-    manifest = family_codegen.generate(mb, folder, family_proofs.verdicts(mb, claims), quadrature)
-    eq = family_codegen.equilibria(mb, family_codegen.model_functions(mb))
+    fns = family_codegen.model_functions(mb, controllers=True)  # built once: generated, then searched
+    manifest = family_codegen.generate(mb, folder, family_proofs.verdicts(mb, claims), quadrature, fns=fns)
+    eq = family_codegen.equilibria(mb, fns)
     (folder / "derivation_report.md").write_text(family_proofs.member_report(mb, claims, quadrature, eq))
     columns = {}
     for other in family.MEMBERS:

@@ -235,6 +235,19 @@ def inertia_determinant(mb: Member, B: sp.Matrix) -> sp.Expr:
     return m**n * cauchy_binet_sum(J.col_join(a.T), (1, 1, D**2 / 12))
 
 
+@cache
+def inertia_determinant_at_vertical(name: str) -> sp.Expr | None:
+    """``det B(0)`` of the tip member ``name``, exact (:func:`inertia_determinant`'s Cauchy-Binet
+    sum at ``q = 0``, where the backbone integrals are polynomial); ``None`` for a uniform mass."""
+    mb = member(name)
+    if mb.mass != "tip":
+        return None
+    n = mb.order
+    J = tip_position(n).jacobian(configuration(n))  # under the integral sign
+    M = at_origin(J, n).col_join(input_vector(n).T)
+    return sp.factor(m**n * cauchy_binet_sum(M, (1, 1, D**2 / 12)))
+
+
 def cauchy_binet_sum(M: sp.Matrix, weights: tuple) -> sp.Expr:
     """``det(M^T diag(w) M) = sum_{|S| = n} prod_{i in S} w_i det(M[S, :])^2``."""
     from itertools import combinations

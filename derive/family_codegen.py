@@ -235,17 +235,16 @@ def model_entry(mb: family.Member, functions: dict) -> dict:
 
 
 def generate(mb: family.Member, out_dir: Path | str, claims: dict[str, str], quadrature: dict,
-             log=print) -> dict:
-    """Write ``<out_dir>/`` for the member: C library, serialised functions, manifest."""
+             log=print, fns: list[ca.Function] | None = None) -> dict:
+    """Write ``<out_dir>/`` for the member: C library, serialised functions, manifest; ``fns``:
+    ``model_functions(mb, controllers=True)`` if the caller has built them already."""
     out_dir = Path(out_dir)
-    fns = model_functions(mb, controllers=True)
+    fns = model_functions(mb, controllers=True) if fns is None else fns
     digest, functions = write_library(fns, out_dir)
     specs = fc.controller_specs(mb)
     thr = family.open_loop_threshold(mb.name)
     gb = fc.gain_boundary(mb.name)
-    from derive.family_proofs import inertia_determinant_at_vertical
-
-    singular = inertia_determinant_at_vertical(mb) == 0
+    singular = fc.singular_at_vertical(mb.name)
     manifest = {
         "generator": f"python -m derive --model {mb.name} (derive/family_codegen.py)",
         "derivation": "derive/family.py (kinematics, B, C, G, U of the member), derive/family_proofs.py",

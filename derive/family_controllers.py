@@ -118,6 +118,7 @@ def fl_law(mb: family.Member) -> sp.Expr:
     return fl_torque(n, form.B, form.h, fl_outer_loop(n))
 
 
+@cache
 def controller_specs(mb: family.Member) -> tuple[ControllerSpec, ...]:
     """IDA-PBC, PD, collocated FL and no control for the member, with the paper's gains as
     defaults (whether they stabilise the member is :func:`gain_boundary`'s to say). The FL law
@@ -219,7 +220,7 @@ def boundary_text(name: str) -> str:
 
 
 def singular_at_vertical(name: str) -> bool:
-    """Is the member's ``B(0)`` singular (a tip mass with ``n >= 3``: the claim
-    ``inertia_at_vertical`` of derive/family_proofs.py proves ``det B(0) = 0``)?"""
-    mb = family.member(name)
-    return mb.mass == "tip" and mb.order >= 3
+    """Is the member's ``B(0)`` singular (``det B(0) = 0``,
+    :func:`derive.family.inertia_determinant_at_vertical`, the claim ``inertia_at_vertical`` of
+    derive/family_proofs.py)? A uniform mass's is not computed there: ``False``."""
+    return family.inertia_determinant_at_vertical(name) == 0

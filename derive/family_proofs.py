@@ -179,27 +179,12 @@ def claim_inertia_determinant_cauchy_binet(mb: family.Member) -> Claim | None:
                      sp.Matrix([lhs - rhs]))
 
 
-def inertia_determinant_at_vertical(mb: family.Member) -> sp.Expr | None:
-    """``det B(0)`` of a tip member, exact (the Cauchy-Binet sum at ``q = 0``); ``None`` for a
-    uniform mass."""
-    if mb.mass != "tip":
-        return None
-    n = mb.order
-    J = family.tip_position(n).jacobian(family.configuration(n))  # under the integral sign
-    M = family.at_origin(J, n).col_join(family.input_vector(n).T)
-    return sp.factor(m**n * cauchy_binet_sum_at(M))
-
-
-def cauchy_binet_sum_at(M: sp.Matrix) -> sp.Expr:
-    return family.cauchy_binet_sum(M, (1, 1, D**2 / 12))
-
-
 def claim_inertia_at_vertical(mb: family.Member) -> Claim | None:
     """Tip mass: is ``B`` regular at the vertical? At ``q = 0`` the tip's height is stationary
     (``dy(1)/dq = 0``), so ``[J(1); a(1)^T]`` has rank at most 2: for ``n <= 2`` ``det B(0) > 0``;
     for ``n = 3`` it is 0, so the tip-mass model has no inertia along one direction at the
     vertical (its forward dynamics and its linearisation at ``q = 0`` do not exist)."""
-    det0 = inertia_determinant_at_vertical(mb)
+    det0 = family.inertia_determinant_at_vertical(mb.name)
     if det0 is None:
         return None
     singular = mb.order > 2
